@@ -1,0 +1,43 @@
+"""puio: state and unknown-input estimation for singular (descriptor) LPV systems.
+
+Modelling, reduction, LMI synthesis and orchestration are Python; everything done per time
+step (column right-hand side with its VLE, descriptor plants, the observer update, RK4) runs in
+the compiled core ``puio._core``.
+"""
+
+from __future__ import annotations
+
+from . import errors, reference
+from ._core import __version__
+from .column import Column
+from .errors import (
+    ArgumentError,
+    ConvergenceError,
+    DesignError,
+    DimensionError,
+    InternalError,
+    ModelError,
+    PuioError,
+    SimulationError,
+)
+from .vle import Antoine, ConstantVolatility, ModifiedRaoult, VanLaar, ethanol_water
+
+__all__ = [
+    "__version__",
+    "errors",
+    "reference",
+    "Column",
+    "Antoine",
+    "VanLaar",
+    "ConstantVolatility",
+    "ModifiedRaoult",
+    "ethanol_water",
+    "PuioError",
+    "ArgumentError",
+    "DimensionError",
+    "ModelError",
+    "DesignError",
+    "ConvergenceError",
+    "SimulationError",
+    "InternalError",
+]

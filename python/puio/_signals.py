@@ -1,0 +1,62 @@
+"""Turning user inputs (constants, callables of t, sampled arrays) into arrays on the step grid."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, TypeAlias
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._validate import as_array, integer, positive
+from .errors import ArgumentError, DimensionError
+
+SignalLike: TypeAlias = "ArrayLike | Callable[[float], ArrayLike]"
+
+
+def step_grid(t_end: Any, dt: Any) -> tuple[float, float, int]:
+    """``(t_end, dt, n_steps)`` with ``n_steps * dt == t_end`` to round-off."""
+    dt = positive("dt", dt)
+    t_end = positive("t_end", t_end)
+    n = int(round(t_end / dt))
+    if n < 1 or abs(n * dt - t_end) > 1e-9 * max(1.0, t_end):
+        raise ArgumentError(f"`t_end` must be a whole number of steps `dt`; t_end / dt = {t_end / dt}")
+    return t_end, dt, n
+
+
+def sample(name: str, value: SignalLike, *, width: int, n_steps: int, dt: float) -> NDArray[np.float64]:
+    """``value`` held over each step: an array of shape ``(1, width)`` (constant) or
+    ``(n_steps + 1, width)`` (row k holds during step k; the last row is the value at t_end).
+
+    ``value`` may be a constant of length ``width``, a callable ``f(t)`` returning such a vector
+    (sampled at ``t = k dt`` before any integration starts), or an array of ``n_steps`` or
+    ``n_steps + 1`` rows.
+    """
+    if callable(value):
+        times = np.arange(n_steps + 1) * dt
+        try:
+            rows = [np.asarray(value(float(t)), dtype=float).reshape(-1) for t in times[:1]]
+        except Exception as exc:  # the user's function failed: say so with its own error
+            raise ArgumentError(f"`{name}`: calling it at t = 0 failed: {exc!r}") from exc
+        if rows[0].size != width:
+            raise DimensionError(f"`{name}`(t) must return {width} values, got {rows[0].size}")
+        out = np.empty((n_steps + 1, width))
+        out[0] = rows[0]
+        for k in range(1, n_steps + 1):
+            out[k] = np.asarray(value(float(times[k])), dtype=float).reshape(width)
+        return as_array(name, out)
+    arr = as_array(name, value)
+    if arr.ndim == 1 and arr.size == width:
+        return arr.reshape(1, width)
+    if arr.ndim == 2 and arr.shape[1] == width and arr.shape[0] in (n_steps, n_steps + 1):
+        if arr.shape[0] == n_steps:
+            arr = np.vstack([arr, arr[-1:]])
+        return arr
+    raise DimensionError(
+        f"`{name}` must be {width} values, a callable of t, or an array of shape ({n_steps}, {width}) or "
+        f"({n_steps + 1}, {width}) on the step grid; got shape {arr.shape}"
+    )
+
+
+def record_every_arg(value: Any, n_steps: int) -> int:
+    return integer("record_every", value, minimum=1, maximum=max(1, n_steps))

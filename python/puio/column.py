@@ -1,0 +1,163 @@
+"""The N-tray binary distillation column (paper eq. (27)/(28)).
+
+Trays are numbered 1..N from the top in the API (1 = total condenser, N = reboiler, a
+theoretical tray) and indexed 0..N-1 in arrays. Inputs ``u = (L, V)`` (reflux, boil-up),
+disturbances ``d = (F, zF)`` (feed flow, light fraction of the saturated-liquid feed), constant
+molar overflow: ``L`` above the feed tray, ``L + F`` from it down, ``D = V - L``,
+``B = L + F - V``. Units: minutes, kmol, kmol/min, mole fractions of the light component.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import _core
+from ._signals import SignalLike, record_every_arg, sample, step_grid
+from ._validate import as_array, integer
+from .errors import ArgumentError, DimensionError
+from .vle import ConstantVolatility, ModifiedRaoult
+
+__all__ = ["Column"]
+
+Vle = ConstantVolatility | ModifiedRaoult
+
+
+class Column:
+    """An N-tray binary distillation column with constant molar overflow.
+
+    Parameters
+    ----------
+    trays : int
+        Number of trays N >= 3, condenser and reboiler included.
+    feed_tray : int
+        Feed tray, counted from 1 at the condenser: ``2 <= feed_tray <= N - 1``.
+    holdup : float or array_like
+        Liquid holdup in kmol, one value for all trays or one per tray (each > 0).
+    vle : ConstantVolatility or ModifiedRaoult
+        Vapour–liquid equilibrium of the mixture.
+
+    Raises
+    ------
+    ArgumentError
+        If any argument is out of range (the message names it).
+
+    Examples
+    --------
+    >>> col = Column(5, 3, 0.5, ConstantVolatility(1.5))
+    >>> col.rhs([0.9, 0.7, 0.5, 0.3, 0.1], u=[2.0, 2.5], d=[1.0, 0.5]).shape
+    (5,)
+    """
+
+    def __init__(self, trays: int, feed_tray: int, holdup: ArrayLike, vle: Vle) -> None:
+        self.trays = integer("trays", trays, minimum=3)
+        self.feed_tray = integer("feed_tray", feed_tray, minimum=2, maximum=self.trays - 1)
+        h = as_array("holdup", np.atleast_1d(holdup), ndim=1)
+        if h.size not in (1, self.trays):
+            raise DimensionError(f"`holdup` must be a scalar or {self.trays} values, got {h.size}")
+        if np.any(h <= 0):
+            raise ArgumentError(f"`holdup` must be > 0 on every tray, got min {h.min()}")
+        self.holdup = np.broadcast_to(h, (self.trays,)).copy()
+        self.holdup.setflags(write=False)
+        if not isinstance(vle, (ConstantVolatility, ModifiedRaoult)):
+            raise ArgumentError(f"`vle` must be a puio VLE model (ConstantVolatility or ModifiedRaoult), got {vle!r}")
+        self.vle = vle
+        self._core = _core.Column(self.trays, self.feed_tray - 1, self.holdup, vle._core)
+
+    def __repr__(self) -> str:
+        h = self.holdup.tolist()
+        return f"Column(trays={self.trays}, feed_tray={self.feed_tray}, holdup={h!r}, vle={self.vle!r})"
+
+    # --- argument checks -------------------------------------------------------------------
+    def _x(self, x: ArrayLike, name: str = "x") -> NDArray[np.float64]:
+        return as_array(name, x, shape=(self.trays,))
+
+    @staticmethod
+    def _u(u: ArrayLike) -> NDArray[np.float64]:
+        return as_array("u", u, shape=(2,))
+
+    @staticmethod
+    def _d(d: ArrayLike) -> NDArray[np.float64]:
+        return as_array("d", d, shape=(2,))
+
+    # --- the model -------------------------------------------------------------------------
+    def rhs(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> NDArray[np.float64]:
+        """Time derivative ``x' = f(x, u, d)`` of the tray compositions (1/min).
+
+        Parameters
+        ----------
+        x : array_like, shape (N,)
+            Liquid light-component fractions, condenser first.
+        u : array_like, shape (2,)
+            ``(L, V)`` in kmol/min.
+        d : array_like, shape (2,)
+            ``(F, zF)``: feed in kmol/min and its light fraction.
+
+        Returns
+        -------
+        ndarray, shape (N,)
+
+        Examples
+        --------
+        >>> col = Column(3, 2, 1.0, ConstantVolatility(2.0))
+        >>> col.rhs([0.5, 0.5, 0.5], [1.0, 1.5], [1.0, 0.5]).round(4).tolist()
+        [0.25, 0.0, -0.25]
+        """
+        return self._core.rhs(self._x(x), self._u(u), self._d(d))
+
+    def balances(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> NDArray[np.float64]:
+        """Tray balances ``g = M x'`` (kmol/min): the right-hand sides before division by the holdups.
+
+        Examples
+        --------
+        >>> col = Column(3, 2, 2.0, ConstantVolatility(2.0))
+        >>> col.balances([0.5, 0.5, 0.5], [1.0, 1.5], [1.0, 0.5]).round(4).tolist()
+        [0.5, 0.0, -0.5]
+        """
+        return self._core.balances(self._x(x), self._u(u), self._d(d))[0]
+
+    def integrate(
+        self, x0: ArrayLike, *, t_end: float, dt: float, u: SignalLike, d: SignalLike, record_every: int = 1
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Integrates the column by fixed-step RK4 in the compiled core (GIL released).
+
+        Parameters
+        ----------
+        x0 : array_like, shape (N,)
+            Initial compositions, each in [0, 1].
+        t_end, dt : float
+            Horizon and step in minutes; ``t_end`` must be a whole number of steps.
+        u, d : array_like or callable
+            Inputs ``(L, V)`` and disturbances ``(F, zF)``: constants, callables of ``t``
+            (sampled on the step grid before the loop), or arrays of ``n_steps`` (or
+            ``n_steps + 1``) rows. Held constant over each step.
+        record_every : int
+            Record every k-th step (the initial state is always recorded).
+
+        Returns
+        -------
+        t : ndarray, shape (n_steps // record_every + 1,)
+        x : ndarray, shape (len(t), N)
+
+        Examples
+        --------
+        >>> col = Column(5, 3, 0.5, ConstantVolatility(1.5))
+        >>> t, x = col.integrate([0.5] * 5, t_end=1.0, dt=0.01, u=[2.0, 2.5], d=[1.0, 0.5], record_every=50)
+        >>> t.tolist(), x.shape
+        ([0.0, 0.5, 1.0], (3, 5))
+        """
+        x0a = self._x(x0, "x0")
+        if np.any((x0a < 0) | (x0a > 1)):
+            raise ArgumentError(f"`x0` must hold mole fractions in [0, 1], got min {x0a.min()}, max {x0a.max()}")
+        _, dt, n = step_grid(t_end, dt)
+        k = record_every_arg(record_every, n)
+        us = sample("u", u, width=2, n_steps=n, dt=dt)
+        ds = sample("d", d, width=2, n_steps=n, dt=dt)
+        x = self._core.integrate(x0a, 0.0, dt, n, k, us, ds)
+        t = np.arange(x.shape[0]) * (k * dt)
+        return t, x
+
+    def _params(self) -> dict[str, Any]:
+        return {"trays": self.trays, "feed_tray": self.feed_tray, "holdup": self.holdup, "vle": self.vle}

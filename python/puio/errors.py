@@ -1,0 +1,51 @@
+"""The exceptions puio raises.
+
+Every class subclasses :class:`PuioError` *and* the builtin a caller would already catch, so
+``except ValueError`` keeps working for bad arguments and ``except puio.PuioError`` catches
+everything puio raises on purpose.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "PuioError",
+    "ArgumentError",
+    "DimensionError",
+    "ModelError",
+    "DesignError",
+    "ConvergenceError",
+    "SimulationError",
+    "InternalError",
+]
+
+
+class PuioError(Exception):
+    """Base class of every error puio raises on purpose."""
+
+
+class ArgumentError(PuioError, ValueError):
+    """An argument has a wrong value; the message names it and says what was expected."""
+
+
+class DimensionError(ArgumentError):
+    """An array argument has the wrong shape."""
+
+
+class ModelError(PuioError, ValueError):
+    """The model cannot be used as asked (infeasible operating point, not regular, index > 1...)."""
+
+
+class DesignError(PuioError, ValueError):
+    """No observer with the requested guarantees: the message says which condition failed."""
+
+
+class ConvergenceError(PuioError, ArithmeticError):
+    """An iterative solve (bubble point, steady state, algebraic trays) did not converge."""
+
+
+class SimulationError(PuioError, RuntimeError):
+    """A simulation cannot run or went non-finite; the message gives the time and step."""
+
+
+class InternalError(PuioError, RuntimeError):
+    """A bug inside puio (a caught Rust panic); please report it."""

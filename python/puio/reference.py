@@ -1,0 +1,106 @@
+"""Pure-numpy reference implementations: the yardstick for tests and benchmarks.
+
+Written independently of the compiled core (vectorised numpy, its own bubble-point iteration)
+so that agreement between the two means something. Slow by design of numpy, not on purpose.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .vle import ConstantVolatility, ModifiedRaoult
+
+__all__ = ["vle", "column_balances", "column_rhs", "rk4"]
+
+Array = NDArray[np.float64]
+
+
+def vle(
+    model: ConstantVolatility | ModifiedRaoult, x: Array, t_guess: Array | None = None
+) -> tuple[Array, Array, Array]:
+    """``(y, dy/dx, T)`` of ``model`` at ``x``, in numpy."""
+    x = np.clip(np.asarray(x, dtype=float), 0.0, 1.0)
+    if isinstance(model, ConstantVolatility):
+        a = model.alpha
+        den = 1 + (a - 1) * x
+        return a * x / den, a / den**2, np.full_like(x, np.nan)
+    lt, hv, act, p = model.light, model.heavy, model.activity, model.pressure
+    a12, a21 = act.a12, act.a21
+    if a12 == 0 and a21 == 0:
+        lg1 = lg2 = dl1 = dl2 = np.zeros_like(x)
+    else:
+        den = a12 * x + a21 * (1 - x)
+        s, t = a21 * (1 - x) / den, a12 * x / den
+        q = a12 * a21 / den**2
+        lg1, lg2, dl1, dl2 = a12 * s**2, a21 * t**2, -2 * a12 * s * q, 2 * a21 * t * q
+    g1, g2 = np.exp(lg1), np.exp(lg2)
+    ln10 = np.log(10.0)
+
+    def psat(an, temp):
+        return 10.0 ** (an.a - an.b / (an.c + temp)), ln10 * an.b / (an.c + temp) ** 2
+
+    temp = (x * lt.boiling_point(p) + (1 - x) * hv.boiling_point(p)) if t_guess is None else np.array(t_guess, float)
+    # Newton on ln S(T) - ln P, vectorised; steps are capped so the iteration stays in the domain.
+    for _ in range(100):
+        p1, d1 = psat(lt, temp)
+        p2, d2 = psat(hv, temp)
+        s1, s2 = x * g1 * p1, (1 - x) * g2 * p2
+        f = np.log(s1 + s2) - np.log(p)
+        step = -f / ((s1 * d1 + s2 * d2) / (s1 + s2))
+        step = np.clip(step, -50.0, 50.0)
+        temp = temp + step
+        if np.max(np.abs(step)) < 1e-11:
+            break
+    p1, d1 = psat(lt, temp)
+    p2, d2 = psat(hv, temp)
+    s1, s2 = x * g1 * p1, (1 - x) * g2 * p2
+    pp1, pp2 = g1 * p1, g2 * p2
+    s_x = pp1 * (1 + x * dl1) - pp2 * (1 - (1 - x) * dl2)
+    dtdx = -s_x / (s1 * d1 + s2 * d2)
+    y = s1 / (s1 + s2)
+    dydx = (pp1 * (1 + x * dl1) + x * pp1 * d1 * dtdx) / p
+    return y, dydx, temp
+
+
+def column_balances(x: Array, y: Array, u: Array, d: Array, feed_tray: int) -> Array:
+    """Tray balances ``M x'`` of eq. (27)/(28), vectorised; ``feed_tray`` counted from 1."""
+    L, V = u
+    F, zF = d
+    n = x.size
+    f = feed_tray - 1
+    idx = np.arange(n)
+    lin = np.where(idx <= f, L, L + F)
+    lout = np.where(idx < f, L, L + F)
+    g = np.empty(n)
+    g[1:-1] = V * (y[2:] - y[1:-1]) + lin[1:-1] * x[:-2] - lout[1:-1] * x[1:-1]
+    g[0] = V * (y[1] - x[0])
+    g[-1] = (L + F) * x[-2] - (L + F - V) * x[-1] - V * y[-1]
+    g[f] += F * zF
+    return g
+
+
+def column_rhs(
+    model: ConstantVolatility | ModifiedRaoult, feed_tray: int, holdup: Array, x: Array, u: Array, d: Array
+) -> Array:
+    """``x' = f(x, u, d)`` of the column, in numpy."""
+    y = vle(model, x)[0]
+    return column_balances(x, y, u, d, feed_tray) / holdup
+
+
+def rk4(f: Callable[[float, int, Array], Array], x0: Array, dt: float, n_steps: int, record_every: int = 1) -> Array:
+    """Classical RK4 of ``x' = f(t, step, x)`` (inputs held per step); records every k-th step."""
+    x = np.array(x0, dtype=float)
+    out = [x.copy()]
+    for s in range(n_steps):
+        t = s * dt
+        k1 = f(t, s, x)
+        k2 = f(t + dt / 2, s, x + dt / 2 * k1)
+        k3 = f(t + dt / 2, s, x + dt / 2 * k2)
+        k4 = f(t + dt, s, x + dt * k3)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        if (s + 1) % record_every == 0:
+            out.append(x.copy())
+    return np.array(out)

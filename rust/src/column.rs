@@ -1,0 +1,289 @@
+//! The N-tray binary distillation column of the paper's eq. (27)/(28).
+//!
+//! Trays `0..n` from the top (0 = total condenser, n-1 = reboiler), feed tray `feed` in
+//! `1..=n-2`, constant molar overflow, saturated-liquid feed. Inputs `u = (L, V)`, disturbances
+//! `d = (F, zF)`. With `y_p = y(x_p)` and the liquid flows `Lin_p` (into tray p from above) and
+//! `Lout_p` (leaving tray p downwards) equal to `L` above the feed and `L + F` from it down:
+//!
+//! ```text
+//! M_0 x_0'   = V y_1 - V x_0                                  (condenser, D = V - L)
+//! M_p x_p'   = V (y_{p+1} - y_p) + Lin_p x_{p-1} - Lout_p x_p (+ F zF on the feed tray)
+//! M_N x_N'   = (L + F) x_{N-1} - (L + F - V) x_N - V y_N      (reboiler, B = L + F - V)
+//! ```
+//! The right-hand sides before division by `M_p` are the tray *balances* `g_p(x, u, d)`.
+
+use crate::error::{check_finite, check_len, Error, Result};
+use crate::vle::Vle;
+
+/// Column geometry and thermodynamics. Construct with [`Column::new`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Column {
+    n: usize,
+    feed: usize,
+    holdup: Vec<f64>,
+    vle: Vle,
+}
+
+/// Per-tray scratch space: equilibrium `y`, `dy/dx` and bubble points (warm starts).
+#[derive(Debug, Clone)]
+pub struct VleProfile {
+    pub y: Vec<f64>,
+    pub dydx: Vec<f64>,
+    pub temperature: Vec<f64>,
+}
+
+impl VleProfile {
+    pub fn new(n: usize) -> Self {
+        VleProfile { y: vec![0.0; n], dydx: vec![0.0; n], temperature: vec![f64::NAN; n] }
+    }
+}
+
+/// The tridiagonal Jacobian `d g / d x` (or `d f / d x`): `lower[p] = d/dx_{p-1}` (p >= 1),
+/// `diag[p]`, `upper[p] = d/dx_{p+1}` (p <= n-2); unused ends are 0.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tridiagonal {
+    pub lower: Vec<f64>,
+    pub diag: Vec<f64>,
+    pub upper: Vec<f64>,
+}
+
+impl Column {
+    /// `n` trays (>= 3), feed tray `feed` (0-based, in `1..=n-2`), holdups (one value for every
+    /// tray, or one per tray; each finite and > 0).
+    pub fn new(n: usize, feed: usize, holdup: &[f64], vle: Vle) -> Result<Self> {
+        if n < 3 {
+            return Err(Error::invalid(
+                "trays",
+                format!("at least 3 trays (condenser, feed, reboiler), got {n}"),
+            ));
+        }
+        if feed < 1 || feed > n - 2 {
+            return Err(Error::invalid(
+                "feed_tray",
+                format!("a tray strictly between condenser and reboiler, 2..={} counted from 1 at the top, got {}", n - 1, feed + 1),
+            ));
+        }
+        let holdup = match holdup.len() {
+            1 => vec![holdup[0]; n],
+            m if m == n => holdup.to_vec(),
+            m => return Err(Error::invalid("holdup", format!("a scalar or {n} values, got {m}"))),
+        };
+        if let Some(i) = holdup.iter().position(|m| !(m.is_finite() && *m > 0.0)) {
+            return Err(Error::invalid(
+                "holdup",
+                format!("finite holdups > 0 (tray {} has {})", i + 1, holdup[i]),
+            ));
+        }
+        vle.check()?;
+        Ok(Column { n, feed, holdup, vle })
+    }
+
+    pub fn trays(&self) -> usize {
+        self.n
+    }
+    pub fn feed(&self) -> usize {
+        self.feed
+    }
+    pub fn holdup(&self) -> &[f64] {
+        &self.holdup
+    }
+    pub fn vle(&self) -> &Vle {
+        &self.vle
+    }
+
+    /// Checks a state and the inputs before they reach the kernels.
+    pub fn check_args(&self, x: &[f64], u: &[f64], d: &[f64]) -> Result<()> {
+        check_len("x", x, self.n)?;
+        check_finite("x", x)?;
+        check_len("u", u, 2)?;
+        check_finite("u", u)?;
+        check_len("d", d, 2)?;
+        check_finite("d", d)
+    }
+
+    /// Fills `prof` with `y(x_p)`, `dy/dx(x_p)` (bubble points warm-started from `prof`).
+    /// States are clipped to [0, 1] for the VLE only (RK4 stages may step a hair outside).
+    #[inline]
+    pub fn vle_profile(&self, x: &[f64], prof: &mut VleProfile) -> Result<()> {
+        let rows = prof.y.iter_mut().zip(prof.dydx.iter_mut()).zip(prof.temperature.iter_mut());
+        for ((xp, ((y, k), t)), _) in x.iter().zip(rows).zip(0..self.n) {
+            let pt = self.vle.eval(xp.clamp(0.0, 1.0), *t)?;
+            *y = pt.y;
+            *k = pt.dydx;
+            *t = pt.temperature;
+        }
+        Ok(())
+    }
+
+    #[inline]
+    fn liquid(&self, p: usize, l: f64, f: f64) -> (f64, f64) {
+        // (Lin_p, Lout_p)
+        let lin = if p <= self.feed { l } else { l + f };
+        let lout = if p < self.feed { l } else { l + f };
+        (lin, lout)
+    }
+
+    /// Tray balances `g_p = M_p x_p'` given the equilibrium vapour `y`.
+    #[inline]
+    pub fn balances(&self, x: &[f64], y: &[f64], u: &[f64], d: &[f64], out: &mut [f64]) {
+        let n = self.n;
+        let (l, v, f, zf) = (u[0], u[1], d[0], d[1]);
+        out[0] = v * (y[1] - x[0]);
+        for p in 1..n - 1 {
+            let (lin, lout) = self.liquid(p, l, f);
+            out[p] = v * (y[p + 1] - y[p]) + lin * x[p - 1] - lout * x[p];
+        }
+        out[self.feed] += f * zf;
+        out[n - 1] = (l + f) * x[n - 2] - (l + f - v) * x[n - 1] - v * y[n - 1];
+    }
+
+    /// `x' = f(x, u, d)`, i.e. the balances divided by the holdups.
+    #[inline]
+    pub fn rhs(&self, x: &[f64], u: &[f64], d: &[f64], prof: &mut VleProfile, out: &mut [f64]) -> Result<()> {
+        self.vle_profile(x, prof)?;
+        self.balances(x, &prof.y, u, d, out);
+        for (o, m) in out.iter_mut().zip(&self.holdup) {
+            *o /= m;
+        }
+        Ok(())
+    }
+
+    /// Jacobian of the balances `d g / d x` (tridiagonal) from a filled VLE profile.
+    pub fn balance_jacobian(&self, prof: &VleProfile, u: &[f64], d: &[f64], jac: &mut Tridiagonal) {
+        let n = self.n;
+        let (l, v, f) = (u[0], u[1], d[0]);
+        let k = &prof.dydx;
+        jac.lower[0] = 0.0;
+        jac.diag[0] = -v;
+        jac.upper[0] = v * k[1];
+        for p in 1..n - 1 {
+            let (lin, lout) = self.liquid(p, l, f);
+            jac.lower[p] = lin;
+            jac.diag[p] = -v * k[p] - lout;
+            jac.upper[p] = v * k[p + 1];
+        }
+        jac.lower[n - 1] = l + f;
+        jac.diag[n - 1] = -(l + f - v) - v * k[n - 1];
+        jac.upper[n - 1] = 0.0;
+    }
+
+    /// Sensitivities of the balances to `u = (L, V)` and `d = (F, zF)`: `n x 2` row-major each.
+    pub fn balance_input_jacobian(&self, x: &[f64], y: &[f64], d: &[f64], du: &mut [f64], dd: &mut [f64]) {
+        let n = self.n;
+        let (f, zf) = (d[0], d[1]);
+        // Row 0: g = V (y1 - x0)
+        du[0] = 0.0;
+        du[1] = y[1] - x[0];
+        dd[0] = 0.0;
+        dd[1] = 0.0;
+        for p in 1..n - 1 {
+            du[2 * p] = x[p - 1] - x[p];
+            du[2 * p + 1] = y[p + 1] - y[p];
+            // F enters Lin below the feed and Lout from the feed down.
+            let din = if p > self.feed { 1.0 } else { 0.0 };
+            let dout = if p >= self.feed { 1.0 } else { 0.0 };
+            dd[2 * p] = din * x[p - 1] - dout * x[p];
+            dd[2 * p + 1] = 0.0;
+        }
+        dd[2 * self.feed] += zf;
+        dd[2 * self.feed + 1] = f;
+        du[2 * (n - 1)] = x[n - 2] - x[n - 1];
+        du[2 * (n - 1) + 1] = x[n - 1] - y[n - 1];
+        dd[2 * (n - 1)] = x[n - 2] - x[n - 1];
+        dd[2 * (n - 1) + 1] = 0.0;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn col(n: usize) -> Column {
+        Column::new(n, n / 2, &[0.5], Vle::ConstantVolatility { alpha: 1.5 }).unwrap()
+    }
+
+    fn profile(n: usize) -> Vec<f64> {
+        (0..n).map(|i| 0.95 - 0.9 * i as f64 / (n - 1) as f64).collect()
+    }
+
+    #[test]
+    fn constructor_rejects_bad_geometry() {
+        let v = Vle::ConstantVolatility { alpha: 1.5 };
+        assert!(Column::new(2, 1, &[1.0], v.clone()).is_err());
+        assert!(Column::new(5, 0, &[1.0], v.clone()).is_err());
+        assert!(Column::new(5, 4, &[1.0], v.clone()).is_err());
+        assert!(Column::new(5, 2, &[0.0], v.clone()).is_err());
+        assert!(Column::new(5, 2, &[1.0, 1.0], v.clone()).is_err());
+        assert!(Column::new(5, 2, &[f64::NAN], v).is_err());
+    }
+
+    #[test]
+    fn total_light_component_balance_closes() {
+        // d/dt sum M_p x_p = F zF - D x_0 - B x_N.
+        let c = col(11);
+        let x = profile(11);
+        let (u, d) = ([2.0, 2.5], [1.0, 0.5]);
+        let mut prof = VleProfile::new(11);
+        c.vle_profile(&x, &mut prof).unwrap();
+        let mut g = vec![0.0; 11];
+        c.balances(&x, &prof.y, &u, &d, &mut g);
+        let dist = u[1] - u[0];
+        let bot = u[0] + d[0] - u[1];
+        let expected = d[0] * d[1] - dist * x[0] - bot * x[10];
+        assert!((g.iter().sum::<f64>() - expected).abs() < 1e-12);
+    }
+
+    #[test]
+    fn jacobians_match_finite_differences() {
+        let n = 9;
+        let c = col(n);
+        let x = profile(n);
+        let (u, d) = ([2.0, 2.5], [1.0, 0.4]);
+        let mut prof = VleProfile::new(n);
+        c.vle_profile(&x, &mut prof).unwrap();
+        let mut jac = Tridiagonal { lower: vec![0.0; n], diag: vec![0.0; n], upper: vec![0.0; n] };
+        c.balance_jacobian(&prof, &u, &d, &mut jac);
+        let g = |x: &[f64], u: &[f64], d: &[f64]| {
+            let mut p = VleProfile::new(n);
+            c.vle_profile(x, &mut p).unwrap();
+            let mut out = vec![0.0; n];
+            c.balances(x, &p.y, u, d, &mut out);
+            out
+        };
+        let h = 1e-7;
+        for j in 0..n {
+            let (mut xp, mut xm) = (x.clone(), x.clone());
+            xp[j] += h;
+            xm[j] -= h;
+            let (gp, gm) = (g(&xp, &u, &d), g(&xm, &u, &d));
+            for i in 0..n {
+                let fd = (gp[i] - gm[i]) / (2.0 * h);
+                let an = if i == j {
+                    jac.diag[i]
+                } else if j + 1 == i {
+                    jac.lower[i]
+                } else if i + 1 == j {
+                    jac.upper[i]
+                } else {
+                    0.0
+                };
+                assert!((fd - an).abs() < 1e-6, "({i},{j}) {fd} vs {an}");
+            }
+        }
+        let (mut du, mut dd) = (vec![0.0; 2 * n], vec![0.0; 2 * n]);
+        c.balance_input_jacobian(&x, &prof.y, &d, &mut du, &mut dd);
+        for k in 0..2 {
+            let (mut up, mut um) = (u, u);
+            up[k] += h;
+            um[k] -= h;
+            let (mut dp, mut dm) = (d, d);
+            dp[k] += h;
+            dm[k] -= h;
+            let (gu1, gu2, gd1, gd2) = (g(&x, &up, &d), g(&x, &um, &d), g(&x, &u, &dp), g(&x, &u, &dm));
+            for i in 0..n {
+                assert!(((gu1[i] - gu2[i]) / (2.0 * h) - du[2 * i + k]).abs() < 1e-6);
+                assert!(((gd1[i] - gd2[i]) / (2.0 * h) - dd[2 * i + k]).abs() < 1e-6);
+            }
+        }
+    }
+}

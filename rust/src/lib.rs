@@ -1,0 +1,15 @@
+//! Compiled core of puio. Pure kernels on slices (no Python) in the modules below; the PyO3
+//! bindings live in `python.rs`, behind the `python` feature that maturin turns on.
+
+pub mod column;
+pub mod error;
+pub mod rk4;
+pub mod vle;
+
+#[cfg(feature = "python")]
+mod python;
+
+pub use column::{Column, Tridiagonal, VleProfile};
+pub use error::{Error, Result};
+pub use rk4::{integrate, Ode, Rk4, Signal};
+pub use vle::{Antoine, VanLaar, Vle, VlePoint};
