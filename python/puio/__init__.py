@@ -7,9 +7,10 @@ the compiled core ``puio._core``.
 
 from __future__ import annotations
 
-from . import errors, reference
+from . import errors, examples, reference
 from ._core import __version__
 from .column import Column
+from .descriptor import Check, DescriptorSystem, Report
 from .errors import (
     ArgumentError,
     ConvergenceError,
@@ -20,6 +21,8 @@ from .errors import (
     PuioError,
     SimulationError,
 )
+from .observer import PIObserver, design_observer, observer_gain_matrices
+from .polytopic import MultilinearScheduler, PolytopicSystem
 from .vle import Antoine, ConstantVolatility, ModifiedRaoult, VanLaar, ethanol_water
 
 __all__ = [
@@ -27,6 +30,15 @@ __all__ = [
     "errors",
     "reference",
     "Column",
+    "examples",
+    "Check",
+    "Report",
+    "DescriptorSystem",
+    "PolytopicSystem",
+    "MultilinearScheduler",
+    "PIObserver",
+    "design_observer",
+    "observer_gain_matrices",
     "Antoine",
     "VanLaar",
     "ConstantVolatility",

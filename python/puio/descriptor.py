@@ -1,0 +1,299 @@
+"""Descriptor (singular) linear systems ``E x' = A x + B u + R d, y = C x`` and their analysis.
+
+Every check returns a :class:`Check` that reads as a sentence (what was tested, with the numbers)
+and is truthy when the property holds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import ArrayLike, NDArray
+
+from ._validate import as_array
+from .errors import DimensionError
+
+__all__ = ["Check", "Report", "DescriptorSystem", "numerical_rank"]
+
+Array = NDArray[np.float64]
+
+
+def numerical_rank(M: ArrayLike, rtol: float | None = None) -> tuple[int, NDArray[np.float64]]:
+    """``(rank, singular values)`` of ``M`` with numpy's default tolerance (or ``rtol * s_max``)."""
+    M = np.atleast_2d(np.asarray(M))
+    if M.size == 0:
+        return 0, np.zeros(0)
+    s = np.linalg.svd(M, compute_uv=False)
+    tol = (rtol if rtol is not None else max(M.shape) * np.finfo(float).eps) * (s[0] if s.size else 0.0)
+    return int(np.sum(s > tol)), s
+
+
+@dataclass(frozen=True)
+class Check:
+    """The outcome of one structural test: ``bool(check)`` says whether it passed."""
+
+    name: str
+    passed: bool
+    detail: str
+
+    def __bool__(self) -> bool:
+        return self.passed
+
+    def __str__(self) -> str:
+        return f"[{'ok' if self.passed else 'FAILED'}] {self.name}: {self.detail}"
+
+
+class Report(tuple):
+    """A tuple of :class:`Check` that prints one line per check; truthy when all passed."""
+
+    def __bool__(self) -> bool:
+        return all(self)
+
+    def __str__(self) -> str:
+        return "\n".join(str(c) for c in self)
+
+    def failed(self) -> list[Check]:
+        return [c for c in self if not c]
+
+
+def _fmt(s: NDArray[np.float64], k: int = 3) -> str:
+    return ", ".join(f"{v:.3g}" for v in np.sort(s)[:k])
+
+
+class DescriptorSystem:
+    """A linear descriptor system ``E x' = A x + B u + R d``, ``y = C x``.
+
+    Parameters
+    ----------
+    E, A : array_like, shape (m, n)
+        Descriptor and state matrices (square, ``m = n``, for the regularity and pole analyses).
+    B : array_like, shape (m, k)
+        Known-input matrix (``u``).
+    R : array_like, shape (m, l)
+        Unknown-input matrix (``d``: disturbances, faults).
+    C : array_like, shape (p, n)
+        Output matrix.
+    k : array_like, shape (m,), optional
+        Constant affine term (``E x' = A x + B u + R d + k``), from linearising away from the
+        origin; zero by default.
+
+    Raises
+    ------
+    DimensionError
+        If the shapes do not fit together.
+    ArgumentError
+        If any entry is NaN or infinite.
+
+    Examples
+    --------
+    >>> sys = DescriptorSystem(E=[[1, 0], [0, 0]], A=[[-1, 1], [1, -2]], B=[[1], [0]], R=[[0], [1]], C=[[1, 0]])
+    >>> sys.is_regular(), sys.n_states, sys.rank_E
+    (True, 2, 1)
+    """
+
+    def __init__(
+        self, E: ArrayLike, A: ArrayLike, B: ArrayLike, R: ArrayLike, C: ArrayLike, k: ArrayLike | None = None
+    ) -> None:
+        self.E = as_array("E", E, ndim=2)
+        m, n = self.E.shape
+        self.A = as_array("A", A, shape=(m, n))
+        self.B = as_array("B", B, ndim=2, allow_empty=True) if np.size(B) else np.zeros((m, 0))
+        self.R = as_array("R", R, ndim=2, allow_empty=True) if np.size(R) else np.zeros((m, 0))
+        if self.B.shape[0] != m:
+            raise DimensionError(f"`B` must have {m} rows like E, got shape {self.B.shape}")
+        if self.R.shape[0] != m:
+            raise DimensionError(f"`R` must have {m} rows like E, got shape {self.R.shape}")
+        self.C = as_array("C", C, ndim=2)
+        if self.C.shape[1] != n:
+            raise DimensionError(f"`C` must have {n} columns like E, got shape {self.C.shape}")
+        self.k = np.zeros(m) if k is None else as_array("k", k, shape=(m,))
+        for a in (self.E, self.A, self.B, self.R, self.C, self.k):
+            a.setflags(write=False)
+
+    # --- sizes ------------------------------------------------------------------------------
+    @property
+    def n_states(self) -> int:
+        return self.E.shape[1]
+
+    @property
+    def n_equations(self) -> int:
+        return self.E.shape[0]
+
+    @property
+    def n_inputs(self) -> int:
+        return self.B.shape[1]
+
+    @property
+    def n_unknown_inputs(self) -> int:
+        return self.R.shape[1]
+
+    @property
+    def n_outputs(self) -> int:
+        return self.C.shape[0]
+
+    @property
+    def rank_E(self) -> int:
+        return numerical_rank(self.E)[0]
+
+    def __repr__(self) -> str:
+        return (
+            f"DescriptorSystem(n={self.n_states}, m={self.n_equations}, k={self.n_inputs}, "
+            f"l={self.n_unknown_inputs}, p={self.n_outputs}, rank E={self.rank_E})"
+        )
+
+    # --- analysis -----------------------------------------------------------------------------
+    def _square(self) -> None:
+        if self.n_equations != self.n_states:
+            raise DimensionError(f"this analysis needs a square pencil (m = n), got E of shape {self.E.shape}")
+
+    def check_regular(self) -> Check:
+        """Regularity, ``det(sE - A)`` not identically zero (paper's Definition 2).
+
+        Tested as full rank of ``sE - A`` at random complex ``s`` (a singular pencil is rank
+        deficient for every ``s``).
+
+        Examples
+        --------
+        >>> sys = DescriptorSystem([[0, 0], [0, 0]], [[1, 0], [0, 0]], [[0], [0]], [[0], [0]], [[1, 1]])
+        >>> sys.check_regular().passed
+        False
+        """
+        self._square()
+        n = self.n_states
+        rng = np.random.default_rng(0)
+        worst = n
+        smin = np.inf
+        scale = max(1.0, np.linalg.norm(self.A, 2), np.linalg.norm(self.E, 2))
+        for _ in range(3):
+            s = complex(*rng.normal(size=2)) * scale
+            r, sv = numerical_rank(s * self.E - self.A)
+            worst = min(worst, r) if r < n else worst
+            if r == n:
+                return Check(
+                    "regular", True, f"rank(sE - A) = {n} at s = {s:.3g}; smallest singular value {sv[-1]:.3g}"
+                )
+            smin = min(smin, sv[-1])
+        return Check(
+            "regular",
+            False,
+            f"sE - A has rank {worst} < n = {n} at random s (smallest singular value {smin:.3g}): "
+            "det(sE - A) = 0 for every s",
+        )
+
+    def is_regular(self) -> bool:
+        """Whether the pencil is regular (see :meth:`check_regular`)."""
+        return self.check_regular().passed
+
+    def finite_poles(self) -> NDArray[np.complex128]:
+        """Finite generalized eigenvalues of ``(A, E)``, sorted by real part.
+
+        Examples
+        --------
+        >>> DescriptorSystem([[1, 0], [0, 0]], [[-1, 1], [1, -2]], [[1], [0]], [[0], [1]], [[1, 0]]).finite_poles()
+        array([-0.5+0.j])
+        """
+        self._square()
+        w = sla.eigvals(self.A, self.E, homogeneous_eigvals=True)
+        alpha, beta = w
+        scale = max(1.0, np.linalg.norm(self.A, 2)) / max(1e-300, np.linalg.norm(self.E, 2) or 1.0)
+        finite = np.abs(beta) * scale * 1e10 > np.abs(alpha)
+        poles = alpha[finite] / beta[finite]
+        return poles[np.argsort(poles.real)]
+
+    def check_impulse_observable(self) -> Check:
+        """``rank [E; C] = n``: needed for ``U E + M C = I`` to have a solution.
+
+        Examples
+        --------
+        >>> sys = DescriptorSystem([[1, 0], [0, 0]], [[-1, 1], [1, -2]], [[1], [0]], [[0], [1]], [[1, 0]])
+        >>> sys.check_impulse_observable().passed
+        False
+        """
+        n = self.n_states
+        r, s = numerical_rank(np.vstack([self.E, self.C]))
+        return Check(
+            "impulse observable (rank [E; C] = n)",
+            r == n,
+            f"rank [E; C] = {r}, n = {n}; smallest singular values {_fmt(s)}",
+        )
+
+    def check_observable(self) -> Report:
+        """The paper's Definition 1: (i) ``rank [sE - A; C] = n`` for every finite ``s``, (ii)
+        ``rank [[E, A], [0, E], [0, C]] = n + rank E``.
+
+        (i) can only fail at a finite pole, so it is tested there.
+
+        Examples
+        --------
+        >>> sys = DescriptorSystem([[1, 0], [0, 0]], [[-1, 1], [1, -2]], [[1], [0]], [[0], [1]], [[1, 0]])
+        >>> bool(sys.check_observable())
+        True
+        """
+        n = self.n_states
+        worst = (n, None, np.inf)
+        for s in self.finite_poles():
+            r, sv = numerical_rank(np.vstack([s * self.E - self.A, self.C]))
+            if r < worst[0] or (r == worst[0] and sv[-1] < worst[2]):
+                worst = (r, s, sv[-1])
+        r, s, sm = worst
+        c1 = Check(
+            "Definition 1 (i): rank [sE - A; C] = n at every finite pole",
+            r == n,
+            "no finite poles" if s is None else f"lowest rank {r} of n = {n} at s = {s:.4g} (s_min {sm:.3g})",
+        )
+        m, _ = self.E.shape
+        big = np.block([[self.E, self.A], [np.zeros((m, n)), self.E], [np.zeros((self.n_outputs, n)), self.C]])
+        r2, _ = numerical_rank(big)
+        want = n + self.rank_E
+        c2 = Check(
+            "Definition 1 (ii): rank [[E, A], [0, E], [0, C]] = n + rank E",
+            r2 == want,
+            f"rank {r2}, n + rank E = {want}",
+        )
+        return Report((c1, c2))
+
+    def check_pi_observer(self, decay: float = 0.0) -> Report:
+        """Whether a PI unknown-input observer can exist for this system.
+
+        Three conditions, for the system augmented with constant unknown inputs ``d' = 0``:
+        impulse observability ``rank [E; C] = n``; detectability of the finite modes with
+        ``Re s >= -decay`` (``rank [sE - A; C] = n`` there); and the Rosenbrock condition at
+        ``s = 0``, ``rank [[A, R], [C, 0]] = n + l`` (a constant unknown input must show in ``y``).
+
+        Examples
+        --------
+        >>> sys = DescriptorSystem([[1, 0], [0, 0]], [[-1, 1], [1, -2]], [[1], [0]], [[0], [1]], [[1, 0]])
+        >>> print(sys.check_pi_observer().failed()[0].name)
+        impulse observable (rank [E; C] = n)
+        """
+        n, lu = self.n_states, self.n_unknown_inputs
+        checks = [self.check_impulse_observable()]
+        bad = []
+        for s in self.finite_poles():
+            if s.real >= -decay:
+                r, _ = numerical_rank(np.vstack([s * self.E - self.A, self.C]))
+                if r < n:
+                    bad.append(s)
+        checks.append(
+            Check(
+                f"detectable (modes with Re s >= {-decay if decay else 0.0:g} seen in y)",
+                not bad,
+                "all such modes observable" if not bad else "unobservable poles " + ", ".join(f"{s:.4g}" for s in bad),
+            )
+        )
+        ros = np.block([[self.A, self.R], [self.C, np.zeros((self.n_outputs, lu))]])
+        r, sv = numerical_rank(ros)
+        checks.append(
+            Check(
+                "Rosenbrock at s = 0: rank [[A, R], [C, 0]] = n + l",
+                r == n + lu,
+                f"rank {r}, n + l = {n + lu}; smallest singular values {_fmt(sv)}",
+            )
+        )
+        return Report(checks)
+
+    def analyze(self) -> Report:
+        """All checks: regular, impulse observable, Definition 1 (i)-(ii), PI-observer existence."""
+        return Report((self.check_regular(), *self.check_observable(), *self.check_pi_observer()))

@@ -1,0 +1,82 @@
+"""The LMIs of the PI unknown-input observer, in cvxpy.
+
+For the augmented error ``(e, delta)`` with vertex matrices ``Abar_i`` and output ``Cbar``, find
+``P = P^T >= I`` and ``W_i`` (``Kbar_i = P^-1 W_i``) such that for every vertex
+
+* decay rate ``sigma`` (paper's eq. (24)):
+  ``Abar_i^T P + P Abar_i - Cbar^T W_i^T - W_i Cbar + 2 sigma P <= -margin I``;
+* optional disk of radius ``r`` centred at 0 (Chilali–Gahinet):
+  ``[[-r P, P Abar_i - W_i Cbar], [*, -r P]] <= -margin I``;
+* optional gain bound ``||W_i||_2 <= kappa`` (with ``P >= I`` this bounds ``||Kbar_i||_2 <= kappa``).
+
+A common ``P`` over all vertices makes the guarantees hold for every convex combination and for
+arbitrarily fast scheduling. ``P >= I`` fixes the scale of the homogeneous problem.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import cvxpy as cp
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["LmiResult", "solve_observer_lmi"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass
+class LmiResult:
+    status: str
+    P: Array | None
+    Kbar: Array | None
+    solve_time: float
+
+
+def _sym(M: cp.Expression) -> cp.Expression:
+    return 0.5 * (M + M.T)
+
+
+def solve_observer_lmi(
+    Abar: Array,
+    Cbar: Array,
+    *,
+    decay: float,
+    radius: float | None = None,
+    gain_bound: float | None = None,
+    margin: float = 1e-6,
+    solver: str = "CLARABEL",
+    solver_options: dict | None = None,
+    verbose: bool = False,
+) -> LmiResult:
+    """Solves the observer LMIs; returns the status and, when solved, ``P`` and ``Kbar_i``."""
+    J, na, _ = Abar.shape
+    p = Cbar.shape[0]
+    P = cp.Variable((na, na), symmetric=True)
+    W = [cp.Variable((na, p)) for _ in range(J)]
+    eye = np.eye(na)
+    cons = [P >> eye]
+    for i in range(J):
+        S = P @ Abar[i] - W[i] @ Cbar
+        cons.append(_sym(S + S.T + 2 * decay * P) << -margin * eye)
+        if radius is not None:
+            D = cp.bmat([[-radius * P, S], [S.T, -radius * P]])
+            cons.append(_sym(D) << -margin * np.eye(2 * na))
+        if gain_bound is not None:
+            cons.append(cp.sigma_max(W[i]) <= gain_bound)
+    # Among the feasible certificates prefer a well-conditioned one (small P keeps Kbar = P^-1 W tame).
+    prob = cp.Problem(cp.Minimize(cp.trace(P) / na), cons)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # "inaccurate" is judged from the recomputed guarantees
+            prob.solve(solver=solver, verbose=verbose, **(solver_options or {}))
+    except cp.error.SolverError as exc:
+        return LmiResult(f"solver error: {exc}", None, None, 0.0)
+    t = float(prob.solver_stats.solve_time or 0.0) if prob.solver_stats else 0.0
+    if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or P.value is None:
+        return LmiResult(str(prob.status), None, None, t)
+    Pv = 0.5 * (P.value + P.value.T)
+    Kbar = np.stack([np.linalg.solve(Pv, w.value) for w in W])
+    return LmiResult(str(prob.status), Pv, Kbar, t)
