@@ -23,6 +23,7 @@ from .errors import (
 )
 from .observer import PIObserver, design_observer, observer_gain_matrices
 from .polytopic import MultilinearScheduler, PolytopicSystem
+from .reduction import ReducedColumn
 from .vle import Antoine, ConstantVolatility, ModifiedRaoult, VanLaar, ethanol_water
 
 __all__ = [
@@ -30,6 +31,7 @@ __all__ = [
     "errors",
     "reference",
     "Column",
+    "ReducedColumn",
     "examples",
     "Check",
     "Report",

@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 from . import _core
 from ._signals import SignalLike, record_every_arg, sample, step_grid
 from ._validate import as_array, integer
-from .errors import ArgumentError, DimensionError
+from .errors import ArgumentError, ConvergenceError, DimensionError, ModelError
 from .vle import ConstantVolatility, ModifiedRaoult
 
 __all__ = ["Column"]
@@ -113,8 +113,8 @@ class Column:
         Examples
         --------
         >>> col = Column(3, 2, 2.0, ConstantVolatility(2.0))
-        >>> col.balances([0.5, 0.5, 0.5], [1.0, 1.5], [1.0, 0.5]).round(4).tolist()
-        [0.5, 0.0, -0.5]
+        >>> col.balances([0.5, 0.5, 0.5], [1.0, 1.5], [1.0, 0.5]).round(4).tolist()  # holdups do not enter
+        [0.25, 0.0, -0.25]
         """
         return self._core.balances(self._x(x), self._u(u), self._d(d))[0]
 
@@ -158,6 +158,138 @@ class Column:
         x = self._core.integrate(x0a, 0.0, dt, n, k, us, ds)
         t = np.arange(x.shape[0]) * (k * dt)
         return t, x
+
+    def check_operating_point(self, u: ArrayLike, d: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(u, d)`` checked for feasibility: ``L > 0``, ``F > 0``, ``L < V < L + F``, ``zF`` in [0, 1].
+
+        Raises
+        ------
+        ModelError
+            Naming the violated condition (``D = V - L <= 0`` or ``B = L + F - V <= 0``, ...).
+        """
+        ua, da = self._u(u), self._d(d)
+        (L, V), (F, zF) = ua, da
+        if L <= 0 or F <= 0:
+            raise ModelError(f"infeasible operating point: need L > 0 and F > 0, got L = {L}, F = {F}")
+        if not V > L:
+            raise ModelError(f"infeasible operating point: need V > L (distillate D = V - L > 0), got L = {L}, V = {V}")
+        if not V < L + F:
+            raise ModelError(
+                f"infeasible operating point: need V < L + F (bottoms B = L + F - V > 0), got L + F = {L + F}, V = {V}"
+            )
+        if not 0 <= zF <= 1:
+            raise ModelError(f"infeasible operating point: need zF in [0, 1], got {zF}")
+        return ua, da
+
+    def jacobian(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> NDArray[np.float64]:
+        """Analytic Jacobian ``df/dx`` (tridiagonal, returned dense), shape (N, N).
+
+        Examples
+        --------
+        >>> col = Column(5, 3, 0.5, ConstantVolatility(1.5))
+        >>> J = col.jacobian([0.9, 0.7, 0.5, 0.3, 0.1], [2.0, 2.5], [1.0, 0.5])
+        >>> bool(np.all(np.triu(J, 2) == 0) and np.all(np.tril(J, -2) == 0))
+        True
+        """
+        return self.balance_jacobians(x, u, d)[0] / self.holdup[:, None]
+
+    def balance_jacobians(self, x: ArrayLike, u: ArrayLike, d: ArrayLike):
+        """``(dg/dx, dg/du, dg/dd)`` of the tray balances ``g = M x'``: shapes (N, N), (N, 2), (N, 2)."""
+        return self._core.balance_jacobians(self._x(x), self._u(u), self._d(d))
+
+    def steady_state(
+        self, u: ArrayLike, d: ArrayLike, *, x0: ArrayLike | None = None, tol: float = 1e-12, max_iter: int = 500
+    ) -> NDArray[np.float64]:
+        """The unique steady state ``f(x, u, d) = 0`` (paper's Theorem 1 (ii)).
+
+        Pseudo-transient continuation: implicit-Euler steps ``(I/tau - J) dx = f`` on the analytic
+        Jacobian, with ``tau`` growing as the residual falls (so it ends as Newton's method). The
+        column is globally stable (Theorem 1 (iii)), so small ``tau`` always makes progress and the
+        iteration cannot fail inside the feasible region.
+
+        Parameters
+        ----------
+        u, d : array_like, shape (2,)
+            ``(L, V)`` and ``(F, zF)``; must satisfy ``L < V < L + F``, ``zF`` in [0, 1].
+        x0 : array_like, optional
+            Starting profile (default: ``zF`` on every tray).
+        tol : float
+            Bound on ``max |g_p|`` (kmol/min), relative to ``F``.
+
+        Raises
+        ------
+        ModelError
+            If the operating point is infeasible.
+        ConvergenceError
+            If the residual does not reach ``tol`` in ``max_iter`` iterations.
+
+        Examples
+        --------
+        >>> col = Column(41, 21, 0.5, ConstantVolatility(1.5))
+        >>> x = col.steady_state([2.70629, 3.20629], [1.0, 0.5])
+        >>> round(float(x[0]), 4), round(float(x[-1]), 4)
+        (0.99, 0.01)
+        """
+        ua, da = self.check_operating_point(u, d)
+        x = np.full(self.trays, da[1]) if x0 is None else np.clip(self._x(x0, "x0"), 0, 1)
+        try:
+            return self._continuation(x, ua, da, tol, max_iter)
+        except ConvergenceError:
+            pass
+        # Fallback: the column is globally attracting (Theorem 1 (iii)); integrate towards the
+        # steady state with the compiled RK4 for many residence times, then polish.
+        J = self.jacobian(x, ua, da)
+        dt = 0.5 / float(np.max(np.abs(np.diag(J))))
+        flows = min(ua[1] - ua[0], ua[0] + da[0] - ua[1])
+        steps = int(min(2e6, max(1e3, 30 * self.holdup.sum() / flows / dt)))
+        _, xs = self.integrate(x, t_end=steps * dt, dt=dt, u=ua, d=da, record_every=steps)
+        return self._continuation(xs[-1], ua, da, tol, max_iter)
+
+    def _continuation(self, x, ua, da, tol, max_iter):
+        scale = tol * max(1.0, da[0])
+        f = self.rhs(x, ua, da)
+        gn = np.linalg.norm(f * self.holdup)
+        tau = 0.1 * float(self.holdup.min())
+        eye = np.eye(self.trays)
+        for _ in range(max_iter):
+            if np.max(np.abs(f * self.holdup)) < scale:
+                return x
+            J = self.jacobian(x, ua, da)
+            # An implicit-Euler step of length tau (stable for any tau on this stable system) ...
+            x_new = np.clip(x + np.linalg.solve(eye / tau - J, f), 0.0, 1.0)
+            f_new = self.rhs(x_new, ua, da)
+            gn_new = np.linalg.norm(f_new * self.holdup)
+            # ... accepted unless the residual jumps; tau at least doubles on every accepted step
+            # (so the iteration turns into Newton's method), and halves on a rejected one.
+            if np.isfinite(gn_new) and gn_new < 2.0 * gn:
+                tau = min(1e12, tau * max(2.0, min(1e3, gn / max(gn_new, 1e-300))))
+                x, f, gn = x_new, f_new, gn_new
+            else:
+                tau *= 0.5
+        raise ConvergenceError(
+            f"steady state not found in {max_iter} iterations: residual max|g| = {np.max(np.abs(f * self.holdup)):.3e}"
+        )
+
+    def reduce(self, dynamic_trays: ArrayLike | None = None):
+        """The singular-perturbation (descriptor) model with the given trays kept dynamic.
+
+        See :class:`puio.ReducedColumn` for how the holdups are aggregated.
+
+        Parameters
+        ----------
+        dynamic_trays : array_like of int, optional
+            Trays (counted from 1 at the top) that stay dynamic; default: condenser, feed tray,
+            reboiler, as in the paper's eq. (29).
+
+        Examples
+        --------
+        >>> red = Column(5, 3, 0.5, ConstantVolatility(1.5)).reduce()
+        >>> red.dynamic_trays, np.diag(red.E).tolist()
+        ([1, 3, 5], [0.75, 0.0, 1.0, 0.0, 0.75])
+        """
+        from .reduction import ReducedColumn
+
+        return ReducedColumn(self, dynamic_trays)
 
     def _params(self) -> dict[str, Any]:
         return {"trays": self.trays, "feed_tray": self.feed_tray, "holdup": self.holdup, "vle": self.vle}

@@ -109,6 +109,7 @@ class DescriptorSystem:
         if self.C.shape[1] != n:
             raise DimensionError(f"`C` must have {n} columns like E, got shape {self.C.shape}")
         self.k = np.zeros(m) if k is None else as_array("k", k, shape=(m,))
+        self.metadata: dict = {}
         for a in (self.E, self.A, self.B, self.R, self.C, self.k):
             a.setflags(write=False)
 

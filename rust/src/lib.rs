@@ -3,6 +3,7 @@
 
 pub mod column;
 pub mod error;
+pub mod reduced;
 pub mod rk4;
 pub mod vle;
 
@@ -11,5 +12,6 @@ mod python;
 
 pub use column::{Column, Tridiagonal, VleProfile};
 pub use error::{Error, Result};
+pub use reduced::{ReducedColumn, ReducedWork};
 pub use rk4::{integrate, Ode, Rk4, Signal};
 pub use vle::{Antoine, VanLaar, Vle, VlePoint};

@@ -9,6 +9,7 @@ use pyo3::prelude::*;
 
 use crate::column::{Column, Tridiagonal, VleProfile};
 use crate::error::Error;
+use crate::reduced::{ReducedColumn, ReducedWork};
 use crate::rk4::{integrate, n_records, Ode, Signal};
 use crate::vle::{Antoine, VanLaar, Vle};
 
@@ -322,10 +323,128 @@ impl PyColumn {
     }
 }
 
+/// The reduced (descriptor) column: dynamic trays integrated, algebraic trays solved per stage.
+#[pyclass(name = "ReducedColumn", module = "puio._core", frozen)]
+pub struct PyReducedColumn {
+    inner: ReducedColumn,
+}
+
+struct ReducedOde<'a> {
+    red: &'a ReducedColumn,
+    work: ReducedWork,
+    u: Signal,
+    d: Signal,
+}
+
+impl Ode for ReducedOde<'_> {
+    fn dim(&self) -> usize {
+        self.red.n_dynamic()
+    }
+    fn rhs(&mut self, _t: f64, step: usize, x: &[f64], dx: &mut [f64]) -> crate::Result<()> {
+        self.red.rhs(x, self.u.at(step), self.d.at(step), &mut self.work, dx)
+    }
+    fn record_dim(&self) -> usize {
+        self.red.column().trays()
+    }
+    fn record(&mut self, _t: f64, step: usize, x: &[f64], out: &mut [f64]) -> crate::Result<()> {
+        for (k, &p) in self.red.dynamic_indices().iter().enumerate() {
+            self.work.x[p] = x[k];
+        }
+        self.red.solve_algebraic(self.u.at(step), self.d.at(step), &mut self.work)?;
+        out.copy_from_slice(&self.work.x);
+        Ok(())
+    }
+}
+
+#[pymethods]
+impl PyReducedColumn {
+    #[new]
+    fn new(py: Python<'_>, column: PyRef<'_, PyColumn>, e: PyReadonlyArray1<'_, f64>) -> PyResult<Self> {
+        guard(py, || {
+            let inner = ReducedColumn::new(column.inner.clone(), &vec1(&e)).map_err(|e| to_py(py, e))?;
+            Ok(PyReducedColumn { inner })
+        })
+    }
+
+    /// The full tray state with the algebraic trays solved for the dynamic trays of `x`
+    /// (its algebraic entries are the starting point).
+    fn solve_algebraic<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray1<'py, f64>,
+        u: PyReadonlyArray1<'py, f64>,
+        d: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        guard(py, || {
+            let (x, u, d) = (vec1(&x), vec1(&u), vec1(&d));
+            self.inner.column().check_args(&x, &u, &d).map_err(|e| to_py(py, e))?;
+            let mut w = ReducedWork::new(x.len());
+            w.x.copy_from_slice(&x);
+            self.inner.solve_algebraic(&u, &d, &mut w).map_err(|e| to_py(py, e))?;
+            Ok(PyArray1::from_vec(py, w.x))
+        })
+    }
+
+    /// RK4 of the dynamic trays from the full state `x0`; records full tray states.
+    #[allow(clippy::too_many_arguments)]
+    fn integrate<'py>(
+        &self,
+        py: Python<'py>,
+        x0: PyReadonlyArray1<'py, f64>,
+        t0: f64,
+        dt: f64,
+        n_steps: usize,
+        record_every: usize,
+        u: PyReadonlyArray2<'py, f64>,
+        d: PyReadonlyArray2<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        guard(py, || {
+            let n = self.inner.column().trays();
+            let x0 = vec1(&x0);
+            crate::error::check_len("x0", &x0, n)
+                .and_then(|_| crate::error::check_finite("x0", &x0))
+                .map_err(|e| to_py(py, e))?;
+            let (uv, _, uc) = vec2(&u);
+            let (dv, _, dc) = vec2(&d);
+            if uc != 2 || dc != 2 {
+                return Err(to_py(py, Error::invalid(if uc != 2 { "u" } else { "d" }, "2 columns")));
+            }
+            let us = Signal::new("u", uv, 2).map_err(|e| to_py(py, e))?;
+            let ds = Signal::new("d", dv, 2).map_err(|e| to_py(py, e))?;
+            if record_every == 0 {
+                return Err(to_py(py, Error::invalid("record_every", "an integer >= 1")));
+            }
+            let n_rec = n_records(n_steps, record_every);
+            let red = &self.inner;
+            let result = py.detach(move || {
+                let mut work = ReducedWork::new(n);
+                work.x.copy_from_slice(&x0);
+                let mut xd: Vec<f64> = red.dynamic_indices().iter().map(|&p| x0[p]).collect();
+                let mut out = vec![0.0; n_rec * n];
+                let mut ode = ReducedOde { red, work, u: us, d: ds };
+                catch_unwind(AssertUnwindSafe(|| {
+                    integrate(&mut ode, &mut xd, t0, dt, n_steps, record_every, &mut out)
+                }))
+                .map(|r| r.map(|_| out))
+            });
+            match result {
+                Ok(Ok(out)) => array2(py, out, n_rec, n),
+                Ok(Err(e)) => Err(to_py(py, e)),
+                Err(_) => Err(py_error(
+                    py,
+                    "InternalError",
+                    "internal error during integration (please report)".into(),
+                )),
+            }
+        })
+    }
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyVle>()?;
     m.add_class::<PyColumn>()?;
+    m.add_class::<PyReducedColumn>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

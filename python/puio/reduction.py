@@ -1,0 +1,197 @@
+"""Singular-perturbation reduction of the column to a descriptor model, and its linearisation
+into descriptor systems and polytopic LPV models."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import _core
+from ._signals import SignalLike, record_every_arg, sample, step_grid
+from ._validate import as_array, integer
+from .column import Column
+from .descriptor import DescriptorSystem
+from .errors import ArgumentError, ModelError
+from .polytopic import MultilinearScheduler, PolytopicSystem
+
+__all__ = ["ReducedColumn", "aggregate_holdups"]
+
+Array = NDArray[np.float64]
+
+
+def aggregate_holdups(holdup: Array, dynamic: Sequence[int]) -> Array:
+    """Aggregated holdups ``diag(E)``: every tray gives its holdup to the nearest dynamic tray
+    (a tray midway between two gives half to each); algebraic trays get 0. The total is kept.
+
+    ``dynamic`` holds 0-based tray indices.
+
+    Examples
+    --------
+    >>> aggregate_holdups(np.ones(5), [0, 2, 4]).tolist()
+    [1.5, 0.0, 2.0, 0.0, 1.5]
+    """
+    n = holdup.size
+    dyn = np.asarray(sorted(dynamic))
+    e = np.zeros(n)
+    for p in range(n):
+        dist = np.abs(dyn - p)
+        near = dyn[dist == dist.min()]
+        e[near] += holdup[p] / near.size
+    return e
+
+
+class ReducedColumn:
+    """The column with quasi-static trays made algebraic: ``E x' = g(x, u, d)``.
+
+    ``g`` are the tray balances of the full column (``M_p x_p'`` of eq. (27)); the trays kept
+    dynamic carry, in ``E``, the holdup of the trays they stand for: each tray's holdup goes to
+    the nearest dynamic tray (split evenly on a tie), so ``trace(E)`` is the column's total holdup
+    and the slow (total-inventory) dynamics are kept. On the paper's 5 trays with the default
+    choice this is eq. (29) (with its slip ``- V x5`` read as ``- V y5``).
+
+    Build it with :meth:`Column.reduce`.
+
+    Examples
+    --------
+    >>> import puio
+    >>> red = puio.Column(5, 3, 0.5, puio.ConstantVolatility(1.5)).reduce()
+    >>> sys = red.linearize([2.0, 2.5], [1.0, 0.5])
+    >>> sys.rank_E, sys.C.tolist()
+    (3, [[0.0, 1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0, 0.0]])
+    """
+
+    def __init__(self, column: Column, dynamic_trays: ArrayLike | None = None) -> None:
+        if not isinstance(column, Column):
+            raise ArgumentError("`column` must be a puio.Column")
+        n = column.trays
+        if dynamic_trays is None:
+            dyn = [1, column.feed_tray, n]
+        else:
+            raw = np.atleast_1d(np.asarray(dynamic_trays))
+            dyn = [integer("dynamic_trays", int(v) if float(v).is_integer() else v, minimum=1, maximum=n) for v in raw]
+            if len(set(dyn)) != len(dyn) or not dyn:
+                raise ArgumentError(f"`dynamic_trays` must be distinct tray numbers in 1..{n}, got {list(raw)}")
+        self.column = column
+        self.dynamic_trays = sorted(dyn)
+        self._dyn0 = [p - 1 for p in self.dynamic_trays]
+        self.E = np.diag(aggregate_holdups(column.holdup, self._dyn0))
+        self.E.setflags(write=False)
+        self._core = _core.ReducedColumn(column._core, np.diag(self.E).copy())
+
+    @property
+    def trays(self) -> int:
+        return self.column.trays
+
+    @property
+    def algebraic_trays(self) -> list[int]:
+        return [p for p in range(1, self.trays + 1) if p not in self.dynamic_trays]
+
+    def default_measured(self) -> list[int]:
+        """The algebraic trays (on 5 trays: 2 and 4, the paper's choice).
+
+        A PI observer needs impulse observability, ``rank [E; C] = n``: every algebraic tray must
+        be measured (tray temperatures give that in practice) or made dynamic.
+        """
+        return self.algebraic_trays
+
+    def balances(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> Array:
+        """``g(x, u, d)``: the right side of ``E x' = g``."""
+        return self.column.balances(x, u, d)
+
+    def residual(self, x: ArrayLike, xdot: ArrayLike, u: ArrayLike, d: ArrayLike) -> Array:
+        """``E x' - g(x, u, d)`` (zero along solutions)."""
+        return self.E @ as_array("xdot", xdot, shape=(self.trays,)) - self.balances(x, u, d)
+
+    def jacobian(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> Array:
+        """``dg/dx`` (tridiagonal, dense)."""
+        return self.column.balance_jacobians(x, u, d)[0]
+
+    def steady_state(self, u: ArrayLike, d: ArrayLike) -> Array:
+        """The steady state (the same equations ``g = 0`` as the full column)."""
+        return self.column.steady_state(u, d)
+
+    def solve_algebraic(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> Array:
+        """``x`` with the algebraic trays solved (``g_p = 0``) for its dynamic trays."""
+        return self._core.solve_algebraic(self.column._x(x), self.column._u(u), self.column._d(d))
+
+    def integrate(
+        self, x0: ArrayLike, *, t_end: float, dt: float, u: SignalLike, d: SignalLike, record_every: int = 1
+    ) -> tuple[Array, Array]:
+        """RK4 of the dynamic trays, the algebraic trays solved at every stage (compiled).
+
+        ``x0`` gives the dynamic trays' start (its algebraic entries are only the first guess).
+        Returns ``(t, x)`` with the full tray states.
+        """
+        x0a = self.column._x(x0, "x0")
+        if np.any((x0a < 0) | (x0a > 1)):
+            raise ArgumentError("`x0` must hold mole fractions in [0, 1]")
+        _, dt, n = step_grid(t_end, dt)
+        k = record_every_arg(record_every, n)
+        us = sample("u", u, width=2, n_steps=n, dt=dt)
+        ds = sample("d", d, width=2, n_steps=n, dt=dt)
+        x = self._core.integrate(x0a, 0.0, dt, n, k, us, ds)
+        return np.arange(x.shape[0]) * (k * dt), x
+
+    def _output_matrix(self, measured: Sequence[int] | None) -> Array:
+        meas = (
+            self.default_measured()
+            if measured is None
+            else [integer("measured", int(m), minimum=1, maximum=self.trays) for m in measured]
+        )
+        if not meas:
+            raise ArgumentError("`measured` must name at least one tray")
+        C = np.zeros((len(meas), self.trays))
+        C[np.arange(len(meas)), np.asarray(meas) - 1] = 1.0
+        return C
+
+    def linearize(self, u: ArrayLike, d: ArrayLike, *, measured: Sequence[int] | None = None) -> DescriptorSystem:
+        """The descriptor system ``E x' = A x + B u + R d + k`` at the steady state of ``(u, d)``.
+
+        ``A = dg/dx``, ``B = dg/du``, ``R = dg/dd`` there, and ``k = -(A x + B u + R d)`` so that
+        the model is right in absolute variables. ``measured`` lists the measured trays
+        (from 1; default :meth:`default_measured`). The steady state is in ``.metadata``.
+        """
+        ua, da = self.column.check_operating_point(u, d)
+        xs = self.steady_state(ua, da)
+        A, B, R = self.column.balance_jacobians(xs, ua, da)
+        k = -(A @ xs + B @ ua + R @ da)
+        sys = DescriptorSystem(self.E, A, B, R, self._output_matrix(measured), k)
+        sys.metadata = {"x": xs, "u": ua, "d": da}
+        return sys
+
+    def polytope(
+        self,
+        L: tuple[float, float] | ArrayLike,
+        V: tuple[float, float] | ArrayLike,
+        d: ArrayLike,
+        *,
+        measured: Sequence[int] | None = None,
+    ) -> PolytopicSystem:
+        """Polytopic LPV model over a grid of operating points in ``(L, V)`` at fixed ``d = (F, zF)``.
+
+        ``L`` and ``V`` are the grid values of each axis (two values: the box corners). Each vertex
+        is :meth:`linearize` at one grid point (with its affine term); the scheduler is the
+        multilinear interpolation over the grid on ``rho = u`` (absolute ``(L, V)``).
+
+        Raises
+        ------
+        ModelError
+            If a grid point is infeasible (needs ``L < V < L + F``).
+        """
+        Ls = np.unique(as_array("L", np.atleast_1d(L), ndim=1))
+        Vs = np.unique(as_array("V", np.atleast_1d(V), ndim=1))
+        da = as_array("d", d, shape=(2,))
+        points = [(a, b) for a in Ls for b in Vs]
+        for a, b in points:
+            if not a < b < a + da[0]:
+                raise ModelError(f"grid point (L, V) = ({a}, {b}) is infeasible: need L < V < L + F = {a + da[0]}")
+        vs = [self.linearize((a, b), da, measured=measured) for a, b in points]
+        sched = MultilinearScheduler(np.array(points), signals=[("u", 0), ("u", 1)])
+        poly = PolytopicSystem.from_vertices(vs, scheduler=sched)
+        poly.metadata = {"points": np.array(points), "steady_states": np.array([v.metadata["x"] for v in vs]), "d": da}
+        return poly
+
+    def __repr__(self) -> str:
+        return f"ReducedColumn(trays={self.trays}, dynamic_trays={self.dynamic_trays})"

@@ -1,0 +1,176 @@
+//! The singular-perturbation (reduced) column: a few trays stay dynamic, the others are
+//! quasi-static (`0 = g_p(x)`), giving the descriptor model `E x' = g(x, u, d)` with `E` the
+//! diagonal of aggregated holdups (zero on algebraic trays). The algebraic trays are solved by
+//! Newton's method on their tridiagonal Jacobian (Thomas algorithm), warm-started.
+
+use crate::column::{Column, Tridiagonal, VleProfile};
+use crate::error::{Error, Result};
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReducedColumn {
+    col: Column,
+    dynamic: Vec<bool>,
+    /// Aggregated holdup of each tray (zero on algebraic trays).
+    e: Vec<f64>,
+    /// Indices of the dynamic trays.
+    dyn_idx: Vec<usize>,
+}
+
+/// Scratch space of the algebraic solve.
+#[derive(Debug, Clone)]
+pub struct ReducedWork {
+    pub prof: VleProfile,
+    jac: Tridiagonal,
+    g: Vec<f64>,
+    cp: Vec<f64>,
+    dp: Vec<f64>,
+    /// Full tray state (dynamic trays from the integrator, algebraic trays warm starts).
+    pub x: Vec<f64>,
+}
+
+impl ReducedWork {
+    pub fn new(n: usize) -> Self {
+        ReducedWork {
+            prof: VleProfile::new(n),
+            jac: Tridiagonal { lower: vec![0.0; n], diag: vec![0.0; n], upper: vec![0.0; n] },
+            g: vec![0.0; n],
+            cp: vec![0.0; n],
+            dp: vec![0.0; n],
+            x: vec![0.5; n],
+        }
+    }
+}
+
+impl ReducedColumn {
+    /// `e`: aggregated holdups, > 0 on dynamic trays and exactly 0 on algebraic ones.
+    pub fn new(col: Column, e: &[f64]) -> Result<Self> {
+        let n = col.trays();
+        if e.len() != n {
+            return Err(Error::invalid("E", format!("{n} aggregated holdups, got {}", e.len())));
+        }
+        if e.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
+            return Err(Error::invalid("E", "finite aggregated holdups >= 0"));
+        }
+        let dynamic: Vec<bool> = e.iter().map(|v| *v > 0.0).collect();
+        let dyn_idx: Vec<usize> = (0..n).filter(|&i| dynamic[i]).collect();
+        if dyn_idx.is_empty() {
+            return Err(Error::invalid("dynamic_trays", "at least one dynamic tray"));
+        }
+        Ok(ReducedColumn { col, dynamic, e: e.to_vec(), dyn_idx })
+    }
+
+    pub fn column(&self) -> &Column {
+        &self.col
+    }
+    pub fn n_dynamic(&self) -> usize {
+        self.dyn_idx.len()
+    }
+    pub fn dynamic_indices(&self) -> &[usize] {
+        &self.dyn_idx
+    }
+
+    /// Solves `g_p(x) = 0` on the algebraic trays for the dynamic trays held in `w.x`; the
+    /// algebraic entries of `w.x` are the starting point and hold the solution on return.
+    pub fn solve_algebraic(&self, u: &[f64], d: &[f64], w: &mut ReducedWork) -> Result<()> {
+        let n = self.col.trays();
+        let mut last = f64::INFINITY;
+        for _ in 0..60 {
+            self.col.vle_profile(&w.x, &mut w.prof)?;
+            self.col.balances(&w.x, &w.prof.y, u, d, &mut w.g);
+            let mut res: f64 = 0.0;
+            for p in 0..n {
+                if !self.dynamic[p] {
+                    res = res.max(w.g[p].abs());
+                }
+            }
+            if res < 1e-13 || (res < 1e-10 && res >= 0.5 * last) {
+                return Ok(());
+            }
+            last = res;
+            self.col.balance_jacobian(&w.prof, u, d, &mut w.jac);
+            // Thomas algorithm on rows of algebraic trays; dynamic rows are identity with rhs 0.
+            let (a, b, c) = (&w.jac.lower, &w.jac.diag, &w.jac.upper);
+            for p in 0..n {
+                let (ap, bp, cp_, rhs) = if self.dynamic[p] {
+                    (0.0, 1.0, 0.0, 0.0)
+                } else {
+                    let ap = if p > 0 && !self.dynamic[p - 1] { a[p] } else { 0.0 };
+                    let cp_ = if p + 1 < n && !self.dynamic[p + 1] { c[p] } else { 0.0 };
+                    (ap, b[p], cp_, -w.g[p])
+                };
+                let (cprev, dprev) = if p > 0 { (w.cp[p - 1], w.dp[p - 1]) } else { (0.0, 0.0) };
+                let den = bp - ap * cprev;
+                if den == 0.0 || !den.is_finite() {
+                    return Err(Error::NoConvergence {
+                        what: "algebraic tray solve".into(),
+                        detail: format!("singular tridiagonal Jacobian at tray {}", p + 1),
+                    });
+                }
+                w.cp[p] = cp_ / den;
+                w.dp[p] = (rhs - ap * dprev) / den;
+            }
+            for p in (0..n).rev() {
+                let next = if p + 1 < n { w.cp[p] * w.dp[p + 1] } else { 0.0 };
+                w.dp[p] -= next;
+            }
+            for p in 0..n {
+                if !self.dynamic[p] {
+                    // Newton step, kept inside [0, 1] (the trays' physical range).
+                    w.x[p] = (w.x[p] + w.dp[p]).clamp(0.0, 1.0);
+                }
+            }
+        }
+        Err(Error::NoConvergence {
+            what: "algebraic tray solve".into(),
+            detail: format!("Newton did not reach the tolerance in 60 iterations (residual {last:.3e})"),
+        })
+    }
+
+    /// `xd' = g_d(x) / E_d` for the dynamic states `xd`; the algebraic trays are solved first.
+    pub fn rhs(&self, xd: &[f64], u: &[f64], d: &[f64], w: &mut ReducedWork, out: &mut [f64]) -> Result<()> {
+        for (k, &p) in self.dyn_idx.iter().enumerate() {
+            w.x[p] = xd[k];
+        }
+        self.solve_algebraic(u, d, w)?;
+        // g was evaluated at the converged point (or one Newton step before it, within 1e-13).
+        self.col.vle_profile(&w.x, &mut w.prof)?;
+        self.col.balances(&w.x, &w.prof.y, u, d, &mut w.g);
+        for (k, &p) in self.dyn_idx.iter().enumerate() {
+            out[k] = w.g[p] / self.e[p];
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vle::Vle;
+
+    #[test]
+    fn algebraic_solve_zeroes_the_quasi_static_balances() {
+        let col = Column::new(11, 5, &[0.5], Vle::ConstantVolatility { alpha: 2.0 }).unwrap();
+        let mut e = vec![0.0; 11];
+        e[0] = 1.0;
+        e[5] = 3.0;
+        e[10] = 1.5;
+        let red = ReducedColumn::new(col.clone(), &e).unwrap();
+        let mut w = ReducedWork::new(11);
+        w.x[0] = 0.9;
+        w.x[5] = 0.5;
+        w.x[10] = 0.1;
+        let (u, d) = ([2.0, 2.5], [1.0, 0.5]);
+        red.solve_algebraic(&u, &d, &mut w).unwrap();
+        let mut prof = VleProfile::new(11);
+        col.vle_profile(&w.x, &mut prof).unwrap();
+        let mut g = vec![0.0; 11];
+        col.balances(&w.x, &prof.y, &u, &d, &mut g);
+        for p in 0..11 {
+            if e[p] == 0.0 {
+                assert!(g[p].abs() < 1e-12, "tray {p}: {}", g[p]);
+            }
+        }
+        assert!(ReducedColumn::new(col.clone(), &[0.0; 11]).is_err());
+        assert!(ReducedColumn::new(col, &[1.0; 3]).is_err());
+    }
+}
