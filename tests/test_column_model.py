@@ -141,3 +141,31 @@ def test_benchmark_column_a():
     assert x[0] == pytest.approx(0.99, abs=1e-4) and x[-1] == pytest.approx(0.01, abs=1e-4)
     slow = np.max(np.linalg.eigvals(col.jacobian(x, u, d)).real)
     assert -1 / 150 < slow < -1 / 250
+
+
+def test_open_loop_comparison_full_reduced_lpv():
+    col = puio.Column(5, 3, 0.5, puio.ConstantVolatility(2.0))
+    red = col.reduce()
+    poly = red.polytope(L=(1.4, 1.6), V=(1.9, 2.1), d=(1.0, 0.5))
+    # At a vertex, with its inputs held, the affine LPV model sits exactly at that steady state.
+    xs = col.steady_state([1.4, 1.9], [1.0, 0.5])
+    c = puio.compare_models(red, poly, t_end=5.0, dt=0.01, u=[1.4, 1.9], d=[1.0, 0.5], x0=xs, record_every=100)
+    assert c.peak["lpv"] < 1e-12 and c.peak["reduced"] < 1e-10
+    # A reflux step inside the box: both reduced and LPV stay close to the full model.
+    c = puio.compare_models(
+        red, poly, t_end=15.0, dt=0.01, u=lambda t: [1.45 if t < 2 else 1.55, 2.0], d=[1.0, 0.5], record_every=50
+    )
+    # Measured: RMS 1.2e-3 (reduced) and 5.4e-3 (LPV) in mole fraction.
+    assert 0 < c.rms["reduced"] < 3e-3 and 0 < c.rms["lpv"] < 1e-2, c.rms
+    assert c.rms["reduced"] < c.rms["lpv"]
+    assert c.full.shape == c.reduced.shape == c.lpv.shape == (31, 5)
+
+
+def test_numpy_descriptor_reference_on_a_linear_ode_with_algebraic_part():
+    """E = diag(1, 0): x1' = -x1 + x2, 0 = x1 - 2 x2  =>  x1' = -x1 / 2 (exact exponential)."""
+    from puio import reference
+
+    sys = puio.DescriptorSystem(np.diag([1.0, 0.0]), [[-1, 1], [1, -2]], np.zeros((2, 1)), np.zeros((2, 1)), [[1, 0]])
+    x = reference.simulate_descriptor(sys, [1.0, 0.5], 0.01, 200, np.zeros((1, 1)), np.zeros((1, 1)), 200)
+    assert x[-1, 0] == pytest.approx(np.exp(-1.0), rel=1e-9)
+    assert x[-1, 1] == pytest.approx(x[-1, 0] / 2, rel=1e-12)

@@ -23,7 +23,7 @@ from .errors import (
 )
 from .observer import PIObserver, design_observer, observer_gain_matrices
 from .polytopic import MultilinearScheduler, PolytopicSystem
-from .reduction import ReducedColumn
+from .reduction import ModelComparison, ReducedColumn, compare_models
 from .vle import Antoine, ConstantVolatility, ModifiedRaoult, VanLaar, ethanol_water
 
 __all__ = [
@@ -32,6 +32,8 @@ __all__ = [
     "reference",
     "Column",
     "ReducedColumn",
+    "compare_models",
+    "ModelComparison",
     "examples",
     "Check",
     "Report",

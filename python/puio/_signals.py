@@ -48,7 +48,7 @@ def sample(name: str, value: SignalLike, *, width: int, n_steps: int, dt: float)
     arr = as_array(name, value)
     if arr.ndim == 1 and arr.size == width:
         return arr.reshape(1, width)
-    if arr.ndim == 2 and arr.shape[1] == width and arr.shape[0] in (n_steps, n_steps + 1):
+    if arr.ndim == 2 and arr.shape[1] == width and arr.shape[0] in (1, n_steps, n_steps + 1):
         if arr.shape[0] == n_steps:
             arr = np.vstack([arr, arr[-1:]])
         return arr

@@ -4,6 +4,7 @@ into descriptor systems and polytopic LPV models."""
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -16,7 +17,7 @@ from .descriptor import DescriptorSystem
 from .errors import ArgumentError, ModelError
 from .polytopic import MultilinearScheduler, PolytopicSystem
 
-__all__ = ["ReducedColumn", "aggregate_holdups"]
+__all__ = ["ReducedColumn", "aggregate_holdups", "ModelComparison", "compare_models"]
 
 Array = NDArray[np.float64]
 
@@ -195,3 +196,58 @@ class ReducedColumn:
 
     def __repr__(self) -> str:
         return f"ReducedColumn(trays={self.trays}, dynamic_trays={self.dynamic_trays})"
+
+
+@dataclass(frozen=True)
+class ModelComparison:
+    """Open-loop trajectories of the full, reduced and LPV models on the same inputs (paper's Fig. 3)."""
+
+    t: Array
+    full: Array
+    reduced: Array
+    lpv: Array
+    rms: dict
+    peak: dict
+
+
+def compare_models(
+    reduced: ReducedColumn,
+    polytope: PolytopicSystem,
+    *,
+    t_end: float,
+    dt: float,
+    u: SignalLike,
+    d: SignalLike,
+    x0: ArrayLike | None = None,
+    record_every: int = 1,
+) -> ModelComparison:
+    """Simulates the full nonlinear column, the reduced nonlinear (DAE) column and the LPV model
+    (with its affine terms, in absolute variables) on the same inputs from the same start, and
+    measures the reduced and LPV models against the full one (RMS and peak over all trays and
+    samples). ``x0`` defaults to the steady state at the first input sample.
+
+    Examples
+    --------
+    >>> import puio
+    >>> col = puio.Column(5, 3, 0.5, puio.ConstantVolatility(2.0))
+    >>> red = col.reduce()
+    >>> poly = red.polytope(L=(1.4, 1.6), V=(1.9, 2.1), d=(1.0, 0.5))
+    >>> step = lambda t: [1.5 if t < 5 else 1.55, 2.0]
+    >>> cmp = puio.compare_models(red, poly, t_end=20.0, dt=0.01, u=step, d=[1.0, 0.5], record_every=100)
+    >>> cmp.full.shape, bool(0 < cmp.rms["lpv"] < 1e-2), bool(0 < cmp.rms["reduced"] < 1e-2)
+    ((21, 5), True, True)
+    """
+    from . import reference
+
+    col = reduced.column
+    _, dt, n = step_grid(t_end, dt)
+    k = record_every_arg(record_every, n)
+    us = sample("u", u, width=2, n_steps=n, dt=dt)
+    ds = sample("d", d, width=2, n_steps=n, dt=dt)
+    x0a = col.steady_state(us[0], ds[0]) if x0 is None else col._x(x0, "x0")
+    t, xf = col.integrate(x0a, t_end=t_end, dt=dt, u=us, d=ds, record_every=k)
+    _, xr = reduced.integrate(x0a, t_end=t_end, dt=dt, u=us, d=ds, record_every=k)
+    xl = reference.simulate_descriptor(polytope, x0a, dt, n, us, ds, k)
+    rms = {name: float(np.sqrt(np.mean((x - xf) ** 2))) for name, x in (("reduced", xr), ("lpv", xl))}
+    peak = {name: float(np.max(np.abs(x - xf))) for name, x in (("reduced", xr), ("lpv", xl))}
+    return ModelComparison(t, xf, xr, xl, rms, peak)

@@ -104,3 +104,59 @@ def rk4(f: Callable[[float, int, Array], Array], x0: Array, dt: float, n_steps: 
         if (s + 1) % record_every == 0:
             out.append(x.copy())
     return np.array(out)
+
+
+def simulate_descriptor(
+    poly, x0: Array, dt: float, n_steps: int, u_rows: Array, d_rows: Array, record_every: int = 1
+) -> Array:
+    """RK4 of a polytopic (or single) descriptor plant ``E x' = sum w_i (A_i x + B_i u + R_i d + k_i)``.
+
+    Index-1 plants only: with ``E = U S V^T`` (SVD), the differential coordinates ``V_1^T x`` are
+    integrated and the algebraic ones solved exactly at every stage. Inputs are held per step;
+    the weights come from the scheduler on ``u`` (held per step as well). Records full states.
+    """
+    from .polytopic import PolytopicSystem
+
+    if not isinstance(poly, PolytopicSystem):
+        poly = PolytopicSystem.from_vertices([poly])
+    Us, s, Vt = np.linalg.svd(poly.E)
+    r = int(np.sum(s > max(poly.E.shape) * np.finfo(float).eps * (s[0] if s.size else 0)))
+    V = Vt.T
+    At = np.einsum("ij,vjk,kl->vil", Us.T, poly.A, V)
+    Bt = np.einsum("ij,vjk->vik", Us.T, poly.B)
+    Rt = np.einsum("ij,vjk->vik", Us.T, poly.R)
+    kt = poly.k @ Us
+    sr = s[:r]
+
+    def weights(step):
+        if poly.n_vertices == 1:
+            return np.ones(1)
+        return poly.scheduler.weights(u=u_rows[min(step, len(u_rows) - 1)])
+
+    def full(xi1, step):
+        w = weights(step)
+        A = np.tensordot(w, At, 1)
+        b = (
+            np.tensordot(w, Bt, 1) @ u_rows[min(step, len(u_rows) - 1)]
+            + np.tensordot(w, Rt, 1) @ d_rows[min(step, len(d_rows) - 1)]
+            + w @ kt
+        )
+        xi2 = np.linalg.solve(A[r:, r:], -(A[r:, :r] @ xi1 + b[r:])) if r < A.shape[0] else np.zeros(0)
+        return A, b, np.concatenate([xi1, xi2])
+
+    def f(t, step, xi1):
+        A, b, xi = full(xi1, step)
+        return (A[:r] @ xi + b[:r]) / sr
+
+    xi1 = (Vt @ np.asarray(x0, float))[:r]
+    out = [V @ full(xi1, 0)[2]]
+    for k in range(n_steps):
+        t = k * dt
+        k1 = f(t, k, xi1)
+        k2 = f(t + dt / 2, k, xi1 + dt / 2 * k1)
+        k3 = f(t + dt / 2, k, xi1 + dt / 2 * k2)
+        k4 = f(t + dt, k, xi1 + dt * k3)
+        xi1 = xi1 + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        if (k + 1) % record_every == 0:
+            out.append(V @ full(xi1, k + 1)[2])
+    return np.array(out)
