@@ -149,14 +149,5 @@ def simulate_descriptor(
         return (A[:r] @ xi + b[:r]) / sr
 
     xi1 = (Vt @ np.asarray(x0, float))[:r]
-    out = [V @ full(xi1, 0)[2]]
-    for k in range(n_steps):
-        t = k * dt
-        k1 = f(t, k, xi1)
-        k2 = f(t + dt / 2, k, xi1 + dt / 2 * k1)
-        k3 = f(t + dt / 2, k, xi1 + dt / 2 * k2)
-        k4 = f(t + dt, k, xi1 + dt * k3)
-        xi1 = xi1 + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        if (k + 1) % record_every == 0:
-            out.append(V @ full(xi1, k + 1)[2])
-    return np.array(out)
+    rec = rk4(f, xi1, dt, n_steps, record_every)
+    return np.array([V @ full(x, j * record_every)[2] for j, x in enumerate(rec)])

@@ -69,6 +69,56 @@ fn array2<'py>(
     PyArray1::from_vec(py, v).reshape([rows, cols])
 }
 
+/// Sampled inputs `(u, d)` of two columns each, checked.
+fn signals(
+    py: Python<'_>,
+    u: &PyReadonlyArray2<'_, f64>,
+    d: &PyReadonlyArray2<'_, f64>,
+) -> PyResult<(Signal, Signal)> {
+    let (uv, _, uc) = vec2(u);
+    let (dv, _, dc) = vec2(d);
+    if uc != 2 || dc != 2 {
+        return Err(to_py(py, Error::invalid(if uc != 2 { "u" } else { "d" }, "2 columns")));
+    }
+    Ok((
+        Signal::new("u", uv, 2).map_err(|e| to_py(py, e))?,
+        Signal::new("d", dv, 2).map_err(|e| to_py(py, e))?,
+    ))
+}
+
+/// Runs [`integrate`] on `ode` with the GIL released (and a panic guard inside the detached
+/// closure); returns the recorded samples as a `(n_records, record_dim)` array.
+#[allow(clippy::too_many_arguments)]
+fn run_detached<'py, O: Ode + Send>(
+    py: Python<'py>,
+    mut ode: O,
+    mut x: Vec<f64>,
+    t0: f64,
+    dt: f64,
+    n_steps: usize,
+    record_every: usize,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    if record_every == 0 {
+        return Err(to_py(py, Error::invalid("record_every", "an integer >= 1")));
+    }
+    let m = ode.record_dim();
+    let n_rec = n_records(n_steps, record_every);
+    let result = py.detach(move || {
+        let mut out = vec![0.0; n_rec * m];
+        catch_unwind(AssertUnwindSafe(|| {
+            integrate(&mut ode, &mut x, t0, dt, n_steps, record_every, &mut out)
+        }))
+        .map(|r| r.map(|_| out))
+    });
+    match result {
+        Ok(Ok(out)) => array2(py, out, n_rec, m),
+        Ok(Err(e)) => Err(to_py(py, e)),
+        Err(_) => {
+            Err(py_error(py, "InternalError", "internal error during integration (please report)".into()))
+        }
+    }
+}
+
 /// A VLE model (constant volatility or modified Raoult with Van Laar and Antoine).
 #[pyclass(name = "Vle", module = "puio._core", frozen)]
 pub struct PyVle {
@@ -279,40 +329,14 @@ impl PyColumn {
         d: PyReadonlyArray2<'py, f64>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         guard(py, || {
-            let mut x = vec1(&x0);
-            crate::error::check_len("x0", &x, self.inner.trays())
+            let x = vec1(&x0);
+            let n = self.inner.trays();
+            crate::error::check_len("x0", &x, n)
                 .and_then(|_| crate::error::check_finite("x0", &x))
                 .map_err(|e| to_py(py, e))?;
-            let (uv, _, uc) = vec2(&u);
-            let (dv, _, dc) = vec2(&d);
-            if uc != 2 || dc != 2 {
-                return Err(to_py(py, Error::invalid(if uc != 2 { "u" } else { "d" }, "2 columns")));
-            }
-            let (us, ds) = (Signal::new("u", uv, 2), Signal::new("d", dv, 2));
-            let (us, ds) = (us.map_err(|e| to_py(py, e))?, ds.map_err(|e| to_py(py, e))?);
-            if record_every == 0 {
-                return Err(to_py(py, Error::invalid("record_every", "an integer >= 1")));
-            }
-            let n = self.inner.trays();
-            let n_rec = n_records(n_steps, record_every);
-            let col = &self.inner;
-            let result = py.detach(move || {
-                let mut out = vec![0.0; n_rec * n];
-                let mut ode = ColumnOde { col, prof: VleProfile::new(n), u: us, d: ds };
-                catch_unwind(AssertUnwindSafe(|| {
-                    integrate(&mut ode, &mut x, t0, dt, n_steps, record_every, &mut out)
-                }))
-                .map(|r| r.map(|_| out))
-            });
-            match result {
-                Ok(Ok(out)) => array2(py, out, n_rec, n),
-                Ok(Err(e)) => Err(to_py(py, e)),
-                Err(_) => Err(py_error(
-                    py,
-                    "InternalError",
-                    "internal error in puio's compiled core during integration (please report)".into(),
-                )),
-            }
+            let (u, d) = signals(py, &u, &d)?;
+            let ode = ColumnOde { col: &self.inner, prof: VleProfile::new(n), u, d };
+            run_detached(py, ode, x, t0, dt, n_steps, record_every)
         })
     }
 
@@ -404,38 +428,12 @@ impl PyReducedColumn {
             crate::error::check_len("x0", &x0, n)
                 .and_then(|_| crate::error::check_finite("x0", &x0))
                 .map_err(|e| to_py(py, e))?;
-            let (uv, _, uc) = vec2(&u);
-            let (dv, _, dc) = vec2(&d);
-            if uc != 2 || dc != 2 {
-                return Err(to_py(py, Error::invalid(if uc != 2 { "u" } else { "d" }, "2 columns")));
-            }
-            let us = Signal::new("u", uv, 2).map_err(|e| to_py(py, e))?;
-            let ds = Signal::new("d", dv, 2).map_err(|e| to_py(py, e))?;
-            if record_every == 0 {
-                return Err(to_py(py, Error::invalid("record_every", "an integer >= 1")));
-            }
-            let n_rec = n_records(n_steps, record_every);
+            let (u, d) = signals(py, &u, &d)?;
             let red = &self.inner;
-            let result = py.detach(move || {
-                let mut work = ReducedWork::new(n);
-                work.x.copy_from_slice(&x0);
-                let mut xd: Vec<f64> = red.dynamic_indices().iter().map(|&p| x0[p]).collect();
-                let mut out = vec![0.0; n_rec * n];
-                let mut ode = ReducedOde { red, work, u: us, d: ds };
-                catch_unwind(AssertUnwindSafe(|| {
-                    integrate(&mut ode, &mut xd, t0, dt, n_steps, record_every, &mut out)
-                }))
-                .map(|r| r.map(|_| out))
-            });
-            match result {
-                Ok(Ok(out)) => array2(py, out, n_rec, n),
-                Ok(Err(e)) => Err(to_py(py, e)),
-                Err(_) => Err(py_error(
-                    py,
-                    "InternalError",
-                    "internal error during integration (please report)".into(),
-                )),
-            }
+            let mut work = ReducedWork::new(n);
+            work.x.copy_from_slice(&x0);
+            let xd: Vec<f64> = red.dynamic_indices().iter().map(|&p| x0[p]).collect();
+            run_detached(py, ReducedOde { red, work, u, d }, xd, t0, dt, n_steps, record_every)
         })
     }
 }
