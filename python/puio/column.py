@@ -9,8 +9,6 @@ molar overflow: ``L`` above the feed tray, ``L + F`` from it down, ``D = V - L``
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -290,6 +288,3 @@ class Column:
         from .reduction import ReducedColumn
 
         return ReducedColumn(self, dynamic_trays)
-
-    def _params(self) -> dict[str, Any]:
-        return {"trays": self.trays, "feed_tray": self.feed_tray, "holdup": self.holdup, "vle": self.vle}

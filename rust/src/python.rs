@@ -86,6 +86,15 @@ fn signals(
     ))
 }
 
+/// `x0` copied out and checked: `n` finite values.
+fn initial_state(py: Python<'_>, x0: &PyReadonlyArray1<'_, f64>, n: usize) -> PyResult<Vec<f64>> {
+    let x = vec1(x0);
+    crate::error::check_len("x0", &x, n)
+        .and_then(|_| crate::error::check_finite("x0", &x))
+        .map_err(|e| to_py(py, e))?;
+    Ok(x)
+}
+
 /// Runs [`integrate`] on `ode` with the GIL released (and a panic guard inside the detached
 /// closure); returns the recorded samples as a `(n_records, record_dim)` array.
 #[allow(clippy::too_many_arguments)]
@@ -329,11 +338,8 @@ impl PyColumn {
         d: PyReadonlyArray2<'py, f64>,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         guard(py, || {
-            let x = vec1(&x0);
             let n = self.inner.trays();
-            crate::error::check_len("x0", &x, n)
-                .and_then(|_| crate::error::check_finite("x0", &x))
-                .map_err(|e| to_py(py, e))?;
+            let x = initial_state(py, &x0, n)?;
             let (u, d) = signals(py, &u, &d)?;
             let ode = ColumnOde { col: &self.inner, prof: VleProfile::new(n), u, d };
             run_detached(py, ode, x, t0, dt, n_steps, record_every)
@@ -424,10 +430,7 @@ impl PyReducedColumn {
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         guard(py, || {
             let n = self.inner.column().trays();
-            let x0 = vec1(&x0);
-            crate::error::check_len("x0", &x0, n)
-                .and_then(|_| crate::error::check_finite("x0", &x0))
-                .map_err(|e| to_py(py, e))?;
+            let x0 = initial_state(py, &x0, n)?;
             let (u, d) = signals(py, &u, &d)?;
             let red = &self.inner;
             let mut work = ReducedWork::new(n);

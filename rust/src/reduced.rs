@@ -131,10 +131,9 @@ impl ReducedColumn {
         for (k, &p) in self.dyn_idx.iter().enumerate() {
             w.x[p] = xd[k];
         }
+        // On success `w.g` holds the balances at the returned state (the solve returns right
+        // after evaluating them), so they are not evaluated again.
         self.solve_algebraic(u, d, w)?;
-        // g was evaluated at the converged point (or one Newton step before it, within 1e-13).
-        self.col.vle_profile(&w.x, &mut w.prof)?;
-        self.col.balances(&w.x, &w.prof.y, u, d, &mut w.g);
         for (k, &p) in self.dyn_idx.iter().enumerate() {
             out[k] = w.g[p] / self.e[p];
         }
