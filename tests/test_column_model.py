@@ -166,6 +166,6 @@ def test_numpy_descriptor_reference_on_a_linear_ode_with_algebraic_part():
     from puio import reference
 
     sys = puio.DescriptorSystem(np.diag([1.0, 0.0]), [[-1, 1], [1, -2]], np.zeros((2, 1)), np.zeros((2, 1)), [[1, 0]])
-    x = reference.simulate_descriptor(sys, [1.0, 0.5], 0.01, 200, np.zeros((1, 1)), np.zeros((1, 1)), 200)
+    x = reference.simulate_descriptor(sys, [1.0, 0.5], 0.01, 200, np.zeros((1, 1)), np.zeros((1, 1)), 200)["x"]
     assert x[-1, 0] == pytest.approx(np.exp(-1.0), rel=1e-9)
     assert x[-1, 1] == pytest.approx(x[-1, 0] / 2, rel=1e-12)

@@ -13,6 +13,7 @@ MODULES = [
     "puio.observer",
     "puio.examples",
     "puio.reduction",
+    "puio.simulate",
 ]
 
 

@@ -24,6 +24,7 @@ from .errors import (
 from .observer import PIObserver, design_observer, observer_gain_matrices
 from .polytopic import MultilinearScheduler, PolytopicSystem
 from .reduction import ModelComparison, ReducedColumn, compare_models
+from .simulate import SimulationResult, estimate, rk4_max_step, simulate
 from .vle import Antoine, ConstantVolatility, ModifiedRaoult, VanLaar, ethanol_water
 
 __all__ = [
@@ -33,6 +34,10 @@ __all__ = [
     "Column",
     "ReducedColumn",
     "compare_models",
+    "simulate",
+    "estimate",
+    "SimulationResult",
+    "rk4_max_step",
     "ModelComparison",
     "examples",
     "Check",

@@ -8,7 +8,15 @@ import numpy as np
 
 from .polytopic import MultilinearScheduler, PolytopicSystem
 
-__all__ = ["paper", "PAPER_VERTICES_LV", "PAPER_CENTRE_LV", "PaperPulse", "PAPER_PULSE"]
+__all__ = [
+    "paper",
+    "PAPER_VERTICES_LV",
+    "PAPER_CENTRE_LV",
+    "PaperPulse",
+    "PAPER_PULSE",
+    "PaperScenario",
+    "PAPER_SCENARIO",
+]
 
 # Section IV of the paper, transcribed as printed. State x = (x1 condenser, x2, x3 feed, x4, x5
 # reboiler); x2, x4 are algebraic (zero rows of E). u = (L, V), d = (F, zF).
@@ -70,6 +78,7 @@ _R = np.array(
 PAPER_VERTICES_LV = np.array([[0.9468, 1.9354], [0.9468, 1.5668], [1.3154, 1.5668], [1.3154, 1.9354]])
 #: Centre of the (L, V) box: the origin of the deviation variables of :func:`paper`.
 PAPER_CENTRE_LV = PAPER_VERTICES_LV.mean(axis=0)
+_CENTRE = tuple(float(c) for c in PAPER_CENTRE_LV)
 
 
 @dataclass(frozen=True)
@@ -85,6 +94,40 @@ class PaperPulse:
 
 
 PAPER_PULSE = PaperPulse()
+
+
+@dataclass(frozen=True)
+class PaperScenario:
+    """The operating-point programme of the reproduction (paper's Fig. 2; the paper does not print
+    its input signals): absolute ``(L, V)`` in kmol/min, moved by 5-minute ramps between levels
+    that visit every corner region of the vertex box, over ``t_end`` = 300 min.
+
+    Call :meth:`absolute` for ``(L, V)`` at ``t`` and :meth:`deviation` for the input of
+    :func:`paper` (deviations from :data:`PAPER_CENTRE_LV`).
+    """
+
+    times: tuple[float, ...] = (0.0, 50.0, 100.0, 170.0, 230.0)
+    levels: tuple[tuple[float, float], ...] = ((1.00, 1.70), (1.25, 1.70), (1.25, 1.88), (1.00, 1.88), (1.13, 1.75))
+    ramp: float = 5.0
+    t_end: float = 300.0
+
+    def absolute(self, t: float) -> np.ndarray:
+        """``(L, V)`` at time ``t`` (min)."""
+        L, V = self.levels[0]
+        for t0, prev, nxt in zip(self.times[1:], self.levels[:-1], self.levels[1:], strict=True):
+            if t > t0:  # plain floats: this is sampled once per step
+                frac = min((t - t0) / self.ramp, 1.0)
+                L += frac * (nxt[0] - prev[0])
+                V += frac * (nxt[1] - prev[1])
+        return np.array((L, V))
+
+    def deviation(self, t: float) -> np.ndarray:
+        """``(L, V)`` at ``t`` minus :data:`PAPER_CENTRE_LV` (the input of :func:`paper`)."""
+        L, V = self.absolute(t)
+        return np.array((L - _CENTRE[0], V - _CENTRE[1]))
+
+
+PAPER_SCENARIO = PaperScenario()
 
 
 def paper() -> PolytopicSystem:

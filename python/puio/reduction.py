@@ -237,7 +237,7 @@ def compare_models(
     >>> cmp.full.shape, bool(0 < cmp.rms["lpv"] < 1e-2), bool(0 < cmp.rms["reduced"] < 1e-2)
     ((21, 5), True, True)
     """
-    from . import reference
+    from .simulate import simulate
 
     col = reduced.column
     _, dt, n = step_grid(t_end, dt)
@@ -247,7 +247,7 @@ def compare_models(
     x0a = col.steady_state(us[0], ds[0]) if x0 is None else col._x(x0, "x0")
     t, xf = col.integrate(x0a, t_end=t_end, dt=dt, u=us, d=ds, record_every=k)
     _, xr = reduced.integrate(x0a, t_end=t_end, dt=dt, u=us, d=ds, record_every=k)
-    xl = reference.simulate_descriptor(polytope, x0a, dt, n, us, ds, k)
+    xl = simulate(polytope, t_end=t_end, dt=dt, u=us, d=ds, x0=x0a, record_every=k).x
     rms = {name: float(np.sqrt(np.mean((x - xf) ** 2))) for name, x in (("reduced", xr), ("lpv", xl))}
     peak = {name: float(np.max(np.abs(x - xf))) for name, x in (("reduced", xr), ("lpv", xl))}
     return ModelComparison(t, xf, xr, xl, rms, peak)

@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 
 from .vle import ConstantVolatility, ModifiedRaoult
 
-__all__ = ["vle", "column_balances", "column_rhs", "rk4"]
+__all__ = ["vle", "column_balances", "column_rhs", "rk4", "observer_rhs", "simulate_descriptor"]
 
 Array = NDArray[np.float64]
 
@@ -106,14 +106,40 @@ def rk4(f: Callable[[float, int, Array], Array], x0: Array, dt: float, n_steps: 
     return np.array(out)
 
 
+def observer_rhs(obs, w: Array, z: Array, dhat: Array, u: Array, y: Array) -> tuple[Array, Array]:
+    """``(z', dhat')`` of the PI observer (paper eq. (4) with affine terms), in numpy."""
+    xhat = z + obs.M @ y
+    innov = y - obs.C @ xhat
+    dz = np.zeros_like(z)
+    dd = np.zeros_like(dhat)
+    for i, wi in enumerate(w):
+        dz += wi * (obs.N[i] @ z + obs.G[i] @ u + obs.L[i] @ y + obs.H[i] @ dhat + obs.U @ obs.k[i])
+        dd += wi * (obs.Phi[i] @ innov)
+    return dz, dd
+
+
+def _observer_weights(obs, u: Array, y: Array) -> Array:
+    return np.ones(1) if obs.scheduler is None else obs.scheduler.weights(u=u, y=y)
+
+
 def simulate_descriptor(
-    poly, x0: Array, dt: float, n_steps: int, u_rows: Array, d_rows: Array, record_every: int = 1
-) -> Array:
-    """RK4 of a polytopic (or single) descriptor plant ``E x' = sum w_i (A_i x + B_i u + R_i d + k_i)``.
+    poly,
+    x0: Array,
+    dt: float,
+    n_steps: int,
+    u_rows: Array,
+    d_rows: Array,
+    record_every: int = 1,
+    observer=None,
+    s0: Array | None = None,
+) -> dict[str, Array]:
+    """RK4 of a polytopic (or single) descriptor plant ``E x' = sum w_i (A_i x + B_i u + R_i d + k_i)``,
+    optionally with a PI observer on ``y = C x`` (seen at every stage).
 
     Index-1 plants only: with ``E = U S V^T`` (SVD), the differential coordinates ``V_1^T x`` are
     integrated and the algebraic ones solved exactly at every stage. Inputs are held per step;
-    the weights come from the scheduler on ``u`` (held per step as well). Records full states.
+    the plant's weights come from its scheduler on ``u``. Returns ``{"x"}`` (full states) and, with
+    an observer started at ``s0 = [z; dhat]``, ``{"xhat", "dhat"}`` as well.
     """
     from .polytopic import PolytopicSystem
 
@@ -127,27 +153,38 @@ def simulate_descriptor(
     Rt = np.einsum("ij,vjk->vik", Us.T, poly.R)
     kt = poly.k @ Us
     sr = s[:r]
+    n_obs = 0 if observer is None else observer.n_states
 
-    def weights(step):
-        if poly.n_vertices == 1:
-            return np.ones(1)
-        return poly.scheduler.weights(u=u_rows[min(step, len(u_rows) - 1)])
+    def row(a, step):
+        return a[min(step, len(a) - 1)]
 
     def full(xi1, step):
-        w = weights(step)
+        u = row(u_rows, step)
+        w = np.ones(1) if poly.n_vertices == 1 else poly.scheduler.weights(u=u)
         A = np.tensordot(w, At, 1)
-        b = (
-            np.tensordot(w, Bt, 1) @ u_rows[min(step, len(u_rows) - 1)]
-            + np.tensordot(w, Rt, 1) @ d_rows[min(step, len(d_rows) - 1)]
-            + w @ kt
-        )
+        b = np.tensordot(w, Bt, 1) @ u + np.tensordot(w, Rt, 1) @ row(d_rows, step) + w @ kt
         xi2 = np.linalg.solve(A[r:, r:], -(A[r:, :r] @ xi1 + b[r:])) if r < A.shape[0] else np.zeros(0)
         return A, b, np.concatenate([xi1, xi2])
 
-    def f(t, step, xi1):
+    def f(t, step, state):
+        xi1 = state[:r]
         A, b, xi = full(xi1, step)
-        return (A[:r] @ xi + b[:r]) / sr
+        dxi1 = (A[:r] @ xi + b[:r]) / sr
+        if observer is None:
+            return dxi1
+        u, y = row(u_rows, step), poly.C @ (V @ xi)
+        z, dhat = state[r : r + n_obs], state[r + n_obs :]
+        dz, dd = observer_rhs(observer, _observer_weights(observer, u, y), z, dhat, u, y)
+        return np.concatenate([dxi1, dz, dd])
 
-    xi1 = (Vt @ np.asarray(x0, float))[:r]
-    rec = rk4(f, xi1, dt, n_steps, record_every)
-    return np.array([V @ full(x, j * record_every)[2] for j, x in enumerate(rec)])
+    start = (Vt @ np.asarray(x0, float))[:r]
+    if observer is not None:
+        start = np.concatenate([start, s0])
+    rec = rk4(f, start, dt, n_steps, record_every)
+    x = np.array([V @ full(st[:r], j * record_every)[2] for j, st in enumerate(rec)])
+    out = {"x": x}
+    if observer is not None:
+        y = x @ poly.C.T
+        out["xhat"] = rec[:, r : r + n_obs] + y @ observer.M.T
+        out["dhat"] = rec[:, r + n_obs :]
+    return out

@@ -4,13 +4,17 @@
 
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
-use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3};
 use pyo3::prelude::*;
 
 use crate::column::{Column, Tridiagonal, VleProfile};
+use crate::descriptor::{DescriptorPlant, PlantShape};
 use crate::error::Error;
+use crate::observer::{ObserverShape, PiObserver};
 use crate::reduced::{ReducedColumn, ReducedWork};
 use crate::rk4::{integrate, n_records, Ode, Signal};
+use crate::scheduler::{Scheduler, Source};
+use crate::simulate::{ClosedLoop, ObserverPart, Plant};
 use crate::vle::{Antoine, VanLaar, Vle};
 
 fn py_error(py: Python<'_>, class: &str, msg: String) -> PyErr {
@@ -52,6 +56,12 @@ fn guard<T>(py: Python<'_>, f: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
 
 fn vec1(a: &PyReadonlyArray1<'_, f64>) -> Vec<f64> {
     a.as_array().iter().copied().collect()
+}
+
+fn vec3(a: &PyReadonlyArray3<'_, f64>) -> (Vec<f64>, [usize; 3]) {
+    let v = a.as_array();
+    let (j, r, c) = v.dim();
+    (v.iter().copied().collect(), [j, r, c])
 }
 
 fn vec2(a: &PyReadonlyArray2<'_, f64>) -> (Vec<f64>, usize, usize) {
@@ -441,11 +451,307 @@ impl PyReducedColumn {
     }
 }
 
+/// Scheduling weights as data (multilinear interpolation over a grid); see `scheduler.rs`.
+#[pyclass(name = "Scheduler", module = "puio._core", frozen)]
+pub struct PyScheduler {
+    inner: Scheduler,
+}
+
+#[pymethods]
+impl PyScheduler {
+    /// `axes`: grid values per variable; `vertex_of_grid`: vertex at each flat grid index;
+    /// `signals`: `("u" | "y", index)` per variable; `offset`: added to the signals.
+    #[new]
+    fn new(
+        py: Python<'_>,
+        axes: Vec<Vec<f64>>,
+        vertex_of_grid: Vec<usize>,
+        signals: Vec<(String, usize)>,
+        offset: Vec<f64>,
+    ) -> PyResult<Self> {
+        guard(py, || {
+            let mut sig = Vec::with_capacity(signals.len());
+            for (kind, i) in signals {
+                sig.push(match kind.as_str() {
+                    "u" => (Source::U, i),
+                    "y" => (Source::Y, i),
+                    other => {
+                        return Err(to_py(
+                            py,
+                            Error::invalid("signals", format!("'u' or 'y', got {other:?}")),
+                        ))
+                    }
+                });
+            }
+            let inner = Scheduler::new(axes, vertex_of_grid, sig, offset).map_err(|e| to_py(py, e))?;
+            Ok(PyScheduler { inner })
+        })
+    }
+
+    /// The single-model scheduler (weight 1).
+    #[staticmethod]
+    fn single() -> Self {
+        PyScheduler { inner: Scheduler::single() }
+    }
+
+    /// Weights at the signals `u`, `y` (1-D arrays).
+    fn weights<'py>(
+        &self,
+        py: Python<'py>,
+        u: PyReadonlyArray1<'py, f64>,
+        y: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        guard(py, || {
+            let (u, y) = (vec1(&u), vec1(&y));
+            self.inner.check_signals(u.len(), y.len()).map_err(|e| to_py(py, e))?;
+            crate::error::check_finite("u", &u)
+                .and_then(|_| crate::error::check_finite("y", &y))
+                .map_err(|e| to_py(py, e))?;
+            let mut w = vec![0.0; self.inner.n_vertices()];
+            self.inner.weights(&u, &y, &mut w);
+            Ok(PyArray1::from_vec(py, w))
+        })
+    }
+}
+
+/// The compiled PI observer (stacked vertex matrices) with its scheduler.
+#[pyclass(name = "Observer", module = "puio._core", frozen)]
+pub struct PyObserver {
+    inner: PiObserver,
+    sched: Scheduler,
+}
+
+#[pymethods]
+impl PyObserver {
+    /// Stacks `N (J,n,n)`, `G (J,n,k)`, `L (J,n,p)`, `H (J,n,l)`, `Phi (J,l,p)`, `Uk (J,n)`,
+    /// `C (p,n)`, `M (n,p)` and the scheduler.
+    #[new]
+    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (n, g, l, h, phi, uk, c, m, scheduler))]
+    fn new(
+        py: Python<'_>,
+        n: PyReadonlyArray3<'_, f64>,
+        g: PyReadonlyArray3<'_, f64>,
+        l: PyReadonlyArray3<'_, f64>,
+        h: PyReadonlyArray3<'_, f64>,
+        phi: PyReadonlyArray3<'_, f64>,
+        uk: PyReadonlyArray2<'_, f64>,
+        c: PyReadonlyArray2<'_, f64>,
+        m: PyReadonlyArray2<'_, f64>,
+        scheduler: &PyScheduler,
+    ) -> PyResult<Self> {
+        guard(py, || {
+            let (nv, sn) = vec3(&n);
+            let (gv, sg) = vec3(&g);
+            let (lv, sl) = vec3(&l);
+            let (hv, sh) = vec3(&h);
+            let (pv, _) = vec3(&phi);
+            let shape = ObserverShape { n: sn[1], nu: sg[2], p: sl[2], l: sh[2], j: sn[0] };
+            let inner =
+                PiObserver::new(shape, &nv, &gv, &lv, &hv, &vec2(&uk).0, &pv, &vec2(&c).0, &vec2(&m).0)
+                    .map_err(|e| to_py(py, e))?;
+            ObserverPart::new(inner.clone(), scheduler.inner.clone()).map_err(|e| to_py(py, e))?;
+            Ok(PyObserver { inner, sched: scheduler.inner.clone() })
+        })
+    }
+
+    /// The derivative of `[z; dhat]` at weights `w`, input `u` and measurement `y` (tests).
+    fn rhs<'py>(
+        &self,
+        py: Python<'py>,
+        w: PyReadonlyArray1<'py, f64>,
+        s: PyReadonlyArray1<'py, f64>,
+        u: PyReadonlyArray1<'py, f64>,
+        y: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        guard(py, || {
+            let sh = self.inner.shape();
+            let (w, s, u, y) = (vec1(&w), vec1(&s), vec1(&u), vec1(&y));
+            crate::error::check_len("w", &w, sh.j)
+                .and_then(|_| crate::error::check_len("s", &s, sh.n + sh.l))
+                .and_then(|_| crate::error::check_len("u", &u, sh.nu))
+                .and_then(|_| crate::error::check_len("y", &y, sh.p))
+                .map_err(|e| to_py(py, e))?;
+            let mut work = self.inner.work();
+            let mut ds = vec![0.0; sh.n + sh.l];
+            self.inner.rhs(&w, &s, &u, &y, &mut work, &mut ds);
+            Ok(PyArray1::from_vec(py, ds))
+        })
+    }
+}
+
+/// A linear (polytopic) descriptor plant in SVD coordinates; see `descriptor.rs`.
+#[pyclass(name = "DescriptorPlant", module = "puio._core", frozen)]
+pub struct PyDescriptorPlant {
+    inner: DescriptorPlant,
+    sched: Scheduler,
+}
+
+#[pymethods]
+impl PyDescriptorPlant {
+    #[new]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        at: PyReadonlyArray3<'_, f64>,
+        bt: PyReadonlyArray3<'_, f64>,
+        rt: PyReadonlyArray3<'_, f64>,
+        kt: PyReadonlyArray2<'_, f64>,
+        sr: PyReadonlyArray1<'_, f64>,
+        v: PyReadonlyArray2<'_, f64>,
+        scheduler: &PyScheduler,
+    ) -> PyResult<Self> {
+        guard(py, || {
+            let (a, sa) = vec3(&at);
+            let (b, sb) = vec3(&bt);
+            let (r, sr3) = vec3(&rt);
+            let sv = vec1(&sr);
+            let shape = PlantShape { n: sa[1], r: sv.len(), nu: sb[2], l: sr3[2], j: sa[0] };
+            let inner = DescriptorPlant::new(shape, &a, &b, &r, &vec2(&kt).0, &sv, &vec2(&v).0)
+                .map_err(|e| to_py(py, e))?;
+            if scheduler.inner.n_vertices() != shape.j {
+                return Err(to_py(py, Error::invalid("scheduler", format!("{} vertices", shape.j))));
+            }
+            Ok(PyDescriptorPlant { inner, sched: scheduler.inner.clone() })
+        })
+    }
+}
+
+fn signal(py: Python<'_>, name: &str, a: &PyReadonlyArray2<'_, f64>) -> PyResult<Signal> {
+    let (v, _, c) = vec2(a);
+    Signal::new(name, v, c).map_err(|e| to_py(py, e))
+}
+
+/// Runs `loop_` with RK4 with the GIL released; returns the recorded samples.
+fn run_loop<'py>(
+    py: Python<'py>,
+    lp: ClosedLoop,
+    s0: Vec<f64>,
+    dt: f64,
+    n_steps: usize,
+    record_every: usize,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    if s0.len() != lp.dim() {
+        return Err(to_py(
+            py,
+            Error::invalid("initial state", format!("{} values, got {}", lp.dim(), s0.len())),
+        ));
+    }
+    crate::error::check_finite("initial state", &s0).map_err(|e| to_py(py, e))?;
+    run_detached(py, lp, s0, 0.0, dt, n_steps, record_every)
+}
+
+/// Plant + observer (or plant alone): `plant` is a compiled `Column`, `ReducedColumn` or
+/// `DescriptorPlant`; `x0` its full initial state; `s0` the observer's `[z; dhat]`.
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (plant, c, observer, x0, s0, u, d, noise, dt, n_steps, record_every, held))]
+fn simulate<'py>(
+    py: Python<'py>,
+    plant: &Bound<'py, PyAny>,
+    c: PyReadonlyArray2<'py, f64>,
+    observer: Option<PyRef<'py, PyObserver>>,
+    x0: PyReadonlyArray1<'py, f64>,
+    s0: PyReadonlyArray1<'py, f64>,
+    u: PyReadonlyArray2<'py, f64>,
+    d: PyReadonlyArray2<'py, f64>,
+    noise: Option<PyReadonlyArray2<'py, f64>>,
+    dt: f64,
+    n_steps: usize,
+    record_every: usize,
+    held: bool,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    guard(py, || {
+        let x0 = vec1(&x0);
+        crate::error::check_finite("x0", &x0).map_err(|e| to_py(py, e))?;
+        let (plant, xs) = if let Ok(col) = plant.cast::<PyColumn>() {
+            let col = col.get().inner.clone();
+            crate::error::check_len("x0", &x0, col.trays()).map_err(|e| to_py(py, e))?;
+            let n = col.trays();
+            (Plant::Column { col, prof: VleProfile::new(n) }, x0)
+        } else if let Ok(red) = plant.cast::<PyReducedColumn>() {
+            let red = red.get().inner.clone();
+            let n = red.column().trays();
+            crate::error::check_len("x0", &x0, n).map_err(|e| to_py(py, e))?;
+            let mut work = ReducedWork::new(n);
+            work.x.copy_from_slice(&x0);
+            let xs = red.dynamic_indices().iter().map(|&p| x0[p]).collect();
+            (Plant::Reduced { red, work }, xs)
+        } else if let Ok(dp) = plant.cast::<PyDescriptorPlant>() {
+            let dp = dp.get();
+            crate::error::check_len("x0", &x0, dp.inner.n_states()).map_err(|e| to_py(py, e))?;
+            let xs = dp.inner.differential_coordinates(&x0);
+            let plant = Plant::Descriptor {
+                plant: dp.inner.clone(),
+                sched: dp.sched.clone(),
+                work: dp.inner.work(),
+                wt: vec![0.0; dp.sched.n_vertices()],
+            };
+            (plant, xs)
+        } else {
+            return Err(to_py(
+                py,
+                Error::invalid("plant", "a compiled Column, ReducedColumn or DescriptorPlant"),
+            ));
+        };
+        let obs = match &observer {
+            Some(o) => Some(ObserverPart::new(o.inner.clone(), o.sched.clone()).map_err(|e| to_py(py, e))?),
+            None => None,
+        };
+        let noise = match &noise {
+            Some(v) => Some(signal(py, "noise", v)?),
+            None => None,
+        };
+        let lp =
+            ClosedLoop::new(plant, obs, vec2(&c).0, signal(py, "u", &u)?, signal(py, "d", &d)?, noise, held)
+                .map_err(|e| to_py(py, e))?;
+        let mut s = xs;
+        s.extend(vec1(&s0));
+        run_loop(py, lp, s, dt, n_steps, record_every)
+    })
+}
+
+/// The observer alone on recorded `(u, y)` held per step; records `[y; xhat; dhat; weights]`.
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+fn estimate<'py>(
+    py: Python<'py>,
+    observer: PyRef<'py, PyObserver>,
+    s0: PyReadonlyArray1<'py, f64>,
+    u: PyReadonlyArray2<'py, f64>,
+    y: PyReadonlyArray2<'py, f64>,
+    dt: f64,
+    n_steps: usize,
+    record_every: usize,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    guard(py, || {
+        let obs =
+            ObserverPart::new(observer.inner.clone(), observer.sched.clone()).map_err(|e| to_py(py, e))?;
+        let plant = Plant::Data { y: signal(py, "y", &y)? };
+        let lp = ClosedLoop::new(
+            plant,
+            Some(obs),
+            vec![],
+            signal(py, "u", &u)?,
+            Signal::constant(&[0.0]),
+            None,
+            true,
+        )
+        .map_err(|e| to_py(py, e))?;
+        run_loop(py, lp, vec1(&s0), dt, n_steps, record_every)
+    })
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyVle>()?;
     m.add_class::<PyColumn>()?;
     m.add_class::<PyReducedColumn>()?;
+    m.add_class::<PyScheduler>()?;
+    m.add_class::<PyObserver>()?;
+    m.add_class::<PyDescriptorPlant>()?;
+    m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(estimate, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -11,6 +11,11 @@ pub trait Ode {
     fn dim(&self) -> usize;
     /// `dx = f(t, x)` during step `step` (inputs of that step).
     fn rhs(&mut self, t: f64, step: usize, x: &[f64], dx: &mut [f64]) -> Result<()>;
+    /// Called once at the start of each step with the state there, before the RK4 stages
+    /// (default: nothing). A sampled-data part of the system reads its inputs here.
+    fn begin_step(&mut self, _t: f64, _step: usize, _x: &[f64]) -> Result<()> {
+        Ok(())
+    }
     /// Length of one recorded sample (default: the state itself).
     fn record_dim(&self) -> usize {
         self.dim()
@@ -107,6 +112,7 @@ pub fn integrate<S: Ode + ?Sized>(
     let mut r = 1;
     for s in 0..n_steps {
         let t = t0 + s as f64 * dt;
+        sys.begin_step(t, s, x)?;
         rk.step(sys, t, s, dt, x)?;
         if let Some(i) = x.iter().position(|v| !v.is_finite()) {
             return Err(Error::NonFinite { t: t + dt, step: s + 1, what: format!("state (component {i})") });

@@ -1,0 +1,161 @@
+//! Scheduling weights as data: multilinear interpolation over a tensor grid of operating points,
+//! driven by known signals (entries of `u` or `y`). Mirrors `puio.MultilinearScheduler`.
+
+use crate::error::{Error, Result};
+
+/// Largest number of scheduling variables (2^q grid corners are visited per evaluation).
+pub const MAX_VARIABLES: usize = 12;
+
+/// Which known signal a scheduling variable follows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Source {
+    U,
+    Y,
+}
+
+/// `rho_j = offset_j + signal_j`; weights are the multilinear interpolation weights of the grid
+/// cell that holds `rho` (clipped to the grid), mapped to vertices by `vertex_of_grid`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scheduler {
+    axes: Vec<Vec<f64>>,
+    vertex_of_grid: Vec<usize>,
+    signals: Vec<(Source, usize)>,
+    offset: Vec<f64>,
+}
+
+impl Scheduler {
+    /// `axes[j]`: strictly increasing grid values of variable `j`; `vertex_of_grid[g]`: the vertex
+    /// at flat grid index `g` (C order, last axis fastest), a permutation of `0..J`.
+    pub fn new(
+        axes: Vec<Vec<f64>>,
+        vertex_of_grid: Vec<usize>,
+        signals: Vec<(Source, usize)>,
+        offset: Vec<f64>,
+    ) -> Result<Self> {
+        let q = axes.len();
+        if q > MAX_VARIABLES {
+            return Err(Error::invalid("scheduler", format!("at most {MAX_VARIABLES} scheduling variables")));
+        }
+        if signals.len() != q || offset.len() != q {
+            return Err(Error::invalid("scheduler", "one signal and one offset per grid axis"));
+        }
+        for (j, a) in axes.iter().enumerate() {
+            if a.is_empty() || a.iter().any(|v| !v.is_finite()) || a.windows(2).any(|w| w[1] <= w[0]) {
+                return Err(Error::invalid(
+                    "scheduler",
+                    format!("axis {j}: finite, strictly increasing values"),
+                ));
+            }
+        }
+        crate::error::check_finite("scheduler offset", &offset)?;
+        let size: usize = axes.iter().map(Vec::len).product();
+        let mut seen = vec![false; size];
+        if vertex_of_grid.len() != size {
+            return Err(Error::invalid("scheduler", format!("{size} grid vertices")));
+        }
+        for &v in &vertex_of_grid {
+            if v >= size || seen[v] {
+                return Err(Error::invalid("scheduler", "vertex_of_grid: a permutation of the vertices"));
+            }
+            seen[v] = true;
+        }
+        Ok(Scheduler { axes, vertex_of_grid, signals, offset })
+    }
+
+    /// The trivial scheduler of a single model: weight 1.
+    pub fn single() -> Self {
+        Scheduler { axes: vec![], vertex_of_grid: vec![0], signals: vec![], offset: vec![] }
+    }
+
+    pub fn n_vertices(&self) -> usize {
+        self.vertex_of_grid.len()
+    }
+
+    pub fn signals(&self) -> &[(Source, usize)] {
+        &self.signals
+    }
+
+    /// Checks that the signals exist in `u` (width `nu`) and `y` (width `ny`).
+    pub fn check_signals(&self, nu: usize, ny: usize) -> Result<()> {
+        for &(s, i) in &self.signals {
+            let (w, name) = if s == Source::U { (nu, "u") } else { (ny, "y") };
+            if i >= w {
+                return Err(Error::invalid(
+                    "scheduler",
+                    format!("follows {name}[{i}] but {name} has {w} entries"),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes the weights (`n_vertices` values, >= 0, summing to 1) for the signals `u`, `y`.
+    /// No allocation; the signals must have been checked with [`Scheduler::check_signals`].
+    #[inline]
+    pub fn weights(&self, u: &[f64], y: &[f64], w: &mut [f64]) {
+        let q = self.axes.len();
+        if q == 0 {
+            w[0] = 1.0;
+            return;
+        }
+        let mut lo = [0usize; MAX_VARIABLES];
+        let mut frac = [0.0f64; MAX_VARIABLES];
+        for j in 0..q {
+            let a = &self.axes[j];
+            let (src, i) = self.signals[j];
+            let s = if src == Source::U { u[i] } else { y[i] };
+            if a.len() == 1 {
+                continue;
+            }
+            let v = (s + self.offset[j]).clamp(a[0], a[a.len() - 1]);
+            // the cell [a[c], a[c + 1]] holding v (the last cell at the upper end)
+            let c = a.partition_point(|&g| g <= v).saturating_sub(1).min(a.len() - 2);
+            lo[j] = c;
+            frac[j] = (v - a[c]) / (a[c + 1] - a[c]);
+        }
+        w.fill(0.0);
+        'corner: for corner in 0..(1usize << q) {
+            let mut weight = 1.0;
+            let mut flat = 0;
+            for j in 0..q {
+                let bit = (corner >> j) & 1;
+                let n_j = self.axes[j].len();
+                if bit == 1 && n_j == 1 {
+                    continue 'corner;
+                }
+                weight *= if bit == 1 { frac[j] } else { 1.0 - frac[j] };
+                flat = flat * n_j + lo[j] + bit;
+            }
+            w[self.vertex_of_grid[flat]] += weight;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bilinear_weights_interpolate_the_corners() {
+        // vertices listed as (0,0), (1,0), (1,1), (0,1): grid index = 2 * i_x + i_y
+        let s = Scheduler::new(
+            vec![vec![0.0, 1.0], vec![0.0, 1.0]],
+            vec![0, 3, 1, 2],
+            vec![(Source::U, 0), (Source::U, 1)],
+            vec![0.0, 0.0],
+        )
+        .unwrap();
+        let mut w = [0.0; 4];
+        s.weights(&[0.25, 0.5], &[], &mut w);
+        let want = [0.375, 0.125, 0.125, 0.375];
+        for (a, b) in w.iter().zip(want) {
+            assert!((a - b).abs() < 1e-15);
+        }
+        // clipped outside the box: the nearest corner gets everything
+        s.weights(&[2.0, 2.0], &[], &mut w);
+        assert_eq!(w, [0.0, 0.0, 1.0, 0.0]);
+        assert!(Scheduler::new(vec![vec![1.0, 0.0]], vec![0, 1], vec![(Source::U, 0)], vec![0.0]).is_err());
+        assert!(Scheduler::new(vec![vec![0.0, 1.0]], vec![0, 0], vec![(Source::U, 0)], vec![0.0]).is_err());
+        assert!(s.check_signals(1, 0).is_err());
+    }
+}

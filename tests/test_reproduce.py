@@ -1,0 +1,66 @@
+"""`puio reproduce` and the CLI: the figures and metrics of the paper's section IV."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from puio import cli
+
+
+@pytest.fixture(scope="module")
+def reproduced(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rep")
+    assert cli.main(["reproduce", "--out", str(out), "--quiet"]) == 0
+    return out, json.loads((out / "metrics.json").read_text())
+
+
+def test_reproduce_writes_every_figure(reproduced):
+    out, m = reproduced
+    assert sorted(m["figures"]) == ["fig2", "fig3", "fig4", "fig5", "fig6", "fig7"]
+    for name in m["figures"].values():
+        data = (out / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
+
+
+def test_reproduce_metrics_are_recomputed_and_honest(reproduced):
+    _, m = reproduced
+    paper = m["paper_lpv"]
+    assert paper["observer"]["certified_decay"] >= 0.2
+    assert paper["observer"]["certified_radius"] <= 30.0
+    assert paper["observer"]["max_real_part"] <= -0.2
+    est = paper["estimation"]
+    # Measured: state RMS 3.6e-4 after 30 min, unknown input within 5% of the pulse 12.6 min after each edge.
+    assert est["state_rms_after_transient"] < 1e-3
+    assert est["unknown_input_settling_after_rise"] is not None and est["unknown_input_settling_after_rise"] < 20
+    assert est["unknown_input_settling_after_fall"] < 20
+    own = m["own_column_open_loop"]
+    # Measured: reduced-model RMS 9.5e-6, LPV RMS 1.0e-2 (peak 5.1e-2) against the nonlinear column.
+    assert own["rms"]["reduced"] < 1e-4 and own["rms"]["lpv"] < 2e-2
+    assert len(own["max_abs_A_difference_to_paper_vertices"]) == 4
+    obs = m["own_column_observer"]
+    assert obs["observer"]["certified_decay"] >= 0.04
+    # Measured at the grid centre: state RMS 1.2e-3 after 30 min, estimate back within 5% 44 min after the fall.
+    assert obs["held_at_grid_centre"]["estimation"]["state_rms_after_transient"] < 5e-3
+    assert m["total_run_time_s"] > 0
+
+
+def test_help_explains_every_command():
+    run = subprocess.run([sys.executable, "-m", "puio.cli", "--help"], capture_output=True, text=True, check=True)
+    assert "reproduce" in run.stdout
+    run = subprocess.run(
+        [sys.executable, "-m", "puio.cli", "reproduce", "--help"], capture_output=True, text=True, check=True
+    )
+    assert "--out" in run.stdout and "metrics.json" in run.stdout
+
+
+def test_bad_cli_arguments_exit_nonzero(tmp_path):
+    run = subprocess.run(
+        [sys.executable, "-m", "puio.cli", "reproduce", "--dt", "-1", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 2 and "dt" in run.stderr
