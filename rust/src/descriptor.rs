@@ -7,6 +7,7 @@
 //! (index 1 means `A~22` is invertible) by an LU factorisation in preallocated buffers.
 
 use crate::error::{Error, Result};
+use crate::linalg::dot;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct DescriptorPlant {
@@ -23,13 +24,17 @@ pub struct DescriptorPlant {
     v: Vec<f64>,
 }
 
-/// Scratch space: blended matrices and the LU of the algebraic block.
+/// Scratch space: blended matrices and the LU of the algebraic block, kept while the weights
+/// and inputs stay the same (they are held over a step, so the four RK4 stages share them).
 #[derive(Debug, Clone)]
 pub struct DescriptorWork {
     a: Vec<f64>,
     b: Vec<f64>,
     lu: Vec<f64>,
     piv: Vec<usize>,
+    /// `[weights; u; d]` of the blend in `a`, `b`, `lu` (valid when `cached`).
+    key: Vec<f64>,
+    cached: bool,
     pub xi: Vec<f64>,
 }
 
@@ -107,6 +112,8 @@ impl DescriptorPlant {
             b: vec![0.0; self.n],
             lu: vec![0.0; m * m],
             piv: vec![0; m],
+            key: vec![0.0; self.j + self.nu + self.l],
+            cached: false,
             xi: vec![0.0; self.n],
         }
     }
@@ -114,37 +121,43 @@ impl DescriptorPlant {
     /// Blends the vertices with weights `wt` into `w.a`, `w.b` and solves the algebraic
     /// coordinates for `xi1`: on return `w.xi = [xi1; xi2]`.
     fn solve(&self, xi1: &[f64], u: &[f64], d: &[f64], wt: &[f64], w: &mut DescriptorWork) -> Result<()> {
-        let (n, r, nu, l) = (self.n, self.r, self.nu, self.l);
-        w.a.fill(0.0);
-        w.b.fill(0.0);
-        for (i, &wi) in wt.iter().enumerate() {
-            if wi == 0.0 {
-                continue;
+        let (n, r, nu, l, j) = (self.n, self.r, self.nu, self.l, self.j);
+        let m = n - r;
+        let same = w.cached && w.key[..j] == *wt && w.key[j..j + nu] == *u && w.key[j + nu..] == *d;
+        if !same {
+            w.cached = false;
+            w.a.fill(0.0);
+            w.b.fill(0.0);
+            for (i, &wi) in wt.iter().enumerate() {
+                if wi == 0.0 {
+                    continue;
+                }
+                for (a, b) in w.a.iter_mut().zip(&self.at[i * n * n..(i + 1) * n * n]) {
+                    *a += wi * b;
+                }
+                for row in 0..n {
+                    let bu = &self.bt[(i * n + row) * nu..(i * n + row + 1) * nu];
+                    let rd = &self.rt[(i * n + row) * l..(i * n + row + 1) * l];
+                    w.b[row] += wi * (dot(bu, u) + dot(rd, d) + self.kt[i * n + row]);
+                }
             }
-            for (a, b) in w.a.iter_mut().zip(&self.at[i * n * n..(i + 1) * n * n]) {
-                *a += wi * b;
+            for q in 0..m {
+                w.lu[q * m..(q + 1) * m].copy_from_slice(&w.a[(r + q) * n + r..(r + q + 1) * n]);
             }
-            for row in 0..n {
-                let bu = &self.bt[(i * n + row) * nu..(i * n + row + 1) * nu];
-                let rd = &self.rt[(i * n + row) * l..(i * n + row + 1) * l];
-                let dot = bu.iter().zip(u).map(|(a, b)| a * b).sum::<f64>()
-                    + rd.iter().zip(d).map(|(a, b)| a * b).sum::<f64>()
-                    + self.kt[i * n + row];
-                w.b[row] += wi * dot;
-            }
+            lu_factor(&mut w.lu, &mut w.piv, m)?;
+            w.key[..j].copy_from_slice(wt);
+            w.key[j..j + nu].copy_from_slice(u);
+            w.key[j + nu..].copy_from_slice(d);
+            w.cached = true;
         }
         w.xi[..r].copy_from_slice(xi1);
-        let m = n - r;
-        if m == 0 {
-            return Ok(());
-        }
-        // rhs = -(A21 xi1 + b2), A22 copied into the LU buffer
+        // A22 xi2 = -(A21 xi1 + b2)
         for q in 0..m {
             let row = &w.a[(r + q) * n..(r + q + 1) * n];
-            w.xi[r + q] = -(row[..r].iter().zip(xi1).map(|(a, b)| a * b).sum::<f64>() + w.b[r + q]);
-            w.lu[q * m..(q + 1) * m].copy_from_slice(&row[r..]);
+            w.xi[r + q] = -(dot(&row[..r], xi1) + w.b[r + q]);
         }
-        lu_solve_in_place(&mut w.lu, &mut w.piv, m, &mut w.xi[r..])
+        lu_solve(&w.lu, &w.piv, m, &mut w.xi[r..]);
+        Ok(())
     }
 
     /// `dxi1 = (A~ xi + b~)[..r] / s` with the algebraic part solved (left in `w.xi`).
@@ -162,7 +175,7 @@ impl DescriptorPlant {
         let n = self.n;
         for (q, out) in dxi1.iter_mut().enumerate() {
             let row = &w.a[q * n..(q + 1) * n];
-            *out = (row.iter().zip(&w.xi).map(|(a, b)| a * b).sum::<f64>() + w.b[q]) / self.sr[q];
+            *out = (dot(row, &w.xi) + w.b[q]) / self.sr[q];
         }
         Ok(())
     }
@@ -172,7 +185,7 @@ impl DescriptorPlant {
     pub fn state_of(&self, w: &DescriptorWork, x: &mut [f64]) {
         let n = self.n;
         for (row, xr) in x.iter_mut().enumerate() {
-            *xr = self.v[row * n..(row + 1) * n].iter().zip(&w.xi).map(|(a, b)| a * b).sum::<f64>();
+            *xr = dot(&self.v[row * n..(row + 1) * n], &w.xi);
         }
     }
 
@@ -195,14 +208,14 @@ impl DescriptorPlant {
 #[inline]
 pub fn output(c: &[f64], n: usize, x: &[f64], y: &mut [f64]) {
     for (k, yk) in y.iter_mut().enumerate() {
-        *yk = c[k * n..(k + 1) * n].iter().zip(x).map(|(a, b)| a * b).sum();
+        *yk = dot(&c[k * n..(k + 1) * n], x);
     }
 }
 
-/// Solves `A z = rhs` in place (`A` is `m x m`, row-major, overwritten by its LU factors with
-/// partial pivoting; `rhs` becomes `z`). A (numerically) zero pivot means the algebraic block is
-/// singular: the plant is not of index 1 there.
-fn lu_solve_in_place(a: &mut [f64], piv: &mut [usize], m: usize, rhs: &mut [f64]) -> Result<()> {
+/// LU factorisation with partial pivoting of the `m x m` row-major `a`, in place (unit lower
+/// factor below the diagonal, rows swapped as recorded in `piv`). A (numerically) zero pivot
+/// means the algebraic block is singular: the plant is not of index 1 there.
+fn lu_factor(a: &mut [f64], piv: &mut [usize], m: usize) -> Result<()> {
     let scale = a.iter().fold(0.0f64, |s, v| s.max(v.abs()));
     for k in 0..m {
         let (mut best, mut p) = (a[k * m + k].abs(), k);
@@ -224,7 +237,6 @@ fn lu_solve_in_place(a: &mut [f64], piv: &mut [usize], m: usize, rhs: &mut [f64]
             for c in 0..m {
                 a.swap(k * m + c, p * m + c);
             }
-            rhs.swap(k, p);
         }
         let d = a[k * m + k];
         for i in k + 1..m {
@@ -233,14 +245,24 @@ fn lu_solve_in_place(a: &mut [f64], piv: &mut [usize], m: usize, rhs: &mut [f64]
             for c in k + 1..m {
                 a[i * m + c] -= f * a[k * m + c];
             }
-            rhs[i] -= f * rhs[k];
         }
     }
+    Ok(())
+}
+
+/// Solves `A z = rhs` in place with the factors of [`lu_factor`].
+fn lu_solve(a: &[f64], piv: &[usize], m: usize, rhs: &mut [f64]) {
+    for (k, &p) in piv.iter().enumerate().take(m) {
+        rhs.swap(k, p);
+    }
+    for k in 0..m {
+        let s = dot(&a[k * m..k * m + k], &rhs[..k]);
+        rhs[k] -= s;
+    }
     for k in (0..m).rev() {
-        let s: f64 = (k + 1..m).map(|c| a[k * m + c] * rhs[c]).sum();
+        let s = dot(&a[k * m + k + 1..(k + 1) * m], &rhs[k + 1..m]);
         rhs[k] = (rhs[k] - s) / a[k * m + k];
     }
-    Ok(())
 }
 
 #[cfg(test)]
@@ -254,13 +276,14 @@ mod tests {
         let mut piv = vec![0; 3];
         let mut z = vec![5.0, 2.0, 7.0];
         let rhs = z.clone();
-        lu_solve_in_place(&mut a, &mut piv, 3, &mut z).unwrap();
+        lu_factor(&mut a, &mut piv, 3).unwrap();
+        lu_solve(&a, &piv, 3, &mut z);
         for i in 0..3 {
             let s: f64 = (0..3).map(|c| a0[i * 3 + c] * z[c]).sum();
             assert!((s - rhs[i]).abs() < 1e-12);
         }
         let mut sing = vec![1.0, 2.0, 2.0, 4.0];
-        assert!(lu_solve_in_place(&mut sing, &mut piv, 2, &mut [1.0, 1.0]).is_err());
+        assert!(lu_factor(&mut sing, &mut piv, 2).is_err());
     }
 
     #[test]

@@ -4,6 +4,7 @@
 pub mod column;
 pub mod descriptor;
 pub mod error;
+pub mod linalg;
 pub mod observer;
 pub mod reduced;
 pub mod rk4;

@@ -6,10 +6,14 @@
 //! dhat' = sum_i w_i Phi_i (y - C xhat)
 //! ```
 //!
-//! The per-vertex matrices are stacked into one row-major block `[N_i G_i L_i H_i U k_i]` per
-//! vertex, applied to `v = [z; u; y; dhat; 1]` in one pass.
+//! The per-vertex matrices are stacked into one block `[N_i G_i L_i H_i U k_i]` per vertex,
+//! applied to `v = [z; u; y; dhat; 1]` in one pass. The blocks are stored column by column, so
+//! the update is a sequence of `axpy`s (`dz += (w_i v_c) * column_c`) whose additions are
+//! independent of each other; that vectorises, where row-wise dot products of this short length
+//! would wait on each addition.
 
 use crate::error::{Error, Result};
+use crate::linalg::dot;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct PiObserver {
@@ -18,9 +22,10 @@ pub struct PiObserver {
     p: usize,
     l: usize,
     j: usize,
-    /// `j` blocks of `n x width` with `width = n + nu + p + l + 1`.
+    /// `j` blocks of `n x width` with `width = n + nu + p + l + 1`, each stored column-major
+    /// (`width` columns of `n`).
     blocks: Vec<f64>,
-    /// `j` blocks of `l x p`.
+    /// `j` blocks of `l x p`, each stored column-major (`p` columns of `l`).
     phi: Vec<f64>,
     /// `p x n`.
     c: Vec<f64>,
@@ -28,11 +33,16 @@ pub struct PiObserver {
     m: Vec<f64>,
 }
 
-/// Scratch space of the observer update.
+/// Scratch space of the observer update: the blended block and `Phi` of the last weights (the
+/// weights of a scheduler on `u` are held over a step, so the four RK4 stages reuse the blend).
 #[derive(Debug, Clone)]
 pub struct ObserverWork {
     v: Vec<f64>,
     innovation: Vec<f64>,
+    blend: Vec<f64>,
+    phi_blend: Vec<f64>,
+    key: Vec<f64>,
+    cached: bool,
     pub xhat: Vec<f64>,
 }
 
@@ -89,20 +99,28 @@ impl PiObserver {
         let width = n + nu + p + l + 1;
         let mut blocks = vec![0.0; j * n * width];
         for i in 0..j {
+            let block = &mut blocks[i * n * width..(i + 1) * n * width];
             for r in 0..n {
-                let row = &mut blocks[(i * n + r) * width..(i * n + r + 1) * width];
-                let (a, rest) = row.split_at_mut(n);
-                a.copy_from_slice(&n_mat[(i * n + r) * n..(i * n + r + 1) * n]);
-                let (b, rest) = rest.split_at_mut(nu);
-                b.copy_from_slice(&g[(i * n + r) * nu..(i * n + r + 1) * nu]);
-                let (cc, rest) = rest.split_at_mut(p);
-                cc.copy_from_slice(&l_mat[(i * n + r) * p..(i * n + r + 1) * p]);
-                let (d, rest) = rest.split_at_mut(l);
-                d.copy_from_slice(&h[(i * n + r) * l..(i * n + r + 1) * l]);
-                rest[0] = uk[i * n + r];
+                let row = i * n + r;
+                let mut col = 0;
+                for (src, w) in [(n_mat, n), (g, nu), (l_mat, p), (h, l)] {
+                    for c in 0..w {
+                        block[(col + c) * n + r] = src[row * w + c];
+                    }
+                    col += w;
+                }
+                block[col * n + r] = uk[row];
             }
         }
-        Ok(PiObserver { n, nu, p, l, j, blocks, phi: phi.to_vec(), c: c.to_vec(), m: m.to_vec() })
+        let mut phi_t = vec![0.0; j * l * p];
+        for i in 0..j {
+            for r in 0..l {
+                for c in 0..p {
+                    phi_t[i * l * p + c * l + r] = phi[(i * l + r) * p + c];
+                }
+            }
+        }
+        Ok(PiObserver { n, nu, p, l, j, blocks, phi: phi_t, c: c.to_vec(), m: m.to_vec() })
     }
 
     pub fn shape(&self) -> ObserverShape {
@@ -115,9 +133,14 @@ impl PiObserver {
     }
 
     pub fn work(&self) -> ObserverWork {
+        let width = self.n + self.nu + self.p + self.l + 1;
         ObserverWork {
-            v: vec![0.0; self.n + self.nu + self.p + self.l + 1],
+            v: vec![0.0; width],
             innovation: vec![0.0; self.p],
+            blend: vec![0.0; self.n * width],
+            phi_blend: vec![0.0; self.l * self.p],
+            key: vec![0.0; self.j],
+            cached: false,
             xhat: vec![0.0; self.n],
         }
     }
@@ -127,7 +150,7 @@ impl PiObserver {
     pub fn estimate(&self, z: &[f64], y: &[f64], w: &mut ObserverWork) {
         for (r, (xh, zr)) in w.xhat.iter_mut().zip(z).enumerate() {
             let mrow = &self.m[r * self.p..(r + 1) * self.p];
-            *xh = zr + mrow.iter().zip(y).map(|(a, b)| a * b).sum::<f64>();
+            *xh = zr + dot(mrow, y);
         }
     }
 
@@ -147,22 +170,38 @@ impl PiObserver {
         self.estimate(z, y, w);
         for (k, inn) in w.innovation.iter_mut().enumerate() {
             let crow = &self.c[k * n..(k + 1) * n];
-            *inn = y[k] - crow.iter().zip(&w.xhat).map(|(a, b)| a * b).sum::<f64>();
+            *inn = y[k] - dot(crow, &w.xhat);
+        }
+        let width = w.v.len();
+        if !(w.cached && w.key == *wt) {
+            w.blend.fill(0.0);
+            w.phi_blend.fill(0.0);
+            for (i, &wi) in wt.iter().enumerate() {
+                if wi == 0.0 {
+                    continue;
+                }
+                for (b, a) in w.blend.iter_mut().zip(&self.blocks[i * n * width..(i + 1) * n * width]) {
+                    *b += wi * a;
+                }
+                for (b, a) in w.phi_blend.iter_mut().zip(&self.phi[i * l * p..(i + 1) * l * p]) {
+                    *b += wi * a;
+                }
+            }
+            w.key.copy_from_slice(wt);
+            w.cached = true;
         }
         dz.fill(0.0);
+        for (col, &vc) in w.blend.chunks_exact(n).zip(&w.v) {
+            for (dzr, a) in dz.iter_mut().zip(col) {
+                *dzr += vc * a;
+            }
+        }
         ddhat.fill(0.0);
-        let width = w.v.len();
-        for (i, &wi) in wt.iter().enumerate() {
-            if wi == 0.0 {
-                continue;
-            }
-            let block = &self.blocks[i * n * width..(i + 1) * n * width];
-            for (dzr, row) in dz.iter_mut().zip(block.chunks_exact(width)) {
-                *dzr += wi * row.iter().zip(&w.v).map(|(a, b)| a * b).sum::<f64>();
-            }
-            let phi = &self.phi[i * l * p..(i + 1) * l * p];
-            for (dd, row) in ddhat.iter_mut().zip(phi.chunks_exact(p.max(1))) {
-                *dd += wi * row.iter().zip(&w.innovation).map(|(a, b)| a * b).sum::<f64>();
+        if l > 0 {
+            for (col, &e) in w.phi_blend.chunks_exact(l).zip(&w.innovation) {
+                for (dd, a) in ddhat.iter_mut().zip(col) {
+                    *dd += e * a;
+                }
             }
         }
     }

@@ -1,0 +1,116 @@
+//! Criterion benches of the observer update and of one fused plant + observer RK4 step, on a
+//! descriptor LPV plant of the paper's size (n = 5, rank E = 3, J = 4 vertices, 2 inputs,
+//! 2 unknown inputs, 2 outputs) and on a larger one (n = 41). Matrices are fixed pseudo-random
+//! (stable diagonal), so the numbers measure the arithmetic, not a particular model.
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use puio::rk4::Signal;
+use puio::{descriptor::DescriptorWork, Source};
+use puio::{
+    ClosedLoop, DescriptorPlant, ObserverPart, ObserverShape, Ode, PiObserver, Plant, PlantShape, Rk4,
+    Scheduler,
+};
+use std::hint::black_box;
+
+/// A small deterministic generator (no dependency needed for bench data).
+fn lcg(seed: &mut u64) -> f64 {
+    *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+    ((*seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+}
+
+fn filled(len: usize, seed: &mut u64, scale: f64) -> Vec<f64> {
+    (0..len).map(|_| scale * lcg(seed)).collect()
+}
+
+fn stable(j: usize, n: usize, seed: &mut u64) -> Vec<f64> {
+    let mut a = filled(j * n * n, seed, 0.2);
+    for i in 0..j {
+        for r in 0..n {
+            a[(i * n + r) * n + r] -= 3.0;
+        }
+    }
+    a
+}
+
+fn scheduler() -> Scheduler {
+    Scheduler::new(
+        vec![vec![-0.2, 0.2], vec![-0.2, 0.2]],
+        vec![0, 1, 3, 2],
+        vec![(Source::U, 0), (Source::U, 1)],
+        vec![0.0, 0.0],
+    )
+    .unwrap()
+}
+
+fn case(n: usize) -> (PiObserver, DescriptorPlant, Vec<f64>) {
+    let (j, nu, l, p) = (4, 2, 2, 2);
+    let r = n - 2;
+    let mut seed = 20261214u64;
+    let obs = PiObserver::new(
+        ObserverShape { n, nu, p, l, j },
+        &stable(j, n, &mut seed),
+        &filled(j * n * nu, &mut seed, 1.0),
+        &filled(j * n * p, &mut seed, 1.0),
+        &filled(j * n * l, &mut seed, 1.0),
+        &filled(j * n, &mut seed, 0.1),
+        &filled(j * l * p, &mut seed, 1.0),
+        &filled(p * n, &mut seed, 1.0),
+        &filled(n * p, &mut seed, 1.0),
+    )
+    .unwrap();
+    let mut v = vec![0.0; n * n];
+    for i in 0..n {
+        v[i * n + i] = 1.0;
+    }
+    let plant = DescriptorPlant::new(
+        PlantShape { n, r, nu, l, j },
+        &stable(j, n, &mut seed),
+        &filled(j * n * nu, &mut seed, 1.0),
+        &filled(j * n * l, &mut seed, 1.0),
+        &filled(j * n, &mut seed, 0.1),
+        &vec![1.0; r],
+        &v,
+    )
+    .unwrap();
+    let mut c = vec![0.0; p * n];
+    c[1] = 1.0;
+    c[n + n - 2] = 1.0;
+    (obs, plant, c)
+}
+
+fn bench(c: &mut Criterion) {
+    let mut g = c.benchmark_group("observer");
+    for n in [5usize, 41] {
+        let (obs, plant, cmat) = case(n);
+        let mut work = obs.work();
+        let s = vec![0.01; n + 2];
+        let mut ds = vec![0.0; n + 2];
+        let w = [0.1, 0.2, 0.3, 0.4];
+        g.bench_with_input(BenchmarkId::new("update", n), &n, |b, _| {
+            b.iter(|| obs.rhs(black_box(&w), &s, &[0.01, -0.02], &[0.1, 0.2], &mut work, &mut ds))
+        });
+        let pw: DescriptorWork = plant.work();
+        let plant_part =
+            Plant::Descriptor { plant: plant.clone(), sched: scheduler(), work: pw, wt: vec![0.0; 4] };
+        let obs_part = ObserverPart::new(obs.clone(), scheduler()).unwrap();
+        let mut lp = ClosedLoop::new(
+            plant_part,
+            Some(obs_part),
+            cmat.clone(),
+            Signal::constant(&[0.05, -0.05]),
+            Signal::constant(&[0.01, 0.0]),
+            None,
+            false,
+        )
+        .unwrap();
+        let mut x = vec![0.01; lp.dim()];
+        let mut rk = Rk4::new(lp.dim());
+        g.bench_with_input(BenchmarkId::new("fused_plant_observer_rk4_step", n), &n, |b, _| {
+            b.iter(|| rk.step(&mut lp, 0.0, 0, black_box(0.001), &mut x).unwrap())
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
