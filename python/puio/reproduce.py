@@ -162,6 +162,9 @@ def reproduce(out: str | Path = "puio-reproduce", *, dt: float = 0.01, verbose: 
     for a in axs:
         plots.unknown_inputs(res, ax=[a], which=[0], names=["ΔF feed flow"], units=["kmol/min"])
     axs[1].set_xlim(pulse.start - 20, pulse.end + 40)
+    win = (res.t >= pulse.start - 20) & (res.t <= pulse.end + 40)
+    lo, hi = min(res.dhat[win, 0].min(), 0.0), max(res.dhat[win, 0].max(), pulse.magnitude)
+    axs[1].set_ylim(lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo))
     axs[1].set_title("zoom on the pulse", fontsize=9)
     axs[0].set_title("Fig. 6 - unknown input (0.08 pulse in F) and its estimate")
     metrics["figures"]["fig6"] = _save(fig, out / "fig6_unknown_input.png")
