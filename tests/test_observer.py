@@ -199,3 +199,29 @@ def test_bad_input_is_a_clear_value_error(paper, make):
         make(paper)
     assert isinstance(exc.value, ValueError)
     assert "`" in str(exc.value) or "must" in str(exc.value)
+
+
+def test_riccati_design_scales_and_certifies_what_it_returns():
+    """method='riccati': one gain from the shifted Riccati equation, certified with P = X^-1 at every vertex.
+    Measured on the 41-tray benchmark column (box +-1 %): certified decay 0.026 in about 0.2 s."""
+    col = puio.Column(41, 21, 0.5, puio.ConstantVolatility(1.5))
+    poly = col.reduce().polytope(L=(2.70629 * 0.99, 2.70629 * 1.01), V=(3.20629 * 0.99, 3.20629 * 1.01), d=(1, 0.5))
+    obs = puio.design_observer(poly, decay=0.01, method="riccati")
+    assert obs.requested["method"] == "riccati"
+    assert obs.decay >= 0.01
+    assert np.allclose(obs.K[0], obs.K[3]) and np.allclose(obs.Phi[0], obs.Phi[1])  # one common gain
+    lam = obs.error_matrices()
+    # independent check of the certificate: Lam_i^T P + P Lam_i + 2 decay P <= 0 at every vertex
+    for A in lam:
+        S = A.T @ obs.P + obs.P @ A + 2 * obs.decay * obs.P
+        assert np.linalg.eigvalsh(0.5 * (S + S.T)).max() <= 1e-8 * np.abs(S).max()
+        assert np.linalg.eigvals(A).real.max() <= -obs.decay + 1e-9
+    # the identities of the observer hold for this method too
+    assert np.allclose(obs.U @ poly.E + obs.M @ poly.C, np.eye(41))
+
+
+def test_riccati_design_says_when_one_gain_cannot_cover_the_vertices(paper):
+    with pytest.raises(puio.DesignError, match="proves decay"):
+        puio.design_observer(paper, decay=0.05, method="riccati")
+    with pytest.raises(puio.ArgumentError, match="method"):
+        puio.design_observer(paper, decay=0.05, method="magic")

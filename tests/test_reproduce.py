@@ -64,3 +64,19 @@ def test_bad_cli_arguments_exit_nonzero(tmp_path):
         text=True,
     )
     assert run.returncode == 2 and "dt" in run.stderr
+
+
+def test_scale_command_writes_table_plot_and_json(tmp_path, capsys):
+    assert cli.main(["scale", "--trays", "5", "11", "41", "81", "--t-end", "20", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "fitted exponents" in out
+    data = json.loads((tmp_path / "scale.json").read_text())
+    rows = {r["trays"]: r for r in data["rows"]}
+    assert sorted(rows) == [5, 11, 41, 81]
+    assert rows[5]["design_method"] == "lmi" and rows[81]["design_method"] == "riccati"
+    for r in rows.values():
+        assert r["certified_decay"] >= 0.002
+        assert r["loop_time_per_step_us"] > r["plant_time_per_step_us"] > 0
+        assert r["error_rms"] < 0.02  # from an initial error of 0.01 on every tray, with model mismatch
+    assert (tmp_path / "scale.png").read_bytes()[:4] == b"\x89PNG"
+    assert "plant" in data["exponents"]

@@ -31,7 +31,40 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--out", default="puio-reproduce", help="output directory (default: %(default)s)")
     r.add_argument("--dt", type=float, default=0.01, help="RK4 step in minutes (default: %(default)s)")
     r.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    s = sub.add_parser(
+        "scale",
+        help="scaling study: model, observer design and simulation cost per number of trays",
+        description="For each number of trays: build the column (alpha 1.5, holdup 0.5, the 41-tray benchmark's "
+        "flows), reduce it, build the four-vertex polytope, design the observer and simulate the nonlinear column "
+        "with it after a reflux step. Prints a table (design time, time per step of the plant and of plant + "
+        "observer, estimation accuracy) with fitted log-log exponents; writes scale.png and scale.json.",
+    )
+    s.add_argument("--trays", type=int, nargs="+", default=[5, 11, 21, 41, 81, 161], help="column sizes")
+    s.add_argument("--t-end", type=float, default=100.0, help="simulated minutes per size (default: %(default)s)")
+    s.add_argument("--dt", type=float, default=0.01, help="RK4 step in minutes (default: %(default)s)")
+    s.add_argument("--method", choices=["auto", "lmi", "riccati"], default="auto", help="observer design method")
+    s.add_argument("--out", default="puio-scale", help="output directory (default: %(default)s)")
     return p
+
+
+def _scale(args: argparse.Namespace) -> None:
+    import json
+    from dataclasses import asdict
+    from pathlib import Path
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from .scale import scale_study
+
+    study = scale_study(args.trays, t_end=args.t_end, dt=args.dt, method=args.method)
+    print(study.table())
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    study.plot(out / "scale.png")
+    data = dict(rows=[asdict(r) for r in study.rows], exponents=study.exponents, settings=study.settings)
+    (out / "scale.json").write_text(json.dumps(data, indent=2))
+    print(f"wrote scale.png and scale.json to {out}")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -46,6 +79,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             from .reproduce import reproduce
 
             reproduce(args.out, dt=args.dt, verbose=not args.quiet)
+        elif args.command == "scale":
+            _scale(args)
     except PuioError as exc:
         print(f"puio {args.command}: error: {exc}", file=sys.stderr)
         return 2

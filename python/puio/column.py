@@ -212,7 +212,9 @@ class Column:
         x0 : array_like, optional
             Starting profile (default: ``zF`` on every tray).
         tol : float
-            Bound on ``max |g_p|`` (kmol/min), relative to ``F``.
+            Bound on ``max |g_p|`` (kmol/min), relative to ``F``. On long, very pure columns the
+            Newton iteration can stall at a round-off floor above ``tol``; a floor below
+            ``1e-8 F`` is accepted (e.g. 2.6e-10 for 161 trays of the benchmark column).
 
         Raises
         ------
@@ -249,18 +251,35 @@ class Column:
         gn = np.linalg.norm(f * self.holdup)
         tau = 0.1 * float(self.holdup.min())
         eye = np.eye(self.trays)
+        best, stalled = np.inf, 0
         for _ in range(max_iter):
-            if np.max(np.abs(f * self.holdup)) < scale:
+            res = np.max(np.abs(f * self.holdup))
+            if res < scale:
+                return x
+            # Long, very pure columns have Jacobians so ill-conditioned that Newton's method stalls
+            # at its round-off floor above a tight `tol`; accept that floor when it is below 1e-8 F.
+            best, stalled = (res, 0) if res < 0.9 * best else (best, stalled + 1)
+            if stalled >= 30 and res < 1e-8 * max(1.0, da[0]):
                 return x
             J = self.jacobian(x, ua, da)
             # An implicit-Euler step of length tau (stable for any tau on this stable system) ...
-            x_new = np.clip(x + np.linalg.solve(eye / tau - J, f), 0.0, 1.0)
+            dx = np.linalg.solve(eye / tau - J, f)
+            # fraction to the boundary: at most 90 % of the way to 0 or 1 (mole fractions of very
+            # pure trays are tiny; clipping them to 0 would stall the iteration)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                room = np.where(dx < 0, -x / dx, np.where(dx > 0, (1 - x) / dx, np.inf))
+            frac = min(1.0, 0.9 * float(np.min(room)))
+            x_new = x + frac * dx
             f_new = self.rhs(x_new, ua, da)
             gn_new = np.linalg.norm(f_new * self.holdup)
-            # ... accepted unless the residual jumps; tau at least doubles on every accepted step
-            # (so the iteration turns into Newton's method), and halves on a rejected one.
+            # ... accepted unless the residual jumps; tau at least doubles on every accepted full
+            # step (so the iteration turns into Newton's method), shrinks with a step cut short
+            # at the boundary (the step was too long), and halves on a rejected one.
             if np.isfinite(gn_new) and gn_new < 2.0 * gn:
-                tau = min(1e12, tau * max(2.0, min(1e3, gn / max(gn_new, 1e-300))))
+                if frac < 1.0:
+                    tau *= max(0.1, frac)
+                else:
+                    tau = min(1e12, tau * max(2.0, min(1e3, gn / max(gn_new, 1e-300))))
                 x, f, gn = x_new, f_new, gn_new
             else:
                 tau *= 0.5

@@ -270,6 +270,7 @@ def design_observer(
     solver: str = "CLARABEL",
     solver_options: dict | None = None,
     find_max_decay: bool | None = None,
+    method: str = "lmi",
     verbose: bool = False,
 ) -> PIObserver:
     """Designs a PI unknown-input observer by LMIs, with a guaranteed decay rate and pole disk.
@@ -300,6 +301,14 @@ def design_observer(
     find_max_decay : bool, optional
         On infeasibility, bisect for the largest feasible decay rate (default: when the
         augmented state has at most 30 entries).
+    method : {"lmi", "riccati"}
+        ``"lmi"``: the LMIs of :mod:`puio.lmi` (per-vertex gains, one common P; the default).
+        ``"riccati"``: one gain for all vertices from the observer Riccati equation of the vertex
+        mean shifted by ``decay`` (``scipy.linalg.solve_continuous_are``), certified afterwards with
+        ``P = X^-1`` at every vertex. It costs O(n^3) instead of an SDP, so it scales to hundreds of
+        states, but it certifies only what that one P proves: when the vertices differ a lot the
+        certificate can fall short of ``decay`` and a ``DesignError`` says by how much. The disk
+        ``radius`` is not imposed, only checked.
 
     Returns
     -------
@@ -359,6 +368,10 @@ def design_observer(
                 f"decay {sigma} is impossible at vertex {i}: the unobservable eigenvalue {s:.4g} of "
                 f"the augmented pair has real part > -{sigma}"
             )
+    if method == "riccati":
+        return _design_riccati(poly, U, M, Abar, Cbar, sigma, r, kappa, variant, t0)
+    if method != "lmi":
+        raise ArgumentError(f"`method` must be 'lmi' or 'riccati', got {method!r}")
     kw = dict(margin=margin, solver=solver, solver_options=solver_options, verbose=verbose)
     # Solve a hair inside the requested region so that the recomputed guarantees meet it exactly.
     s_in, r_in = sigma * (1 + 1e-4) + 1e-7, None if r is None else r * (1 - 1e-4)
@@ -382,31 +395,82 @@ def design_observer(
                 else "; not even decay 0 is feasible with these bounds"
             )
         raise DesignError(msg)
-    Kbar = res.Kbar
-    K, Phi = Kbar[:, :n, :], Kbar[:, n:, :]
-    N = U @ poly.A - K @ C
-    G = U @ poly.B
-    H = U @ poly.R
-    L = K + N @ M
-    obs_tmp = dict(U=U, M=M, N=N, G=G, L=L, H=H, Phi=Phi, K=K)
-    Lam = Abar - Kbar @ Cbar
-    g = _guarantees(Lam, res.P, Kbar)
+    req = dict(decay=sigma, radius=r, gain_bound=kappa, variant=variant, solver=solver, method="lmi")
+    obs = _observer_from_gains(poly, U, M, Abar, Cbar, res.Kbar, res.P, req, t0)
+    g = obs.guarantees
     if g.decay < sigma or (r is not None and g.radius > r):
         raise DesignError(
             f"the solver returned {res.status}, but the recomputed guarantees fail: certified decay {g.decay:.6g} "
             f"(asked {sigma}), radius {g.radius:.6g} (asked {r}); try a larger `margin` or another solver"
         )
+    return obs
+
+
+def _observer_from_gains(poly, U, M, Abar, Cbar, Kbar, P, requested, t0) -> PIObserver:
+    n, C = poly.n_states, poly.C
+    K, Phi = Kbar[:, :n, :], Kbar[:, n:, :]
+    N = U @ poly.A - K @ C
     return PIObserver(
-        **obs_tmp,
-        P=res.P,
+        U=U,
+        M=M,
+        N=N,
+        G=U @ poly.B,
+        L=K + N @ M,
+        H=U @ poly.R,
+        Phi=Phi,
+        K=K,
+        P=P,
         k=np.array(poly.k),
-        E=E,
+        E=poly.E,
         C=C,
         scheduler=poly.scheduler,
-        guarantees=g,
-        requested=dict(decay=sigma, radius=r, gain_bound=kappa, variant=variant, solver=solver),
+        guarantees=_guarantees(Abar - Kbar @ Cbar, P, Kbar),
+        requested=requested,
         design_time=time.perf_counter() - t0,
     )
+
+
+def _design_riccati(poly, U, M, Abar, Cbar, sigma, r, kappa, variant, t0) -> PIObserver:
+    """One gain from the Riccati equation of the vertex mean shifted by ``s >= sigma``; the shift is
+    raised until the common certificate ``P = X^-1`` proves ``sigma`` at every vertex (a larger
+    shift buys robustness to the spread of the vertices with larger gains)."""
+    J, na, _ = Abar.shape
+    p = Cbar.shape[0]
+    mean = Abar.mean(axis=0)
+    req = dict(decay=sigma, radius=r, gain_bound=kappa, variant=variant, method="riccati")
+    best: PIObserver | None = None
+    last_exc: Exception | None = None
+    for shift in sorted({sigma, 2 * sigma + 1e-3, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0}):
+        if shift < sigma:
+            continue
+        try:
+            X = sla.solve_continuous_are((mean + shift * np.eye(na)).T, Cbar.T, np.eye(na), np.eye(p))
+            X = 0.5 * (X + X.T)
+            P = np.linalg.inv(X)
+            obs = _observer_from_gains(
+                poly, U, M, Abar, Cbar, np.repeat((X @ Cbar.T)[None], J, axis=0), 0.5 * (P + P.T), req, t0
+            )
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            last_exc = exc
+            continue
+        if best is None or obs.guarantees.decay > best.guarantees.decay:
+            best = obs
+        if obs.guarantees.decay >= sigma:
+            break
+    if best is None:
+        raise DesignError(f"the observer Riccati equation (method='riccati') has no solution: {last_exc}")
+    g = best.guarantees
+    if g.decay < sigma:
+        raise DesignError(
+            f"method='riccati': the best common certificate P = X^-1 proves decay {g.decay:.4g} over the vertices, "
+            f"less than the requested {sigma} (the vertices differ too much for one gain; try method='lmi' or a "
+            "smaller decay)"
+        )
+    if r is not None and g.radius > r:
+        raise DesignError(f"method='riccati': the certified pole radius is {g.radius:.4g} > radius {r}")
+    if kappa is not None and g.gain_norm.max() > kappa:
+        raise DesignError(f"method='riccati': the gain norm is {g.gain_norm.max():.4g} > gain_bound {kappa}")
+    return best
 
 
 def _max_feasible_decay(Abar, Cbar, sigma, r, kappa, kw, iters: int = 8) -> float | None:

@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 
 from .vle import ConstantVolatility, ModifiedRaoult
 
-__all__ = ["vle", "column_balances", "column_rhs", "rk4", "observer_rhs", "simulate_descriptor"]
+__all__ = ["vle", "column_balances", "column_rhs", "rk4", "observer_rhs", "simulate_descriptor", "simulate_column"]
 
 Array = NDArray[np.float64]
 
@@ -187,4 +187,45 @@ def simulate_descriptor(
         y = x @ poly.C.T
         out["xhat"] = rec[:, r : r + n_obs] + y @ observer.M.T
         out["dhat"] = rec[:, r + n_obs :]
+    return out
+
+
+def simulate_column(
+    model: ConstantVolatility | ModifiedRaoult,
+    feed_tray: int,
+    holdup: Array,
+    x0: Array,
+    dt: float,
+    n_steps: int,
+    u_rows: Array,
+    d_rows: Array,
+    record_every: int = 1,
+    observer=None,
+    s0: Array | None = None,
+) -> dict[str, Array]:
+    """RK4 of the full nonlinear column, optionally with a PI observer on ``y = C x`` (the
+    observer's ``C``), in numpy. Returns ``{"x"}`` and, with an observer, ``{"xhat", "dhat"}``."""
+    n = np.asarray(x0).size
+    n_obs = 0 if observer is None else observer.n_states
+
+    def row(a, step):
+        return a[min(step, len(a) - 1)]
+
+    def f(t, step, state):
+        x = state[:n]
+        u = row(u_rows, step)
+        dx = column_rhs(model, feed_tray, holdup, x, u, row(d_rows, step))
+        if observer is None:
+            return dx
+        y = observer.C @ x
+        z, dhat = state[n : n + n_obs], state[n + n_obs :]
+        dz, dd = observer_rhs(observer, _observer_weights(observer, u, y), z, dhat, u, y)
+        return np.concatenate([dx, dz, dd])
+
+    start = np.asarray(x0, float) if observer is None else np.concatenate([x0, s0])
+    rec = rk4(f, start, dt, n_steps, record_every)
+    out = {"x": rec[:, :n]}
+    if observer is not None:
+        out["xhat"] = rec[:, n : n + n_obs] + (rec[:, :n] @ observer.C.T) @ observer.M.T
+        out["dhat"] = rec[:, n + n_obs :]
     return out

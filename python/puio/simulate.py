@@ -52,7 +52,8 @@ class SimulationResult:
         Scheduling weights (the observer's; the plant's without an observer; empty for a
         nonlinear plant without an observer).
     info : dict
-        Plant, observer, step, number of steps, run time, noise and seed.
+        Plant, observer, step, number of steps, noise and seed; ``run_time`` (the whole call, s)
+        and ``core_time`` (the compiled loop alone, s).
     """
 
     t: Array
@@ -397,7 +398,9 @@ def simulate(
             else as_array("dhat0", dhat0, shape=(observer.n_unknown_inputs,))
         )
         s0 = np.concatenate([z, dh])
+    t_core = time.perf_counter()
     rec = _core.simulate(compiled, C, cobs, x0a, s0, us, ds, vs, dt, n, k, measurement == "held")
+    t_core = time.perf_counter() - t_core
     n_obs = 0 if observer is None else observer.n_states
     l_obs = 0 if observer is None else observer.n_unknown_inputs
     x, rest = rec[:, :nx], rec[:, nx:]
@@ -415,6 +418,7 @@ def simulate(
         noise=None if noise is None else np.broadcast_to(np.asarray(noise, float), (p,)).tolist(),
         seed=used_seed,
         run_time=elapsed,
+        core_time=t_core,
     )
     return SimulationResult(
         t=idx * dt,
@@ -511,7 +515,10 @@ def estimate(
         else as_array("dhat0", dhat0, shape=(observer.n_unknown_inputs,))
     )
     t_start = time.perf_counter()
-    rec = _core.estimate(_compiled_observer(observer), np.concatenate([z, dh]), us, ya, dt, n, k)
+    cobs = _compiled_observer(observer)
+    t_core = time.perf_counter()
+    rec = _core.estimate(cobs, np.concatenate([z, dh]), us, ya, dt, n, k)
+    t_core = time.perf_counter() - t_core
     p, nn, l_ = observer.n_outputs, observer.n_states, observer.n_unknown_inputs
     idx = np.arange(rec.shape[0]) * k
     return SimulationResult(

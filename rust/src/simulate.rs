@@ -102,11 +102,47 @@ impl ObserverPart {
     }
 }
 
+/// The output map `y = C x`: a selection of state entries when `C` is one (the usual case:
+/// measured trays), which costs `p` instead of `p n` per evaluation.
+enum Output {
+    Select(Vec<usize>),
+    Dense(Vec<f64>),
+}
+
+impl Output {
+    fn new(c: Vec<f64>, n: usize) -> Self {
+        let rows: Vec<&[f64]> = c.chunks_exact(n.max(1)).collect();
+        let pick: Option<Vec<usize>> = rows
+            .iter()
+            .map(|r| {
+                let nz: Vec<usize> = (0..r.len()).filter(|&i| r[i] != 0.0).collect();
+                (nz.len() == 1 && r[nz[0]] == 1.0).then(|| nz[0])
+            })
+            .collect();
+        match pick {
+            Some(idx) => Output::Select(idx),
+            None => Output::Dense(c),
+        }
+    }
+
+    #[inline]
+    fn apply(&self, n: usize, x: &[f64], y: &mut [f64]) {
+        match self {
+            Output::Select(idx) => {
+                for (yk, &i) in y.iter_mut().zip(idx) {
+                    *yk = x[i];
+                }
+            }
+            Output::Dense(c) => output(c, n, x, y),
+        }
+    }
+}
+
 /// The stacked plant + observer system that [`crate::rk4::integrate`] runs.
 pub struct ClosedLoop {
     plant: Plant,
     obs: Option<ObserverPart>,
-    c: Vec<f64>,
+    c: Output,
     u: Signal,
     d: Signal,
     noise: Option<Signal>,
@@ -190,7 +226,7 @@ impl ClosedLoop {
         Ok(ClosedLoop {
             plant,
             obs,
-            c,
+            c: Output::new(c, nx),
             u,
             d,
             noise,
@@ -205,19 +241,22 @@ impl ClosedLoop {
         })
     }
 
-    /// The full plant state and the measurement at stage state `s` during step `step`,
-    /// into `self.x`, `self.y`; the plant derivative into `self.dx` or `dx`.
+    /// The full plant state at stage state `s` during step `step` into `self.x`, and the plant
+    /// derivative into `self.dx` or `dx`; with `with_y`, the measurement into `self.y`.
     #[inline]
-    fn measure(&mut self, step: usize, s: &[f64], dx: Option<&mut [f64]>) -> Result<()> {
+    fn measure(&mut self, step: usize, s: &[f64], dx: Option<&mut [f64]>, with_y: bool) -> Result<()> {
         let (u, d) = (self.u.at(step), self.d.at(step));
         let dx = match dx {
             Some(dx) => dx,
             None => &mut self.dx[..],
         };
         self.plant.stage(&s[..self.np], u, d, dx, &mut self.x)?;
+        if !with_y {
+            return Ok(());
+        }
         match &self.plant {
             Plant::Data { y } => self.y.copy_from_slice(y.at(step)),
-            _ => output(&self.c, self.nx, &self.x, &mut self.y),
+            _ => self.c.apply(self.nx, &self.x, &mut self.y),
         }
         if let Some(v) = &self.noise {
             for (y, e) in self.y.iter_mut().zip(v.at(step)) {
@@ -253,7 +292,7 @@ impl Ode for ClosedLoop {
 
     fn begin_step(&mut self, _t: f64, step: usize, s: &[f64]) -> Result<()> {
         if self.held && self.obs.is_some() {
-            self.measure(step, s, None)?;
+            self.measure(step, s, None, true)?;
             self.y_held.copy_from_slice(&self.y);
         }
         Ok(())
@@ -263,7 +302,9 @@ impl Ode for ClosedLoop {
     fn rhs(&mut self, _t: f64, step: usize, s: &[f64], ds: &mut [f64]) -> Result<()> {
         let np = self.np;
         let (dplant, dobs) = ds.split_at_mut(np);
-        self.measure(step, s, Some(dplant))?;
+        // y is needed per stage only by a continuous-time observer
+        let with_y = self.obs.is_some() && !self.held;
+        self.measure(step, s, Some(dplant), with_y)?;
         if let Some(o) = &mut self.obs {
             let y = if self.held { &self.y_held } else { &self.y };
             let u = self.u.at(step);
@@ -279,7 +320,7 @@ impl Ode for ClosedLoop {
     }
 
     fn record(&mut self, _t: f64, step: usize, s: &[f64], out: &mut [f64]) -> Result<()> {
-        self.measure(step, s, None)?;
+        self.measure(step, s, None, true)?;
         let (nx, p, n, l, j) = self.record_layout();
         out[..nx].copy_from_slice(&self.x);
         out[nx..nx + p].copy_from_slice(&self.y);

@@ -1,0 +1,228 @@
+"""Scaling study: how model building, observer design and simulation grow with the number of trays.
+
+For each N: build the column (alpha = 1.5, holdup 0.5, feed in the middle, the 41-tray benchmark's
+flows L = 2.70629, V = 3.20629, F = 1, zF = 0.5), find its steady state, reduce it (condenser,
+feed tray, reboiler dynamic; every algebraic tray measured, as a PI observer needs), build the
+four-vertex polytope over (L, V) +- ``box``, design the observer, and simulate the nonlinear
+column with the observer after a reflux step. Behind ``puio scale``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .column import Column
+from .errors import ArgumentError, PuioError
+from .observer import design_observer
+from .simulate import simulate
+from .vle import ConstantVolatility, ModifiedRaoult
+
+__all__ = ["ScaleRow", "ScaleStudy", "scale_study"]
+
+L0, V0, D0 = 2.70629, 3.20629, (1.0, 0.5)
+
+
+@dataclass(frozen=True)
+class ScaleRow:
+    """One column size of a :func:`scale_study`."""
+
+    trays: int
+    measurements: int
+    model_time_s: float
+    design_method: str
+    design_time_s: float
+    certified_decay: float | None
+    plant_time_per_step_us: float
+    loop_time_per_step_us: float | None
+    error_rms: float | None
+    error_final: float | None
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class ScaleStudy:
+    """Rows per N, and the fitted log-log exponents ``cost ~ N^k`` (from the largest sizes)."""
+
+    rows: list[ScaleRow]
+    exponents: dict[str, float]
+    settings: dict
+
+    def table(self) -> str:
+        """The rows as a plain-text table."""
+        head = (
+            f"{'N':>5} {'meas':>5} {'model s':>8} {'design':>8} {'design s':>9} {'decay':>8} "
+            f"{'plant us/step':>14} {'loop us/step':>13} {'RMS |e|':>9} {'final |e|':>10}"
+        )
+        lines = [head]
+        for r in self.rows:
+
+            def f(v: float | None, fmt: str) -> str:
+                return "-" if v is None else format(v, fmt)
+
+            lines.append(
+                f"{r.trays:5d} {r.measurements:5d} {r.model_time_s:8.2f} {r.design_method:>8} {r.design_time_s:9.2f} "
+                f"{f(r.certified_decay, '8.4f')} {r.plant_time_per_step_us:14.2f} "
+                f"{f(r.loop_time_per_step_us, '13.2f')} {f(r.error_rms, '9.2e')} {f(r.error_final, '10.2e')}"
+                + (f"  {r.note}" if r.note else "")
+            )
+        lines.append(
+            "fitted exponents (cost ~ N^k over the sizes >= 41): "
+            + ", ".join(f"{k} {v:.2f}" for k, v in self.exponents.items())
+        )
+        return "\n".join(lines)
+
+    def plot(self, path: str | Path | None = None) -> Any:
+        """Log-log plot of the costs per N with the fitted lines; saved to ``path`` if given."""
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(7, 4.5))
+        n = np.array([r.trays for r in self.rows], float)
+        series = {
+            "plant us/step": [r.plant_time_per_step_us for r in self.rows],
+            "plant + observer us/step": [r.loop_time_per_step_us for r in self.rows],
+            "design s": [r.design_time_s for r in self.rows],
+        }
+        for (label, vals), mark in zip(series.items(), "osd", strict=True):
+            v = np.array([np.nan if x is None else x for x in vals], float)
+            ax.loglog(n, v, mark + "-", label=label)
+        ax.set_xlabel("number of trays N")
+        ax.set_ylabel("cost")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(title=", ".join(f"{k}: N^{v:.2f}" for k, v in self.exponents.items()), fontsize=8, title_fontsize=8)
+        ax.set_title("puio scaling study")
+        fig.tight_layout()
+        if path is not None:
+            fig.savefig(path, dpi=120)
+        return fig
+
+
+def _fit(n: Sequence[float], v: Sequence[float | None], n_min: int = 41) -> float | None:
+    pts = [(a, b) for a, b in zip(n, v, strict=True) if b is not None and b > 0 and a >= n_min]
+    if len(pts) < 2:
+        return None
+    x, y = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+    return float(np.polyfit(x, y, 1)[0])
+
+
+def scale_study(
+    trays: Sequence[int] = (5, 11, 21, 41, 81, 161),
+    *,
+    t_end: float = 100.0,
+    dt: float = 0.01,
+    box: float = 0.005,
+    decay: float = 0.002,
+    method: str = "auto",
+    vle: ConstantVolatility | ModifiedRaoult | None = None,
+    verbose: bool = False,
+) -> ScaleStudy:
+    """Runs the study for each N in ``trays`` (see the module docstring).
+
+    Parameters
+    ----------
+    trays : sequence of int
+        Column sizes (>= 5).
+    t_end, dt : float
+        Simulated horizon and RK4 step (min); the reflux steps by ``box / 2`` at t = 10 min.
+    box : float
+        Half-width of the (L, V) box of the polytope, relative.
+    decay : float
+        Requested decay rate of the observer.
+    method : {"auto", "lmi", "riccati"}
+        Observer design; ``"auto"`` uses the LMIs up to 21 trays and the Riccati design above (the
+        LMI's cost grows like a power of the number of states; see the README).
+    vle : VLE model, optional
+        Constant volatility 1.5 by default.
+
+    Returns
+    -------
+    ScaleStudy
+        Use ``.table()`` and ``.plot(path)``.
+    """
+    vle = ConstantVolatility(1.5) if vle is None else vle
+    if method not in ("auto", "lmi", "riccati"):
+        raise ArgumentError(f"`method` must be 'auto', 'lmi' or 'riccati', got {method!r}")
+    rows = []
+    say = print if verbose else (lambda *a, **k: None)
+    for N in trays:
+        if int(N) != N or N < 5:
+            raise ArgumentError(f"`trays` must hold integers >= 5, got {N!r}")
+        N = int(N)
+        t0 = time.perf_counter()
+        col = Column(N, N // 2 + 1, 0.5, vle)
+        red = col.reduce()
+        poly = red.polytope(L=(L0 * (1 - box), L0 * (1 + box)), V=(V0 * (1 - box), V0 * (1 + box)), d=D0)
+        x0 = col.steady_state((L0, V0), D0)
+        model_time = time.perf_counter() - t0
+        meth = method if method != "auto" else ("lmi" if N <= 21 else "riccati")
+        n_steps = int(round(t_end / dt))
+
+        t_grid = np.arange(n_steps + 1) * dt
+        u = np.column_stack([np.where(t_grid >= 10.0, L0 * (1 + box / 2), L0), np.full(n_steps + 1, V0)])
+        plant_only = simulate(col, t_end=t_end, dt=dt, u=u, d=D0, x0=x0, record_every=100)
+        plant_step = plant_only.info["core_time"] / n_steps
+        t0 = time.perf_counter()
+        try:
+            obs = design_observer(poly, decay=decay, method=meth)
+            design_time = time.perf_counter() - t0
+        except PuioError as exc:
+            design_time = time.perf_counter() - t0
+            rows.append(
+                ScaleRow(
+                    N,
+                    poly.n_outputs,
+                    model_time,
+                    meth,
+                    design_time,
+                    None,
+                    plant_step * 1e6,
+                    None,
+                    None,
+                    None,
+                    f"design failed: {exc}",
+                )
+            )
+            say(rows[-1])
+            continue
+        res = simulate(
+            col,
+            obs,
+            t_end=t_end,
+            dt=dt,
+            u=u,
+            d=D0,
+            x0=x0,
+            xhat0=np.clip(x0 + 0.01, 0, 1),
+            dhat0=D0,
+            record_every=100,
+        )
+        e = np.abs(res.error)
+        after = res.t >= t_end / 2
+        rows.append(
+            ScaleRow(
+                trays=N,
+                measurements=poly.n_outputs,
+                model_time_s=model_time,
+                design_method=meth,
+                design_time_s=design_time,
+                certified_decay=obs.decay,
+                plant_time_per_step_us=plant_step * 1e6,
+                loop_time_per_step_us=res.info["core_time"] / n_steps * 1e6,
+                error_rms=float(np.sqrt(np.mean(e[after] ** 2))),
+                error_final=float(e[-1].max()),
+            )
+        )
+        say(rows[-1])
+    n = [r.trays for r in rows]
+    exps = {
+        "plant": _fit(n, [r.plant_time_per_step_us for r in rows]),
+        "plant+observer": _fit(n, [r.loop_time_per_step_us for r in rows]),
+        "design": _fit(n, [r.design_time_s for r in rows]),
+    }
+    settings = dict(trays=list(trays), t_end=t_end, dt=dt, box=box, decay=decay, method=method, vle=repr(vle))
+    return ScaleStudy(rows, {k: v for k, v in exps.items() if v is not None}, settings)
