@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from . import errors, examples, reference
 from ._core import __version__
+from .batch import ScenarioFailure, simulate_many
 from .column import Column
 from .descriptor import Check, DescriptorSystem, Report
 from .errors import (
@@ -35,6 +36,8 @@ __all__ = [
     "ReducedColumn",
     "compare_models",
     "simulate",
+    "simulate_many",
+    "ScenarioFailure",
     "estimate",
     "SimulationResult",
     "rk4_max_step",

@@ -64,6 +64,9 @@ class Column:
         self.vle = vle
         self._core = _core.Column(self.trays, self.feed_tray - 1, self.holdup, vle._core)
 
+    def __reduce__(self) -> tuple:  # pickled as its parameters (the compiled core is rebuilt)
+        return (Column, (self.trays, self.feed_tray, np.array(self.holdup), self.vle))
+
     def __repr__(self) -> str:
         h = self.holdup.tolist()
         return f"Column(trays={self.trays}, feed_tray={self.feed_tray}, holdup={h!r}, vle={self.vle!r})"

@@ -194,6 +194,9 @@ class ReducedColumn:
         poly.metadata = {"points": np.array(points), "steady_states": np.array([v.metadata["x"] for v in vs]), "d": da}
         return poly
 
+    def __reduce__(self) -> tuple:  # pickled as its parameters (the compiled core is rebuilt)
+        return (ReducedColumn, (self.column, list(self.dynamic_trays)))
+
     def __repr__(self) -> str:
         return f"ReducedColumn(trays={self.trays}, dynamic_trays={self.dynamic_trays})"
 

@@ -130,6 +130,9 @@ class ConstantVolatility(_VleBase):
     def __repr__(self) -> str:
         return f"ConstantVolatility(alpha={self.alpha!r})"
 
+    def __reduce__(self) -> tuple:  # pickled as its parameters (the compiled core is rebuilt)
+        return (ConstantVolatility, (self.alpha,))
+
 
 class ModifiedRaoult(_VleBase):
     """Modified Raoult's law ``y P = x g1(x) P1sat(T)`` at the bubble point ``T`` of ``x``.
@@ -165,6 +168,9 @@ class ModifiedRaoult(_VleBase):
         self._core = _core.Vle.modified_raoult(
             (light.a, light.b, light.c), (heavy.a, heavy.b, heavy.c), activity.a12, activity.a21, self.pressure
         )
+
+    def __reduce__(self) -> tuple:  # pickled as its parameters (the compiled core is rebuilt)
+        return (ModifiedRaoult, (self.light, self.heavy, self.activity, self.pressure))
 
     def bubble_point(self, x: ArrayLike) -> NDArray[np.float64]:
         """Bubble-point temperature of liquid ``x``."""
