@@ -30,11 +30,21 @@ pub struct VleProfile {
     pub y: Vec<f64>,
     pub dydx: Vec<f64>,
     pub temperature: Vec<f64>,
+    /// `x` and `dT/dx` of the last evaluation per tray: the next bubble point is predicted as
+    /// `T + dT/dx (x_new - x)` (one Newton correction instead of several).
+    x_prev: Vec<f64>,
+    dtdx: Vec<f64>,
 }
 
 impl VleProfile {
     pub fn new(n: usize) -> Self {
-        VleProfile { y: vec![0.0; n], dydx: vec![0.0; n], temperature: vec![f64::NAN; n] }
+        VleProfile {
+            y: vec![0.0; n],
+            dydx: vec![0.0; n],
+            temperature: vec![f64::NAN; n],
+            x_prev: vec![f64::NAN; n],
+            dtdx: vec![f64::NAN; n],
+        }
     }
 }
 
@@ -105,12 +115,18 @@ impl Column {
     /// States are clipped to [0, 1] for the VLE only (RK4 stages may step a hair outside).
     #[inline]
     pub fn vle_profile(&self, x: &[f64], prof: &mut VleProfile) -> Result<()> {
-        let rows = prof.y.iter_mut().zip(prof.dydx.iter_mut()).zip(prof.temperature.iter_mut());
-        for ((xp, ((y, k), t)), _) in x.iter().zip(rows).zip(0..self.n) {
-            let pt = self.vle.eval(xp.clamp(0.0, 1.0), *t)?;
+        let VleProfile { y, dydx, temperature, x_prev, dtdx } = prof;
+        let rows =
+            y.iter_mut().zip(dydx.iter_mut()).zip(temperature.iter_mut()).zip(x_prev.iter_mut()).zip(dtdx);
+        for (xp, ((((y, k), t), xo), dt)) in x.iter().zip(rows).take(self.n) {
+            let xp = xp.clamp(0.0, 1.0);
+            let guess = if dt.is_finite() { *t + *dt * (xp - *xo) } else { *t };
+            let pt = self.vle.eval(xp, guess)?;
             *y = pt.y;
             *k = pt.dydx;
             *t = pt.temperature;
+            *dt = pt.dtdx;
+            *xo = xp;
         }
         Ok(())
     }

@@ -73,6 +73,9 @@ pub struct VlePoint {
     pub dydx: f64,
     /// Bubble-point temperature (NaN for constant volatility, which has none).
     pub temperature: f64,
+    /// `dT/dx` of the bubble point (NaN for constant volatility): lets a caller predict the next
+    /// bubble point from a small change of `x`, which saves Newton iterations.
+    pub dtdx: f64,
 }
 
 impl Vle {
@@ -130,7 +133,12 @@ impl Vle {
         match *self {
             Vle::ConstantVolatility { alpha } => {
                 let den = 1.0 + (alpha - 1.0) * x;
-                Ok(VlePoint { y: alpha * x / den, dydx: alpha / (den * den), temperature: f64::NAN })
+                Ok(VlePoint {
+                    y: alpha * x / den,
+                    dydx: alpha / (den * den),
+                    temperature: f64::NAN,
+                    dtdx: f64::NAN,
+                })
             }
             Vle::ModifiedRaoult { light, heavy, activity, pressure } => {
                 raoult(x, t_guess, &light, &heavy, &activity, pressure)
@@ -145,16 +153,17 @@ fn raoult(x: f64, t_guess: f64, l: &Antoine, h: &Antoine, act: &VanLaar, p: f64)
         return Err(Error::invalid("x", format!("a mole fraction in [0, 1], got {x}")));
     }
     let (lng1, lng2, dlng1, dlng2) = act.eval(x);
-    let (g1, g2) = (lng1.exp(), lng2.exp());
-    let (w1, w2) = (x * g1, (1.0 - x) * g2);
     let lnp = p.ln();
-    // phi(T) = ln(w1 P1 + w2 P2) - ln P, increasing in T wherever T > -c of both components.
+    // phi(T) = ln(x q1 + (1 - x) q2) - ln P with q_i = g_i Psat_i(T) = exp(ln g_i + ln Psat_i)
+    // (one exponential per component), increasing in T wherever T > -c of both components.
+    // Returns (phi, dphi/dT, q1, q2, dlnPsat1/dT, dlnPsat2/dT).
     let phi = |t: f64| {
         let (lp1, d1) = l.ln_psat(t);
         let (lp2, d2) = h.ln_psat(t);
-        let (s1, s2) = (w1 * lp1.exp(), w2 * lp2.exp());
+        let (q1, q2) = ((lng1 + lp1).exp(), (lng2 + lp2).exp());
+        let (s1, s2) = (x * q1, (1.0 - x) * q2);
         let s = s1 + s2;
-        (s.ln() - lnp, (s1 * d1 + s2 * d2) / s, s1, s2, d1, d2)
+        (s.ln() - lnp, (s1 * d1 + s2 * d2) / s, q1, q2, d1, d2)
     };
     let t_min = (-l.c).max(-h.c);
     let mut t = if t_guess.is_finite() && t_guess > t_min {
@@ -163,9 +172,11 @@ fn raoult(x: f64, t_guess: f64, l: &Antoine, h: &Antoine, act: &VanLaar, p: f64)
         x * l.boiling_point(p) + (1.0 - x) * h.boiling_point(p)
     };
     let (mut lo, mut hi) = (t_min, f64::INFINITY);
-    let mut converged = false;
+    // The values of phi at the returned t (kept, so that convergence costs no extra evaluation).
+    let mut at_t = None;
     for _ in 0..200 {
-        let (f, df, ..) = phi(t);
+        let v = phi(t);
+        let (f, df) = (v.0, v.1);
         if f.is_nan() {
             break;
         }
@@ -175,7 +186,7 @@ fn raoult(x: f64, t_guess: f64, l: &Antoine, h: &Antoine, act: &VanLaar, p: f64)
             hi = hi.min(t);
         }
         if f.abs() < 1e-14 {
-            converged = true;
+            at_t = Some(v);
             break;
         }
         let mut tn = t - f / df;
@@ -183,29 +194,35 @@ fn raoult(x: f64, t_guess: f64, l: &Antoine, h: &Antoine, act: &VanLaar, p: f64)
             // Newton left the bracket: bisect it (or expand it while the upper end is unknown).
             tn = if hi.is_finite() { 0.5 * (lo + hi) } else { t + (t - lo).max(1.0) };
         }
-        let done = (tn - t).abs() <= 1e-13 * (1.0 + t.abs());
-        t = tn;
-        if done {
-            converged = true;
+        let step = tn - t;
+        if step.abs() <= 1e-6 {
+            // A correction this small leaves an error of about |step|^2 * |phi''/ 2 phi'| (below
+            // 1e-13 K here): take it, and move P1, P2 to tn by their Taylor series instead of two
+            // more exponentials (exp(a) with |a| < 1e-6 to four terms is exact to round-off).
+            let (a1, a2) = (v.4 * step, v.5 * step);
+            let e = |a: f64| 1.0 + a * (1.0 + a * (0.5 + a / 6.0));
+            let (d1, d2) = (l.ln_psat(tn).1, h.ln_psat(tn).1);
+            t = tn;
+            at_t = Some((0.0, 0.0, v.2 * e(a1), v.3 * e(a2), d1, d2));
             break;
         }
+        t = tn;
     }
-    if !converged {
+    let Some((_, _, pp1, pp2, d1, d2)) = at_t else {
         return Err(Error::NoConvergence {
             what: "bubble-point iteration".into(),
             detail: format!("x = {x}, last T = {t}, bracket [{lo}, {hi}]"),
         });
-    }
-    let (_, _, s1, s2, d1, d2) = phi(t);
+    };
+    let (s1, s2) = (x * pp1, (1.0 - x) * pp2);
     // Implicit differentiation of S(x, T) = P: dT/dx = -S_x / S_T.
-    let (pp1, pp2) = (g1 * l.ln_psat(t).0.exp(), g2 * h.ln_psat(t).0.exp());
     let s_x = pp1 * (1.0 + x * dlng1) - pp2 * (1.0 - (1.0 - x) * dlng2);
     let s_t = s1 * d1 + s2 * d2;
     let dtdx = -s_x / s_t;
     // y = s1 / S, so that y is exactly in [0, 1] (S = P to round-off at convergence).
     let y = s1 / (s1 + s2);
     let dydx = (pp1 * (1.0 + x * dlng1) + x * pp1 * d1 * dtdx) / p;
-    Ok(VlePoint { y, dydx, temperature: t })
+    Ok(VlePoint { y, dydx, temperature: t, dtdx })
 }
 
 #[cfg(test)]
