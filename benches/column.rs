@@ -1,4 +1,4 @@
-//! Criterion benches of the compiled column core: RHS and one RK4 step at N = 5, 41, 161, for both
+//! Criterion benches of the compiled column core: RHS and one RK4 step at N = 5, 11, 41, 161, 321, for both
 //! VLE models. Run with `cargo bench`; compiled in CI with `cargo bench --no-run`.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
@@ -37,7 +37,7 @@ impl Ode for Ode1<'_> {
 fn bench(c: &mut Criterion) {
     for (name, vle) in vles() {
         let mut g = c.benchmark_group(format!("column/{name}"));
-        for n in [5usize, 41, 161] {
+        for n in [5usize, 11, 41, 161, 321] {
             let col = Column::new(n, n / 2, &[0.5], vle.clone()).unwrap();
             let x: Vec<f64> = (0..n).map(|i| 0.99 - 0.98 * i as f64 / (n - 1) as f64).collect();
             let mut prof = VleProfile::new(n);

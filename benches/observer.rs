@@ -1,11 +1,13 @@
 //! Criterion benches of the observer update and of one fused plant + observer RK4 step, on a
-//! descriptor LPV plant of the paper's size (n = 5, rank E = 3, J = 4 vertices, 2 inputs,
-//! 2 unknown inputs, 2 outputs) and on a larger one (n = 41). Matrices are fixed pseudo-random
-//! (stable diagonal), so the numbers measure the arithmetic, not a particular model.
+//! descriptor LPV plant with J = 4 vertices, 2 inputs, 2 unknown inputs and 2 outputs, rank E =
+//! n - 2, for n = 5 (the paper's size), 11, 41, 161, 321; and the fused step of the nonlinear
+//! column (all but three trays measured, as the PI observer needs) with an observer of its size.
+//! Matrices are fixed pseudo-random (stable diagonal), so the numbers measure the arithmetic,
+//! not a particular model.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use puio::rk4::Signal;
-use puio::{descriptor::DescriptorWork, Source};
+use puio::{descriptor::DescriptorWork, Column, Source, Vle, VleProfile};
 use puio::{
     ClosedLoop, DescriptorPlant, ObserverPart, ObserverShape, Ode, PiObserver, Plant, PlantShape, Rk4,
     Scheduler,
@@ -80,7 +82,7 @@ fn case(n: usize) -> (PiObserver, DescriptorPlant, Vec<f64>) {
 
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("observer");
-    for n in [5usize, 41] {
+    for n in [5usize, 11, 41, 161, 321] {
         let (obs, plant, cmat) = case(n);
         let mut work = obs.work();
         let s = vec![0.01; n + 2];
@@ -110,6 +112,52 @@ fn bench(c: &mut Criterion) {
         });
     }
     g.finish();
+    let mut g = c.benchmark_group("column_with_observer");
+    for n in [5usize, 11, 41, 161] {
+        let col = Column::new(n, n / 2, &[0.5], Vle::ConstantVolatility { alpha: 1.5 }).unwrap();
+        let p = n - 3;
+        let mut seed = 7u64;
+        let obs = PiObserver::new(
+            ObserverShape { n, nu: 2, p, l: 2, j: 4 },
+            &stable(4, n, &mut seed),
+            &filled(4 * n * 2, &mut seed, 1.0),
+            &filled(4 * n * p, &mut seed, 0.1),
+            &filled(4 * n * 2, &mut seed, 1.0),
+            &filled(4 * n, &mut seed, 0.1),
+            &filled(4 * 2 * p, &mut seed, 0.1),
+            &selection(n, p),
+            &filled(n * p, &mut seed, 0.1),
+        )
+        .unwrap();
+        let part = ObserverPart::new(obs, scheduler()).unwrap();
+        let plant = Plant::Column { col, prof: VleProfile::new(n) };
+        let mut lp = ClosedLoop::new(
+            plant,
+            Some(part),
+            selection(n, p),
+            Signal::constant(&[0.05, 0.1]),
+            Signal::constant(&[1.0, 0.5]),
+            None,
+            false,
+        )
+        .unwrap();
+        let mut x: Vec<f64> = (0..n).map(|i| 0.9 - 0.8 * i as f64 / n as f64).collect();
+        x.extend(vec![0.0; n + 2]);
+        let mut rk = Rk4::new(lp.dim());
+        g.bench_with_input(BenchmarkId::new("fused_rk4_step", n), &n, |b, _| {
+            b.iter(|| rk.step(&mut lp, 0.0, 0, black_box(1e-4), &mut x).unwrap())
+        });
+    }
+    g.finish();
+}
+
+/// `p x n` selection of the trays 2..=p+1 (the measured trays).
+fn selection(n: usize, p: usize) -> Vec<f64> {
+    let mut c = vec![0.0; p * n];
+    for k in 0..p {
+        c[k * n + k + 1] = 1.0;
+    }
+    c
 }
 
 criterion_group!(benches, bench);

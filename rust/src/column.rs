@@ -154,13 +154,35 @@ impl Column {
     }
 
     /// `x' = f(x, u, d)`, i.e. the balances divided by the holdups.
+    ///
+    /// The hot path of every column simulation: with constant volatility only `y` is computed
+    /// (no slopes), and the balances run section by section (rectifying, feed, stripping) so
+    /// that the loop bodies carry no branches.
     #[inline]
     pub fn rhs(&self, x: &[f64], u: &[f64], d: &[f64], prof: &mut VleProfile, out: &mut [f64]) -> Result<()> {
-        self.vle_profile(x, prof)?;
-        self.balances(x, &prof.y, u, d, out);
-        for (o, m) in out.iter_mut().zip(&self.holdup) {
-            *o /= m;
+        let n = self.n;
+        if let Vle::ConstantVolatility { alpha } = self.vle {
+            let am1 = alpha - 1.0;
+            for (yp, xp) in prof.y.iter_mut().zip(&x[..n]) {
+                let xc = xp.clamp(0.0, 1.0);
+                *yp = alpha * xc / (1.0 + am1 * xc);
+            }
+        } else {
+            self.vle_profile(x, prof)?;
         }
+        let (x, y, out, m) = (&x[..n], &prof.y[..n], &mut out[..n], &self.holdup[..n]);
+        let (l, v, f, zf) = (u[0], u[1], d[0], d[1]);
+        let lf = l + f;
+        let fd = self.feed;
+        out[0] = v * (y[1] - x[0]) / m[0];
+        for p in 1..fd {
+            out[p] = (v * (y[p + 1] - y[p]) + l * (x[p - 1] - x[p])) / m[p];
+        }
+        out[fd] = (v * (y[fd + 1] - y[fd]) + l * x[fd - 1] - lf * x[fd] + f * zf) / m[fd];
+        for p in fd + 1..n - 1 {
+            out[p] = (v * (y[p + 1] - y[p]) + lf * (x[p - 1] - x[p])) / m[p];
+        }
+        out[n - 1] = (lf * x[n - 2] - (lf - v) * x[n - 1] - v * y[n - 1]) / m[n - 1];
         Ok(())
     }
 
