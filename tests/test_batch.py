@@ -15,8 +15,9 @@ import puio
 def setup():
     sys = puio.examples.paper()
     obs = puio.design_observer(sys, decay=0.3, radius=30.0)
-    base = dict(plant=sys, observer=obs, t_end=20.0, dt=0.01, u=[0.02, -0.01], d=[0.01, 0.0], noise=1e-3,
-                record_every=10)
+    base = dict(
+        plant=sys, observer=obs, t_end=20.0, dt=0.01, u=[0.02, -0.01], d=[0.01, 0.0], noise=1e-3, record_every=10
+    )
     return sys, obs, base
 
 
@@ -47,9 +48,12 @@ def test_column_plants_pickle_and_run_in_processes():
     for obj in (col, red, col.vle):
         assert repr(pickle.loads(pickle.dumps(obj))) == repr(obj)
     x = [0.8, 0.6, 0.5, 0.3, 0.1]
-    assert np.array_equal(pickle.loads(pickle.dumps(col)).rhs(x, [1.2, 1.7], [1, 0.5]), col.rhs(x, [1.2, 1.7], [1, 0.5]))
-    scenarios = [dict(plant=col, t_end=5.0, dt=0.01, u=[1.2, 1.7 + 0.01 * k], d=[1.0, 0.5], record_every=100)
-                 for k in range(3)]
+    assert np.array_equal(
+        pickle.loads(pickle.dumps(col)).rhs(x, [1.2, 1.7], [1, 0.5]), col.rhs(x, [1.2, 1.7], [1, 0.5])
+    )
+    scenarios = [
+        dict(plant=col, t_end=5.0, dt=0.01, u=[1.2, 1.7 + 0.01 * k], d=[1.0, 0.5], record_every=100) for k in range(3)
+    ]
     with ProcessPoolExecutor(2) as ex:
         out = puio.simulate_many(scenarios, executor=ex, progress=False)
     local = puio.simulate_many(scenarios, progress=False)
@@ -61,6 +65,7 @@ def test_dask_local_cluster_executor(setup):
     distributed = pytest.importorskip("distributed")
     _, _, base = setup
     with distributed.Client(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None) as client:
-        out = puio.simulate_many([{**base, "seed": s} for s in range(3)], executor=client.get_executor(),
-                                 progress=False)
+        out = puio.simulate_many(
+            [{**base, "seed": s} for s in range(3)], executor=client.get_executor(), progress=False
+        )
     assert [r.info["seed"] for r in out] == [0, 1, 2]

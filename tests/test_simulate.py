@@ -318,3 +318,26 @@ def test_result_exports(paper):
     df = res.to_dataframe()
     assert isinstance(df, pd.DataFrame) and df.shape == (11, 5 + 2 + 2 + 2 + 5 + 2 + 4)
     assert np.array_equal(df["xhat3"].to_numpy(), res.xhat[:, 2])
+
+
+def test_estimate_holds_the_last_measurement_over_gaps(paper):
+    sys, obs = paper
+    res = puio.simulate(sys, obs, t_end=20.0, dt=0.01, u=[0.02, -0.01], d=[0.01, 0.0], measurement="held")
+    y = res.y.copy()
+    y[500:520, 0] = np.nan  # a 0.2-min gap in the first measurement
+    y[700, 1] = np.nan
+    with pytest.raises(puio.ArgumentError, match="sample 500"):
+        puio.estimate(obs, res.t, res.u, y)
+    est = puio.estimate(obs, res.t, res.u, y, missing="hold")
+    assert np.all(est.y[500:520, 0] == res.y[499, 0]) and est.y[700, 1] == res.y[699, 1]
+    filled = res.y.copy()
+    filled[500:520, 0] = res.y[499, 0]
+    filled[700, 1] = res.y[699, 1]
+    assert np.array_equal(est.xhat, puio.estimate(obs, res.t, res.u, filled).xhat)
+    assert np.abs(est.xhat - res.xhat).max() < 1e-3  # a short gap barely moves the estimate
+    lead = res.y.copy()
+    lead[0, 1] = np.nan
+    with pytest.raises(puio.ArgumentError, match="starts with a gap"):
+        puio.estimate(obs, res.t, res.u, lead, missing="hold")
+    with pytest.raises(puio.ArgumentError, match="missing"):
+        puio.estimate(obs, res.t, res.u, res.y, missing="interpolate")

@@ -13,6 +13,9 @@ from .errors import ArgumentError, DimensionError
 
 SignalLike: TypeAlias = "ArrayLike | Callable[[float], ArrayLike]"
 
+#: Largest number of steps for which a callable input is sampled (one Python call per step).
+MAX_CALLABLE_STEPS = 50_000_000
+
 
 def step_grid(t_end: Any, dt: Any) -> tuple[float, float, int]:
     """``(t_end, dt, n_steps)`` with ``n_steps * dt == t_end`` to round-off."""
@@ -33,6 +36,11 @@ def sample(name: str, value: SignalLike, *, width: int, n_steps: int, dt: float)
     ``n_steps + 1`` rows.
     """
     if callable(value):
+        if n_steps > MAX_CALLABLE_STEPS:
+            raise ArgumentError(
+                f"`{name}`: a callable is sampled once per step in Python, and {n_steps} steps is too many "
+                f"(> {MAX_CALLABLE_STEPS}); pass a constant or an array sampled on the step grid"
+            )
         times = np.arange(n_steps + 1) * dt
         try:
             rows = [np.asarray(value(float(t)), dtype=float).reshape(-1) for t in times[:1]]

@@ -50,7 +50,7 @@ class Column:
     """
 
     def __init__(self, trays: int, feed_tray: int, holdup: ArrayLike, vle: Vle) -> None:
-        self.trays = integer("trays", trays, minimum=3)
+        self.trays = integer("trays", trays, minimum=3, maximum=100_000)
         self.feed_tray = integer("feed_tray", feed_tray, minimum=2, maximum=self.trays - 1)
         h = as_array("holdup", np.atleast_1d(holdup), ndim=1)
         if h.size not in (1, self.trays):

@@ -232,6 +232,8 @@ def _noise(noise: Any, p: int, n_steps: int, seed: Any) -> tuple[Array | None, A
         std = np.full(p, float(std))
     if std.shape != (p,) or np.any(std < 0):
         raise DimensionError(f"`noise` must be one standard deviation >= 0 or {p} of them (one per output)")
+    if (n_steps + 1) * p * 8 > 2**33:
+        raise ArgumentError(f"`noise` for {n_steps} steps would need more than 8 GiB; simulate shorter horizons")
     if seed is None:
         seed = int(np.random.SeedSequence().entropy % 2**63)
     seed = integer("seed", seed, minimum=0)
@@ -451,6 +453,7 @@ def estimate(
     xhat0: ArrayLike | None = None,
     dhat0: ArrayLike | None = None,
     record_every: int = 1,
+    missing: str = "raise",
     check_step: bool = True,
 ) -> SimulationResult:
     """Runs a designed observer alone over recorded data (e.g. loaded from a CSV file).
@@ -472,11 +475,17 @@ def estimate(
         Observer start (as in :func:`simulate`); default ``z0 = 0``, ``dhat0 = 0``.
     record_every : int
         Keep every k-th estimate.
+    missing : {"raise", "hold"}
+        What to do with NaN in ``y`` (a gap in the data): ``"raise"`` (default) refuses the data
+        and names the first bad sample; ``"hold"`` holds each measurement's last finite value over
+        the gap (as a data historian would; a gap at the very start is still refused). ``inf`` is
+        always refused.
 
     Returns
     -------
     SimulationResult
-        With ``x = d = None``; ``xhat``, ``dhat``, ``weights`` and the data ``y``, ``u``.
+        With ``x = d = None``; ``xhat``, ``dhat``, ``weights`` and the data ``y``, ``u`` (with
+        ``missing="hold"``, ``y`` holds the filled data the observer saw).
 
     Examples
     --------
@@ -501,9 +510,18 @@ def estimate(
     ya = np.asarray(y, dtype=float)
     if ya.shape != (ts.size, observer.n_outputs):
         raise DimensionError(f"`y` must have shape ({ts.size}, {observer.n_outputs}), got {ya.shape}")
+    if missing not in ("raise", "hold"):
+        raise ArgumentError(f"`missing` must be 'raise' or 'hold', got {missing!r}")
+    if np.any(np.isinf(ya)):
+        i = int(np.argwhere(np.isinf(ya))[0][0])
+        raise ArgumentError(f"`y` must be finite; sample {i} (t = {ts[i]}) is infinite")
+    if missing == "hold":
+        ya = _hold_gaps(ya, ts)
     if not np.all(np.isfinite(ya)):
         i = int(np.argwhere(~np.isfinite(ya))[0][0])
-        raise ArgumentError(f"`y` must be finite; sample {i} (t = {ts[i]}) is not")
+        raise ArgumentError(
+            f"`y` must be finite; sample {i} (t = {ts[i]}) is not (pass missing='hold' to hold the last measurement)"
+        )
     us = sample("u", u, width=observer.n_inputs, n_steps=n, dt=dt)
     k = record_every_arg(record_every, n)
     if check_step:
@@ -539,3 +557,21 @@ def estimate(
             run_time=time.perf_counter() - t_start,
         ),
     )
+
+
+def _hold_gaps(y: Array, t: Array) -> Array:
+    """``y`` with each NaN replaced by the last finite value of its column (leading NaN refused)."""
+    y = y.copy()
+    for j in range(y.shape[1]):
+        col = y[:, j]
+        bad = np.isnan(col)
+        if not bad.any():
+            continue
+        if bad[0]:
+            raise ArgumentError(
+                f"`y[:, {j}]` starts with a gap (NaN at t = {t[0]}): there is no measurement to hold; trim the data"
+            )
+        idx = np.where(~bad, np.arange(col.size), 0)
+        np.maximum.accumulate(idx, out=idx)
+        y[:, j] = col[idx]
+    return y

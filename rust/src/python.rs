@@ -54,6 +54,24 @@ fn guard<T>(py: Python<'_>, f: impl FnOnce() -> PyResult<T>) -> PyResult<T> {
     }
 }
 
+/// A computed result must be finite: arguments that are finite but so large that the arithmetic
+/// overflows end here as an `ArgumentError`, never as a silent inf or NaN.
+fn finite_result(py: Python<'_>, what: &str, v: &[f64]) -> PyResult<()> {
+    match v.iter().position(|x| !x.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(to_py(
+            py,
+            Error::invalid(
+                what,
+                format!(
+                    "arguments whose result is finite (entry {i} overflowed to {}); scale them down",
+                    v[i]
+                ),
+            ),
+        )),
+    }
+}
+
 fn vec1(a: &PyReadonlyArray1<'_, f64>) -> Vec<f64> {
     a.as_array().iter().copied().collect()
 }
@@ -122,8 +140,24 @@ fn run_detached<'py, O: Ode + Send>(
     }
     let m = ode.record_dim();
     let n_rec = n_records(n_steps, record_every);
+    let mut out = Vec::new();
+    let fits = n_rec
+        .checked_mul(m)
+        .filter(|&len| len <= isize::MAX as usize / 8)
+        .is_some_and(|len| out.try_reserve_exact(len).is_ok());
+    if !fits {
+        return Err(to_py(
+            py,
+            Error::invalid(
+                "record_every",
+                format!(
+                    "a record that fits in memory ({n_rec} samples of {m} values do not); record less often"
+                ),
+            ),
+        ));
+    }
+    out.resize(n_rec * m, 0.0);
     let result = py.detach(move || {
-        let mut out = vec![0.0; n_rec * m];
         catch_unwind(AssertUnwindSafe(|| {
             integrate(&mut ode, &mut x, t0, dt, n_steps, record_every, &mut out)
         }))
@@ -267,6 +301,7 @@ impl PyColumn {
             let mut prof = VleProfile::new(n);
             let mut out = vec![0.0; n];
             self.inner.rhs(&x, &u, &d, &mut prof, &mut out).map_err(|e| to_py(py, e))?;
+            finite_result(py, "x, u, d (rhs)", &out)?;
             Ok(PyArray1::from_vec(py, out))
         })
     }
@@ -292,6 +327,7 @@ impl PyColumn {
             self.inner.vle_profile(&x, &mut prof).map_err(|e| to_py(py, e))?;
             let mut g = vec![0.0; n];
             self.inner.balances(&x, &prof.y, &u, &d, &mut g);
+            finite_result(py, "x, u, d (balances)", &g)?;
             Ok((
                 PyArray1::from_vec(py, g),
                 PyArray1::from_vec(py, prof.y),
@@ -329,6 +365,9 @@ impl PyColumn {
             }
             let (mut du, mut dd) = (vec![0.0; 2 * n], vec![0.0; 2 * n]);
             self.inner.balance_input_jacobian(&x, &prof.y, &d, &mut du, &mut dd);
+            for part in [&dense, &du, &dd] {
+                finite_result(py, "x, u, d (Jacobian)", part)?;
+            }
             Ok((array2(py, dense, n, n)?, array2(py, du, n, 2)?, array2(py, dd, n, 2)?))
         })
     }

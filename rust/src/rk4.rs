@@ -102,6 +102,7 @@ pub fn integrate<S: Ode + ?Sized>(
     if x.len() != sys.dim() {
         return Err(Error::invalid("x0", format!("length {}, got {}", sys.dim(), x.len())));
     }
+    crate::error::check_finite("x0", x)?;
     let m = sys.record_dim();
     let n_rec = n_records(n_steps, record_every);
     if out.len() != n_rec * m {

@@ -132,6 +132,9 @@ impl Vle {
     pub fn eval(&self, x: f64, t_guess: f64) -> Result<VlePoint> {
         match *self {
             Vle::ConstantVolatility { alpha } => {
+                if !(0.0..=1.0).contains(&x) {
+                    return Err(Error::invalid("x", format!("a mole fraction in [0, 1], got {x}")));
+                }
                 let den = 1.0 + (alpha - 1.0) * x;
                 Ok(VlePoint {
                     y: alpha * x / den,
