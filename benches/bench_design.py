@@ -24,7 +24,7 @@ def main() -> None:
     t0 = time.perf_counter()
     poly = col.reduce().polytope(L=(2.65, 2.76), V=(3.15, 3.26), d=(1.0, 0.5))
     t_model = time.perf_counter() - t0
-    for kw in (dict(decay=0.002), dict(decay=0.002, radius=50.0)):
+    for kw in (dict(decay=0.002, method="riccati"), dict(decay=0.01, method="riccati"), dict(decay=0.002)):
         t0 = time.perf_counter()
         try:
             obs = puio.design_observer(poly, **kw)

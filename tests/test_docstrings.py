@@ -14,6 +14,8 @@ MODULES = [
     "puio.examples",
     "puio.reduction",
     "puio.simulate",
+    "puio.io",
+    "puio.batch",
 ]
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 from . import errors, examples, reference
 from ._core import __version__
 from .batch import ScenarioFailure, simulate_many
+from .io import load, load_observer, save
 from .column import Column
 from .descriptor import Check, DescriptorSystem, Report
 from .errors import (
@@ -37,6 +38,9 @@ __all__ = [
     "compare_models",
     "simulate",
     "simulate_many",
+    "save",
+    "load",
+    "load_observer",
     "ScenarioFailure",
     "estimate",
     "SimulationResult",

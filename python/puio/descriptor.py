@@ -6,14 +6,16 @@ and is truthy when the property holds.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
-from ._validate import as_array
-from .errors import DimensionError
+from ._validate import as_array, integer
+from .errors import ArgumentError, DimensionError, ModelError
 
 __all__ = ["Check", "Report", "DescriptorSystem", "numerical_rank"]
 
@@ -112,6 +114,119 @@ class DescriptorSystem:
         self.metadata: dict = {}
         for a in (self.E, self.A, self.B, self.R, self.C, self.k):
             a.setflags(write=False)
+
+    # --- interop ----------------------------------------------------------------------------
+    @classmethod
+    def from_statespace(cls, sys: Any, unknown_inputs: Sequence[int] = ()) -> DescriptorSystem:
+        """A descriptor system with ``E = I`` from a state-space model of python-control or scipy.
+
+        Parameters
+        ----------
+        sys : control.StateSpace, scipy.signal.StateSpace or scipy.signal.lti
+            Continuous time, with ``D = 0`` (puio's outputs are ``y = C x``).
+        unknown_inputs : sequence of int
+            The input columns that are unknown inputs ``d`` (they go to ``R``); the others are the
+            known inputs ``u`` (they go to ``B``), in their order.
+
+        Raises
+        ------
+        ModelError
+            For a discrete-time model or a nonzero ``D``.
+
+        Examples
+        --------
+        >>> import scipy.signal as sig
+        >>> ss = sig.StateSpace([[-1.0, 0.0], [1.0, -2.0]], [[1.0, 0.0], [0.0, 1.0]], [[0.0, 1.0]], [[0.0, 0.0]])
+        >>> sys = DescriptorSystem.from_statespace(ss, unknown_inputs=[1])
+        >>> sys.B.ravel().tolist(), sys.R.ravel().tolist()
+        ([1.0, 0.0], [0.0, 1.0])
+        """
+        if hasattr(sys, "to_ss") and not hasattr(sys, "A"):  # scipy.signal.lti in another form
+            sys = sys.to_ss()
+        try:
+            A, B, C, D = (np.asarray(getattr(sys, k), dtype=float) for k in ("A", "B", "C", "D"))
+        except AttributeError:
+            raise ArgumentError(
+                f"`sys` must be a state-space model with A, B, C, D (python-control or scipy), got {type(sys).__name__}"
+            ) from None
+        dt = getattr(sys, "dt", None)
+        if dt not in (None, 0) and dt is not False:
+            raise ModelError(f"`sys` is discrete-time (dt = {dt}); puio's systems are continuous-time")
+        if D.size and np.any(D != 0):
+            raise ModelError("`sys` has a nonzero D (direct feedthrough); puio's outputs are y = C x")
+        n_in = B.shape[1]
+        unk = [integer("unknown_inputs", int(i), minimum=0, maximum=n_in - 1) for i in unknown_inputs]
+        if len(set(unk)) != len(unk):
+            raise ArgumentError(f"`unknown_inputs` must be distinct input indices, got {list(unknown_inputs)}")
+        known = [i for i in range(n_in) if i not in unk]
+        return cls(np.eye(A.shape[0]), A, B[:, known], B[:, unk], C)
+
+    def to_statespace(self, library: str = "scipy") -> Any:
+        """The equivalent state-space model, algebraic states eliminated (index-1, regular systems).
+
+        With ``E = U S V^T``, ``xi = V^T x`` splits into ``r = rank E`` differential and ``n - r``
+        algebraic coordinates; solving ``0 = A21 xi1 + A22 xi2 + [B2 R2] [u; d]`` for ``xi2`` gives
+        a state-space model in ``xi1`` with inputs ``[u; d]`` and, in general, a direct term ``D``.
+
+        Parameters
+        ----------
+        library : {"scipy", "control"}
+            Return a ``scipy.signal.StateSpace`` or a ``control.StateSpace`` (python-control).
+
+        Raises
+        ------
+        ModelError
+            For a non-square or non-regular system, index > 1, or a nonzero affine term ``k``.
+
+        Examples
+        --------
+        >>> sys = DescriptorSystem([[1, 0], [0, 0]], [[-1, 1], [1, -2]], [[0], [1]], np.zeros((2, 0)), [[1, 0]])
+        >>> ss = sys.to_statespace()
+        >>> ss.A.round(6).tolist(), ss.B.round(6).tolist()
+        ([[-0.5]], [[0.5]])
+        """
+        self._square()
+        if np.any(self.k != 0):
+            raise ModelError("the system has an affine term k; to_statespace needs k = 0 (use deviation variables)")
+        if not self.is_regular():
+            raise ModelError("the system is not regular (det(sE - A) = 0 for all s): it has no transfer function")
+        Us, sv, Vt = np.linalg.svd(self.E)
+        r, _ = numerical_rank(self.E)
+        V = Vt.T
+        At = Us.T @ self.A @ V
+        Bt = Us.T @ np.hstack([self.B, self.R])
+        Cv = self.C @ V
+        A11, A12, A21, A22 = At[:r, :r], At[:r, r:], At[r:, :r], At[r:, r:]
+        if r < self.n_states and numerical_rank(A22)[0] < self.n_states - r:
+            raise ModelError("the system is not of index 1 (its algebraic block is singular): no state-space form")
+        S = np.diag(1.0 / sv[:r])
+        if r < self.n_states:
+            X = np.linalg.solve(A22, np.hstack([A21, Bt[r:]]))
+            XA, XB = X[:, :r], X[:, r:]
+        else:
+            XA, XB = np.zeros((0, r)), np.zeros((0, Bt.shape[1]))
+        Ar = S @ (A11 - A12 @ XA)
+        Br = S @ (Bt[:r] - A12 @ XB)
+        Cr = Cv[:, :r] - Cv[:, r:] @ XA
+        Dr = -Cv[:, r:] @ XB
+        if library == "scipy":
+            import scipy.signal as sig
+
+            return sig.StateSpace(Ar, Br, Cr, Dr)
+        if library == "control":
+            try:
+                import control
+            except ImportError as exc:
+                raise ImportError("to_statespace(library='control') needs python-control: pip install control") from exc
+            return control.ss(Ar, Br, Cr, Dr)
+        raise ArgumentError(f"`library` must be 'scipy' or 'control', got {library!r}")
+
+    def frequency_response(self, omega: ArrayLike) -> NDArray[np.complex128]:
+        """``G(j w) = C (j w E - A)^-1 [B R]`` at the angular frequencies ``omega``, shape (len, p, k + l)."""
+        w = as_array("omega", np.atleast_1d(omega), ndim=1)
+        self._square()
+        BR = np.hstack([self.B, self.R])
+        return np.array([self.C @ np.linalg.solve(1j * wi * self.E - self.A, BR) for wi in w])
 
     # --- sizes ------------------------------------------------------------------------------
     @property
@@ -294,6 +409,12 @@ class DescriptorSystem:
             )
         )
         return Report(checks)
+
+    def save(self, path: str) -> None:
+        """Saves the system to ``path`` (``.npz``, atomic); load it with :func:`puio.load`."""
+        from .io import save
+
+        save(self, path)
 
     def analyze(self) -> Report:
         """All checks: regular, impulse observable, Definition 1 (i)-(ii), PI-observer existence."""

@@ -127,6 +127,12 @@ class PIObserver:
         """Certified pole-disk radius (recomputed)."""
         return self.guarantees.radius
 
+    def save(self, path: str) -> None:
+        """Saves the observer to ``path`` (``.npz``, atomic); load it with :func:`puio.load_observer`."""
+        from .io import save
+
+        save(self, path)
+
     def error_matrices(self) -> Array:
         """Vertex error matrices ``[[N_i, H_i], [-Phi_i C, 0]]``, shape (J, n + l, n + l)."""
         J, n, l_ = self.n_vertices, self.n_states, self.n_unknown_inputs

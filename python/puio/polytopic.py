@@ -284,6 +284,12 @@ class PolytopicSystem:
             w @ self.k,
         )
 
+    def save(self, path: str) -> None:
+        """Saves the system to ``path`` (``.npz``, atomic); load it with :func:`puio.load`."""
+        from .io import save
+
+        save(self, path)
+
     def analyze(self) -> Report:
         """The checks of :meth:`DescriptorSystem.analyze` at every vertex (names carry the vertex)."""
         from .descriptor import Check

@@ -100,6 +100,34 @@ class SimulationResult:
             raise ArgumentError(f"`kind` must be one of {sorted(funcs)}, got {kind!r}")
         return funcs[kind](self, ax=ax, **kwargs)
 
+    def save(self, path: str) -> None:
+        """Saves the result to ``path`` (``.npz``, atomic); load it with :func:`puio.load`."""
+        from .io import save
+
+        save(self, path)
+
+    def to_xarray(self) -> Any:
+        """The recorded arrays as an ``xarray.Dataset`` on the ``t`` coordinate (needs xarray)."""
+        try:
+            import xarray as xr
+        except ImportError as exc:  # optional dependency
+            raise ImportError("SimulationResult.to_xarray needs xarray: pip install xarray") from exc
+        dims = {
+            "x": "state",
+            "xhat": "state",
+            "y": "output",
+            "u": "input",
+            "d": "unknown_input",
+            "dhat": "unknown_input",
+            "weights": "vertex",
+        }
+        data = {}
+        for name, dim in dims.items():
+            a = getattr(self, name)
+            if a is not None and a.size:
+                data[name] = (("t", dim), a)
+        return xr.Dataset(data, coords={"t": self.t}, attrs={k: str(v) for k, v in self.info.items()})
+
     def to_dataframe(self) -> Any:
         """The recorded arrays as a pandas DataFrame indexed by ``t`` (needs pandas).
 

@@ -1,0 +1,136 @@
+"""Interop and persistence: state-space conversion (scipy, python-control), save/load, exports."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+import scipy.signal as sig
+
+import puio
+
+
+def ss_response(ss, omega):
+    A, B, C, D = ss.A, ss.B, ss.C, ss.D
+    n = A.shape[0]
+    return np.array([C @ np.linalg.solve(1j * w * np.eye(n) - A, B) + D for w in omega])
+
+
+OMEGA = np.logspace(-3, 2, 25)
+
+
+@pytest.mark.parametrize("vertex", range(4))
+def test_to_statespace_keeps_the_frequency_response(vertex):
+    """The paper's vertices (index 1, regular): algebraic trays eliminated, same G(jw) to round-off."""
+    sys_ = puio.examples.paper().vertex(vertex)
+    ss = sys_.to_statespace()
+    assert ss.A.shape == (3, 3) and ss.B.shape == (3, 4)  # rank E = 3 differential states; inputs [u; d]
+    g_desc = sys_.frequency_response(OMEGA)
+    g_ss = ss_response(ss, OMEGA)
+    assert np.abs(g_desc - g_ss).max() <= 1e-9 * np.abs(g_desc).max()
+    # scipy's own evaluation agrees too (an independent implementation of the same G)
+    _, h = sig.freqresp(sig.StateSpace(ss.A, ss.B[:, :1], ss.C[:1], ss.D[:1, :1]), OMEGA)
+    assert np.abs(h - g_desc[:, 0, 0]).max() <= 1e-9 * np.abs(g_desc).max()
+
+
+def test_from_statespace_round_trip_scipy_and_control(rng):
+    A = rng.normal(size=(4, 4)) - 3 * np.eye(4)
+    B = rng.normal(size=(4, 3))
+    C = rng.normal(size=(2, 4))
+    for ss in (sig.StateSpace(A, B, C, np.zeros((2, 3))), sig.lti(A, B, C, np.zeros((2, 3)))):
+        sys_ = puio.DescriptorSystem.from_statespace(ss, unknown_inputs=[2])
+        assert np.array_equal(sys_.E, np.eye(4)) and np.array_equal(sys_.R[:, 0], B[:, 2])
+        back = sys_.to_statespace()
+        g0 = ss_response(sig.StateSpace(A, B, C, np.zeros((2, 3))), OMEGA)
+        assert np.abs(ss_response(back, OMEGA) - g0).max() < 1e-9 * np.abs(g0).max()
+    control = pytest.importorskip("control")
+    cs = control.ss(A, B, C, np.zeros((2, 3)))
+    sys_ = puio.DescriptorSystem.from_statespace(cs)
+    back = sys_.to_statespace(library="control")
+    g1 = np.array([back(1j * w) for w in OMEGA])
+    g0 = np.array([cs(1j * w) for w in OMEGA])
+    assert np.abs(g1 - g0).max() < 1e-9 * np.abs(g0).max()
+
+
+def test_interop_refusals():
+    with pytest.raises(puio.ModelError, match="D"):
+        puio.DescriptorSystem.from_statespace(sig.StateSpace([[-1.0]], [[1.0]], [[1.0]], [[0.5]]))
+    with pytest.raises(puio.ModelError, match="discrete"):
+        puio.DescriptorSystem.from_statespace(sig.StateSpace([[0.5]], [[1.0]], [[1.0]], [[0.0]], dt=0.1))
+    with pytest.raises(puio.ArgumentError):
+        puio.DescriptorSystem.from_statespace(object())
+    index2 = puio.DescriptorSystem(np.diag([1.0, 0.0]), [[0, 1], [1, 0]], [[0], [-1]], np.zeros((2, 0)), [[1, 0]])
+    with pytest.raises(puio.ModelError, match="index 1"):
+        index2.to_statespace()
+    with pytest.raises(puio.ModelError, match="affine"):
+        puio.DescriptorSystem(np.eye(1), [[-1.0]], [[1.0]], [[0.0]], [[1.0]], k=[1.0]).to_statespace()
+
+
+@pytest.fixture(scope="module")
+def designed():
+    sys_ = puio.examples.paper()
+    return sys_, puio.design_observer(sys_, decay=0.3, radius=30.0)
+
+
+def test_save_load_round_trips_bit_exact(tmp_path, designed):
+    sys_, obs = designed
+    obs.save(tmp_path / "obs.npz")
+    back = puio.load_observer(tmp_path / "obs.npz")
+    for k in ("U", "M", "N", "G", "L", "H", "Phi", "K", "P", "k", "E", "C"):
+        assert np.array_equal(getattr(back, k), getattr(obs, k)), k
+    assert back.guarantees.decay == obs.guarantees.decay and back.requested == obs.requested
+    kw = dict(t_end=5.0, dt=0.01, u=[0.01, 0.0], d=[0.0, 0.0], record_every=10)
+    r0 = puio.simulate(sys_, obs, **kw)
+    r1 = puio.simulate(sys_, back, **kw)
+    assert np.array_equal(r0.xhat, r1.xhat)  # the loaded observer is the same observer
+    sys_.save(tmp_path / "sys.npz")
+    s2 = puio.load(tmp_path / "sys.npz")
+    assert np.array_equal(s2.A, sys_.A) and s2.scheduler.signals == sys_.scheduler.signals
+    assert np.array_equal(s2.weights(u=[0.1, -0.1]), sys_.weights(u=[0.1, -0.1]))
+    v = sys_.vertex(1)
+    v.save(tmp_path / "v.npz")
+    assert np.array_equal(puio.load(tmp_path / "v.npz").A, v.A)
+    r0.save(tmp_path / "res.npz")
+    r2 = puio.load(tmp_path / "res.npz")
+    assert np.array_equal(r2.xhat, r0.xhat) and r2.info["n_steps"] == r0.info["n_steps"]
+
+
+def test_save_is_atomic_and_load_checks_the_format(tmp_path, designed, monkeypatch):
+    _, obs = designed
+    target = tmp_path / "obs.npz"
+    obs.save(target)
+    before = target.read_bytes()
+
+    def broken(*a, **k):
+        raise KeyboardInterrupt  # an interruption in the middle of writing
+
+    monkeypatch.setattr(np, "savez", broken)
+    with pytest.raises(KeyboardInterrupt):
+        obs.save(target)
+    monkeypatch.undo()
+    assert target.read_bytes() == before  # the old file is intact
+    assert [p.name for p in tmp_path.iterdir()] == ["obs.npz"]  # and no temporary is left behind
+    np.savez(tmp_path / "other.npz", a=np.zeros(3))
+    with pytest.raises(puio.ArgumentError, match="not a puio-npz"):
+        puio.load(tmp_path / "other.npz")
+    (tmp_path / "junk.npz").write_bytes(b"not a zip")
+    with pytest.raises(puio.ArgumentError):
+        puio.load(tmp_path / "junk.npz")
+    with pytest.raises(puio.ArgumentError, match=".npz"):
+        obs.save(tmp_path / "obs.txt")
+    with pytest.raises(puio.ArgumentError, match="PIObserver"):
+        puio.save(object(), tmp_path / "x.npz")
+    os.makedirs(tmp_path / "d", exist_ok=True)
+    puio.examples.paper().save(tmp_path / "d" / "s.npz")
+    with pytest.raises(puio.ArgumentError, match="not a PIObserver"):
+        puio.load_observer(tmp_path / "d" / "s.npz")
+
+
+def test_to_xarray(designed):
+    xr = pytest.importorskip("xarray")
+    sys_, obs = designed
+    res = puio.simulate(sys_, obs, t_end=1.0, dt=0.01, u=[0.0, 0.0], d=[0.0, 0.0], record_every=10)
+    ds = res.to_xarray()
+    assert isinstance(ds, xr.Dataset) and ds["xhat"].dims == ("t", "state") and ds.sizes["t"] == 11
+    assert np.array_equal(ds["dhat"].values, res.dhat)
