@@ -10,7 +10,6 @@ from __future__ import annotations
 from . import errors, examples, reference
 from ._core import __version__
 from .batch import ScenarioFailure, simulate_many
-from .io import load, load_observer, save
 from .column import Column
 from .descriptor import Check, DescriptorSystem, Report
 from .errors import (
@@ -23,6 +22,7 @@ from .errors import (
     PuioError,
     SimulationError,
 )
+from .io import load, load_observer, save
 from .observer import PIObserver, design_observer, observer_gain_matrices
 from .polytopic import MultilinearScheduler, PolytopicSystem
 from .reduction import ModelComparison, ReducedColumn, compare_models
