@@ -1,12 +1,28 @@
 """Type stubs of the compiled core ``puio._core`` (see rust/src/python.rs)."""
 
+from typing import final
+
 import numpy as np
 from numpy.typing import NDArray
+from typing_extensions import Self
+
+__all__ = [
+    "Column",
+    "DescriptorPlant",
+    "Observer",
+    "ReducedColumn",
+    "Scheduler",
+    "Vle",
+    "__version__",
+    "estimate",
+    "simulate",
+]
 
 __version__: str
 
 _F = NDArray[np.float64]
 
+@final
 class Vle:
     @staticmethod
     def constant_volatility(alpha: float) -> Vle: ...
@@ -20,8 +36,9 @@ class Vle:
     ) -> Vle: ...
     def eval(self, x: _F) -> tuple[_F, _F, _F]: ...
 
+@final
 class Column:
-    def __init__(self, trays: int, feed: int, holdup: _F, vle: Vle) -> None: ...
+    def __new__(cls, trays: int, feed: int, holdup: _F, vle: Vle) -> Self: ...
     def rhs(self, x: _F, u: _F, d: _F) -> _F: ...
     def balances(self, x: _F, u: _F, d: _F) -> tuple[_F, _F, _F, _F]: ...
     def balance_jacobians(self, x: _F, u: _F, d: _F) -> tuple[_F, _F, _F]: ...
@@ -29,29 +46,33 @@ class Column:
     @staticmethod
     def _panic_for_test() -> None: ...
 
+@final
 class ReducedColumn:
-    def __init__(self, column: Column, e: _F) -> None: ...
+    def __new__(cls, column: Column, e: _F) -> Self: ...
     def solve_algebraic(self, x: _F, u: _F, d: _F) -> _F: ...
     def integrate(self, x0: _F, t0: float, dt: float, n_steps: int, record_every: int, u: _F, d: _F) -> _F: ...
 
+@final
 class Scheduler:
-    def __init__(
-        self,
+    def __new__(
+        cls,
         axes: list[list[float]],
         vertex_of_grid: list[int],
         signals: list[tuple[str, int]],
         offset: list[float],
-    ) -> None: ...
+    ) -> Self: ...
     @staticmethod
     def single() -> Scheduler: ...
     def weights(self, u: _F, y: _F) -> _F: ...
 
+@final
 class Observer:
-    def __init__(self, n: _F, g: _F, l: _F, h: _F, phi: _F, uk: _F, c: _F, m: _F, scheduler: Scheduler) -> None: ...
+    def __new__(cls, n: _F, g: _F, l: _F, h: _F, phi: _F, uk: _F, c: _F, m: _F, scheduler: Scheduler) -> Self: ...
     def rhs(self, w: _F, s: _F, u: _F, y: _F) -> _F: ...
 
+@final
 class DescriptorPlant:
-    def __init__(self, at: _F, bt: _F, rt: _F, kt: _F, sr: _F, v: _F, scheduler: Scheduler) -> None: ...
+    def __new__(cls, at: _F, bt: _F, rt: _F, kt: _F, sr: _F, v: _F, scheduler: Scheduler) -> Self: ...
 
 def simulate(
     plant: Column | ReducedColumn | DescriptorPlant,

@@ -86,7 +86,7 @@ def simulate_many(
     if max_workers is not None and (not isinstance(max_workers, int) or max_workers < 1):
         raise ArgumentError(f"`max_workers` must be an integer >= 1, got {max_workers!r}")
     own = executor is None
-    pool: Executor = ThreadPoolExecutor(max_workers or os.cpu_count() or 1) if own else executor
+    pool: Executor = executor if executor is not None else ThreadPoolExecutor(max_workers or os.cpu_count() or 1)
     bar = _progress_bar(len(items)) if progress and len(items) > 1 else None
     try:
         futures: list[Future] = [pool.submit(_run, sc) for sc in items]

@@ -157,7 +157,7 @@ class Column:
         us = sample("u", u, width=2, n_steps=n, dt=dt)
         ds = sample("d", d, width=2, n_steps=n, dt=dt)
         x = self._core.integrate(x0a, 0.0, dt, n, k, us, ds)
-        t = np.arange(x.shape[0]) * (k * dt)
+        t = np.arange(x.shape[0], dtype=np.float64) * (k * dt)
         return t, x
 
     def check_operating_point(self, u: ArrayLike, d: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:

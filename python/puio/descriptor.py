@@ -281,9 +281,10 @@ class DescriptorSystem:
         rng = np.random.default_rng(0)
         worst = n
         smin = np.inf
-        scale = max(1.0, np.linalg.norm(self.A, 2), np.linalg.norm(self.E, 2))
+        scale = max(1.0, float(np.linalg.norm(self.A, 2)), float(np.linalg.norm(self.E, 2)))
         for _ in range(3):
-            s = complex(*rng.normal(size=2)) * scale
+            re, im = (float(v) for v in rng.normal(size=2))
+            s = complex(re, im) * scale
             r, sv = numerical_rank(s * self.E - self.A)
             worst = min(worst, r) if r < n else worst
             if r == n:
@@ -313,7 +314,7 @@ class DescriptorSystem:
         self._square()
         w = sla.eigvals(self.A, self.E, homogeneous_eigvals=True)
         alpha, beta = w
-        scale = max(1.0, np.linalg.norm(self.A, 2)) / max(1e-300, np.linalg.norm(self.E, 2) or 1.0)
+        scale = max(1.0, float(np.linalg.norm(self.A, 2))) / max(1e-300, float(np.linalg.norm(self.E, 2)) or 1.0)
         finite = np.abs(beta) * scale * 1e10 > np.abs(alpha)
         poles = alpha[finite] / beta[finite]
         return poles[np.argsort(poles.real)]

@@ -37,7 +37,7 @@ def _atomic_write(path: Path, arrays: dict[str, np.ndarray]) -> None:
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
     try:
         with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
+            np.savez(fh, **arrays)  # type: ignore[arg-type]
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)
@@ -186,7 +186,9 @@ def load(path: str | Path) -> PIObserver | DescriptorSystem | PolytopicSystem | 
                 sys1.metadata = meta
             return sys1
         if kind == "SimulationResult":
-            fields = {k: (data[k] if k in data else None) for k in ("t", "x", "y", "u", "d", "xhat", "dhat", "weights")}
+            fields: dict[str, Any] = {
+                k: (data[k] if k in data else None) for k in ("t", "x", "y", "u", "d", "xhat", "dhat", "weights")
+            }
             return SimulationResult(**fields, info=_unjson(data["info"]))
     raise ArgumentError(f"`path`: unknown kind {kind!r}")
 

@@ -78,5 +78,5 @@ def solve_observer_lmi(
     if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or P.value is None:
         return LmiResult(str(prob.status), None, None, t)
     Pv = 0.5 * (P.value + P.value.T)
-    Kbar = np.stack([np.linalg.solve(Pv, w.value) for w in W])
+    Kbar = np.stack([np.linalg.solve(Pv, np.asarray(w.value)) for w in W])
     return LmiResult(str(prob.status), Pv, Kbar, t)

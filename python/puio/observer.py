@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
@@ -203,7 +204,7 @@ def observer_gain_matrices(
     r, _ = numerical_rank(T)
     if r < n:
         raise DesignError(f"impulse unobservable: rank [E; C] = {r} < n = {n}, so U E + M C = I has no solution")
-    Tp = np.linalg.pinv(T)
+    Tp: NDArray[Any] = np.linalg.pinv(T)
     Pi = np.eye(T.shape[0]) - T @ Tp
     if Z is not None:
         Zm = as_array("Z", Z, shape=(n, T.shape[0]))
@@ -233,11 +234,11 @@ def observer_gain_matrices(
 def _pbh_failures(Abar: Array, Cbar: Array, decay: float) -> list[tuple[complex, int]]:
     """Eigenvalues of ``Abar`` with ``Re >= -decay`` at which ``[s I - Abar; Cbar]`` loses rank."""
     na = Abar.shape[0]
-    scale = max(1.0, np.linalg.norm(Abar, 2), np.linalg.norm(Cbar, 2))
+    scale = max(1.0, float(np.linalg.norm(Abar, 2)), float(np.linalg.norm(Cbar, 2)))
     bad = []
     for s in np.unique(np.round(np.linalg.eigvals(Abar), 10)):
         if s.real >= -decay - 1e-12:
-            sv = np.linalg.svd(np.vstack([s * np.eye(na) - Abar, Cbar]), compute_uv=False)
+            sv = np.linalg.svd(np.vstack([complex(s) * np.eye(na) - Abar, Cbar]), compute_uv=False)
             rank = int(np.sum(sv > 1e-9 * scale))
             if rank < na:
                 bad.append((complex(s), rank))
@@ -378,7 +379,7 @@ def design_observer(
         return _design_riccati(poly, U, M, Abar, Cbar, sigma, r, kappa, variant, t0)
     if method != "lmi":
         raise ArgumentError(f"`method` must be 'lmi' or 'riccati', got {method!r}")
-    kw = dict(margin=margin, solver=solver, solver_options=solver_options, verbose=verbose)
+    kw: dict[str, Any] = dict(margin=margin, solver=solver, solver_options=solver_options, verbose=verbose)
     # Solve a hair inside the requested region so that the recomputed guarantees meet it exactly.
     s_in, r_in = sigma * (1 + 1e-4) + 1e-7, None if r is None else r * (1 - 1e-4)
     res = solve_observer_lmi(Abar, Cbar, decay=s_in, radius=r_in, gain_bound=kappa, **kw)

@@ -18,9 +18,9 @@ def _axes(ax: Any, n: int, *, height: float = 2.0) -> tuple[Any, list[Any]]:
     import matplotlib.pyplot as plt
 
     if ax is None:
-        fig, axs = plt.subplots(n, 1, sharex=True, figsize=(7.0, 1.0 + height * n), squeeze=False)
-        return fig, list(axs[:, 0])
-    axs = list(ax) if isinstance(ax, (Sequence, np.ndarray)) else [ax]
+        fig, grid = plt.subplots(n, 1, sharex=True, figsize=(7.0, 1.0 + height * n), squeeze=False)
+        return fig, list(grid[:, 0])
+    axs: list[Any] = list(ax) if isinstance(ax, (Sequence, np.ndarray)) else [ax]
     if len(axs) < n:
         from .errors import ArgumentError
 

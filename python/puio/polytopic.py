@@ -222,6 +222,7 @@ class PolytopicSystem:
                 if i >= width:
                     raise DimensionError(f"`scheduler` follows {kind}[{i}] but {kind} has {width} entries")
         self.scheduler = scheduler
+        self.metadata: dict = {}
 
     @classmethod
     def from_vertices(

@@ -133,7 +133,7 @@ class ReducedColumn:
         us = sample("u", u, width=2, n_steps=n, dt=dt)
         ds = sample("d", d, width=2, n_steps=n, dt=dt)
         x = self._core.integrate(x0a, 0.0, dt, n, k, us, ds)
-        return np.arange(x.shape[0]) * (k * dt), x
+        return np.arange(x.shape[0], dtype=np.float64) * (k * dt), x
 
     def _output_matrix(self, measured: Sequence[int] | None) -> Array:
         meas = (
@@ -251,6 +251,7 @@ def compare_models(
     t, xf = col.integrate(x0a, t_end=t_end, dt=dt, u=us, d=ds, record_every=k)
     _, xr = reduced.integrate(x0a, t_end=t_end, dt=dt, u=us, d=ds, record_every=k)
     xl = simulate(polytope, t_end=t_end, dt=dt, u=us, d=ds, x0=x0a, record_every=k).x
+    assert xl is not None
     rms = {name: float(np.sqrt(np.mean((x - xf) ** 2))) for name, x in (("reduced", xr), ("lpv", xl))}
     peak = {name: float(np.max(np.abs(x - xf))) for name, x in (("reduced", xr), ("lpv", xl))}
     return ModelComparison(t, xf, xr, xl, rms, peak)

@@ -39,8 +39,8 @@ OWN_BOX = ((1.10, 1.175, 1.25), (1.62, 1.69, 1.76))
 OWN_SCENARIO = ex.PaperScenario(levels=((1.14, 1.655), (1.21, 1.655), (1.21, 1.725), (1.14, 1.725), (1.175, 1.69)))
 #: Operating point of Fig. 7: the centre of the grid (a grid point, where the LPV model is exact).
 OWN_CENTRE = (1.175, 1.69)
-PAPER_DESIGN = dict(decay=0.2, radius=30.0)
-OWN_DESIGN = dict(decay=0.04, radius=20.0)
+PAPER_DESIGN: dict[str, Any] = dict(decay=0.2, radius=30.0)
+OWN_DESIGN: dict[str, Any] = dict(decay=0.04, radius=20.0)
 STATE_NAMES = ["x1 condenser", "x2", "x3 feed tray", "x4", "x5 reboiler"]
 
 
@@ -72,6 +72,7 @@ def _observer_metrics(obs: PIObserver) -> dict[str, Any]:
 
 
 def _estimation_metrics(res: SimulationResult, pulse: ex.PaperPulse, transient: float) -> dict[str, Any]:
+    assert res.dhat is not None
     """RMS/peak state errors (after the start-up transient), 2% settling time of the state error,
     and the unknown-input error: RMS after the transient, peak estimate, settling to 5% of the
     pulse after its rise (within the pulse) and after its fall."""
@@ -162,6 +163,7 @@ def reproduce(out: str | Path = "puio-reproduce", *, dt: float = 0.01, verbose: 
     for a in axs:
         plots.unknown_inputs(res, ax=[a], which=[0], names=["ΔF feed flow"], units=["kmol/min"])
     axs[1].set_xlim(pulse.start - 20, pulse.end + 40)
+    assert res.dhat is not None
     win = (res.t >= pulse.start - 20) & (res.t <= pulse.end + 40)
     lo, hi = min(res.dhat[win, 0].min(), 0.0), max(res.dhat[win, 0].max(), pulse.magnitude)
     axs[1].set_ylim(lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo))
@@ -179,7 +181,7 @@ def reproduce(out: str | Path = "puio-reproduce", *, dt: float = 0.01, verbose: 
     build_time = time.perf_counter() - t0
     k = max(1, int(round(0.1 / dt)))
     cmp = compare_models(red, poly, t_end=OWN_SCENARIO.t_end, dt=dt, u=OWN_SCENARIO.absolute, d=d0, record_every=k)
-    mismatch = []
+    mismatch: list[float | str] = []
     for i, (L, V) in enumerate(ex.PAPER_VERTICES_LV):
         try:
             lin = red.linearize((L, V), d0)

@@ -83,7 +83,7 @@ class ScaleStudy:
 
         fig, ax = plt.subplots(figsize=(7, 4.5))
         n = np.array([r.trays for r in self.rows], float)
-        series = {
+        series: dict[str, list[float | None]] = {
             "plant us/step": [r.plant_time_per_step_us for r in self.rows],
             "plant + observer us/step": [r.loop_time_per_step_us for r in self.rows],
             "design s": [r.design_time_s for r in self.rows],

@@ -89,7 +89,7 @@ class SimulationResult:
         """
         from . import plots
 
-        funcs = {
+        funcs: dict[str, Any] = {
             "states": plots.states,
             "errors": plots.errors,
             "unknown_inputs": plots.unknown_inputs,
@@ -179,7 +179,7 @@ def rk4_max_step(eigenvalues: ArrayLike) -> float:
     return float(lo.min())
 
 
-def _check_step(dt: float, eigenvalues: Array, what: str) -> None:
+def _check_step(dt: float, eigenvalues: NDArray[Any], what: str) -> None:
     h = rk4_max_step(eigenvalues)
     if dt > h:
         fastest = eigenvalues[np.argmax(np.abs(eigenvalues))] if eigenvalues.size else 0
@@ -206,7 +206,7 @@ def _compiled_observer(obs: PIObserver) -> Any:
     )
 
 
-def _compiled_descriptor(poly: PolytopicSystem) -> tuple[Any, Array]:
+def _compiled_descriptor(poly: PolytopicSystem) -> Any:
     """The plant in SVD coordinates (see ``descriptor.rs``); refuses non-square E and index > 1."""
     E = poly.E
     m, n = E.shape
@@ -263,7 +263,7 @@ def _noise(noise: Any, p: int, n_steps: int, seed: Any) -> tuple[Array | None, A
     if (n_steps + 1) * p * 8 > 2**33:
         raise ArgumentError(f"`noise` for {n_steps} steps would need more than 8 GiB; simulate shorter horizons")
     if seed is None:
-        seed = int(np.random.SeedSequence().entropy % 2**63)
+        seed = int(np.random.default_rng().integers(0, 2**63 - 1))
     seed = integer("seed", seed, minimum=0)
     rng = np.random.default_rng(seed)
     return rng.standard_normal((n_steps + 1, p)) * std, seed
@@ -358,7 +358,8 @@ def simulate(
         raise ArgumentError(f"`measurement` must be 'continuous' or 'held', got {measurement!r}")
     if observer is not None and not isinstance(observer, PIObserver):
         raise ArgumentError(f"`observer` must be a puio.PIObserver or None, got {type(observer).__name__}")
-    eigs: Array
+    eigs: NDArray[Any]
+    compiled: Any
     if isinstance(plant, (Column, ReducedColumn)):
         col = plant if isinstance(plant, Column) else plant.column
         us = sample("u", u, width=2, n_steps=n, dt=dt)
@@ -451,7 +452,7 @@ def simulate(
         core_time=t_core,
     )
     return SimulationResult(
-        t=idx * dt,
+        t=np.asarray(idx * dt, dtype=np.float64),
         x=x,
         y=y,
         u=us[np.minimum(idx, us.shape[0] - 1)],
