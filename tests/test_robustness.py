@@ -8,6 +8,7 @@ of issue 7 quotes the totals).
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import textwrap
@@ -34,17 +35,45 @@ def arrays(max_dims: int = 2, max_side: int = 6, elements=floats):
     return hnp.arrays(np.float64, hnp.array_shapes(min_dims=0, max_dims=max_dims, max_side=max_side), elements=elements)
 
 
+def often(good, bad):
+    """``good`` three times in four, ``bad`` otherwise."""
+    return st.one_of(good, good, good, bad)
+
+
+def mostly(shape, lo: float, hi: float):
+    """Arrays of the right shape, mostly with values in [lo, hi] (sometimes NaN, inf, huge), and now
+    and then of any shape: so that valid calls are common and hostile ones too."""
+    some_bad = st.one_of(st.floats(lo, hi), st.floats(lo, hi), st.floats(lo, hi), floats)
+    return st.one_of(
+        hnp.arrays(np.float64, shape, elements=st.floats(lo, hi)),
+        hnp.arrays(np.float64, shape, elements=some_bad),
+        arrays(2, 6),
+    )
+
+
 def finite(*arrays_) -> bool:
     return all(np.all(np.isfinite(np.asarray(a, dtype=float))) for a in arrays_ if a is not None)
 
 
 def attempt(fn):
-    """Runs ``fn``; a PuioError is an accepted outcome (returns None), anything else propagates."""
+    """Runs ``fn``; a PuioError is an accepted outcome (returns None), anything else propagates.
+
+    With ``PUIO_ROBUSTNESS_LOG=path`` set, each outcome is appended to that file (for the counts
+    quoted in the issue's closing note).
+    """
+    log = os.environ.get("PUIO_ROBUSTNESS_LOG")
     try:
-        return fn()
+        out = fn()
     except puio.PuioError as exc:
         assert str(exc), "a puio error must say what was wrong"
+        if log:
+            with open(log, "a") as fh:
+                fh.write(f"{os.environ.get('PYTEST_CURRENT_TEST', '?').split(' ')[0]}\t{type(exc).__name__}\n")
         return None
+    if log:
+        with open(log, "a") as fh:
+            fh.write(f"{os.environ.get('PYTEST_CURRENT_TEST', '?').split(' ')[0]}\tvalid\n")
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -54,7 +83,12 @@ def paper():
 
 
 @PROFILE
-@given(trays=junk, feed=junk, holdup=st.one_of(junk, arrays(1)), alpha=junk)
+@given(
+    trays=often(st.integers(3, 60), st.one_of(st.integers(-2, 2), junk)),
+    feed=often(st.integers(2, 30), st.one_of(st.integers(-2, 60), junk)),
+    holdup=often(st.floats(0.01, 5), st.one_of(st.floats(-1, 0), junk, arrays(1))),
+    alpha=often(st.floats(1.01, 5), st.one_of(st.floats(0, 1), junk)),
+)
 def test_column_constructor(trays, feed, holdup, alpha):
     col = attempt(lambda: puio.Column(trays, feed, holdup, puio.ConstantVolatility(alpha)))
     if col is not None:
@@ -62,7 +96,7 @@ def test_column_constructor(trays, feed, holdup, alpha):
 
 
 @PROFILE
-@given(x=arrays(), u=arrays(1, 3), d=arrays(1, 3), raoult=st.booleans())
+@given(x=mostly(5, -0.5, 1.5), u=mostly(2, -1, 5), d=mostly(2, -1, 2), raoult=st.booleans())
 def test_column_rhs_and_jacobian(x, u, d, raoult):
     col = puio.Column(5, 3, 0.5, puio.ethanol_water() if raoult else puio.ConstantVolatility(2.0))
     out = attempt(lambda: col.rhs(x, u, d))
@@ -83,7 +117,7 @@ def test_steady_state_in_range_or_refused(L, V, F, zF):
 
 
 @PROFILE
-@given(x=st.one_of(arrays(1), junk))
+@given(x=st.one_of(mostly(7, -0.2, 1.2), junk))
 def test_vle_equilibrium(x):
     for vle in (puio.ethanol_water(), puio.ConstantVolatility(1.5)):
         out = attempt(lambda vle=vle: vle.equilibrium(x))
@@ -93,7 +127,13 @@ def test_vle_equilibrium(x):
 
 
 @PROFILE
-@given(E=arrays(), A=arrays(), B=arrays(), R=arrays(), C=arrays())
+@given(
+    E=mostly((3, 3), -2, 2),
+    A=mostly((3, 3), -5, 5),
+    B=mostly((3, 1), -2, 2),
+    R=mostly((3, 1), -2, 2),
+    C=mostly((2, 3), -2, 2),
+)
 def test_descriptor_system_and_checks(E, A, B, R, C):
     sys_ = attempt(lambda: puio.DescriptorSystem(E, A, B, R, C))
     if sys_ is not None:
@@ -103,9 +143,12 @@ def test_descriptor_system_and_checks(E, A, B, R, C):
 
 @PROFILE
 @given(
-    points=arrays(2, 5),
-    signals=st.lists(st.tuples(st.sampled_from(["u", "y", "z"]), st.integers(-1, 3)), max_size=3),
-    u=arrays(1, 4),
+    points=st.one_of(st.just(np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])), arrays(2, 5)),
+    signals=st.one_of(
+        st.just([("u", 0), ("y", 1)]),
+        st.lists(st.tuples(st.sampled_from(["u", "y", "z"]), st.integers(-1, 3)), max_size=3),
+    ),
+    u=mostly(2, -1, 2),
 )
 def test_scheduler_weights_are_convex(points, signals, u):
     s = attempt(lambda: puio.MultilinearScheduler(points, signals))
@@ -136,13 +179,13 @@ def test_design_observer_certifies_or_explains(data, n, decay, radius):
 
 @PROFILE
 @given(
-    t_end=junk,
-    dt=junk,
-    u=st.one_of(junk, arrays(2, 4)),
-    d=st.one_of(junk, arrays(2, 4)),
-    x0=st.one_of(st.none(), arrays(1, 6)),
-    noise=st.one_of(st.none(), floats),
-    record=st.integers(-1, 5),
+    t_end=often(st.sampled_from([0.5, 1.0, 2.0]), junk),
+    dt=often(st.sampled_from([0.01, 0.05, 0.1, 0.5]), junk),
+    u=often(hnp.arrays(np.float64, 2, elements=st.floats(-0.3, 0.3)), st.one_of(mostly(2, -0.3, 0.3), junk)),
+    d=often(hnp.arrays(np.float64, 2, elements=st.floats(-0.3, 0.3)), st.one_of(mostly(2, -0.3, 0.3), junk)),
+    x0=st.one_of(st.none(), mostly(5, -0.1, 0.1)),
+    noise=often(st.one_of(st.none(), st.floats(0, 0.01)), floats),
+    record=often(st.integers(1, 5), st.integers(-1, 0)),
 )
 def test_simulate_paper(paper, t_end, dt, u, d, x0, noise, record):
     sys_, obs = paper
@@ -154,7 +197,11 @@ def test_simulate_paper(paper, t_end, dt, u, d, x0, noise, record):
 
 
 @PROFILE
-@given(t=arrays(1, 8), u=st.one_of(arrays(2, 8), junk), y=arrays(2, 8))
+@given(
+    t=st.one_of(st.just(np.arange(8) * 0.01), arrays(1, 8)),
+    u=st.one_of(mostly(2, -0.3, 0.3), junk),
+    y=st.one_of(mostly((8, 2), -0.1, 0.1), arrays(2, 8)),
+)
 def test_estimate_recorded_data(paper, t, u, y):
     _, obs = paper
     res = attempt(lambda: puio.estimate(obs, t, u, y))
@@ -164,13 +211,16 @@ def test_estimate_recorded_data(paper, t, u, y):
 
 @settings(max_examples=40, deadline=None)
 @given(
-    u=st.tuples(st.floats(-1, 4), st.floats(-1, 4)),
-    d=st.tuples(floats, st.floats(-1, 2)),
+    L=st.floats(0.5, 2.0),
+    frac=st.floats(-0.2, 1.2),
+    F=st.one_of(st.floats(0.2, 2.0), floats),
+    zF=st.floats(-0.1, 1.1),
     x0=st.one_of(st.none(), hnp.arrays(np.float64, 5, elements=st.floats(-0.5, 1.5))),
     dt=st.floats(0.001, 0.5),
 )
-def test_simulate_column(u, d, x0, dt):
+def test_simulate_column(L, frac, F, zF, x0, dt):
     col = puio.Column(5, 3, 0.5, puio.ConstantVolatility(2.0))
+    u, d = (L, L + frac * F if np.isfinite(F) else L), (F, zF)  # frac in (0, 1) is feasible
     res = attempt(lambda: puio.simulate(col, t_end=round(dt * 20, 12), dt=dt, u=u, d=d, x0=x0, record_every=5))
     if res is not None:
         assert finite(res.x) and np.all((res.x >= -1e-6) & (res.x <= 1 + 1e-6))

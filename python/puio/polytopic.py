@@ -106,7 +106,9 @@ class MultilinearScheduler:
             src = u if kind == "u" else y
             if src is None:
                 raise ArgumentError(f"the scheduler needs `{kind}` (it follows {kind}[{i}])")
-            a = np.asarray(src, dtype=float)
+            a = np.atleast_1d(np.asarray(src, dtype=float))
+            if not np.all(np.isfinite(a)):
+                raise ArgumentError(f"`{kind}` must be finite for the scheduler")
             if a.shape[-1] <= i:
                 raise DimensionError(f"`{kind}` must have at least {i + 1} entries for the scheduler, got {a.shape}")
             cols.append(a[..., i])
