@@ -24,7 +24,10 @@ from hypothesis.extra import numpy as hnp  # noqa: E402
 import puio  # noqa: E402
 
 CASES = 150
-PROFILE = settings(max_examples=CASES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# derandomize: the same cases on every run, so CI is reproducible (run with a seed to explore more)
+PROFILE = settings(max_examples=CASES, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+# an overflow warning means a NaN or inf may be on its way: it fails the test
+pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
 
 floats = st.floats(allow_nan=True, allow_infinity=True, width=64)
 nice = st.floats(-3, 3, allow_nan=False)
@@ -107,7 +110,7 @@ def test_column_rhs_and_jacobian(x, u, d, raoult):
         assert jac.shape == (5, 5) and finite(jac)
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=60, deadline=None, derandomize=True)
 @given(L=st.floats(0.1, 4), V=st.floats(0.1, 4), F=st.floats(0.1, 2), zF=st.floats(-0.2, 1.2))
 def test_steady_state_in_range_or_refused(L, V, F, zF):
     col = puio.Column(7, 4, 0.5, puio.ConstantVolatility(1.8))
@@ -158,7 +161,7 @@ def test_scheduler_weights_are_convex(points, signals, u):
             assert np.all(w >= -1e-12) and np.allclose(w.sum(axis=-1), 1.0)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40, deadline=None, derandomize=True)
 @given(
     data=st.data(),
     n=st.integers(1, 4),
@@ -209,7 +212,7 @@ def test_estimate_recorded_data(paper, t, u, y):
         assert finite(res.xhat, res.dhat)
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=40, deadline=None, derandomize=True)
 @given(
     L=st.floats(0.5, 2.0),
     frac=st.floats(-0.2, 1.2),

@@ -23,6 +23,10 @@ __all__ = ["Column"]
 Vle = ConstantVolatility | ModifiedRaoult
 
 
+#: Largest flow (kmol/min) an operating point may have: far above any column, far below overflow.
+MAX_FLOW = 1e12
+
+
 class Column:
     """An N-tray binary distillation column with constant molar overflow.
 
@@ -172,6 +176,11 @@ class Column:
         (L, V), (F, zF) = ua, da
         if L <= 0 or F <= 0:
             raise ModelError(f"infeasible operating point: need L > 0 and F > 0, got L = {L}, F = {F}")
+        if max(L, V, F) > MAX_FLOW:
+            raise ModelError(
+                f"flows above {MAX_FLOW:g} kmol/min are outside any column (and overflow the arithmetic): "
+                f"got L = {L}, V = {V}, F = {F}; rescale the units"
+            )
         if not V > L:
             raise ModelError(f"infeasible operating point: need V > L (distillate D = V - L > 0), got L = {L}, V = {V}")
         if not V < L + F:

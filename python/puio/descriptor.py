@@ -21,6 +21,9 @@ __all__ = ["Check", "Report", "DescriptorSystem", "numerical_rank"]
 
 Array = NDArray[np.float64]
 
+#: Largest magnitude of a matrix entry (larger ones overflow the rank and pole computations).
+MAX_ENTRY = 1e100
+
 
 def numerical_rank(M: ArrayLike, rtol: float | None = None) -> tuple[int, NDArray[np.float64]]:
     """``(rank, singular values)`` of ``M`` with numpy's default tolerance (or ``rtol * s_max``)."""
@@ -111,6 +114,12 @@ class DescriptorSystem:
         if self.C.shape[1] != n:
             raise DimensionError(f"`C` must have {n} columns like E, got shape {self.C.shape}")
         self.k = np.zeros(m) if k is None else as_array("k", k, shape=(m,))
+        for name, a in (("E", self.E), ("A", self.A), ("B", self.B), ("R", self.R), ("C", self.C), ("k", self.k)):
+            if a.size and np.abs(a).max() > MAX_ENTRY:
+                raise ArgumentError(
+                    f"`{name}` has an entry of magnitude {np.abs(a).max():.3g} > {MAX_ENTRY:g}: the analyses would "
+                    "overflow; rescale the model (units of states, inputs or time)"
+                )
         self.metadata: dict = {}
         for a in (self.E, self.A, self.B, self.R, self.C, self.k):
             a.setflags(write=False)
