@@ -284,3 +284,12 @@ def test_hostile_inputs_in_a_subprocess_neither_crash_nor_hang():
     }
     for i, got in enumerate(outcomes):
         assert got in want[i], (i, got, outcomes)
+
+
+def test_huge_design_bounds_are_refused_not_passed_to_the_solver():
+    """Found by the property above (radius 9e307 overflowed inside cvxpy)."""
+    sys_ = puio.DescriptorSystem(np.eye(1), [[-1.0]], [[1.0]], [[1.0]], [[1.0]])
+    with pytest.raises(puio.ArgumentError, match="radius"):
+        puio.design_observer(sys_, decay=0.0, radius=8.98846567431158e307)
+    with pytest.raises(puio.ArgumentError, match="decay"):
+        puio.design_observer(sys_, decay=1e300)

@@ -15,13 +15,18 @@ SignalLike: TypeAlias = "ArrayLike | Callable[[float], ArrayLike]"
 
 #: Largest number of steps for which a callable input is sampled (one Python call per step).
 MAX_CALLABLE_STEPS = 50_000_000
+#: Largest number of steps of one integration (a year of simulated minutes at dt = 1e-6 is 5e11).
+MAX_STEPS = 1e12
 
 
 def step_grid(t_end: Any, dt: Any) -> tuple[float, float, int]:
     """``(t_end, dt, n_steps)`` with ``n_steps * dt == t_end`` to round-off."""
     dt = positive("dt", dt)
     t_end = positive("t_end", t_end)
-    n = int(round(t_end / dt))
+    ratio = t_end / dt
+    if not ratio <= MAX_STEPS:
+        raise ArgumentError(f"`t_end` / `dt` = {ratio:.3g} steps is more than puio runs in one call ({MAX_STEPS:.0e})")
+    n = int(round(ratio))
     if n < 1 or abs(n * dt - t_end) > 1e-9 * max(1.0, t_end):
         raise ArgumentError(f"`t_end` must be a whole number of steps `dt`; t_end / dt = {t_end / dt}")
     return t_end, dt, n

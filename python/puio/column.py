@@ -27,6 +27,15 @@ Vle = ConstantVolatility | ModifiedRaoult
 MAX_FLOW = 1e12
 
 
+def _bounded(name: str, a: NDArray[np.float64], bound: float, what: str) -> NDArray[np.float64]:
+    if a.size and np.abs(a).max() > bound:
+        raise ArgumentError(
+            f"`{name}`: {what} of magnitude {np.abs(a).max():.3g} > {bound:g} are outside any column and overflow "
+            "the arithmetic; rescale the units"
+        )
+    return a
+
+
 class Column:
     """An N-tray binary distillation column with constant molar overflow.
 
@@ -77,15 +86,15 @@ class Column:
 
     # --- argument checks -------------------------------------------------------------------
     def _x(self, x: ArrayLike, name: str = "x") -> NDArray[np.float64]:
-        return as_array(name, x, shape=(self.trays,))
+        return _bounded(name, as_array(name, x, shape=(self.trays,)), 1e6, "mole fractions (states)")
 
     @staticmethod
     def _u(u: ArrayLike) -> NDArray[np.float64]:
-        return as_array("u", u, shape=(2,))
+        return _bounded("u", as_array("u", u, shape=(2,)), MAX_FLOW, "flows (kmol/min)")
 
     @staticmethod
     def _d(d: ArrayLike) -> NDArray[np.float64]:
-        return as_array("d", d, shape=(2,))
+        return _bounded("d", as_array("d", d, shape=(2,)), MAX_FLOW, "feed flow and composition")
 
     # --- the model -------------------------------------------------------------------------
     def rhs(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> NDArray[np.float64]:

@@ -324,8 +324,10 @@ class DescriptorSystem:
         w = sla.eigvals(self.A, self.E, homogeneous_eigvals=True)
         alpha, beta = w
         scale = max(1.0, float(np.linalg.norm(self.A, 2))) / max(1e-300, float(np.linalg.norm(self.E, 2)) or 1.0)
-        finite = np.abs(beta) * scale * 1e10 > np.abs(alpha)
-        poles = alpha[finite] / beta[finite]
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+            finite = np.abs(beta) * scale * 1e10 > np.abs(alpha)
+            poles = alpha[finite] / beta[finite]
+        poles = poles[np.isfinite(poles)]  # beyond the float range a pole is numerically infinite
         return poles[np.argsort(poles.real)]
 
     def check_impulse_observable(self) -> Check:

@@ -72,7 +72,7 @@ def solve_observer_lmi(
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)  # "inaccurate" is judged from the recomputed guarantees
             prob.solve(solver=solver, verbose=verbose, **(solver_options or {}))
-    except cp.error.SolverError as exc:
+    except (cp.error.SolverError, ValueError) as exc:  # ValueError: cvxpy refuses non-finite data
         return LmiResult(f"solver error: {exc}", None, None, 0.0)
     t = float(prob.solver_stats.solve_time or 0.0) if prob.solver_stats else 0.0
     if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or P.value is None:

@@ -344,6 +344,10 @@ def design_observer(
     r = None if radius is None else positive("radius", radius)
     kappa = None if gain_bound is None else positive("gain_bound", gain_bound)
     positive("margin", margin)
+    if r is not None and r > 1e12:
+        raise ArgumentError(f"`radius` ({r:g}) above 1e12 bounds nothing and overflows the LMI; omit it for no disk")
+    if sigma > 1e12:
+        raise ArgumentError(f"`decay` ({sigma:g}) above 1e12 per minute is not a decay rate an observer can have")
     if r is not None and r <= sigma:
         raise ArgumentError(f"`radius` ({r}) must exceed `decay` ({sigma}): the disk must reach left of -decay")
     E, C = poly.E, poly.C

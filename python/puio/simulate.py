@@ -530,6 +530,8 @@ def estimate(
     ts = as_array("t", t, ndim=1)
     if ts.size < 2:
         raise DimensionError(f"`t` must hold at least 2 sample times, got {ts.size}")
+    if np.abs(ts).max() > 1e15:
+        raise ArgumentError(f"`t` must be times in minutes below 1e15, got {np.abs(ts).max():.3g}")
     steps = np.diff(ts)
     dt = positive("t (its spacing)", steps[0])
     if np.any(np.abs(steps - dt) > 1e-9 * max(1.0, abs(ts[-1]))):
