@@ -10,6 +10,8 @@ import puio
 from puio.examples import PAPER_CENTRE_LV, PAPER_VERTICES_LV
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "paper_example.json"
+if not SHARED.exists():  # a fresh clone outside the workspace: the committed copy of the same file
+    SHARED = Path(__file__).resolve().parent / "data" / "paper_example.json"
 
 
 @pytest.fixture(scope="module")
@@ -22,7 +24,6 @@ def obs(paper):
     return puio.design_observer(paper, decay=0.3, radius=30.0)
 
 
-@pytest.mark.skipif(not SHARED.exists(), reason="shared/ data not present")
 def test_paper_transcription_matches_shared_json(paper):
     d = json.loads(SHARED.read_text())
     np.testing.assert_array_equal(paper.E, d["E"])
