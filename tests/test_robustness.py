@@ -293,3 +293,28 @@ def test_huge_design_bounds_are_refused_not_passed_to_the_solver():
         puio.design_observer(sys_, decay=0.0, radius=8.98846567431158e307)
     with pytest.raises(puio.ArgumentError, match="decay"):
         puio.design_observer(sys_, decay=1e300)
+
+
+def test_a_long_run_stops_on_ctrl_c():
+    """The compiled loop looks for Ctrl-C every 1 % of its steps: a run of minutes stops at once."""
+    import signal
+    import time
+
+    code = textwrap.dedent(
+        """
+        import sys, puio
+        col = puio.Column(41, 21, 0.5, puio.ethanol_water())
+        x0 = col.steady_state([2.70629, 3.20629], [1.0, 0.5])
+        print("running", flush=True)
+        puio.simulate(col, t_end=1e5, dt=0.01, u=[2.72, 3.20629], d=[1.0, 0.5], x0=x0, record_every=10**6)
+        print("finished", flush=True)
+        """
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "running"
+    time.sleep(1.0)
+    t0 = time.perf_counter()
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert time.perf_counter() - t0 < 30, "the run did not stop promptly"
+    assert "finished" not in out and "KeyboardInterrupt" in err

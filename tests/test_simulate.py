@@ -341,3 +341,29 @@ def test_estimate_holds_the_last_measurement_over_gaps(paper):
         puio.estimate(obs, res.t, res.u, lead, missing="hold")
     with pytest.raises(puio.ArgumentError, match="missing"):
         puio.estimate(obs, res.t, res.u, res.y, missing="interpolate")
+
+
+def test_progress_callback_and_stopping_a_run(paper):
+    sys, obs = paper
+    kw = dict(t_end=50.0, dt=0.01, u=[0.02, 0.0], d=[0.01, 0.0], record_every=50)
+    seen = []
+    with_cb = puio.simulate(sys, obs, progress=seen.append, **kw)
+    plain = puio.simulate(sys, obs, **kw)
+    assert np.array_equal(with_cb.xhat, plain.xhat)  # reporting progress does not change the run
+    assert seen == sorted(seen) and seen[-1] == 5000 and len(seen) == 200
+
+    class Stop(Exception):
+        pass
+
+    def stop_halfway(step):
+        if step >= 2500:
+            raise Stop("enough")
+
+    with pytest.raises(Stop, match="enough"):  # the callback's own exception comes out, the run stops
+        puio.simulate(sys, obs, progress=stop_halfway, **kw)
+    steps = []
+    data = puio.simulate(sys, obs, **{**kw, "record_every": 1})
+    puio.estimate(obs, data.t, data.u, data.y, progress=steps.append)
+    assert steps[-1] == data.t.size - 1
+    bar = puio.simulate(sys, obs, progress=True, **kw)  # tqdm if installed; silently nothing otherwise
+    assert np.array_equal(bar.xhat, plain.xhat)

@@ -1,5 +1,6 @@
 """Type stubs of the compiled core ``puio._core`` (see rust/src/python.rs)."""
 
+from collections.abc import Callable
 from typing import final
 
 import numpy as np
@@ -87,5 +88,17 @@ def simulate(
     n_steps: int,
     record_every: int,
     held: bool,
+    progress_every: int = 0,
+    progress: Callable[[int], object] | None = None,
 ) -> _F: ...
-def estimate(observer: Observer, s0: _F, u: _F, y: _F, dt: float, n_steps: int, record_every: int) -> _F: ...
+def estimate(
+    observer: Observer,
+    s0: _F,
+    u: _F,
+    y: _F,
+    dt: float,
+    n_steps: int,
+    record_every: int,
+    progress_every: int = 0,
+    progress: Callable[[int], object] | None = None,
+) -> _F: ...

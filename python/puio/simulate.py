@@ -9,7 +9,9 @@ step and the GIL is released.
 
 from __future__ import annotations
 
+import contextlib
 import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -286,6 +288,7 @@ def simulate(
     seed: int | None = None,
     measurement: str = "continuous",
     check_step: bool = True,
+    progress: bool | Callable[[int], Any] = False,
 ) -> SimulationResult:
     """Simulates a plant, and a PI observer on its measurements, in the compiled core.
 
@@ -325,6 +328,10 @@ def simulate(
     check_step : bool
         Refuse a ``dt`` at which RK4 is unstable for the plant (eigenvalues at the start) or the
         observer (vertex error matrices).
+    progress : bool or callable
+        ``True``: a tqdm progress bar (when tqdm is installed); a callable is called with the number
+        of steps done, about 200 times over the run (raise from it to stop the run). Either way a
+        long run can be stopped with Ctrl-C: the loop looks for it every 1 % of the steps.
 
     Returns
     -------
@@ -430,7 +437,8 @@ def simulate(
         )
         s0 = np.concatenate([z, dh])
     t_core = time.perf_counter()
-    rec = _core.simulate(compiled, C, cobs, x0a, s0, us, ds, vs, dt, n, k, measurement == "held")
+    with _progress(progress, n) as (every, callback):
+        rec = _core.simulate(compiled, C, cobs, x0a, s0, us, ds, vs, dt, n, k, measurement == "held", every, callback)
     t_core = time.perf_counter() - t_core
     n_obs = 0 if observer is None else observer.n_states
     l_obs = 0 if observer is None else observer.n_unknown_inputs
@@ -464,6 +472,35 @@ def simulate(
     )
 
 
+@contextlib.contextmanager
+def _progress(progress: Any, n_steps: int) -> Iterator[tuple[int, Any]]:
+    """``(every, callback)`` for the compiled loop: Ctrl-C is looked for every 1 % of the steps
+    (at least every 1000); ``progress`` adds a tqdm bar or the user's callback."""
+    every = max(1000, n_steps // 100)
+    if progress is False or progress is None:
+        yield every, None
+        return
+    if callable(progress):
+        yield max(1, n_steps // 200), progress
+        return
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:
+        yield every, None
+        return
+    bar = tqdm(total=n_steps, desc="puio.simulate", unit="step", unit_scale=True)
+    done = [0]
+
+    def update(step: int) -> None:
+        bar.update(step - done[0])
+        done[0] = step
+
+    try:
+        yield max(1, n_steps // 200), update
+    finally:
+        bar.close()
+
+
 def _observer_start(obs: PIObserver, z0: Any, xhat0: Any, y0: Array) -> Array:
     if z0 is not None and xhat0 is not None:
         raise ArgumentError("give the observer start as `z0` or as `xhat0`, not both")
@@ -484,6 +521,7 @@ def estimate(
     record_every: int = 1,
     missing: str = "raise",
     check_step: bool = True,
+    progress: bool | Callable[[int], Any] = False,
 ) -> SimulationResult:
     """Runs a designed observer alone over recorded data (e.g. loaded from a CSV file).
 
@@ -509,6 +547,8 @@ def estimate(
         and names the first bad sample; ``"hold"`` holds each measurement's last finite value over
         the gap (as a data historian would; a gap at the very start is still refused). ``inf`` is
         always refused.
+    progress : bool or callable
+        As in :func:`simulate`.
 
     Returns
     -------
@@ -566,7 +606,8 @@ def estimate(
     t_start = time.perf_counter()
     cobs = _compiled_observer(observer)
     t_core = time.perf_counter()
-    rec = _core.estimate(cobs, np.concatenate([z, dh]), us, ya, dt, n, k)
+    with _progress(progress, n) as (every, callback):
+        rec = _core.estimate(cobs, np.concatenate([z, dh]), us, ya, dt, n, k, every, callback)
     t_core = time.perf_counter() - t_core
     p, nn, l_ = observer.n_outputs, observer.n_states, observer.n_unknown_inputs
     idx = np.arange(rec.shape[0]) * k

@@ -12,6 +12,8 @@ pub enum Error {
     NoConvergence { what: String, detail: String },
     /// The state became non-finite during integration.
     NonFinite { t: f64, step: usize, what: String },
+    /// A progress callback asked to stop (e.g. the user pressed Ctrl-C) after `step` steps.
+    Interrupted { step: usize },
 }
 
 impl Error {
@@ -28,6 +30,7 @@ impl fmt::Display for Error {
             Error::NonFinite { t, step, what } => {
                 write!(f, "non-finite {what} at t = {t} (step {step})")
             }
+            Error::Interrupted { step } => write!(f, "interrupted after step {step}"),
         }
     }
 }

@@ -12,7 +12,7 @@ use crate::descriptor::{DescriptorPlant, PlantShape};
 use crate::error::Error;
 use crate::observer::{ObserverShape, PiObserver};
 use crate::reduced::{ReducedColumn, ReducedWork};
-use crate::rk4::{integrate, n_records, Ode, Signal};
+use crate::rk4::{integrate_observed, n_records, Ode, Signal};
 use crate::scheduler::{Scheduler, Source};
 use crate::simulate::{ClosedLoop, ObserverPart, Plant};
 use crate::vle::{Antoine, VanLaar, Vle};
@@ -31,6 +31,7 @@ fn to_py(py: Python<'_>, e: Error) -> PyErr {
         Error::Invalid { .. } => "ArgumentError",
         Error::NoConvergence { .. } => "ConvergenceError",
         Error::NonFinite { .. } => "SimulationError",
+        Error::Interrupted { .. } => "SimulationError",
     };
     py_error(py, class, e.to_string())
 }
@@ -123,7 +124,15 @@ fn initial_state(py: Python<'_>, x0: &PyReadonlyArray1<'_, f64>, n: usize) -> Py
     Ok(x)
 }
 
-/// Runs [`integrate`] on `ode` with the GIL released (and a panic guard inside the detached
+/// Progress reporting of a long run: every `every` steps (0: never) check for Ctrl-C and call
+/// `callback(steps_done)` if given.
+#[derive(Default)]
+struct Progress {
+    every: usize,
+    callback: Option<Py<PyAny>>,
+}
+
+/// Runs [`integrate_observed`] on `ode` with the GIL released (and a panic guard inside the detached
 /// closure); returns the recorded samples as a `(n_records, record_dim)` array.
 #[allow(clippy::too_many_arguments)]
 fn run_detached<'py, O: Ode + Send>(
@@ -134,6 +143,7 @@ fn run_detached<'py, O: Ode + Send>(
     dt: f64,
     n_steps: usize,
     record_every: usize,
+    progress: Progress,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     if record_every == 0 {
         return Err(to_py(py, Error::invalid("record_every", "an integer >= 1")));
@@ -157,12 +167,31 @@ fn run_detached<'py, O: Ode + Send>(
         ));
     }
     out.resize(n_rec * m, 0.0);
-    let result = py.detach(move || {
+    let Progress { every, callback } = progress;
+    let mut pending: Option<PyErr> = None;
+    let result = py.detach(|| {
         catch_unwind(AssertUnwindSafe(|| {
-            integrate(&mut ode, &mut x, t0, dt, n_steps, record_every, &mut out)
+            // Every `every` steps: take the GIL for a moment to let Python see Ctrl-C and to
+            // call the progress callback; an exception from either stops the run.
+            let on_progress = |step: usize| {
+                Python::attach(|py| {
+                    let r = py.check_signals().and_then(|_| match &callback {
+                        Some(f) => f.call1(py, (step,)).map(|_| ()),
+                        None => Ok(()),
+                    });
+                    r.map_err(|e| {
+                        pending = Some(e);
+                        Error::Interrupted { step }
+                    })
+                })
+            };
+            integrate_observed(&mut ode, &mut x, t0, dt, n_steps, record_every, &mut out, every, on_progress)
         }))
         .map(|r| r.map(|_| out))
     });
+    if let Some(e) = pending {
+        return Err(e);
+    }
     match result {
         Ok(Ok(out)) => array2(py, out, n_rec, m),
         Ok(Err(e)) => Err(to_py(py, e)),
@@ -391,7 +420,7 @@ impl PyColumn {
             let x = initial_state(py, &x0, n)?;
             let (u, d) = signals(py, &u, &d)?;
             let ode = ColumnOde { col: &self.inner, prof: VleProfile::new(n), u, d };
-            run_detached(py, ode, x, t0, dt, n_steps, record_every)
+            run_detached(py, ode, x, t0, dt, n_steps, record_every, Progress::default())
         })
     }
 
@@ -485,7 +514,16 @@ impl PyReducedColumn {
             let mut work = ReducedWork::new(n);
             work.x.copy_from_slice(&x0);
             let xd: Vec<f64> = red.dynamic_indices().iter().map(|&p| x0[p]).collect();
-            run_detached(py, ReducedOde { red, work, u, d }, xd, t0, dt, n_steps, record_every)
+            run_detached(
+                py,
+                ReducedOde { red, work, u, d },
+                xd,
+                t0,
+                dt,
+                n_steps,
+                record_every,
+                Progress::default(),
+            )
         })
     }
 }
@@ -669,6 +707,7 @@ fn run_loop<'py>(
     dt: f64,
     n_steps: usize,
     record_every: usize,
+    progress: Progress,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     if s0.len() != lp.dim() {
         return Err(to_py(
@@ -677,14 +716,14 @@ fn run_loop<'py>(
         ));
     }
     crate::error::check_finite("initial state", &s0).map_err(|e| to_py(py, e))?;
-    run_detached(py, lp, s0, 0.0, dt, n_steps, record_every)
+    run_detached(py, lp, s0, 0.0, dt, n_steps, record_every, progress)
 }
 
 /// Plant + observer (or plant alone): `plant` is a compiled `Column`, `ReducedColumn` or
 /// `DescriptorPlant`; `x0` its full initial state; `s0` the observer's `[z; dhat]`.
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
-#[pyo3(signature = (plant, c, observer, x0, s0, u, d, noise, dt, n_steps, record_every, held))]
+#[pyo3(signature = (plant, c, observer, x0, s0, u, d, noise, dt, n_steps, record_every, held, progress_every=0, progress=None))]
 fn simulate<'py>(
     py: Python<'py>,
     plant: &Bound<'py, PyAny>,
@@ -699,6 +738,8 @@ fn simulate<'py>(
     n_steps: usize,
     record_every: usize,
     held: bool,
+    progress_every: usize,
+    progress: Option<Py<PyAny>>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     guard(py, || {
         let x0 = vec1(&x0);
@@ -746,13 +787,14 @@ fn simulate<'py>(
                 .map_err(|e| to_py(py, e))?;
         let mut s = xs;
         s.extend(vec1(&s0));
-        run_loop(py, lp, s, dt, n_steps, record_every)
+        run_loop(py, lp, s, dt, n_steps, record_every, Progress { every: progress_every, callback: progress })
     })
 }
 
 /// The observer alone on recorded `(u, y)` held per step; records `[y; xhat; dhat; weights]`.
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (observer, s0, u, y, dt, n_steps, record_every, progress_every=0, progress=None))]
 fn estimate<'py>(
     py: Python<'py>,
     observer: PyRef<'py, PyObserver>,
@@ -762,6 +804,8 @@ fn estimate<'py>(
     dt: f64,
     n_steps: usize,
     record_every: usize,
+    progress_every: usize,
+    progress: Option<Py<PyAny>>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     guard(py, || {
         let obs =
@@ -777,7 +821,15 @@ fn estimate<'py>(
             true,
         )
         .map_err(|e| to_py(py, e))?;
-        run_loop(py, lp, vec1(&s0), dt, n_steps, record_every)
+        run_loop(
+            py,
+            lp,
+            vec1(&s0),
+            dt,
+            n_steps,
+            record_every,
+            Progress { every: progress_every, callback: progress },
+        )
     })
 }
 

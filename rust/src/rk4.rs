@@ -93,6 +93,23 @@ pub fn integrate<S: Ode + ?Sized>(
     record_every: usize,
     out: &mut [f64],
 ) -> Result<()> {
+    integrate_observed(sys, x, t0, dt, n_steps, record_every, out, 0, |_| Ok(()))
+}
+
+/// [`integrate`], calling `on_progress(steps_done)` every `every` steps (never when `every` is
+/// 0); an error from it stops the integration and is returned.
+#[allow(clippy::too_many_arguments)]
+pub fn integrate_observed<S: Ode + ?Sized, F: FnMut(usize) -> Result<()>>(
+    sys: &mut S,
+    x: &mut [f64],
+    t0: f64,
+    dt: f64,
+    n_steps: usize,
+    record_every: usize,
+    out: &mut [f64],
+    every: usize,
+    mut on_progress: F,
+) -> Result<()> {
     if !(dt.is_finite() && dt > 0.0) {
         return Err(Error::invalid("dt", format!("a finite step > 0, got {dt}")));
     }
@@ -121,6 +138,9 @@ pub fn integrate<S: Ode + ?Sized>(
         if (s + 1) % record_every == 0 {
             sys.record(t + dt, s + 1, x, &mut out[r * m..(r + 1) * m])?;
             r += 1;
+        }
+        if every != 0 && (s + 1) % every == 0 {
+            on_progress(s + 1)?;
         }
     }
     Ok(())
