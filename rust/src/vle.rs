@@ -157,16 +157,24 @@ fn raoult(x: f64, t_guess: f64, l: &Antoine, h: &Antoine, act: &VanLaar, p: f64)
     }
     let (lng1, lng2, dlng1, dlng2) = act.eval(x);
     let lnp = p.ln();
-    // phi(T) = ln(x q1 + (1 - x) q2) - ln P with q_i = g_i Psat_i(T) = exp(ln g_i + ln Psat_i)
-    // (one exponential per component), increasing in T wherever T > -c of both components.
+    // phi(T) = ln(S / P), S = x q1 + (1 - x) q2 with q_i = g_i Psat_i(T) = exp(ln g_i + ln Psat_i)
+    // (one exponential per component), increasing in T wherever T > -c of both components. From a
+    // warm start (a previous or predicted bubble point) phi = S / P - 1 is used instead: the same
+    // root and the same Newton step to first order, without the logarithm.
     // Returns (phi, dphi/dT, q1, q2, dlnPsat1/dT, dlnPsat2/dT).
+    let warm = t_guess.is_finite();
     let phi = |t: f64| {
         let (lp1, d1) = l.ln_psat(t);
         let (lp2, d2) = h.ln_psat(t);
         let (q1, q2) = ((lng1 + lp1).exp(), (lng2 + lp2).exp());
         let (s1, s2) = (x * q1, (1.0 - x) * q2);
         let s = s1 + s2;
-        (s.ln() - lnp, (s1 * d1 + s2 * d2) / s, q1, q2, d1, d2)
+        let st = s1 * d1 + s2 * d2;
+        if warm {
+            (s / p - 1.0, st / p, q1, q2, d1, d2)
+        } else {
+            (s.ln() - lnp, st / s, q1, q2, d1, d2)
+        }
     };
     let t_min = (-l.c).max(-h.c);
     let mut t = if t_guess.is_finite() && t_guess > t_min {
