@@ -272,15 +272,18 @@ class Column:
         gn = np.linalg.norm(f * self.holdup)
         tau = 0.1 * float(self.holdup.min())
         eye = np.eye(self.trays)
-        best, stalled = np.inf, 0
+        floor = 1e-8 * max(1.0, da[0])
+        best, best_x, stalled = np.inf, x, 0
         for _ in range(max_iter):
             res = np.max(np.abs(f * self.holdup))
             if res < scale:
                 return x
             # Long, very pure columns have Jacobians so ill-conditioned that Newton's method stalls
             # at its round-off floor above a tight `tol`; accept that floor when it is below 1e-8 F.
-            best, stalled = (res, 0) if res < 0.9 * best else (best, stalled + 1)
-            if stalled >= 30 and res < 1e-8 * max(1.0, da[0]):
+            if res < best:
+                best_x = x
+            best, stalled = (res, 0) if res < 0.9 * best else (min(best, res), stalled + 1)
+            if stalled >= 30 and res < floor:
                 return x
             J = self.jacobian(x, ua, da)
             # An implicit-Euler step of length tau (stable for any tau on this stable system) ...
@@ -304,6 +307,8 @@ class Column:
                 x, f, gn = x_new, f_new, gn_new
             else:
                 tau *= 0.5
+        if best < floor:
+            return best_x
         raise ConvergenceError(
             f"steady state not found in {max_iter} iterations: residual max|g| = {np.max(np.abs(f * self.holdup)):.3e}"
         )
