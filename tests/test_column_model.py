@@ -169,3 +169,14 @@ def test_numpy_descriptor_reference_on_a_linear_ode_with_algebraic_part():
     x = reference.simulate_descriptor(sys, [1.0, 0.5], 0.01, 200, np.zeros((1, 1)), np.zeros((1, 1)), 200)["x"]
     assert x[-1, 0] == pytest.approx(np.exp(-1.0), rel=1e-9)
     assert x[-1, 1] == pytest.approx(x[-1, 0] / 2, rel=1e-12)
+
+
+def test_steady_states_of_a_long_pure_column_at_perturbed_flows():
+    """161 trays of the benchmark column at the corners of a +-0.5 % box: bottoms purities near 1e-9,
+    where Newton's method has a round-off floor (accepted below 1e-8 F; measured 2.6e-10)."""
+    col = puio.Column(161, 81, 0.5, puio.ConstantVolatility(1.5))
+    for L in (2.70629 * 0.995, 2.70629 * 1.005):
+        for V in (3.20629 * 0.995, 3.20629 * 1.005):
+            x = col.steady_state([L, V], [1.0, 0.5])
+            assert np.all((x > 0) & (x < 1)) and np.all(np.diff(x) < 0)  # Theorem 1: a monotone profile
+            assert np.abs(col.balances(x, [L, V], [1.0, 0.5])).max() < 1e-8
