@@ -2,22 +2,11 @@
 //! VLE models. Run with `cargo bench`; compiled in CI with `cargo bench --no-run`.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use puio::{Antoine, Column, Ode, Rk4, VanLaar, Vle, VleProfile};
+use puio::{Column, Ode, Rk4, Vle, VleProfile};
 use std::hint::black_box;
 
 fn vles() -> Vec<(&'static str, Vle)> {
-    vec![
-        ("alpha1.5", Vle::ConstantVolatility { alpha: 1.5 }),
-        (
-            "ethanol-water",
-            Vle::ModifiedRaoult {
-                light: Antoine { a: 8.20417, b: 1642.89, c: 230.300 },
-                heavy: Antoine { a: 8.07131, b: 1730.63, c: 233.426 },
-                activity: VanLaar { a12: 1.6798, a21: 0.9227 },
-                pressure: 760.0,
-            },
-        ),
-    ]
+    vec![("alpha1.5", Vle::ConstantVolatility { alpha: 1.5 }), ("ethanol-water", Vle::ethanol_water())]
 }
 
 struct Ode1<'a> {

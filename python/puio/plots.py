@@ -32,6 +32,31 @@ def _labels(names: Sequence[str] | None, prefix: str, n: int) -> list[str]:
     return list(names) if names is not None else [f"{prefix}{j + 1}" for j in range(n)]
 
 
+def _true_vs_estimate(
+    res: Any,
+    truth: Any,
+    est: Any,
+    true_label: str,
+    which: Sequence[int] | None,
+    labels: list[str],
+    units: Sequence[str],
+    ax: Any,
+) -> Any:
+    """One panel per column ``j`` in ``which``: ``truth`` and ``est`` (each if not None) against time."""
+    idx = list(range(len(labels))) if which is None else list(which)
+    fig, axs = _axes(ax, len(idx))
+    for a, j in zip(axs, idx, strict=False):
+        if truth is not None:
+            a.plot(res.t, truth[:, j], "k-", lw=1.4, label=true_label)
+        if est is not None:
+            a.plot(res.t, est[:, j], "r--", lw=1.2, label="estimate")
+        a.set_ylabel(f"{labels[j]} [{units[j]}]" if units[j] else labels[j])
+        a.grid(alpha=0.3)
+    axs[0].legend(loc="best", fontsize=8)
+    axs[len(idx) - 1].set_xlabel("time [min]")
+    return fig
+
+
 def states(
     res: Any,
     *,
@@ -41,20 +66,8 @@ def states(
     unit: str = "mole fraction",
 ) -> Any:
     """Plant states and their estimates, one panel per state (``which``: 0-based indices)."""
-    x = res.x if res.x is not None else res.xhat
-    idx = list(range(x.shape[1])) if which is None else list(which)
-    labels = _labels(names, "x", x.shape[1])
-    fig, axs = _axes(ax, len(idx))
-    for a, j in zip(axs, idx, strict=False):
-        if res.x is not None:
-            a.plot(res.t, res.x[:, j], "k-", lw=1.4, label="plant")
-        if res.xhat is not None:
-            a.plot(res.t, res.xhat[:, j], "r--", lw=1.2, label="estimate")
-        a.set_ylabel(f"{labels[j]} [{unit}]" if unit else labels[j])
-        a.grid(alpha=0.3)
-    axs[0].legend(loc="best", fontsize=8)
-    axs[len(idx) - 1].set_xlabel("time [min]")
-    return fig
+    n = (res.x if res.x is not None else res.xhat).shape[1]
+    return _true_vs_estimate(res, res.x, res.xhat, "plant", which, _labels(names, "x", n), [unit] * n, ax)
 
 
 def errors(res: Any, *, ax: Any = None, names: Sequence[str] | None = None, log: bool = True) -> Any:
@@ -83,20 +96,9 @@ def unknown_inputs(
     units: Sequence[str] | None = None,
 ) -> Any:
     """Unknown inputs and their estimates, one panel each."""
-    dh = res.dhat
-    idx = list(range(dh.shape[1])) if which is None else list(which)
-    labels = _labels(names, "d", dh.shape[1])
-    fig, axs = _axes(ax, len(idx))
-    for a, j in zip(axs, idx, strict=False):
-        if res.d is not None:
-            a.plot(res.t, res.d[:, j], "k-", lw=1.4, label="unknown input")
-        a.plot(res.t, dh[:, j], "r--", lw=1.2, label="estimate")
-        unit = f" [{units[j]}]" if units is not None else ""
-        a.set_ylabel(labels[j] + unit)
-        a.grid(alpha=0.3)
-    axs[0].legend(loc="best", fontsize=8)
-    axs[len(idx) - 1].set_xlabel("time [min]")
-    return fig
+    n = res.dhat.shape[1]
+    unit_list = list(units) if units is not None else [""] * n
+    return _true_vs_estimate(res, res.d, res.dhat, "unknown input", which, _labels(names, "d", n), unit_list, ax)
 
 
 def inputs(

@@ -118,8 +118,49 @@ def observer_rhs(obs, w: Array, z: Array, dhat: Array, u: Array, y: Array) -> tu
     return dz, dd
 
 
-def _observer_weights(obs, u: Array, y: Array) -> Array:
-    return np.ones(1) if obs.scheduler is None else obs.scheduler.weights(u=u, y=y)
+def _row(a: Array, step: int) -> Array:
+    """The row of a signal held during step ``step`` (the last one past the end)."""
+    return a[min(step, len(a) - 1)]
+
+
+def _closed_loop(
+    plant,
+    n_plant: int,
+    C: Array,
+    u_rows: Array,
+    x0: Array,
+    dt: float,
+    n_steps: int,
+    record_every: int,
+    observer,
+    s0: Array | None,
+) -> dict[str, Array]:
+    """RK4 of ``plant`` and, if given, a PI observer on ``y = C x`` (seen at every stage), stacked.
+
+    ``plant(step, xp) -> (xp', x)`` gives the derivative of the integrated plant state ``xp``
+    (``n_plant`` entries) and the full state ``x``. Returns ``{"x"}`` and with an observer started
+    at ``s0 = [z; dhat]`` also ``{"xhat", "dhat"}``.
+    """
+    n_obs = 0 if observer is None else observer.n_states
+
+    def f(t, step, state):
+        dxp, x = plant(step, state[:n_plant])
+        if observer is None:
+            return dxp
+        u, y = _row(u_rows, step), C @ x
+        z, dhat = state[n_plant : n_plant + n_obs], state[n_plant + n_obs :]
+        w = np.ones(1) if observer.scheduler is None else observer.scheduler.weights(u=u, y=y)
+        dz, dd = observer_rhs(observer, w, z, dhat, u, y)
+        return np.concatenate([dxp, dz, dd])
+
+    start = np.asarray(x0, float) if observer is None else np.concatenate([x0, s0])
+    rec = rk4(f, start, dt, n_steps, record_every)
+    x = np.array([plant(j * record_every, st[:n_plant])[1] for j, st in enumerate(rec)])
+    out = {"x": x}
+    if observer is not None:
+        out["xhat"] = rec[:, n_plant : n_plant + n_obs] + (x @ C.T) @ observer.M.T
+        out["dhat"] = rec[:, n_plant + n_obs :]
+    return out
 
 
 def simulate_descriptor(
@@ -153,41 +194,21 @@ def simulate_descriptor(
     Rt = np.einsum("ij,vjk->vik", Us.T, poly.R)
     kt = poly.k @ Us
     sr = s[:r]
-    n_obs = 0 if observer is None else observer.n_states
-
-    def row(a, step):
-        return a[min(step, len(a) - 1)]
 
     def full(xi1, step):
-        u = row(u_rows, step)
+        u = _row(u_rows, step)
         w = np.ones(1) if poly.n_vertices == 1 else poly.scheduler.weights(u=u)
         A = np.tensordot(w, At, 1)
-        b = np.tensordot(w, Bt, 1) @ u + np.tensordot(w, Rt, 1) @ row(d_rows, step) + w @ kt
+        b = np.tensordot(w, Bt, 1) @ u + np.tensordot(w, Rt, 1) @ _row(d_rows, step) + w @ kt
         xi2 = np.linalg.solve(A[r:, r:], -(A[r:, :r] @ xi1 + b[r:])) if r < A.shape[0] else np.zeros(0)
         return A, b, np.concatenate([xi1, xi2])
 
-    def f(t, step, state):
-        xi1 = state[:r]
+    def plant(step, xi1):
         A, b, xi = full(xi1, step)
-        dxi1 = (A[:r] @ xi + b[:r]) / sr
-        if observer is None:
-            return dxi1
-        u, y = row(u_rows, step), poly.C @ (V @ xi)
-        z, dhat = state[r : r + n_obs], state[r + n_obs :]
-        dz, dd = observer_rhs(observer, _observer_weights(observer, u, y), z, dhat, u, y)
-        return np.concatenate([dxi1, dz, dd])
+        return (A[:r] @ xi + b[:r]) / sr, V @ xi
 
-    start = (Vt @ np.asarray(x0, float))[:r]
-    if observer is not None:
-        start = np.concatenate([start, s0])
-    rec = rk4(f, start, dt, n_steps, record_every)
-    x = np.array([V @ full(st[:r], j * record_every)[2] for j, st in enumerate(rec)])
-    out = {"x": x}
-    if observer is not None:
-        y = x @ poly.C.T
-        out["xhat"] = rec[:, r : r + n_obs] + y @ observer.M.T
-        out["dhat"] = rec[:, r + n_obs :]
-    return out
+    xi1 = (Vt @ np.asarray(x0, float))[:r]
+    return _closed_loop(plant, r, poly.C, u_rows, xi1, dt, n_steps, record_every, observer, s0)
 
 
 def simulate_column(
@@ -206,26 +227,9 @@ def simulate_column(
     """RK4 of the full nonlinear column, optionally with a PI observer on ``y = C x`` (the
     observer's ``C``), in numpy. Returns ``{"x"}`` and, with an observer, ``{"xhat", "dhat"}``."""
     n = np.asarray(x0).size
-    n_obs = 0 if observer is None else observer.n_states
 
-    def row(a, step):
-        return a[min(step, len(a) - 1)]
+    def plant(step, x):
+        return column_rhs(model, feed_tray, holdup, x, _row(u_rows, step), _row(d_rows, step)), x
 
-    def f(t, step, state):
-        x = state[:n]
-        u = row(u_rows, step)
-        dx = column_rhs(model, feed_tray, holdup, x, u, row(d_rows, step))
-        if observer is None:
-            return dx
-        y = observer.C @ x
-        z, dhat = state[n : n + n_obs], state[n + n_obs :]
-        dz, dd = observer_rhs(observer, _observer_weights(observer, u, y), z, dhat, u, y)
-        return np.concatenate([dx, dz, dd])
-
-    start = np.asarray(x0, float) if observer is None else np.concatenate([x0, s0])
-    rec = rk4(f, start, dt, n_steps, record_every)
-    out = {"x": rec[:, :n]}
-    if observer is not None:
-        out["xhat"] = rec[:, n : n + n_obs] + (rec[:, :n] @ observer.C.T) @ observer.M.T
-        out["dhat"] = rec[:, n + n_obs :]
-    return out
+    C = np.eye(n) if observer is None else observer.C
+    return _closed_loop(plant, n, C, u_rows, np.asarray(x0, float), dt, n_steps, record_every, observer, s0)

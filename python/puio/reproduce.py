@@ -15,6 +15,7 @@ Two plants are used, and the metrics say which produced which figure:
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -228,7 +229,8 @@ def reproduce(out: str | Path = "puio-reproduce", *, dt: float = 0.01, verbose: 
             dhat0=d0,
             record_every=k,
         )
-        dev = SimulationResult(**{**r.__dict__, "d": r.d - np.array(d0), "dhat": r.dhat - np.array(d0)})
+        assert r.d is not None and r.dhat is not None
+        dev = dataclasses.replace(r, d=r.d - np.array(d0), dhat=r.dhat - np.array(d0))
         runs[name] = (
             r,
             dict(

@@ -234,20 +234,6 @@ def _compiled_descriptor(poly: PolytopicSystem) -> Any:
     return _core.DescriptorPlant(At, Bt, Rt, kt, s[:r].copy(), V, sched)
 
 
-def _consistent(poly: PolytopicSystem, x0: Array, u0: Array, d0: Array) -> Array:
-    """``x0`` with its algebraic part solved (the differential part ``V_1^T x0`` kept)."""
-    Us, _, Vt = np.linalg.svd(poly.E)
-    r, _ = numerical_rank(poly.E)
-    if r == poly.n_states:
-        return x0
-    f = poly.at(poly.weights(u=u0) if poly.n_vertices > 1 else np.ones(1))
-    At = Us.T @ f.A @ Vt.T
-    b = Us.T @ (f.B @ u0 + f.R @ d0 + f.k)
-    xi1 = (Vt @ x0)[:r]
-    xi2 = np.linalg.solve(At[r:, r:], -(At[r:, :r] @ xi1 + b[r:]))
-    return Vt.T @ np.concatenate([xi1, xi2])
-
-
 def _column_check_x0(x0: Array) -> None:
     if np.any((x0 < 0) | (x0 > 1)):
         i = int(np.argmax((x0 < 0) | (x0 > 1)))
@@ -403,7 +389,7 @@ def simulate(
             except np.linalg.LinAlgError:
                 x0a = np.zeros(nx)
         else:
-            x0a = _consistent(poly, as_array("x0", x0, shape=(nx,)), us[0], ds[0])
+            x0a = as_array("x0", x0, shape=(nx,))  # its algebraic part is solved by the compiled plant
         eigs = np.concatenate([v.finite_poles() for v in poly.vertices])
         if observer is not None and observer.C.shape != C.shape:
             raise DimensionError(f"the observer expects C of shape {observer.C.shape}, the plant has {C.shape}")
@@ -423,19 +409,15 @@ def simulate(
         if observer.n_inputs != us.shape[1]:
             raise DimensionError(f"the observer takes {observer.n_inputs} inputs, `u` has {us.shape[1]}")
         if check_step:
-            _check_step(dt, np.concatenate([np.linalg.eigvals(a) for a in observer.error_matrices()]), "observer")
+            _check_observer_step(dt, observer)
         cobs = _compiled_observer(observer)
     vs, used_seed = _noise(noise, p, n, seed)
     if observer is not None:
-        # y0 exactly as the compiled loop measures it (so that estimate() on the record matches)
-        y0 = _core.simulate(compiled, C, None, x0a, np.zeros(0), us, ds, vs, dt, 0, 1, False)[0, nx : nx + p]
-        z = _observer_start(observer, z0, xhat0, y0)
-        dh = (
-            np.zeros(observer.n_unknown_inputs)
-            if dhat0 is None
-            else as_array("dhat0", dhat0, shape=(observer.n_unknown_inputs,))
-        )
-        s0 = np.concatenate([z, dh])
+        # y0 exactly as the compiled loop measures it, algebraic part solved (so that estimate()
+        # on the record matches): a run of zero steps on the first input samples
+        first = None if vs is None else vs[:1]
+        y0 = _core.simulate(compiled, C, None, x0a, np.zeros(0), us[:1], ds[:1], first, dt, 0, 1, False)[0, nx : nx + p]
+        s0 = _observer_start(observer, z0, xhat0, dhat0, y0)
     t_core = time.perf_counter()
     with _progress(progress, n) as (every, callback):
         rec = _core.simulate(compiled, C, cobs, x0a, s0, us, ds, vs, dt, n, k, measurement == "held", every, callback)
@@ -501,12 +483,22 @@ def _progress(progress: Any, n_steps: int) -> Iterator[tuple[int, Any]]:
         bar.close()
 
 
-def _observer_start(obs: PIObserver, z0: Any, xhat0: Any, y0: Array) -> Array:
+def _observer_start(obs: PIObserver, z0: Any, xhat0: Any, dhat0: Any, y0: Array) -> Array:
+    """The observer's initial state ``[z; dhat]`` from ``z0`` or ``xhat0`` (not both; default
+    ``z0 = 0``) and ``dhat0`` (default 0), with ``y0`` the first measurement."""
     if z0 is not None and xhat0 is not None:
         raise ArgumentError("give the observer start as `z0` or as `xhat0`, not both")
     if xhat0 is not None:
-        return as_array("xhat0", xhat0, shape=(obs.n_states,)) - obs.M @ y0
-    return np.zeros(obs.n_states) if z0 is None else as_array("z0", z0, shape=(obs.n_states,))
+        z = as_array("xhat0", xhat0, shape=(obs.n_states,)) - obs.M @ y0
+    else:
+        z = np.zeros(obs.n_states) if z0 is None else as_array("z0", z0, shape=(obs.n_states,))
+    l_ = obs.n_unknown_inputs
+    dh = np.zeros(l_) if dhat0 is None else as_array("dhat0", dhat0, shape=(l_,))
+    return np.concatenate([z, dh])
+
+
+def _check_observer_step(dt: float, obs: PIObserver) -> None:
+    _check_step(dt, np.concatenate([np.linalg.eigvals(a) for a in obs.error_matrices()]), "observer")
 
 
 def estimate(
@@ -596,18 +588,13 @@ def estimate(
     us = sample("u", u, width=observer.n_inputs, n_steps=n, dt=dt)
     k = record_every_arg(record_every, n)
     if check_step:
-        _check_step(dt, np.concatenate([np.linalg.eigvals(a) for a in observer.error_matrices()]), "observer")
-    z = _observer_start(observer, z0, xhat0, ya[0])
-    dh = (
-        np.zeros(observer.n_unknown_inputs)
-        if dhat0 is None
-        else as_array("dhat0", dhat0, shape=(observer.n_unknown_inputs,))
-    )
+        _check_observer_step(dt, observer)
+    s0 = _observer_start(observer, z0, xhat0, dhat0, ya[0])
     t_start = time.perf_counter()
     cobs = _compiled_observer(observer)
     t_core = time.perf_counter()
     with _progress(progress, n) as (every, callback):
-        rec = _core.estimate(cobs, np.concatenate([z, dh]), us, ya, dt, n, k, every, callback)
+        rec = _core.estimate(cobs, s0, us, ya, dt, n, k, every, callback)
     t_core = time.perf_counter() - t_core
     p, nn, l_ = observer.n_outputs, observer.n_states, observer.n_unknown_inputs
     idx = np.arange(rec.shape[0]) * k

@@ -627,7 +627,7 @@ impl PyObserver {
             let inner =
                 PiObserver::new(shape, &nv, &gv, &lv, &hv, &vec2(&uk).0, &pv, &vec2(&c).0, &vec2(&m).0)
                     .map_err(|e| to_py(py, e))?;
-            ObserverPart::new(inner.clone(), scheduler.inner.clone()).map_err(|e| to_py(py, e))?;
+            ObserverPart::check(&inner, &scheduler.inner).map_err(|e| to_py(py, e))?;
             Ok(PyObserver { inner, sched: scheduler.inner.clone() })
         })
     }

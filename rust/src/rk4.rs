@@ -12,7 +12,8 @@ pub trait Ode {
     /// `dx = f(t, x)` during step `step` (inputs of that step).
     fn rhs(&mut self, t: f64, step: usize, x: &[f64], dx: &mut [f64]) -> Result<()>;
     /// Called once at the start of each step with the state there, before the RK4 stages
-    /// (default: nothing). A sampled-data part of the system reads its inputs here.
+    /// (default: nothing). The first `rhs` call of the step that follows is at this same state
+    /// (RK4's first stage), so a sampled-data part can take its samples there.
     fn begin_step(&mut self, _t: f64, _step: usize, _x: &[f64]) -> Result<()> {
         Ok(())
     }

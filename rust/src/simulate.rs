@@ -89,6 +89,14 @@ pub struct ObserverPart {
 
 impl ObserverPart {
     pub fn new(obs: PiObserver, sched: Scheduler) -> Result<Self> {
+        Self::check(&obs, &sched)?;
+        let work = obs.work();
+        let j = obs.shape().j;
+        Ok(ObserverPart { obs, sched, work, wt: vec![0.0; j] })
+    }
+
+    /// Whether `sched` fits `obs`: one weight per vertex, signals within `u` and `y`.
+    pub fn check(obs: &PiObserver, sched: &Scheduler) -> Result<()> {
         let s = obs.shape();
         if sched.n_vertices() != s.j {
             return Err(Error::invalid(
@@ -96,9 +104,7 @@ impl ObserverPart {
                 format!("a scheduler with {} vertices, got {}", s.j, sched.n_vertices()),
             ));
         }
-        sched.check_signals(s.nu, s.p)?;
-        let work = obs.work();
-        Ok(ObserverPart { obs, sched, work, wt: vec![0.0; s.j] })
+        sched.check_signals(s.nu, s.p)
     }
 }
 
@@ -153,6 +159,9 @@ pub struct ClosedLoop {
     x: Vec<f64>,
     y: Vec<f64>,
     y_held: Vec<f64>,
+    /// Set at the start of each step: the next stage (RK4's first, at the step-start state) takes
+    /// the held measurement, so holding costs no extra plant evaluation.
+    take_held: bool,
     dx: Vec<f64>,
 }
 
@@ -237,6 +246,7 @@ impl ClosedLoop {
             x: vec![0.0; nx],
             y: vec![0.0; p],
             y_held: vec![0.0; p],
+            take_held: false,
             dx: vec![0.0; np],
         })
     }
@@ -290,11 +300,8 @@ impl Ode for ClosedLoop {
         self.np + self.obs.as_ref().map_or(0, |o| o.obs.dim())
     }
 
-    fn begin_step(&mut self, _t: f64, step: usize, s: &[f64]) -> Result<()> {
-        if self.held && self.obs.is_some() {
-            self.measure(step, s, None, true)?;
-            self.y_held.copy_from_slice(&self.y);
-        }
+    fn begin_step(&mut self, _t: f64, _step: usize, _s: &[f64]) -> Result<()> {
+        self.take_held = self.held && self.obs.is_some();
         Ok(())
     }
 
@@ -302,9 +309,14 @@ impl Ode for ClosedLoop {
     fn rhs(&mut self, _t: f64, step: usize, s: &[f64], ds: &mut [f64]) -> Result<()> {
         let np = self.np;
         let (dplant, dobs) = ds.split_at_mut(np);
-        // y is needed per stage only by a continuous-time observer
-        let with_y = self.obs.is_some() && !self.held;
+        // y is needed at every stage by a continuous-time observer, and at the first stage of a
+        // step (the step-start state) by a sampled-data one, which holds it over the step
+        let with_y = self.obs.is_some() && (!self.held || self.take_held);
         self.measure(step, s, Some(dplant), with_y)?;
+        if self.take_held {
+            self.y_held.copy_from_slice(&self.y);
+            self.take_held = false;
+        }
         if let Some(o) = &mut self.obs {
             let y = if self.held { &self.y_held } else { &self.y };
             let u = self.u.at(step);

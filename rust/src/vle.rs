@@ -79,6 +79,17 @@ pub struct VlePoint {
 }
 
 impl Vle {
+    /// Ethanol (light) – water at 1 atm: Van Laar A12 = 1.6798, A21 = 0.9227, Antoine constants in
+    /// mmHg and degC (the same preset, with its sources, as `puio.ethanol_water()` in Python).
+    pub fn ethanol_water() -> Vle {
+        Vle::ModifiedRaoult {
+            light: Antoine { a: 8.20417, b: 1642.89, c: 230.300 },
+            heavy: Antoine { a: 8.07131, b: 1730.63, c: 233.426 },
+            activity: VanLaar { a12: 1.6798, a21: 0.9227 },
+            pressure: 760.0,
+        }
+    }
+
     /// Validates the constants.
     pub fn check(&self) -> Result<()> {
         match self {
@@ -240,15 +251,6 @@ fn raoult(x: f64, t_guess: f64, l: &Antoine, h: &Antoine, act: &VanLaar, p: f64)
 mod tests {
     use super::*;
 
-    fn ethanol_water() -> Vle {
-        Vle::ModifiedRaoult {
-            light: Antoine { a: 8.20417, b: 1642.89, c: 230.300 },
-            heavy: Antoine { a: 8.07131, b: 1730.63, c: 233.426 },
-            activity: VanLaar { a12: 1.6798, a21: 0.9227 },
-            pressure: 760.0,
-        }
-    }
-
     #[test]
     fn constant_volatility_derivative_matches_finite_difference() {
         let v = Vle::ConstantVolatility { alpha: 2.5 };
@@ -265,7 +267,7 @@ mod tests {
 
     #[test]
     fn bubble_point_converges_on_all_of_0_1_and_satisfies_the_equation() {
-        let v = ethanol_water();
+        let v = Vle::ethanol_water();
         let Vle::ModifiedRaoult { light, heavy, activity, pressure } = v.clone() else { unreachable!() };
         for i in 0..=1000 {
             let x = i as f64 / 1000.0;
@@ -285,7 +287,7 @@ mod tests {
 
     #[test]
     fn raoult_derivative_matches_finite_difference() {
-        let v = ethanol_water();
+        let v = Vle::ethanol_water();
         for i in 1..100 {
             let x = i as f64 / 100.0;
             let h = 1e-6;
@@ -299,7 +301,7 @@ mod tests {
     fn bad_constants_are_rejected() {
         assert!(Vle::ConstantVolatility { alpha: 1.0 }.check().is_err());
         assert!(Vle::ConstantVolatility { alpha: f64::NAN }.check().is_err());
-        let Vle::ModifiedRaoult { light, heavy, .. } = ethanol_water() else { unreachable!() };
+        let Vle::ModifiedRaoult { light, heavy, .. } = Vle::ethanol_water() else { unreachable!() };
         let bad =
             Vle::ModifiedRaoult { light, heavy, activity: VanLaar { a12: 1.0, a21: -1.0 }, pressure: 760.0 };
         assert!(bad.check().is_err());
@@ -310,6 +312,6 @@ mod tests {
             pressure: 760.0,
         };
         assert!(swapped.check().is_err());
-        assert!(ethanol_water().eval(1.5, f64::NAN).is_err());
+        assert!(Vle::ethanol_water().eval(1.5, f64::NAN).is_err());
     }
 }

@@ -21,21 +21,12 @@ fn any_f64() -> impl Strategy<Value = f64> {
     ]
 }
 
-fn ethanol_water() -> Vle {
-    Vle::ModifiedRaoult {
-        light: Antoine { a: 8.20417, b: 1642.89, c: 230.300 },
-        heavy: Antoine { a: 8.07131, b: 1730.63, c: 233.426 },
-        activity: VanLaar { a12: 1.6798, a21: 0.9227 },
-        pressure: 760.0,
-    }
-}
-
 proptest! {
     #![proptest_config(ProptestConfig { cases: 2000, ..ProptestConfig::default() })]
 
     #[test]
     fn vle_eval_is_finite_or_an_error(x in any_f64(), guess in any_f64(), alpha in any_f64()) {
-        for v in [ethanol_water(), Vle::ConstantVolatility { alpha }] {
+        for v in [Vle::ethanol_water(), Vle::ConstantVolatility { alpha }] {
             if v.check().is_err() {
                 continue;
             }
@@ -67,7 +58,7 @@ proptest! {
         u in prop::collection::vec(any_f64(), 0..4), d in prop::collection::vec(any_f64(), 0..4),
         hold in any_f64(), raoult in any::<bool>(),
     ) {
-        let vle = if raoult { ethanol_water() } else { Vle::ConstantVolatility { alpha: 1.5 } };
+        let vle = if raoult { Vle::ethanol_water() } else { Vle::ConstantVolatility { alpha: 1.5 } };
         let Ok(col) = Column::new(n, feed, &[hold], vle) else { return Ok(()) };
         if col.check_args(&x, &u, &d).is_err() {
             return Ok(());
