@@ -26,7 +26,8 @@ from .io import load, load_observer, save
 from .observer import PIObserver, design_observer, observer_gain_matrices
 from .polytopic import MultilinearScheduler, PolytopicSystem
 from .reduction import ModelComparison, ReducedColumn, compare_models
-from .simulate import SimulationResult, estimate, rk4_max_step, simulate
+from .result import SimulationResult
+from .simulate import estimate, rk4_max_step, simulate
 from .vle import Antoine, ConstantVolatility, ModifiedRaoult, VanLaar, ethanol_water
 
 __all__ = [

@@ -15,7 +15,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from .errors import ArgumentError
-from .simulate import SimulationResult, simulate
+from .result import SimulationResult
+from .simulate import simulate
 
 __all__ = ["ScenarioFailure", "simulate_many"]
 

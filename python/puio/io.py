@@ -19,7 +19,7 @@ from .descriptor import DescriptorSystem
 from .errors import ArgumentError
 from .observer import Guarantees, PIObserver
 from .polytopic import MultilinearScheduler, PolytopicSystem
-from .simulate import SimulationResult
+from .result import SimulationResult
 
 __all__ = ["save", "load", "load_observer", "FORMAT", "VERSION"]
 

@@ -27,7 +27,8 @@ from . import examples as ex
 from .column import Column
 from .observer import PIObserver, design_observer
 from .reduction import compare_models
-from .simulate import SimulationResult, simulate
+from .result import SimulationResult
+from .simulate import simulate
 from .vle import ethanol_water
 
 __all__ = ["reproduce", "OWN_BOX", "OWN_SCENARIO"]
