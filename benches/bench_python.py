@@ -132,8 +132,9 @@ def benchmark_column(rows, quick: bool) -> None:
     dt, t_end = 0.01, 200.0
     n = int(round(t_end / dt))
     every = 100  # every minute
-    t, x = col.integrate(x0, t_end=t_end, dt=dt, u=u, d=D41, record_every=every)
-    _, x_fine = col.integrate(x0, t_end=t_end, dt=dt / 4, u=u, d=D41, record_every=4 * every)
+    run = col.integrate(x0, t_end=t_end, dt=dt, u=u, d=D41, record_every=every)
+    t, x = run.t, run.x
+    x_fine = col.integrate(x0, t_end=t_end, dt=dt / 4, u=u, d=D41, record_every=4 * every).x
     err_rk4 = float(np.abs(x - x_fine).max())
     tp = best_of(lambda: col.integrate(x0, t_end=t_end, dt=dt, u=u, d=D41, record_every=every), 5)
     steps_np = 200 if quick else 2000
@@ -160,7 +161,7 @@ def benchmark_column(rows, quick: bool) -> None:
     # whose error is no larger than solve_ivp's (errors against RK4 at dt / 4 on the same records).
     puio_err = {}
     for h in (0.01, 0.02, 0.05, 0.1, 0.2, 0.25):
-        _, xh = col.integrate(x0, t_end=t_end, dt=h, u=u, d=D41, record_every=int(round(1.0 / h)))
+        xh = col.integrate(x0, t_end=t_end, dt=h, u=u, d=D41, record_every=int(round(1.0 / h))).x
         puio_err[h] = float(np.abs(xh - x_fine).max())
     for method in ("RK45", "LSODA"):
         for rtol in (1e-6,) if quick else (1e-6, 1e-9):

@@ -7,10 +7,9 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use puio::rk4::Signal;
-use puio::{descriptor::DescriptorWork, Column, Source, Vle, VleProfile};
 use puio::{
-    ClosedLoop, DescriptorPlant, ObserverPart, ObserverShape, Ode, PiObserver, Plant, PlantShape, Rk4,
-    Scheduler,
+    ClosedLoop, Column, ColumnModel, DescriptorModel, DescriptorPlant, ObserverShape, Ode, PiObserver,
+    PlantShape, PolytopicObserver, Rk4, Scheduler, Source, Vle,
 };
 use std::hint::black_box;
 
@@ -91,14 +90,12 @@ fn bench(c: &mut Criterion) {
         g.bench_with_input(BenchmarkId::new("update", n), &n, |b, _| {
             b.iter(|| obs.rhs(black_box(&w), &s, &[0.01, -0.02], &[0.1, 0.2], &mut work, &mut ds))
         });
-        let pw: DescriptorWork = plant.work();
-        let plant_part =
-            Plant::Descriptor { plant: plant.clone(), sched: scheduler(), work: pw, wt: vec![0.0; 4] };
-        let obs_part = ObserverPart::new(obs.clone(), scheduler()).unwrap();
+        let plant_part = DescriptorModel::new(plant.clone(), scheduler()).unwrap();
+        let obs_part = PolytopicObserver::new(obs.clone(), scheduler()).unwrap();
         let mut lp = ClosedLoop::new(
             plant_part,
             Some(obs_part),
-            cmat.clone(),
+            &cmat,
             Signal::constant(&[0.05, -0.05]),
             Signal::constant(&[0.01, 0.0]),
             None,
@@ -129,12 +126,12 @@ fn bench(c: &mut Criterion) {
             &filled(n * p, &mut seed, 0.1),
         )
         .unwrap();
-        let part = ObserverPart::new(obs, scheduler()).unwrap();
-        let plant = Plant::Column { col, prof: VleProfile::new(n) };
+        let part = PolytopicObserver::new(obs, scheduler()).unwrap();
+        let plant = ColumnModel::new(col);
         let mut lp = ClosedLoop::new(
             plant,
             Some(part),
-            selection(n, p),
+            &selection(n, p),
             Signal::constant(&[0.05, 0.1]),
             Signal::constant(&[1.0, 0.5]),
             None,

@@ -49,7 +49,7 @@ def test_ethanol_water_has_its_azeotrope_near_089():
 
 
 def _column_solution(col, x0, u, d, dt, t_end=2.0):
-    _, x = col.integrate(x0, t_end=t_end, dt=dt, u=u, d=d, record_every=int(round(t_end / dt)))
+    x = col.integrate(x0, t_end=t_end, dt=dt, u=u, d=d, record_every=int(round(t_end / dt))).x
     return x[-1]
 
 
@@ -75,7 +75,7 @@ def test_compiled_rk4_matches_numpy_rk4(rng, vle_name):
     steps, dt = 200, 0.01
     u = np.column_stack([np.linspace(2.0, 2.2, steps), np.full(steps, 2.6)])
     d = np.array([1.0, 0.5])
-    _, got = col.integrate(x0, t_end=steps * dt, dt=dt, u=u, d=d, record_every=10)
+    got = col.integrate(x0, t_end=steps * dt, dt=dt, u=u, d=d, record_every=10).x
     want = reference.rk4(lambda t, s, x: reference.column_rhs(vle, feed, holdup, x, u[s], d), x0, dt, steps, 10)
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
 
@@ -89,7 +89,7 @@ def test_theorem1_i_state_stays_in_unit_box(rng, vle_name):
         starts = [rng.uniform(0, 1, n), np.zeros(n), np.ones(n), rng.integers(0, 2, n).astype(float)]
         for x0 in starts:
             u, d = feasible_inputs(rng)
-            _, x = col.integrate(x0, t_end=50.0, dt=0.01, u=u, d=d, record_every=10)
+            x = col.integrate(x0, t_end=50.0, dt=0.01, u=u, d=d, record_every=10).x
             assert x.min() >= -1e-9 and x.max() <= 1 + 1e-9, (x.min(), x.max())
 
 
@@ -118,7 +118,7 @@ def test_sampled_callable_and_constant_inputs_agree():
     col = puio.Column(5, 3, 0.5, puio.ConstantVolatility(1.5))
     x0 = np.linspace(0.9, 0.1, 5)
     kw = dict(t_end=1.0, dt=0.01, d=[1.0, 0.5])
-    _, a = col.integrate(x0, u=[2.0, 2.5], **kw)
-    _, b = col.integrate(x0, u=lambda t: [2.0, 2.5], **kw)
-    _, c = col.integrate(x0, u=np.tile([2.0, 2.5], (100, 1)), **kw)
+    a = col.integrate(x0, u=[2.0, 2.5], **kw).x
+    b = col.integrate(x0, u=lambda t: [2.0, 2.5], **kw).x
+    c = col.integrate(x0, u=np.tile([2.0, 2.5], (100, 1)), **kw).x
     assert np.array_equal(a, b) and np.array_equal(a, c)

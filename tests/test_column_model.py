@@ -32,7 +32,7 @@ def test_long_integration_reaches_the_same_steady_state(rng, vle):
         u, d = np.array([1.5, 2.0]), np.array([1.0, 0.5])
         xs = col.steady_state(u, d)
         for x0 in (np.zeros(n), np.ones(n), rng.uniform(0, 1, n)):
-            _, x = col.integrate(x0, t_end=600.0, dt=0.02, u=u, d=d, record_every=30000)
+            x = col.integrate(x0, t_end=600.0, dt=0.02, u=u, d=d, record_every=30000).x
             np.testing.assert_allclose(x[-1], xs, atol=1e-8)
 
 
@@ -86,7 +86,7 @@ def test_reduction_structure_and_steady_state(rng):
         guess[np.array(red.algebraic_trays) - 1] = 0.5
         np.testing.assert_allclose(red.solve_algebraic(guess, u, d), xs, atol=1e-10)
         # ... and the reduced DAE integrated from elsewhere settles there too.
-        _, x = red.integrate(np.full(n, 0.5), t_end=400.0, dt=0.05, u=u, d=d, record_every=8000)
+        x = red.integrate(np.full(n, 0.5), t_end=400.0, dt=0.05, u=u, d=d, record_every=8000).x
         np.testing.assert_allclose(x[-1], xs, atol=1e-7)
         alg = np.array(red.algebraic_trays) - 1
         assert np.max(np.abs(col.balances(x[-1], u, d)[alg])) < 1e-10

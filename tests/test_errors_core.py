@@ -69,10 +69,15 @@ def test_compiled_core_validates_on_its_own():
     col = _core.Column(5, 2, np.ones(1), vle)
     with pytest.raises(puio.ArgumentError, match="x"):
         col.rhs(np.ones(3), np.ones(2), np.ones(2))
+    x0, u, c = np.full(5, 0.5), np.ones((1, 2)), np.zeros((0, 5))
     with pytest.raises(puio.ArgumentError, match="dt"):
-        col.integrate(np.full(5, 0.5), 0.0, -1.0, 10, 1, np.ones((1, 2)), np.ones((1, 2)))
+        _core.simulate(col, c, None, x0, u, u, None, -1.0, 10, 1, False)
     with pytest.raises(puio.ArgumentError, match="record_every"):
-        col.integrate(np.full(5, 0.5), 0.0, 0.1, 10, 0, np.ones((1, 2)), np.ones((1, 2)))
+        _core.simulate(col, c, None, x0, u, u, None, 0.1, 10, 0, False)
+    with pytest.raises(puio.ArgumentError, match="x0"):
+        _core.simulate(col, c, None, np.r_[x0[:4], 1.5], u, u, None, 0.1, 10, 1, False)
+    with pytest.raises(puio.ArgumentError, match="plant"):
+        _core.simulate("not a plant", c, None, x0, u, u, None, 0.1, 10, 1, False)
 
 
 def test_no_rust_panic_reaches_python():

@@ -9,8 +9,10 @@ from __future__ import annotations
 
 from . import errors, examples, reference
 from ._core import __version__
+from ._stability import rk4_max_step
 from .batch import ScenarioFailure, simulate_many
 from .column import Column
+from .compare import ModelComparison, compare_models
 from .descriptor import Check, DescriptorSystem, Report
 from .errors import (
     ArgumentError,
@@ -25,9 +27,9 @@ from .errors import (
 from .io import load, load_observer, save
 from .observer import PIObserver, design_observer, observer_gain_matrices
 from .polytopic import MultilinearScheduler, PolytopicSystem
-from .reduction import ModelComparison, ReducedColumn, compare_models
+from .reduction import ReducedColumn
 from .result import SimulationResult
-from .simulate import estimate, rk4_max_step, simulate
+from .simulate import estimate, simulate
 from .vle import Antoine, ConstantVolatility, ModifiedRaoult, VanLaar, ethanol_water
 
 __all__ = [

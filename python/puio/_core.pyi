@@ -1,4 +1,4 @@
-"""Type stubs of the compiled core ``puio._core`` (see rust/src/python.rs)."""
+"""Type stubs of the compiled core ``puio._core`` (see rust/src/python/)."""
 
 from collections.abc import Callable
 from typing import final
@@ -43,7 +43,6 @@ class Column:
     def rhs(self, x: _F, u: _F, d: _F) -> _F: ...
     def balances(self, x: _F, u: _F, d: _F) -> tuple[_F, _F, _F, _F]: ...
     def balance_jacobians(self, x: _F, u: _F, d: _F) -> tuple[_F, _F, _F]: ...
-    def integrate(self, x0: _F, t0: float, dt: float, n_steps: int, record_every: int, u: _F, d: _F) -> _F: ...
     @staticmethod
     def _panic_for_test() -> None: ...
 
@@ -51,7 +50,6 @@ class Column:
 class ReducedColumn:
     def __new__(cls, column: Column, e: _F) -> Self: ...
     def solve_algebraic(self, x: _F, u: _F, d: _F) -> _F: ...
-    def integrate(self, x0: _F, t0: float, dt: float, n_steps: int, record_every: int, u: _F, d: _F) -> _F: ...
 
 @final
 class Scheduler:
@@ -80,25 +78,29 @@ def simulate(
     c: _F,
     observer: Observer | None,
     x0: _F,
-    s0: _F,
     u: _F,
     d: _F,
     noise: _F | None,
     dt: float,
     n_steps: int,
-    record_every: int,
+    every: int,
     held: bool,
+    z0: _F | None = None,
+    xhat0: _F | None = None,
+    dhat0: _F | None = None,
     progress_every: int = 0,
     progress: Callable[[int], object] | None = None,
 ) -> _F: ...
 def estimate(
     observer: Observer,
-    s0: _F,
     u: _F,
     y: _F,
     dt: float,
     n_steps: int,
-    record_every: int,
+    every: int,
+    z0: _F | None = None,
+    xhat0: _F | None = None,
+    dhat0: _F | None = None,
     progress_every: int = 0,
     progress: Callable[[int], object] | None = None,
 ) -> _F: ...

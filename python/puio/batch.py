@@ -14,6 +14,7 @@ from concurrent.futures import Executor, Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
+from ._progress import tqdm_bar
 from .errors import ArgumentError
 from .result import SimulationResult
 from .simulate import simulate
@@ -88,7 +89,7 @@ def simulate_many(
         raise ArgumentError(f"`max_workers` must be an integer >= 1, got {max_workers!r}")
     own = executor is None
     pool: Executor = executor if executor is not None else ThreadPoolExecutor(max_workers or os.cpu_count() or 1)
-    bar = _progress_bar(len(items)) if progress and len(items) > 1 else None
+    bar = tqdm_bar(len(items), "puio.simulate_many", "scenario") if progress and len(items) > 1 else None
     try:
         futures: list[Future] = [pool.submit(_run, sc) for sc in items]
         if bar is not None:
@@ -106,11 +107,3 @@ def simulate_many(
             bar.close()
         if own:
             pool.shutdown(wait=True)
-
-
-def _progress_bar(total: int) -> Any:
-    try:
-        from tqdm.auto import tqdm
-    except ImportError:
-        return None
-    return tqdm(total=total, desc="puio.simulate_many", unit="scenario")

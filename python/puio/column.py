@@ -9,13 +9,18 @@ molar overflow: ``L`` above the feed tray, ``L + F`` from it down, ``D = V - L``
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import _core
-from ._signals import SignalLike, record_every_arg, sample, step_grid
+from . import _core, _run
+from ._signals import SignalLike
 from ._validate import as_array, integer
 from .errors import ArgumentError, ConvergenceError, DimensionError, ModelError
+from .reduction import ReducedColumn
+from .result import SimulationResult
 from .vle import ConstantVolatility, ModifiedRaoult
 
 __all__ = ["Column"]
@@ -133,9 +138,18 @@ class Column:
         return self._core.balances(self._x(x), self._u(u), self._d(d))[0]
 
     def integrate(
-        self, x0: ArrayLike, *, t_end: float, dt: float, u: SignalLike, d: SignalLike, record_every: int = 1
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Integrates the column by fixed-step RK4 in the compiled core (GIL released).
+        self,
+        x0: ArrayLike,
+        *,
+        t_end: float,
+        dt: float,
+        u: SignalLike,
+        d: SignalLike,
+        record_every: int = 1,
+        progress: bool | Callable[[int], Any] = False,
+    ) -> SimulationResult:
+        """Integrates the column by fixed-step RK4 in the compiled core (GIL released), through the
+        same compiled loop as :func:`puio.simulate` (without an observer).
 
         Parameters
         ----------
@@ -149,29 +163,26 @@ class Column:
             ``n_steps + 1``) rows. Held constant over each step.
         record_every : int
             Record every k-th step (the initial state is always recorded).
+        progress : bool or callable
+            As in :func:`puio.simulate`.
 
         Returns
         -------
-        t : ndarray, shape (n_steps // record_every + 1,)
-        x : ndarray, shape (len(t), N)
+        SimulationResult
+            ``t`` of shape ``(n_steps // record_every + 1,)`` and ``x`` of shape ``(len(t), N)``;
+            ``y`` has no columns, ``xhat`` and ``dhat`` are None.
 
         Examples
         --------
         >>> col = Column(5, 3, 0.5, ConstantVolatility(1.5))
-        >>> t, x = col.integrate([0.5] * 5, t_end=1.0, dt=0.01, u=[2.0, 2.5], d=[1.0, 0.5], record_every=50)
-        >>> t.tolist(), x.shape
+        >>> res = col.integrate([0.5] * 5, t_end=1.0, dt=0.01, u=[2.0, 2.5], d=[1.0, 0.5], record_every=50)
+        >>> res.t.tolist(), res.x.shape
         ([0.0, 0.5, 1.0], (3, 5))
         """
-        x0a = self._x(x0, "x0")
-        if np.any((x0a < 0) | (x0a > 1)):
-            raise ArgumentError(f"`x0` must hold mole fractions in [0, 1], got min {x0a.min()}, max {x0a.max()}")
-        _, dt, n = step_grid(t_end, dt)
-        k = record_every_arg(record_every, n)
-        us = sample("u", u, width=2, n_steps=n, dt=dt)
-        ds = sample("d", d, width=2, n_steps=n, dt=dt)
-        x = self._core.integrate(x0a, 0.0, dt, n, k, us, ds)
-        t = np.arange(x.shape[0], dtype=np.float64) * (k * dt)
-        return t, x
+        g = _run.grid(t_end, dt, u, d, widths=(2, 2), record_every=record_every)
+        x = self._x(x0, "x0")
+        C = np.zeros((0, self.trays))
+        return _run.run(self._core, g, x, C=C, progress=progress, info=dict(plant="Column", observer=None))
 
     def check_operating_point(self, u: ArrayLike, d: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``(u, d)`` checked for feasibility: ``L > 0``, ``F > 0``, ``L < V < L + F``, ``zF`` in [0, 1].
@@ -263,7 +274,7 @@ class Column:
         dt = 0.5 / float(np.max(np.abs(np.diag(J))))
         flows = min(ua[1] - ua[0], ua[0] + da[0] - ua[1])
         steps = int(min(2e6, max(1e3, 30 * self.holdup.sum() / flows / dt)))
-        _, xs = self.integrate(x, t_end=steps * dt, dt=dt, u=ua, d=da, record_every=steps)
+        xs = np.asarray(self.integrate(x, t_end=steps * dt, dt=dt, u=ua, d=da, record_every=steps).x)
         return self._continuation(xs[-1], ua, da, tol, max_iter)
 
     def _continuation(self, x, ua, da, tol, max_iter):
@@ -313,7 +324,7 @@ class Column:
             f"steady state not found in {max_iter} iterations: residual max|g| = {np.max(np.abs(f * self.holdup)):.3e}"
         )
 
-    def reduce(self, dynamic_trays: ArrayLike | None = None):
+    def reduce(self, dynamic_trays: ArrayLike | None = None) -> ReducedColumn:
         """The singular-perturbation (descriptor) model with the given trays kept dynamic.
 
         See :class:`puio.ReducedColumn` for how the holdups are aggregated.
@@ -330,6 +341,4 @@ class Column:
         >>> red.dynamic_trays, np.diag(red.E).tolist()
         ([1, 3, 5], [0.75, 0.0, 1.0, 0.0, 0.75])
         """
-        from .reduction import ReducedColumn
-
         return ReducedColumn(self, dynamic_trays)

@@ -3,21 +3,24 @@ into descriptor systems and polytopic LPV models."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import _core
-from ._signals import SignalLike, record_every_arg, sample, step_grid
+from . import _core, _run
+from ._signals import SignalLike
 from ._validate import as_array, integer
-from .column import Column
 from .descriptor import DescriptorSystem
 from .errors import ArgumentError, ModelError
 from .polytopic import MultilinearScheduler, PolytopicSystem
+from .result import SimulationResult
 
-__all__ = ["ReducedColumn", "aggregate_holdups", "ModelComparison", "compare_models"]
+if TYPE_CHECKING:  # annotations only: a Column builds its ReducedColumn, not the reverse
+    from .column import Column
+
+__all__ = ["ReducedColumn", "aggregate_holdups"]
 
 Array = NDArray[np.float64]
 
@@ -64,7 +67,7 @@ class ReducedColumn:
     """
 
     def __init__(self, column: Column, dynamic_trays: ArrayLike | None = None) -> None:
-        if not isinstance(column, Column):
+        if not isinstance(getattr(column, "_core", None), _core.Column):
             raise ArgumentError("`column` must be a puio.Column")
         n = column.trays
         if dynamic_trays is None:
@@ -118,22 +121,41 @@ class ReducedColumn:
         return self._core.solve_algebraic(self.column._x(x), self.column._u(u), self.column._d(d))
 
     def integrate(
-        self, x0: ArrayLike, *, t_end: float, dt: float, u: SignalLike, d: SignalLike, record_every: int = 1
-    ) -> tuple[Array, Array]:
-        """RK4 of the dynamic trays, the algebraic trays solved at every stage (compiled).
+        self,
+        x0: ArrayLike,
+        *,
+        t_end: float,
+        dt: float,
+        u: SignalLike,
+        d: SignalLike,
+        record_every: int = 1,
+        progress: bool | Callable[[int], Any] = False,
+    ) -> SimulationResult:
+        """RK4 of the dynamic trays, the algebraic trays solved at every stage, through the same
+        compiled loop as :func:`puio.simulate` (without an observer).
 
-        ``x0`` gives the dynamic trays' start (its algebraic entries are only the first guess).
-        Returns ``(t, x)`` with the full tray states.
+        Parameters
+        ----------
+        x0 : array_like, shape (N,)
+            Start of the dynamic trays (its algebraic entries are only the first guess), in [0, 1].
+        t_end, dt : float
+            Horizon and step in minutes; ``t_end`` must be a whole number of steps.
+        u, d : array_like or callable
+            As in :meth:`puio.Column.integrate`.
+        record_every : int
+            Record every k-th step (the initial state is always recorded).
+        progress : bool or callable
+            As in :func:`puio.simulate`.
+
+        Returns
+        -------
+        SimulationResult
+            With ``x`` the full tray states (algebraic trays solved).
         """
-        x0a = self.column._x(x0, "x0")
-        if np.any((x0a < 0) | (x0a > 1)):
-            raise ArgumentError("`x0` must hold mole fractions in [0, 1]")
-        _, dt, n = step_grid(t_end, dt)
-        k = record_every_arg(record_every, n)
-        us = sample("u", u, width=2, n_steps=n, dt=dt)
-        ds = sample("d", d, width=2, n_steps=n, dt=dt)
-        x = self._core.integrate(x0a, 0.0, dt, n, k, us, ds)
-        return np.arange(x.shape[0], dtype=np.float64) * (k * dt), x
+        g = _run.grid(t_end, dt, u, d, widths=(2, 2), record_every=record_every)
+        x = self.column._x(x0, "x0")
+        C = np.zeros((0, self.trays))
+        return _run.run(self._core, g, x, C=C, progress=progress, info=dict(plant="ReducedColumn", observer=None))
 
     def _output_matrix(self, measured: Sequence[int] | None) -> Array:
         meas = (
@@ -199,59 +221,3 @@ class ReducedColumn:
 
     def __repr__(self) -> str:
         return f"ReducedColumn(trays={self.trays}, dynamic_trays={self.dynamic_trays})"
-
-
-@dataclass(frozen=True)
-class ModelComparison:
-    """Open-loop trajectories of the full, reduced and LPV models on the same inputs (paper's Fig. 3)."""
-
-    t: Array
-    full: Array
-    reduced: Array
-    lpv: Array
-    rms: dict
-    peak: dict
-
-
-def compare_models(
-    reduced: ReducedColumn,
-    polytope: PolytopicSystem,
-    *,
-    t_end: float,
-    dt: float,
-    u: SignalLike,
-    d: SignalLike,
-    x0: ArrayLike | None = None,
-    record_every: int = 1,
-) -> ModelComparison:
-    """Simulates the full nonlinear column, the reduced nonlinear (DAE) column and the LPV model
-    (with its affine terms, in absolute variables) on the same inputs from the same start, and
-    measures the reduced and LPV models against the full one (RMS and peak over all trays and
-    samples). ``x0`` defaults to the steady state at the first input sample.
-
-    Examples
-    --------
-    >>> import puio
-    >>> col = puio.Column(5, 3, 0.5, puio.ConstantVolatility(2.0))
-    >>> red = col.reduce()
-    >>> poly = red.polytope(L=(1.4, 1.6), V=(1.9, 2.1), d=(1.0, 0.5))
-    >>> step = lambda t: [1.5 if t < 5 else 1.55, 2.0]
-    >>> cmp = puio.compare_models(red, poly, t_end=20.0, dt=0.01, u=step, d=[1.0, 0.5], record_every=100)
-    >>> cmp.full.shape, bool(0 < cmp.rms["lpv"] < 1e-2), bool(0 < cmp.rms["reduced"] < 1e-2)
-    ((21, 5), True, True)
-    """
-    from .simulate import simulate
-
-    col = reduced.column
-    _, dt, n = step_grid(t_end, dt)
-    k = record_every_arg(record_every, n)
-    us = sample("u", u, width=2, n_steps=n, dt=dt)
-    ds = sample("d", d, width=2, n_steps=n, dt=dt)
-    x0a = col.steady_state(us[0], ds[0]) if x0 is None else col._x(x0, "x0")
-    t, xf = col.integrate(x0a, t_end=t_end, dt=dt, u=us, d=ds, record_every=k)
-    _, xr = reduced.integrate(x0a, t_end=t_end, dt=dt, u=us, d=ds, record_every=k)
-    xl = simulate(polytope, t_end=t_end, dt=dt, u=us, d=ds, x0=x0a, record_every=k).x
-    assert xl is not None
-    rms = {name: float(np.sqrt(np.mean((x - xf) ** 2))) for name, x in (("reduced", xr), ("lpv", xl))}
-    peak = {name: float(np.max(np.abs(x - xf))) for name, x in (("reduced", xr), ("lpv", xl))}
-    return ModelComparison(t, xf, xr, xl, rms, peak)

@@ -25,8 +25,8 @@ import numpy as np
 
 from . import examples as ex
 from .column import Column
+from .compare import compare_models
 from .observer import PIObserver, design_observer
-from .reduction import compare_models
 from .result import SimulationResult
 from .simulate import simulate
 from .vle import ethanol_water

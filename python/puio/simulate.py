@@ -9,136 +9,46 @@ step and the GIL is released.
 
 from __future__ import annotations
 
-import contextlib
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import _core
-from ._signals import SignalLike, record_every_arg, sample, step_grid
-from ._validate import as_array, integer, positive
+from . import _run
+from ._lower import compiled_observer, input_widths, lower_plant
+from ._signals import SignalLike
+from ._stability import check_step as _check_dt
+from ._validate import as_array, positive
 from .column import Column
-from .descriptor import DescriptorSystem, numerical_rank
-from .errors import ArgumentError, DimensionError, ModelError, SimulationError
+from .descriptor import DescriptorSystem
+from .errors import ArgumentError, DimensionError
 from .observer import PIObserver
-from .polytopic import MultilinearScheduler, PolytopicSystem
+from .polytopic import PolytopicSystem
 from .reduction import ReducedColumn
 from .result import SimulationResult
 
-__all__ = ["SimulationResult", "simulate", "estimate", "rk4_max_step", "Plant"]
+__all__ = ["simulate", "estimate", "Plant"]
 
 Array = NDArray[np.float64]
 Plant = Column | ReducedColumn | DescriptorSystem | PolytopicSystem
 
 
-def _rk4_amplification(z: NDArray[np.complex128]) -> Array:
-    return np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)
+def _check_observer_step(dt: float, obs: PIObserver) -> None:
+    _check_dt(dt, np.concatenate([np.linalg.eigvals(a) for a in obs.error_matrices()]), "observer")
 
 
-def rk4_max_step(eigenvalues: ArrayLike) -> float:
-    """The largest step for which classical RK4 is stable on every eigenvalue with ``Re < 0``.
-
-    Modes with ``Re >= 0`` are not decaying and set no limit. Returns ``inf`` if none limits.
-
-    Examples
-    --------
-    >>> round(rk4_max_step([-1.0]), 4)  # the real-axis limit of RK4
-    2.7853
-    """
-    lam = np.unique(np.asarray(eigenvalues, dtype=complex).ravel())
-    lam = lam[lam.real < 0]
-    if lam.size == 0:
-        return float("inf")
-    # Along the ray h -> h * lam the stable set of RK4 is an interval [0, h*]; bisect for h*
-    # (vectorised over the eigenvalues). Rays that stay stable up to 3 / |lam| (close to the
-    # imaginary axis, where RK4 reaches about 2.83 / |lam|) are cut there: a conservative limit.
-    lo, hi = np.zeros(lam.size), 3.0 / np.abs(lam)
-    stable_far = _rk4_amplification(lam * hi) <= 1.0
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        ok = _rk4_amplification(lam * mid) <= 1.0
-        lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
-    lo = np.where(stable_far, 3.0 / np.abs(lam), lo)
-    return float(lo.min())
-
-
-def _check_step(dt: float, eigenvalues: NDArray[Any], what: str) -> None:
-    h = rk4_max_step(eigenvalues)
-    if dt > h:
-        fastest = eigenvalues[np.argmax(np.abs(eigenvalues))] if eigenvalues.size else 0
-        raise SimulationError(
-            f"`dt` = {dt} is too large: RK4 is unstable on the {what} (fastest eigenvalue {fastest:.4g}); "
-            f"use dt <= {h:.4g}, or check_step=False to run anyway"
-        )
-
-
-def _scheduler(s: MultilinearScheduler | None, J: int, what: str) -> Any:
-    if s is None:
-        if J != 1:
-            raise ArgumentError(f"the {what} has {J} vertices but no scheduler: give it a MultilinearScheduler")
-        return _core.Scheduler.single()
-    if s.n_vertices != J:
-        raise DimensionError(f"the {what}'s scheduler has {s.n_vertices} vertices, the {what} {J}")
-    return _core.Scheduler([a.tolist() for a in s.axes], s.vertex_of_grid.tolist(), s.signals, s.offset.tolist())
-
-
-def _compiled_observer(obs: PIObserver) -> Any:
-    uk = obs.k @ obs.U.T
-    return _core.Observer(
-        obs.N, obs.G, obs.L, obs.H, obs.Phi, uk, obs.C, obs.M, _scheduler(obs.scheduler, obs.n_vertices, "observer")
+def _check_start(obs: PIObserver, z0: Any, xhat0: Any, dhat0: Any) -> tuple[Any, Any, Any]:
+    """The observer start as arrays of the observer's sizes (``z0`` or ``xhat0``, not both)."""
+    if z0 is not None and xhat0 is not None:
+        raise ArgumentError("give the observer start as `z0` or as `xhat0`, not both")
+    n, l_ = obs.n_states, obs.n_unknown_inputs
+    return (
+        None if z0 is None else as_array("z0", z0, shape=(n,)),
+        None if xhat0 is None else as_array("xhat0", xhat0, shape=(n,)),
+        None if dhat0 is None else as_array("dhat0", dhat0, shape=(l_,)),
     )
-
-
-def _compiled_descriptor(poly: PolytopicSystem) -> Any:
-    """The plant in SVD coordinates (see ``descriptor.rs``); refuses non-square E and index > 1."""
-    E = poly.E
-    m, n = E.shape
-    if m != n:
-        raise ModelError(f"a descriptor plant needs a square E to be simulated, got {m} x {n}")
-    if poly.scheduler is not None and any(kind == "y" for kind, _ in poly.scheduler.signals):
-        raise ModelError("a plant's scheduler must follow u only (y depends on the state being integrated)")
-    Us, s, Vt = np.linalg.svd(E)
-    r, _ = numerical_rank(E)
-    V = Vt.T
-    At = np.einsum("ij,vjk,kl->vil", Us.T, poly.A, V)
-    for i in range(poly.n_vertices):
-        A22 = At[i, r:, r:]
-        if A22.size and (numerical_rank(A22)[0] < n - r):
-            raise ModelError(
-                f"the plant is not of index 1 at vertex {i}: its algebraic block is singular "
-                f"(rank {numerical_rank(A22)[0]} < {n - r}); puio simulates index-1 descriptor plants only"
-            )
-    Bt = np.einsum("ij,vjk->vik", Us.T, poly.B)
-    Rt = np.einsum("ij,vjk->vik", Us.T, poly.R)
-    kt = poly.k @ Us
-    sched = _scheduler(poly.scheduler, poly.n_vertices, "plant")
-    return _core.DescriptorPlant(At, Bt, Rt, kt, s[:r].copy(), V, sched)
-
-
-def _column_check_x0(x0: Array) -> None:
-    if np.any((x0 < 0) | (x0 > 1)):
-        i = int(np.argmax((x0 < 0) | (x0 > 1)))
-        raise ArgumentError(f"`x0` must hold mole fractions in [0, 1]; entry {i} is {x0[i]}")
-
-
-def _noise(noise: Any, p: int, n_steps: int, seed: Any) -> tuple[Array | None, Any]:
-    if noise is None:
-        return None, None
-    std = as_array("noise", noise)
-    if std.ndim == 0:
-        std = np.full(p, float(std))
-    if std.shape != (p,) or np.any(std < 0):
-        raise DimensionError(f"`noise` must be one standard deviation >= 0 or {p} of them (one per output)")
-    if (n_steps + 1) * p * 8 > 2**33:
-        raise ArgumentError(f"`noise` for {n_steps} steps would need more than 8 GiB; simulate shorter horizons")
-    if seed is None:
-        seed = int(np.random.default_rng().integers(0, 2**63 - 1))
-    seed = integer("seed", seed, minimum=0)
-    rng = np.random.default_rng(seed)
-    return rng.standard_normal((n_steps + 1, p)) * std, seed
 
 
 def simulate(
@@ -229,160 +139,50 @@ def simulate(
     ((21, 5), True, True)
     """
     t_start = time.perf_counter()
-    _, dt, n = step_grid(t_end, dt)
-    k = record_every_arg(record_every, n)
     if measurement not in ("continuous", "held"):
         raise ArgumentError(f"`measurement` must be 'continuous' or 'held', got {measurement!r}")
     if observer is not None and not isinstance(observer, PIObserver):
         raise ArgumentError(f"`observer` must be a puio.PIObserver or None, got {type(observer).__name__}")
-    eigs: NDArray[Any]
-    compiled: Any
-    if isinstance(plant, (Column, ReducedColumn)):
-        col = plant if isinstance(plant, Column) else plant.column
-        us = sample("u", u, width=2, n_steps=n, dt=dt)
-        ds = sample("d", d, width=2, n_steps=n, dt=dt)
-        u0, d0 = col.check_operating_point(us[0], ds[0])
-        x0a = col.steady_state(u0, d0) if x0 is None else col._x(x0, "x0")
-        _column_check_x0(x0a)
-        if isinstance(plant, ReducedColumn):
-            x0a = plant.solve_algebraic(x0a, u0, d0)
-            eigs = DescriptorSystem(
-                plant.E,
-                plant.jacobian(x0a, u0, d0),
-                np.zeros((col.trays, 1)),
-                np.zeros((col.trays, 1)),
-                np.eye(col.trays),
-            ).finite_poles()
-        else:
-            eigs = np.linalg.eigvals(col.jacobian(x0a, u0, d0))
-        C = observer.C if observer is not None else np.eye(col.trays)
-        if C.shape[1] != col.trays:
-            raise DimensionError(f"the observer has {C.shape[1]} states, the column {col.trays} trays")
-        compiled, nx = plant._core, col.trays
-    elif isinstance(plant, (DescriptorSystem, PolytopicSystem)):
-        poly = plant if isinstance(plant, PolytopicSystem) else PolytopicSystem.from_vertices([plant])
-        us = sample("u", u, width=poly.n_inputs, n_steps=n, dt=dt)
-        ds = sample("d", d, width=poly.n_unknown_inputs, n_steps=n, dt=dt)
-        compiled = _compiled_descriptor(poly)
-        nx, C = poly.n_states, poly.C
-        if x0 is None:
-            w0 = poly.weights(u=us[0]) if poly.n_vertices > 1 else np.ones(1)
-            frozen = poly.at(w0)
-            try:
-                x0a = np.linalg.solve(frozen.A, -(frozen.B @ us[0] + frozen.R @ ds[0] + frozen.k))
-            except np.linalg.LinAlgError:
-                x0a = np.zeros(nx)
-        else:
-            x0a = as_array("x0", x0, shape=(nx,))  # its algebraic part is solved by the compiled plant
-        eigs = np.concatenate([v.finite_poles() for v in poly.vertices])
-        if observer is not None and observer.C.shape != C.shape:
-            raise DimensionError(f"the observer expects C of shape {observer.C.shape}, the plant has {C.shape}")
-    else:
-        raise ArgumentError(
-            "`plant` must be a puio.Column, ReducedColumn, DescriptorSystem or PolytopicSystem, "
-            f"got {type(plant).__name__}"
-        )
-    p = C.shape[0]
+    g = _run.grid(t_end, dt, u, d, widths=input_widths(plant), record_every=record_every)
+    low = lower_plant(plant, observer, g.u[0], g.d[0], x0)
     if check_step:
-        _check_step(dt, eigs, "plant (eigenvalues at the start)")
-    s0 = np.zeros(0)
-    cobs = None
+        _check_dt(g.dt, low.eigenvalues, "plant (eigenvalues at the start)")
+    cobs, shape, start = None, (0, 0), (None, None, None)
     if observer is not None:
-        if observer.n_states != nx:
-            raise DimensionError(f"the observer has {observer.n_states} states, the plant {nx}")
-        if observer.n_inputs != us.shape[1]:
-            raise DimensionError(f"the observer takes {observer.n_inputs} inputs, `u` has {us.shape[1]}")
+        if observer.n_states != low.x0.size:
+            raise DimensionError(f"the observer has {observer.n_states} states, the plant {low.x0.size}")
+        if observer.n_inputs != g.u.shape[1]:
+            raise DimensionError(f"the observer takes {observer.n_inputs} inputs, `u` has {g.u.shape[1]}")
         if check_step:
-            _check_observer_step(dt, observer)
-        cobs = _compiled_observer(observer)
-    vs, used_seed = _noise(noise, p, n, seed)
-    if observer is not None:
-        # y0 exactly as the compiled loop measures it, algebraic part solved (so that estimate()
-        # on the record matches): a run of zero steps on the first input samples
-        first = None if vs is None else vs[:1]
-        y0 = _core.simulate(compiled, C, None, x0a, np.zeros(0), us[:1], ds[:1], first, dt, 0, 1, False)[0, nx : nx + p]
-        s0 = _observer_start(observer, z0, xhat0, dhat0, y0)
-    t_core = time.perf_counter()
-    with _progress(progress, n) as (every, callback):
-        rec = _core.simulate(compiled, C, cobs, x0a, s0, us, ds, vs, dt, n, k, measurement == "held", every, callback)
-    t_core = time.perf_counter() - t_core
-    n_obs = 0 if observer is None else observer.n_states
-    l_obs = 0 if observer is None else observer.n_unknown_inputs
-    x, rest = rec[:, :nx], rec[:, nx:]
-    y, rest = rest[:, :p], rest[:, p:]
-    xhat, dhat, w = rest[:, :n_obs], rest[:, n_obs : n_obs + l_obs], rest[:, n_obs + l_obs :]
-    idx = np.arange(rec.shape[0]) * k
-    elapsed = time.perf_counter() - t_start
+            _check_observer_step(g.dt, observer)
+        start = _check_start(observer, z0, xhat0, dhat0)
+        cobs, shape = compiled_observer(observer), (observer.n_states, observer.n_unknown_inputs)
+    p = low.C.shape[0]
+    vs, used_seed = _run.noise_samples(noise, p, g.n_steps, seed)
     info = dict(
         plant=type(plant).__name__,
         observer=repr(observer) if observer is not None else None,
-        dt=dt,
-        n_steps=n,
-        record_every=k,
         measurement=measurement,
         noise=None if noise is None else np.broadcast_to(np.asarray(noise, float), (p,)).tolist(),
         seed=used_seed,
-        run_time=elapsed,
-        core_time=t_core,
     )
-    return SimulationResult(
-        t=np.asarray(idx * dt, dtype=np.float64),
-        x=x,
-        y=y,
-        u=us[np.minimum(idx, us.shape[0] - 1)],
-        d=ds[np.minimum(idx, ds.shape[0] - 1)],
-        xhat=xhat if observer is not None else None,
-        dhat=dhat if observer is not None else None,
-        weights=w,
+    res = _run.run(
+        low.core,
+        g,
+        low.x0,
+        C=low.C,
+        observer=cobs,
+        shape=shape,
+        z0=start[0],
+        xhat0=start[1],
+        dhat0=start[2],
+        noise=vs,
+        held=measurement == "held",
+        progress=progress,
         info=info,
     )
-
-
-@contextlib.contextmanager
-def _progress(progress: Any, n_steps: int) -> Iterator[tuple[int, Any]]:
-    """``(every, callback)`` for the compiled loop: Ctrl-C is looked for every 1 % of the steps
-    (at least every 1000); ``progress`` adds a tqdm bar or the user's callback."""
-    every = max(1000, n_steps // 100)
-    if progress is False or progress is None:
-        yield every, None
-        return
-    if callable(progress):
-        yield max(1, n_steps // 200), progress
-        return
-    try:
-        from tqdm.auto import tqdm
-    except ImportError:
-        yield every, None
-        return
-    bar = tqdm(total=n_steps, desc="puio.simulate", unit="step", unit_scale=True)
-    done = [0]
-
-    def update(step: int) -> None:
-        bar.update(step - done[0])
-        done[0] = step
-
-    try:
-        yield max(1, n_steps // 200), update
-    finally:
-        bar.close()
-
-
-def _observer_start(obs: PIObserver, z0: Any, xhat0: Any, dhat0: Any, y0: Array) -> Array:
-    """The observer's initial state ``[z; dhat]`` from ``z0`` or ``xhat0`` (not both; default
-    ``z0 = 0``) and ``dhat0`` (default 0), with ``y0`` the first measurement."""
-    if z0 is not None and xhat0 is not None:
-        raise ArgumentError("give the observer start as `z0` or as `xhat0`, not both")
-    if xhat0 is not None:
-        z = as_array("xhat0", xhat0, shape=(obs.n_states,)) - obs.M @ y0
-    else:
-        z = np.zeros(obs.n_states) if z0 is None else as_array("z0", z0, shape=(obs.n_states,))
-    l_ = obs.n_unknown_inputs
-    dh = np.zeros(l_) if dhat0 is None else as_array("dhat0", dhat0, shape=(l_,))
-    return np.concatenate([z, dh])
-
-
-def _check_observer_step(dt: float, obs: PIObserver) -> None:
-    _check_step(dt, np.concatenate([np.linalg.eigvals(a) for a in obs.error_matrices()]), "observer")
+    res.info["run_time"] = time.perf_counter() - t_start
+    return res
 
 
 def estimate(
@@ -441,6 +241,7 @@ def estimate(
     >>> est.xhat.shape, bool(np.abs(est.xhat[-1]).max() < 1e-12)
     ((1001, 5), True)
     """
+    t_start = time.perf_counter()
     if not isinstance(observer, PIObserver):
         raise ArgumentError(f"`observer` must be a puio.PIObserver, got {type(observer).__name__}")
     ts = as_array("t", t, ndim=1)
@@ -469,37 +270,24 @@ def estimate(
         raise ArgumentError(
             f"`y` must be finite; sample {i} (t = {ts[i]}) is not (pass missing='hold' to hold the last measurement)"
         )
-    us = sample("u", u, width=observer.n_inputs, n_steps=n, dt=dt)
-    k = record_every_arg(record_every, n)
+    g = _run.grid(n * dt, dt, u, np.zeros(1), widths=(observer.n_inputs, 1), record_every=record_every)
     if check_step:
         _check_observer_step(dt, observer)
-    s0 = _observer_start(observer, z0, xhat0, dhat0, ya[0])
-    t_start = time.perf_counter()
-    cobs = _compiled_observer(observer)
-    t_core = time.perf_counter()
-    with _progress(progress, n) as (every, callback):
-        rec = _core.estimate(cobs, s0, us, ya, dt, n, k, every, callback)
-    t_core = time.perf_counter() - t_core
-    p, nn, l_ = observer.n_outputs, observer.n_states, observer.n_unknown_inputs
-    idx = np.arange(rec.shape[0]) * k
-    return SimulationResult(
-        t=ts[idx],
-        x=None,
-        y=rec[:, :p],
-        u=us[np.minimum(idx, us.shape[0] - 1)],
-        d=None,
-        xhat=rec[:, p : p + nn],
-        dhat=rec[:, p + nn : p + nn + l_],
-        weights=rec[:, p + nn + l_ :],
-        info=dict(
-            plant="data",
-            observer=repr(observer),
-            dt=dt,
-            n_steps=n,
-            record_every=k,
-            run_time=time.perf_counter() - t_start,
-        ),
+    z, xh, dh = _check_start(observer, z0, xhat0, dhat0)
+    res = _run.run_recorded(
+        compiled_observer(observer),
+        g,
+        ts,
+        ya,
+        shape=(observer.n_states, observer.n_unknown_inputs),
+        z0=z,
+        xhat0=xh,
+        dhat0=dh,
+        progress=progress,
+        info=dict(plant="data", observer=repr(observer)),
     )
+    res.info["run_time"] = time.perf_counter() - t_start
+    return res
 
 
 def _hold_gaps(y: Array, t: Array) -> Array:

@@ -13,6 +13,7 @@
 //! The right-hand sides before division by `M_p` are the tray *balances* `g_p(x, u, d)`.
 
 use crate::error::{check_finite, check_len, Error, Result};
+use crate::model::Model;
 use crate::vle::Vle;
 
 /// Column geometry and thermodynamics. Construct with [`Column::new`].
@@ -55,6 +56,19 @@ pub struct Tridiagonal {
     pub lower: Vec<f64>,
     pub diag: Vec<f64>,
     pub upper: Vec<f64>,
+}
+
+impl Tridiagonal {
+    /// The dense `n x n` matrix.
+    pub fn dense(&self) -> nalgebra::DMatrix<f64> {
+        let n = self.diag.len();
+        nalgebra::DMatrix::from_fn(n, n, |r, c| match c as isize - r as isize {
+            0 => self.diag[r],
+            -1 => self.lower[r],
+            1 => self.upper[r],
+            _ => 0.0,
+        })
+    }
 }
 
 impl Column {
@@ -109,6 +123,18 @@ impl Column {
         check_finite("u", u)?;
         check_len("d", d, 2)?;
         check_finite("d", d)
+    }
+
+    /// Checks a full tray state: `n` finite mole fractions in [0, 1]; `arg` names it.
+    pub fn check_state(&self, arg: &str, x: &[f64]) -> Result<()> {
+        check_len(arg, x, self.n)?;
+        check_finite(arg, x)?;
+        match x.iter().position(|v| !(0.0..=1.0).contains(v)) {
+            None => Ok(()),
+            Some(i) => {
+                Err(Error::invalid(arg, format!("mole fractions in [0, 1] (tray {} holds {})", i + 1, x[i])))
+            }
+        }
     }
 
     /// Fills `prof` with `y(x_p)`, `dy/dx(x_p)` (bubble points warm-started from `prof`).
@@ -229,6 +255,48 @@ impl Column {
         du[2 * (n - 1) + 1] = x[n - 1] - y[n - 1];
         dd[2 * (n - 1)] = x[n - 2] - x[n - 1];
         dd[2 * (n - 1) + 1] = 0.0;
+    }
+}
+
+/// The full column as a [`Model`]: every tray is integrated, and the full state is the
+/// integrated one.
+#[derive(Debug, Clone)]
+pub struct ColumnModel {
+    col: Column,
+    prof: VleProfile,
+}
+
+impl ColumnModel {
+    pub fn new(col: Column) -> Self {
+        let prof = VleProfile::new(col.trays());
+        ColumnModel { col, prof }
+    }
+    pub fn column(&self) -> &Column {
+        &self.col
+    }
+}
+
+impl Model for ColumnModel {
+    fn n_integrated(&self) -> usize {
+        self.col.n
+    }
+    fn n_states(&self) -> usize {
+        self.col.n
+    }
+    fn input_widths(&self) -> Option<(usize, usize)> {
+        Some((2, 2))
+    }
+    fn check_state(&self, x: &[f64]) -> Result<()> {
+        self.col.check_state("x0", x)
+    }
+    fn integrated_state(&mut self, x: &[f64], xs: &mut [f64]) {
+        xs.copy_from_slice(x);
+    }
+    #[inline]
+    fn derivative(&mut self, xs: &[f64], u: &[f64], d: &[f64], dxs: &mut [f64], x: &mut [f64]) -> Result<()> {
+        self.col.rhs(xs, u, d, &mut self.prof, dxs)?;
+        x.copy_from_slice(xs);
+        Ok(())
     }
 }
 

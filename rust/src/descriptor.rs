@@ -6,8 +6,12 @@
 //! `0 = A~21 xi1 + A~22 xi2 + b~2`. The algebraic coordinates are solved exactly at every stage
 //! (index 1 means `A~22` is invertible) by an LU factorisation in preallocated buffers.
 
+use nalgebra::{DMatrix, DVector, DVectorView, DVectorViewMut};
+
 use crate::error::{Error, Result};
-use crate::linalg::dot;
+use crate::linalg::{lu_factor, lu_solve};
+use crate::model::Model;
+use crate::scheduler::{Scheduler, Source};
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct DescriptorPlant {
@@ -15,27 +19,28 @@ pub struct DescriptorPlant {
     r: usize,
     nu: usize,
     l: usize,
-    j: usize,
-    at: Vec<f64>,
-    bt: Vec<f64>,
-    rt: Vec<f64>,
-    kt: Vec<f64>,
+    /// Per vertex: `U_s^T A_i V` (n x n), `U_s^T B_i` (n x nu), `U_s^T R_i` (n x l), `U_s^T k_i`.
+    at: Vec<DMatrix<f64>>,
+    bt: Vec<DMatrix<f64>>,
+    rt: Vec<DMatrix<f64>>,
+    kt: Vec<DVector<f64>>,
     sr: Vec<f64>,
-    v: Vec<f64>,
+    v: DMatrix<f64>,
 }
 
 /// Scratch space: blended matrices and the LU of the algebraic block, kept while the weights
 /// and inputs stay the same (they are held over a step, so the four RK4 stages share them).
 #[derive(Debug, Clone)]
 pub struct DescriptorWork {
-    a: Vec<f64>,
-    b: Vec<f64>,
+    a: DMatrix<f64>,
+    b: DVector<f64>,
+    /// The `(n - r) x (n - r)` algebraic block, row-major, LU-factored in place.
     lu: Vec<f64>,
     piv: Vec<usize>,
     /// `[weights; u; d]` of the blend in `a`, `b`, `lu` (valid when `cached`).
     key: Vec<f64>,
     cached: bool,
-    pub xi: Vec<f64>,
+    pub xi: DVector<f64>,
 }
 
 /// Sizes of a [`DescriptorPlant`]: `n` states, `r = rank E`, `nu` inputs, `l` unknown inputs,
@@ -47,6 +52,11 @@ pub struct PlantShape {
     pub nu: usize,
     pub l: usize,
     pub j: usize,
+}
+
+/// Vertex `i` of a row-major stack of `rows x cols` matrices.
+fn vertex(stack: &[f64], i: usize, rows: usize, cols: usize) -> DMatrix<f64> {
+    DMatrix::from_row_slice(rows, cols, &stack[i * rows * cols..(i + 1) * rows * cols])
 }
 
 impl DescriptorPlant {
@@ -71,7 +81,7 @@ impl DescriptorPlant {
             ("A", at.len(), j * n * n),
             ("B", bt.len(), j * n * nu),
             ("R", rt.len(), j * n * l),
-            ("k", kt.len(), j * n),
+            ("offset", kt.len(), j * n),
             ("singular values of E", sr.len(), r),
             ("V", v.len(), n * n),
         ];
@@ -80,7 +90,7 @@ impl DescriptorPlant {
                 return Err(Error::invalid(name, format!("{want} values, got {got}")));
             }
         }
-        for (name, x) in [("A", at), ("B", bt), ("R", rt), ("k", kt), ("V", v), ("E", sr)] {
+        for (name, x) in [("A", at), ("B", bt), ("R", rt), ("offset", kt), ("V", v), ("E", sr)] {
             crate::error::check_finite(name, x)?;
         }
         if sr.iter().any(|&x| x <= 0.0) {
@@ -91,72 +101,76 @@ impl DescriptorPlant {
             r,
             nu,
             l,
-            j,
-            at: at.to_vec(),
-            bt: bt.to_vec(),
-            rt: rt.to_vec(),
-            kt: kt.to_vec(),
+            at: (0..j).map(|i| vertex(at, i, n, n)).collect(),
+            bt: (0..j).map(|i| vertex(bt, i, n, nu)).collect(),
+            rt: (0..j).map(|i| vertex(rt, i, n, l)).collect(),
+            kt: (0..j).map(|i| DVector::from_column_slice(&kt[i * n..(i + 1) * n])).collect(),
             sr: sr.to_vec(),
-            v: v.to_vec(),
+            v: DMatrix::from_row_slice(n, n, v),
         })
     }
 
     pub fn shape(&self) -> PlantShape {
-        PlantShape { n: self.n, r: self.r, nu: self.nu, l: self.l, j: self.j }
+        PlantShape { n: self.n, r: self.r, nu: self.nu, l: self.l, j: self.at.len() }
     }
 
     pub fn work(&self) -> DescriptorWork {
         let m = self.n - self.r;
         DescriptorWork {
-            a: vec![0.0; self.n * self.n],
-            b: vec![0.0; self.n],
+            a: DMatrix::zeros(self.n, self.n),
+            b: DVector::zeros(self.n),
             lu: vec![0.0; m * m],
             piv: vec![0; m],
-            key: vec![0.0; self.j + self.nu + self.l],
+            key: vec![0.0; self.at.len() + self.nu + self.l],
             cached: false,
-            xi: vec![0.0; self.n],
+            xi: DVector::zeros(self.n),
         }
     }
 
     /// Blends the vertices with weights `wt` into `w.a`, `w.b` and solves the algebraic
     /// coordinates for `xi1`: on return `w.xi = [xi1; xi2]`.
     fn solve(&self, xi1: &[f64], u: &[f64], d: &[f64], wt: &[f64], w: &mut DescriptorWork) -> Result<()> {
-        let (n, r, nu, l, j) = (self.n, self.r, self.nu, self.l, self.j);
-        let m = n - r;
+        let (n, r, nu) = (self.n, self.r, self.nu);
+        let (m, j) = (n - r, self.at.len());
         let same = w.cached && w.key[..j] == *wt && w.key[j..j + nu] == *u && w.key[j + nu..] == *d;
         if !same {
             w.cached = false;
             w.a.fill(0.0);
             w.b.fill(0.0);
+            let (u, d) = (DVectorView::from_slice(u, nu), DVectorView::from_slice(d, self.l));
             for (i, &wi) in wt.iter().enumerate() {
                 if wi == 0.0 {
                     continue;
                 }
-                for (a, b) in w.a.iter_mut().zip(&self.at[i * n * n..(i + 1) * n * n]) {
-                    *a += wi * b;
-                }
-                for row in 0..n {
-                    let bu = &self.bt[(i * n + row) * nu..(i * n + row + 1) * nu];
-                    let rd = &self.rt[(i * n + row) * l..(i * n + row + 1) * l];
-                    w.b[row] += wi * (dot(bu, u) + dot(rd, d) + self.kt[i * n + row]);
-                }
+                w.a.zip_apply(&self.at[i], |a, b| *a += wi * b);
+                w.b.gemv(wi, &self.bt[i], &u, 1.0);
+                w.b.gemv(wi, &self.rt[i], &d, 1.0);
+                w.b.axpy(wi, &self.kt[i], 1.0);
             }
             for q in 0..m {
-                w.lu[q * m..(q + 1) * m].copy_from_slice(&w.a[(r + q) * n + r..(r + q + 1) * n]);
+                for c in 0..m {
+                    w.lu[q * m + c] = w.a[(r + q, r + c)];
+                }
             }
-            lu_factor(&mut w.lu, &mut w.piv, m)?;
+            if !lu_factor(&mut w.lu, &mut w.piv, m) {
+                return Err(Error::NoConvergence {
+                    what: "algebraic solve of the descriptor plant".into(),
+                    detail: "the algebraic block A22 is singular at this point: the plant is not of index 1"
+                        .into(),
+                });
+            }
             w.key[..j].copy_from_slice(wt);
-            w.key[j..j + nu].copy_from_slice(u);
-            w.key[j + nu..].copy_from_slice(d);
+            w.key[j..j + nu].copy_from_slice(u.as_slice());
+            w.key[j + nu..].copy_from_slice(d.as_slice());
             w.cached = true;
         }
-        w.xi[..r].copy_from_slice(xi1);
         // A22 xi2 = -(A21 xi1 + b2)
-        for q in 0..m {
-            let row = &w.a[(r + q) * n..(r + q + 1) * n];
-            w.xi[r + q] = -(dot(&row[..r], xi1) + w.b[r + q]);
-        }
-        lu_solve(&w.lu, &w.piv, m, &mut w.xi[r..]);
+        let xi1 = DVectorView::from_slice(xi1, r);
+        let (mut top, mut bottom) = w.xi.rows_range_pair_mut(..r, r..);
+        top.copy_from(&xi1);
+        bottom.copy_from(&w.b.rows_range(r..));
+        bottom.gemv(-1.0, &w.a.view((r, 0), (m, r)), &xi1, -1.0);
+        lu_solve(&w.lu, &w.piv, m, bottom.as_mut_slice());
         Ok(())
     }
 
@@ -172,21 +186,18 @@ impl DescriptorPlant {
         dxi1: &mut [f64],
     ) -> Result<()> {
         self.solve(xi1, u, d, wt, w)?;
-        let n = self.n;
-        for (q, out) in dxi1.iter_mut().enumerate() {
-            let row = &w.a[q * n..(q + 1) * n];
-            *out = (dot(row, &w.xi) + w.b[q]) / self.sr[q];
-        }
+        let r = self.r;
+        let mut out = DVectorViewMut::from_slice(dxi1, r);
+        out.copy_from(&w.b.rows_range(..r));
+        out.gemv(1.0, &w.a.rows_range(..r), &w.xi, 1.0);
+        out.component_div_assign(&DVectorView::from_slice(&self.sr, r));
         Ok(())
     }
 
     /// The full state `x = V xi` of the last [`DescriptorPlant::rhs`] call (held in `w.xi`).
     #[inline]
     pub fn state_of(&self, w: &DescriptorWork, x: &mut [f64]) {
-        let n = self.n;
-        for (row, xr) in x.iter_mut().enumerate() {
-            *xr = dot(&self.v[row * n..(row + 1) * n], &w.xi);
-        }
+        DVectorViewMut::from_slice(x, self.n).gemv(1.0, &self.v, &w.xi, 0.0);
     }
 
     pub fn n_differential(&self) -> usize {
@@ -197,94 +208,79 @@ impl DescriptorPlant {
         self.n
     }
 
-    /// `xi1 = (V^T x)[..r]`: the differential coordinates of a full state.
-    pub fn differential_coordinates(&self, x: &[f64]) -> Vec<f64> {
-        let n = self.n;
-        (0..self.r).map(|q| (0..n).map(|row| self.v[row * n + q] * x[row]).sum()).collect()
+    /// `xi1 = (V^T x)[..r]`: the differential coordinates of a full state, into `xi1`.
+    pub fn differential_coordinates(&self, x: &[f64], xi1: &mut [f64]) {
+        let x = DVectorView::from_slice(x, self.n);
+        DVectorViewMut::from_slice(xi1, self.r).gemv_tr(1.0, &self.v.columns_range(..self.r), &x, 0.0);
     }
 }
 
-/// `y = C x` for a row-major `C` of `y.len() x n`.
-#[inline]
-pub fn output(c: &[f64], n: usize, x: &[f64], y: &mut [f64]) {
-    for (k, yk) in y.iter_mut().enumerate() {
-        *yk = dot(&c[k * n..(k + 1) * n], x);
+/// A polytopic descriptor plant as a [`Model`]: the differential coordinates are integrated, the
+/// weights follow the known input `u` (a plant's own state cannot schedule it).
+#[derive(Debug, Clone)]
+pub struct DescriptorModel {
+    plant: DescriptorPlant,
+    sched: Scheduler,
+    work: DescriptorWork,
+    wt: Vec<f64>,
+}
+
+impl DescriptorModel {
+    pub fn new(plant: DescriptorPlant, sched: Scheduler) -> Result<Self> {
+        let j = plant.at.len();
+        if sched.n_vertices() != j {
+            return Err(Error::invalid(
+                "plant scheduler",
+                format!("{j} vertices (the plant's), got {}", sched.n_vertices()),
+            ));
+        }
+        if sched.signals().iter().any(|(s, _)| *s == Source::Y) {
+            return Err(Error::invalid("plant scheduler", "scheduling on u only (y depends on the state)"));
+        }
+        sched.check_signals(plant.nu, 0)?;
+        let work = plant.work();
+        Ok(DescriptorModel { plant, sched, work, wt: vec![0.0; j] })
+    }
+    pub fn plant(&self) -> &DescriptorPlant {
+        &self.plant
     }
 }
 
-/// LU factorisation with partial pivoting of the `m x m` row-major `a`, in place (unit lower
-/// factor below the diagonal, rows swapped as recorded in `piv`). A (numerically) zero pivot
-/// means the algebraic block is singular: the plant is not of index 1 there.
-fn lu_factor(a: &mut [f64], piv: &mut [usize], m: usize) -> Result<()> {
-    let scale = a.iter().fold(0.0f64, |s, v| s.max(v.abs()));
-    for k in 0..m {
-        let (mut best, mut p) = (a[k * m + k].abs(), k);
-        for i in k + 1..m {
-            if a[i * m + k].abs() > best {
-                best = a[i * m + k].abs();
-                p = i;
-            }
-        }
-        if best <= 1e-13 * scale || !best.is_finite() {
-            return Err(Error::NoConvergence {
-                what: "algebraic solve of the descriptor plant".into(),
-                detail: "the algebraic block A22 is singular at this point: the plant is not of index 1"
-                    .into(),
-            });
-        }
-        piv[k] = p;
-        if p != k {
-            for c in 0..m {
-                a.swap(k * m + c, p * m + c);
-            }
-        }
-        let d = a[k * m + k];
-        for i in k + 1..m {
-            let f = a[i * m + k] / d;
-            a[i * m + k] = f;
-            for c in k + 1..m {
-                a[i * m + c] -= f * a[k * m + c];
-            }
-        }
+impl Model for DescriptorModel {
+    fn n_integrated(&self) -> usize {
+        self.plant.r
     }
-    Ok(())
-}
-
-/// Solves `A z = rhs` in place with the factors of [`lu_factor`].
-fn lu_solve(a: &[f64], piv: &[usize], m: usize, rhs: &mut [f64]) {
-    for (k, &p) in piv.iter().enumerate().take(m) {
-        rhs.swap(k, p);
+    fn n_states(&self) -> usize {
+        self.plant.n
     }
-    for k in 0..m {
-        let s = dot(&a[k * m..k * m + k], &rhs[..k]);
-        rhs[k] -= s;
+    fn input_widths(&self) -> Option<(usize, usize)> {
+        Some((self.plant.nu, self.plant.l))
     }
-    for k in (0..m).rev() {
-        let s = dot(&a[k * m + k + 1..(k + 1) * m], &rhs[k + 1..m]);
-        rhs[k] = (rhs[k] - s) / a[k * m + k];
+    fn n_weights(&self) -> usize {
+        self.wt.len()
+    }
+    fn check_state(&self, x: &[f64]) -> Result<()> {
+        crate::error::check_len("x0", x, self.plant.n)?;
+        crate::error::check_finite("x0", x)
+    }
+    fn integrated_state(&mut self, x: &[f64], xs: &mut [f64]) {
+        self.plant.differential_coordinates(x, xs);
+    }
+    #[inline]
+    fn derivative(&mut self, xs: &[f64], u: &[f64], d: &[f64], dxs: &mut [f64], x: &mut [f64]) -> Result<()> {
+        self.sched.weights(u, &[], &mut self.wt);
+        self.plant.rhs(xs, u, d, &self.wt, &mut self.work, dxs)?;
+        self.plant.state_of(&self.work, x);
+        Ok(())
+    }
+    fn weights(&self) -> &[f64] {
+        &self.wt
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn lu_solves_a_pivoting_system() {
-        let mut a = vec![0.0, 2.0, 1.0, 1.0, 1.0, 0.0, 3.0, 0.0, 1.0];
-        let a0 = a.clone();
-        let mut piv = vec![0; 3];
-        let mut z = vec![5.0, 2.0, 7.0];
-        let rhs = z.clone();
-        lu_factor(&mut a, &mut piv, 3).unwrap();
-        lu_solve(&a, &piv, 3, &mut z);
-        for i in 0..3 {
-            let s: f64 = (0..3).map(|c| a0[i * 3 + c] * z[c]).sum();
-            assert!((s - rhs[i]).abs() < 1e-12);
-        }
-        let mut sing = vec![1.0, 2.0, 2.0, 4.0];
-        assert!(lu_factor(&mut sing, &mut piv, 2).is_err());
-    }
 
     #[test]
     fn index_one_plant_solves_its_algebraic_equation() {

@@ -1,26 +1,35 @@
-//! Compiled core of puio. Pure kernels on slices (no Python) in the modules below; the PyO3
-//! bindings live in `python.rs`, behind the `python` feature that maturin turns on.
+//! Compiled core of puio. Pure kernels (no Python) in the modules below; the PyO3 bindings live
+//! in `python/`, behind the `python` feature that maturin turns on.
+//!
+//! Where things are: the column RHS is [`Column::rhs`] (`column.rs`), the observer update
+//! [`PiObserver::rhs`] (`observer.rs`), the plant + observer loop [`ClosedLoop`]
+//! (`closed_loop.rs`), RK4 [`Rk4`] (`rk4.rs`); every model the loop runs implements [`Model`]
+//! (`model.rs`), every observer [`Observer`].
 
+pub mod closed_loop;
 pub mod column;
 pub mod descriptor;
 pub mod error;
 pub mod linalg;
+pub mod model;
 pub mod observer;
+pub mod output;
 pub mod reduced;
 pub mod rk4;
 pub mod scheduler;
-pub mod simulate;
 pub mod vle;
 
 #[cfg(feature = "python")]
 mod python;
 
-pub use column::{Column, Tridiagonal, VleProfile};
-pub use descriptor::{DescriptorPlant, PlantShape};
+pub use closed_loop::{ClosedLoop, ObserverStart};
+pub use column::{Column, ColumnModel, Tridiagonal, VleProfile};
+pub use descriptor::{DescriptorModel, DescriptorPlant, PlantShape};
 pub use error::{Error, Result};
-pub use observer::{ObserverShape, PiObserver};
-pub use reduced::{ReducedColumn, ReducedWork};
+pub use model::{Model, NoPlant};
+pub use observer::{Observer, ObserverShape, PiObserver, PolytopicObserver};
+pub use output::Output;
+pub use reduced::{ReducedColumn, ReducedModel, ReducedWork};
 pub use rk4::{integrate, Ode, Rk4, Signal};
 pub use scheduler::{Scheduler, Source};
-pub use simulate::{ClosedLoop, ObserverPart, Plant};
 pub use vle::{Antoine, VanLaar, Vle, VlePoint};

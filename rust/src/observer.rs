@@ -1,4 +1,6 @@
-//! The polytopic PI unknown-input observer update (paper eq. (4) with affine terms):
+//! The PI unknown-input observers, behind one interface ([`Observer`]) that the closed loop runs.
+//!
+//! The polytopic form (paper eq. (4) with affine terms), [`PiObserver`] with its scheduler:
 //!
 //! ```text
 //! z'    = sum_i w_i (N_i z + G_i u + L_i y + H_i dhat + U k_i)
@@ -6,14 +8,31 @@
 //! dhat' = sum_i w_i Phi_i (y - C xhat)
 //! ```
 //!
-//! The per-vertex matrices are stacked into one block `[N_i G_i L_i H_i U k_i]` per vertex,
-//! applied to `v = [z; u; y; dhat; 1]` in one pass. The blocks are stored column by column, so
-//! the update is a sequence of `axpy`s (`dz += (w_i v_c) * column_c`) whose additions are
-//! independent of each other; that vectorises, where row-wise dot products of this short length
-//! would wait on each addition.
+//! The per-vertex matrices are stacked into one block `[N_i G_i L_i H_i U k_i]` per vertex
+//! (nalgebra, column-major), applied to `v = [z; u; y; dhat; 1]` by one matrix-vector product
+//! over the blend of the current weights (a sequence of column `axpy`s, which vectorises).
+//! A nonlinear observer, whose predictor is a [`crate::Model`], implements the same trait.
+
+use nalgebra::{DMatrix, DVector, DVectorView, DVectorViewMut};
 
 use crate::error::{Error, Result};
-use crate::linalg::dot;
+use crate::scheduler::Scheduler;
+
+/// What the closed loop needs of an observer with state `s = [z; dhat]`.
+pub trait Observer {
+    fn shape(&self) -> ObserverShape;
+    /// Length of the observer state `[z; dhat]`.
+    fn dim(&self) -> usize {
+        let s = self.shape();
+        s.n + s.l
+    }
+    /// `z` such that the estimate at the first measurement `y0` is `xhat0`.
+    fn z_of(&self, xhat0: &[f64], y0: &[f64], z: &mut [f64]);
+    /// The derivative of the observer state `s` into `ds`, for known input `u` and measurement `y`.
+    fn derivative(&mut self, s: &[f64], u: &[f64], y: &[f64], ds: &mut [f64]) -> Result<()>;
+    /// The state estimate and the scheduling weights at `s`, `u`, `y` (for recording).
+    fn estimate(&mut self, s: &[f64], u: &[f64], y: &[f64]) -> (&[f64], &[f64]);
+}
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct PiObserver {
@@ -21,33 +40,29 @@ pub struct PiObserver {
     nu: usize,
     p: usize,
     l: usize,
-    j: usize,
-    /// `j` blocks of `n x width` with `width = n + nu + p + l + 1`, each stored column-major
-    /// (`width` columns of `n`).
-    blocks: Vec<f64>,
-    /// `j` blocks of `l x p`, each stored column-major (`p` columns of `l`).
-    phi: Vec<f64>,
-    /// `p x n`.
-    c: Vec<f64>,
-    /// `n x p`.
-    m: Vec<f64>,
+    /// Per vertex: `[N_i G_i L_i H_i U k_i]`, `n x (n + nu + p + l + 1)`.
+    blocks: Vec<DMatrix<f64>>,
+    /// Per vertex: `Phi_i`, `l x p`.
+    phi: Vec<DMatrix<f64>>,
+    c: DMatrix<f64>,
+    m: DMatrix<f64>,
 }
 
 /// Scratch space of the observer update: the blended block and `Phi` of the last weights (the
 /// weights of a scheduler on `u` are held over a step, so the four RK4 stages reuse the blend).
 #[derive(Debug, Clone)]
 pub struct ObserverWork {
-    v: Vec<f64>,
-    innovation: Vec<f64>,
-    blend: Vec<f64>,
-    phi_blend: Vec<f64>,
+    v: DVector<f64>,
+    innovation: DVector<f64>,
+    blend: DMatrix<f64>,
+    phi_blend: DMatrix<f64>,
     key: Vec<f64>,
     cached: bool,
-    pub xhat: Vec<f64>,
+    pub xhat: DVector<f64>,
 }
 
 /// The argument shapes of [`PiObserver::new`]: `n` states, `nu` inputs, `p` outputs,
-/// `l` unknown inputs, `j` vertices.
+/// `l` unknown inputs, `j` vertices (scheduling weights).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ObserverShape {
     pub n: usize,
@@ -81,7 +96,7 @@ impl PiObserver {
             ("G", g.len(), j * n * nu),
             ("L", l_mat.len(), j * n * p),
             ("H", h.len(), j * n * l),
-            ("U k", uk.len(), j * n),
+            ("U offset", uk.len(), j * n),
             ("Phi", phi.len(), j * l * p),
             ("C", c.len(), p * n),
             ("M", m.len(), n * p),
@@ -91,40 +106,47 @@ impl PiObserver {
                 return Err(Error::invalid(name, format!("{want} values, got {got}")));
             }
         }
-        for (name, v) in
-            [("N", n_mat), ("G", g), ("L", l_mat), ("H", h), ("U k", uk), ("Phi", phi), ("C", c), ("M", m)]
-        {
+        for (name, v) in [
+            ("N", n_mat),
+            ("G", g),
+            ("L", l_mat),
+            ("H", h),
+            ("U offset", uk),
+            ("Phi", phi),
+            ("C", c),
+            ("M", m),
+        ] {
             crate::error::check_finite(name, v)?;
         }
         let width = n + nu + p + l + 1;
-        let mut blocks = vec![0.0; j * n * width];
-        for i in 0..j {
-            let block = &mut blocks[i * n * width..(i + 1) * n * width];
-            for r in 0..n {
-                let row = i * n + r;
+        let blocks = (0..j)
+            .map(|i| {
+                let mut block = DMatrix::zeros(n, width);
                 let mut col = 0;
                 for (src, w) in [(n_mat, n), (g, nu), (l_mat, p), (h, l)] {
-                    for c in 0..w {
-                        block[(col + c) * n + r] = src[row * w + c];
-                    }
+                    let part = &src[i * n * w..(i + 1) * n * w];
+                    block.columns_mut(col, w).copy_from(&DMatrix::from_row_slice(n, w, part));
                     col += w;
                 }
-                block[col * n + r] = uk[row];
-            }
-        }
-        let mut phi_t = vec![0.0; j * l * p];
-        for i in 0..j {
-            for r in 0..l {
-                for c in 0..p {
-                    phi_t[i * l * p + c * l + r] = phi[(i * l + r) * p + c];
-                }
-            }
-        }
-        Ok(PiObserver { n, nu, p, l, j, blocks, phi: phi_t, c: c.to_vec(), m: m.to_vec() })
+                block.column_mut(col).copy_from_slice(&uk[i * n..(i + 1) * n]);
+                block
+            })
+            .collect();
+        let phi = (0..j).map(|i| DMatrix::from_row_slice(l, p, &phi[i * l * p..(i + 1) * l * p])).collect();
+        Ok(PiObserver {
+            n,
+            nu,
+            p,
+            l,
+            blocks,
+            phi,
+            c: DMatrix::from_row_slice(p, n, c),
+            m: DMatrix::from_row_slice(n, p, m),
+        })
     }
 
     pub fn shape(&self) -> ObserverShape {
-        ObserverShape { n: self.n, nu: self.nu, p: self.p, l: self.l, j: self.j }
+        ObserverShape { n: self.n, nu: self.nu, p: self.p, l: self.l, j: self.blocks.len() }
     }
 
     /// Length of the observer state `[z; dhat]`.
@@ -135,44 +157,46 @@ impl PiObserver {
     pub fn work(&self) -> ObserverWork {
         let width = self.n + self.nu + self.p + self.l + 1;
         ObserverWork {
-            v: vec![0.0; width],
-            innovation: vec![0.0; self.p],
-            blend: vec![0.0; self.n * width],
-            phi_blend: vec![0.0; self.l * self.p],
-            key: vec![0.0; self.j],
+            v: DVector::zeros(width),
+            innovation: DVector::zeros(self.p),
+            blend: DMatrix::zeros(self.n, width),
+            phi_blend: DMatrix::zeros(self.l, self.p),
+            key: vec![0.0; self.blocks.len()],
             cached: false,
-            xhat: vec![0.0; self.n],
+            xhat: DVector::zeros(self.n),
         }
     }
 
     /// `xhat = z + M y` into `w.xhat`.
     #[inline]
     pub fn estimate(&self, z: &[f64], y: &[f64], w: &mut ObserverWork) {
-        for (r, (xh, zr)) in w.xhat.iter_mut().zip(z).enumerate() {
-            let mrow = &self.m[r * self.p..(r + 1) * self.p];
-            *xh = zr + dot(mrow, y);
-        }
+        w.xhat.copy_from_slice(z);
+        w.xhat.gemv(1.0, &self.m, &DVectorView::from_slice(y, self.p), 1.0);
+    }
+
+    /// `z = xhat - M y`.
+    pub fn z_of(&self, xhat: &[f64], y: &[f64], z: &mut [f64]) {
+        let mut z = DVectorViewMut::from_slice(z, self.n);
+        z.copy_from_slice(xhat);
+        z.gemv(-1.0, &self.m, &DVectorView::from_slice(y, self.p), 1.0);
     }
 
     /// The derivative of the observer state `s = [z; dhat]` into `ds`, for weights `wt`, known
     /// input `u` and measurement `y`. Leaves `w.xhat` = `z + M y`.
     #[inline]
     pub fn rhs(&self, wt: &[f64], s: &[f64], u: &[f64], y: &[f64], w: &mut ObserverWork, ds: &mut [f64]) {
-        let (n, p, l) = (self.n, self.p, self.l);
+        let (n, nu, p, l) = (self.n, self.nu, self.p, self.l);
         let (z, dhat) = s.split_at(n);
         let (dz, ddhat) = ds.split_at_mut(n);
-        let nu = self.nu;
-        w.v[..n].copy_from_slice(z);
-        w.v[n..n + nu].copy_from_slice(u);
-        w.v[n + nu..n + nu + p].copy_from_slice(y);
-        w.v[n + nu + p..n + nu + p + l].copy_from_slice(dhat);
-        w.v[n + nu + p + l] = 1.0;
+        let v = w.v.as_mut_slice();
+        v[..n].copy_from_slice(z);
+        v[n..n + nu].copy_from_slice(u);
+        v[n + nu..n + nu + p].copy_from_slice(y);
+        v[n + nu + p..n + nu + p + l].copy_from_slice(dhat);
+        v[n + nu + p + l] = 1.0;
         self.estimate(z, y, w);
-        for (k, inn) in w.innovation.iter_mut().enumerate() {
-            let crow = &self.c[k * n..(k + 1) * n];
-            *inn = y[k] - dot(crow, &w.xhat);
-        }
-        let width = w.v.len();
+        w.innovation.copy_from_slice(y);
+        w.innovation.gemv(-1.0, &self.c, &w.xhat, 1.0);
         if !(w.cached && w.key == *wt) {
             w.blend.fill(0.0);
             w.phi_blend.fill(0.0);
@@ -180,30 +204,61 @@ impl PiObserver {
                 if wi == 0.0 {
                     continue;
                 }
-                for (b, a) in w.blend.iter_mut().zip(&self.blocks[i * n * width..(i + 1) * n * width]) {
-                    *b += wi * a;
-                }
-                for (b, a) in w.phi_blend.iter_mut().zip(&self.phi[i * l * p..(i + 1) * l * p]) {
-                    *b += wi * a;
-                }
+                w.blend.zip_apply(&self.blocks[i], |b, a| *b += wi * a);
+                w.phi_blend.zip_apply(&self.phi[i], |b, a| *b += wi * a);
             }
             w.key.copy_from_slice(wt);
             w.cached = true;
         }
-        dz.fill(0.0);
-        for (col, &vc) in w.blend.chunks_exact(n).zip(&w.v) {
-            for (dzr, a) in dz.iter_mut().zip(col) {
-                *dzr += vc * a;
-            }
+        DVectorViewMut::from_slice(dz, n).gemv(1.0, &w.blend, &w.v, 0.0);
+        DVectorViewMut::from_slice(ddhat, l).gemv(1.0, &w.phi_blend, &w.innovation, 0.0);
+    }
+}
+
+/// The polytopic observer with its scheduler: the [`Observer`] the closed loop runs today.
+#[derive(Debug, Clone)]
+pub struct PolytopicObserver {
+    obs: PiObserver,
+    sched: Scheduler,
+    work: ObserverWork,
+    wt: Vec<f64>,
+}
+
+impl PolytopicObserver {
+    pub fn new(obs: PiObserver, sched: Scheduler) -> Result<Self> {
+        let s = obs.shape();
+        if sched.n_vertices() != s.j {
+            return Err(Error::invalid(
+                "observer",
+                format!("a scheduler with {} vertices, got {}", s.j, sched.n_vertices()),
+            ));
         }
-        ddhat.fill(0.0);
-        if l > 0 {
-            for (col, &e) in w.phi_blend.chunks_exact(l).zip(&w.innovation) {
-                for (dd, a) in ddhat.iter_mut().zip(col) {
-                    *dd += e * a;
-                }
-            }
-        }
+        sched.check_signals(s.nu, s.p)?;
+        let work = obs.work();
+        Ok(PolytopicObserver { obs, sched, work, wt: vec![0.0; s.j] })
+    }
+    pub fn pi(&self) -> &PiObserver {
+        &self.obs
+    }
+}
+
+impl Observer for PolytopicObserver {
+    fn shape(&self) -> ObserverShape {
+        self.obs.shape()
+    }
+    fn z_of(&self, xhat0: &[f64], y0: &[f64], z: &mut [f64]) {
+        self.obs.z_of(xhat0, y0, z);
+    }
+    #[inline]
+    fn derivative(&mut self, s: &[f64], u: &[f64], y: &[f64], ds: &mut [f64]) -> Result<()> {
+        self.sched.weights(u, y, &mut self.wt);
+        self.obs.rhs(&self.wt, s, u, y, &mut self.work, ds);
+        Ok(())
+    }
+    fn estimate(&mut self, s: &[f64], u: &[f64], y: &[f64]) -> (&[f64], &[f64]) {
+        self.sched.weights(u, y, &mut self.wt);
+        self.obs.estimate(&s[..self.obs.n], y, &mut self.work);
+        (self.work.xhat.as_slice(), &self.wt)
     }
 }
 

@@ -5,6 +5,7 @@
 
 use crate::column::{Column, Tridiagonal, VleProfile};
 use crate::error::{Error, Result};
+use crate::model::Model;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReducedColumn {
@@ -137,6 +138,51 @@ impl ReducedColumn {
         for (k, &p) in self.dyn_idx.iter().enumerate() {
             out[k] = w.g[p] / self.e[p];
         }
+        Ok(())
+    }
+}
+
+/// The reduced column as a [`Model`]: the dynamic trays are integrated, the full state has the
+/// algebraic trays solved (warm-started from the last solution).
+#[derive(Debug, Clone)]
+pub struct ReducedModel {
+    red: ReducedColumn,
+    work: ReducedWork,
+}
+
+impl ReducedModel {
+    pub fn new(red: ReducedColumn) -> Self {
+        let work = ReducedWork::new(red.col.trays());
+        ReducedModel { red, work }
+    }
+    pub fn reduced(&self) -> &ReducedColumn {
+        &self.red
+    }
+}
+
+impl Model for ReducedModel {
+    fn n_integrated(&self) -> usize {
+        self.red.n_dynamic()
+    }
+    fn n_states(&self) -> usize {
+        self.red.col.trays()
+    }
+    fn input_widths(&self) -> Option<(usize, usize)> {
+        Some((2, 2))
+    }
+    fn check_state(&self, x: &[f64]) -> Result<()> {
+        self.red.col.check_state("x0", x)
+    }
+    fn integrated_state(&mut self, x: &[f64], xs: &mut [f64]) {
+        self.work.x.copy_from_slice(x);
+        for (k, &p) in self.red.dyn_idx.iter().enumerate() {
+            xs[k] = x[p];
+        }
+    }
+    #[inline]
+    fn derivative(&mut self, xs: &[f64], u: &[f64], d: &[f64], dxs: &mut [f64], x: &mut [f64]) -> Result<()> {
+        self.red.rhs(xs, u, d, &mut self.work, dxs)?;
+        x.copy_from_slice(&self.work.x);
         Ok(())
     }
 }

@@ -5,8 +5,8 @@
 use proptest::prelude::*;
 use puio::rk4::{integrate, n_records, Signal};
 use puio::{
-    Antoine, ClosedLoop, Column, DescriptorPlant, ObserverPart, ObserverShape, Ode, PiObserver, Plant,
-    PlantShape, ReducedColumn, ReducedWork, Scheduler, Source, VanLaar, Vle, VleProfile,
+    Antoine, ClosedLoop, Column, ColumnModel, DescriptorPlant, Model, ObserverShape, Ode, PiObserver,
+    PlantShape, PolytopicObserver, ReducedColumn, ReducedModel, Scheduler, Source, VanLaar, Vle, VleProfile,
 };
 
 fn any_f64() -> impl Strategy<Value = f64> {
@@ -116,25 +116,24 @@ proptest! {
     ) {
         let col = Column::new(5, 2, &[0.5], Vle::ConstantVolatility { alpha: 2.0 }).unwrap();
         let red = ReducedColumn::new(col.clone(), &[1.0, 0.0, 1.0, 0.0, 1.0]).unwrap();
-        let plants = vec![
-            Plant::Column { col, prof: VleProfile::new(5) },
-            Plant::Reduced { red, work: ReducedWork::new(5) },
-        ];
-        for plant in plants {
+        fn run<P: Model>(plant: P, x0: &[f64], dt: f64, uw: usize, cw: usize) {
             let c = vec![1.0; cw];
             let u = Signal::constant(&vec![2.0; uw]);
-            let Ok(mut lp) = ClosedLoop::new(plant, None, c, u, Signal::constant(&[1.0, 0.5]), None, false) else {
-                continue;
+            let d = Signal::constant(&[1.0, 0.5]);
+            let Ok(mut lp) = ClosedLoop::<P, PolytopicObserver>::new(plant, None, &c, u, d, None, false) else {
+                return;
             };
-            let mut x: Vec<f64> = x0.iter().map(|v| v.clamp(0.0, 1.0)).take(lp.dim()).collect();
-            x.resize(lp.dim(), 0.5);
+            let x: Vec<f64> = x0.iter().map(|v| v.clamp(0.0, 1.0)).collect();
+            let Ok(mut s) = lp.initial_state(&x, None) else { return };
             let m = lp.record_dim();
             let mut out = vec![0.0; m * n_records(20, 5)];
-            let _ = integrate(&mut lp, &mut x, 0.0, dt, 20, 5, &mut out);
+            let _ = integrate(&mut lp, &mut s, 0.0, dt, 20, 5, &mut out);
         }
+        run(ColumnModel::new(col), &x0, dt, uw, cw);
+        run(ReducedModel::new(red), &x0, dt, uw, cw);
         let obs = PiObserver::new(
             ObserverShape { n: 1, nu: 1, p: 1, l: 1, j: 1 }, &[-1.0], &[0.0], &[1.0], &[0.0], &[0.0], &[1.0], &[1.0], &[0.0],
         ).unwrap();
-        prop_assert!(ObserverPart::new(obs, Scheduler::new(vec![vec![0.0, 1.0]], vec![0, 1], vec![(Source::U, 0)], vec![0.0]).unwrap()).is_err());
+        prop_assert!(PolytopicObserver::new(obs, Scheduler::new(vec![vec![0.0, 1.0]], vec![0, 1], vec![(Source::U, 0)], vec![0.0]).unwrap()).is_err());
     }
 }

@@ -1,0 +1,275 @@
+//! The plant + observer loop: one RK4 on the stacked state `[plant state; z; dhat]`.
+//!
+//! Per stage: the plant's derivative and full state (any [`Model`], algebraic parts solved), its
+//! measurement `y = C x` plus the noise of the step, the observer's derivative (any
+//! [`Observer`]). With `held = true` the observer sees the measurement taken at the start of each
+//! step and held over the step (a sampled-data observer; what recorded data give as well).
+//! A recorded sample is `[x (nx); y (p); xhat (n); dhat (l); weights (J)]` with an observer and
+//! `[x; y; weights]` (the plant's weights) without one.
+//!
+//! The loop is generic over the plant and the observer: every call below is static.
+
+use crate::error::{check_finite, check_len, Error, Result};
+use crate::model::{Model, NoPlant};
+use crate::observer::Observer;
+use crate::output::Output;
+use crate::rk4::{Ode, Signal};
+
+/// Where the measurements come from.
+enum Measurements {
+    /// `y = C x` of the plant's full state.
+    Plant(Output),
+    /// Recorded data, held per step.
+    Recorded(Signal),
+}
+
+/// How the observer starts: as `z` or as the estimate `xhat = z + M y(0)`, with `dhat`.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ObserverStart {
+    Z { z: Vec<f64>, dhat: Vec<f64> },
+    Xhat { xhat: Vec<f64>, dhat: Vec<f64> },
+}
+
+/// The stacked plant + observer system that [`crate::rk4::integrate`] runs.
+pub struct ClosedLoop<P: Model, O: Observer> {
+    plant: P,
+    obs: Option<O>,
+    meas: Measurements,
+    u: Signal,
+    d: Signal,
+    noise: Option<Signal>,
+    held: bool,
+    np: usize,
+    nx: usize,
+    p: usize,
+    x: Vec<f64>,
+    y: Vec<f64>,
+    y_held: Vec<f64>,
+    /// Set at the start of each step: the next stage (RK4's first, at the step-start state) takes
+    /// the held measurement, so holding costs no extra plant evaluation.
+    take_held: bool,
+    dx: Vec<f64>,
+}
+
+impl<P: Model, O: Observer> ClosedLoop<P, O> {
+    /// `c`: the row-major `p x nx` output matrix (`p = 0`: no outputs, e.g. a plain integration).
+    /// `noise`: `p` columns added to `y`, held per step.
+    pub fn new(
+        plant: P,
+        obs: Option<O>,
+        c: &[f64],
+        u: Signal,
+        d: Signal,
+        noise: Option<Signal>,
+        held: bool,
+    ) -> Result<Self> {
+        let out = Output::new(c, plant.n_states())?;
+        if let Some((nu, nd)) = plant.input_widths() {
+            if u.width() != nu {
+                return Err(Error::invalid(
+                    "u",
+                    format!("{nu} columns (the plant's inputs), got {}", u.width()),
+                ));
+            }
+            if d.width() != nd {
+                return Err(Error::invalid(
+                    "d",
+                    format!("{nd} columns (the plant's unknown inputs), got {}", d.width()),
+                ));
+            }
+        }
+        Self::assemble(plant, obs, Measurements::Plant(out), u, d, noise, held)
+    }
+
+    fn assemble(
+        plant: P,
+        obs: Option<O>,
+        meas: Measurements,
+        u: Signal,
+        d: Signal,
+        noise: Option<Signal>,
+        held: bool,
+    ) -> Result<Self> {
+        let p = match &meas {
+            Measurements::Plant(c) => c.n_outputs(),
+            Measurements::Recorded(y) => y.width(),
+        };
+        if let Some(o) = &obs {
+            let s = o.shape();
+            if s.p != p {
+                return Err(Error::invalid(
+                    "observer",
+                    format!("{p} measurements (the plant's), got {}", s.p),
+                ));
+            }
+            if s.nu != u.width() {
+                return Err(Error::invalid(
+                    "observer",
+                    format!("{} inputs (u has), got {}", u.width(), s.nu),
+                ));
+            }
+        }
+        if let Some(v) = &noise {
+            if v.width() != p {
+                return Err(Error::invalid("noise", format!("{p} columns (one per measurement)")));
+            }
+        }
+        let (np, nx) = (plant.n_integrated(), plant.n_states());
+        Ok(ClosedLoop {
+            plant,
+            obs,
+            meas,
+            u,
+            d,
+            noise,
+            held,
+            np,
+            nx,
+            p,
+            x: vec![0.0; nx],
+            y: vec![0.0; p],
+            y_held: vec![0.0; p],
+            take_held: false,
+            dx: vec![0.0; np],
+        })
+    }
+
+    /// The stacked start `[xs; z; dhat]` from the plant's full state `x0` (its algebraic part
+    /// only seeds the solve) and the observer's start (`None` without an observer). A start given
+    /// as `xhat` is turned into `z` with the first measurement, exactly as the loop measures it.
+    pub fn initial_state(&mut self, x0: &[f64], start: Option<&ObserverStart>) -> Result<Vec<f64>> {
+        self.plant.check_state(x0)?;
+        let mut s = vec![0.0; self.np];
+        self.plant.integrated_state(x0, &mut s);
+        let Some(sh) = self.obs.as_ref().map(|o| o.shape()) else {
+            if start.is_some() {
+                return Err(Error::invalid("observer start", "no start without an observer"));
+            }
+            return Ok(s);
+        };
+        let Some(start) = start else {
+            return Err(Error::invalid("observer start", "a start (z or xhat, and dhat)"));
+        };
+        let (dhat, z) = match start {
+            ObserverStart::Z { z, dhat } => {
+                check_len("z0", z, sh.n)?;
+                check_finite("z0", z)?;
+                (dhat, z.clone())
+            }
+            ObserverStart::Xhat { xhat, dhat } => {
+                check_len("xhat0", xhat, sh.n)?;
+                check_finite("xhat0", xhat)?;
+                let xs = s.clone();
+                self.measure(0, &xs, None, true)?;
+                let mut z = vec![0.0; sh.n];
+                if let Some(o) = &self.obs {
+                    o.z_of(xhat, &self.y, &mut z);
+                }
+                (dhat, z)
+            }
+        };
+        check_len("dhat0", dhat, sh.l)?;
+        check_finite("dhat0", dhat)?;
+        s.extend_from_slice(&z);
+        s.extend_from_slice(dhat);
+        Ok(s)
+    }
+
+    /// The full plant state at stage state `s` during step `step` into `self.x`, and the plant
+    /// derivative into `self.dx` or `dx`; with `with_y`, the measurement into `self.y`.
+    #[inline]
+    fn measure(&mut self, step: usize, s: &[f64], dx: Option<&mut [f64]>, with_y: bool) -> Result<()> {
+        let (u, d) = (self.u.at(step), self.d.at(step));
+        let dx = match dx {
+            Some(dx) => dx,
+            None => &mut self.dx[..],
+        };
+        self.plant.derivative(&s[..self.np], u, d, dx, &mut self.x)?;
+        if !with_y {
+            return Ok(());
+        }
+        match &self.meas {
+            Measurements::Recorded(y) => self.y.copy_from_slice(y.at(step)),
+            Measurements::Plant(c) => c.apply(&self.x, &mut self.y),
+        }
+        if let Some(v) = &self.noise {
+            for (y, e) in self.y.iter_mut().zip(v.at(step)) {
+                *y += e;
+            }
+        }
+        Ok(())
+    }
+
+    /// Lengths `(nx, p, n, l, J)` of the parts of a recorded sample (`n = l = 0` and `J` the
+    /// plant's weights without an observer).
+    pub fn record_layout(&self) -> (usize, usize, usize, usize, usize) {
+        match &self.obs {
+            Some(o) => {
+                let s = o.shape();
+                (self.nx, self.p, s.n, s.l, s.j)
+            }
+            None => (self.nx, self.p, 0, 0, self.plant.n_weights()),
+        }
+    }
+}
+
+impl<O: Observer> ClosedLoop<NoPlant, O> {
+    /// The observer alone on recorded measurements `y` and inputs `u`, both held per step.
+    pub fn recorded(obs: O, u: Signal, y: Signal) -> Result<Self> {
+        Self::assemble(NoPlant, Some(obs), Measurements::Recorded(y), u, Signal::constant(&[0.0]), None, true)
+    }
+}
+
+impl<P: Model, O: Observer> Ode for ClosedLoop<P, O> {
+    fn dim(&self) -> usize {
+        self.np + self.obs.as_ref().map_or(0, |o| o.dim())
+    }
+
+    fn begin_step(&mut self, _t: f64, _step: usize, _s: &[f64]) -> Result<()> {
+        self.take_held = self.held && self.obs.is_some();
+        Ok(())
+    }
+
+    #[inline]
+    fn rhs(&mut self, _t: f64, step: usize, s: &[f64], ds: &mut [f64]) -> Result<()> {
+        let np = self.np;
+        let (dplant, dobs) = ds.split_at_mut(np);
+        // y is needed at every stage by a continuous-time observer, and at the first stage of a
+        // step (the step-start state) by a sampled-data one, which holds it over the step
+        let with_y = self.obs.is_some() && (!self.held || self.take_held);
+        self.measure(step, s, Some(dplant), with_y)?;
+        if self.take_held {
+            self.y_held.copy_from_slice(&self.y);
+            self.take_held = false;
+        }
+        if let Some(o) = &mut self.obs {
+            let y = if self.held { &self.y_held } else { &self.y };
+            o.derivative(&s[np..], self.u.at(step), y, dobs)?;
+        }
+        Ok(())
+    }
+
+    fn record_dim(&self) -> usize {
+        let (nx, p, n, l, j) = self.record_layout();
+        nx + p + n + l + j
+    }
+
+    fn record(&mut self, _t: f64, step: usize, s: &[f64], out: &mut [f64]) -> Result<()> {
+        self.measure(step, s, None, true)?;
+        let (nx, p, n, l, _) = self.record_layout();
+        out[..nx].copy_from_slice(&self.x);
+        out[nx..nx + p].copy_from_slice(&self.y);
+        let rest = &mut out[nx + p..];
+        let np = self.np;
+        match &mut self.obs {
+            Some(o) => {
+                let (xhat, wt) = o.estimate(&s[np..], self.u.at(step), &self.y);
+                rest[..n].copy_from_slice(xhat);
+                rest[n..n + l].copy_from_slice(&s[np + n..]);
+                rest[n + l..].copy_from_slice(wt);
+            }
+            None => rest.copy_from_slice(self.plant.weights()),
+        }
+        Ok(())
+    }
+}

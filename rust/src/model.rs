@@ -1,0 +1,61 @@
+//! The one interface between a model and the loops that run it: [`Model`].
+//!
+//! A model is `E x' = g(x, u, d)` reduced to what an explicit integrator needs: an *integrated*
+//! state `xs` (all trays of the full column, the dynamic trays of a reduced one, the differential
+//! coordinates of a linear descriptor plant), its derivative with every algebraic part solved
+//! inside, and the *full* state `x` that the outputs are taken from. The same trait serves the
+//! plant of the closed loop and, in a nonlinear observer, the observer's own predictor.
+//!
+//! The closed loop is generic over its model ([`crate::ClosedLoop`]), so the calls below are
+//! resolved at compile time: no dynamic dispatch on the per-stage path.
+
+use crate::error::Result;
+
+/// A model that RK4 can integrate, with its algebraic part (if any) solved at every call.
+pub trait Model {
+    /// Length of the integrated state `xs`.
+    fn n_integrated(&self) -> usize;
+    /// Length of the full state `x` (what is measured and recorded).
+    fn n_states(&self) -> usize;
+    /// Widths `(u, d)` of the known and unknown inputs, `None` when any width is accepted.
+    fn input_widths(&self) -> Option<(usize, usize)>;
+    /// Number of scheduling weights the model reports (a polytopic plant's vertices; 0 otherwise).
+    fn n_weights(&self) -> usize {
+        0
+    }
+    /// Checks a full state before a run (shape, finite values, physical range).
+    fn check_state(&self, x: &[f64]) -> Result<()>;
+    /// The integrated state of the full state `x` into `xs`; `x` also seeds the solve of the
+    /// algebraic part (warm start).
+    fn integrated_state(&mut self, x: &[f64], xs: &mut [f64]);
+    /// The derivative of the integrated state `xs` into `dxs`, and the full state into `x`,
+    /// for the known input `u` and the unknown input `d`.
+    fn derivative(&mut self, xs: &[f64], u: &[f64], d: &[f64], dxs: &mut [f64], x: &mut [f64]) -> Result<()>;
+    /// The scheduling weights of the last [`Model::derivative`] call (`n_weights` values).
+    fn weights(&self) -> &[f64] {
+        &[]
+    }
+}
+
+/// No plant: the measurements come from recorded data (see [`crate::ClosedLoop::recorded`]).
+#[derive(Debug, Clone, Default)]
+pub struct NoPlant;
+
+impl Model for NoPlant {
+    fn n_integrated(&self) -> usize {
+        0
+    }
+    fn n_states(&self) -> usize {
+        0
+    }
+    fn input_widths(&self) -> Option<(usize, usize)> {
+        None
+    }
+    fn check_state(&self, _x: &[f64]) -> Result<()> {
+        Ok(())
+    }
+    fn integrated_state(&mut self, _x: &[f64], _xs: &mut [f64]) {}
+    fn derivative(&mut self, _: &[f64], _: &[f64], _: &[f64], _: &mut [f64], _: &mut [f64]) -> Result<()> {
+        Ok(())
+    }
+}

@@ -1,0 +1,29 @@
+//! PyO3 bindings, split by job (after pydantic-core's layout):
+//! - `errors.rs`: the `puio.errors` classes, `From<Error> for PyErr` and the panic guard;
+//! - `convert.rs`: numpy arrays in and out;
+//! - `models.rs`: the model classes (`Vle`, `Column`, `ReducedColumn`, `DescriptorPlant`) and
+//!   the `Scheduler` data;
+//! - `observer.rs`: the compiled PI observer;
+//! - `run.rs`: the run driver (`simulate`, `estimate`) with the GIL released.
+
+mod convert;
+mod errors;
+mod models;
+mod observer;
+mod run;
+
+use pyo3::prelude::*;
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<models::PyVle>()?;
+    m.add_class::<models::PyColumn>()?;
+    m.add_class::<models::PyReducedColumn>()?;
+    m.add_class::<models::PyScheduler>()?;
+    m.add_class::<models::PyDescriptorPlant>()?;
+    m.add_class::<observer::PyObserver>()?;
+    m.add_function(wrap_pyfunction!(run::simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(run::estimate, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

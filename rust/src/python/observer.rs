@@ -1,0 +1,71 @@
+//! The compiled PI observer of `puio._core`: stacked vertex matrices and a scheduler.
+
+use numpy::{PyArray1, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3};
+use pyo3::prelude::*;
+
+use super::convert::{vec1, vec2, vec3};
+use super::errors::guard;
+use super::models::PyScheduler;
+use crate::error::check_len;
+use crate::observer::{ObserverShape, PiObserver, PolytopicObserver};
+
+/// The compiled PI observer (stacked vertex matrices) with its scheduler.
+#[pyclass(name = "Observer", module = "puio._core", frozen)]
+pub struct PyObserver {
+    pub(super) inner: PolytopicObserver,
+}
+
+#[pymethods]
+impl PyObserver {
+    /// Stacks `N (J,n,n)`, `G (J,n,k)`, `L (J,n,p)`, `H (J,n,l)`, `Phi (J,l,p)`, `Uk (J,n)`,
+    /// `C (p,n)`, `M (n,p)` and the scheduler.
+    #[new]
+    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (n, g, l, h, phi, uk, c, m, scheduler))]
+    fn new(
+        n: PyReadonlyArray3<'_, f64>,
+        g: PyReadonlyArray3<'_, f64>,
+        l: PyReadonlyArray3<'_, f64>,
+        h: PyReadonlyArray3<'_, f64>,
+        phi: PyReadonlyArray3<'_, f64>,
+        uk: PyReadonlyArray2<'_, f64>,
+        c: PyReadonlyArray2<'_, f64>,
+        m: PyReadonlyArray2<'_, f64>,
+        scheduler: &PyScheduler,
+    ) -> PyResult<Self> {
+        guard(|| {
+            let (nv, sn) = vec3(&n);
+            let (gv, sg) = vec3(&g);
+            let (lv, sl) = vec3(&l);
+            let (hv, sh) = vec3(&h);
+            let (pv, _) = vec3(&phi);
+            let shape = ObserverShape { n: sn[1], nu: sg[2], p: sl[2], l: sh[2], j: sn[0] };
+            let pi = PiObserver::new(shape, &nv, &gv, &lv, &hv, &vec2(&uk).0, &pv, &vec2(&c).0, &vec2(&m).0)?;
+            Ok(PyObserver { inner: PolytopicObserver::new(pi, scheduler.inner.clone())? })
+        })
+    }
+
+    /// The derivative of `[z; dhat]` at weights `w`, input `u` and measurement `y` (tests).
+    fn rhs<'py>(
+        &self,
+        py: Python<'py>,
+        w: PyReadonlyArray1<'py, f64>,
+        s: PyReadonlyArray1<'py, f64>,
+        u: PyReadonlyArray1<'py, f64>,
+        y: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        guard(|| {
+            let pi = self.inner.pi();
+            let sh = pi.shape();
+            let (w, s, u, y) = (vec1(&w), vec1(&s), vec1(&u), vec1(&y));
+            check_len("w", &w, sh.j)?;
+            check_len("s", &s, sh.n + sh.l)?;
+            check_len("u", &u, sh.nu)?;
+            check_len("y", &y, sh.p)?;
+            let mut work = pi.work();
+            let mut ds = vec![0.0; sh.n + sh.l];
+            pi.rhs(&w, &s, &u, &y, &mut work, &mut ds);
+            Ok(PyArray1::from_vec(py, ds))
+        })
+    }
+}

@@ -1,0 +1,229 @@
+//! The run driver: one compiled loop ([`ClosedLoop`] under RK4) for every run from Python —
+//! a plant alone (`Column.integrate`, `ReducedColumn.integrate`, `simulate` without an observer),
+//! plant + observer (`simulate`), the observer on recorded data (`estimate`). The loop runs with
+//! the GIL released; every `progress_every` steps it takes the GIL for a moment to let Python see
+//! Ctrl-C and to call the progress callback.
+
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+use numpy::{PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::prelude::*;
+
+use super::convert::{array2, signal, vec1, vec2};
+use super::errors::{guard, internal};
+use super::models::{PyColumn, PyDescriptorPlant, PyReducedColumn};
+use super::observer::PyObserver;
+use crate::closed_loop::{ClosedLoop, ObserverStart};
+use crate::column::ColumnModel;
+use crate::error::Error;
+use crate::model::Model;
+use crate::observer::{Observer, PolytopicObserver};
+use crate::reduced::ReducedModel;
+use crate::rk4::{integrate_observed, n_records, Ode, Signal};
+
+/// The plant argument of [`simulate`]: one of the compiled model classes.
+#[derive(FromPyObject)]
+enum PlantArg<'py> {
+    Column(PyRef<'py, PyColumn>),
+    Reduced(PyRef<'py, PyReducedColumn>),
+    Descriptor(PyRef<'py, PyDescriptorPlant>),
+}
+
+/// Step grid, recording and progress of one run.
+struct Run {
+    dt: f64,
+    n_steps: usize,
+    every: usize,
+    progress_every: usize,
+    progress: Option<Py<PyAny>>,
+}
+
+/// The observer start from the optional `z0` / `xhat0` (not both; default `z0 = 0`) and `dhat0`
+/// (default 0).
+fn observer_start(
+    obs: &PolytopicObserver,
+    z0: Option<Vec<f64>>,
+    xhat0: Option<Vec<f64>>,
+    dhat0: Option<Vec<f64>>,
+) -> PyResult<ObserverStart> {
+    let sh = obs.shape();
+    let dhat = dhat0.unwrap_or_else(|| vec![0.0; sh.l]);
+    Ok(match (z0, xhat0) {
+        (Some(_), Some(_)) => return Err(Error::invalid("z0, xhat0", "one of them, not both").into()),
+        (_, Some(xhat)) => ObserverStart::Xhat { xhat, dhat },
+        (z, None) => ObserverStart::Z { z: z.unwrap_or_else(|| vec![0.0; sh.n]), dhat },
+    })
+}
+
+/// Builds the start of `lp` and runs it with the GIL released; returns the recorded samples as a
+/// `(n_records, record_dim)` array.
+fn run<'py, P: Model + Send, O: Observer + Send>(
+    py: Python<'py>,
+    mut lp: ClosedLoop<P, O>,
+    x0: &[f64],
+    start: Option<&ObserverStart>,
+    run: Run,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let Run { dt, n_steps, every, progress_every, progress } = run;
+    if every == 0 {
+        return Err(Error::invalid("record_every", "an integer >= 1").into());
+    }
+    let mut s = lp.initial_state(x0, start)?;
+    let m = lp.record_dim();
+    let n_rec = n_records(n_steps, every);
+    let mut out = Vec::new();
+    let fits = n_rec
+        .checked_mul(m)
+        .filter(|&len| len <= isize::MAX as usize / 8)
+        .is_some_and(|len| out.try_reserve_exact(len).is_ok());
+    if !fits {
+        return Err(Error::invalid(
+            "record_every",
+            format!("a record that fits in memory ({n_rec} samples of {m} values do not); record less often"),
+        )
+        .into());
+    }
+    out.resize(n_rec * m, 0.0);
+    let mut pending: Option<PyErr> = None;
+    let result = py.detach(|| {
+        catch_unwind(AssertUnwindSafe(|| {
+            // an exception from the signal check or the callback stops the run
+            let on_progress = |step: usize| {
+                Python::attach(|py| {
+                    let r = py.check_signals().and_then(|_| match &progress {
+                        Some(f) => f.call1(py, (step,)).map(|_| ()),
+                        None => Ok(()),
+                    });
+                    r.map_err(|e| {
+                        pending = Some(e);
+                        Error::Interrupted { step }
+                    })
+                })
+            };
+            integrate_observed(
+                &mut lp,
+                &mut s,
+                0.0,
+                dt,
+                n_steps,
+                every,
+                &mut out,
+                progress_every,
+                on_progress,
+            )
+        }))
+    });
+    if let Some(e) = pending {
+        return Err(e);
+    }
+    match result {
+        Ok(Ok(())) => array2(py, out, n_rec, m),
+        Ok(Err(e)) => Err(e.into()),
+        Err(payload) => Err(internal(&*payload)),
+    }
+}
+
+/// The loop of `plant` with the optional observer.
+#[allow(clippy::too_many_arguments)]
+fn run_plant<'py, P: Model + Send>(
+    py: Python<'py>,
+    plant: P,
+    c: &[f64],
+    obs: Option<PolytopicObserver>,
+    start: Option<ObserverStart>,
+    x0: &[f64],
+    (u, d, noise): (Signal, Signal, Option<Signal>),
+    held: bool,
+    r: Run,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let lp = ClosedLoop::new(plant, obs, c, u, d, noise, held)?;
+    run(py, lp, x0, start.as_ref(), r)
+}
+
+/// Plant + observer, or the plant alone: `plant` is a compiled `Column`, `ReducedColumn` or
+/// `DescriptorPlant`; `x0` its full initial state; `c` the output matrix (`(0, n)`: no outputs).
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (plant, c, observer, x0, u, d, noise, dt, n_steps, every, held,
+                    z0=None, xhat0=None, dhat0=None, progress_every=0, progress=None))]
+pub fn simulate<'py>(
+    py: Python<'py>,
+    plant: &Bound<'py, PyAny>,
+    c: PyReadonlyArray2<'py, f64>,
+    observer: Option<PyRef<'py, PyObserver>>,
+    x0: PyReadonlyArray1<'py, f64>,
+    u: PyReadonlyArray2<'py, f64>,
+    d: PyReadonlyArray2<'py, f64>,
+    noise: Option<PyReadonlyArray2<'py, f64>>,
+    dt: f64,
+    n_steps: usize,
+    every: usize,
+    held: bool,
+    z0: Option<PyReadonlyArray1<'py, f64>>,
+    xhat0: Option<PyReadonlyArray1<'py, f64>>,
+    dhat0: Option<PyReadonlyArray1<'py, f64>>,
+    progress_every: usize,
+    progress: Option<Py<PyAny>>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    guard(|| {
+        let plant: PlantArg<'_> = plant.extract().map_err(|_| {
+            PyErr::from(Error::invalid("plant", "a compiled Column, ReducedColumn or DescriptorPlant"))
+        })?;
+        let obs = observer.as_ref().map(|o| o.inner.clone());
+        let start = match &obs {
+            Some(o) => Some(observer_start(
+                o,
+                z0.as_ref().map(vec1),
+                xhat0.as_ref().map(vec1),
+                dhat0.as_ref().map(vec1),
+            )?),
+            None => None,
+        };
+        let noise = noise.as_ref().map(|v| signal("noise", v)).transpose()?;
+        let signals = (signal("u", &u)?, signal("d", &d)?, noise);
+        let (x0, c) = (vec1(&x0), vec2(&c).0);
+        let r = Run { dt, n_steps, every, progress_every, progress };
+        match plant {
+            PlantArg::Column(p) => {
+                let m = ColumnModel::new(p.inner.clone());
+                run_plant(py, m, &c, obs, start, &x0, signals, held, r)
+            }
+            PlantArg::Reduced(p) => {
+                let m = ReducedModel::new(p.inner.clone());
+                run_plant(py, m, &c, obs, start, &x0, signals, held, r)
+            }
+            PlantArg::Descriptor(p) => {
+                let m = p.inner.clone();
+                run_plant(py, m, &c, obs, start, &x0, signals, held, r)
+            }
+        }
+    })
+}
+
+/// The observer alone on recorded `(u, y)` held per step; records `[y; xhat; dhat; weights]`.
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (observer, u, y, dt, n_steps, every, z0=None, xhat0=None, dhat0=None,
+                    progress_every=0, progress=None))]
+pub fn estimate<'py>(
+    py: Python<'py>,
+    observer: PyRef<'py, PyObserver>,
+    u: PyReadonlyArray2<'py, f64>,
+    y: PyReadonlyArray2<'py, f64>,
+    dt: f64,
+    n_steps: usize,
+    every: usize,
+    z0: Option<PyReadonlyArray1<'py, f64>>,
+    xhat0: Option<PyReadonlyArray1<'py, f64>>,
+    dhat0: Option<PyReadonlyArray1<'py, f64>>,
+    progress_every: usize,
+    progress: Option<Py<PyAny>>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    guard(|| {
+        let obs = observer.inner.clone();
+        let start =
+            observer_start(&obs, z0.as_ref().map(vec1), xhat0.as_ref().map(vec1), dhat0.as_ref().map(vec1))?;
+        let lp = ClosedLoop::recorded(obs, signal("u", &u)?, signal("y", &y)?)?;
+        run(py, lp, &[], Some(&start), Run { dt, n_steps, every, progress_every, progress })
+    })
+}
