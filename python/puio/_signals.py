@@ -33,8 +33,9 @@ def step_grid(t_end: Any, dt: Any) -> tuple[float, float, int]:
 
 
 def sample(name: str, value: SignalLike, *, width: int, n_steps: int, dt: float) -> NDArray[np.float64]:
-    """``value`` held over each step: an array of shape ``(1, width)`` (constant) or
-    ``(n_steps + 1, width)`` (row k holds during step k; the last row is the value at t_end).
+    """``value`` held over each step: an array of shape ``(1, width)`` (constant), or of
+    ``n_steps`` or ``n_steps + 1`` rows (row k holds during step k; past the last row, the last
+    row holds: the compiled signal does that, so no padding row is copied in).
 
     ``value`` may be a constant of length ``width``, a callable ``f(t)`` returning such a vector
     (sampled at ``t = k dt`` before any integration starts), or an array of ``n_steps`` or
@@ -57,13 +58,14 @@ def sample(name: str, value: SignalLike, *, width: int, n_steps: int, dt: float)
         out[0] = rows[0]
         for k in range(1, n_steps + 1):
             out[k] = np.asarray(value(float(times[k])), dtype=float).reshape(width)
-        return as_array(name, out)
+        if not np.all(np.isfinite(out)):
+            k = int(np.argwhere(~np.isfinite(out))[0][0])
+            raise ArgumentError(f"`{name}`(t) must be finite; at t = {times[k]} it returned {out[k].tolist()}")
+        return out
     arr = as_array(name, value)
     if arr.ndim == 1 and arr.size == width:
         return arr.reshape(1, width)
     if arr.ndim == 2 and arr.shape[1] == width and arr.shape[0] in (1, n_steps, n_steps + 1):
-        if arr.shape[0] == n_steps:
-            arr = np.vstack([arr, arr[-1:]])
         return arr
     raise DimensionError(
         f"`{name}` must be {width} values, a callable of t, or an array of shape ({n_steps}, {width}) or "

@@ -273,3 +273,73 @@ impl<P: Model, O: Observer> Ode for ClosedLoop<P, O> {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::descriptor::{DescriptorModel, DescriptorPlant, PlantShape};
+    use crate::observer::{ObserverShape, PiObserver, PolytopicObserver};
+    use crate::rk4::integrate;
+    use crate::scheduler::Scheduler;
+
+    /// `x' = -x + u`, `y = x`, and an observer `z' = -2 z + u + y`, `xhat = z + 0.5 y`, `dhat' = 0`.
+    fn scalar_loop() -> ClosedLoop<DescriptorModel, PolytopicObserver> {
+        let s = PlantShape { n: 1, r: 1, nu: 1, l: 0, j: 1 };
+        let plant = DescriptorPlant::new(s, &[-1.0], &[1.0], &[], &[0.0], &[1.0], &[1.0]).unwrap();
+        let plant = DescriptorModel::new(plant, Scheduler::single()).unwrap();
+        let os = ObserverShape { n: 1, nu: 1, p: 1, l: 0, j: 1 };
+        let pi = PiObserver::new(os, &[-2.0], &[1.0], &[1.0], &[], &[0.0], &[], &[1.0], &[0.5]).unwrap();
+        let obs = PolytopicObserver::new(pi, Scheduler::single()).unwrap();
+        let (u, d) = (Signal::constant(&[0.2]), Signal::constant(&[0.0; 0]));
+        ClosedLoop::new(plant, Some(obs), &[1.0], u, d, None, false).unwrap()
+    }
+
+    #[test]
+    fn a_start_given_as_xhat_becomes_z_through_the_first_measurement() {
+        let mut lp = scalar_loop();
+        let xhat = ObserverStart::Xhat { xhat: vec![0.3], dhat: vec![] };
+        let s = lp.initial_state(&[0.8], Some(&xhat)).unwrap();
+        assert_eq!(s.len(), 2);
+        assert!((s[1] - (0.3 - 0.5 * 0.8)).abs() < 1e-15, "z0 = {}", s[1]);
+        // the first record holds x0, y0 = x0 and the estimate xhat0
+        let mut out = vec![0.0; lp.record_dim() * 2];
+        let mut st = s.clone();
+        integrate(&mut lp, &mut st, 0.0, 0.1, 1, 1, &mut out).unwrap();
+        let m = lp.record_dim();
+        assert_eq!(m, 3 + 1); // x, y, xhat, one weight
+        assert!((out[0] - 0.8).abs() < 1e-15 && (out[1] - 0.8).abs() < 1e-15);
+        assert!((out[2] - 0.3).abs() < 1e-15);
+        let z = ObserverStart::Z { z: vec![0.25], dhat: vec![] };
+        assert_eq!(lp.initial_state(&[0.8], Some(&z)).unwrap(), vec![0.8, 0.25]);
+        assert!(lp.initial_state(&[0.8], None).is_err());
+        assert!(lp.initial_state(&[0.8, 1.0], Some(&z)).is_err());
+    }
+
+    #[test]
+    fn mismatched_parts_are_refused() {
+        let s = PlantShape { n: 1, r: 1, nu: 1, l: 0, j: 1 };
+        let plant = DescriptorPlant::new(s, &[-1.0], &[1.0], &[], &[0.0], &[1.0], &[1.0]).unwrap();
+        let plant = DescriptorModel::new(plant, Scheduler::single()).unwrap();
+        let bad_u = ClosedLoop::<_, PolytopicObserver>::new(
+            plant.clone(),
+            None,
+            &[1.0],
+            Signal::constant(&[0.0, 0.0]),
+            Signal::constant(&[]),
+            None,
+            false,
+        );
+        assert!(bad_u.is_err());
+        let noise = Some(Signal::constant(&[0.0, 0.0]));
+        let bad_noise = ClosedLoop::<_, PolytopicObserver>::new(
+            plant,
+            None,
+            &[1.0],
+            Signal::constant(&[0.0]),
+            Signal::constant(&[]),
+            noise,
+            false,
+        );
+        assert!(bad_noise.is_err());
+    }
+}

@@ -165,8 +165,9 @@ impl Signal {
     pub fn constant(v: &[f64]) -> Self {
         Signal { data: v.to_vec(), width: v.len() }
     }
+    /// Number of rows (1 for a signal of no columns, which holds the empty value).
     pub fn rows(&self) -> usize {
-        self.data.len() / self.width
+        self.data.len().checked_div(self.width).unwrap_or(1).max(1)
     }
     pub fn width(&self) -> usize {
         self.width
