@@ -6,7 +6,7 @@ and is truthy when the property holds.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -14,6 +14,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
+from . import io
 from ._validate import as_array, integer
 from .errors import ArgumentError, DimensionError, ModelError
 
@@ -424,10 +425,26 @@ class DescriptorSystem:
 
     def save(self, path: str) -> None:
         """Saves the system to ``path`` (``.npz``, atomic); load it with :func:`puio.load`."""
-        from .io import save
-
-        save(self, path)
+        io.save(self, path)
 
     def analyze(self) -> Report:
         """All checks: regular, impulse observable, Definition 1 (i)-(ii), PI-observer existence."""
         return Report((self.check_regular(), *self.check_observable(), *self.check_pi_observer()))
+
+
+def _to_arrays(sys: DescriptorSystem) -> dict[str, np.ndarray]:
+    return {
+        **{name: getattr(sys, name) for name in ("E", "A", "B", "R", "C", "k")},
+        "metadata": io.encode_json(getattr(sys, "metadata", None)),
+    }
+
+
+def _from_arrays(data: Mapping[str, np.ndarray]) -> DescriptorSystem:
+    sys = DescriptorSystem(data["E"], data["A"], data["B"], data["R"], data["C"], data["k"])
+    meta = io.decode_json(data["metadata"])
+    if meta is not None:
+        sys.metadata = meta
+    return sys
+
+
+io.register("DescriptorSystem", DescriptorSystem, _to_arrays, _from_arrays)

@@ -3,6 +3,15 @@ format with a format name and version, written atomically (a temporary file in t
 flushed to disk, then renamed over the target: an interruption never leaves a half-written file).
 
 Arrays round-trip bit for bit. Load with :func:`load` (any kind) or :func:`load_observer`.
+
+This module knows no puio class: each savable class registers itself with :func:`register` at the
+bottom of its own module (``kind`` is the name stored in the file, ``to_arrays`` gives the arrays to
+store, ``from_arrays`` rebuilds the object from them), so that ``save`` and ``load`` find it.
+
+Format history
+--------------
+1
+    The first format.
 """
 
 from __future__ import annotations
@@ -10,24 +19,65 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .descriptor import DescriptorSystem
 from .errors import ArgumentError
-from .observer import Guarantees, PIObserver
-from .polytopic import MultilinearScheduler, PolytopicSystem
-from .result import SimulationResult
 
-__all__ = ["save", "load", "load_observer", "FORMAT", "VERSION"]
+__all__ = ["save", "load", "load_observer", "register", "FORMAT", "VERSION"]
 
 FORMAT = "puio-npz"
 VERSION = 1
 
+Arrays = dict[str, np.ndarray]
 
-def _atomic_write(path: Path, arrays: dict[str, np.ndarray]) -> None:
+
+@dataclass(frozen=True)
+class _Codec:
+    kind: str
+    cls: type
+    to_arrays: Callable[[Any], Arrays]
+    from_arrays: Callable[[Mapping[str, np.ndarray]], Any]
+
+
+_BY_KIND: dict[str, _Codec] = {}
+_BY_CLASS: dict[type, _Codec] = {}
+
+
+def register(
+    kind: str, cls: type, to_arrays: Callable[[Any], Arrays], from_arrays: Callable[[Mapping[str, np.ndarray]], Any]
+) -> None:
+    """Makes ``cls`` savable with :func:`save` and loadable with :func:`load` under the name ``kind``.
+
+    ``to_arrays(obj)`` returns the arrays to store (names must not start with ``__``, which the file
+    header uses); ``from_arrays(arrays)`` rebuilds the object from them, in the current format
+    (older files are upgraded before it is called).
+    """
+    if not isinstance(kind, str) or not kind:
+        raise ArgumentError(f"`kind` must be a non-empty string, got {kind!r}")
+    if not isinstance(cls, type):
+        raise ArgumentError(f"`cls` must be a class, got {cls!r}")
+    if not (callable(to_arrays) and callable(from_arrays)):
+        raise ArgumentError("`to_arrays` and `from_arrays` must be callables")
+    if kind in _BY_KIND and _BY_KIND[kind].cls is not cls:
+        raise ArgumentError(f"`kind`: {kind!r} is already registered for {_BY_KIND[kind].cls.__name__}")
+    codec = _Codec(kind, cls, to_arrays, from_arrays)
+    _BY_KIND[kind] = codec
+    _BY_CLASS[cls] = codec
+
+
+def _codec_of(obj: Any) -> _Codec:
+    for klass in type(obj).__mro__:
+        if klass in _BY_CLASS:
+            return _BY_CLASS[klass]
+    raise ArgumentError(f"`obj` must be one of {', '.join(sorted(_BY_KIND))}, got {type(obj).__name__}")
+
+
+def _atomic_write(path: Path, arrays: Arrays) -> None:
     path = Path(path)
     if path.suffix != ".npz":
         raise ArgumentError(f"`path` must end in .npz, got {str(path)!r}")
@@ -47,11 +97,13 @@ def _atomic_write(path: Path, arrays: dict[str, np.ndarray]) -> None:
         raise
 
 
-def _header(kind: str) -> dict[str, np.ndarray]:
+def _header(kind: str) -> Arrays:
     return {"__format__": np.array(FORMAT), "__version__": np.array(VERSION), "__kind__": np.array(kind)}
 
 
-def _json(obj: Any) -> np.ndarray:
+def encode_json(obj: Any) -> np.ndarray:
+    """``obj`` (dicts, lists, numbers, strings, None and ndarrays) as a 0-d string array of JSON."""
+
     def default(o: Any) -> Any:
         if isinstance(o, np.ndarray):
             return {"__ndarray__": o.tolist()}
@@ -62,32 +114,22 @@ def _json(obj: Any) -> np.ndarray:
     return np.array(json.dumps(obj, default=default))
 
 
-def _unjson(a: np.ndarray) -> Any:
+def decode_json(a: np.ndarray) -> Any:
+    """The inverse of :func:`encode_json` (ndarrays come back as ndarrays)."""
+
     def hook(d: dict) -> Any:
         return np.array(d["__ndarray__"]) if set(d) == {"__ndarray__"} else d
 
     return json.loads(str(a), object_hook=hook)
 
 
-def _scheduler_arrays(s: MultilinearScheduler | None, prefix: str) -> dict[str, np.ndarray]:
-    if s is None:
-        return {}
-    return {
-        f"{prefix}points": s.points,
-        f"{prefix}signals": np.array([f"{k}:{i}" for k, i in s.signals]),
-        f"{prefix}offset": s.offset,
-    }
+#: ``_UPGRADES[v]`` turns the arrays of a version-``v`` file into those of version ``v + 1``.
+_UPGRADES: dict[int, Callable[[str, Arrays], Arrays]] = {}
 
 
-def _scheduler(data: Any, prefix: str) -> MultilinearScheduler | None:
-    if f"{prefix}points" not in data:
-        return None
-    signals = [(str(v).split(":")[0], int(str(v).split(":")[1])) for v in data[f"{prefix}signals"]]
-    return MultilinearScheduler(data[f"{prefix}points"], signals, data[f"{prefix}offset"])
-
-
-def save(obj: PIObserver | DescriptorSystem | PolytopicSystem | SimulationResult, path: str | Path) -> None:
-    """Saves ``obj`` to ``path`` (``.npz``), atomically.
+def save(obj: Any, path: str | Path) -> None:
+    """Saves ``obj`` (a PIObserver, DescriptorSystem, PolytopicSystem or SimulationResult) to
+    ``path`` (``.npz``), atomically.
 
     Examples
     --------
@@ -99,49 +141,15 @@ def save(obj: PIObserver | DescriptorSystem | PolytopicSystem | SimulationResult
     >>> bool(np.array_equal(back.L, obs.L)) and back.decay == obs.decay
     True
     """
-    if isinstance(obj, PIObserver):
-        g = obj.guarantees
-        arrays = {
-            **_header("PIObserver"),
-            **{k: getattr(obj, k) for k in ("U", "M", "N", "G", "L", "H", "Phi", "K", "P", "k", "E", "C")},
-            "g_decay": np.array(g.decay),
-            "g_radius": np.array(g.radius),
-            "g_spectral_abscissa": g.spectral_abscissa,
-            "g_max_modulus": g.max_modulus,
-            "g_gain_norm": g.gain_norm,
-            "requested": _json(obj.requested),
-            "design_time": np.array(obj.design_time),
-            **_scheduler_arrays(obj.scheduler, "sched_"),
-        }
-    elif isinstance(obj, PolytopicSystem):
-        arrays = {
-            **_header("PolytopicSystem"),
-            **{k: getattr(obj, k) for k in ("E", "C", "A", "B", "R", "k")},
-            **_scheduler_arrays(obj.scheduler, "sched_"),
-            "metadata": _json(getattr(obj, "metadata", None)),
-        }
-    elif isinstance(obj, DescriptorSystem):
-        arrays = {
-            **_header("DescriptorSystem"),
-            **{k: getattr(obj, k) for k in ("E", "A", "B", "R", "C", "k")},
-            "metadata": _json(getattr(obj, "metadata", None)),
-        }
-    elif isinstance(obj, SimulationResult):
-        arrays = {**_header("SimulationResult"), "info": _json(obj.info)}
-        for k in ("t", "x", "y", "u", "d", "xhat", "dhat", "weights"):
-            v = getattr(obj, k)
-            if v is not None:
-                arrays[k] = v
-    else:
-        raise ArgumentError(
-            "`obj` must be a PIObserver, DescriptorSystem, PolytopicSystem or SimulationResult, "
-            f"got {type(obj).__name__}"
-        )
-    _atomic_write(Path(path), arrays)
+    codec = _codec_of(obj)
+    payload = codec.to_arrays(obj)
+    bad = [name for name in payload if name.startswith("__")]
+    if bad:
+        raise ArgumentError(f"`obj`: the {codec.kind} codec stores reserved names {bad} (names starting with __)")
+    _atomic_write(Path(path), {**_header(codec.kind), **payload})
 
 
-def load(path: str | Path) -> PIObserver | DescriptorSystem | PolytopicSystem | SimulationResult:
-    """Loads what :func:`save` wrote (checks the format name and version)."""
+def _read(path: str | Path) -> tuple[str, Arrays]:
     p = Path(path)
     if not p.is_file():
         raise ArgumentError(f"`path`: no file {str(p)!r}")
@@ -149,53 +157,49 @@ def load(path: str | Path) -> PIObserver | DescriptorSystem | PolytopicSystem | 
         data = np.load(p, allow_pickle=False)
     except (OSError, ValueError) as exc:
         raise ArgumentError(f"`path`: {str(p)!r} is not a puio .npz file ({exc})") from None
+    if not isinstance(data, np.lib.npyio.NpzFile):
+        raise ArgumentError(f"`path`: {str(p)!r} is a single .npy array, not a {FORMAT} file")
     with data:
         if "__format__" not in data or str(data["__format__"]) != FORMAT:
             raise ArgumentError(f"`path`: {str(p)!r} is not a {FORMAT} file")
-        version = int(data["__version__"])
+        try:
+            version = int(data["__version__"])
+            kind = str(data["__kind__"])
+        except (KeyError, TypeError, ValueError):
+            raise ArgumentError(f"`path`: {str(p)!r} has a damaged {FORMAT} header (version or kind)") from None
         if version > VERSION:
-            raise ArgumentError(f"`path`: format version {version} is newer than this puio reads ({VERSION})")
-        kind = str(data["__kind__"])
-        if kind == "PIObserver":
-            g = Guarantees(
-                decay=float(data["g_decay"]),
-                radius=float(data["g_radius"]),
-                spectral_abscissa=data["g_spectral_abscissa"],
-                max_modulus=data["g_max_modulus"],
-                gain_norm=data["g_gain_norm"],
+            raise ArgumentError(
+                f"`path`: {str(p)!r} has format version {version}, newer than this puio reads ({VERSION}); "
+                "upgrade puio to load it"
             )
-            return PIObserver(
-                **{k: data[k] for k in ("U", "M", "N", "G", "L", "H", "Phi", "K", "P", "k", "E", "C")},
-                scheduler=_scheduler(data, "sched_"),
-                guarantees=g,
-                requested=_unjson(data["requested"]),
-                design_time=float(data["design_time"]),
-            )
-        if kind == "PolytopicSystem":
-            sys_ = PolytopicSystem(
-                data["E"], data["C"], data["A"], data["B"], data["R"], data["k"], _scheduler(data, "sched_")
-            )
-            meta = _unjson(data["metadata"])
-            if meta is not None:
-                sys_.metadata = meta
-            return sys_
-        if kind == "DescriptorSystem":
-            sys1 = DescriptorSystem(data["E"], data["A"], data["B"], data["R"], data["C"], data["k"])
-            meta = _unjson(data["metadata"])
-            if meta is not None:
-                sys1.metadata = meta
-            return sys1
-        if kind == "SimulationResult":
-            fields: dict[str, Any] = {
-                k: (data[k] if k in data else None) for k in ("t", "x", "y", "u", "d", "xhat", "dhat", "weights")
-            }
-            return SimulationResult(**fields, info=_unjson(data["info"]))
-    raise ArgumentError(f"`path`: unknown kind {kind!r}")
+        if version < 1:
+            raise ArgumentError(f"`path`: {str(p)!r} has format version {version}; versions start at 1")
+        arrays = {name: data[name] for name in data.files if not name.startswith("__")}
+    for v in range(version, VERSION):
+        arrays = _UPGRADES[v](kind, arrays)
+    return kind, arrays
 
 
-def load_observer(path: str | Path) -> PIObserver:
+def _decode(kind: str, arrays: Arrays, path: str | Path) -> Any:
+    if kind not in _BY_KIND:
+        raise ArgumentError(
+            f"`path`: {str(path)!r} holds an unknown kind {kind!r} (known: {', '.join(sorted(_BY_KIND))})"
+        )
+    try:
+        return _BY_KIND[kind].from_arrays(arrays)
+    except KeyError as exc:
+        raise ArgumentError(f"`path`: {str(path)!r} is a {kind} file without the array {exc}") from None
+
+
+def load(path: str | Path) -> Any:
+    """Loads what :func:`save` wrote: a PIObserver, DescriptorSystem, PolytopicSystem or
+    SimulationResult (checks the format name and version; older versions are upgraded)."""
+    return _decode(*_read(path), path)
+
+
+def load_observer(path: str | Path) -> Any:
     """Loads a :class:`PIObserver` saved with :func:`save` or :meth:`PIObserver.save`."""
-    obj = load(path)
-    if not isinstance(obj, PIObserver):
-        raise ArgumentError(f"`path` holds a {type(obj).__name__}, not a PIObserver")
-    return obj
+    kind, arrays = _read(path)
+    if kind != "PIObserver":
+        raise ArgumentError(f"`path` holds a {kind}, not a PIObserver")
+    return _decode(kind, arrays, path)

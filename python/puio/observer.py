@@ -23,6 +23,7 @@ which keeps ``U E + M C = I`` and makes the algebraic residuals act on the error
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -30,6 +31,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
+from . import io
 from ._validate import as_array, positive
 from .descriptor import DescriptorSystem, numerical_rank
 from .errors import ArgumentError, DesignError
@@ -130,9 +132,7 @@ class PIObserver:
 
     def save(self, path: str) -> None:
         """Saves the observer to ``path`` (``.npz``, atomic); load it with :func:`puio.load_observer`."""
-        from .io import save
-
-        save(self, path)
+        io.save(self, path)
 
     def error_matrices(self) -> Array:
         """Vertex error matrices ``[[N_i, H_i], [-Phi_i C, 0]]``, shape (J, n + l, n + l)."""
@@ -495,3 +495,41 @@ def _max_feasible_decay(Abar, Cbar, sigma, r, kappa, kw, iters: int = 8) -> floa
         else:
             hi = mid
     return lo
+
+
+_GAINS = ("U", "M", "N", "G", "L", "H", "Phi", "K", "P", "k", "E", "C")
+
+
+def _to_arrays(obs: PIObserver) -> dict[str, np.ndarray]:
+    g = obs.guarantees
+    return {
+        **{name: getattr(obs, name) for name in _GAINS},
+        "g_decay": np.array(g.decay),
+        "g_radius": np.array(g.radius),
+        "g_spectral_abscissa": g.spectral_abscissa,
+        "g_max_modulus": g.max_modulus,
+        "g_gain_norm": g.gain_norm,
+        "requested": io.encode_json(obs.requested),
+        "design_time": np.array(obs.design_time),
+        **(obs.scheduler._to_arrays("sched_") if obs.scheduler is not None else {}),
+    }
+
+
+def _from_arrays(data: Mapping[str, np.ndarray]) -> PIObserver:
+    g = Guarantees(
+        decay=float(data["g_decay"]),
+        radius=float(data["g_radius"]),
+        spectral_abscissa=data["g_spectral_abscissa"],
+        max_modulus=data["g_max_modulus"],
+        gain_norm=data["g_gain_norm"],
+    )
+    return PIObserver(
+        **{name: data[name] for name in _GAINS},
+        scheduler=MultilinearScheduler._from_arrays(data, "sched_"),
+        guarantees=g,
+        requested=io.decode_json(data["requested"]),
+        design_time=float(data["design_time"]),
+    )
+
+
+io.register("PIObserver", PIObserver, _to_arrays, _from_arrays)

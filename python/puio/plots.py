@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from .errors import ArgumentError
+
 __all__ = ["states", "errors", "unknown_inputs", "inputs", "weights"]
 
 
@@ -22,8 +24,6 @@ def _axes(ax: Any, n: int, *, height: float = 2.0) -> tuple[Any, list[Any]]:
         return fig, list(grid[:, 0])
     axs: list[Any] = list(ax) if isinstance(ax, (Sequence, np.ndarray)) else [ax]
     if len(axs) < n:
-        from .errors import ArgumentError
-
         raise ArgumentError(f"`ax` must hold {n} axes for this plot, got {len(axs)}")
     return axs[0].figure, axs
 

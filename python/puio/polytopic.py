@@ -7,13 +7,14 @@ vertices and which known signals make up ``rho``), so that the compiled loop can
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import io
 from ._validate import as_array
-from .descriptor import DescriptorSystem, Report
+from .descriptor import Check, DescriptorSystem, Report
 from .errors import ArgumentError, DimensionError
 
 __all__ = ["MultilinearScheduler", "PolytopicSystem", "check_weights"]
@@ -150,6 +151,22 @@ class MultilinearScheduler:
     def weights(self, u: ArrayLike | None = None, y: ArrayLike | None = None) -> Array:
         """Weights (..., J) from the known signals ``u`` and ``y``."""
         return self.weights_at(self.rho(u, y))
+
+    def _to_arrays(self, prefix: str) -> dict[str, np.ndarray]:
+        """The scheduler as named arrays for :mod:`puio.io` (names start with ``prefix``)."""
+        return {
+            f"{prefix}points": self.points,
+            f"{prefix}signals": np.array([f"{kind}:{i}" for kind, i in self.signals]),
+            f"{prefix}offset": self.offset,
+        }
+
+    @classmethod
+    def _from_arrays(cls, data: Mapping[str, np.ndarray], prefix: str) -> MultilinearScheduler | None:
+        """The scheduler stored by :meth:`_to_arrays` under ``prefix``, or None if there is none."""
+        if f"{prefix}points" not in data:
+            return None
+        signals = [(str(v).split(":")[0], int(str(v).split(":")[1])) for v in data[f"{prefix}signals"]]
+        return cls(data[f"{prefix}points"], signals, data[f"{prefix}offset"])
 
     def __repr__(self) -> str:
         pts, off = self.points.tolist(), self.offset.tolist()
@@ -289,14 +306,10 @@ class PolytopicSystem:
 
     def save(self, path: str) -> None:
         """Saves the system to ``path`` (``.npz``, atomic); load it with :func:`puio.load`."""
-        from .io import save
-
-        save(self, path)
+        io.save(self, path)
 
     def analyze(self) -> Report:
         """The checks of :meth:`DescriptorSystem.analyze` at every vertex (names carry the vertex)."""
-        from .descriptor import Check
-
         out = []
         for i, v in enumerate(self._vertices):
             out += [Check(f"vertex {i}: {c.name}", c.passed, c.detail) for c in v.analyze()]
@@ -307,3 +320,23 @@ class PolytopicSystem:
             f"PolytopicSystem(J={self.n_vertices}, n={self.n_states}, k={self.n_inputs}, "
             f"l={self.n_unknown_inputs}, p={self.n_outputs})"
         )
+
+
+def _to_arrays(sys: PolytopicSystem) -> dict[str, np.ndarray]:
+    return {
+        **{name: getattr(sys, name) for name in ("E", "C", "A", "B", "R", "k")},
+        **(sys.scheduler._to_arrays("sched_") if sys.scheduler is not None else {}),
+        "metadata": io.encode_json(getattr(sys, "metadata", None)),
+    }
+
+
+def _from_arrays(data: Mapping[str, np.ndarray]) -> PolytopicSystem:
+    sched = MultilinearScheduler._from_arrays(data, "sched_")
+    sys = PolytopicSystem(data["E"], data["C"], data["A"], data["B"], data["R"], data["k"], sched)
+    meta = io.decode_json(data["metadata"])
+    if meta is not None:
+        sys.metadata = meta
+    return sys
+
+
+io.register("PolytopicSystem", PolytopicSystem, _to_arrays, _from_arrays)

@@ -11,6 +11,7 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from .polytopic import PolytopicSystem
 from .vle import ConstantVolatility, ModifiedRaoult
 
 __all__ = ["vle", "column_balances", "column_rhs", "rk4", "observer_rhs", "simulate_descriptor", "simulate_column"]
@@ -182,8 +183,6 @@ def simulate_descriptor(
     the plant's weights come from its scheduler on ``u``. Returns ``{"x"}`` (full states) and, with
     an observer started at ``s0 = [z; dhat]``, ``{"xhat", "dhat"}`` as well.
     """
-    from .polytopic import PolytopicSystem
-
     if not isinstance(poly, PolytopicSystem):
         poly = PolytopicSystem.from_vertices([poly])
     Us, s, Vt = np.linalg.svd(poly.E)

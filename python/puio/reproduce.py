@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from . import examples as ex
+from . import plots
 from .column import Column
 from .observer import PIObserver, design_observer
 from .reduction import compare_models
@@ -114,8 +115,6 @@ def reproduce(out: str | Path = "puio-reproduce", *, dt: float = 0.01, verbose: 
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from . import plots
 
     t_all = time.perf_counter()
     out = Path(out)

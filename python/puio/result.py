@@ -3,12 +3,14 @@ plus plotting, saving and conversion to pandas / xarray."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from . import io
 from .errors import ArgumentError
 
 __all__ = ["SimulationResult"]
@@ -86,9 +88,7 @@ class SimulationResult:
 
     def save(self, path: str) -> None:
         """Saves the result to ``path`` (``.npz``, atomic); load it with :func:`puio.load`."""
-        from .io import save
-
-        save(self, path)
+        io.save(self, path)
 
     def to_xarray(self) -> Any:
         """The recorded arrays as an ``xarray.Dataset`` on the ``t`` coordinate (needs xarray)."""
@@ -130,3 +130,23 @@ class SimulationResult:
             for j in range(a.shape[1]):
                 cols[f"{label}{j + 1}"] = a[:, j]
         return pd.DataFrame(cols, index=pd.Index(self.t, name="t"))
+
+
+_ARRAYS = ("t", "x", "y", "u", "d", "xhat", "dhat", "weights")
+
+
+def _to_arrays(res: SimulationResult) -> dict[str, np.ndarray]:
+    arrays = {"info": io.encode_json(res.info)}
+    for name in _ARRAYS:
+        a = getattr(res, name)
+        if a is not None:
+            arrays[name] = a
+    return arrays
+
+
+def _from_arrays(data: Mapping[str, np.ndarray]) -> SimulationResult:
+    fields: dict[str, Any] = {name: (data[name] if name in data else None) for name in _ARRAYS}
+    return SimulationResult(**fields, info=io.decode_json(data["info"]))
+
+
+io.register("SimulationResult", SimulationResult, _to_arrays, _from_arrays)
