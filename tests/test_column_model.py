@@ -95,7 +95,7 @@ def test_reduction_structure_and_steady_state(rng):
         np.testing.assert_allclose(sys.A, col.jacobian(xs, u, d) * col.holdup[:, None], atol=1e-12)
         np.testing.assert_allclose(sys.E, red.E)
         # Absolute-variable model: zero right-hand side at the operating point.
-        np.testing.assert_allclose(sys.A @ xs + sys.B @ u + sys.R @ d + sys.k, 0, atol=1e-12)
+        np.testing.assert_allclose(sys.A @ xs + sys.B @ u + sys.R @ d + sys.offset, 0, atol=1e-12)
 
 
 def test_five_tray_structure_matches_the_papers_matrices():
@@ -125,7 +125,9 @@ def test_polytope_vertices_scheduler_and_design():
     for i, p in enumerate(pts):
         np.testing.assert_allclose(poly.weights(u=p), np.eye(4)[i], atol=1e-15)
         xs = poly.metadata["steady_states"][i]
-        np.testing.assert_allclose(poly.A[i] @ xs + poly.B[i] @ p + poly.R[i] @ [1.0, 0.5] + poly.k[i], 0, atol=1e-12)
+        np.testing.assert_allclose(
+            poly.A[i] @ xs + poly.B[i] @ p + poly.R[i] @ [1.0, 0.5] + poly.offset[i], 0, atol=1e-12
+        )
     # The 189-kmol reboiler makes this model's slowest error mode slow (max feasible decay ~0.019).
     obs = puio.design_observer(poly, decay=0.01, radius=50.0)
     assert obs.decay >= 0.01 and obs.radius <= 50.0

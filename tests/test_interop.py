@@ -64,7 +64,7 @@ def test_interop_refusals():
     with pytest.raises(puio.ModelError, match="index 1"):
         index2.to_statespace()
     with pytest.raises(puio.ModelError, match="affine"):
-        puio.DescriptorSystem(np.eye(1), [[-1.0]], [[1.0]], [[0.0]], [[1.0]], k=[1.0]).to_statespace()
+        puio.DescriptorSystem(np.eye(1), [[-1.0]], [[1.0]], [[0.0]], [[1.0]], offset=[1.0]).to_statespace()
 
 
 @pytest.fixture(scope="module")
@@ -77,7 +77,7 @@ def test_save_load_round_trips_bit_exact(tmp_path, designed):
     sys_, obs = designed
     obs.save(tmp_path / "obs.npz")
     back = puio.load_observer(tmp_path / "obs.npz")
-    for k in ("U", "M", "N", "G", "L", "H", "Phi", "K", "P", "k", "E", "C"):
+    for k in ("U", "M", "N", "G", "L", "H", "Phi", "K", "P", "offset", "E", "C"):
         assert np.array_equal(getattr(back, k), getattr(obs, k)), k
     assert back.guarantees.decay == obs.guarantees.decay and back.requested == obs.requested
     kw = dict(t_end=5.0, dt=0.01, u=[0.01, 0.0], d=[0.0, 0.0], record_every=10)
@@ -134,3 +134,77 @@ def test_to_xarray(designed):
     ds = res.to_xarray()
     assert isinstance(ds, xr.Dataset) and ds["xhat"].dims == ("t", "state") and ds.sizes["t"] == 11
     assert np.array_equal(ds["dhat"].values, res.dhat)
+
+
+V1 = os.path.join(os.path.dirname(__file__), "data", "v1")
+
+
+def _stored(name):
+    with np.load(os.path.join(V1, name), allow_pickle=False) as data:
+        assert int(data["__version__"]) == 1
+        return {k: data[k] for k in data.files}
+
+
+def test_version_1_files_still_load():
+    """tests/data/v1 was written by puio's format-1 writer, with the affine term stored as `k`."""
+    assert puio.io.VERSION == 2
+    raw = _stored("descriptor_v1.npz")
+    sys1 = puio.load(os.path.join(V1, "descriptor_v1.npz"))
+    assert isinstance(sys1, puio.DescriptorSystem)
+    for name in ("E", "A", "B", "R", "C"):
+        assert np.array_equal(getattr(sys1, name), raw[name]), name
+    assert np.array_equal(sys1.offset, raw["k"]) and sys1.offset.tolist() == [0.25, -0.5]
+    assert sys1.metadata["note"] == "version-1 fixture" and np.array_equal(sys1.metadata["x"], [0.1, 0.2])
+
+    raw = _stored("polytopic_v1.npz")
+    poly = puio.load(os.path.join(V1, "polytopic_v1.npz"))
+    assert isinstance(poly, puio.PolytopicSystem) and poly.n_vertices == 4
+    for name in ("E", "C", "A", "B", "R"):
+        assert np.array_equal(getattr(poly, name), raw[name]), name
+    assert np.array_equal(poly.offset, raw["k"]) and np.any(poly.offset != 0)
+    assert np.array_equal(poly.scheduler.points, raw["sched_points"]) and poly.scheduler.signals == [("u", 0), ("u", 1)]
+
+    raw = _stored("observer_v1.npz")
+    obs = puio.load_observer(os.path.join(V1, "observer_v1.npz"))
+    for name in ("U", "M", "N", "G", "L", "H", "Phi", "K", "P", "E", "C"):
+        assert np.array_equal(getattr(obs, name), raw[name]), name
+    assert np.array_equal(obs.offset, raw["k"]) and np.array_equal(obs.offset, poly.offset)
+    assert obs.decay == float(raw["g_decay"]) and obs.scheduler.signals == poly.scheduler.signals
+
+    raw = _stored("result_v1.npz")
+    res = puio.load(os.path.join(V1, "result_v1.npz"))
+    for name in ("t", "x", "y", "u", "d", "xhat", "dhat", "weights"):
+        assert np.array_equal(getattr(res, name), raw[name]), name
+
+
+def test_a_loaded_version_1_file_saves_as_version_2(tmp_path):
+    poly = puio.load(os.path.join(V1, "polytopic_v1.npz"))
+    poly.save(tmp_path / "p.npz")
+    with np.load(tmp_path / "p.npz") as data:
+        assert int(data["__version__"]) == 2 and "offset" in data.files and "k" not in data.files
+        assert np.array_equal(data["offset"], poly.offset)
+    assert np.array_equal(puio.load(tmp_path / "p.npz").offset, poly.offset)
+
+
+def test_files_of_a_newer_version_or_unknown_kind_are_refused(tmp_path):
+    head = {"__format__": np.array("puio-npz"), "__kind__": np.array("DescriptorSystem")}
+    np.savez(tmp_path / "new.npz", **head, __version__=np.array(puio.io.VERSION + 1))
+    with pytest.raises(puio.ArgumentError, match=r"format version 3, newer than this puio reads \(2\)"):
+        puio.load(tmp_path / "new.npz")
+    with pytest.raises(puio.ArgumentError, match="newer"):
+        puio.load_observer(tmp_path / "new.npz")
+    np.savez(tmp_path / "kind.npz", **{**head, "__kind__": np.array("Spaceship")}, __version__=np.array(2))
+    with pytest.raises(puio.ArgumentError, match="unknown kind 'Spaceship'"):
+        puio.load(tmp_path / "kind.npz")
+    np.savez(tmp_path / "short.npz", **head, __version__=np.array(2), E=np.eye(2))
+    with pytest.raises(puio.ArgumentError, match="DescriptorSystem file without the array 'A'"):
+        puio.load(tmp_path / "short.npz")
+
+
+def test_register_checks_its_arguments():
+    with pytest.raises(puio.ArgumentError, match="`kind`"):
+        puio.io.register("", dict, dict, dict)
+    with pytest.raises(puio.ArgumentError, match="already registered for DescriptorSystem"):
+        puio.io.register("DescriptorSystem", dict, dict, dict)
+    with pytest.raises(puio.ArgumentError, match="`to_arrays`"):
+        puio.io.register("Thing", dict, None, dict)

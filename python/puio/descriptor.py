@@ -15,6 +15,7 @@ import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 from . import io
+from ._deprecated import renamed_keyword, warn_renamed
 from ._validate import as_array, integer
 from .errors import ArgumentError, DimensionError, ModelError
 
@@ -69,7 +70,7 @@ def _fmt(s: NDArray[np.float64], k: int = 3) -> str:
 
 
 class DescriptorSystem:
-    """A linear descriptor system ``E x' = A x + B u + R d``, ``y = C x``.
+    """A linear descriptor system ``E x' = A x + B u + R d + offset``, ``y = C x``.
 
     Parameters
     ----------
@@ -81,9 +82,9 @@ class DescriptorSystem:
         Unknown-input matrix (``d``: disturbances, faults).
     C : array_like, shape (p, n)
         Output matrix.
-    k : array_like, shape (m,), optional
-        Constant affine term (``E x' = A x + B u + R d + k``), from linearising away from the
-        origin; zero by default.
+    offset : array_like, shape (m,), optional
+        Constant affine term (``E x' = A x + B u + R d + offset``), from linearising away from the
+        origin; zero by default. (``k=`` is its deprecated name.)
 
     Raises
     ------
@@ -100,8 +101,17 @@ class DescriptorSystem:
     """
 
     def __init__(
-        self, E: ArrayLike, A: ArrayLike, B: ArrayLike, R: ArrayLike, C: ArrayLike, k: ArrayLike | None = None
+        self,
+        E: ArrayLike,
+        A: ArrayLike,
+        B: ArrayLike,
+        R: ArrayLike,
+        C: ArrayLike,
+        offset: ArrayLike | None = None,
+        *,
+        k: ArrayLike | None = None,
     ) -> None:
+        offset = renamed_keyword("DescriptorSystem", "k", "offset", k, offset)
         self.E = as_array("E", E, ndim=2)
         m, n = self.E.shape
         self.A = as_array("A", A, shape=(m, n))
@@ -114,16 +124,23 @@ class DescriptorSystem:
         self.C = as_array("C", C, ndim=2)
         if self.C.shape[1] != n:
             raise DimensionError(f"`C` must have {n} columns like E, got shape {self.C.shape}")
-        self.k = np.zeros(m) if k is None else as_array("k", k, shape=(m,))
-        for name, a in (("E", self.E), ("A", self.A), ("B", self.B), ("R", self.R), ("C", self.C), ("k", self.k)):
+        self.offset = np.zeros(m) if offset is None else as_array("offset", offset, shape=(m,))
+        named = (("E", self.E), ("A", self.A), ("B", self.B), ("R", self.R), ("C", self.C), ("offset", self.offset))
+        for name, a in named:
             if a.size and np.abs(a).max() > MAX_ENTRY:
                 raise ArgumentError(
                     f"`{name}` has an entry of magnitude {np.abs(a).max():.3g} > {MAX_ENTRY:g}: the analyses would "
                     "overflow; rescale the model (units of states, inputs or time)"
                 )
         self.metadata: dict = {}
-        for a in (self.E, self.A, self.B, self.R, self.C, self.k):
+        for a in (self.E, self.A, self.B, self.R, self.C, self.offset):
             a.setflags(write=False)
+
+    @property
+    def k(self) -> Array:
+        """Deprecated name of :attr:`offset`."""
+        warn_renamed("DescriptorSystem.k", "DescriptorSystem.offset")
+        return self.offset
 
     # --- interop ----------------------------------------------------------------------------
     @classmethod
@@ -186,7 +203,7 @@ class DescriptorSystem:
         Raises
         ------
         ModelError
-            For a non-square or non-regular system, index > 1, or a nonzero affine term ``k``.
+            For a non-square or non-regular system, index > 1, or a nonzero affine term ``offset``.
 
         Examples
         --------
@@ -196,8 +213,10 @@ class DescriptorSystem:
         ([[-0.5]], [[0.5]])
         """
         self._square()
-        if np.any(self.k != 0):
-            raise ModelError("the system has an affine term k; to_statespace needs k = 0 (use deviation variables)")
+        if np.any(self.offset != 0):
+            raise ModelError(
+                "the system has an affine term `offset`; to_statespace needs offset = 0 (use deviation variables)"
+            )
         if not self.is_regular():
             raise ModelError("the system is not regular (det(sE - A) = 0 for all s): it has no transfer function")
         Us, sv, Vt = np.linalg.svd(self.E)
@@ -434,13 +453,13 @@ class DescriptorSystem:
 
 def _to_arrays(sys: DescriptorSystem) -> dict[str, np.ndarray]:
     return {
-        **{name: getattr(sys, name) for name in ("E", "A", "B", "R", "C", "k")},
+        **{name: getattr(sys, name) for name in ("E", "A", "B", "R", "C", "offset")},
         "metadata": io.encode_json(getattr(sys, "metadata", None)),
     }
 
 
 def _from_arrays(data: Mapping[str, np.ndarray]) -> DescriptorSystem:
-    sys = DescriptorSystem(data["E"], data["A"], data["B"], data["R"], data["C"], data["k"])
+    sys = DescriptorSystem(data["E"], data["A"], data["B"], data["R"], data["C"], data["offset"])
     meta = io.decode_json(data["metadata"])
     if meta is not None:
         sys.metadata = meta

@@ -12,6 +12,9 @@ Format history
 --------------
 1
     The first format.
+2
+    The affine term of descriptor, polytopic and observer files is stored as ``offset`` (was ``k``).
+    Version-1 files are read (upgraded in memory).
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ from .errors import ArgumentError
 __all__ = ["save", "load", "load_observer", "register", "FORMAT", "VERSION"]
 
 FORMAT = "puio-npz"
-VERSION = 1
+VERSION = 2
 
 Arrays = dict[str, np.ndarray]
 
@@ -123,8 +126,14 @@ def decode_json(a: np.ndarray) -> Any:
     return json.loads(str(a), object_hook=hook)
 
 
+def _v1_to_v2(kind: str, arrays: Arrays) -> Arrays:
+    if kind in ("DescriptorSystem", "PolytopicSystem", "PIObserver") and "k" in arrays:
+        arrays["offset"] = arrays.pop("k")
+    return arrays
+
+
 #: ``_UPGRADES[v]`` turns the arrays of a version-``v`` file into those of version ``v + 1``.
-_UPGRADES: dict[int, Callable[[str, Arrays], Arrays]] = {}
+_UPGRADES: dict[int, Callable[[str, Arrays], Arrays]] = {1: _v1_to_v2}
 
 
 def save(obj: Any, path: str | Path) -> None:

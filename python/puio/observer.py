@@ -2,7 +2,7 @@
 
 Observer (paper eq. (4), with the affine terms of linearised models):
 
-    z'    = sum_i eps_i (N_i z + G_i u + L_i y + H_i dhat + U k_i)
+    z'    = sum_i eps_i (N_i z + G_i u + L_i y + H_i dhat + U offset_i)
     xhat  = z + M y
     dhat' = sum_i eps_i Phi_i (y - C xhat)
 
@@ -16,12 +16,13 @@ Choice of ``U``, ``M``: the general solution of ``U E + M C = I`` is
 ignores the algebraic equations (the zero rows of ``E``), ``U A_i`` has zero rows there and the
 augmented pair is not detectable (the paper's own example fails). puio's default puts weight on
 the algebraic equations: with ``W`` an orthonormal basis of the left null space of ``E`` (the
-algebraic equations ``W^T (A x + B u + R d + k) = 0``), ``U = pinv-part + w * W W^T`` (square ``E``),
+algebraic equations ``W^T (A x + B u + R d + offset) = 0``), ``U = pinv-part + w * W W^T`` (square ``E``),
 which keeps ``U E + M C = I`` and makes the algebraic residuals act on the error.
 """
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -32,6 +33,7 @@ import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 from . import io
+from ._deprecated import renamed_keyword, warn_renamed
 from ._validate import as_array, positive
 from .descriptor import DescriptorSystem, numerical_rank
 from .errors import ArgumentError, DesignError
@@ -73,8 +75,9 @@ class PIObserver:
         Per-vertex gain stacks (leading axis = vertex).
     P : ndarray
         The common Lyapunov certificate of the augmented error.
-    k : ndarray, shape (J, m)
-        Affine terms of the plant model (enter the observer as ``U k_i``).
+    offset : ndarray, shape (J, m)
+        Affine terms of the plant model (enter the observer as ``U offset_i``). (``k`` is its
+        deprecated name, as attribute and as constructor keyword.)
     E, C : ndarray
         Of the model the observer was designed on.
     scheduler : MultilinearScheduler or None
@@ -92,13 +95,19 @@ class PIObserver:
     Phi: Array
     K: Array
     P: Array
-    k: Array
+    offset: Array
     E: Array
     C: Array
     scheduler: MultilinearScheduler | None
     guarantees: Guarantees
     requested: dict = field(default_factory=dict)
     design_time: float = 0.0
+
+    @property
+    def k(self) -> Array:
+        """Deprecated name of :attr:`offset`."""
+        warn_renamed("PIObserver.k", "PIObserver.offset")
+        return self.offset
 
     @property
     def n_vertices(self) -> int:
@@ -155,6 +164,22 @@ class PIObserver:
             f"certified decay={g.decay:.4g}, radius={g.radius:.4g}, "
             f"max Re(eig)={g.spectral_abscissa.max():.4g}, max |eig|={g.max_modulus.max():.4g})"
         )
+
+
+_dataclass_init = PIObserver.__init__
+
+
+@functools.wraps(_dataclass_init)
+def _init_accepting_k(self: PIObserver, *args: Any, k: Array | None = None, **kwargs: Any) -> None:
+    """The dataclass constructor, also accepting the deprecated keyword ``k`` for ``offset``."""
+    if k is not None and len(args) > 9:  # offset is the 10th positional argument
+        args = (*args[:9], renamed_keyword("PIObserver", "k", "offset", k, args[9]), *args[10:])
+    elif k is not None:
+        kwargs["offset"] = renamed_keyword("PIObserver", "k", "offset", k, kwargs.get("offset"))
+    _dataclass_init(self, *args, **kwargs)
+
+
+PIObserver.__init__ = _init_accepting_k  # type: ignore[method-assign]  # type checkers see no `k`
 
 
 def _as_polytope(system: DescriptorSystem | PolytopicSystem) -> PolytopicSystem:
@@ -431,7 +456,7 @@ def _observer_from_gains(poly, U, M, Abar, Cbar, Kbar, P, requested, t0) -> PIOb
         Phi=Phi,
         K=K,
         P=P,
-        k=np.array(poly.k),
+        offset=np.array(poly.offset),
         E=poly.E,
         C=C,
         scheduler=poly.scheduler,
@@ -497,7 +522,7 @@ def _max_feasible_decay(Abar, Cbar, sigma, r, kappa, kw, iters: int = 8) -> floa
     return lo
 
 
-_GAINS = ("U", "M", "N", "G", "L", "H", "Phi", "K", "P", "k", "E", "C")
+_GAINS = ("U", "M", "N", "G", "L", "H", "Phi", "K", "P", "offset", "E", "C")
 
 
 def _to_arrays(obs: PIObserver) -> dict[str, np.ndarray]:

@@ -1,6 +1,6 @@
 """Polytopic LPV descriptor systems and the schedulers that give their weights.
 
-``E x' = sum_i eps_i(rho) (A_i x + B_i u + R_i d + k_i)``, ``y = C x``, with ``eps_i >= 0``,
+``E x' = sum_i eps_i(rho) (A_i x + B_i u + R_i d + offset_i)``, ``y = C x``, with ``eps_i >= 0``,
 ``sum eps_i = 1``, shared ``E`` and ``C``. The scheduler is data (operating points of the
 vertices and which known signals make up ``rho``), so that the compiled loop can evaluate it.
 """
@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import io
+from ._deprecated import renamed_keyword, warn_renamed
 from ._validate import as_array
 from .descriptor import Check, DescriptorSystem, Report
 from .errors import ArgumentError, DimensionError
@@ -184,8 +185,8 @@ class PolytopicSystem:
         Stacked vertex state matrices (leading axis = vertex).
     B : array_like, shape (J, m, k)
     R : array_like, shape (J, m, l)
-    k : array_like, shape (J, m), optional
-        Affine terms of the local models (zero by default).
+    offset : array_like, shape (J, m), optional
+        Affine terms of the local models (zero by default). (``k=`` is its deprecated name.)
     scheduler : MultilinearScheduler, optional
         Maps the known signals to the weights; needed to simulate, not to design.
 
@@ -209,9 +210,12 @@ class PolytopicSystem:
         A: ArrayLike,
         B: ArrayLike,
         R: ArrayLike,
-        k: ArrayLike | None = None,
+        offset: ArrayLike | None = None,
         scheduler: MultilinearScheduler | None = None,
+        *,
+        k: ArrayLike | None = None,
     ) -> None:
+        offset = renamed_keyword("PolytopicSystem", "k", "offset", k, offset)
         A = as_array("A", A, allow_empty=True)
         if A.ndim != 3 or A.shape[0] == 0:
             raise DimensionError(f"`A` must be a non-empty stack of vertex matrices (J, m, n), got shape {A.shape}")
@@ -221,15 +225,15 @@ class PolytopicSystem:
         for name, arr in (("B", B), ("R", R)):
             if arr.ndim != 3 or arr.shape[0] != J:
                 raise DimensionError(f"`{name}` must be a stack of {J} vertex matrices, got shape {arr.shape}")
-        kk = np.zeros((J, A.shape[1])) if k is None else as_array("k", k, shape=(J, A.shape[1]))
-        self._vertices = [DescriptorSystem(E, A[i], B[i], R[i], C, kk[i]) for i in range(J)]
+        off = np.zeros((J, A.shape[1])) if offset is None else as_array("offset", offset, shape=(J, A.shape[1]))
+        self._vertices = [DescriptorSystem(E, A[i], B[i], R[i], C, off[i]) for i in range(J)]
         v0 = self._vertices[0]
         self.E, self.C = v0.E, v0.C
         self.A = np.stack([v.A for v in self._vertices])
         self.B = np.stack([v.B for v in self._vertices])
         self.R = np.stack([v.R for v in self._vertices])
-        self.k = kk
-        for a in (self.A, self.B, self.R, self.k):
+        self.offset = off
+        for a in (self.A, self.B, self.R, self.offset):
             a.setflags(write=False)
         if scheduler is not None:
             if not isinstance(scheduler, MultilinearScheduler):
@@ -255,8 +259,14 @@ class PolytopicSystem:
             if not (np.array_equal(v.E, vs[0].E) and np.array_equal(v.C, vs[0].C)):
                 raise ArgumentError(f"`vertices`: vertex {i} has another E or C than vertex 0 (they must be shared)")
         return cls(
-            vs[0].E, vs[0].C, [v.A for v in vs], [v.B for v in vs], [v.R for v in vs], [v.k for v in vs], scheduler
+            vs[0].E, vs[0].C, [v.A for v in vs], [v.B for v in vs], [v.R for v in vs], [v.offset for v in vs], scheduler
         )
+
+    @property
+    def k(self) -> Array:
+        """Deprecated name of :attr:`offset`."""
+        warn_renamed("PolytopicSystem.k", "PolytopicSystem.offset")
+        return self.offset
 
     @property
     def n_vertices(self) -> int:
@@ -293,7 +303,7 @@ class PolytopicSystem:
         return self.scheduler.weights(u, y)
 
     def at(self, weights: ArrayLike) -> DescriptorSystem:
-        """The frozen system ``sum_i w_i (A_i, B_i, R_i, k_i)`` at a convex combination ``weights``."""
+        """The frozen system ``sum_i w_i (A_i, B_i, R_i, offset_i)`` at a convex combination ``weights``."""
         w = check_weights(weights, self.n_vertices)
         return DescriptorSystem(
             self.E,
@@ -301,7 +311,7 @@ class PolytopicSystem:
             np.tensordot(w, self.B, 1),
             np.tensordot(w, self.R, 1),
             self.C,
-            w @ self.k,
+            w @ self.offset,
         )
 
     def save(self, path: str) -> None:
@@ -324,7 +334,7 @@ class PolytopicSystem:
 
 def _to_arrays(sys: PolytopicSystem) -> dict[str, np.ndarray]:
     return {
-        **{name: getattr(sys, name) for name in ("E", "C", "A", "B", "R", "k")},
+        **{name: getattr(sys, name) for name in ("E", "C", "A", "B", "R", "offset")},
         **(sys.scheduler._to_arrays("sched_") if sys.scheduler is not None else {}),
         "metadata": io.encode_json(getattr(sys, "metadata", None)),
     }
@@ -332,7 +342,7 @@ def _to_arrays(sys: PolytopicSystem) -> dict[str, np.ndarray]:
 
 def _from_arrays(data: Mapping[str, np.ndarray]) -> PolytopicSystem:
     sched = MultilinearScheduler._from_arrays(data, "sched_")
-    sys = PolytopicSystem(data["E"], data["C"], data["A"], data["B"], data["R"], data["k"], sched)
+    sys = PolytopicSystem(data["E"], data["C"], data["A"], data["B"], data["R"], data["offset"], sched)
     meta = io.decode_json(data["metadata"])
     if meta is not None:
         sys.metadata = meta

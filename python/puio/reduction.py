@@ -148,17 +148,17 @@ class ReducedColumn:
         return C
 
     def linearize(self, u: ArrayLike, d: ArrayLike, *, measured: Sequence[int] | None = None) -> DescriptorSystem:
-        """The descriptor system ``E x' = A x + B u + R d + k`` at the steady state of ``(u, d)``.
+        """The descriptor system ``E x' = A x + B u + R d + offset`` at the steady state of ``(u, d)``.
 
-        ``A = dg/dx``, ``B = dg/du``, ``R = dg/dd`` there, and ``k = -(A x + B u + R d)`` so that
+        ``A = dg/dx``, ``B = dg/du``, ``R = dg/dd`` there, and ``offset = -(A x + B u + R d)`` so that
         the model is right in absolute variables. ``measured`` lists the measured trays
         (from 1; default :meth:`default_measured`). The steady state is in ``.metadata``.
         """
         ua, da = self.column.check_operating_point(u, d)
         xs = self.steady_state(ua, da)
         A, B, R = self.column.balance_jacobians(xs, ua, da)
-        k = -(A @ xs + B @ ua + R @ da)
-        sys = DescriptorSystem(self.E, A, B, R, self._output_matrix(measured), k)
+        offset = -(A @ xs + B @ ua + R @ da)
+        sys = DescriptorSystem(self.E, A, B, R, self._output_matrix(measured), offset)
         sys.metadata = {"x": xs, "u": ua, "d": da}
         return sys
 

@@ -114,7 +114,7 @@ def observer_rhs(obs, w: Array, z: Array, dhat: Array, u: Array, y: Array) -> tu
     dz = np.zeros_like(z)
     dd = np.zeros_like(dhat)
     for i, wi in enumerate(w):
-        dz += wi * (obs.N[i] @ z + obs.G[i] @ u + obs.L[i] @ y + obs.H[i] @ dhat + obs.U @ obs.k[i])
+        dz += wi * (obs.N[i] @ z + obs.G[i] @ u + obs.L[i] @ y + obs.H[i] @ dhat + obs.U @ obs.offset[i])
         dd += wi * (obs.Phi[i] @ innov)
     return dz, dd
 
@@ -191,14 +191,14 @@ def simulate_descriptor(
     At = np.einsum("ij,vjk,kl->vil", Us.T, poly.A, V)
     Bt = np.einsum("ij,vjk->vik", Us.T, poly.B)
     Rt = np.einsum("ij,vjk->vik", Us.T, poly.R)
-    kt = poly.k @ Us
+    offset_t = poly.offset @ Us
     sr = s[:r]
 
     def full(xi1, step):
         u = _row(u_rows, step)
         w = np.ones(1) if poly.n_vertices == 1 else poly.scheduler.weights(u=u)
         A = np.tensordot(w, At, 1)
-        b = np.tensordot(w, Bt, 1) @ u + np.tensordot(w, Rt, 1) @ _row(d_rows, step) + w @ kt
+        b = np.tensordot(w, Bt, 1) @ u + np.tensordot(w, Rt, 1) @ _row(d_rows, step) + w @ offset_t
         xi2 = np.linalg.solve(A[r:, r:], -(A[r:, :r] @ xi1 + b[r:])) if r < A.shape[0] else np.zeros(0)
         return A, b, np.concatenate([xi1, xi2])
 
