@@ -56,3 +56,12 @@ def test_the_attribute_k_warns_and_returns_offset():
         with pytest.warns(DeprecationWarning, match=rf"{name}\.k is deprecated.*use {name}\.offset"):
             k = obj.k
         assert k is obj.offset
+
+
+def test_reduced_column_jacobian_is_now_balance_jacobian():
+    red = puio.Column(5, 3, 0.5, puio.ConstantVolatility(1.5)).reduce()
+    x, u, d = [0.9, 0.7, 0.5, 0.3, 0.1], [2.0, 2.5], [1.0, 0.5]
+    with pytest.warns(DeprecationWarning, match=r"ReducedColumn\.jacobian is deprecated.*use ReducedColumn\.balance_j"):
+        old = red.jacobian(x, u, d)
+    assert np.array_equal(old, red.balance_jacobian(x, u, d))
+    assert np.array_equal(red.balance_jacobian(x, u, d), red.column.balance_jacobians(x, u, d)[0])

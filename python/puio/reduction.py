@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
+from ._deprecated import warn_renamed
 from ._signals import SignalLike, record_every_arg, sample, step_grid
 from ._validate import as_array, integer
 from .column import Column
@@ -105,9 +106,25 @@ class ReducedColumn:
         """``E x' - g(x, u, d)`` (zero along solutions)."""
         return self.E @ as_array("xdot", xdot, shape=(self.trays,)) - self.balances(x, u, d)
 
-    def jacobian(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> Array:
-        """``dg/dx`` (tridiagonal, dense)."""
+    def balance_jacobian(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> Array:
+        """``dg/dx`` of the tray balances ``g`` of ``E x' = g`` (tridiagonal, dense; the ``A`` of
+        :meth:`linearize`), not the ``df/dx`` of the state derivative that :meth:`Column.jacobian` returns.
+
+        Examples
+        --------
+        >>> import puio
+        >>> col = puio.Column(5, 3, 0.5, puio.ConstantVolatility(1.5))
+        >>> x, u, d = [0.9, 0.7, 0.5, 0.3, 0.1], [2.0, 2.5], [1.0, 0.5]
+        >>> dg_dx = col.reduce().balance_jacobian(x, u, d)
+        >>> bool(np.allclose(dg_dx, col.holdup[:, None] * col.jacobian(x, u, d)))  # g = M f
+        True
+        """
         return self.column.balance_jacobians(x, u, d)[0]
+
+    def jacobian(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> Array:
+        """Deprecated name of :meth:`balance_jacobian` (it is ``dg/dx``, not ``df/dx``)."""
+        warn_renamed("ReducedColumn.jacobian", "ReducedColumn.balance_jacobian (dg/dx)")
+        return self.balance_jacobian(x, u, d)
 
     def steady_state(self, u: ArrayLike, d: ArrayLike) -> Array:
         """The steady state (the same equations ``g = 0`` as the full column)."""
