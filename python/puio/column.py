@@ -81,8 +81,14 @@ class Column:
         return (Column, (self.trays, self.feed_tray, np.array(self.holdup), self.vle))
 
     def __repr__(self) -> str:
-        h = self.holdup.tolist()
-        return f"Column(trays={self.trays}, feed_tray={self.feed_tray}, holdup={h!r}, vle={self.vle!r})"
+        h = self.holdup
+        if np.all(h == h[0]):
+            hs = repr(float(h[0]))
+        elif h.size <= 6:
+            hs = repr(h.tolist())
+        else:
+            hs = f"[{', '.join(repr(float(v)) for v in h[:3])}, ..., {', '.join(repr(float(v)) for v in h[-2:])}]"
+        return f"Column(trays={self.trays}, feed_tray={self.feed_tray}, holdup={hs}, vle={self.vle!r})"
 
     # --- argument checks -------------------------------------------------------------------
     def _x(self, x: ArrayLike, name: str = "x") -> NDArray[np.float64]:

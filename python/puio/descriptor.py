@@ -284,8 +284,9 @@ class DescriptorSystem:
 
     def __repr__(self) -> str:
         return (
-            f"DescriptorSystem(n={self.n_states}, m={self.n_equations}, k={self.n_inputs}, "
-            f"l={self.n_unknown_inputs}, p={self.n_outputs}, rank E={self.rank_E})"
+            f"DescriptorSystem(n_states={self.n_states}, n_inputs={self.n_inputs}, "
+            f"n_unknown_inputs={self.n_unknown_inputs}, n_outputs={self.n_outputs}, "
+            f"n_equations={self.n_equations}, rank_E={self.rank_E})"
         )
 
     # --- analysis -----------------------------------------------------------------------------

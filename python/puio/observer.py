@@ -160,9 +160,9 @@ class PIObserver:
     def __repr__(self) -> str:
         g = self.guarantees
         return (
-            f"PIObserver(J={self.n_vertices}, n={self.n_states}, l={self.n_unknown_inputs}, "
-            f"certified decay={g.decay:.4g}, radius={g.radius:.4g}, "
-            f"max Re(eig)={g.spectral_abscissa.max():.4g}, max |eig|={g.max_modulus.max():.4g})"
+            f"PIObserver(n_states={self.n_states}, n_inputs={self.n_inputs}, "
+            f"n_unknown_inputs={self.n_unknown_inputs}, n_outputs={self.n_outputs}, n_vertices={self.n_vertices}, "
+            f"decay={g.decay:.4g}, radius={g.radius:.4g})"
         )
 
 

@@ -170,8 +170,11 @@ class MultilinearScheduler:
         return cls(data[f"{prefix}points"], signals, data[f"{prefix}offset"])
 
     def __repr__(self) -> str:
-        pts, off = self.points.tolist(), self.offset.tolist()
-        return f"MultilinearScheduler(points={pts}, signals={self.signals}, offset={off})"
+        axes = [a.tolist() for a in self.axes]
+        return (
+            f"MultilinearScheduler(n_vertices={self.n_vertices}, n_variables={self.n_variables}, "
+            f"signals={self.signals}, axes={axes}, offset={self.offset.tolist()})"
+        )
 
 
 class PolytopicSystem:
@@ -327,8 +330,8 @@ class PolytopicSystem:
 
     def __repr__(self) -> str:
         return (
-            f"PolytopicSystem(J={self.n_vertices}, n={self.n_states}, k={self.n_inputs}, "
-            f"l={self.n_unknown_inputs}, p={self.n_outputs})"
+            f"PolytopicSystem(n_states={self.n_states}, n_inputs={self.n_inputs}, "
+            f"n_unknown_inputs={self.n_unknown_inputs}, n_outputs={self.n_outputs}, n_vertices={self.n_vertices})"
         )
 
 

@@ -53,6 +53,18 @@ class SimulationResult:
     info: dict = field(default_factory=dict)
 
     @property
+    def n_samples(self) -> int:
+        """Number of recorded samples (the length of ``t``)."""
+        return int(self.t.shape[0])
+
+    def __repr__(self) -> str:  # the arrays by their shapes (the default repr would print them all)
+        span = f", t={self.t[0]:g}..{self.t[-1]:g}" if self.n_samples else ""
+        shapes = ", ".join(
+            f"{name}={None if a is None else tuple(a.shape)}" for name in _ARRAYS[1:] for a in [getattr(self, name)]
+        )
+        return f"SimulationResult(n_samples={self.n_samples}{span}, {shapes})"
+
+    @property
     def error(self) -> Array:
         """State estimation error ``x - xhat``."""
         if self.x is None or self.xhat is None:
