@@ -175,7 +175,7 @@ def simulate_descriptor(
     observer=None,
     s0: Array | None = None,
 ) -> dict[str, Array]:
-    """RK4 of a polytopic (or single) descriptor plant ``E x' = sum w_i (A_i x + B_i u + R_i d + k_i)``,
+    """RK4 of a polytopic (or single) descriptor plant ``E x' = sum w_i (A_i x + B_i u + R_i d + offset_i)``,
     optionally with a PI observer on ``y = C x`` (seen at every stage).
 
     Index-1 plants only: with ``E = U S V^T`` (SVD), the differential coordinates ``V_1^T x`` are
