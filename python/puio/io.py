@@ -31,7 +31,7 @@ import numpy as np
 
 from .errors import ArgumentError
 
-__all__ = ["save", "load", "load_observer", "register", "FORMAT", "VERSION"]
+__all__ = ["save", "load", "load_observer", "register", "encode_json", "decode_json", "FORMAT", "VERSION"]
 
 FORMAT = "puio-npz"
 VERSION = 2
