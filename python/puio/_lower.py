@@ -61,7 +61,7 @@ def scheduler(s: MultilinearScheduler | None, J: int, what: str) -> Any:
 
 
 def compiled_observer(obs: PIObserver) -> Any:
-    uk = obs.k @ obs.U.T
+    uk = obs.offset @ obs.U.T
     return _core.Observer(
         obs.N, obs.G, obs.L, obs.H, obs.Phi, uk, obs.C, obs.M, scheduler(obs.scheduler, obs.n_vertices, "observer")
     )
@@ -88,7 +88,7 @@ def _compiled_descriptor(poly: PolytopicSystem) -> Any:
             )
     Bt = np.einsum("ij,vjk->vik", Us.T, poly.B)
     Rt = np.einsum("ij,vjk->vik", Us.T, poly.R)
-    kt = poly.k @ Us
+    kt = poly.offset @ Us
     sched = scheduler(poly.scheduler, poly.n_vertices, "plant")
     return _core.DescriptorPlant(At, Bt, Rt, kt, s[:r].copy(), V, sched)
 
@@ -106,7 +106,7 @@ def lower_plant(plant: Any, observer: PIObserver | None, u0: Array, d0: Array, x
         x = col.steady_state(u0, d0) if x0 is None else col._x(x0, "x0")
         if isinstance(plant, ReducedColumn):
             x = plant.solve_algebraic(x, u0, d0)
-            jac = plant.column.balance_jacobians(x, u0, d0)[0]
+            jac = plant.balance_jacobian(x, u0, d0)
             zeros = np.zeros((col.trays, 1))
             eigs = DescriptorSystem(plant.E, jac, zeros, zeros, np.eye(col.trays)).finite_poles()
         else:
@@ -122,7 +122,7 @@ def lower_plant(plant: Any, observer: PIObserver | None, u0: Array, d0: Array, x
         w0 = poly.weights(u=u0) if poly.n_vertices > 1 else np.ones(1)
         frozen = poly.at(w0)
         try:
-            x = np.linalg.solve(frozen.A, -(frozen.B @ u0 + frozen.R @ d0 + frozen.k))
+            x = np.linalg.solve(frozen.A, -(frozen.B @ u0 + frozen.R @ d0 + frozen.offset))
         except np.linalg.LinAlgError:
             x = np.zeros(n)
     else:

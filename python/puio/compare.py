@@ -31,6 +31,10 @@ class ModelComparison:
     rms: dict
     peak: dict
 
+    def __repr__(self) -> str:
+        rms = ", ".join(f"{k}={v:.3g}" for k, v in self.rms.items())
+        return f"ModelComparison(n_samples={self.t.size}, n_states={self.full.shape[1]}, rms({rms}))"
+
 
 def compare_models(
     reduced: ReducedColumn,

@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core, _run
+from ._deprecated import warn_renamed
 from ._signals import SignalLike
 from ._validate import as_array, integer
 from .descriptor import DescriptorSystem
@@ -108,9 +109,25 @@ class ReducedColumn:
         """``E x' - g(x, u, d)`` (zero along solutions)."""
         return self.E @ as_array("xdot", xdot, shape=(self.trays,)) - self.balances(x, u, d)
 
-    def jacobian(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> Array:
-        """``dg/dx`` (tridiagonal, dense)."""
+    def balance_jacobian(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> Array:
+        """``dg/dx`` of the tray balances ``g`` of ``E x' = g`` (tridiagonal, dense; the ``A`` of
+        :meth:`linearize`), not the ``df/dx`` of the state derivative that :meth:`Column.jacobian` returns.
+
+        Examples
+        --------
+        >>> import puio
+        >>> col = puio.Column(5, 3, 0.5, puio.ConstantVolatility(1.5))
+        >>> x, u, d = [0.9, 0.7, 0.5, 0.3, 0.1], [2.0, 2.5], [1.0, 0.5]
+        >>> dg_dx = col.reduce().balance_jacobian(x, u, d)
+        >>> bool(np.allclose(dg_dx, col.holdup[:, None] * col.jacobian(x, u, d)))  # g = M f
+        True
+        """
         return self.column.balance_jacobians(x, u, d)[0]
+
+    def jacobian(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> Array:
+        """Deprecated name of :meth:`balance_jacobian` (it is ``dg/dx``, not ``df/dx``)."""
+        warn_renamed("ReducedColumn.jacobian", "ReducedColumn.balance_jacobian (dg/dx)")
+        return self.balance_jacobian(x, u, d)
 
     def steady_state(self, u: ArrayLike, d: ArrayLike) -> Array:
         """The steady state (the same equations ``g = 0`` as the full column)."""
@@ -170,17 +187,17 @@ class ReducedColumn:
         return C
 
     def linearize(self, u: ArrayLike, d: ArrayLike, *, measured: Sequence[int] | None = None) -> DescriptorSystem:
-        """The descriptor system ``E x' = A x + B u + R d + k`` at the steady state of ``(u, d)``.
+        """The descriptor system ``E x' = A x + B u + R d + offset`` at the steady state of ``(u, d)``.
 
-        ``A = dg/dx``, ``B = dg/du``, ``R = dg/dd`` there, and ``k = -(A x + B u + R d)`` so that
+        ``A = dg/dx``, ``B = dg/du``, ``R = dg/dd`` there, and ``offset = -(A x + B u + R d)`` so that
         the model is right in absolute variables. ``measured`` lists the measured trays
         (from 1; default :meth:`default_measured`). The steady state is in ``.metadata``.
         """
         ua, da = self.column.check_operating_point(u, d)
         xs = self.steady_state(ua, da)
         A, B, R = self.column.balance_jacobians(xs, ua, da)
-        k = -(A @ xs + B @ ua + R @ da)
-        sys = DescriptorSystem(self.E, A, B, R, self._output_matrix(measured), k)
+        offset = -(A @ xs + B @ ua + R @ da)
+        sys = DescriptorSystem(self.E, A, B, R, self._output_matrix(measured), offset)
         sys.metadata = {"x": xs, "u": ua, "d": da}
         return sys
 

@@ -11,6 +11,7 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from .polytopic import PolytopicSystem
 from .vle import ConstantVolatility, ModifiedRaoult
 
 __all__ = ["vle", "column_balances", "column_rhs", "rk4", "observer_rhs", "simulate_descriptor", "simulate_column"]
@@ -113,7 +114,7 @@ def observer_rhs(obs, w: Array, z: Array, dhat: Array, u: Array, y: Array) -> tu
     dz = np.zeros_like(z)
     dd = np.zeros_like(dhat)
     for i, wi in enumerate(w):
-        dz += wi * (obs.N[i] @ z + obs.G[i] @ u + obs.L[i] @ y + obs.H[i] @ dhat + obs.U @ obs.k[i])
+        dz += wi * (obs.N[i] @ z + obs.G[i] @ u + obs.L[i] @ y + obs.H[i] @ dhat + obs.U @ obs.offset[i])
         dd += wi * (obs.Phi[i] @ innov)
     return dz, dd
 
@@ -174,7 +175,7 @@ def simulate_descriptor(
     observer=None,
     s0: Array | None = None,
 ) -> dict[str, Array]:
-    """RK4 of a polytopic (or single) descriptor plant ``E x' = sum w_i (A_i x + B_i u + R_i d + k_i)``,
+    """RK4 of a polytopic (or single) descriptor plant ``E x' = sum w_i (A_i x + B_i u + R_i d + offset_i)``,
     optionally with a PI observer on ``y = C x`` (seen at every stage).
 
     Index-1 plants only: with ``E = U S V^T`` (SVD), the differential coordinates ``V_1^T x`` are
@@ -182,8 +183,6 @@ def simulate_descriptor(
     the plant's weights come from its scheduler on ``u``. Returns ``{"x"}`` (full states) and, with
     an observer started at ``s0 = [z; dhat]``, ``{"xhat", "dhat"}`` as well.
     """
-    from .polytopic import PolytopicSystem
-
     if not isinstance(poly, PolytopicSystem):
         poly = PolytopicSystem.from_vertices([poly])
     Us, s, Vt = np.linalg.svd(poly.E)
@@ -192,14 +191,14 @@ def simulate_descriptor(
     At = np.einsum("ij,vjk,kl->vil", Us.T, poly.A, V)
     Bt = np.einsum("ij,vjk->vik", Us.T, poly.B)
     Rt = np.einsum("ij,vjk->vik", Us.T, poly.R)
-    kt = poly.k @ Us
+    offset_t = poly.offset @ Us
     sr = s[:r]
 
     def full(xi1, step):
         u = _row(u_rows, step)
         w = np.ones(1) if poly.n_vertices == 1 else poly.scheduler.weights(u=u)
         A = np.tensordot(w, At, 1)
-        b = np.tensordot(w, Bt, 1) @ u + np.tensordot(w, Rt, 1) @ _row(d_rows, step) + w @ kt
+        b = np.tensordot(w, Bt, 1) @ u + np.tensordot(w, Rt, 1) @ _row(d_rows, step) + w @ offset_t
         xi2 = np.linalg.solve(A[r:, r:], -(A[r:, :r] @ xi1 + b[r:])) if r < A.shape[0] else np.zeros(0)
         return A, b, np.concatenate([xi1, xi2])
 
