@@ -6,10 +6,9 @@
 //! `0 = A~21 xi1 + A~22 xi2 + b~2`. The algebraic coordinates are solved exactly at every stage
 //! (index 1 means `A~22` is invertible) by an LU factorisation in preallocated buffers.
 
-use nalgebra::{DMatrix, DVector, DVectorView, DVectorViewMut};
+use nalgebra::{DMatrix, DVector, DVectorView, DVectorViewMut, Dyn, LU};
 
 use crate::error::{Error, Result};
-use crate::linalg::{lu_factor, lu_solve};
 use crate::model::Model;
 use crate::scheduler::{Scheduler, Source};
 
@@ -34,9 +33,8 @@ pub struct DescriptorPlant {
 pub struct DescriptorWork {
     a: DMatrix<f64>,
     b: DVector<f64>,
-    /// The `(n - r) x (n - r)` algebraic block, row-major, LU-factored in place.
-    lu: Vec<f64>,
-    piv: Vec<usize>,
+    /// The LU factors of the `(n - r) x (n - r)` algebraic block of the blend.
+    lu: Option<LU<f64, Dyn, Dyn>>,
     /// `[weights; u; d]` of the blend in `a`, `b`, `lu` (valid when `cached`).
     key: Vec<f64>,
     cached: bool,
@@ -115,12 +113,10 @@ impl DescriptorPlant {
     }
 
     pub fn work(&self) -> DescriptorWork {
-        let m = self.n - self.r;
         DescriptorWork {
             a: DMatrix::zeros(self.n, self.n),
             b: DVector::zeros(self.n),
-            lu: vec![0.0; m * m],
-            piv: vec![0; m],
+            lu: None,
             key: vec![0.0; self.at.len() + self.nu + self.l],
             cached: false,
             xi: DVector::zeros(self.n),
@@ -147,18 +143,10 @@ impl DescriptorPlant {
                 w.b.gemv(wi, &self.rt[i], &d, 1.0);
                 w.b.axpy(wi, &self.kt[i], 1.0);
             }
-            for q in 0..m {
-                for c in 0..m {
-                    w.lu[q * m + c] = w.a[(r + q, r + c)];
-                }
-            }
-            if !lu_factor(&mut w.lu, &mut w.piv, m) {
-                return Err(Error::NoConvergence {
-                    what: "algebraic solve of the descriptor plant".into(),
-                    detail: "the algebraic block A22 is singular at this point: the plant is not of index 1"
-                        .into(),
-                });
-            }
+            // nalgebra's LU takes its matrix by value (one allocation per refactorisation, at
+            // most once per step); the criterion bench `linalg` shows it faster than the former
+            // hand-written LU from an 8 x 8 block up, and 13 ns slower on a 2 x 2 one
+            w.lu = Some(w.a.view((r, r), (m, m)).clone_owned().lu());
             w.key[..j].copy_from_slice(wt);
             w.key[j..j + nu].copy_from_slice(u.as_slice());
             w.key[j + nu..].copy_from_slice(d.as_slice());
@@ -170,7 +158,18 @@ impl DescriptorPlant {
         top.copy_from(&xi1);
         bottom.copy_from(&w.b.rows_range(r..));
         bottom.gemv(-1.0, &w.a.view((r, 0), (m, r)), &xi1, -1.0);
-        lu_solve(&w.lu, &w.piv, m, bottom.as_mut_slice());
+        let solved = match &w.lu {
+            Some(lu) => m == 0 || lu.solve_mut(&mut bottom),
+            None => false,
+        };
+        if !solved || bottom.iter().any(|v| !v.is_finite()) {
+            w.cached = false;
+            return Err(Error::NoConvergence {
+                what: "algebraic solve of the descriptor plant".into(),
+                detail: "the algebraic block A22 is singular at this point: the plant is not of index 1"
+                    .into(),
+            });
+        }
         Ok(())
     }
 
@@ -301,5 +300,27 @@ mod tests {
         plant.rhs(&[0.4], &[1.0], &[], &[1.0], &mut w, &mut dx).unwrap();
         let x2 = (0.4 + 1.0) / 2.0;
         assert!((dx[0] - (-0.4 + x2)).abs() < 1e-15);
+    }
+
+    #[test]
+    fn a_singular_algebraic_block_is_an_error_not_a_nan() {
+        // x1' = -x1, 0 = 0 x2 + x1: not of index 1
+        let s = PlantShape { n: 2, r: 1, nu: 1, l: 0, j: 1 };
+        let plant = DescriptorPlant::new(
+            s,
+            &[-1.0, 0.0, 1.0, 0.0],
+            &[0.0, 0.0],
+            &[],
+            &[0.0, 0.0],
+            &[1.0],
+            &[1.0, 0.0, 0.0, 1.0],
+        )
+        .unwrap();
+        let mut w = plant.work();
+        let mut dx = [0.0];
+        assert!(matches!(
+            plant.rhs(&[0.4], &[1.0], &[], &[1.0], &mut w, &mut dx),
+            Err(Error::NoConvergence { .. })
+        ));
     }
 }

@@ -10,7 +10,6 @@ pub mod closed_loop;
 pub mod column;
 pub mod descriptor;
 pub mod error;
-pub mod linalg;
 pub mod model;
 pub mod observer;
 pub mod output;

@@ -1,14 +1,17 @@
-//! Small dense kernels of the per-step loops that nalgebra does not offer without allocating:
-//! a dot product with a fixed summation order, and an LU factorisation with partial pivoting in
-//! caller-owned buffers (nalgebra's `LU::new` takes its matrix by value and allocates its
-//! permutation, once per factorisation; the descriptor plant refactors at every step whose
-//! inputs changed). The LU is checked against nalgebra's in the tests below.
+//! Criterion bench that decided the LU of the descriptor plant's algebraic block (refactored at
+//! every step whose inputs changed): nalgebra's `LU`, which takes its matrix by value and allocates
+//! its permutation (so it gets a fresh copy of the block each time, as the plant gives it), against
+//! the hand-written LU in caller-owned buffers that puio used before (kept here only to compare).
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use nalgebra::{DMatrix, DVector};
+use std::hint::black_box;
 
 /// `a . b` over the common length, with four independent accumulators (so the additions do not
 /// wait on each other and the compiler can vectorise); the order of summation is fixed, so the
 /// result is deterministic.
 #[inline]
-pub fn dot(a: &[f64], b: &[f64]) -> f64 {
+fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
     let mut acc = [0.0f64; 4];
@@ -30,7 +33,7 @@ pub fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// LU factorisation with partial pivoting of the `m x m` row-major `a`, in place (unit lower
 /// factor below the diagonal, rows swapped as recorded in `piv`). Returns `false` when a pivot is
 /// (numerically) zero: the matrix is singular.
-pub fn lu_factor(a: &mut [f64], piv: &mut [usize], m: usize) -> bool {
+fn lu_factor(a: &mut [f64], piv: &mut [usize], m: usize) -> bool {
     let scale = a.iter().fold(0.0f64, |s, v| s.max(v.abs()));
     for k in 0..m {
         let (mut best, mut p) = (a[k * m + k].abs(), k);
@@ -62,7 +65,7 @@ pub fn lu_factor(a: &mut [f64], piv: &mut [usize], m: usize) -> bool {
 }
 
 /// Solves `A z = rhs` in place with the factors of [`lu_factor`].
-pub fn lu_solve(a: &[f64], piv: &[usize], m: usize, rhs: &mut [f64]) {
+fn lu_solve(a: &[f64], piv: &[usize], m: usize, rhs: &mut [f64]) {
     for (k, &p) in piv.iter().enumerate().take(m) {
         rhs.swap(k, p);
     }
@@ -76,34 +79,46 @@ pub fn lu_solve(a: &[f64], piv: &[usize], m: usize, rhs: &mut [f64]) {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn dot_matches_the_plain_sum() {
-        for n in 0..11 {
-            let a: Vec<f64> = (0..n).map(|i| 1.0 + i as f64).collect();
-            let b: Vec<f64> = (0..n).map(|i| 0.5 * i as f64 - 1.0).collect();
-            let plain: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
-            assert!((dot(&a, &b) - plain).abs() < 1e-12, "n = {n}");
-        }
+fn block(m: usize) -> Vec<f64> {
+    let mut seed = 11u64;
+    let mut a: Vec<f64> = (0..m * m)
+        .map(|_| {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        })
+        .collect();
+    for i in 0..m {
+        a[i * m + i] -= 3.0;
     }
-
-    #[test]
-    fn lu_solves_a_pivoting_system_as_nalgebra_does() {
-        let a0 = vec![0.0, 2.0, 1.0, 1.0, 1.0, 0.0, 3.0, 0.0, 1.0];
-        let mut a = a0.clone();
-        let mut piv = vec![0; 3];
-        let mut z = vec![5.0, 2.0, 7.0];
-        assert!(lu_factor(&mut a, &mut piv, 3));
-        lu_solve(&a, &piv, 3, &mut z);
-        let na = nalgebra::DMatrix::from_row_slice(3, 3, &a0);
-        let zn = na.lu().solve(&nalgebra::DVector::from_column_slice(&[5.0, 2.0, 7.0])).unwrap();
-        for i in 0..3 {
-            assert!((z[i] - zn[i]).abs() < 1e-12, "{} vs {}", z[i], zn[i]);
-        }
-        let mut sing = vec![1.0, 2.0, 2.0, 4.0];
-        assert!(!lu_factor(&mut sing, &mut piv, 2));
-    }
+    a
 }
+
+fn bench(c: &mut Criterion) {
+    let mut g = c.benchmark_group("algebraic_block_lu");
+    for m in [2usize, 8, 39, 158] {
+        let a0 = block(m);
+        let rhs: Vec<f64> = (0..m).map(|i| 1.0 + i as f64).collect();
+        let (mut a, mut piv, mut z) = (a0.clone(), vec![0usize; m], rhs.clone());
+        g.bench_with_input(BenchmarkId::new("hand_written", m), &m, |b, _| {
+            b.iter(|| {
+                a.copy_from_slice(&a0);
+                z.copy_from_slice(&rhs);
+                assert!(lu_factor(black_box(&mut a), &mut piv, m));
+                lu_solve(&a, &piv, m, &mut z);
+            })
+        });
+        let na = DMatrix::from_row_slice(m, m, &a0);
+        let mut zn = DVector::from_column_slice(&rhs);
+        g.bench_with_input(BenchmarkId::new("nalgebra", m), &m, |b, _| {
+            b.iter(|| {
+                zn.copy_from_slice(&rhs);
+                let lu = black_box(na.clone()).lu();
+                assert!(lu.solve_mut(&mut zn));
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
