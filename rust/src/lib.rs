@@ -4,13 +4,15 @@
 //! Where things are: the column RHS is [`Column::rhs`] (`column.rs`), the observer update
 //! [`PiObserver::rhs`] (`observer.rs`), the plant + observer loop [`ClosedLoop`]
 //! (`closed_loop.rs`), RK4 [`Rk4`] (`rk4.rs`); every model the loop runs implements [`Model`]
-//! (`model.rs`), every observer [`Observer`].
+//! (`model.rs`), every observer [`Observer`]: the polytopic [`PiObserver`] (the paper's) and the
+//! [`NonlinearObserver`] (`nonlinear.rs`), whose predictor is the column model itself.
 
 pub mod closed_loop;
 pub mod column;
 pub mod descriptor;
 pub mod error;
 pub mod model;
+pub mod nonlinear;
 pub mod observer;
 pub mod output;
 pub mod reduced;
@@ -26,6 +28,7 @@ pub use column::{Column, ColumnModel, Tridiagonal, VleProfile};
 pub use descriptor::{DescriptorModel, DescriptorPlant, PlantShape};
 pub use error::{Error, Result};
 pub use model::{Model, NoPlant};
+pub use nonlinear::{Balances, ColumnBalances, NonlinearObserver};
 pub use observer::{Observer, ObserverShape, PiObserver, PolytopicObserver};
 pub use output::Output;
 pub use reduced::{ReducedColumn, ReducedModel, ReducedWork};

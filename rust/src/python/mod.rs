@@ -3,7 +3,7 @@
 //! - `convert.rs`: numpy arrays in and out;
 //! - `models.rs`: the model classes (`Vle`, `Column`, `ReducedColumn`, `DescriptorPlant`) and
 //!   the `Scheduler` data;
-//! - `observer.rs`: the compiled PI observer;
+//! - `observer.rs`: the compiled observers (polytopic and nonlinear PI);
 //! - `run.rs`: the run driver (`simulate`, `estimate`) with the GIL released.
 
 mod convert;
@@ -22,6 +22,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<models::PyScheduler>()?;
     m.add_class::<models::PyDescriptorPlant>()?;
     m.add_class::<observer::PyObserver>()?;
+    m.add_class::<observer::PyNonlinearObserver>()?;
     m.add_function(wrap_pyfunction!(run::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(run::estimate, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

@@ -1,12 +1,14 @@
-//! The compiled PI observer of `puio._core`: stacked vertex matrices and a scheduler.
+//! The compiled observers of `puio._core`: the polytopic PI observer (stacked vertex matrices and
+//! a scheduler) and the nonlinear PI observer over a column's balances.
 
 use numpy::{PyArray1, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3};
 use pyo3::prelude::*;
 
 use super::convert::{vec1, vec2, vec3};
 use super::errors::guard;
-use super::models::PyScheduler;
+use super::models::{PyColumn, PyScheduler};
 use crate::error::check_len;
+use crate::nonlinear::{ColumnBalances, NonlinearObserver};
 use crate::observer::{ObserverShape, PiObserver, PolytopicObserver};
 
 /// The compiled PI observer (stacked vertex matrices) with its scheduler.
@@ -66,6 +68,48 @@ impl PyObserver {
             let mut ds = vec![0.0; sh.n + sh.l];
             pi.rhs(&w, &s, &u, &y, &mut work, &mut ds);
             Ok(PyArray1::from_vec(py, ds))
+        })
+    }
+}
+
+/// The nonlinear PI observer over the balances of a column (full or reduced: `U` carries `E`).
+#[pyclass(name = "NonlinearObserver", module = "puio._core", frozen)]
+pub struct PyNonlinearObserver {
+    pub(super) inner: NonlinearObserver<ColumnBalances>,
+}
+
+#[pymethods]
+impl PyNonlinearObserver {
+    /// `U (n,n)`, `M (n,p)`, gain stacks `K (J,n,p)`, `Phi (J,l,p)` over the vertices of the
+    /// scheduler, `C (p,n)`, and the range `[d_lo, d_hi]` of the unknown-input estimate.
+    #[new]
+    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (column, u, m, k, phi, c, scheduler, d_lo, d_hi))]
+    fn new(
+        column: &PyColumn,
+        u: PyReadonlyArray2<'_, f64>,
+        m: PyReadonlyArray2<'_, f64>,
+        k: PyReadonlyArray3<'_, f64>,
+        phi: PyReadonlyArray3<'_, f64>,
+        c: PyReadonlyArray2<'_, f64>,
+        scheduler: &PyScheduler,
+        d_lo: PyReadonlyArray1<'_, f64>,
+        d_hi: PyReadonlyArray1<'_, f64>,
+    ) -> PyResult<Self> {
+        guard(|| {
+            let model = ColumnBalances::new(column.inner.clone());
+            let inner = NonlinearObserver::new(
+                model,
+                &vec2(&u).0,
+                &vec2(&m).0,
+                &vec3(&k).0,
+                &vec3(&phi).0,
+                &vec2(&c).0,
+                scheduler.inner.clone(),
+                &vec1(&d_lo),
+                &vec1(&d_hi),
+            )?;
+            Ok(PyNonlinearObserver { inner })
         })
     }
 }

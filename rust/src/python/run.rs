@@ -12,7 +12,7 @@ use pyo3::prelude::*;
 use super::convert::{array2, signal, vec1, vec2};
 use super::errors::{guard, internal};
 use super::models::{PyColumn, PyDescriptorPlant, PyReducedColumn};
-use super::observer::PyObserver;
+use super::observer::{PyNonlinearObserver, PyObserver};
 use crate::closed_loop::{ClosedLoop, ObserverStart};
 use crate::column::ColumnModel;
 use crate::error::Error;
@@ -29,6 +29,13 @@ enum PlantArg<'py> {
     Descriptor(PyRef<'py, PyDescriptorPlant>),
 }
 
+/// The observer argument: either compiled observer.
+#[derive(FromPyObject)]
+enum ObserverArg<'py> {
+    Polytopic(PyRef<'py, PyObserver>),
+    Nonlinear(PyRef<'py, PyNonlinearObserver>),
+}
+
 /// Step grid, recording and progress of one run.
 struct Run {
     dt: f64,
@@ -40,8 +47,8 @@ struct Run {
 
 /// The observer start from the optional `z0` / `xhat0` (not both; default `z0 = 0`) and `dhat0`
 /// (default 0).
-fn observer_start(
-    obs: &PolytopicObserver,
+fn observer_start<O: Observer>(
+    obs: &O,
     z0: Option<Vec<f64>>,
     xhat0: Option<Vec<f64>>,
     dhat0: Option<Vec<f64>>,
@@ -123,21 +130,61 @@ fn run<'py, P: Model + Send, O: Observer + Send>(
     }
 }
 
-/// The loop of `plant` with the optional observer.
+/// The observer start from the optional `z0` / `xhat0` / `dhat0` arrays.
+type StartArgs<'py> = (
+    Option<PyReadonlyArray1<'py, f64>>,
+    Option<PyReadonlyArray1<'py, f64>>,
+    Option<PyReadonlyArray1<'py, f64>>,
+);
+
+/// The loop of `plant` with the optional observer `O`.
 #[allow(clippy::too_many_arguments)]
-fn run_plant<'py, P: Model + Send>(
+fn run_with<'py, P: Model + Send, O: Observer + Send>(
     py: Python<'py>,
     plant: P,
     c: &[f64],
-    obs: Option<PolytopicObserver>,
-    start: Option<ObserverStart>,
+    obs: Option<O>,
+    start: &StartArgs<'py>,
     x0: &[f64],
     (u, d, noise): (Signal, Signal, Option<Signal>),
     held: bool,
     r: Run,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let start = match &obs {
+        Some(o) => Some(observer_start(
+            o,
+            start.0.as_ref().map(vec1),
+            start.1.as_ref().map(vec1),
+            start.2.as_ref().map(vec1),
+        )?),
+        None => None,
+    };
     let lp = ClosedLoop::new(plant, obs, c, u, d, noise, held)?;
     run(py, lp, x0, start.as_ref(), r)
+}
+
+/// The loop of `plant` with the observer given from Python (or none).
+#[allow(clippy::too_many_arguments)]
+fn run_plant<'py, P: Model + Send>(
+    py: Python<'py>,
+    plant: P,
+    c: &[f64],
+    obs: Option<&ObserverArg<'py>>,
+    start: &StartArgs<'py>,
+    x0: &[f64],
+    signals: (Signal, Signal, Option<Signal>),
+    held: bool,
+    r: Run,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    match obs {
+        None => run_with(py, plant, c, None::<PolytopicObserver>, start, x0, signals, held, r),
+        Some(ObserverArg::Polytopic(o)) => {
+            run_with(py, plant, c, Some(o.inner.clone()), start, x0, signals, held, r)
+        }
+        Some(ObserverArg::Nonlinear(o)) => {
+            run_with(py, plant, c, Some(o.inner.clone()), start, x0, signals, held, r)
+        }
+    }
 }
 
 /// Plant + observer, or the plant alone: `plant` is a compiled `Column`, `ReducedColumn` or
@@ -150,7 +197,7 @@ pub fn simulate<'py>(
     py: Python<'py>,
     plant: &Bound<'py, PyAny>,
     c: PyReadonlyArray2<'py, f64>,
-    observer: Option<PyRef<'py, PyObserver>>,
+    observer: Option<&Bound<'py, PyAny>>,
     x0: PyReadonlyArray1<'py, f64>,
     u: PyReadonlyArray2<'py, f64>,
     d: PyReadonlyArray2<'py, f64>,
@@ -169,16 +216,10 @@ pub fn simulate<'py>(
         let plant: PlantArg<'_> = plant.extract().map_err(|_| {
             PyErr::from(Error::invalid("plant", "a compiled Column, ReducedColumn or DescriptorPlant"))
         })?;
-        let obs = observer.as_ref().map(|o| o.inner.clone());
-        let start = match &obs {
-            Some(o) => Some(observer_start(
-                o,
-                z0.as_ref().map(vec1),
-                xhat0.as_ref().map(vec1),
-                dhat0.as_ref().map(vec1),
-            )?),
-            None => None,
-        };
+        let obs: Option<ObserverArg<'_>> = observer.map(|o| o.extract()).transpose().map_err(|_| {
+            PyErr::from(Error::invalid("observer", "a compiled Observer or NonlinearObserver"))
+        })?;
+        let start = (z0, xhat0, dhat0);
         let noise = noise.as_ref().map(|v| signal("noise", v)).transpose()?;
         let signals = (signal("u", &u)?, signal("d", &d)?, noise);
         let (x0, c) = (vec1(&x0), vec2(&c).0);
@@ -186,15 +227,15 @@ pub fn simulate<'py>(
         match plant {
             PlantArg::Column(p) => {
                 let m = ColumnModel::new(p.inner.clone());
-                run_plant(py, m, &c, obs, start, &x0, signals, held, r)
+                run_plant(py, m, &c, obs.as_ref(), &start, &x0, signals, held, r)
             }
             PlantArg::Reduced(p) => {
                 let m = ReducedModel::new(p.inner.clone());
-                run_plant(py, m, &c, obs, start, &x0, signals, held, r)
+                run_plant(py, m, &c, obs.as_ref(), &start, &x0, signals, held, r)
             }
             PlantArg::Descriptor(p) => {
                 let m = p.inner.clone();
-                run_plant(py, m, &c, obs, start, &x0, signals, held, r)
+                run_plant(py, m, &c, obs.as_ref(), &start, &x0, signals, held, r)
             }
         }
     })
@@ -207,7 +248,7 @@ pub fn simulate<'py>(
                     progress_every=0, progress=None))]
 pub fn estimate<'py>(
     py: Python<'py>,
-    observer: PyRef<'py, PyObserver>,
+    observer: &Bound<'py, PyAny>,
     u: PyReadonlyArray2<'py, f64>,
     y: PyReadonlyArray2<'py, f64>,
     dt: f64,
@@ -220,10 +261,21 @@ pub fn estimate<'py>(
     progress: Option<Py<PyAny>>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     guard(|| {
-        let obs = observer.inner.clone();
-        let start =
-            observer_start(&obs, z0.as_ref().map(vec1), xhat0.as_ref().map(vec1), dhat0.as_ref().map(vec1))?;
-        let lp = ClosedLoop::recorded(obs, signal("u", &u)?, signal("y", &y)?)?;
-        run(py, lp, &[], Some(&start), Run { dt, n_steps, every, progress_every, progress })
+        let obs: ObserverArg<'_> = observer.extract().map_err(|_| {
+            PyErr::from(Error::invalid("observer", "a compiled Observer or NonlinearObserver"))
+        })?;
+        let (u, y) = (signal("u", &u)?, signal("y", &y)?);
+        let r = Run { dt, n_steps, every, progress_every, progress };
+        let (z0, xhat0, dhat0) = (z0.as_ref().map(vec1), xhat0.as_ref().map(vec1), dhat0.as_ref().map(vec1));
+        match obs {
+            ObserverArg::Polytopic(o) => {
+                let start = observer_start(&o.inner, z0, xhat0, dhat0)?;
+                run(py, ClosedLoop::recorded(o.inner.clone(), u, y)?, &[], Some(&start), r)
+            }
+            ObserverArg::Nonlinear(o) => {
+                let start = observer_start(&o.inner, z0, xhat0, dhat0)?;
+                run(py, ClosedLoop::recorded(o.inner.clone(), u, y)?, &[], Some(&start), r)
+            }
+        }
     })
 }

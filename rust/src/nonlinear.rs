@@ -1,0 +1,279 @@
+//! The nonlinear PI unknown-input observer: the model itself is the predictor.
+//!
+//! For `E x' = g(x, u, d)`, `y = C x`, `U E + M C = I` (design.md section 5):
+//!
+//! ```text
+//! xhat  = clip(z + M y)                      (compositions kept in their physical range)
+//! z'    = U g(xhat, u, dhat) + K (y - C xhat)
+//! dhat' = Phi (y - C xhat)                   (held at its bounds when it would wind up past them)
+//! ```
+//!
+//! `g` is evaluated at the full estimate, with no algebraic solve: for a reduced column the
+//! algebraic residuals enter the error dynamics through the columns of `U` on the algebraic rows.
+//! The gains are constant or scheduled: `K = sum_i w_i K_i`, `Phi = sum_i w_i Phi_i` with the
+//! weights of a [`Scheduler`] on `(u, y)`.
+
+use nalgebra::{DMatrix, DVector, DVectorView, DVectorViewMut};
+
+use crate::column::{Column, VleProfile};
+use crate::error::{check_finite, Error, Result};
+use crate::observer::{Observer, ObserverShape};
+use crate::output::Output;
+use crate::scheduler::Scheduler;
+
+/// A model `E x' = g(x, u, d)` evaluated at a given full state (no algebraic solve): what a
+/// nonlinear observer predicts with.
+pub trait Balances {
+    fn n_states(&self) -> usize;
+    /// Widths `(u, d)`.
+    fn input_widths(&self) -> (usize, usize);
+    /// `g(x, u, d)` into `out`.
+    fn balances(&mut self, x: &[f64], u: &[f64], d: &[f64], out: &mut [f64]) -> Result<()>;
+    /// Physical bounds of the states (the estimate is clipped to them).
+    fn state_bounds(&self) -> (f64, f64);
+}
+
+/// The tray balances of a column (full or reduced: only `E`, hence `U`, differs).
+#[derive(Debug, Clone)]
+pub struct ColumnBalances {
+    col: Column,
+    prof: VleProfile,
+}
+
+impl ColumnBalances {
+    pub fn new(col: Column) -> Self {
+        let prof = VleProfile::new(col.trays());
+        ColumnBalances { col, prof }
+    }
+}
+
+impl Balances for ColumnBalances {
+    fn n_states(&self) -> usize {
+        self.col.trays()
+    }
+    fn input_widths(&self) -> (usize, usize) {
+        (2, 2)
+    }
+    #[inline]
+    fn balances(&mut self, x: &[f64], u: &[f64], d: &[f64], out: &mut [f64]) -> Result<()> {
+        self.col.vle_profile(x, &mut self.prof)?;
+        self.col.balances(x, &self.prof.y, u, d, out);
+        Ok(())
+    }
+    fn state_bounds(&self) -> (f64, f64) {
+        (0.0, 1.0)
+    }
+}
+
+/// The nonlinear PI-UIO over the balances `B`.
+#[derive(Debug, Clone)]
+pub struct NonlinearObserver<B: Balances> {
+    model: B,
+    u: DMatrix<f64>,
+    m: DMatrix<f64>,
+    /// Per vertex of the gain schedule: `K_i` (n x p) and `Phi_i` (l x p).
+    k: Vec<DMatrix<f64>>,
+    phi: Vec<DMatrix<f64>>,
+    c: Output,
+    sched: Scheduler,
+    d_lo: Vec<f64>,
+    d_hi: Vec<f64>,
+    // scratch
+    wt: Vec<f64>,
+    k_blend: DMatrix<f64>,
+    phi_blend: DMatrix<f64>,
+    key: Vec<f64>,
+    cached: bool,
+    xhat: DVector<f64>,
+    dclip: Vec<f64>,
+    g: DVector<f64>,
+    cx: Vec<f64>,
+    innovation: DVector<f64>,
+}
+
+impl<B: Balances> NonlinearObserver<B> {
+    /// `u (n x n)`, `m (n x p)`, `c (p x n)` row-major; `k (J, n, p)` and `phi (J, l, p)` stacked
+    /// per vertex of `sched`; `d_lo`, `d_hi`: the range that `dhat` may not wind up past.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        model: B,
+        u: &[f64],
+        m: &[f64],
+        k: &[f64],
+        phi: &[f64],
+        c: &[f64],
+        sched: Scheduler,
+        d_lo: &[f64],
+        d_hi: &[f64],
+    ) -> Result<Self> {
+        let n = model.n_states();
+        let (nu, l) = model.input_widths();
+        let j = sched.n_vertices();
+        let out = Output::new(c, n)?;
+        let p = out.n_outputs();
+        let sizes = [
+            ("U", u.len(), n * n),
+            ("M", m.len(), n * p),
+            ("K", k.len(), j * n * p),
+            ("Phi", phi.len(), j * l * p),
+            ("dhat lower bounds", d_lo.len(), l),
+            ("dhat upper bounds", d_hi.len(), l),
+        ];
+        for (name, got, want) in sizes {
+            if got != want {
+                return Err(Error::invalid(name, format!("{want} values, got {got}")));
+            }
+        }
+        for (name, v) in [("U", u), ("M", m), ("K", k), ("Phi", phi)] {
+            check_finite(name, v)?;
+        }
+        if d_lo.iter().zip(d_hi).any(|(a, b)| a.partial_cmp(b).is_none_or(|o| o.is_gt())) {
+            return Err(Error::invalid("dhat bounds", "lower <= upper (not NaN) for every unknown input"));
+        }
+        sched.check_signals(nu, p)?;
+        Ok(NonlinearObserver {
+            model,
+            u: DMatrix::from_row_slice(n, n, u),
+            m: DMatrix::from_row_slice(n, p, m),
+            k: (0..j).map(|i| DMatrix::from_row_slice(n, p, &k[i * n * p..(i + 1) * n * p])).collect(),
+            phi: (0..j).map(|i| DMatrix::from_row_slice(l, p, &phi[i * l * p..(i + 1) * l * p])).collect(),
+            c: out,
+            sched,
+            d_lo: d_lo.to_vec(),
+            d_hi: d_hi.to_vec(),
+            wt: vec![0.0; j],
+            k_blend: DMatrix::zeros(n, p),
+            phi_blend: DMatrix::zeros(l, p),
+            key: vec![f64::NAN; j],
+            cached: false,
+            xhat: DVector::zeros(n),
+            dclip: vec![0.0; l],
+            g: DVector::zeros(n),
+            cx: vec![0.0; p],
+            innovation: DVector::zeros(p),
+        })
+    }
+
+    /// `xhat = clip(z + M y)` into `self.xhat` and the weights at `(u, y)` into `self.wt`.
+    #[inline]
+    fn estimate_into(&mut self, z: &[f64], u: &[f64], y: &[f64]) {
+        let p = self.m.ncols();
+        self.xhat.copy_from_slice(z);
+        self.xhat.gemv(1.0, &self.m, &DVectorView::from_slice(y, p), 1.0);
+        let (lo, hi) = self.model.state_bounds();
+        self.xhat.apply(|v| *v = v.clamp(lo, hi));
+        self.sched.weights(u, y, &mut self.wt);
+    }
+
+    fn blend_gains(&mut self) {
+        if self.cached && self.key == self.wt {
+            return;
+        }
+        self.k_blend.fill(0.0);
+        self.phi_blend.fill(0.0);
+        for (i, &wi) in self.wt.iter().enumerate() {
+            if wi != 0.0 {
+                self.k_blend.zip_apply(&self.k[i], |b, a| *b += wi * a);
+                self.phi_blend.zip_apply(&self.phi[i], |b, a| *b += wi * a);
+            }
+        }
+        self.key.copy_from_slice(&self.wt);
+        self.cached = true;
+    }
+}
+
+impl<B: Balances> Observer for NonlinearObserver<B> {
+    fn shape(&self) -> ObserverShape {
+        let n = self.u.nrows();
+        let (nu, l) = self.model.input_widths();
+        ObserverShape { n, nu, p: self.m.ncols(), l, j: self.wt.len() }
+    }
+
+    fn z_of(&self, xhat0: &[f64], y0: &[f64], z: &mut [f64]) {
+        let (n, p) = self.m.shape();
+        let mut z = DVectorViewMut::from_slice(z, n);
+        z.copy_from_slice(xhat0);
+        z.gemv(-1.0, &self.m, &DVectorView::from_slice(y0, p), 1.0);
+    }
+
+    #[inline]
+    fn derivative(&mut self, s: &[f64], u: &[f64], y: &[f64], ds: &mut [f64]) -> Result<()> {
+        let n = self.u.nrows();
+        let (z, dhat) = s.split_at(n);
+        let (dz, ddhat) = ds.split_at_mut(n);
+        self.estimate_into(z, u, y);
+        self.blend_gains();
+        for ((c, d), (lo, hi)) in self.dclip.iter_mut().zip(dhat).zip(self.d_lo.iter().zip(&self.d_hi)) {
+            *c = d.clamp(*lo, *hi);
+        }
+        self.model.balances(self.xhat.as_slice(), u, &self.dclip, self.g.as_mut_slice())?;
+        self.c.apply(self.xhat.as_slice(), &mut self.cx);
+        for ((e, yk), cx) in self.innovation.iter_mut().zip(y).zip(&self.cx) {
+            *e = yk - cx;
+        }
+        let mut dz = DVectorViewMut::from_slice(dz, n);
+        dz.gemv(1.0, &self.u, &self.g, 0.0);
+        dz.gemv(1.0, &self.k_blend, &self.innovation, 1.0);
+        let l = ddhat.len();
+        DVectorViewMut::from_slice(ddhat, l).gemv(1.0, &self.phi_blend, &self.innovation, 0.0);
+        // anti-windup: an estimate at a bound does not move past it
+        for (i, dd) in ddhat.iter_mut().enumerate() {
+            if (dhat[i] >= self.d_hi[i] && *dd > 0.0) || (dhat[i] <= self.d_lo[i] && *dd < 0.0) {
+                *dd = 0.0;
+            }
+        }
+        Ok(())
+    }
+
+    fn estimate(&mut self, s: &[f64], u: &[f64], y: &[f64]) -> (&[f64], &[f64]) {
+        let n = self.u.nrows();
+        self.estimate_into(&s[..n], u, y);
+        (self.xhat.as_slice(), &self.wt)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vle::Vle;
+
+    #[test]
+    fn the_update_matches_the_formula_and_holds_dhat_at_its_bounds() {
+        let col = Column::new(3, 1, &[1.0], Vle::ConstantVolatility { alpha: 2.0 }).unwrap();
+        let (u, d) = ([1.0, 1.5], [1.0, 0.5]);
+        // U = I, M = 0, C = [0 1 0], K = [0.1, 0.2, 0.3]^T, Phi = [[2], [-1]]
+        let eye = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+        let mut obs = NonlinearObserver::new(
+            ColumnBalances::new(col.clone()),
+            &eye,
+            &[0.0; 3],
+            &[0.1, 0.2, 0.3],
+            &[2.0, -1.0],
+            &[0.0, 1.0, 0.0],
+            Scheduler::single(),
+            &[0.5, 0.0],
+            &[1.5, 1.0],
+        )
+        .unwrap();
+        let s = [0.8, 0.5, 0.2, d[0], d[1]];
+        let y = [0.6];
+        let mut ds = [0.0; 5];
+        obs.derivative(&s, &u, &y, &mut ds).unwrap();
+        let mut prof = VleProfile::new(3);
+        col.vle_profile(&s[..3], &mut prof).unwrap();
+        let mut g = [0.0; 3];
+        col.balances(&s[..3], &prof.y, &u, &d, &mut g);
+        let e = 0.6 - 0.5;
+        for (i, k) in [0.1, 0.2, 0.3].iter().enumerate() {
+            assert!((ds[i] - (g[i] + k * e)).abs() < 1e-14);
+        }
+        assert!((ds[3] - 2.0 * e).abs() < 1e-14 && (ds[4] + e).abs() < 1e-14);
+        // at its upper bound F-hat does not grow; zF-hat at its lower bound does not fall
+        let s = [0.8, 0.5, 0.2, 1.5, 0.0];
+        obs.derivative(&s, &u, &y, &mut ds).unwrap();
+        assert_eq!((ds[3], ds[4]), (0.0, 0.0));
+        // the estimate is clipped to [0, 1]
+        let (xh, _) = obs.estimate(&[1.2, -0.1, 0.5, 1.0, 0.5], &u, &y);
+        assert_eq!(xh, &[1.0, 0.0, 0.5]);
+    }
+}
