@@ -11,16 +11,21 @@ For the augmented error ``(e, delta)`` with vertex matrices ``Abar_i`` and outpu
 
 A common ``P`` over all vertices makes the guarantees hold for every convex combination and for
 arbitrarily fast scheduling. ``P >= I`` fixes the scale of the homogeneous problem.
+
+cvxpy is imported when the LMIs are built (it takes over a second to import), not by ``import puio``.
 """
 
 from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import cvxpy as cp
 import numpy as np
 from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    import cvxpy as cp
 
 __all__ = ["LmiResult", "solve_observer_lmi"]
 
@@ -36,6 +41,7 @@ class LmiResult:
 
 
 def _sym(M: cp.Expression) -> cp.Expression:
+    """The symmetric part of ``M`` (cvxpy needs it spelled out to accept a matrix inequality)."""
     return 0.5 * (M + M.T)
 
 
@@ -52,6 +58,8 @@ def solve_observer_lmi(
     verbose: bool = False,
 ) -> LmiResult:
     """Solves the observer LMIs; returns the status and, when solved, ``P`` and ``Kbar_i``."""
+    import cvxpy as cp  # here, not at the top: importing cvxpy takes over a second
+
     J, na, _ = Abar.shape
     p = Cbar.shape[0]
     P = cp.Variable((na, na), symmetric=True)
