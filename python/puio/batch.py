@@ -23,7 +23,15 @@ __all__ = ["ScenarioFailure", "simulate_many"]
 
 @dataclass(frozen=True)
 class ScenarioFailure:
-    """A scenario of :func:`simulate_many` that raised; the others are not affected."""
+    """A scenario of :func:`simulate_many` that raised; the others are not affected.
+
+    Attributes
+    ----------
+    index : int
+        Position of the scenario in the input.
+    error : BaseException
+        What it raised.
+    """
 
     index: int
     error: BaseException

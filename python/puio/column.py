@@ -124,6 +124,13 @@ class Column:
     def balances(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> NDArray[np.float64]:
         """Tray balances ``g = M x'`` (kmol/min): the right-hand sides before division by the holdups.
 
+        Parameters
+        ----------
+        x : array_like, shape (N,)
+            Liquid light-component fractions, condenser first.
+        u, d : array_like, shape (2,)
+            ``(L, V)`` and ``(F, zF)``, as in :meth:`rhs`.
+
         Examples
         --------
         >>> col = Column(3, 2, 2.0, ConstantVolatility(2.0))
@@ -176,6 +183,11 @@ class Column:
     def check_operating_point(self, u: ArrayLike, d: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``(u, d)`` checked for feasibility: ``L > 0``, ``F > 0``, ``L < V < L + F``, ``zF`` in [0, 1].
 
+        Parameters
+        ----------
+        u, d : array_like, shape (2,)
+            ``(L, V)`` and ``(F, zF)``, as in :meth:`rhs`.
+
         Raises
         ------
         ModelError
@@ -203,6 +215,13 @@ class Column:
     def jacobian(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> NDArray[np.float64]:
         """Analytic Jacobian ``df/dx`` (tridiagonal, returned dense), shape (N, N).
 
+        Parameters
+        ----------
+        x : array_like, shape (N,)
+            Liquid light-component fractions, condenser first.
+        u, d : array_like, shape (2,)
+            ``(L, V)`` and ``(F, zF)``, as in :meth:`rhs`.
+
         Examples
         --------
         >>> col = Column(5, 3, 0.5, ConstantVolatility(1.5))
@@ -213,7 +232,15 @@ class Column:
         return self.balance_jacobians(x, u, d)[0] / self.holdup[:, None]
 
     def balance_jacobians(self, x: ArrayLike, u: ArrayLike, d: ArrayLike):
-        """``(dg/dx, dg/du, dg/dd)`` of the tray balances ``g = M x'``: shapes (N, N), (N, 2), (N, 2)."""
+        """``(dg/dx, dg/du, dg/dd)`` of the tray balances ``g = M x'``: shapes (N, N), (N, 2), (N, 2).
+
+        Parameters
+        ----------
+        x : array_like, shape (N,)
+            Liquid light-component fractions, condenser first.
+        u, d : array_like, shape (2,)
+            ``(L, V)`` and ``(F, zF)``, as in :meth:`rhs`.
+        """
         return self._core.balance_jacobians(self._x(x), self._u(u), self._d(d))
 
     def steady_state(
@@ -236,6 +263,8 @@ class Column:
             Bound on ``max |g_p|`` (kmol/min), relative to ``F``. On long, very pure columns the
             Newton iteration can stall at a round-off floor above ``tol``; a floor below
             ``1e-8 F`` is accepted (e.g. 2.6e-10 for 161 trays of the benchmark column).
+        max_iter : int
+            Iterations of the continuation (and again after the integration fallback).
 
         Raises
         ------

@@ -37,7 +37,17 @@ def numerical_rank(M: ArrayLike, rtol: float | None = None) -> tuple[int, NDArra
 
 @dataclass(frozen=True)
 class Check:
-    """The outcome of one structural test: ``bool(check)`` says whether it passed."""
+    """The outcome of one structural test: ``bool(check)`` says whether it passed.
+
+    Attributes
+    ----------
+    name : str
+        What was tested.
+    passed : bool
+        Whether it passed.
+    detail : str
+        The numbers behind the verdict.
+    """
 
     name: str
     passed: bool
@@ -231,7 +241,13 @@ class DescriptorSystem:
         raise ArgumentError(f"`library` must be 'scipy' or 'control', got {library!r}")
 
     def frequency_response(self, omega: ArrayLike) -> NDArray[np.complex128]:
-        """``G(j w) = C (j w E - A)^-1 [B R]`` at the angular frequencies ``omega``, shape (len, p, k + l)."""
+        """``G(j w) = C (j w E - A)^-1 [B R]`` at the angular frequencies ``omega``, shape (len, p, k + l).
+
+        Parameters
+        ----------
+        omega : array_like
+            Angular frequencies (rad per time unit), one-dimensional.
+        """
         w = as_array("omega", np.atleast_1d(omega), ndim=1)
         self._square()
         BR = np.hstack([self.B, self.R])
@@ -390,6 +406,11 @@ class DescriptorSystem:
         ``Re s >= -decay`` (``rank [sE - A; C] = n`` there); and the Rosenbrock condition at
         ``s = 0``, ``rank [[A, R], [C, 0]] = n + l`` (a constant unknown input must show in ``y``).
 
+        Parameters
+        ----------
+        decay : float
+            Decay rate asked of the observer: modes with ``Re s >= -decay`` must be detectable.
+
         Examples
         --------
         >>> sys = DescriptorSystem([[1, 0], [0, 0]], [[-1, 1], [1, -2]], [[1], [0]], [[0], [1]], [[1, 0]])
@@ -423,7 +444,13 @@ class DescriptorSystem:
         return Report(checks)
 
     def save(self, path: str) -> None:
-        """Saves the system to ``path`` (``.npz``, atomic); load it with :func:`puio.load`."""
+        """Saves the system to ``path`` (``.npz``, atomic); load it with :func:`puio.load`.
+
+        Parameters
+        ----------
+        path : str
+            File to write.
+        """
         from .io import save
 
         save(self, path)

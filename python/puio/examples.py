@@ -83,7 +83,15 @@ _CENTRE = tuple(float(c) for c in PAPER_CENTRE_LV)
 
 @dataclass(frozen=True)
 class PaperPulse:
-    """The paper's unknown input: a pulse of ``magnitude`` on ``start <= t <= end`` (min)."""
+    """The paper's unknown input: a pulse of ``magnitude`` on ``start <= t <= end`` (min).
+
+    Parameters
+    ----------
+    magnitude : float
+        Height of the pulse (kmol/min in the feed flow).
+    start, end : float
+        Where it is on (min).
+    """
 
     magnitude: float = 0.08
     start: float = 120.0
@@ -104,6 +112,17 @@ class PaperScenario:
 
     Call :meth:`absolute` for ``(L, V)`` at ``t`` and :meth:`deviation` for the input of
     :func:`paper` (deviations from :data:`PAPER_CENTRE_LV`).
+
+    Parameters
+    ----------
+    times : tuple of float
+        Start of each ramp to the next level (min; the first is 0).
+    levels : tuple of (float, float)
+        The ``(L, V)`` levels, one per entry of ``times``.
+    ramp : float
+        Duration of each ramp (min).
+    t_end : float
+        Length of the scenario (min).
     """
 
     times: tuple[float, ...] = (0.0, 50.0, 100.0, 170.0, 230.0)
@@ -112,7 +131,13 @@ class PaperScenario:
     t_end: float = 300.0
 
     def absolute(self, t: float) -> np.ndarray:
-        """``(L, V)`` at time ``t`` (min)."""
+        """``(L, V)`` at time ``t`` (min).
+
+        Parameters
+        ----------
+        t : float
+            Time (min).
+        """
         L, V = self.levels[0]
         for t0, prev, nxt in zip(self.times[1:], self.levels[:-1], self.levels[1:], strict=True):
             if t > t0:  # plain floats: this is sampled once per step
@@ -122,7 +147,13 @@ class PaperScenario:
         return np.array((L, V))
 
     def deviation(self, t: float) -> np.ndarray:
-        """``(L, V)`` at ``t`` minus :data:`PAPER_CENTRE_LV` (the input of :func:`paper`)."""
+        """``(L, V)`` at ``t`` minus :data:`PAPER_CENTRE_LV` (the input of :func:`paper`).
+
+        Parameters
+        ----------
+        t : float
+            Time (min).
+        """
         L, V = self.absolute(t)
         return np.array((L - _CENTRE[0], V - _CENTRE[1]))
 

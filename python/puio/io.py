@@ -89,6 +89,13 @@ def _scheduler(data: Any, prefix: str) -> MultilinearScheduler | None:
 def save(obj: PIObserver | DescriptorSystem | PolytopicSystem | SimulationResult, path: str | Path) -> None:
     """Saves ``obj`` to ``path`` (``.npz``), atomically.
 
+    Parameters
+    ----------
+    obj : PIObserver, DescriptorSystem, PolytopicSystem or SimulationResult
+        What to save.
+    path : str or Path
+        File to write (written to a temporary file first, then renamed).
+
     Examples
     --------
     >>> import tempfile, os, numpy as np, puio
@@ -141,7 +148,13 @@ def save(obj: PIObserver | DescriptorSystem | PolytopicSystem | SimulationResult
 
 
 def load(path: str | Path) -> PIObserver | DescriptorSystem | PolytopicSystem | SimulationResult:
-    """Loads what :func:`save` wrote (checks the format name and version)."""
+    """Loads what :func:`save` wrote (checks the format name and version).
+
+    Parameters
+    ----------
+    path : str or Path
+        File written by :func:`save`.
+    """
     p = Path(path)
     if not p.is_file():
         raise ArgumentError(f"`path`: no file {str(p)!r}")
@@ -194,7 +207,13 @@ def load(path: str | Path) -> PIObserver | DescriptorSystem | PolytopicSystem | 
 
 
 def load_observer(path: str | Path) -> PIObserver:
-    """Loads a :class:`PIObserver` saved with :func:`save` or :meth:`PIObserver.save`."""
+    """Loads a :class:`PIObserver` saved with :func:`save` or :meth:`PIObserver.save`.
+
+    Parameters
+    ----------
+    path : str or Path
+        File written by :func:`save`.
+    """
     obj = load(path)
     if not isinstance(obj, PIObserver):
         raise ArgumentError(f"`path` holds a {type(obj).__name__}, not a PIObserver")

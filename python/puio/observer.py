@@ -79,6 +79,10 @@ class PIObserver:
         Gives the weights from ``(u, y)`` (the design model's scheduler).
     guarantees : Guarantees
         Decay rate, disk radius and pole locations recomputed from the matrices.
+    requested : dict
+        The design arguments (decay, radius, gain bound, method, ...).
+    design_time : float
+        Wall time of the design (s).
     """
 
     U: Array
@@ -129,7 +133,13 @@ class PIObserver:
         return self.guarantees.radius
 
     def save(self, path: str) -> None:
-        """Saves the observer to ``path`` (``.npz``, atomic); load it with :func:`puio.load_observer`."""
+        """Saves the observer to ``path`` (``.npz``, atomic); load it with :func:`puio.load_observer`.
+
+        Parameters
+        ----------
+        path : str
+            File to write.
+        """
         from .io import save
 
         save(self, path)
@@ -144,7 +154,13 @@ class PIObserver:
         return out
 
     def error_matrix(self, weights: ArrayLike) -> Array:
-        """The error matrix at a convex combination of the vertices."""
+        """The error matrix at a convex combination of the vertices.
+
+        Parameters
+        ----------
+        weights : array_like, shape (J,)
+            Convex weights of the vertices (each >= 0, summing to 1).
+        """
         w = check_weights(weights, self.n_vertices)
         return np.tensordot(w, self.error_matrices(), 1)
 
@@ -181,9 +197,12 @@ def observer_gain_matrices(
     Parameters
     ----------
     E, C : ndarray
+        Descriptor and output matrices of the design model, shapes (m, n) and (p, n).
     variant : {"general", "paper"}
         ``"paper"``: ``[U M] = pinv([E; C])`` (the paper's eq. (6)); ``"general"``: that plus the
         algebraic equations with weight ``algebraic_weight`` (see the module docstring).
+    algebraic_weight : float
+        Weight of the algebraic equations for ``variant="general"``.
     Z : array_like, shape (n, m + p), optional
         An explicit free parameter ``Z`` of ``[U M] = pinv(T) + Z (I - T pinv(T))``; overrides
         ``variant``.
@@ -305,6 +324,8 @@ def design_observer(
         Explicit margin that makes the strict LMIs ``< 0`` into ``<= -margin I``.
     solver : str
         Any cvxpy SDP solver installed; Clarabel by default.
+    solver_options : dict, optional
+        Keyword arguments for the solver (cvxpy's ``Problem.solve``).
     find_max_decay : bool, optional
         On infeasibility, bisect for the largest feasible decay rate (default: when the
         augmented state has at most 30 entries).
@@ -316,6 +337,8 @@ def design_observer(
         states, but it certifies only what that one P proves: when the vertices differ a lot the
         certificate can fall short of ``decay`` and a ``DesignError`` says by how much. The disk
         ``radius`` is not imposed, only checked.
+    verbose : bool
+        Print the solver's log.
 
     Returns
     -------

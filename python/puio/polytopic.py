@@ -100,7 +100,13 @@ class MultilinearScheduler:
         return len(self.signals)
 
     def rho(self, u: ArrayLike | None = None, y: ArrayLike | None = None) -> Array:
-        """The scheduling variables from ``u`` and ``y`` (each of shape (..., width))."""
+        """The scheduling variables from ``u`` and ``y`` (each of shape (..., width)).
+
+        Parameters
+        ----------
+        u, y : array_like, optional
+            Known inputs and measured outputs, shape (..., width); only those the scheduler follows are needed.
+        """
         cols = []
         for kind, i in self.signals:
             src = u if kind == "u" else y
@@ -115,7 +121,13 @@ class MultilinearScheduler:
         return np.stack(cols, axis=-1) + self.offset
 
     def weights_at(self, rho: ArrayLike) -> Array:
-        """Weights (..., J) at scheduling variables ``rho`` (..., q)."""
+        """Weights (..., J) at scheduling variables ``rho`` (..., q).
+
+        Parameters
+        ----------
+        rho : array_like, shape (..., q)
+            Scheduling variables; clipped to the grid.
+        """
         r = np.asarray(rho, dtype=float)
         if not np.all(np.isfinite(r)):
             raise ArgumentError("`rho` (the scheduling variables) must be finite")
@@ -148,7 +160,13 @@ class MultilinearScheduler:
         return out.reshape(*lead, self.n_vertices)
 
     def weights(self, u: ArrayLike | None = None, y: ArrayLike | None = None) -> Array:
-        """Weights (..., J) from the known signals ``u`` and ``y``."""
+        """Weights (..., J) from the known signals ``u`` and ``y``.
+
+        Parameters
+        ----------
+        u, y : array_like, optional
+            Known inputs and measured outputs, shape (..., width); only those the scheduler follows are needed.
+        """
         return self.weights_at(self.rho(u, y))
 
     def __repr__(self) -> str:
@@ -230,7 +248,15 @@ class PolytopicSystem:
     def from_vertices(
         cls, vertices: Sequence[DescriptorSystem], scheduler: MultilinearScheduler | None = None
     ) -> PolytopicSystem:
-        """Builds the polytope from per-vertex systems that share ``E`` and ``C``."""
+        """Builds the polytope from per-vertex systems that share ``E`` and ``C``.
+
+        Parameters
+        ----------
+        vertices : sequence of DescriptorSystem
+            The local models, one per vertex.
+        scheduler : MultilinearScheduler, optional
+            How the weights follow the known signals.
+        """
         vs = list(vertices)
         if not vs:
             raise DimensionError("`vertices` must hold at least one DescriptorSystem")
@@ -262,7 +288,13 @@ class PolytopicSystem:
         return self.C.shape[0]
 
     def vertex(self, i: int) -> DescriptorSystem:
-        """The local model at vertex ``i``."""
+        """The local model at vertex ``i``.
+
+        Parameters
+        ----------
+        i : int
+            Vertex index, from 0.
+        """
         return self._vertices[i]
 
     @property
@@ -270,13 +302,25 @@ class PolytopicSystem:
         return list(self._vertices)
 
     def weights(self, u: ArrayLike | None = None, y: ArrayLike | None = None) -> Array:
-        """Scheduling weights from the known signals (needs a scheduler)."""
+        """Scheduling weights from the known signals (needs a scheduler).
+
+        Parameters
+        ----------
+        u, y : array_like, optional
+            Known inputs and measured outputs, shape (..., width); only those the scheduler follows are needed.
+        """
         if self.scheduler is None:
             raise ArgumentError("this PolytopicSystem has no scheduler; pass `scheduler=` to build one")
         return self.scheduler.weights(u, y)
 
     def at(self, weights: ArrayLike) -> DescriptorSystem:
-        """The frozen system ``sum_i w_i (A_i, B_i, R_i, k_i)`` at a convex combination ``weights``."""
+        """The frozen system ``sum_i w_i (A_i, B_i, R_i, k_i)`` at a convex combination ``weights``.
+
+        Parameters
+        ----------
+        weights : array_like, shape (J,)
+            Convex weights of the vertices (each >= 0, summing to 1).
+        """
         w = check_weights(weights, self.n_vertices)
         return DescriptorSystem(
             self.E,
@@ -288,7 +332,13 @@ class PolytopicSystem:
         )
 
     def save(self, path: str) -> None:
-        """Saves the system to ``path`` (``.npz``, atomic); load it with :func:`puio.load`."""
+        """Saves the system to ``path`` (``.npz``, atomic); load it with :func:`puio.load`.
+
+        Parameters
+        ----------
+        path : str
+            File to write.
+        """
         from .io import save
 
         save(self, path)

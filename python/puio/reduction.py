@@ -54,6 +54,13 @@ class ReducedColumn:
 
     Build it with :meth:`Column.reduce`.
 
+    Parameters
+    ----------
+    column : Column
+        The full column.
+    dynamic_trays : array_like of int, optional
+        Trays (from 1) that stay dynamic; default: condenser, feed tray, reboiler.
+
     Examples
     --------
     >>> import puio
@@ -98,23 +105,61 @@ class ReducedColumn:
         return self.algebraic_trays
 
     def balances(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> Array:
-        """``g(x, u, d)``: the right side of ``E x' = g``."""
+        """``g(x, u, d)``: the right side of ``E x' = g``.
+
+        Parameters
+        ----------
+        x : array_like, shape (N,)
+            Tray compositions, condenser first.
+        u, d : array_like, shape (2,)
+            ``(L, V)`` and ``(F, zF)``, as in :meth:`Column.rhs`.
+        """
         return self.column.balances(x, u, d)
 
     def residual(self, x: ArrayLike, xdot: ArrayLike, u: ArrayLike, d: ArrayLike) -> Array:
-        """``E x' - g(x, u, d)`` (zero along solutions)."""
+        """``E x' - g(x, u, d)`` (zero along solutions).
+
+        Parameters
+        ----------
+        x, xdot : array_like, shape (N,)
+            Tray compositions and their time derivatives.
+        u, d : array_like, shape (2,)
+            ``(L, V)`` and ``(F, zF)``, as in :meth:`Column.rhs`.
+        """
         return self.E @ as_array("xdot", xdot, shape=(self.trays,)) - self.balances(x, u, d)
 
     def jacobian(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> Array:
-        """``dg/dx`` (tridiagonal, dense)."""
+        """``dg/dx`` (tridiagonal, dense).
+
+        Parameters
+        ----------
+        x : array_like, shape (N,)
+            Tray compositions, condenser first.
+        u, d : array_like, shape (2,)
+            ``(L, V)`` and ``(F, zF)``, as in :meth:`Column.rhs`.
+        """
         return self.column.balance_jacobians(x, u, d)[0]
 
     def steady_state(self, u: ArrayLike, d: ArrayLike) -> Array:
-        """The steady state (the same equations ``g = 0`` as the full column)."""
+        """The steady state (the same equations ``g = 0`` as the full column).
+
+        Parameters
+        ----------
+        u, d : array_like, shape (2,)
+            ``(L, V)`` and ``(F, zF)``, as in :meth:`Column.rhs`.
+        """
         return self.column.steady_state(u, d)
 
     def solve_algebraic(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> Array:
-        """``x`` with the algebraic trays solved (``g_p = 0``) for its dynamic trays."""
+        """``x`` with the algebraic trays solved (``g_p = 0``) for its dynamic trays.
+
+        Parameters
+        ----------
+        x : array_like, shape (N,)
+            Tray compositions; the dynamic trays are kept, the algebraic ones are the first guess.
+        u, d : array_like, shape (2,)
+            ``(L, V)`` and ``(F, zF)``, as in :meth:`Column.rhs`.
+        """
         return self._core.solve_algebraic(self.column._x(x), self.column._u(u), self.column._d(d))
 
     def integrate(
@@ -124,6 +169,17 @@ class ReducedColumn:
 
         ``x0`` gives the dynamic trays' start (its algebraic entries are only the first guess).
         Returns ``(t, x)`` with the full tray states.
+
+        Parameters
+        ----------
+        x0 : array_like, shape (N,)
+            Initial compositions, each in [0, 1].
+        t_end, dt : float
+            Horizon and step in minutes; ``t_end`` must be a whole number of steps.
+        u, d : array_like or callable
+            Inputs ``(L, V)`` and disturbances ``(F, zF)``, as in :meth:`Column.integrate`.
+        record_every : int
+            Record every k-th step (the initial state is always recorded).
         """
         x0a = self.column._x(x0, "x0")
         if np.any((x0a < 0) | (x0a > 1)):
@@ -153,6 +209,13 @@ class ReducedColumn:
         ``A = dg/dx``, ``B = dg/du``, ``R = dg/dd`` there, and ``k = -(A x + B u + R d)`` so that
         the model is right in absolute variables. ``measured`` lists the measured trays
         (from 1; default :meth:`default_measured`). The steady state is in ``.metadata``.
+
+        Parameters
+        ----------
+        u, d : array_like, shape (2,)
+            The operating point ``(L, V)``, ``(F, zF)``.
+        measured : sequence of int, optional
+            Measured trays, from 1.
         """
         ua, da = self.column.check_operating_point(u, d)
         xs = self.steady_state(ua, da)
@@ -175,6 +238,15 @@ class ReducedColumn:
         ``L`` and ``V`` are the grid values of each axis (two values: the box corners). Each vertex
         is :meth:`linearize` at one grid point (with its affine term); the scheduler is the
         multilinear interpolation over the grid on ``rho = u`` (absolute ``(L, V)``).
+
+        Parameters
+        ----------
+        L, V : array_like
+            Grid values of reflux and boilup (kmol/min); two values each give the box corners.
+        d : array_like, shape (2,)
+            ``(F, zF)``, fixed.
+        measured : sequence of int, optional
+            Measured trays, from 1 (default :meth:`default_measured`).
 
         Raises
         ------
@@ -203,7 +275,17 @@ class ReducedColumn:
 
 @dataclass(frozen=True)
 class ModelComparison:
-    """Open-loop trajectories of the full, reduced and LPV models on the same inputs (paper's Fig. 3)."""
+    """Open-loop trajectories of the full, reduced and LPV models on the same inputs (paper's Fig. 3).
+
+    Attributes
+    ----------
+    t : ndarray, shape (T,)
+        Recording times (min).
+    full, reduced, lpv : ndarray, shape (T, N)
+        Tray compositions of each model.
+    rms, peak : dict
+        RMS and peak deviation of the ``"reduced"`` and ``"lpv"`` models from the full one.
+    """
 
     t: Array
     full: Array
@@ -228,6 +310,21 @@ def compare_models(
     (with its affine terms, in absolute variables) on the same inputs from the same start, and
     measures the reduced and LPV models against the full one (RMS and peak over all trays and
     samples). ``x0`` defaults to the steady state at the first input sample.
+
+    Parameters
+    ----------
+    reduced : ReducedColumn
+        The reduced column (its ``.column`` is the full one).
+    polytope : PolytopicSystem
+        The LPV model, in absolute variables (e.g. :meth:`ReducedColumn.polytope`).
+    t_end, dt : float
+        Horizon and RK4 step (min).
+    u, d : array_like or callable
+        Inputs ``(L, V)`` and disturbances ``(F, zF)``, as in :meth:`Column.integrate`.
+    x0 : array_like, optional
+        Common initial state.
+    record_every : int
+        Record every k-th step.
 
     Examples
     --------

@@ -21,7 +21,17 @@ Array = NDArray[np.float64]
 def vle(
     model: ConstantVolatility | ModifiedRaoult, x: Array, t_guess: Array | None = None
 ) -> tuple[Array, Array, Array]:
-    """``(y, dy/dx, T)`` of ``model`` at ``x``, in numpy."""
+    """``(y, dy/dx, T)`` of ``model`` at ``x``, in numpy.
+
+    Parameters
+    ----------
+    model : ConstantVolatility or ModifiedRaoult
+        The VLE model.
+    x : ndarray
+        Liquid light-component fractions (clipped to [0, 1]).
+    t_guess : ndarray, optional
+        Start of the bubble-point iteration (default: between the boiling points).
+    """
     x = np.clip(np.asarray(x, dtype=float), 0.0, 1.0)
     if isinstance(model, ConstantVolatility):
         a = model.alpha
@@ -66,7 +76,17 @@ def vle(
 
 
 def column_balances(x: Array, y: Array, u: Array, d: Array, feed_tray: int) -> Array:
-    """Tray balances ``M x'`` of eq. (27)/(28), vectorised; ``feed_tray`` counted from 1."""
+    """Tray balances ``M x'`` of eq. (27)/(28), vectorised; ``feed_tray`` counted from 1.
+
+    Parameters
+    ----------
+    x, y : ndarray, shape (N,)
+        Liquid and vapour light-component fractions, condenser first.
+    u, d : ndarray, shape (2,)
+        ``(L, V)`` and ``(F, zF)``.
+    feed_tray : int
+        Feed tray, from 1.
+    """
     L, V = u
     F, zF = d
     n = x.size
@@ -85,13 +105,41 @@ def column_balances(x: Array, y: Array, u: Array, d: Array, feed_tray: int) -> A
 def column_rhs(
     model: ConstantVolatility | ModifiedRaoult, feed_tray: int, holdup: Array, x: Array, u: Array, d: Array
 ) -> Array:
-    """``x' = f(x, u, d)`` of the column, in numpy."""
+    """``x' = f(x, u, d)`` of the column, in numpy.
+
+    Parameters
+    ----------
+    model : ConstantVolatility or ModifiedRaoult
+        The VLE model.
+    feed_tray : int
+        Feed tray, from 1.
+    holdup : ndarray, shape (N,)
+        Tray holdups (kmol).
+    x : ndarray, shape (N,)
+        Tray compositions, condenser first.
+    u, d : ndarray, shape (2,)
+        ``(L, V)`` and ``(F, zF)``.
+    """
     y = vle(model, x)[0]
     return column_balances(x, y, u, d, feed_tray) / holdup
 
 
 def rk4(f: Callable[[float, int, Array], Array], x0: Array, dt: float, n_steps: int, record_every: int = 1) -> Array:
-    """Classical RK4 of ``x' = f(t, step, x)`` (inputs held per step); records every k-th step."""
+    """Classical RK4 of ``x' = f(t, step, x)`` (inputs held per step); records every k-th step.
+
+    Parameters
+    ----------
+    f : callable
+        ``f(t, step, x)``, the derivative.
+    x0 : ndarray
+        Initial state.
+    dt : float
+        Step.
+    n_steps : int
+        Number of steps.
+    record_every : int
+        Record every k-th step (the initial state is always recorded).
+    """
     x = np.array(x0, dtype=float)
     out = [x.copy()]
     for s in range(n_steps):
@@ -107,7 +155,19 @@ def rk4(f: Callable[[float, int, Array], Array], x0: Array, dt: float, n_steps: 
 
 
 def observer_rhs(obs, w: Array, z: Array, dhat: Array, u: Array, y: Array) -> tuple[Array, Array]:
-    """``(z', dhat')`` of the PI observer (paper eq. (4) with affine terms), in numpy."""
+    """``(z', dhat')`` of the PI observer (paper eq. (4) with affine terms), in numpy.
+
+    Parameters
+    ----------
+    obs : PIObserver
+        The observer.
+    w : ndarray, shape (J,)
+        Vertex weights.
+    z, dhat : ndarray
+        Observer state and unknown-input estimate.
+    u, y : ndarray
+        Known inputs and measurements.
+    """
     xhat = z + obs.M @ y
     innov = y - obs.C @ xhat
     dz = np.zeros_like(z)
@@ -181,6 +241,25 @@ def simulate_descriptor(
     integrated and the algebraic ones solved exactly at every stage. Inputs are held per step;
     the plant's weights come from its scheduler on ``u``. Returns ``{"x"}`` (full states) and, with
     an observer started at ``s0 = [z; dhat]``, ``{"xhat", "dhat"}`` as well.
+
+    Parameters
+    ----------
+    poly : PolytopicSystem or DescriptorSystem
+        The plant.
+    x0 : ndarray
+        Initial state.
+    dt : float
+        RK4 step.
+    n_steps : int
+        Number of steps.
+    u_rows, d_rows : ndarray
+        Known and unknown inputs, one row per step (held over it; the last row past the end).
+    record_every : int
+        Record every k-th step.
+    observer : PIObserver, optional
+        Runs alongside, on ``y = C x``.
+    s0 : ndarray, optional
+        The observer's start ``[z; dhat]``.
     """
     from .polytopic import PolytopicSystem
 
@@ -225,7 +304,31 @@ def simulate_column(
     s0: Array | None = None,
 ) -> dict[str, Array]:
     """RK4 of the full nonlinear column, optionally with a PI observer on ``y = C x`` (the
-    observer's ``C``), in numpy. Returns ``{"x"}`` and, with an observer, ``{"xhat", "dhat"}``."""
+    observer's ``C``), in numpy. Returns ``{"x"}`` and, with an observer, ``{"xhat", "dhat"}``.
+
+    Parameters
+    ----------
+    model : ConstantVolatility or ModifiedRaoult
+        The VLE model.
+    feed_tray : int
+        Feed tray, from 1.
+    holdup : ndarray, shape (N,)
+        Tray holdups (kmol).
+    x0 : ndarray
+        Initial state.
+    dt : float
+        RK4 step.
+    n_steps : int
+        Number of steps.
+    u_rows, d_rows : ndarray
+        Known and unknown inputs, one row per step (held over it; the last row past the end).
+    record_every : int
+        Record every k-th step.
+    observer : PIObserver, optional
+        Runs alongside, on ``y = C x``.
+    s0 : ndarray, optional
+        The observer's start ``[z; dhat]``.
+    """
     n = np.asarray(x0).size
 
     def plant(step, x):

@@ -70,6 +70,15 @@ class SimulationResult:
         ``kind`` is one of ``"states"`` (x and xhat), ``"errors"`` (|x - xhat|),
         ``"unknown_inputs"`` (d and dhat), ``"inputs"`` (u) or ``"weights"``. Extra keyword
         arguments go to the plotting function in :mod:`puio.plots`.
+
+        Parameters
+        ----------
+        kind : {"states", "errors", "unknown_inputs", "inputs", "weights"}
+            What to plot.
+        ax : matplotlib Axes or sequence of Axes, optional
+            Where to draw (default: a new figure).
+        **kwargs
+            Passed to the plotting function (e.g. ``names``).
         """
         from . import plots
 
@@ -85,7 +94,13 @@ class SimulationResult:
         return funcs[kind](self, ax=ax, **kwargs)
 
     def save(self, path: str) -> None:
-        """Saves the result to ``path`` (``.npz``, atomic); load it with :func:`puio.load`."""
+        """Saves the result to ``path`` (``.npz``, atomic); load it with :func:`puio.load`.
+
+        Parameters
+        ----------
+        path : str
+            File to write.
+        """
         from .io import save
 
         save(self, path)

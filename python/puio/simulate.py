@@ -43,6 +43,11 @@ def rk4_max_step(eigenvalues: ArrayLike) -> float:
 
     Modes with ``Re >= 0`` are not decaying and set no limit. Returns ``inf`` if none limits.
 
+    Parameters
+    ----------
+    eigenvalues : array_like of complex
+        The eigenvalues of the linear (or linearised) system.
+
     Examples
     --------
     >>> round(rk4_max_step([-1.0]), 4)  # the real-axis limit of RK4
@@ -408,6 +413,7 @@ def estimate(
     Parameters
     ----------
     observer : PIObserver
+        A designed observer (:func:`design_observer`).
     t : array_like, shape (T,)
         Equally spaced sample times (min), increasing.
     u : array_like, shape (T, k) or (k,)
@@ -423,6 +429,8 @@ def estimate(
         and names the first bad sample; ``"hold"`` holds each measurement's last finite value over
         the gap (as a data historian would; a gap at the very start is still refused). ``inf`` is
         always refused.
+    check_step : bool
+        Refuse a sample spacing at which RK4 is unstable for the observer (vertex error matrices).
     progress : bool or callable
         As in :func:`simulate`.
 

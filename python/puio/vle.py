@@ -43,12 +43,24 @@ class Antoine:
     units: str = "mmHg, degC"
 
     def psat(self, temperature: ArrayLike) -> NDArray[np.float64]:
-        """Vapour pressure at ``temperature``."""
+        """Vapour pressure at ``temperature``.
+
+        Parameters
+        ----------
+        temperature : array_like
+            In the temperature unit of ``units``.
+        """
         t = np.asarray(temperature, dtype=float)
         return 10.0 ** (self.a - self.b / (self.c + t))
 
     def boiling_point(self, pressure: float) -> float:
-        """Temperature at which the vapour pressure equals ``pressure``."""
+        """Temperature at which the vapour pressure equals ``pressure``.
+
+        Parameters
+        ----------
+        pressure : float
+            In the pressure unit of ``units``.
+        """
         return float(self.b / (self.a - np.log10(pressure)) - self.c)
 
 
@@ -58,6 +70,11 @@ class VanLaar:
 
     ``ln g1 = a12 (a21 (1-x) / D)^2``, ``ln g2 = a21 (a12 x / D)^2``, ``D = a12 x + a21 (1-x)``.
     (The paper's eq. (26) prints ``(1-x)`` in ``ln g2``; that is a slip.)
+
+    Parameters
+    ----------
+    a12, a21 : float
+        The Van Laar constants (light component = 1); ``VanLaar(0, 0)`` is an ideal liquid.
 
     Examples
     --------
@@ -70,7 +87,13 @@ class VanLaar:
     a21: float
 
     def ln_gamma(self, x: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """``(ln g1, ln g2)`` at liquid fractions ``x``."""
+        """``(ln g1, ln g2)`` at liquid fractions ``x``.
+
+        Parameters
+        ----------
+        x : array_like
+            Liquid mole fractions of the light component.
+        """
         x = np.asarray(x, dtype=float)
         if self.a12 == 0 and self.a21 == 0:
             return np.zeros_like(x), np.zeros_like(x)
@@ -84,6 +107,11 @@ class _VleBase:
     def equilibrium(self, x: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """``(y, dy/dx, T)`` at liquid fractions ``x`` in [0, 1] (``T`` is NaN where undefined).
 
+        Parameters
+        ----------
+        x : array_like
+            Liquid mole fractions of the light component, in [0, 1].
+
         Examples
         --------
         >>> y, k, _ = ConstantVolatility(2.0).equilibrium([0.5])
@@ -96,7 +124,13 @@ class _VleBase:
         return self._core.eval(xa)
 
     def y(self, x: ArrayLike) -> NDArray[np.float64]:
-        """Vapour fraction of the light component in equilibrium with liquid ``x``."""
+        """Vapour fraction of the light component in equilibrium with liquid ``x``.
+
+        Parameters
+        ----------
+        x : array_like
+            Liquid mole fractions of the light component, in [0, 1].
+        """
         return self.equilibrium(x)[0]
 
 
@@ -173,7 +207,13 @@ class ModifiedRaoult(_VleBase):
         return (ModifiedRaoult, (self.light, self.heavy, self.activity, self.pressure))
 
     def bubble_point(self, x: ArrayLike) -> NDArray[np.float64]:
-        """Bubble-point temperature of liquid ``x``."""
+        """Bubble-point temperature of liquid ``x``.
+
+        Parameters
+        ----------
+        x : array_like
+            Liquid mole fractions of the light component, in [0, 1].
+        """
         return self.equilibrium(x)[2]
 
     def __repr__(self) -> str:
@@ -199,6 +239,11 @@ def ethanol_water(pressure: float = 760.0) -> ModifiedRaoult:
       little above the ethanol fit's range.
 
     The Van Laar fit predicts the ethanol–water azeotrope near x = 0.89 at 1 atm.
+
+    Parameters
+    ----------
+    pressure : float
+        Total pressure in mmHg.
 
     Examples
     --------
