@@ -19,8 +19,10 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--version", action="version", version=f"puio {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    defaults = argparse.ArgumentDefaultsHelpFormatter  # every option's help ends with its default
     r = sub.add_parser(
         "reproduce",
+        formatter_class=defaults,
         help="reproduce the paper's section IV (figures 2-6, plus 7) and write metrics.json",
         description="Designs the PI observer on the paper's printed four-vertex LPV model and simulates the "
         "section IV scenario (operating-point changes through (L, V), a 0.08 pulse in the feed flow on "
@@ -28,11 +30,12 @@ def _parser() -> argparse.ArgumentParser:
         "an observer of its own (Fig. 7). Writes PNG figures and metrics.json (RMS and peak errors, settling "
         "times, run times, which model produced which figure).",
     )
-    r.add_argument("--out", default="puio-reproduce", help="output directory (default: %(default)s)")
-    r.add_argument("--dt", type=float, default=0.01, help="RK4 step in minutes (default: %(default)s)")
+    r.add_argument("--out", default="puio-reproduce", help="output directory")
+    r.add_argument("--dt", type=float, default=0.01, help="RK4 step in minutes")
     r.add_argument("--quiet", action="store_true", help="print nothing but errors")
     s = sub.add_parser(
         "scale",
+        formatter_class=defaults,
         help="scaling study: model, observer design and simulation cost per number of trays",
         description="For each number of trays: build the column (alpha 1.5, holdup 0.5, the 41-tray benchmark's "
         "flows), reduce it, build the four-vertex polytope, design the observer and simulate the nonlinear column "
@@ -40,10 +43,15 @@ def _parser() -> argparse.ArgumentParser:
         "observer, estimation accuracy) with fitted log-log exponents; writes scale.png and scale.json.",
     )
     s.add_argument("--trays", type=int, nargs="+", default=[5, 11, 21, 41, 81, 161], help="column sizes")
-    s.add_argument("--t-end", type=float, default=100.0, help="simulated minutes per size (default: %(default)s)")
-    s.add_argument("--dt", type=float, default=0.01, help="RK4 step in minutes (default: %(default)s)")
-    s.add_argument("--method", choices=["auto", "lmi", "riccati"], default="auto", help="observer design method")
-    s.add_argument("--out", default="puio-scale", help="output directory (default: %(default)s)")
+    s.add_argument("--t-end", type=float, default=100.0, help="simulated minutes per size")
+    s.add_argument("--dt", type=float, default=0.01, help="RK4 step in minutes")
+    s.add_argument(
+        "--method",
+        choices=["auto", "lmi", "riccati"],
+        default="auto",
+        help="observer design method ('auto': the LMIs up to 21 trays, Riccati above)",
+    )
+    s.add_argument("--out", default="puio-scale", help="output directory")
     return p
 
 

@@ -25,6 +25,7 @@ import numpy as np
 
 from . import examples as ex
 from .column import Column
+from .errors import ArgumentError
 from .observer import PIObserver, design_observer
 from .reduction import compare_models
 from .result import SimulationResult
@@ -74,10 +75,11 @@ def _observer_metrics(obs: PIObserver) -> dict[str, Any]:
 
 
 def _estimation_metrics(res: SimulationResult, pulse: ex.PaperPulse, transient: float) -> dict[str, Any]:
-    assert res.dhat is not None
     """RMS/peak state errors (after the start-up transient), 2% settling time of the state error,
     and the unknown-input error: RMS after the transient, peak estimate, settling to 5% of the
     pulse after its rise (within the pulse) and after its fall."""
+    if res.d is None or res.dhat is None:
+        raise ArgumentError("the estimation metrics need a run with an observer and known unknown inputs (d and dhat)")
     e = np.abs(res.error)
     after = res.t >= transient
     de = np.abs(res.d_error[:, 0])

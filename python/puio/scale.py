@@ -71,10 +71,13 @@ class ScaleStudy:
                 f"{f(r.loop_time_per_step_us, '13.2f')} {f(r.error_rms, '9.2e')} {f(r.error_final, '10.2e')}"
                 + (f"  {r.note}" if r.note else "")
             )
-        lines.append(
-            "fitted exponents (cost ~ N^k over the sizes >= 41): "
-            + ", ".join(f"{k} {v:.2f}" for k, v in self.exponents.items())
-        )
+        if self.exponents:
+            lines.append(
+                "fitted exponents (cost ~ N^k over the sizes >= 41): "
+                + ", ".join(f"{k} {v:.2f}" for k, v in self.exponents.items())
+            )
+        else:
+            lines.append("no fitted exponents: a fit of cost ~ N^k needs at least two sizes >= 41 trays")
         return "\n".join(lines)
 
     def plot(self, path: str | Path | None = None) -> Any:
