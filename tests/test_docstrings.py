@@ -16,11 +16,14 @@ import importlib
 import inspect
 import re
 from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
 
 import puio
+
+API_PAGES = Path(__file__).resolve().parent.parent / "docs" / "api"
 
 # The modules that have had examples; each must keep at least one.
 MODULES_WITH_EXAMPLES = [
@@ -51,6 +54,15 @@ def test_docstring_examples_are_collected(pytestconfig):
     assert "python/puio" in pytestconfig.getini("testpaths"), "python/puio must be in pytest's testpaths"
     flags = pytestconfig.getini("doctest_optionflags")
     assert {"ELLIPSIS", "NORMALIZE_WHITESPACE"} <= set(flags), flags
+
+
+def test_api_reference_covers_every_public_name():
+    # mkdocs renders docs/api/*.md; a `::: puio.name` line pulls in the docstrings of `name`.
+    text = "\n".join(p.read_text(encoding="utf-8") for p in sorted(API_PAGES.glob("*.md")))
+    rendered = {ident.rsplit(".", 1)[-1] for ident in re.findall(r"^::: (puio(?:\.\w+)*)\s*$", text, flags=re.M)}
+    missing = sorted(set(puio.__all__) - rendered - {"__version__"})
+    assert not missing, f"names of puio.__all__ without a `::: puio.<name>` entry in docs/api/: {missing}"
+    assert "puio.__version__" in text
 
 
 # --- every parameter documented ------------------------------------------------------------------
