@@ -5,6 +5,8 @@ site_description: State and unknown-input estimation for singular (descriptor) L
 docs_dir: docs
 site_dir: site
 strict: true
+exclude_docs: |
+  *.py
 
 nav:
   - User guide:
@@ -44,6 +46,8 @@ plugins:
           # stub _core.pyi stands in for the extension)
           paths: [python]
           options:
+            # the Sphinx roles of the docstrings (:func:`simulate`) shown as code
+            extensions: [docs/api/sphinx_roles.py]
             docstring_style: numpy
             docstring_section_style: table
             show_source: false
