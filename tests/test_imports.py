@@ -16,18 +16,12 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parent.parent / "python" / "puio"
 
 
-#: Function-level imports of cli.py, which is being edited elsewhere: they move to its top when it is free.
-PENDING_LAZY = {
-    ("cli", "__init__"),
-    ("cli", "json"),
-    ("cli", "dataclasses"),
-    ("cli", "pathlib"),
-    ("cli", "scale"),
-    ("cli", "reproduce"),
-}
+#: Function-level imports that keep start-up fast, as ``(importer, imported)``: ``puio --help`` must
+#: not load the reproduce and scale stacks (matplotlib, the designs), nor the version lookup.
+LAZY_FOR_SPEED = {("cli", "__init__"), ("cli", "scale"), ("cli", "reproduce")}
 
 #: Third-party packages that may be imported inside functions: optional extras, or slow to import.
-OPTIONAL = {"matplotlib", "pandas", "xarray", "control", "scipy.signal", "tqdm", "dask"}
+OPTIONAL = {"matplotlib", "pandas", "xarray", "control", "scipy.signal", "tqdm", "dask", "cvxpy"}  # cvxpy: 1.2 s
 
 #: puio modules that may be imported inside functions, as ``(importer, imported)``.
 LAZY_INTERNAL = {("result", "plots")}
@@ -161,7 +155,7 @@ def test_io_knows_no_puio_class():  # the classes register themselves with puio.
 def test_function_level_imports_are_only_of_optional_packages():
     bad = []
     for i in import_graph():
-        if not i.in_function or (i.importer, i.imported) in PENDING_LAZY:
+        if not i.in_function or (i.importer, i.imported) in LAZY_FOR_SPEED:
             continue
         if i.internal:
             ok = (i.importer, i.imported) in LAZY_INTERNAL

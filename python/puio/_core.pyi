@@ -10,6 +10,7 @@ from typing_extensions import Self
 __all__ = [
     "Column",
     "DescriptorPlant",
+    "NonlinearObserver",
     "Observer",
     "ReducedColumn",
     "Scheduler",
@@ -70,13 +71,19 @@ class Observer:
     def rhs(self, w: _F, s: _F, u: _F, y: _F) -> _F: ...
 
 @final
+class NonlinearObserver:
+    def __new__(
+        cls, column: Column, u: _F, m: _F, k: _F, phi: _F, c: _F, scheduler: Scheduler, d_lo: _F, d_hi: _F
+    ) -> Self: ...
+
+@final
 class DescriptorPlant:
     def __new__(cls, at: _F, bt: _F, rt: _F, kt: _F, sr: _F, v: _F, scheduler: Scheduler) -> Self: ...
 
 def simulate(
     plant: Column | ReducedColumn | DescriptorPlant,
     c: _F,
-    observer: Observer | None,
+    observer: Observer | NonlinearObserver | None,
     x0: _F,
     u: _F,
     d: _F,
@@ -92,7 +99,7 @@ def simulate(
     progress: Callable[[int], object] | None = None,
 ) -> _F: ...
 def estimate(
-    observer: Observer,
+    observer: Observer | NonlinearObserver,
     u: _F,
     y: _F,
     dt: float,

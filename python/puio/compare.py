@@ -22,7 +22,17 @@ Array = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class ModelComparison:
-    """Open-loop trajectories of the full, reduced and LPV models on the same inputs (paper's Fig. 3)."""
+    """Open-loop trajectories of the full, reduced and LPV models on the same inputs (paper's Fig. 3).
+
+    Attributes
+    ----------
+    t : ndarray, shape (T,)
+        Recording times (min).
+    full, reduced, lpv : ndarray, shape (T, N)
+        Tray compositions of each model.
+    rms, peak : dict
+        RMS and peak deviation of the ``"reduced"`` and ``"lpv"`` models from the full one.
+    """
 
     t: Array
     full: Array
@@ -51,6 +61,21 @@ def compare_models(
     (with its affine terms, in absolute variables) on the same inputs from the same start, and
     measures the reduced and LPV models against the full one (RMS and peak over all trays and
     samples). ``x0`` defaults to the steady state at the first input sample.
+
+    Parameters
+    ----------
+    reduced : ReducedColumn
+        The reduced column (its ``.column`` is the full one).
+    polytope : PolytopicSystem
+        The LPV model, in absolute variables (e.g. :meth:`ReducedColumn.polytope`).
+    t_end, dt : float
+        Horizon and RK4 step (min).
+    u, d : array_like or callable
+        Inputs ``(L, V)`` and disturbances ``(F, zF)``, as in :meth:`Column.integrate`.
+    x0 : array_like, optional
+        Common initial state.
+    record_every : int
+        Record every k-th step.
 
     Examples
     --------

@@ -39,7 +39,17 @@ def numerical_rank(M: ArrayLike, rtol: float | None = None) -> tuple[int, NDArra
 
 @dataclass(frozen=True)
 class Check:
-    """The outcome of one structural test: ``bool(check)`` says whether it passed."""
+    """The outcome of one structural test: ``bool(check)`` says whether it passed.
+
+    Attributes
+    ----------
+    name : str
+        What was tested.
+    passed : bool
+        Whether it passed.
+    detail : str
+        The numbers behind the verdict.
+    """
 
     name: str
     passed: bool
@@ -84,7 +94,9 @@ class DescriptorSystem:
         Output matrix.
     offset : array_like, shape (m,), optional
         Constant affine term (``E x' = A x + B u + R d + offset``), from linearising away from the
-        origin; zero by default. (``k=`` is its deprecated name.)
+        origin; zero by default.
+    k : array_like, optional
+        Deprecated name of ``offset`` (accepted with a ``DeprecationWarning``).
 
     Raises
     ------
@@ -251,7 +263,13 @@ class DescriptorSystem:
         raise ArgumentError(f"`library` must be 'scipy' or 'control', got {library!r}")
 
     def frequency_response(self, omega: ArrayLike) -> NDArray[np.complex128]:
-        """``G(j w) = C (j w E - A)^-1 [B R]`` at the angular frequencies ``omega``, shape (len, p, k + l)."""
+        """``G(j w) = C (j w E - A)^-1 [B R]`` at the angular frequencies ``omega``, shape (len, p, k + l).
+
+        Parameters
+        ----------
+        omega : array_like
+            Angular frequencies (rad per time unit), one-dimensional.
+        """
         w = as_array("omega", np.atleast_1d(omega), ndim=1)
         self._square()
         BR = np.hstack([self.B, self.R])
@@ -411,6 +429,11 @@ class DescriptorSystem:
         ``Re s >= -decay`` (``rank [sE - A; C] = n`` there); and the Rosenbrock condition at
         ``s = 0``, ``rank [[A, R], [C, 0]] = n + l`` (a constant unknown input must show in ``y``).
 
+        Parameters
+        ----------
+        decay : float
+            Decay rate asked of the observer: modes with ``Re s >= -decay`` must be detectable.
+
         Examples
         --------
         >>> sys = DescriptorSystem([[1, 0], [0, 0]], [[-1, 1], [1, -2]], [[1], [0]], [[0], [1]], [[1, 0]])
@@ -444,7 +467,13 @@ class DescriptorSystem:
         return Report(checks)
 
     def save(self, path: str) -> None:
-        """Saves the system to ``path`` (``.npz``, atomic); load it with :func:`puio.load`."""
+        """Saves the system to ``path`` (``.npz``, atomic); load it with :func:`puio.load`.
+
+        Parameters
+        ----------
+        path : str
+            File to write (must end in ``.npz``).
+        """
         io.save(self, path)
 
     def analyze(self) -> Report:

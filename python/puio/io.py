@@ -140,6 +140,13 @@ def save(obj: Any, path: str | Path) -> None:
     """Saves ``obj`` (a PIObserver, DescriptorSystem, PolytopicSystem or SimulationResult) to
     ``path`` (``.npz``), atomically.
 
+    Parameters
+    ----------
+    obj : PIObserver, DescriptorSystem, PolytopicSystem or SimulationResult
+        What to save.
+    path : str or Path
+        File to write (written to a temporary file first, then renamed).
+
     Examples
     --------
     >>> import tempfile, os, numpy as np, puio
@@ -202,12 +209,24 @@ def _decode(kind: str, arrays: Arrays, path: str | Path) -> Any:
 
 def load(path: str | Path) -> Any:
     """Loads what :func:`save` wrote: a PIObserver, DescriptorSystem, PolytopicSystem or
-    SimulationResult (checks the format name and version; older versions are upgraded)."""
+    SimulationResult (checks the format name and version; older versions are upgraded).
+
+    Parameters
+    ----------
+    path : str or Path
+        File written by :func:`save`.
+    """
     return _decode(*_read(path), path)
 
 
 def load_observer(path: str | Path) -> Any:
-    """Loads a :class:`PIObserver` saved with :func:`save` or :meth:`PIObserver.save`."""
+    """Loads a :class:`PIObserver` saved with :func:`save` or :meth:`PIObserver.save`.
+
+    Parameters
+    ----------
+    path : str or Path
+        File written by :func:`save`.
+    """
     kind, arrays = _read(path)
     if kind != "PIObserver":
         raise ArgumentError(f"`path` holds a {kind}, not a PIObserver")

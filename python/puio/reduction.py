@@ -58,6 +58,13 @@ class ReducedColumn:
 
     Build it with :meth:`Column.reduce`.
 
+    Parameters
+    ----------
+    column : Column
+        The full column.
+    dynamic_trays : array_like of int, optional
+        Trays (from 1) that stay dynamic; default: condenser, feed tray, reboiler.
+
     Examples
     --------
     >>> import puio
@@ -102,16 +109,39 @@ class ReducedColumn:
         return self.algebraic_trays
 
     def balances(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> Array:
-        """``g(x, u, d)``: the right side of ``E x' = g``."""
+        """``g(x, u, d)``: the right side of ``E x' = g``.
+
+        Parameters
+        ----------
+        x : array_like, shape (N,)
+            Tray compositions, condenser first.
+        u, d : array_like, shape (2,)
+            ``(L, V)`` and ``(F, zF)``, as in :meth:`Column.rhs`.
+        """
         return self.column.balances(x, u, d)
 
     def residual(self, x: ArrayLike, xdot: ArrayLike, u: ArrayLike, d: ArrayLike) -> Array:
-        """``E x' - g(x, u, d)`` (zero along solutions)."""
+        """``E x' - g(x, u, d)`` (zero along solutions).
+
+        Parameters
+        ----------
+        x, xdot : array_like, shape (N,)
+            Tray compositions and their time derivatives.
+        u, d : array_like, shape (2,)
+            ``(L, V)`` and ``(F, zF)``, as in :meth:`Column.rhs`.
+        """
         return self.E @ as_array("xdot", xdot, shape=(self.trays,)) - self.balances(x, u, d)
 
     def balance_jacobian(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> Array:
         """``dg/dx`` of the tray balances ``g`` of ``E x' = g`` (tridiagonal, dense; the ``A`` of
         :meth:`linearize`), not the ``df/dx`` of the state derivative that :meth:`Column.jacobian` returns.
+
+        Parameters
+        ----------
+        x : array_like, shape (N,)
+            Tray compositions, condenser first.
+        u, d : array_like, shape (2,)
+            ``(L, V)`` and ``(F, zF)``, as in :meth:`Column.rhs`.
 
         Examples
         --------
@@ -125,16 +155,38 @@ class ReducedColumn:
         return self.column.balance_jacobians(x, u, d)[0]
 
     def jacobian(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> Array:
-        """Deprecated name of :meth:`balance_jacobian` (it is ``dg/dx``, not ``df/dx``)."""
+        """Deprecated name of :meth:`balance_jacobian` (it is ``dg/dx``, not ``df/dx``).
+
+        Parameters
+        ----------
+        x : array_like, shape (N,)
+            Tray compositions, condenser first.
+        u, d : array_like, shape (2,)
+            ``(L, V)`` and ``(F, zF)``, as in :meth:`Column.rhs`.
+        """
         warn_renamed("ReducedColumn.jacobian", "ReducedColumn.balance_jacobian (dg/dx)")
         return self.balance_jacobian(x, u, d)
 
     def steady_state(self, u: ArrayLike, d: ArrayLike) -> Array:
-        """The steady state (the same equations ``g = 0`` as the full column)."""
+        """The steady state (the same equations ``g = 0`` as the full column).
+
+        Parameters
+        ----------
+        u, d : array_like, shape (2,)
+            ``(L, V)`` and ``(F, zF)``, as in :meth:`Column.rhs`.
+        """
         return self.column.steady_state(u, d)
 
     def solve_algebraic(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> Array:
-        """``x`` with the algebraic trays solved (``g_p = 0``) for its dynamic trays."""
+        """``x`` with the algebraic trays solved (``g_p = 0``) for its dynamic trays.
+
+        Parameters
+        ----------
+        x : array_like, shape (N,)
+            Tray compositions; the dynamic trays are kept, the algebraic ones are the first guess.
+        u, d : array_like, shape (2,)
+            ``(L, V)`` and ``(F, zF)``, as in :meth:`Column.rhs`.
+        """
         return self._core.solve_algebraic(self.column._x(x), self.column._u(u), self.column._d(d))
 
     def integrate(
@@ -192,6 +244,13 @@ class ReducedColumn:
         ``A = dg/dx``, ``B = dg/du``, ``R = dg/dd`` there, and ``offset = -(A x + B u + R d)`` so that
         the model is right in absolute variables. ``measured`` lists the measured trays
         (from 1; default :meth:`default_measured`). The steady state is in ``.metadata``.
+
+        Parameters
+        ----------
+        u, d : array_like, shape (2,)
+            The operating point ``(L, V)``, ``(F, zF)``.
+        measured : sequence of int, optional
+            Measured trays, from 1.
         """
         ua, da = self.column.check_operating_point(u, d)
         xs = self.steady_state(ua, da)
@@ -214,6 +273,15 @@ class ReducedColumn:
         ``L`` and ``V`` are the grid values of each axis (two values: the box corners). Each vertex
         is :meth:`linearize` at one grid point (with its affine term); the scheduler is the
         multilinear interpolation over the grid on ``rho = u`` (absolute ``(L, V)``).
+
+        Parameters
+        ----------
+        L, V : array_like
+            Grid values of reflux and boilup (kmol/min); two values each give the box corners.
+        d : array_like, shape (2,)
+            ``(F, zF)``, fixed.
+        measured : sequence of int, optional
+            Measured trays, from 1 (default :meth:`default_measured`).
 
         Raises
         ------

@@ -208,6 +208,7 @@ def estimate(
     Parameters
     ----------
     observer : PIObserver
+        A designed observer (:func:`design_observer`).
     t : array_like, shape (T,)
         Equally spaced sample times (min), increasing.
     u : array_like, shape (T, k) or (k,)
@@ -223,6 +224,8 @@ def estimate(
         and names the first bad sample; ``"hold"`` holds each measurement's last finite value over
         the gap (as a data historian would; a gap at the very start is still refused). ``inf`` is
         always refused.
+    check_step : bool
+        Refuse a sample spacing at which RK4 is unstable for the observer (vertex error matrices).
     progress : bool or callable
         As in :func:`simulate`.
 
