@@ -14,6 +14,7 @@ from .batch import ScenarioFailure, simulate_many
 from .column import Column
 from .compare import ModelComparison, compare_models
 from .descriptor import Check, DescriptorSystem, Report
+from .design import design_observer
 from .errors import (
     ArgumentError,
     ConvergenceError,
@@ -25,7 +26,8 @@ from .errors import (
     SimulationError,
 )
 from .io import load, load_observer, save
-from .observer import PIObserver, design_observer, observer_gain_matrices
+from .nonlinear import NonlinearGuarantees, NonlinearObserver, Region
+from .observer import PIObserver, observer_gain_matrices
 from .polytopic import MultilinearScheduler, PolytopicSystem
 from .reduction import ReducedColumn
 from .result import SimulationResult
@@ -57,6 +59,9 @@ __all__ = [
     "MultilinearScheduler",
     "PIObserver",
     "design_observer",
+    "NonlinearObserver",
+    "NonlinearGuarantees",
+    "Region",
     "observer_gain_matrices",
     "Antoine",
     "VanLaar",

@@ -14,11 +14,12 @@ from ._validate import as_array
 from .column import Column
 from .descriptor import DescriptorSystem, numerical_rank
 from .errors import ArgumentError, DimensionError, ModelError
+from .nonlinear import NonlinearObserver
 from .observer import PIObserver
-from .polytopic import MultilinearScheduler, PolytopicSystem
+from .polytopic import PolytopicSystem, compiled_scheduler
 from .reduction import ReducedColumn
 
-__all__ = ["Lowered", "input_widths", "lower_plant", "compiled_observer", "scheduler"]
+__all__ = ["Lowered", "input_widths", "lower_plant", "compiled_observer"]
 
 Array = NDArray[np.float64]
 
@@ -50,21 +51,12 @@ def input_widths(plant: Any) -> tuple[int, int]:
     )
 
 
-def scheduler(s: MultilinearScheduler | None, J: int, what: str) -> Any:
-    if s is None:
-        if J != 1:
-            raise ArgumentError(f"the {what} has {J} vertices but no scheduler: give it a MultilinearScheduler")
-        return _core.Scheduler.single()
-    if s.n_vertices != J:
-        raise DimensionError(f"the {what}'s scheduler has {s.n_vertices} vertices, the {what} {J}")
-    return _core.Scheduler([a.tolist() for a in s.axes], s.vertex_of_grid.tolist(), s.signals, s.offset.tolist())
-
-
-def compiled_observer(obs: PIObserver) -> Any:
+def compiled_observer(obs: PIObserver | NonlinearObserver) -> Any:
+    if isinstance(obs, NonlinearObserver):
+        return obs._compiled()
     uk = obs.offset @ obs.U.T
-    return _core.Observer(
-        obs.N, obs.G, obs.L, obs.H, obs.Phi, uk, obs.C, obs.M, scheduler(obs.scheduler, obs.n_vertices, "observer")
-    )
+    sched = compiled_scheduler(obs.scheduler, obs.n_vertices, "observer")
+    return _core.Observer(obs.N, obs.G, obs.L, obs.H, obs.Phi, uk, obs.C, obs.M, sched)
 
 
 def _compiled_descriptor(poly: PolytopicSystem) -> Any:
@@ -89,11 +81,13 @@ def _compiled_descriptor(poly: PolytopicSystem) -> Any:
     Bt = np.einsum("ij,vjk->vik", Us.T, poly.B)
     Rt = np.einsum("ij,vjk->vik", Us.T, poly.R)
     kt = poly.offset @ Us
-    sched = scheduler(poly.scheduler, poly.n_vertices, "plant")
+    sched = compiled_scheduler(poly.scheduler, poly.n_vertices, "plant")
     return _core.DescriptorPlant(At, Bt, Rt, kt, s[:r].copy(), V, sched)
 
 
-def lower_plant(plant: Any, observer: PIObserver | None, u0: Array, d0: Array, x0: ArrayLike | None) -> Lowered:
+def lower_plant(
+    plant: Any, observer: PIObserver | NonlinearObserver | None, u0: Array, d0: Array, x0: ArrayLike | None
+) -> Lowered:
     """The compiled ``plant``, its full start (default: the steady state of a column, the
     equilibrium of the frozen linear model, at the first inputs ``u0``, ``d0``), the output matrix
     (the observer's for a column, all trays without one; the plant's for a linear model) and the
@@ -128,6 +122,8 @@ def lower_plant(plant: Any, observer: PIObserver | None, u0: Array, d0: Array, x
     else:
         x = as_array("x0", x0, shape=(n,))  # its algebraic part is solved by the compiled plant
     eigs = np.concatenate([v.finite_poles() for v in poly.vertices])
+    if isinstance(observer, NonlinearObserver):
+        raise ArgumentError("a NonlinearObserver runs on a column plant (Column or ReducedColumn), not a linear model")
     if observer is not None and observer.C.shape != poly.C.shape:
         raise DimensionError(f"the observer expects C of shape {observer.C.shape}, the plant has {poly.C.shape}")
     return Lowered(core, poly.C, np.asarray(x, dtype=np.float64), eigs)

@@ -56,14 +56,17 @@ def solve_observer_lmi(
     solver: str = "CLARABEL",
     solver_options: dict | None = None,
     verbose: bool = False,
+    common_gain: bool = False,
 ) -> LmiResult:
-    """Solves the observer LMIs; returns the status and, when solved, ``P`` and ``Kbar_i``."""
+    """Solves the observer LMIs; returns the status and, when solved, ``P`` and ``Kbar_i``
+    (with ``common_gain``, one ``W`` and so one gain for every matrix of ``Abar``: then
+    ``Kbar`` has one entry)."""
     import cvxpy as cp  # here, not at the top: importing cvxpy takes over a second
 
     J, na, _ = Abar.shape
     p = Cbar.shape[0]
     P = cp.Variable((na, na), symmetric=True)
-    W = [cp.Variable((na, p)) for _ in range(J)]
+    W = [cp.Variable((na, p))] * J if common_gain else [cp.Variable((na, p)) for _ in range(J)]
     eye = np.eye(na)
     cons = [P >> eye]
     for i in range(J):
@@ -86,5 +89,56 @@ def solve_observer_lmi(
     if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or P.value is None:
         return LmiResult(str(prob.status), None, None, t)
     Pv = 0.5 * (P.value + P.value.T)
-    Kbar = np.stack([np.linalg.solve(Pv, np.asarray(w.value)) for w in W])
+    Kbar = np.stack([np.linalg.solve(Pv, np.asarray(w.value)) for w in (W[:1] if common_gain else W)])
     return LmiResult(str(prob.status), Pv, Kbar, t)
+
+
+def certify_decay(
+    Lam: Array,
+    *,
+    radius: float | None = None,
+    margin: float = 1e-7,
+    solver: str = "CLARABEL",
+    iters: int = 12,
+) -> tuple[float, Array | None]:
+    """The largest decay rate ``sigma`` (found by bisection) for which one ``P >= I`` certifies
+    every matrix of the stack ``Lam`` (``Lam_i^T P + P Lam_i + 2 sigma P <= -margin I``, and the
+    disk of ``radius`` if given); ``(sigma, P)``, or ``(-inf, None)`` if not even ``sigma = 0`` is
+    certified. For fixed gains: the error matrices ``Lam_i = Abar_i - Kbar Cbar`` are data."""
+    import cvxpy as cp  # here, not at the top: importing cvxpy takes over a second
+
+    na = Lam.shape[1]
+    eye = np.eye(na)
+
+    def feasible(sigma: float) -> Array | None:
+        P = cp.Variable((na, na), symmetric=True)
+        cons = [P >> eye]
+        for A in Lam:
+            S = P @ A
+            cons.append(_sym(S + S.T + 2 * sigma * P) << -margin * eye)
+            if radius is not None:
+                cons.append(_sym(cp.bmat([[-radius * P, S], [S.T, -radius * P]])) << -margin * np.eye(2 * na))
+        prob = cp.Problem(cp.Minimize(cp.trace(P) / na), cons)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)
+                prob.solve(solver=solver)
+        except (cp.error.SolverError, ValueError):
+            return None
+        if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or P.value is None:
+            return None
+        return 0.5 * (P.value + P.value.T)
+
+    best = feasible(0.0)
+    if best is None:
+        return float("-inf"), None
+    hi = float(max(1e-6, -np.max([np.linalg.eigvals(A).real.max() for A in Lam])))
+    lo = 0.0
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        P = feasible(mid)
+        if P is None:
+            hi = mid
+        else:
+            lo, best = mid, P
+    return lo, best

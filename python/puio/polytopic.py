@@ -8,11 +8,12 @@ vertices and which known signals make up ``rho``), so that the compiled loop can
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import io
+from . import _core, io
 from ._deprecated import renamed_keyword, warn_renamed
 from ._validate import as_array
 from .descriptor import Check, DescriptorSystem, Report
@@ -404,3 +405,14 @@ def _from_arrays(data: Mapping[str, np.ndarray]) -> PolytopicSystem:
 
 
 io.register("PolytopicSystem", PolytopicSystem, _to_arrays, _from_arrays)
+
+
+def compiled_scheduler(s: MultilinearScheduler | None, J: int, what: str) -> Any:
+    """The compiled scheduler of ``s`` for ``J`` vertices (the single-model one if ``s`` is None)."""
+    if s is None:
+        if J != 1:
+            raise ArgumentError(f"the {what} has {J} vertices but no scheduler: give it a MultilinearScheduler")
+        return _core.Scheduler.single()
+    if s.n_vertices != J:
+        raise DimensionError(f"the {what}'s scheduler has {s.n_vertices} vertices, the {what} {J}")
+    return _core.Scheduler([a.tolist() for a in s.axes], s.vertex_of_grid.tolist(), s.signals, s.offset.tolist())

@@ -24,6 +24,7 @@ from ._validate import as_array, positive
 from .column import Column
 from .descriptor import DescriptorSystem
 from .errors import ArgumentError, DimensionError
+from .nonlinear import NonlinearObserver
 from .observer import PIObserver
 from .polytopic import PolytopicSystem
 from .reduction import ReducedColumn
@@ -35,11 +36,18 @@ Array = NDArray[np.float64]
 Plant = Column | ReducedColumn | DescriptorSystem | PolytopicSystem
 
 
-def _check_observer_step(dt: float, obs: PIObserver) -> None:
+def _check_observer_step(dt: float, obs: PIObserver | NonlinearObserver, x: Any = None, u: Any = None) -> None:
+    if isinstance(obs, NonlinearObserver):
+        # the frozen error matrix at the start (and the radius the design certified)
+        ud = obs.region.centre if x is None else (u, obs.region.centre[1])
+        xs = obs.column.steady_state(*obs.region.centre) if x is None else x
+        eigs = np.linalg.eigvals(obs.error_matrix(xs, ud[0], ud[1]))
+        _check_dt(dt, np.r_[eigs, -obs.guarantees.radius], "observer")
+        return
     _check_dt(dt, np.concatenate([np.linalg.eigvals(a) for a in obs.error_matrices()]), "observer")
 
 
-def _check_start(obs: PIObserver, z0: Any, xhat0: Any, dhat0: Any) -> tuple[Any, Any, Any]:
+def _check_start(obs: PIObserver | NonlinearObserver, z0: Any, xhat0: Any, dhat0: Any) -> tuple[Any, Any, Any]:
     """The observer start as arrays of the observer's sizes (``z0`` or ``xhat0``, not both)."""
     if z0 is not None and xhat0 is not None:
         raise ArgumentError("give the observer start as `z0` or as `xhat0`, not both")
@@ -53,7 +61,7 @@ def _check_start(obs: PIObserver, z0: Any, xhat0: Any, dhat0: Any) -> tuple[Any,
 
 def simulate(
     plant: Plant,
-    observer: PIObserver | None = None,
+    observer: PIObserver | NonlinearObserver | None = None,
     *,
     t_end: float,
     dt: float,
@@ -141,8 +149,10 @@ def simulate(
     t_start = time.perf_counter()
     if measurement not in ("continuous", "held"):
         raise ArgumentError(f"`measurement` must be 'continuous' or 'held', got {measurement!r}")
-    if observer is not None and not isinstance(observer, PIObserver):
-        raise ArgumentError(f"`observer` must be a puio.PIObserver or None, got {type(observer).__name__}")
+    if observer is not None and not isinstance(observer, (PIObserver, NonlinearObserver)):
+        raise ArgumentError(
+            f"`observer` must be a puio.PIObserver, NonlinearObserver or None, got {type(observer).__name__}"
+        )
     g = _run.grid(t_end, dt, u, d, widths=input_widths(plant), record_every=record_every)
     low = lower_plant(plant, observer, g.u[0], g.d[0], x0)
     if check_step:
@@ -154,7 +164,11 @@ def simulate(
         if observer.n_inputs != g.u.shape[1]:
             raise DimensionError(f"the observer takes {observer.n_inputs} inputs, `u` has {g.u.shape[1]}")
         if check_step:
-            _check_observer_step(g.dt, observer)
+            _check_observer_step(g.dt, observer, low.x0, g.u[0])
+        if isinstance(observer, NonlinearObserver) and z0 is None and xhat0 is None:
+            # default start: the steady state consistent with the first measurement
+            xhat0, d_start = observer.start(g.u[0], low.C @ low.x0)
+            dhat0 = d_start if dhat0 is None else dhat0
         start = _check_start(observer, z0, xhat0, dhat0)
         cobs, shape = compiled_observer(observer), (observer.n_states, observer.n_unknown_inputs)
     p = low.C.shape[0]
@@ -186,7 +200,7 @@ def simulate(
 
 
 def estimate(
-    observer: PIObserver,
+    observer: PIObserver | NonlinearObserver,
     t: ArrayLike,
     u: ArrayLike,
     y: ArrayLike,
@@ -245,8 +259,8 @@ def estimate(
     ((1001, 5), True)
     """
     t_start = time.perf_counter()
-    if not isinstance(observer, PIObserver):
-        raise ArgumentError(f"`observer` must be a puio.PIObserver, got {type(observer).__name__}")
+    if not isinstance(observer, (PIObserver, NonlinearObserver)):
+        raise ArgumentError(f"`observer` must be a puio.PIObserver or NonlinearObserver, got {type(observer).__name__}")
     ts = as_array("t", t, ndim=1)
     if ts.size < 2:
         raise DimensionError(f"`t` must hold at least 2 sample times, got {ts.size}")
@@ -276,6 +290,9 @@ def estimate(
     g = _run.grid(n * dt, dt, u, np.zeros(1), widths=(observer.n_inputs, 1), record_every=record_every)
     if check_step:
         _check_observer_step(dt, observer)
+    if isinstance(observer, NonlinearObserver) and z0 is None and xhat0 is None:
+        xhat0, d_start = observer.start(g.u[0], ya[0])
+        dhat0 = d_start if dhat0 is None else dhat0
     z, xh, dh = _check_start(observer, z0, xhat0, dhat0)
     res = _run.run_recorded(
         compiled_observer(observer),

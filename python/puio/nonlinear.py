@@ -1,0 +1,618 @@
+"""The nonlinear PI unknown-input observer of a column, and its design over a region.
+
+The observer runs the column model itself (design.md section 5)::
+
+    xhat  = clip(z + M y)
+    z'    = U g(xhat, u, dhat) + K (y - C xhat)
+    dhat' = Phi (y - C xhat)        (held at the bounds of the region of d: no wind-up)
+
+with ``E x' = g(x, u, d)`` the tray balances (``E`` the holdups of the full column, or the
+aggregated holdups of a reduced one, zero on its algebraic trays) and ``U E + M C = I``. Its error
+``(e, eps) = (x - xhat, d - dhat)`` obeys, by the mean value theorem row by row,
+``(e, eps)' = (Abar(zeta) - Kbar Cbar) (e, eps)`` with ``Abar = [[U J_x, U J_d], [0, 0]]`` at points
+``zeta`` between the state and its estimate: a linear system whose matrices are Jacobians of the
+model. The gains ``Kbar = [K; Phi]`` are computed at the Jacobians of the steady states of a
+grid over the region (by the Kalman-filter Riccati equation, or by LMI (24) with the disk) and
+scheduled over the known inputs ``(L, V)``; the certificate (a Lyapunov matrix per grid point) holds
+for the frozen error dynamics at those points, and the guarantees also report the frozen decay at
+Jacobians sampled across the region's box of states and inputs. A certificate for every trajectory
+in the region (a polytope of Jacobians with one common Lyapunov matrix) is not offered: on the
+reproduce column it is infeasible even at low decay rates (the VLE slopes swing too much).
+
+Unlike the polytopic LPV observer (the paper's method), the nonlinear observer has no model error
+on the nonlinear plant: the PI observer reads any model error as unknown input, so on a nonlinear
+column the LPV observer's ``dhat`` is biased wherever the LPV model is not exact.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import ArrayLike, NDArray
+
+from . import _core
+from ._validate import as_array, integer, positive
+from .column import Column
+from .errors import ArgumentError, DesignError
+from .lmi import certify_decay, solve_observer_lmi
+from .observer import _guarantees, observer_gain_matrices
+from .polytopic import MultilinearScheduler, compiled_scheduler
+from .reduction import ReducedColumn
+
+__all__ = ["Region", "NonlinearObserver", "NonlinearGuarantees", "design_nonlinear_observer"]
+
+Array = NDArray[np.float64]
+Bounds = Sequence[tuple[float, float]]
+
+
+def _bounds(name: str, value: Any, n: int) -> Array:
+    b = as_array(name, value)
+    if b.shape != (n, 2):
+        raise ArgumentError(f"`{name}` must be {n} pairs (lo, hi), got shape {b.shape}")
+    if np.any(b[:, 0] > b[:, 1]):
+        raise ArgumentError(f"`{name}`: every pair must have lo <= hi, got {b.tolist()}")
+    return b
+
+
+@dataclass(frozen=True)
+class Region:
+    """The region an observer is designed for: a box of inputs ``u = (L, V)``, of unknown inputs
+    ``d = (F, zF)`` and of tray compositions.
+
+    Parameters
+    ----------
+    u : sequence of (lo, hi)
+        Bounds of ``L`` and ``V`` (kmol/min).
+    d : sequence of (lo, hi)
+        Bounds of ``F`` (kmol/min) and ``zF``. The unknown-input estimate is held inside them.
+    x : sequence of (lo, hi), optional
+        Bounds of the tray compositions; default: the steady states over the grid of the input box,
+        widened by ``margin`` (and kept in [0, 1]).
+    margin : float
+        Widening of the default composition bounds (mole fraction).
+    grid : int
+        Points per axis of the grid of operating points (2: the corners).
+
+    Examples
+    --------
+    >>> import puio
+    >>> reg = puio.Region(u=[(1.1, 1.25), (1.62, 1.76)], d=[(0.9, 1.2), (0.45, 0.55)])
+    >>> len(reg.operating_points())
+    81
+    """
+
+    u: Bounds
+    d: Bounds
+    x: Bounds | None = None
+    margin: float = 0.02
+    grid: int = 3
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "u", _bounds("u", self.u, 2))
+        object.__setattr__(self, "d", _bounds("d", self.d, 2))
+        if self.x is not None:
+            x = as_array("x", self.x)
+            if x.ndim != 2 or x.shape[1] != 2 or np.any(x[:, 0] > x[:, 1]):
+                raise ArgumentError(f"`x` must be pairs (lo, hi) with lo <= hi, one per tray; got shape {x.shape}")
+            object.__setattr__(self, "x", x)
+        positive("margin", self.margin, allow_zero=True)
+        if not isinstance(self.grid, int) or self.grid < 2:
+            raise ArgumentError(f"`grid` must be an integer >= 2, got {self.grid!r}")
+
+    @property
+    def centre(self) -> tuple[Array, Array]:
+        """``(u, d)`` at the centre of the box."""
+        u, d = np.asarray(self.u), np.asarray(self.d)
+        return u.mean(axis=1), d.mean(axis=1)
+
+    def operating_points(self) -> list[tuple[Array, Array]]:
+        """``(u, d)`` on the ``grid``-point tensor grid of the box."""
+        axes = [np.linspace(lo, hi, self.grid) for lo, hi in (*np.asarray(self.u), *np.asarray(self.d))]
+        return [(np.array(p[:2]), np.array(p[2:])) for p in itertools.product(*axes)]
+
+    def steady_states(self, column: Column) -> tuple[list[tuple[Array, Array]], Array]:
+        """The feasible operating points and their steady states (one row each)."""
+        pts, xs = [], []
+        for u, d in self.operating_points():
+            try:
+                column.check_operating_point(u, d)
+            except Exception:  # an infeasible corner of the box (e.g. V >= L + F): not a point
+                continue
+            pts.append((u, d))
+            xs.append(column.steady_state(u, d))
+        if not pts:
+            raise DesignError("no point of the region is a feasible operating point (need L < V < L + F)")
+        return pts, np.array(xs)
+
+    def composition_bounds(self, column: Column, steady: Array | None = None) -> Array:
+        """``(N, 2)`` bounds of the tray compositions: ``x`` if given, else the steady states of
+        the grid widened by ``margin``, within [0, 1]."""
+        if self.x is not None:
+            x = np.asarray(self.x)
+            if x.shape != (column.trays, 2):
+                raise ArgumentError(f"`x` must hold {column.trays} pairs (one per tray), got shape {x.shape}")
+            return x
+        xs = self.steady_states(column)[1] if steady is None else steady
+        lo = np.clip(xs.min(axis=0) - self.margin, 0.0, 1.0)
+        hi = np.clip(xs.max(axis=0) + self.margin, 0.0, 1.0)
+        return np.column_stack([lo, hi])
+
+
+@dataclass(frozen=True)
+class NonlinearGuarantees:
+    """What the nonlinear observer is certified for, recomputed from its matrices.
+
+    Attributes
+    ----------
+    certified : str
+        ``"points"``: the decay and radius hold for the frozen error dynamics at the design
+        Jacobians (the steady states of the region's grid), each grid point with its own Lyapunov
+        matrix; not for the nonlinear error dynamics between them.
+    decay, radius : float
+        Certified decay rate and pole-disk radius there (Lyapunov, recomputed from the gains).
+    n_design_points : int
+        Jacobians the certificate was computed at.
+    sampled_decay : ndarray
+        The frozen decay ``-max Re eig(Abar - Kbar Cbar)`` at Jacobians sampled across the region's
+        box of states, inputs and unknown inputs (not steady states), with the gain scheduled there.
+    gain_norm : float
+        ``||Kbar||_2`` (largest over the gain schedule).
+    """
+
+    certified: str
+    decay: float
+    radius: float
+    n_design_points: int
+    sampled_decay: Array
+    gain_norm: float
+
+    @property
+    def sampled_fraction(self) -> float:
+        """Fraction of the sampled Jacobians whose frozen error matrix is stable (decay > 0)."""
+        return float(np.mean(self.sampled_decay > 0)) if self.sampled_decay.size else float("nan")
+
+
+@dataclass(frozen=True)
+class NonlinearObserver:
+    """A nonlinear PI unknown-input observer of a column; built by :func:`puio.design_observer`
+    with a :class:`Column` or :class:`ReducedColumn`.
+
+    Attributes
+    ----------
+    model : Column or ReducedColumn
+        The model the observer runs (its balances ``g``; ``E`` its holdups).
+    E, C : ndarray
+        ``E`` of ``E x' = g`` and the output matrix (measured trays).
+    U, M : ndarray
+        ``U E + M C = I``.
+    K, Phi : ndarray, shapes (J, n, p), (J, l, p)
+        The gains, one per node of the schedule (``J = 1``: constant gains).
+    P : ndarray
+        A Lyapunov certificate of the augmented error (the middle node's when scheduled).
+    scheduler : MultilinearScheduler or None
+        Blends the gains over ``(L, V)`` (None: constant gains).
+    region : Region
+        The region the gains were designed for.
+    d_bounds : ndarray, shape (l, 2)
+        The range the unknown-input estimate is held in (the region's ``d``).
+    guarantees : NonlinearGuarantees
+        What is certified, recomputed from the matrices.
+    requested : dict
+        The design arguments.
+    design_time : float
+        Seconds.
+    """
+
+    model: Column | ReducedColumn
+    E: Array
+    C: Array
+    U: Array
+    M: Array
+    K: Array
+    Phi: Array
+    P: Array
+    scheduler: MultilinearScheduler | None
+    region: Region
+    d_bounds: Array
+    guarantees: NonlinearGuarantees
+    requested: dict = field(default_factory=dict)
+    design_time: float = 0.0
+
+    @property
+    def column(self) -> Column:
+        return self.model if isinstance(self.model, Column) else self.model.column
+
+    @property
+    def n_states(self) -> int:
+        return self.U.shape[0]
+
+    @property
+    def n_inputs(self) -> int:
+        return 2
+
+    @property
+    def n_unknown_inputs(self) -> int:
+        return self.Phi.shape[1]
+
+    @property
+    def n_outputs(self) -> int:
+        return self.C.shape[0]
+
+    @property
+    def measured(self) -> list[int]:
+        """Measured trays (from 1)."""
+        return [int(np.argmax(row)) + 1 for row in self.C]
+
+    @property
+    def decay(self) -> float:
+        return self.guarantees.decay
+
+    @property
+    def radius(self) -> float:
+        return self.guarantees.radius
+
+    def error_matrix(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> Array:
+        """The frozen augmented error matrix ``Abar - Kbar Cbar`` at the Jacobians of ``(x, u, d)``.
+
+        Parameters
+        ----------
+        x : array_like, shape (N,)
+            Tray compositions.
+        u, d : array_like, shape (2,)
+            ``(L, V)`` and ``(F, zF)``.
+        """
+        Abar = _augmented(self.column, self.U, x, u, d)
+        w = self.scheduler.weights(u=np.asarray(u, float)) if self.scheduler is not None else np.ones(1)
+        Kbar = np.tensordot(w, np.concatenate([self.K, self.Phi], axis=1), axes=1)
+        return Abar - Kbar @ _cbar(self.C, self.n_unknown_inputs)
+
+    def start(self, u0: ArrayLike, y0: ArrayLike) -> tuple[Array, Array]:
+        """The default start ``(xhat0, dhat0)``: the steady state at ``u0`` whose measurements are
+        closest to ``y0`` (least squares over ``d`` in the region), and that ``d``.
+
+        Parameters
+        ----------
+        u0 : array_like, shape (2,)
+            The first input.
+        y0 : array_like, shape (p,)
+            The first measurement.
+        """
+        col = self.column
+        ua, ya = col._u(u0), as_array("y0", y0, shape=(self.n_outputs,))
+        lo, hi = self.d_bounds[:, 0], self.d_bounds[:, 1]
+        d = 0.5 * (lo + hi)
+
+        def residual(dd: Array) -> Array:
+            return self.C @ col.steady_state(ua, dd) - ya
+
+        r = residual(d)
+        for _ in range(20):  # Gauss-Newton on d, kept in the region (a finite-difference Jacobian)
+            h = 1e-6 * np.maximum(1.0, np.abs(d))
+            Jd = np.column_stack([(residual(d + h[j] * np.eye(d.size)[j]) - r) / h[j] for j in range(d.size)])
+            step = np.linalg.lstsq(Jd, -r, rcond=None)[0]
+            new = np.clip(d + step, lo, hi)
+            rn = residual(new)
+            if np.linalg.norm(rn) >= np.linalg.norm(r) and np.linalg.norm(new - d) < 1e-12:
+                break
+            d, r = new, rn
+            if np.linalg.norm(r) < 1e-12:
+                break
+        return col.steady_state(ua, d), d
+
+    def _compiled(self) -> Any:
+        return _core.NonlinearObserver(
+            self.column._core,
+            self.U,
+            self.M,
+            self.K,
+            self.Phi,
+            self.C,
+            compiled_scheduler(self.scheduler, self.K.shape[0], "observer"),
+            self.d_bounds[:, 0].copy(),
+            self.d_bounds[:, 1].copy(),
+        )
+
+    def __repr__(self) -> str:
+        g = self.guarantees
+        return (
+            f"NonlinearObserver(n_states={self.n_states}, n_outputs={self.n_outputs}, "
+            f"n_unknown_inputs={self.n_unknown_inputs}, n_gains={self.K.shape[0]}, certified={g.certified!r}, "
+            f"decay={g.decay:.4g}, radius={g.radius:.4g}, sampled_stable={g.sampled_fraction:.2f})"
+        )
+
+
+def _cbar(C: Array, l_: int) -> Array:
+    return np.hstack([C, np.zeros((C.shape[0], l_))])
+
+
+def _augmented(col: Column, U: Array, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> Array:
+    """``[[U J_x, U J_d], [0, 0]]`` at ``(x, u, d)``."""
+    Jx, _, Jd = col.balance_jacobians(x, u, d)
+    n, l_ = Jx.shape[0], Jd.shape[1]
+    top = np.hstack([U @ Jx, U @ Jd])
+    return np.vstack([top, np.zeros((l_, n + l_))])
+
+
+def _measured_matrix(model: Column | ReducedColumn, measured: Sequence[int] | None) -> Array:
+    n = model.trays
+    if measured is None:
+        if isinstance(model, ReducedColumn):
+            measured = model.default_measured()
+        else:
+            raise ArgumentError("`measured` must name the measured trays (from 1) for a full Column")
+    meas = [int(m) for m in measured]
+    if not meas or any(m < 1 or m > n for m in meas) or len(set(meas)) != len(meas):
+        raise ArgumentError(f"`measured` must be distinct trays in 1..{n}, got {list(measured)}")
+    C = np.zeros((len(meas), n))
+    C[np.arange(len(meas)), np.asarray(meas) - 1] = 1.0
+    return C
+
+
+def _dhat_bounds(region: Region, given: Any) -> Array:
+    if given is not None:
+        return _bounds("dhat_bounds", given, 2)
+    d = np.asarray(region.d, dtype=float)
+    widen = np.maximum(d[:, 1] - d[:, 0], 0.25 * np.abs(d.mean(axis=1)))
+    lo, hi = d[:, 0] - widen, d[:, 1] + widen
+    lo[0], (lo[1], hi[1]) = max(lo[0], 0.0), (max(lo[1], 0.0), min(hi[1], 1.0))
+    return np.column_stack([lo, hi])
+
+
+def _riccati_gain(Abar: Array, Cbar: Array, Q: Array, R: Array, sigma: float) -> tuple[Array, Array]:
+    """The steady-state Kalman gain of the augmented model (states and random-walk ``d``) with the
+    degree of stability ``sigma`` (the Riccati equation of ``Abar + sigma I``), and the Lyapunov
+    matrix ``S^-1`` of its error dynamics."""
+    na = Abar.shape[0]
+    try:
+        S = sla.solve_continuous_are((Abar + sigma * np.eye(na)).T, Cbar.T, Q, R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise DesignError(f"the Riccati equation of the observer has no stabilising solution ({exc})") from None
+    S = 0.5 * (S + S.T)
+    return S @ Cbar.T @ np.linalg.inv(R), np.linalg.inv(S)
+
+
+def design_nonlinear_observer(
+    model: Column | ReducedColumn,
+    *,
+    region: Region,
+    method: str = "riccati",
+    decay: float = 0.0,
+    radius: float | None = None,
+    noise: float | ArrayLike = 1e-3,
+    process: tuple[float, float, float] = (1e-6, 1e-2, 1e-4),
+    measured: Sequence[int] | None = None,
+    schedule: str | None = "u",
+    dhat_bounds: ArrayLike | None = None,
+    gain_bound: float | None = None,
+    n_samples: int = 2000,
+    seed: int = 0,
+    certify: bool = False,
+    margin: float = 1e-6,
+    solver: str = "CLARABEL",
+    solver_options: dict | None = None,
+) -> NonlinearObserver:
+    """Designs the nonlinear PI observer of a column over ``region`` (see the module docstring).
+
+    The gains are computed at the Jacobians of the steady states of the region's grid: one gain per
+    ``(L, V)`` point of the grid (``schedule="u"``, blended multilinearly in ``(L, V)`` while running,
+    as an extended Kalman filter's gain follows the operating point), or one gain for all
+    (``schedule=None``). Either way the certificate holds at those points (frozen error dynamics),
+    not for the nonlinear error dynamics between them: :attr:`NonlinearObserver.guarantees` says so
+    and reports the frozen decay at Jacobians sampled across the region's box of states and inputs.
+
+    Parameters
+    ----------
+    model : Column or ReducedColumn
+        The nonlinear model the observer runs.
+    region : Region
+        Inputs, unknown inputs and compositions the gains are designed for.
+    method : {"riccati", "lmi"}
+        ``"riccati"`` (default): the steady-state Kalman gain of the augmented Jacobian (states plus
+        random-walk unknown inputs) at each point, with the measurement ``noise`` and the
+        ``process`` intensities: well damped, and it weighs noise. ``"lmi"``: LMI (24) with the
+        disk of ``radius``: a certified ``decay`` with one Lyapunov matrix over every ``d`` of the
+        grid at each point (trace(P) minimised; large gains at large decays).
+    decay : float
+        ``"lmi"``: the decay rate to certify (1/min). ``"riccati"``: a prescribed degree of
+        stability (the Riccati equation of ``Abar + decay I``; 0 by default: large values give
+        large gains).
+    radius : float, optional
+        ``"lmi"``: pole-disk radius (bounds the observer's speed, so RK4 steps stay large).
+    noise : float or array_like
+        ``"riccati"``: standard deviation of the measurement noise, one value or one per output
+        (mole fraction).
+    process : (float, float, float)
+        ``"riccati"``: intensities of the process noise on the states, of the random walk of
+        ``F`` and of that of ``zF`` (per minute).
+    measured : sequence of int, optional
+        Measured trays (from 1); default the reduced column's algebraic trays.
+    schedule : {"u", None}
+        Gains per ``(L, V)`` point, or one gain.
+    dhat_bounds : array_like, shape (2, 2), optional
+        The range the unknown-input estimate is held in (no wind-up past it); default the region's
+        ``d`` widened by its width (at least 25 % of its centre) on each side, ``zF`` within [0, 1].
+    gain_bound : float, optional
+        ``"lmi"``: bound on ``||W||_2`` with ``P >= I`` (so on the gain norm).
+    n_samples : int
+        Jacobians sampled across the region to report the frozen decay there.
+    seed : int
+        Seed of those samples.
+    certify : bool
+        ``"riccati"``: certify each gain at every Jacobian of its ``(L, V)`` point over the grid of
+        ``d``, with the Lyapunov matrix of largest decay found by an LMI in ``P`` (bisection; a few
+        seconds on 5 trays). By default each gain is certified at the Jacobian it was computed at,
+        by its Riccati solution ``S^-1``.
+    margin : float
+        ``"lmi"``: margin of the strict LMIs.
+    solver : str
+        ``"lmi"``: cvxpy SDP solver.
+    solver_options : dict, optional
+        ``"lmi"``: passed to the solver.
+
+    Returns
+    -------
+    NonlinearObserver
+
+    Raises
+    ------
+    DesignError
+        The LMIs are infeasible or the Riccati equation has no stabilising solution (saying where),
+        or the recomputed guarantees of the LMI design fail.
+
+    Examples
+    --------
+    >>> import puio
+    >>> col = puio.Column(5, 3, [0.073, 0.1, 0.69, 0.1, 189.4], puio.ethanol_water())
+    >>> region = puio.Region(u=[(1.10, 1.25), (1.62, 1.76)], d=[(1.0, 1.0), (0.5, 0.5)])
+    >>> obs = puio.design_observer(col.reduce(), region=region, n_samples=100)
+    >>> obs.guarantees.certified, obs.K.shape, obs.decay > 0
+    ('points', (9, 5, 2), True)
+    """
+    t0 = time.perf_counter()
+    if not isinstance(model, (Column, ReducedColumn)):
+        raise ArgumentError(f"`model` must be a puio.Column or ReducedColumn, got {type(model).__name__}")
+    if not isinstance(region, Region):
+        raise ArgumentError(f"`region` must be a puio.Region, got {type(region).__name__}")
+    if method not in ("riccati", "lmi"):
+        raise ArgumentError(f"`method` must be 'riccati' or 'lmi', got {method!r}")
+    if schedule not in ("u", None):
+        raise ArgumentError(f"`schedule` must be 'u' or None, got {schedule!r}")
+    sigma = positive("decay", decay, allow_zero=True)
+    r = None if radius is None else positive("radius", radius)
+    n_samples = integer("n_samples", n_samples, minimum=0)
+    col = model if isinstance(model, Column) else model.column
+    E = np.diag(col.holdup) if isinstance(model, Column) else model.E
+    C = _measured_matrix(model, measured)
+    U, M = observer_gain_matrices(E, C)
+    n, p, l_ = U.shape[0], C.shape[0], 2
+    Cbar = _cbar(C, l_)
+    pts, xs = region.steady_states(col)
+    xb = region.composition_bounds(col, xs)
+    if method == "riccati":
+        std = as_array("noise", noise)
+        std = np.full(p, float(std)) if std.ndim == 0 else std
+        if std.shape != (p,) or np.any(std <= 0):
+            raise ArgumentError(f"`noise` must be one standard deviation > 0 or {p} of them (one per output)")
+        q = as_array("process", process, shape=(3,))
+        if np.any(q < 0):
+            raise ArgumentError(f"`process` intensities must be >= 0, got {q.tolist()}")
+        Q, R = np.diag(np.r_[np.full(n, q[0]), q[1:]]), np.diag(std**2)
+    lv = [np.unique([u[0] for u, _ in pts]), np.unique([u[1] for u, _ in pts])]
+    nodes = [np.array(v) for v in itertools.product(*lv)] if schedule == "u" else [None]
+    d_mid = np.asarray(region.d, dtype=float).mean(axis=1)
+    Ks, Ps, Lams, n_design = [], [], [], 0
+    for node in nodes:
+        sel = [i for i, (u, _) in enumerate(pts) if node is None or np.allclose(u, node)]
+        if not sel:
+            raise DesignError(f"no feasible operating point of the region at (L, V) = {tuple(node)}")
+        Abar = np.array([_augmented(col, U, xs[i], *pts[i]) for i in sel])
+        where = "over the region" if node is None else f"at (L, V) = {tuple(float(v) for v in node)}"
+        if method == "riccati":
+            uc = region.centre[0] if node is None else node
+            Ac = _augmented(col, U, col.steady_state(uc, d_mid), uc, d_mid)
+            Kb, P = _riccati_gain(Ac, Cbar, Q, R, sigma)
+        else:
+            res = solve_observer_lmi(
+                Abar,
+                Cbar,
+                decay=sigma,
+                radius=r,
+                gain_bound=gain_bound,
+                margin=margin,
+                solver=solver,
+                solver_options=solver_options,
+                common_gain=True,
+            )
+            if res.P is None or res.Kbar is None:
+                raise DesignError(
+                    f"no Lyapunov matrix {where} ({len(sel)} Jacobians at steady states) for decay {sigma}"
+                    + ("" if r is None else f" and radius {r}")
+                    + f" (solver: {res.status}); try a lower decay, a larger radius, a smaller region of d"
+                    + (", or schedule='u' (a gain per operating point)" if node is None else "")
+                    + ", or method='riccati'"
+                )
+            Kb, P = res.Kbar[0], res.P
+        if method == "riccati":
+            if certify:  # one Lyapunov matrix for this gain at every Jacobian of this point (over d)
+                _, Pc = certify_decay(Abar - Kb[None] @ Cbar[None], solver=solver, iters=6)
+                P = P if Pc is None else Pc
+            else:  # the Riccati solution certifies the gain at the Jacobian it was computed at
+                Abar = Ac[None]
+        Ks.append(Kb)
+        Ps.append(P)
+        Lams.append(Abar - Kb[None] @ Cbar[None])
+        n_design += Abar.shape[0]
+    Kbar = np.array(Ks)
+    frozen = [_guarantees(L_, P_, Kbar[i : i + 1]) for i, (L_, P_) in enumerate(zip(Lams, Ps, strict=True))]
+    decay_c, radius_c = min(g.decay for g in frozen), max(g.radius for g in frozen)
+    if method == "lmi" and (decay_c < sigma - 1e-9 or (r is not None and radius_c > r + 1e-9)):
+        raise DesignError(
+            f"the solver succeeded, but the recomputed guarantees fail: decay {decay_c:.6g} "
+            f"(asked {sigma}), radius {radius_c:.6g} (asked {r}); try a larger `margin`"
+        )
+    sched = MultilinearScheduler(np.array(nodes), signals=[("u", 0), ("u", 1)]) if schedule == "u" else None
+    sampled = _sampled_decay(col, U, Cbar, Kbar, sched, region, xb, n_samples, seed)
+    guar = NonlinearGuarantees(
+        certified="points",
+        decay=float(decay_c),
+        radius=float(radius_c),
+        n_design_points=n_design,
+        sampled_decay=sampled,
+        gain_norm=float(max(np.linalg.norm(k, 2) for k in Kbar)),
+    )
+    requested = dict(
+        method=method, decay=sigma, radius=r, schedule=schedule, gain_bound=gain_bound, measured=C.argmax(1) + 1
+    )
+    if method == "riccati":
+        requested.update(noise=std, process=q)
+    return NonlinearObserver(
+        model=model,
+        E=E,
+        C=C,
+        U=U,
+        M=M,
+        K=Kbar[:, :n],
+        Phi=Kbar[:, n:],
+        P=Ps[len(Ps) // 2],
+        scheduler=sched,
+        region=region,
+        d_bounds=_dhat_bounds(region, dhat_bounds),
+        guarantees=guar,
+        requested=requested,
+        design_time=time.perf_counter() - t0,
+    )
+
+
+def _sampled_decay(
+    col: Column,
+    U: Array,
+    Cbar: Array,
+    Kbar: Array,
+    sched: MultilinearScheduler | None,
+    region: Region,
+    xb: Array,
+    n: int,
+    seed: int,
+) -> Array:
+    """``-max Re eig`` of the frozen error matrix at ``n`` points drawn uniformly in the region's
+    box of compositions, inputs and unknown inputs (with the gain scheduled there)."""
+    rng = np.random.default_rng(seed)
+    ub, db = np.asarray(region.u), np.asarray(region.d)
+    out: list[float] = []
+    tries = 0
+    while len(out) < n and tries < 100 * max(n, 1):
+        tries += 1
+        u, d = rng.uniform(ub[:, 0], ub[:, 1]), rng.uniform(db[:, 0], db[:, 1])
+        if not (u[0] < u[1] < u[0] + d[0]):
+            continue
+        x = rng.uniform(xb[:, 0], xb[:, 1])
+        w = sched.weights(u=u) if sched is not None else np.ones(1)
+        K = np.tensordot(w, Kbar, axes=1)
+        out.append(float(-np.linalg.eigvals(_augmented(col, U, x, u, d) - K @ Cbar).real.max()))
+    return np.array(out)
