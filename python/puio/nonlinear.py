@@ -117,7 +117,13 @@ class Region:
         return [(np.array(p[:2]), np.array(p[2:])) for p in itertools.product(*axes)]
 
     def steady_states(self, column: Column) -> tuple[list[tuple[Array, Array]], Array]:
-        """The feasible operating points and their steady states (one row each)."""
+        """The feasible operating points and their steady states (one row each).
+
+        Parameters
+        ----------
+        column : Column
+            The column whose steady states are computed.
+        """
         pts, xs = [], []
         for u, d in self.operating_points():
             try:
@@ -132,7 +138,15 @@ class Region:
 
     def composition_bounds(self, column: Column, steady: Array | None = None) -> Array:
         """``(N, 2)`` bounds of the tray compositions: ``x`` if given, else the steady states of
-        the grid widened by ``margin``, within [0, 1]."""
+        the grid widened by ``margin``, within [0, 1].
+
+        Parameters
+        ----------
+        column : Column
+            The column.
+        steady : ndarray, optional
+            Its steady states on the grid (computed if not given).
+        """
         if self.x is not None:
             x = np.asarray(self.x)
             if x.shape != (column.trays, 2):
@@ -510,7 +524,7 @@ def design_nonlinear_observer(
     for node in nodes:
         sel = [i for i, (u, _) in enumerate(pts) if node is None or np.allclose(u, node)]
         if not sel:
-            raise DesignError(f"no feasible operating point of the region at (L, V) = {tuple(node)}")
+            raise DesignError(f"no feasible operating point of the region at (L, V) = {node}")
         Abar = np.array([_augmented(col, U, xs[i], *pts[i]) for i in sel])
         where = "over the region" if node is None else f"at (L, V) = {tuple(float(v) for v in node)}"
         if method == "riccati":

@@ -14,7 +14,16 @@ from numpy.typing import NDArray
 from .polytopic import PolytopicSystem
 from .vle import ConstantVolatility, ModifiedRaoult
 
-__all__ = ["vle", "column_balances", "column_rhs", "rk4", "observer_rhs", "simulate_descriptor", "simulate_column"]
+__all__ = [
+    "vle",
+    "column_balances",
+    "column_rhs",
+    "rk4",
+    "observer_rhs",
+    "nonlinear_observer_rhs",
+    "simulate_descriptor",
+    "simulate_column",
+]
 
 Array = NDArray[np.float64]
 
@@ -179,6 +188,36 @@ def observer_rhs(obs, w: Array, z: Array, dhat: Array, u: Array, y: Array) -> tu
     return dz, dd
 
 
+def nonlinear_observer_rhs(obs, z: Array, dhat: Array, u: Array, y: Array) -> tuple[Array, Array]:
+    """``(z', dhat')`` of the nonlinear PI observer of a column (``puio.NonlinearObserver``), in numpy:
+    ``xhat = clip(z + M y)``, ``z' = U g(xhat, u, clip(dhat)) + K (y - C xhat)``,
+    ``dhat' = Phi (y - C xhat)`` held at the bounds of ``obs.d_bounds``.
+
+    Parameters
+    ----------
+    obs : NonlinearObserver
+        The observer (its column's VLE, feed tray and gains are read).
+    z, dhat : ndarray
+        Observer state.
+    u, y : ndarray
+        Known input and measurement.
+    """
+    col = obs.column
+    xhat = np.clip(z + obs.M @ y, 0.0, 1.0)
+    lo, hi = obs.d_bounds[:, 0], obs.d_bounds[:, 1]
+    w = np.ones(1) if obs.scheduler is None else obs.scheduler.weights(u=u)
+    K, Phi = np.tensordot(w, obs.K, 1), np.tensordot(w, obs.Phi, 1)
+    g = column_balances(xhat, vle(col.vle, xhat)[0], u, np.clip(dhat, lo, hi), col.feed_tray)
+    e = y - obs.C @ xhat
+    dd = Phi @ e
+    dd[((dhat >= hi) & (dd > 0)) | ((dhat <= lo) & (dd < 0))] = 0.0
+    return obs.U @ g + K @ e, dd
+
+
+def _is_nonlinear(observer) -> bool:
+    return hasattr(observer, "d_bounds")
+
+
 def _row(a: Array, step: int) -> Array:
     """The row of a signal held during step ``step`` (the last one past the end)."""
     return a[min(step, len(a) - 1)]
@@ -210,8 +249,11 @@ def _closed_loop(
             return dxp
         u, y = _row(u_rows, step), C @ x
         z, dhat = state[n_plant : n_plant + n_obs], state[n_plant + n_obs :]
-        w = np.ones(1) if observer.scheduler is None else observer.scheduler.weights(u=u, y=y)
-        dz, dd = observer_rhs(observer, w, z, dhat, u, y)
+        if _is_nonlinear(observer):
+            dz, dd = nonlinear_observer_rhs(observer, z, dhat, u, y)
+        else:
+            w = np.ones(1) if observer.scheduler is None else observer.scheduler.weights(u=u, y=y)
+            dz, dd = observer_rhs(observer, w, z, dhat, u, y)
         return np.concatenate([dxp, dz, dd])
 
     start = np.asarray(x0, float) if observer is None else np.concatenate([x0, s0])
@@ -220,6 +262,8 @@ def _closed_loop(
     out = {"x": x}
     if observer is not None:
         out["xhat"] = rec[:, n_plant : n_plant + n_obs] + (x @ C.T) @ observer.M.T
+        if _is_nonlinear(observer):
+            out["xhat"] = np.clip(out["xhat"], 0.0, 1.0)
         out["dhat"] = rec[:, n_plant + n_obs :]
     return out
 
@@ -323,7 +367,7 @@ def simulate_column(
         Known and unknown inputs, one row per step (held over it; the last row past the end).
     record_every : int
         Record every k-th step.
-    observer : PIObserver, optional
+    observer : PIObserver or NonlinearObserver, optional
         Runs alongside, on ``y = C x``.
     s0 : ndarray, optional
         The observer's start ``[z; dhat]``.

@@ -1,0 +1,143 @@
+"""The nonlinear PI observer: the compiled loop against the numpy reference, exactness on its own
+model, the certificate on the nonlinear plant, estimation of a feed pulse while the operating point
+moves, bounds, recorded data and refusals."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import puio
+from puio import reference
+from puio.reproduce import OWN_SCENARIO
+
+HOLDUPS = [0.073, 0.1, 0.69, 0.1, 189.4]
+BOX = dict(u=[(1.10, 1.25), (1.62, 1.76)], d=[(1.0, 1.0), (0.5, 0.5)])
+
+
+@pytest.fixture(scope="module")
+def column():
+    return puio.Column(5, 3, HOLDUPS, puio.ethanol_water())
+
+
+@pytest.fixture(scope="module")
+def observer(column):
+    return puio.design_observer(column.reduce(), region=puio.Region(**BOX), n_samples=200)
+
+
+def pulse(t):
+    return [1.0 + (0.08 if 120 <= t < 140 else 0.0), 0.5]
+
+
+def test_design_reports_what_it_certifies(observer):
+    g = observer.guarantees
+    assert g.certified == "points" and g.n_design_points == 9
+    assert observer.K.shape == (9, 5, 2) and observer.Phi.shape == (9, 2, 2)
+    assert observer.scheduler is not None and observer.scheduler.n_vertices == 9
+    # U E + M C = I, and the decay recomputed from the gains at each point is positive
+    assert np.allclose(observer.U @ observer.E + observer.M @ observer.C, np.eye(5))
+    assert g.decay > 0 and g.radius > 0 and g.sampled_decay.size == 200
+    # recompute the frozen error matrix at a design point: its eigenvalues have Re <= -decay
+    col = observer.column
+    u, d = np.array([1.10, 1.62]), np.array([1.0, 0.5])
+    lam = np.linalg.eigvals(observer.error_matrix(col.steady_state(u, d), u, d))
+    assert lam.real.max() <= -g.decay + 1e-9
+    assert "certified='points'" in repr(observer)
+
+
+def test_compiled_loop_matches_the_numpy_reference(column, observer):
+    """Column plant + nonlinear observer: Rust RK4 against the numpy RK4, input and pulse steps."""
+    dt, n = 0.02, 400
+    u_rows = np.array([[1.14, 1.655] if k < 200 else [1.21, 1.70] for k in range(n + 1)])
+    d_rows = np.array([[1.0, 0.5] if k < 100 else [1.05, 0.5] for k in range(n + 1)])
+    x0 = column.steady_state(u_rows[0], d_rows[0])
+    xhat0, dhat0 = np.clip(x0 + 0.01, 0, 1), np.array([0.98, 0.51])
+    res = puio.simulate(column, observer, t_end=n * dt, dt=dt, u=u_rows, d=d_rows, x0=x0, xhat0=xhat0, dhat0=dhat0)
+    z0 = xhat0 - observer.M @ (observer.C @ x0)
+    ref = reference.simulate_column(
+        column.vle, column.feed_tray, column.holdup, x0, dt, n, u_rows, d_rows, observer=observer, s0=np.r_[z0, dhat0]
+    )
+    assert np.abs(res.x - ref["x"]).max() < 1e-11
+    assert np.abs(res.xhat - ref["xhat"]).max() < 1e-10
+    assert np.abs(res.dhat - ref["dhat"]).max() < 1e-9
+
+
+def test_exact_on_its_own_model_while_the_operating_point_moves(column, observer):
+    """No model error: from the default start (the steady state consistent with y(0)) the error
+    stays at round-off while u moves over the box, for an observer of the reduced column on the
+    reduced plant and one of the full column on the full plant."""
+    full = puio.design_observer(column, region=puio.Region(**BOX), measured=[2, 4], n_samples=0)
+    for plant, obs in ((column.reduce(), observer), (column, full)):
+        res = puio.simulate(plant, obs, t_end=110.0, dt=0.01, u=OWN_SCENARIO.absolute, d=[1.0, 0.5], record_every=100)
+        assert np.abs(res.error).max() < 1e-10
+        assert np.abs(res.d_error).max() < 1e-9
+
+
+def test_feed_pulse_estimated_while_the_operating_point_moves(column, observer):
+    """The issue's target scenario: |F - Fhat| <= 0.008 after 30 min except 15 min after each edge,
+    and within 10 % of the pulse inside those 15 minutes past their first minutes."""
+    res = puio.simulate(
+        column.reduce(), observer, t_end=300.0, dt=0.01, u=OWN_SCENARIO.absolute, d=pulse, record_every=10
+    )
+    t, eF = res.t, np.abs(res.d_error[:, 0])
+    edges = ((t >= 120) & (t < 135)) | ((t >= 140) & (t < 155))
+    assert eF[(t >= 30) & ~edges].max() <= 0.008
+    assert eF[((t >= 130) & (t < 135)) | ((t >= 150) & (t < 155))].max() <= 0.008  # 10 % of the pulse
+    assert np.abs(res.d_error[:, 1]).max() < 0.005  # zF does not absorb the feed pulse
+    assert np.all((res.xhat >= 0) & (res.xhat <= 1))
+
+
+def test_lmi_gain_certificate_holds_on_the_nonlinear_plant(column):
+    """An LMI design at one operating point (decay 0.05): near that point the Lyapunov function
+    sqrt(xi^T P xi) of the augmented error decays at nearly the certified rate on the nonlinear
+    plant, from several starts (the certificate is local: second-order terms are small here)."""
+    u0, d0 = np.array([1.175, 1.69]), np.array([1.0, 0.5])
+    region = puio.Region(u=[(u0[0], u0[0]), (u0[1], u0[1])], d=[(1.0, 1.0), (0.5, 0.5)], grid=2)
+    obs = puio.design_observer(column.reduce(), region=region, method="lmi", decay=0.05, radius=20.0, n_samples=0)
+    assert obs.decay >= 0.05 - 1e-9
+    x0 = column.steady_state(u0, d0)
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        e0 = 2e-4 * rng.standard_normal(5)
+        res = puio.simulate(
+            column.reduce(),
+            obs,
+            t_end=60.0,
+            dt=0.01,
+            u=u0,
+            d=d0,
+            x0=x0,
+            xhat0=x0 - e0,
+            dhat0=d0 + [2e-4, -1e-4],
+            record_every=50,
+        )
+        xi = np.hstack([res.error, res.d_error])
+        v = np.sqrt(np.einsum("ti,ij,tj->t", xi, obs.P, xi))
+        assert np.all(v <= v[0] * np.exp(-0.045 * res.t) * (1 + 1e-3) + 1e-12)
+
+
+def test_estimates_stay_in_their_ranges_and_recorded_data_give_the_same_estimates(column, observer):
+    obs = dataclasses.replace(observer, d_bounds=np.array([[0.95, 1.05], [0.45, 0.55]]))
+    res = puio.simulate(
+        column, obs, t_end=50.0, dt=0.01, u=[1.175, 1.69], d=[1.2, 0.5], measurement="held", record_every=1
+    )
+    assert res.dhat[:, 0].max() <= 1.05 + 1e-6  # held at the bound (F is really 1.2)
+    assert np.all((res.xhat >= 0) & (res.xhat <= 1))
+    est = puio.estimate(obs, res.t, res.u, res.y)
+    assert np.array_equal(est.xhat, res.xhat) and np.array_equal(est.dhat, res.dhat)
+
+
+def test_bad_designs_and_runs_are_refused(column, observer):
+    red = column.reduce()
+    with pytest.raises(puio.ArgumentError, match="region"):
+        puio.design_observer(red, region=[(1, 2)])
+    with pytest.raises(puio.ArgumentError, match="method"):
+        puio.design_observer(red, region=puio.Region(**BOX), method="magic")
+    with pytest.raises(puio.ArgumentError, match="measured"):
+        puio.design_observer(column, region=puio.Region(**BOX))
+    with pytest.raises(puio.ArgumentError, match="`u`"):
+        puio.Region(u=[(1.2, 1.1), (1.6, 1.7)], d=BOX["d"])
+    with pytest.raises(puio.DesignError, match="decay"):
+        puio.design_observer(red, region=puio.Region(**BOX), method="lmi", decay=5.0, radius=2.0, n_samples=0)
+    with pytest.raises(puio.ArgumentError, match="column plant"):
+        puio.simulate(puio.examples.paper(), observer, t_end=1.0, dt=0.01, u=[0, 0], d=[0, 0])
