@@ -8,8 +8,8 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use puio::rk4::Signal;
 use puio::{
-    ClosedLoop, Column, ColumnModel, DescriptorModel, DescriptorPlant, ObserverShape, Ode, PiObserver,
-    PlantShape, PolytopicObserver, Rk4, Scheduler, Source, Vle,
+    ClosedLoop, Column, ColumnBalances, ColumnModel, DescriptorModel, DescriptorPlant, NonlinearObserver,
+    ObserverShape, Ode, PiObserver, PlantShape, PolytopicObserver, Rk4, Scheduler, Source, Vle,
 };
 use std::hint::black_box;
 
@@ -148,6 +148,80 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
+/// The nonlinear observer's fused step on the column: plant + observer per RK4 step, with five
+/// sensors (diagonal `U`, one entry per column of `M`, dense `K`), against the plant alone.
+fn nonlinear(c: &mut Criterion) {
+    let mut g = c.benchmark_group("column_with_nonlinear_observer");
+    for n in [41usize, 161] {
+        for (name, vle) in
+            [("alpha1.5", Vle::ConstantVolatility { alpha: 1.5 }), ("ethanol-water", Vle::ethanol_water())]
+        {
+            let col = Column::new(n, n / 2, &[0.5], vle).unwrap();
+            let meas = [1, n / 4, n / 2, 3 * n / 4, n - 2];
+            let p = meas.len();
+            let mut cm = vec![0.0; p * n];
+            let mut m = vec![0.0; n * p];
+            let mut u = vec![0.0; n * n];
+            for (k, &t) in meas.iter().enumerate() {
+                cm[k * n + t] = 1.0;
+                m[t * p + k] = 0.99;
+            }
+            for i in 0..n {
+                u[i * n + i] = if meas.contains(&i) { 0.02 } else { 2.0 };
+            }
+            let mut seed = 5u64;
+            let k = filled(n * p, &mut seed, 1.0);
+            let phi = filled(2 * p, &mut seed, 0.1);
+            let obs = NonlinearObserver::new(
+                ColumnBalances::new(col.clone()),
+                &u,
+                &m,
+                &k,
+                &phi,
+                &cm,
+                Scheduler::single(),
+                &[0.0, 0.0],
+                &[2.0, 1.0],
+            )
+            .unwrap();
+            let (uu, dd) = (Signal::constant(&[2.70629, 3.20629]), Signal::constant(&[1.0, 0.5]));
+            let mut lp = ClosedLoop::new(
+                ColumnModel::new(col.clone()),
+                Some(obs),
+                &cm,
+                uu.clone(),
+                dd.clone(),
+                None,
+                false,
+            )
+            .unwrap();
+            let mut x: Vec<f64> = (0..n).map(|i| 0.95 - 0.9 * i as f64 / n as f64).collect();
+            x.extend(x.clone());
+            x.extend([1.0, 0.5]);
+            let mut rk = Rk4::new(lp.dim());
+            g.bench_with_input(BenchmarkId::new(format!("{name}/plant_observer_rk4_step"), n), &n, |b, _| {
+                b.iter(|| rk.step(&mut lp, 0.0, 0, black_box(1e-3), &mut x).unwrap())
+            });
+            let mut alone = ClosedLoop::<_, PolytopicObserver>::new(
+                ColumnModel::new(col),
+                None,
+                &[],
+                uu,
+                dd,
+                None,
+                false,
+            )
+            .unwrap();
+            let mut xp: Vec<f64> = (0..n).map(|i| 0.95 - 0.9 * i as f64 / n as f64).collect();
+            let mut rk = Rk4::new(n);
+            g.bench_with_input(BenchmarkId::new(format!("{name}/plant_rk4_step"), n), &n, |b, _| {
+                b.iter(|| rk.step(&mut alone, 0.0, 0, black_box(1e-3), &mut xp).unwrap())
+            });
+        }
+    }
+    g.finish();
+}
+
 /// `p x n` selection of the trays 2..=p+1 (the measured trays).
 fn selection(n: usize, p: usize) -> Vec<f64> {
     let mut c = vec![0.0; p * n];
@@ -157,5 +231,5 @@ fn selection(n: usize, p: usize) -> Vec<f64> {
     c
 }
 
-criterion_group!(benches, bench);
+criterion_group!(benches, bench, nonlinear);
 criterion_main!(benches);

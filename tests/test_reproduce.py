@@ -20,7 +20,7 @@ def reproduced(tmp_path_factory):
 
 def test_reproduce_writes_every_figure(reproduced):
     out, m = reproduced
-    assert sorted(m["figures"]) == ["fig2", "fig3", "fig4", "fig5", "fig6", "fig7"]
+    assert sorted(m["figures"]) == ["fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "fig8"]
     for name in m["figures"].values():
         data = (out / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
@@ -45,6 +45,16 @@ def test_reproduce_metrics_are_recomputed_and_honest(reproduced):
     assert obs["observer"]["certified_decay"] >= 0.04
     # Measured at the grid centre: state RMS 1.2e-3 after 30 min, estimate back within 5% 44 min after the fall.
     assert obs["held_at_grid_centre"]["estimation"]["state_rms_after_transient"] < 5e-3
+    # the LPV observer's true feed-flow error with the operating point moving (measured: 1.955)
+    lpv_errors = obs["operating_point_changes"]["estimation"]["unknown_input_errors"]
+    assert lpv_errors["max_outside_edges"][0] > 0.5
+    # the nonlinear observer on the same nonlinear plant and scenario (Fig. 8): the target,
+    # |F - Fhat| <= 0.008 after 30 min outside the 15 minutes after each edge (measured: 0.0024)
+    nl = m["own_column_nonlinear_observer"]
+    errors = nl["estimation"]["unknown_input_errors"]
+    assert errors["max_outside_edges"][0] <= 0.008 and errors["max_10_to_15_min_after_edges"][0] <= 0.008
+    assert errors["max_outside_edges"][1] < 0.005  # zF
+    assert nl["certified"]["decay"] > 0 and 0 < nl["certified"]["sampled_stable_fraction"] <= 1
     assert m["total_run_time_s"] > 0
 
 

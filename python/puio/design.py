@@ -5,7 +5,7 @@ that runs the model itself (:func:`puio.nonlinear.design_nonlinear_observer`).""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, overload
 
 from .column import Column
 from .descriptor import DescriptorSystem
@@ -19,6 +19,10 @@ from .reduction import ReducedColumn
 __all__ = ["design_observer"]
 
 
+@overload
+def design_observer(system: DescriptorSystem | PolytopicSystem, **options: Any) -> PIObserver: ...
+@overload
+def design_observer(system: Column | ReducedColumn, **options: Any) -> NonlinearObserver: ...
 def design_observer(
     system: DescriptorSystem | PolytopicSystem | Column | ReducedColumn, **options: Any
 ) -> PIObserver | NonlinearObserver:

@@ -39,7 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 from . import _core
 from ._validate import as_array, integer, positive
 from .column import Column
-from .errors import ArgumentError, DesignError
+from .errors import ArgumentError, ConvergenceError, DesignError
 from .lmi import certify_decay, solve_observer_lmi
 from .observer import _guarantees, observer_gain_matrices
 from .polytopic import MultilinearScheduler, compiled_scheduler
@@ -308,11 +308,13 @@ class NonlinearObserver:
         r = residual(d)
         for _ in range(20):  # Gauss-Newton on d, kept in the region (a finite-difference Jacobian)
             h = 1e-6 * np.maximum(1.0, np.abs(d))
-            Jd = np.column_stack([(residual(d + h[j] * np.eye(d.size)[j]) - r) / h[j] for j in range(d.size)])
-            step = np.linalg.lstsq(Jd, -r, rcond=None)[0]
-            new = np.clip(d + step, lo, hi)
-            rn = residual(new)
-            if np.linalg.norm(rn) >= np.linalg.norm(r) and np.linalg.norm(new - d) < 1e-12:
+            try:
+                Jd = np.column_stack([(residual(d + h[j] * np.eye(d.size)[j]) - r) / h[j] for j in range(d.size)])
+                new = np.clip(d + np.linalg.lstsq(Jd, -r, rcond=None)[0], lo, hi)
+                rn = residual(new)
+            except ConvergenceError:  # a steady state out of reach: keep the best d so far
+                break
+            if np.linalg.norm(rn) >= np.linalg.norm(r):
                 break
             d, r = new, rn
             if np.linalg.norm(r) < 1e-12:
@@ -399,6 +401,7 @@ def design_nonlinear_observer(
     decay: float = 0.0,
     radius: float | None = None,
     noise: float | ArrayLike = 1e-3,
+    sample_time: float = 1.0,
     process: tuple[float, float, float] = (1e-6, 1e-2, 1e-4),
     measured: Sequence[int] | None = None,
     schedule: str | None = "u",
@@ -439,8 +442,12 @@ def design_nonlinear_observer(
     radius : float, optional
         ``"lmi"``: pole-disk radius (bounds the observer's speed, so RK4 steps stay large).
     noise : float or array_like
-        ``"riccati"``: standard deviation of the measurement noise, one value or one per output
-        (mole fraction).
+        ``"riccati"``: standard deviation of the measurement noise of one sample, one value or one
+        per output (mole fraction).
+    sample_time : float
+        ``"riccati"``: the sampling period of the measurements (min); the continuous-time
+        measurement-noise intensity is ``noise**2 * sample_time`` (what a discrete Kalman filter
+        sampling at that period assumes).
     process : (float, float, float)
         ``"riccati"``: intensities of the process noise on the states, of the random walk of
         ``F`` and of that of ``zF`` (per minute).
@@ -516,7 +523,8 @@ def design_nonlinear_observer(
         q = as_array("process", process, shape=(3,))
         if np.any(q < 0):
             raise ArgumentError(f"`process` intensities must be >= 0, got {q.tolist()}")
-        Q, R = np.diag(np.r_[np.full(n, q[0]), q[1:]]), np.diag(std**2)
+        h = positive("sample_time", sample_time)
+        Q, R = np.diag(np.r_[np.full(n, q[0]), q[1:]]), np.diag(std**2 * h)
     lv = [np.unique([u[0] for u, _ in pts]), np.unique([u[1] for u, _ in pts])]
     nodes = [np.array(v) for v in itertools.product(*lv)] if schedule == "u" else [None]
     d_mid = np.asarray(region.d, dtype=float).mean(axis=1)
@@ -584,7 +592,7 @@ def design_nonlinear_observer(
         method=method, decay=sigma, radius=r, schedule=schedule, gain_bound=gain_bound, measured=C.argmax(1) + 1
     )
     if method == "riccati":
-        requested.update(noise=std, process=q)
+        requested.update(noise=std, sample_time=h, process=q)
     return NonlinearObserver(
         model=model,
         E=E,

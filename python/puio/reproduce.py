@@ -27,8 +27,10 @@ from . import examples as ex
 from . import plots
 from .column import Column
 from .compare import compare_models
+from .design import design_observer
 from .errors import ArgumentError
-from .observer import PIObserver, design_observer
+from .nonlinear import Region
+from .observer import PIObserver
 from .result import SimulationResult
 from .simulate import simulate
 from .vle import ethanol_water
@@ -45,6 +47,8 @@ OWN_SCENARIO = ex.PaperScenario(levels=((1.14, 1.655), (1.21, 1.655), (1.21, 1.7
 OWN_CENTRE = (1.175, 1.69)
 PAPER_DESIGN: dict[str, Any] = dict(decay=0.2, radius=30.0)
 OWN_DESIGN: dict[str, Any] = dict(decay=0.04, radius=20.0)
+#: The nonlinear observer of Fig. 8 (Kalman gains; ``design_observer`` on the reduced column).
+NONLINEAR_DESIGN: dict[str, Any] = dict(method="riccati", noise=1e-3, process=(1e-6, 1e-2, 1e-4))
 STATE_NAMES = ["x1 condenser", "x2", "x3 feed tray", "x4", "x5 reboiler"]
 
 
@@ -93,9 +97,33 @@ def _estimation_metrics(res: SimulationResult, pulse: ex.PaperPulse, transient: 
         transient_min=transient,
         unknown_input_rms_after_transient=float(np.sqrt(np.mean(de[after] ** 2))),
         unknown_input_peak_estimate=float(res.dhat[:, 0].max()),
+        unknown_input_errors=_unknown_input_errors(res, pulse, transient),
         unknown_input_settling_after_rise=_settling_time(res.t, de, tol, pulse.start, pulse.end),
         unknown_input_settling_after_fall=_settling_time(res.t, de, tol, pulse.end),
         unknown_input_tolerance=tol,
+    )
+
+
+def _unknown_input_errors(
+    res: SimulationResult, pulse: ex.PaperPulse, transient: float, window: float = 15.0
+) -> dict[str, Any]:
+    """True errors ``|dhat_j - d_j|`` of every unknown input after the start-up ``transient``: the
+    largest outside the ``window`` minutes after each pulse edge, and inside those windows past
+    their first 10 minutes (the pulse should be reconstructed by then)."""
+    if res.d is None or res.dhat is None:
+        raise ArgumentError("unknown-input errors need a run with known unknown inputs and an observer")
+    t, err = res.t, np.abs(res.dhat - res.d)
+    win = np.zeros(t.size, bool)
+    late = np.zeros(t.size, bool)
+    for e in (pulse.start, pulse.end):
+        win |= (t >= e) & (t < e + window)
+        late |= (t >= e + 10.0) & (t < e + window)
+    after = t >= transient
+    return dict(
+        max_outside_edges=[float(v) for v in err[after & ~win].max(axis=0)],
+        max_10_to_15_min_after_edges=[float(v) for v in err[late].max(axis=0)],
+        window_min=window,
+        transient_min=transient,
     )
 
 
@@ -258,6 +286,64 @@ def reproduce(out: str | Path = "puio-reproduce", *, dt: float = 0.01, verbose: 
     )
     metrics["figures"]["fig7"] = _save(fig, out / "fig7_nonlinear_plant_observer.png")
     say("own column: fig 7 done")
+
+    # --- the nonlinear observer on the nonlinear column, operating point moving: Fig. 8 ------
+    region = Region(u=[(OWN_BOX[0][0], OWN_BOX[0][-1]), (OWN_BOX[1][0], OWN_BOX[1][-1])], d=[d0[:1] * 2, d0[1:] * 2])
+    nl_obs = design_observer(red, region=region, **NONLINEAR_DESIGN)
+    say(f"own column: designed {nl_obs}")
+    r8 = simulate(
+        col,
+        nl_obs,
+        t_end=OWN_SCENARIO.t_end,
+        dt=dt,
+        u=OWN_SCENARIO.absolute,
+        d=lambda t: [d0[0] + pulse(t), d0[1]],
+        record_every=k,
+    )
+    if r8.d is None or r8.dhat is None or runs["operating_point_changes"][0].dhat is None:
+        raise ArgumentError("the observer runs recorded no unknown inputs")  # a plant run with an observer does
+    dev8 = dataclasses.replace(r8, d=r8.d - np.array(d0), dhat=r8.dhat - np.array(d0))
+    lpv_run = runs["operating_point_changes"][0]
+    lpv_dhat = np.asarray(lpv_run.dhat)
+    g = nl_obs.guarantees
+    metrics["own_column_nonlinear_observer"] = dict(
+        plant="puio 5-tray ethanol-water column (the full nonlinear column)",
+        observer="nonlinear PI observer running the reduced column model, Kalman (Riccati) gains at the steady "
+        f"states of a {region.grid}x{region.grid} (L, V) grid, scheduled over (L, V)",
+        design=dict(NONLINEAR_DESIGN, design_time_s=nl_obs.design_time),
+        certified=dict(
+            what=f"frozen error dynamics at {g.n_design_points} steady-state Jacobians, each with its own P",
+            decay=g.decay,
+            radius=g.radius,
+            sampled_jacobians=int(g.sampled_decay.size),
+            sampled_stable_fraction=g.sampled_fraction,
+            gain_norm=g.gain_norm,
+        ),
+        start="the steady state consistent with y(0) and u(0) (the default)",
+        simulation=dict(dt=dt, steps=r8.info["n_steps"], run_time_s=r8.info["run_time"]),
+        estimation=_estimation_metrics(dev8, pulse, transient=30.0),
+    )
+    fig, axs = plt.subplots(4, 1, sharex=True, figsize=(7.5, 9.0))
+    plots.inputs(r8, ax=axs[:2], names=["L (reflux)", "V (boil-up)"])
+    axs = axs[1:]
+    axs[1].plot(r8.t, r8.d[:, 0], "k-", lw=1.4, label="F (true)")
+    axs[1].plot(r8.t, r8.dhat[:, 0], "b--", lw=1.2, label="F̂ nonlinear observer")
+    axs[1].plot(lpv_run.t, lpv_dhat[:, 0], "r:", lw=1.0, label="F̂ LPV observer (paper's method)")
+    axs[1].set_ylim(0.85, 1.25)
+    axs[1].set_ylabel("F [kmol/min]")
+    axs[1].legend(fontsize=8, loc="upper left")
+    axs[2].semilogy(r8.t, np.maximum(np.abs(r8.d_error[:, 0]), 1e-8), "b-", lw=1.0, label="|F - F̂| nonlinear")
+    axs[2].semilogy(lpv_run.t, np.maximum(np.abs(lpv_run.d_error[:, 0]), 1e-8), "r:", lw=1.0, label="|F - F̂| LPV")
+    axs[2].axhline(0.1 * pulse.magnitude, color="k", lw=0.6, ls="--", label="10 % of the pulse")
+    axs[2].set_ylabel("|F - F̂|")
+    axs[2].set_xlabel("time [min]")
+    axs[2].legend(fontsize=8, loc="lower right")
+    for a in axs:
+        a.grid(alpha=0.3)
+    axs[0].set_xlabel("")
+    fig.suptitle("Fig. 8 - nonlinear column, operating point moving: nonlinear vs LPV observer", fontsize=10)
+    metrics["figures"]["fig8"] = _save(fig, out / "fig8_nonlinear_observer.png")
+    say("own column: fig 8 done")
 
     metrics["total_run_time_s"] = time.perf_counter() - t_all
     with open(out / "metrics.json", "w", encoding="utf-8") as fh:

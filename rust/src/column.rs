@@ -186,30 +186,62 @@ impl Column {
     /// that the loop bodies carry no branches.
     #[inline]
     pub fn rhs(&self, x: &[f64], u: &[f64], d: &[f64], prof: &mut VleProfile, out: &mut [f64]) -> Result<()> {
-        let n = self.n;
+        self.equilibrium(x, prof)?;
+        self.sections::<true>(x, &prof.y, u, d, out);
+        Ok(())
+    }
+
+    /// The balances `g(x, u, d)` (what [`Column::rhs`] divides by the holdups), by the same fast
+    /// path: the nonlinear observer's predictor.
+    #[inline]
+    pub fn balances_at(
+        &self,
+        x: &[f64],
+        u: &[f64],
+        d: &[f64],
+        prof: &mut VleProfile,
+        out: &mut [f64],
+    ) -> Result<()> {
+        self.equilibrium(x, prof)?;
+        self.sections::<false>(x, &prof.y, u, d, out);
+        Ok(())
+    }
+
+    /// The equilibrium vapour `prof.y` at `x`: with constant volatility only `y` (no slopes, no
+    /// temperatures), otherwise the full VLE profile.
+    #[inline]
+    fn equilibrium(&self, x: &[f64], prof: &mut VleProfile) -> Result<()> {
         if let Vle::ConstantVolatility { alpha } = self.vle {
             let am1 = alpha - 1.0;
-            for (yp, xp) in prof.y.iter_mut().zip(&x[..n]) {
+            for (yp, xp) in prof.y.iter_mut().zip(&x[..self.n]) {
                 let xc = xp.clamp(0.0, 1.0);
                 *yp = alpha * xc / (1.0 + am1 * xc);
             }
+            Ok(())
         } else {
-            self.vle_profile(x, prof)?;
+            self.vle_profile(x, prof)
         }
-        let (x, y, out, m) = (&x[..n], &prof.y[..n], &mut out[..n], &self.holdup[..n]);
+    }
+
+    /// The balances section by section (rectifying, feed, stripping), divided by the holdups when
+    /// `DIVIDE`: loop bodies without branches.
+    #[inline]
+    fn sections<const DIVIDE: bool>(&self, x: &[f64], y: &[f64], u: &[f64], d: &[f64], out: &mut [f64]) {
+        let n = self.n;
+        let (x, y, out, m) = (&x[..n], &y[..n], &mut out[..n], &self.holdup[..n]);
+        let scale = |p: usize, g: f64| if DIVIDE { g / m[p] } else { g };
         let (l, v, f, zf) = (u[0], u[1], d[0], d[1]);
         let lf = l + f;
         let fd = self.feed;
-        out[0] = v * (y[1] - x[0]) / m[0];
+        out[0] = scale(0, v * (y[1] - x[0]));
         for p in 1..fd {
-            out[p] = (v * (y[p + 1] - y[p]) + l * (x[p - 1] - x[p])) / m[p];
+            out[p] = scale(p, v * (y[p + 1] - y[p]) + l * (x[p - 1] - x[p]));
         }
-        out[fd] = (v * (y[fd + 1] - y[fd]) + l * x[fd - 1] - lf * x[fd] + f * zf) / m[fd];
+        out[fd] = scale(fd, v * (y[fd + 1] - y[fd]) + l * x[fd - 1] - lf * x[fd] + f * zf);
         for p in fd + 1..n - 1 {
-            out[p] = (v * (y[p + 1] - y[p]) + lf * (x[p - 1] - x[p])) / m[p];
+            out[p] = scale(p, v * (y[p + 1] - y[p]) + lf * (x[p - 1] - x[p]));
         }
-        out[n - 1] = (lf * x[n - 2] - (lf - v) * x[n - 1] - v * y[n - 1]) / m[n - 1];
-        Ok(())
+        out[n - 1] = scale(n - 1, lf * x[n - 2] - (lf - v) * x[n - 1] - v * y[n - 1]);
     }
 
     /// Jacobian of the balances `d g / d x` (tridiagonal) from a filled VLE profile.

@@ -14,6 +14,7 @@
 //! weights of a [`Scheduler`] on `(u, y)`.
 
 use nalgebra::{DMatrix, DVector, DVectorView, DVectorViewMut};
+use nalgebra_sparse::CsrMatrix;
 
 use crate::column::{Column, VleProfile};
 use crate::error::{check_finite, Error, Result};
@@ -56,12 +57,58 @@ impl Balances for ColumnBalances {
     }
     #[inline]
     fn balances(&mut self, x: &[f64], u: &[f64], d: &[f64], out: &mut [f64]) -> Result<()> {
-        self.col.vle_profile(x, &mut self.prof)?;
-        self.col.balances(x, &self.prof.y, u, d, out);
-        Ok(())
+        self.col.balances_at(x, u, d, &mut self.prof, out)
     }
     fn state_bounds(&self) -> (f64, f64) {
         (0.0, 1.0)
+    }
+}
+
+/// A matrix applied as `y = beta y + alpha A x`: sparse (CSR, nalgebra-sparse) when at most a
+/// quarter of its entries are nonzero, as `U` (diagonal for a column) and `M` (one entry per
+/// measured tray) are; dense otherwise.
+#[derive(Debug, Clone)]
+enum Map {
+    Sparse(CsrMatrix<f64>),
+    Dense(DMatrix<f64>),
+}
+
+impl Map {
+    fn new(rows: usize, cols: usize, row_major: &[f64]) -> Self {
+        let dense = DMatrix::from_row_slice(rows, cols, row_major);
+        let nnz = row_major.iter().filter(|v| **v != 0.0).count();
+        if 4 * nnz <= rows * cols {
+            Map::Sparse(CsrMatrix::from(&dense))
+        } else {
+            Map::Dense(dense)
+        }
+    }
+    fn ncols(&self) -> usize {
+        match self {
+            Map::Sparse(a) => a.ncols(),
+            Map::Dense(a) => a.ncols(),
+        }
+    }
+    #[inline]
+    fn apply(&self, beta: f64, y: &mut [f64], alpha: f64, x: &[f64]) {
+        match self {
+            Map::Sparse(a) => {
+                // the CSR arrays of nalgebra-sparse walked row by row: with its generic
+                // `spmm_csr_dense` the 41-tray fused step took 2.15 instead of 1.84 us (bench `observer`)
+                let (offsets, cols, vals) = (a.row_offsets(), a.col_indices(), a.values());
+                for (i, yi) in y.iter_mut().enumerate() {
+                    let mut acc = 0.0;
+                    for k in offsets[i]..offsets[i + 1] {
+                        acc += vals[k] * x[cols[k]];
+                    }
+                    *yi = if beta == 0.0 { alpha * acc } else { beta * *yi + alpha * acc };
+                }
+            }
+            Map::Dense(a) => {
+                let (n, m) = (y.len(), x.len());
+                DVectorViewMut::from_slice(y, n).gemv(alpha, a, &DVectorView::from_slice(x, m), beta)
+            }
+        }
     }
 }
 
@@ -69,8 +116,9 @@ impl Balances for ColumnBalances {
 #[derive(Debug, Clone)]
 pub struct NonlinearObserver<B: Balances> {
     model: B,
-    u: DMatrix<f64>,
-    m: DMatrix<f64>,
+    n: usize,
+    u: Map,
+    m: Map,
     /// Per vertex of the gain schedule: `K_i` (n x p) and `Phi_i` (l x p).
     k: Vec<DMatrix<f64>>,
     phi: Vec<DMatrix<f64>>,
@@ -133,8 +181,9 @@ impl<B: Balances> NonlinearObserver<B> {
         sched.check_signals(nu, p)?;
         Ok(NonlinearObserver {
             model,
-            u: DMatrix::from_row_slice(n, n, u),
-            m: DMatrix::from_row_slice(n, p, m),
+            n,
+            u: Map::new(n, n, u),
+            m: Map::new(n, p, m),
             k: (0..j).map(|i| DMatrix::from_row_slice(n, p, &k[i * n * p..(i + 1) * n * p])).collect(),
             phi: (0..j).map(|i| DMatrix::from_row_slice(l, p, &phi[i * l * p..(i + 1) * l * p])).collect(),
             c: out,
@@ -157,9 +206,8 @@ impl<B: Balances> NonlinearObserver<B> {
     /// `xhat = clip(z + M y)` into `self.xhat` and the weights at `(u, y)` into `self.wt`.
     #[inline]
     fn estimate_into(&mut self, z: &[f64], u: &[f64], y: &[f64]) {
-        let p = self.m.ncols();
         self.xhat.copy_from_slice(z);
-        self.xhat.gemv(1.0, &self.m, &DVectorView::from_slice(y, p), 1.0);
+        self.m.apply(1.0, self.xhat.as_mut_slice(), 1.0, y);
         let (lo, hi) = self.model.state_bounds();
         self.xhat.apply(|v| *v = v.clamp(lo, hi));
         self.sched.weights(u, y, &mut self.wt);
@@ -184,21 +232,18 @@ impl<B: Balances> NonlinearObserver<B> {
 
 impl<B: Balances> Observer for NonlinearObserver<B> {
     fn shape(&self) -> ObserverShape {
-        let n = self.u.nrows();
         let (nu, l) = self.model.input_widths();
-        ObserverShape { n, nu, p: self.m.ncols(), l, j: self.wt.len() }
+        ObserverShape { n: self.n, nu, p: self.m.ncols(), l, j: self.wt.len() }
     }
 
     fn z_of(&self, xhat0: &[f64], y0: &[f64], z: &mut [f64]) {
-        let (n, p) = self.m.shape();
-        let mut z = DVectorViewMut::from_slice(z, n);
         z.copy_from_slice(xhat0);
-        z.gemv(-1.0, &self.m, &DVectorView::from_slice(y0, p), 1.0);
+        self.m.apply(1.0, z, -1.0, y0);
     }
 
     #[inline]
     fn derivative(&mut self, s: &[f64], u: &[f64], y: &[f64], ds: &mut [f64]) -> Result<()> {
-        let n = self.u.nrows();
+        let n = self.n;
         let (z, dhat) = s.split_at(n);
         let (dz, ddhat) = ds.split_at_mut(n);
         self.estimate_into(z, u, y);
@@ -211,9 +256,8 @@ impl<B: Balances> Observer for NonlinearObserver<B> {
         for ((e, yk), cx) in self.innovation.iter_mut().zip(y).zip(&self.cx) {
             *e = yk - cx;
         }
-        let mut dz = DVectorViewMut::from_slice(dz, n);
-        dz.gemv(1.0, &self.u, &self.g, 0.0);
-        dz.gemv(1.0, &self.k_blend, &self.innovation, 1.0);
+        self.u.apply(0.0, dz, 1.0, self.g.as_slice());
+        DVectorViewMut::from_slice(dz, n).gemv(1.0, &self.k_blend, &self.innovation, 1.0);
         let l = ddhat.len();
         DVectorViewMut::from_slice(ddhat, l).gemv(1.0, &self.phi_blend, &self.innovation, 0.0);
         // anti-windup: an estimate at a bound does not move past it
@@ -226,7 +270,7 @@ impl<B: Balances> Observer for NonlinearObserver<B> {
     }
 
     fn estimate(&mut self, s: &[f64], u: &[f64], y: &[f64]) -> (&[f64], &[f64]) {
-        let n = self.u.nrows();
+        let n = self.n;
         self.estimate_into(&s[..n], u, y);
         (self.xhat.as_slice(), &self.wt)
     }
