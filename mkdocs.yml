@@ -15,6 +15,7 @@ nav:
       - The paper, step by step: paper.md
       - Building a column model: column.md
       - Designing an observer: observer.md
+      - Estimating a nonlinear column: nonlinear-observer.md
       - Running on recorded data: recorded-data.md
       - Scaling and batches: scaling.md
   - API reference:

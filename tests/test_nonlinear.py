@@ -141,3 +141,107 @@ def test_bad_designs_and_runs_are_refused(column, observer):
         puio.design_observer(red, region=puio.Region(**BOX), method="lmi", decay=5.0, radius=2.0, n_samples=0)
     with pytest.raises(puio.ArgumentError, match="column plant"):
         puio.simulate(puio.examples.paper(), observer, t_end=1.0, dt=0.01, u=[0, 0], d=[0, 0])
+
+
+def test_the_numpy_ekf_peer_tracks_a_feed_step(column):
+    """The augmented EKF of the benchmark (puio.reference) is a working peer: on the full column it
+    follows a +5 % feed step from the measurements of trays 2 and 4, as the nonlinear observer does."""
+    u0 = [1.175, 1.69]
+    step = lambda t: [1.0 if t < 5 else 1.05, 0.5]  # noqa: E731
+    obs = puio.design_observer(column, region=puio.Region(**BOX), measured=[2, 4], sample_time=0.05, n_samples=0)
+    res = puio.simulate(column, obs, t_end=60.0, dt=0.05, u=u0, d=step, measurement="held")
+    ekf = reference.augmented_ekf(
+        column.vle,
+        column.feed_tray,
+        column.holdup,
+        obs.C,
+        res.t,
+        res.u,
+        res.y,
+        res.x[0],
+        np.array([1.0, 0.5]),
+        P0=np.diag([1e-4] * 5 + [1e-2, 1e-4]),
+        Q=np.diag([1e-6] * 5 + [1e-2, 1e-4]),
+        R=1e-6 * np.eye(2),
+    )
+    assert abs(ekf["dhat"][-1, 0] - 1.05) < 5e-3 and abs(res.dhat[-1, 0] - 1.05) < 5e-3
+    assert abs(ekf["dhat"][0, 0] - 1.0) < 1e-6  # it starts where it was told to
+    # the analytic Jacobian of the reference agrees with finite differences of its right-hand side
+    x, d = res.x[-1], np.array([1.05, 0.5])
+    Jx, Jd = reference.column_jacobians(column.vle, column.feed_tray, column.holdup, x, np.array(u0), d)
+    h = 1e-7
+    f0 = reference.column_rhs(column.vle, column.feed_tray, column.holdup, x, np.array(u0), d)
+    fd = np.column_stack(
+        [
+            (reference.column_rhs(column.vle, column.feed_tray, column.holdup, x + h * e, np.array(u0), d) - f0) / h
+            for e in np.eye(5)
+        ]
+    )
+    assert np.abs(fd - Jx).max() < 1e-4 * max(1.0, np.abs(Jx).max())
+    fdd = np.column_stack(
+        [
+            (reference.column_rhs(column.vle, column.feed_tray, column.holdup, x, np.array(u0), d + h * e) - f0) / h
+            for e in np.eye(2)
+        ]
+    )
+    assert np.abs(fdd - Jd).max() < 1e-4 * max(1.0, np.abs(Jd).max())
+
+
+def test_region_certificate_holds_along_nonlinear_trajectories(column):
+    """certify='region': one P over a polytope that holds every Jacobian of a small region. Then the
+    Lyapunov decay holds at every sampled Jacobian of the region, and sqrt(xi^T P xi) of the
+    augmented error decays at the certified rate on the nonlinear plant, from errors far larger than
+    the linearisation of the points design allows, while the inputs move inside the region."""
+    w = 0.005
+    region = puio.Region(u=[(1.175 - w, 1.175 + w), (1.69 - w, 1.69 + w)], d=[(1.0, 1.0), (0.5, 0.5)], margin=0.005)
+    dhat_bounds = [(0.95, 1.05), (0.45, 0.55)]
+    obs = puio.design_observer(
+        column.reduce(),
+        region=region,
+        method="lmi",
+        certify="region",
+        schedule=None,
+        decay=0.01,
+        radius=30.0,
+        n_samples=500,
+        dhat_bounds=dhat_bounds,
+    )
+    g = obs.guarantees
+    assert g.certified == "region" and g.decay == 0.01
+    assert g.sampled_decay.min() >= 0.01 - 1e-6
+    u = lambda t: [1.175 + w * np.sin(t / 7), 1.69 - w * np.cos(t / 11)]  # noqa: E731
+    x0 = column.steady_state(u(0.0), [1.0, 0.5])
+    res = puio.simulate(
+        column.reduce(),
+        obs,
+        t_end=120.0,
+        dt=0.01,
+        u=u,
+        d=[1.0, 0.5],
+        x0=x0,
+        xhat0=x0 + 0.003 * np.r_[1, -1, 1, -1, 1],
+        dhat0=[1.03, 0.52],
+        record_every=20,
+    )
+    lo, hi = obs.region.composition_bounds(column)[:, 0], obs.region.composition_bounds(column)[:, 1]
+    assert np.all((res.x >= lo) & (res.x <= hi)) and np.all((res.xhat >= lo) & (res.xhat <= hi))  # stays in it
+    xi = np.hstack([res.error, res.d_error])
+    v = np.sqrt(np.einsum("ti,ij,tj->t", xi, obs.P, xi))
+    assert np.all(v <= v[0] * np.exp(-0.01 * res.t) * (1 + 1e-6))
+    assert v[-1] < 0.5 * v[0]
+
+
+def test_region_certificate_is_refused_for_the_wide_box(column):
+    with pytest.raises(puio.DesignError, match="smaller region"):
+        puio.design_observer(
+            column.reduce(),
+            region=puio.Region(**BOX),
+            method="lmi",
+            certify="region",
+            schedule=None,
+            decay=0.005,
+            radius=30.0,
+            n_samples=0,
+        )
+    with pytest.raises(puio.ArgumentError, match="method='lmi'"):
+        puio.design_observer(column.reduce(), region=puio.Region(**BOX), certify="region")

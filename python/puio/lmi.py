@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 if TYPE_CHECKING:
     import cvxpy as cp
 
-__all__ = ["LmiResult", "solve_observer_lmi"]
+__all__ = ["LmiResult", "solve_observer_lmi", "solve_region_lmi", "certify_decay"]
 
 Array = NDArray[np.float64]
 
@@ -142,3 +142,61 @@ def certify_decay(
         else:
             lo, best = mid, P
     return lo, best
+
+
+def solve_region_lmi(
+    A0: Array,
+    B: Array,
+    Cd: Array,
+    Cbar: Array,
+    *,
+    decay: float,
+    radius: float | None = None,
+    margin: float = 1e-6,
+    solver: str = "CLARABEL",
+    solver_options: dict | None = None,
+) -> LmiResult:
+    """One gain ``Kbar = P^-1 W`` and one ``P >= I`` for every matrix ``A0_v + B_v D Cd`` with
+    ``D = diag(delta)``, ``|delta_i| <= 1`` (the S-procedure with a diagonal multiplier per vertex):
+
+    * decay: ``[[Psi_v + Cd^T S_v Cd, P B_v], [B_v^T P, -S_v]] <= -margin I`` with
+      ``Psi_v = A0_v^T P + P A0_v - Cbar^T W^T - W Cbar + 2 sigma P``, ``S_v`` diagonal ``>= 0``;
+    * disk of ``radius``: ``[[M_v + Y^T T_v Y, X_v], [X_v^T, -T_v]] <= -margin I`` with
+      ``M_v = [[-r P, P A0_v - W Cbar], [*, -r P]]``, ``X_v = [P B_v; 0]``, ``Y = [0, Cd]``.
+
+    Both bound the uncertain term through ``D S D <= S`` (diagonal ``S``, ``|delta_i| <= 1``), so the
+    certificate holds at every point of the box of ``delta``, at every vertex ``v``.
+    """
+    import cvxpy as cp  # here, not at the top: importing cvxpy takes over a second
+
+    nv, na, _ = A0.shape
+    m = Cd.shape[0]
+    p = Cbar.shape[0]
+    P = cp.Variable((na, na), symmetric=True)
+    W = cp.Variable((na, p))
+    eye = np.eye(na)
+    cons = [P >> eye]
+    for v in range(nv):
+        S = cp.Variable(m, nonneg=True)
+        PA = P @ A0[v] - W @ Cbar
+        Psi = PA + PA.T + 2 * decay * P + Cd.T @ cp.diag(S) @ Cd
+        PB = P @ B[v]
+        cons.append(_sym(cp.bmat([[Psi, PB], [PB.T, -cp.diag(S)]])) << -margin * np.eye(na + m))
+        if radius is not None:
+            T = cp.Variable(m, nonneg=True)
+            Y = np.hstack([np.zeros((m, na)), Cd])
+            M0 = cp.bmat([[-radius * P, PA], [PA.T, -radius * P]]) + Y.T @ cp.diag(T) @ Y
+            X = cp.vstack([PB, np.zeros((na, m))])
+            cons.append(_sym(cp.bmat([[M0, X], [X.T, -cp.diag(T)]])) << -margin * np.eye(2 * na + m))
+    prob = cp.Problem(cp.Minimize(cp.trace(P) / na), cons)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            prob.solve(solver=solver, **(solver_options or {}))
+    except (cp.error.SolverError, ValueError) as exc:
+        return LmiResult(f"solver error: {exc}", None, None, 0.0)
+    t = float(prob.solver_stats.solve_time or 0.0) if prob.solver_stats else 0.0
+    if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or P.value is None or W.value is None:
+        return LmiResult(str(prob.status), None, None, t)
+    Pv = 0.5 * (P.value + P.value.T)
+    return LmiResult(str(prob.status), Pv, np.linalg.solve(Pv, np.asarray(W.value))[None], t)

@@ -11,13 +11,18 @@ aggregated holdups of a reduced one, zero on its algebraic trays) and ``U E + M 
 ``(e, eps) = (x - xhat, d - dhat)`` obeys, by the mean value theorem row by row,
 ``(e, eps)' = (Abar(zeta) - Kbar Cbar) (e, eps)`` with ``Abar = [[U J_x, U J_d], [0, 0]]`` at points
 ``zeta`` between the state and its estimate: a linear system whose matrices are Jacobians of the
-model. The gains ``Kbar = [K; Phi]`` are computed at the Jacobians of the steady states of a
-grid over the region (by the Kalman-filter Riccati equation, or by LMI (24) with the disk) and
-scheduled over the known inputs ``(L, V)``; the certificate (a Lyapunov matrix per grid point) holds
-for the frozen error dynamics at those points, and the guarantees also report the frozen decay at
-Jacobians sampled across the region's box of states and inputs. A certificate for every trajectory
-in the region (a polytope of Jacobians with one common Lyapunov matrix) is not offered: on the
-reproduce column it is infeasible even at low decay rates (the VLE slopes swing too much).
+model. Two designs, saying what each certifies:
+
+* ``certify="points"`` (default): gains computed at the Jacobians of the steady states of a grid
+  over the region (by the Kalman-filter Riccati equation, or by LMI (24) with the disk), scheduled
+  over the known inputs ``(L, V)``; a Lyapunov matrix per grid point certifies the frozen error
+  dynamics there, and the guarantees also report the frozen decay at Jacobians sampled across the
+  region's box of states and inputs.
+* ``certify="region"``: one gain and one Lyapunov matrix over a polytope that contains every
+  Jacobian of the region (vertices in the flows, the S-procedure with a diagonal multiplier over
+  the per-tray VLE slopes and composition terms): certified for every trajectory that stays in the
+  region. Feasible for small regions and low decay rates; on the reproduce box it is not (the VLE
+  slopes swing too much), and the error says so.
 
 Unlike the polytopic LPV observer (the paper's method), the nonlinear observer has no model error
 on the nonlinear plant: the PI observer reads any model error as unknown input, so on a nonlinear
@@ -40,7 +45,7 @@ from . import _core
 from ._validate import as_array, integer, positive
 from .column import Column
 from .errors import ArgumentError, ConvergenceError, DesignError
-from .lmi import certify_decay, solve_observer_lmi
+from .lmi import certify_decay, solve_observer_lmi, solve_region_lmi
 from .observer import _guarantees, observer_gain_matrices
 from .polytopic import MultilinearScheduler, compiled_scheduler
 from .reduction import ReducedColumn
@@ -409,7 +414,8 @@ def design_nonlinear_observer(
     gain_bound: float | None = None,
     n_samples: int = 2000,
     seed: int = 0,
-    certify: bool = False,
+    certify: str = "points",
+    search_p: bool = False,
     margin: float = 1e-6,
     solver: str = "CLARABEL",
     solver_options: dict | None = None,
@@ -464,7 +470,14 @@ def design_nonlinear_observer(
         Jacobians sampled across the region to report the frozen decay there.
     seed : int
         Seed of those samples.
-    certify : bool
+    certify : {"points", "region"}
+        ``"points"``: the gains are certified at the steady states of the region's grid (frozen).
+        ``"region"``: one gain by LMI (``method="lmi"``, ``schedule=None``) with one Lyapunov matrix
+        over a polytope that contains every Jacobian of the region (vertices in the flows ``L``,
+        ``V``, ``F``; the S-procedure with a diagonal multiplier over the VLE slopes of the trays
+        and the composition-dependent column of ``J_d``): certified for every trajectory that stays
+        in the region; a ``DesignError`` when no such ``P`` exists (wide regions, fast decays).
+    search_p : bool
         ``"riccati"``: certify each gain at every Jacobian of its ``(L, V)`` point over the grid of
         ``d``, with the Lyapunov matrix of largest decay found by an LMI in ``P`` (bisection; a few
         seconds on 5 trays). By default each gain is certified at the Jacobian it was computed at,
@@ -525,6 +538,30 @@ def design_nonlinear_observer(
             raise ArgumentError(f"`process` intensities must be >= 0, got {q.tolist()}")
         h = positive("sample_time", sample_time)
         Q, R = np.diag(np.r_[np.full(n, q[0]), q[1:]]), np.diag(std**2 * h)
+    if certify not in ("points", "region"):
+        raise ArgumentError(f"`certify` must be 'points' or 'region', got {certify!r}")
+    if certify == "region":
+        if method != "lmi" or schedule is not None:
+            raise ArgumentError("certify='region' designs one gain by LMI: pass method='lmi' and schedule=None")
+        return _design_over_region(
+            model,
+            col,
+            E,
+            C,
+            U,
+            M,
+            region,
+            xb,
+            _dhat_bounds(region, dhat_bounds),
+            sigma,
+            r,
+            margin,
+            solver,
+            solver_options,
+            n_samples,
+            seed,
+            t0,
+        )
     lv = [np.unique([u[0] for u, _ in pts]), np.unique([u[1] for u, _ in pts])]
     nodes = [np.array(v) for v in itertools.product(*lv)] if schedule == "u" else [None]
     d_mid = np.asarray(region.d, dtype=float).mean(axis=1)
@@ -561,7 +598,7 @@ def design_nonlinear_observer(
                 )
             Kb, P = res.Kbar[0], res.P
         if method == "riccati":
-            if certify:  # one Lyapunov matrix for this gain at every Jacobian of this point (over d)
+            if search_p:  # one Lyapunov matrix for this gain at every Jacobian of this point (over d)
                 _, Pc = certify_decay(Abar - Kb[None] @ Cbar[None], solver=solver, iters=6)
                 P = P if Pc is None else Pc
             else:  # the Riccati solution certifies the gain at the Jacobian it was computed at
@@ -637,4 +674,171 @@ def _sampled_decay(
         w = sched.weights(u=u) if sched is not None else np.ones(1)
         K = np.tensordot(w, Kbar, axes=1)
         out.append(float(-np.linalg.eigvals(_augmented(col, U, x, u, d) - K @ Cbar).real.max()))
+    return np.array(out)
+
+
+def _slope_bounds(col: Column, xb: Array) -> Array:
+    """``(N, 2)`` bounds of the VLE slope ``dy/dx`` of each tray over its composition bounds
+    (sampled densely, widened by 1 %: the slope of an azeotropic mixture is not monotone)."""
+    out = np.empty((xb.shape[0], 2))
+    for p, (lo, hi) in enumerate(xb):
+        k = col.vle.equilibrium(np.linspace(lo, hi, 401))[1]
+        span = max(k.max() - k.min(), 1e-12)
+        out[p] = k.min() - 0.01 * span, k.max() + 0.01 * span
+    return out
+
+
+def _region_polytope(col: Column, U: Array, region: Region, xb: Array, dhat_b: Array) -> tuple[Array, Array, Array]:
+    """``(A0 (V, na, na), B (V, na, m), Cd (m, na))`` such that every augmented matrix of the region
+    is ``A0_v + B_v diag(delta) Cd`` at one of the ``V`` flow vertices with ``|delta_i| <= 1``.
+
+    The balances' Jacobian is ``J0(L, V, F) + sum_p q_p (e_{p-1} - e_p) e_p^T`` with the slope
+    terms ``q_p = V dy/dx`` (mean value theorem: the slope somewhere between ``x_p`` and
+    ``xhat_p``), and ``g(xhat, d) - g(xhat, dhat) = (F - Fhat) w + Fhat (zF - zFhat) e_f`` exactly,
+    with ``w_p = xhat_{p-1} - xhat_p`` below the feed and ``w_f = zF - xhat_f``.
+    """
+    n, f = col.trays, col.feed_tray - 1
+    na = n + 2
+    sb = _slope_bounds(col, xb)
+    zb = np.asarray(region.d, dtype=float)[1]
+    w_lo, w_hi = np.zeros(n), np.zeros(n)
+    for p in range(f + 1, n):
+        w_lo[p], w_hi[p] = xb[p - 1, 0] - xb[p, 1], xb[p - 1, 1] - xb[p, 0]
+    w_lo[f], w_hi[f] = zb[0] - xb[f, 1], zb[1] - xb[f, 0]
+    rows_w = list(range(f, n))
+    A0s, Bs = [], []
+    Cd_rows = [np.eye(na)[p] for p in range(1, n)] + [np.eye(na)[n]] * len(rows_w) + [np.eye(na)[n + 1]]
+    Cd = np.array(Cd_rows)
+    for Lf, Vf, Ff in itertools.product(*np.asarray(region.u), np.asarray(region.d)[0]):
+        J0 = np.zeros((n, n))
+        J0[0, 0] = -Vf
+        for p in range(1, n - 1):
+            lin = Lf if p <= f else Lf + Ff
+            lout = Lf if p < f else Lf + Ff
+            J0[p, p - 1], J0[p, p] = lin, -lout
+        J0[n - 1, n - 2], J0[n - 1, n - 1] = Lf + Ff, -(Lf + Ff - Vf)
+        A0 = np.zeros((na, na))
+        cols, radii = [], []
+        for p in range(1, n):  # slope terms
+            qc, qr = Vf * sb[p].mean(), Vf * (sb[p, 1] - sb[p, 0]) / 2
+            b = np.zeros(n)
+            b[p - 1], b[p] = 1.0, -1.0
+            J0[:, p] += qc * b
+            cols.append(U @ b)
+            radii.append(qr)
+        Jd = np.zeros((n, 2))
+        for p in rows_w:  # the F column
+            Jd[p, 0] = 0.5 * (w_lo[p] + w_hi[p])
+            cols.append(U @ np.eye(n)[p])
+            radii.append(0.5 * (w_hi[p] - w_lo[p]))
+        Jd[f, 1] = dhat_b[0].mean()  # the zF column: Fhat
+        cols.append(U @ np.eye(n)[f])
+        radii.append(0.5 * (dhat_b[0, 1] - dhat_b[0, 0]))
+        A0[:n, :n], A0[:n, n:] = U @ J0, U @ Jd
+        B = np.zeros((na, len(cols)))
+        B[:n] = np.array(cols).T * np.array(radii)
+        A0s.append(A0)
+        Bs.append(B)
+    return np.array(A0s), np.array(Bs), Cd
+
+
+def _design_over_region(
+    model: Column | ReducedColumn,
+    col: Column,
+    E: Array,
+    C: Array,
+    U: Array,
+    M: Array,
+    region: Region,
+    xb: Array,
+    dhat_b: Array,
+    sigma: float,
+    r: float | None,
+    margin: float,
+    solver: str,
+    solver_options: dict | None,
+    n_samples: int,
+    seed: int,
+    t0: float,
+) -> NonlinearObserver:
+    n = U.shape[0]
+    Cbar = _cbar(C, 2)
+    A0, B, Cd = _region_polytope(col, U, region, xb, dhat_b)
+    res = solve_region_lmi(
+        A0, B, Cd, Cbar, decay=sigma, radius=r, margin=margin, solver=solver, solver_options=solver_options
+    )
+    if res.P is None or res.Kbar is None:
+        hint = "a smaller region (narrower flows, compositions or dhat bounds), a lower decay"
+        raise DesignError(
+            f"no common Lyapunov matrix over the region ({A0.shape[0]} flow vertices, {Cd.shape[0]} uncertain "
+            f"slopes and compositions per vertex) for decay {sigma}"
+            + ("" if r is None else f" and radius {r}")
+            + f" (solver: {res.status}); try {hint}"
+            + ("" if r is None else ", a larger radius")
+            + ", or certify='points'"
+        )
+    Kbar = res.Kbar[0]
+    # recomputed: the decay and radius that this P certifies at the polytope's centre points, and the
+    # Lyapunov decay at Jacobians sampled in the region (all >= the certified decay if the region holds)
+    lam = A0 - Kbar[None] @ Cbar[None]
+    g = _guarantees(lam, res.P, Kbar[None])
+    sampled = _sampled_lyapunov_decay(col, U, Cbar, Kbar, res.P, region, xb, n_samples, seed)
+    guar = NonlinearGuarantees(
+        certified="region",
+        decay=float(sigma),
+        radius=float(r) if r is not None else float(g.radius),
+        n_design_points=int(A0.shape[0]),
+        sampled_decay=sampled,
+        gain_norm=float(np.linalg.norm(Kbar, 2)),
+    )
+    if sampled.size and sampled.min() < sigma - 1e-6:
+        raise DesignError(
+            f"the region LMI was solved ({res.status}), but a sampled Jacobian of the region has Lyapunov decay "
+            f"{sampled.min():.4g} < {sigma}: the certificate does not hold; try a larger `margin`"
+        )
+    return NonlinearObserver(
+        model=model,
+        E=E,
+        C=C,
+        U=U,
+        M=M,
+        K=Kbar[None, :n],
+        Phi=Kbar[None, n:],
+        P=res.P,
+        scheduler=None,
+        region=region,
+        d_bounds=dhat_b,
+        guarantees=guar,
+        requested=dict(method="lmi", decay=sigma, radius=r, certify="region", measured=C.argmax(1) + 1),
+        design_time=time.perf_counter() - t0,
+    )
+
+
+def _sampled_lyapunov_decay(
+    col: Column,
+    U: Array,
+    Cbar: Array,
+    Kbar: Array,
+    P: Array,
+    region: Region,
+    xb: Array,
+    n: int,
+    seed: int,
+) -> Array:
+    """The Lyapunov decay ``-max eig(L^-1 (Lam^T P + P Lam) L^-T) / 2`` (``P = L L^T``) of the frozen
+    error matrix at ``n`` Jacobians drawn in the region's box of compositions, inputs and unknown inputs."""
+    rng = np.random.default_rng(seed)
+    Li = np.linalg.inv(np.linalg.cholesky(P))
+    ub, db = np.asarray(region.u), np.asarray(region.d)
+    out: list[float] = []
+    tries = 0
+    while len(out) < n and tries < 100 * max(n, 1):
+        tries += 1
+        u, d = rng.uniform(ub[:, 0], ub[:, 1]), rng.uniform(db[:, 0], db[:, 1])
+        if not (u[0] < u[1] < u[0] + d[0]):
+            continue
+        x = rng.uniform(xb[:, 0], xb[:, 1])
+        lam = _augmented(col, U, x, u, d) - Kbar @ Cbar
+        X = Li @ (lam.T @ P + P @ lam) @ Li.T
+        out.append(float(-np.linalg.eigvalsh(0.5 * (X + X.T)).max() / 2))
     return np.array(out)
