@@ -110,29 +110,24 @@ def run(
 ) -> SimulationResult:
     """Runs the compiled ``plant`` (and the compiled ``observer`` with ``shape = (n, l)``, its
     states and unknown inputs) on the grid ``g`` from the full state ``x0``; measures ``y = C x``."""
+    starts = (_optional("z0", z0), _optional("xhat0", xhat0), _optional("dhat0", dhat0))
+    rec, timing = _call_core(
+        g,
+        progress,
+        lambda every, callback: _core.simulate(
+            plant, C, observer, x0, g.u, g.d, noise, g.dt, g.n_steps, g.every, held, *starts, every, callback
+        ),
+    )
+    return _result(rec, g, x0.size, C.shape[0], *shape, t=None, info=dict(info or {}, **timing))
+
+
+def _call_core(g: Grid, progress: Progress, call: Callable[[int, Any], Array]) -> tuple[Array, dict]:
+    """``call(every, callback)`` with the progress reporting of the compiled loop, timed."""
     t_start = time.perf_counter()
     with step_progress(progress, g.n_steps) as (every, callback):
-        rec = _core.simulate(
-            plant,
-            C,
-            observer,
-            x0,
-            g.u,
-            g.d,
-            noise,
-            g.dt,
-            g.n_steps,
-            g.every,
-            held,
-            _optional("z0", z0),
-            _optional("xhat0", xhat0),
-            _optional("dhat0", dhat0),
-            every,
-            callback,
-        )
-    core = time.perf_counter() - t_start
-    info = dict(info or {}, dt=g.dt, n_steps=g.n_steps, record_every=g.every, core_time=core)
-    return _result(rec, g, x0.size, C.shape[0], *shape, t=None, info=info)
+        rec = call(every, callback)
+    timing = dict(dt=g.dt, n_steps=g.n_steps, record_every=g.every, core_time=time.perf_counter() - t_start)
+    return rec, timing
 
 
 def run_recorded(
@@ -149,22 +144,11 @@ def run_recorded(
     info: dict | None = None,
 ) -> SimulationResult:
     """Runs the compiled ``observer`` alone on recorded ``y`` (and ``g.u``), held per step."""
-    t_start = time.perf_counter()
-    with step_progress(progress, g.n_steps) as (every, callback):
-        rec = _core.estimate(
-            observer,
-            g.u,
-            y,
-            g.dt,
-            g.n_steps,
-            g.every,
-            _optional("z0", z0),
-            _optional("xhat0", xhat0),
-            _optional("dhat0", dhat0),
-            every,
-            callback,
-        )
-    core = time.perf_counter() - t_start
-    info = dict(info or {}, dt=g.dt, n_steps=g.n_steps, record_every=g.every, core_time=core)
+    starts = (_optional("z0", z0), _optional("xhat0", xhat0), _optional("dhat0", dhat0))
+    rec, timing = _call_core(
+        g,
+        progress,
+        lambda every, callback: _core.estimate(observer, g.u, y, g.dt, g.n_steps, g.every, *starts, every, callback),
+    )
     idx = np.arange(rec.shape[0]) * g.every
-    return _result(rec, g, 0, y.shape[1], *shape, t=t[idx], info=info)
+    return _result(rec, g, 0, y.shape[1], *shape, t=t[idx], info=dict(info or {}, **timing))

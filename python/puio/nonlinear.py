@@ -648,6 +648,21 @@ def design_nonlinear_observer(
     )
 
 
+def _region_points(region: Region, xb: Array, n: int, seed: int) -> list[tuple[Array, Array, Array]]:
+    """``n`` points ``(x, u, d)`` drawn uniformly in the region's box of compositions, inputs and
+    unknown inputs (feasible flows only)."""
+    rng = np.random.default_rng(seed)
+    ub, db = np.asarray(region.u), np.asarray(region.d)
+    out: list[tuple[Array, Array, Array]] = []
+    tries = 0
+    while len(out) < n and tries < 100 * max(n, 1):
+        tries += 1
+        u, d = rng.uniform(ub[:, 0], ub[:, 1]), rng.uniform(db[:, 0], db[:, 1])
+        if u[0] < u[1] < u[0] + d[0]:
+            out.append((rng.uniform(xb[:, 0], xb[:, 1]), u, d))
+    return out
+
+
 def _sampled_decay(
     col: Column,
     U: Array,
@@ -659,18 +674,10 @@ def _sampled_decay(
     n: int,
     seed: int,
 ) -> Array:
-    """``-max Re eig`` of the frozen error matrix at ``n`` points drawn uniformly in the region's
-    box of compositions, inputs and unknown inputs (with the gain scheduled there)."""
-    rng = np.random.default_rng(seed)
-    ub, db = np.asarray(region.u), np.asarray(region.d)
-    out: list[float] = []
-    tries = 0
-    while len(out) < n and tries < 100 * max(n, 1):
-        tries += 1
-        u, d = rng.uniform(ub[:, 0], ub[:, 1]), rng.uniform(db[:, 0], db[:, 1])
-        if not (u[0] < u[1] < u[0] + d[0]):
-            continue
-        x = rng.uniform(xb[:, 0], xb[:, 1])
+    """``-max Re eig`` of the frozen error matrix at ``n`` points of the region (with the gain
+    scheduled there)."""
+    out = []
+    for x, u, d in _region_points(region, xb, n, seed):
         w = sched.weights(u=u) if sched is not None else np.ones(1)
         K = np.tensordot(w, Kbar, axes=1)
         out.append(float(-np.linalg.eigvals(_augmented(col, U, x, u, d) - K @ Cbar).real.max()))
@@ -826,18 +833,10 @@ def _sampled_lyapunov_decay(
     seed: int,
 ) -> Array:
     """The Lyapunov decay ``-max eig(L^-1 (Lam^T P + P Lam) L^-T) / 2`` (``P = L L^T``) of the frozen
-    error matrix at ``n`` Jacobians drawn in the region's box of compositions, inputs and unknown inputs."""
-    rng = np.random.default_rng(seed)
+    error matrix at ``n`` points of the region."""
     Li = np.linalg.inv(np.linalg.cholesky(P))
-    ub, db = np.asarray(region.u), np.asarray(region.d)
-    out: list[float] = []
-    tries = 0
-    while len(out) < n and tries < 100 * max(n, 1):
-        tries += 1
-        u, d = rng.uniform(ub[:, 0], ub[:, 1]), rng.uniform(db[:, 0], db[:, 1])
-        if not (u[0] < u[1] < u[0] + d[0]):
-            continue
-        x = rng.uniform(xb[:, 0], xb[:, 1])
+    out = []
+    for x, u, d in _region_points(region, xb, n, seed):
         lam = _augmented(col, U, x, u, d) - Kbar @ Cbar
         X = Li @ (lam.T @ P + P @ lam) @ Li.T
         out.append(float(-np.linalg.eigvalsh(0.5 * (X + X.T)).max() / 2))

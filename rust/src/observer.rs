@@ -44,7 +44,9 @@ pub struct PiObserver {
     blocks: Vec<DMatrix<f64>>,
     /// Per vertex: `Phi_i`, `l x p`.
     phi: Vec<DMatrix<f64>>,
-    c: DMatrix<f64>,
+    /// `C^T` (n x p): `C xhat` as `p` dot products of length `n` (`gemv_tr`), not `n` axpys of
+    /// length `p` (the criterion bench `observer/update` showed that 20 % slower at n = 11..41).
+    ct: DMatrix<f64>,
     m: DMatrix<f64>,
 }
 
@@ -140,7 +142,7 @@ impl PiObserver {
             l,
             blocks,
             phi,
-            c: DMatrix::from_row_slice(p, n, c),
+            ct: DMatrix::from_row_slice(p, n, c).transpose(),
             m: DMatrix::from_row_slice(n, p, m),
         })
     }
@@ -196,7 +198,7 @@ impl PiObserver {
         v[n + nu + p + l] = 1.0;
         self.estimate(z, y, w);
         w.innovation.copy_from_slice(y);
-        w.innovation.gemv(-1.0, &self.c, &w.xhat, 1.0);
+        w.innovation.gemv_tr(-1.0, &self.ct, &w.xhat, 1.0);
         if !(w.cached && w.key == *wt) {
             w.blend.fill(0.0);
             w.phi_blend.fill(0.0);
@@ -210,8 +212,26 @@ impl PiObserver {
             w.key.copy_from_slice(wt);
             w.cached = true;
         }
-        DVectorViewMut::from_slice(dz, n).gemv(1.0, &w.blend, &w.v, 0.0);
-        DVectorViewMut::from_slice(ddhat, l).gemv(1.0, &w.phi_blend, &w.innovation, 0.0);
+        // `dz = blend v` and `ddhat = phi_blend innovation` as column axpys over nalgebra's
+        // column-major storage: on these short products nalgebra's `gemv` cost 15 % more at
+        // n = 5 and 11 (criterion bench `observer/update`), and the same from n = 41 up
+        axpy_columns(w.blend.as_slice(), w.v.as_slice(), dz);
+        axpy_columns(w.phi_blend.as_slice(), w.innovation.as_slice(), ddhat);
+    }
+}
+
+/// `out = A x` for the column-major `A` with `out.len()` rows: one axpy per column (independent
+/// additions, which vectorise).
+#[inline]
+fn axpy_columns(a: &[f64], x: &[f64], out: &mut [f64]) {
+    out.fill(0.0);
+    if out.is_empty() {
+        return;
+    }
+    for (col, &xc) in a.chunks_exact(out.len()).zip(x) {
+        for (o, v) in out.iter_mut().zip(col) {
+            *o += xc * v;
+        }
     }
 }
 
