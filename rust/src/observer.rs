@@ -45,7 +45,7 @@ pub struct PiObserver {
     /// Per vertex: `Phi_i`, `l x p`.
     phi: Vec<DMatrix<f64>>,
     /// `C^T` (n x p): `C xhat` as `p` dot products of length `n` (`gemv_tr`), not `n` axpys of
-    /// length `p` (the criterion bench `observer/update` showed that 20 % slower at n = 11..41).
+    /// length `p` (criterion `observer/update` at n = 41: 0.68 us that way, 0.56 us this way).
     ct: DMatrix<f64>,
     m: DMatrix<f64>,
 }
