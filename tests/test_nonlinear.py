@@ -245,3 +245,24 @@ def test_region_certificate_is_refused_for_the_wide_box(column):
         )
     with pytest.raises(puio.ArgumentError, match="method='lmi'"):
         puio.design_observer(column.reduce(), region=puio.Region(**BOX), certify="region")
+
+
+def test_save_and_load_round_trip(tmp_path, column, observer):
+    path = tmp_path / "nl.npz"
+    observer.save(str(path))
+    back = puio.load(path)
+    assert isinstance(back, puio.NonlinearObserver)
+    for name in ("E", "C", "U", "M", "K", "Phi", "P", "d_bounds"):
+        assert np.array_equal(getattr(back, name), getattr(observer, name)), name
+    assert back.guarantees.decay == observer.guarantees.decay
+    assert np.array_equal(back.guarantees.sampled_decay, observer.guarantees.sampled_decay)
+    u = [1.175, 1.69]
+    a = puio.simulate(column, observer, t_end=5.0, dt=0.01, u=u, d=[1.02, 0.5], record_every=100)
+    b = puio.simulate(column, back, t_end=5.0, dt=0.01, u=u, d=[1.02, 0.5], record_every=100)
+    assert np.array_equal(a.dhat, b.dhat)
+    # a tampered file is refused
+    data = dict(np.load(path))
+    data["U"] = -data["U"]
+    np.savez(tmp_path / "bad.npz", **data)
+    with pytest.raises(puio.ArgumentError, match="U E"):
+        puio.load(tmp_path / "bad.npz")

@@ -41,7 +41,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
-from . import _core
+from . import _core, io
 from ._validate import as_array, integer, positive
 from .column import Column
 from .errors import ArgumentError, ConvergenceError, DesignError
@@ -49,6 +49,7 @@ from .lmi import certify_decay, solve_observer_lmi, solve_region_lmi
 from .observer import _guarantees, observer_gain_matrices
 from .polytopic import MultilinearScheduler, compiled_scheduler
 from .reduction import ReducedColumn
+from .vle import Antoine, ConstantVolatility, ModifiedRaoult, VanLaar
 
 __all__ = ["Region", "NonlinearObserver", "NonlinearGuarantees", "design_nonlinear_observer"]
 
@@ -325,6 +326,16 @@ class NonlinearObserver:
             if np.linalg.norm(r) < 1e-12:
                 break
         return col.steady_state(ua, d), d
+
+    def save(self, path: str) -> None:
+        """Saves the observer to ``path`` (``.npz``, atomic); load it with :func:`puio.load`.
+
+        Parameters
+        ----------
+        path : str
+            File to write (must end in ``.npz``).
+        """
+        io.save(self, path)
 
     def _compiled(self) -> Any:
         return _core.NonlinearObserver(
@@ -841,3 +852,109 @@ def _sampled_lyapunov_decay(
         X = Li @ (lam.T @ P + P @ lam) @ Li.T
         out.append(float(-np.linalg.eigvalsh(0.5 * (X + X.T)).max() / 2))
     return np.array(out)
+
+
+def _vle_spec(vle: Any) -> dict:
+    if isinstance(vle, ConstantVolatility):
+        return {"kind": "constant_volatility", "alpha": vle.alpha}
+    return {
+        "kind": "modified_raoult",
+        "light": [vle.light.a, vle.light.b, vle.light.c, vle.light.units],
+        "heavy": [vle.heavy.a, vle.heavy.b, vle.heavy.c, vle.heavy.units],
+        "van_laar": [vle.activity.a12, vle.activity.a21],
+        "pressure": vle.pressure,
+    }
+
+
+def _vle_from_spec(spec: dict) -> Any:
+    if spec["kind"] == "constant_volatility":
+        return ConstantVolatility(spec["alpha"])
+    return ModifiedRaoult(
+        Antoine(float(spec["light"][0]), float(spec["light"][1]), float(spec["light"][2]), str(spec["light"][3])),
+        Antoine(float(spec["heavy"][0]), float(spec["heavy"][1]), float(spec["heavy"][2]), str(spec["heavy"][3])),
+        VanLaar(*spec["van_laar"]),
+        spec["pressure"],
+    )
+
+
+_MATRICES = ("E", "C", "U", "M", "K", "Phi", "P", "d_bounds")
+
+
+def _to_arrays(obs: NonlinearObserver) -> dict[str, np.ndarray]:
+    col, g, reg = obs.column, obs.guarantees, obs.region
+    spec = dict(
+        column=dict(trays=col.trays, feed_tray=col.feed_tray, holdup=col.holdup, vle=_vle_spec(col.vle)),
+        dynamic_trays=None if isinstance(obs.model, Column) else list(obs.model.dynamic_trays),
+        region=dict(u=reg.u, d=reg.d, x=reg.x, margin=reg.margin, grid=reg.grid),
+        scheduler=None if obs.scheduler is None else dict(points=obs.scheduler.points, signals=obs.scheduler.signals),
+        guarantees=dict(
+            certified=g.certified,
+            decay=g.decay,
+            radius=g.radius,
+            n_design_points=g.n_design_points,
+            gain_norm=g.gain_norm,
+        ),
+        requested=obs.requested,
+        design_time=obs.design_time,
+    )
+    return {
+        **{name: np.asarray(getattr(obs, name)) for name in _MATRICES},
+        "sampled_decay": g.sampled_decay,
+        "spec": io.encode_json(spec),
+    }
+
+
+def _from_arrays(data: Any) -> NonlinearObserver:
+    spec = io.decode_json(data["spec"])
+    c = spec["column"]
+    col = Column(int(c["trays"]), int(c["feed_tray"]), c["holdup"], _vle_from_spec(c["vle"]))
+    model: Column | ReducedColumn = col if spec["dynamic_trays"] is None else col.reduce(spec["dynamic_trays"])
+    r = spec["region"]
+    region = Region(u=r["u"], d=r["d"], x=r["x"], margin=r["margin"], grid=int(r["grid"]))
+    s = spec["scheduler"]
+    sched = None if s is None else MultilinearScheduler(s["points"], signals=[tuple(v) for v in s["signals"]])
+    g = spec["guarantees"]
+    guar = NonlinearGuarantees(
+        certified=str(g["certified"]),
+        decay=float(g["decay"]),
+        radius=float(g["radius"]),
+        n_design_points=int(g["n_design_points"]),
+        sampled_decay=np.asarray(data["sampled_decay"], float),
+        gain_norm=float(g["gain_norm"]),
+    )
+    arrays = {name: np.asarray(data[name], dtype=float) for name in _MATRICES}
+    obs = NonlinearObserver(
+        model=model,
+        region=region,
+        scheduler=sched,
+        guarantees=guar,
+        requested=spec["requested"],
+        design_time=float(spec["design_time"]),
+        **arrays,
+    )
+    _check_loaded(obs)
+    return obs
+
+
+def _check_loaded(obs: NonlinearObserver) -> None:
+    """A loaded observer must be consistent: shapes, U E + M C = I, gains finite."""
+    n, p = obs.column.trays, obs.C.shape[0]
+    shapes = {"E": (n, n), "U": (n, n), "M": (n, p), "P": (n + 2, n + 2), "d_bounds": (2, 2)}
+    for name, shape in shapes.items():
+        if getattr(obs, name).shape != shape:
+            raise ArgumentError(f"`path`: the stored {name} has shape {getattr(obs, name).shape}, expected {shape}")
+    J = obs.K.shape[0]
+    if (
+        obs.K.shape != (J, n, p)
+        or obs.Phi.shape != (J, 2, p)
+        or (obs.scheduler is not None and obs.scheduler.n_vertices != J)
+    ):
+        raise ArgumentError("`path`: the stored gains do not fit the stored schedule and sizes")
+    for name in _MATRICES:
+        if not np.all(np.isfinite(getattr(obs, name))):
+            raise ArgumentError(f"`path`: the stored {name} is not finite")
+    if not np.allclose(obs.U @ obs.E + obs.M @ obs.C, np.eye(n), atol=1e-8):
+        raise ArgumentError("`path`: the stored U, M do not satisfy U E + M C = I")
+
+
+io.register("NonlinearObserver", NonlinearObserver, _to_arrays, _from_arrays)
