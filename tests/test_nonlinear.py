@@ -266,3 +266,11 @@ def test_save_and_load_round_trip(tmp_path, column, observer):
     np.savez(tmp_path / "bad.npz", **data)
     with pytest.raises(puio.ArgumentError, match="U E"):
         puio.load(tmp_path / "bad.npz")
+
+
+def test_region_certificate_refuses_models_too_large_for_its_sdp():
+    """41 trays made the SDP solver abort on a 32 GB allocation: it is refused before any LMI is built."""
+    big = puio.Column(41, 21, 0.5, puio.ConstantVolatility(1.5))
+    region = puio.Region(u=[(2.70, 2.71), (3.20, 3.21)], d=[(1.0, 1.0), (0.5, 0.5)])
+    with pytest.raises(puio.DesignError, match="certify='points'"):
+        puio.design_observer(big.reduce(), region=region, method="lmi", certify="region", schedule=None, n_samples=0)

@@ -54,6 +54,9 @@ from .vle import Antoine, ConstantVolatility, ModifiedRaoult, VanLaar
 __all__ = ["Region", "NonlinearObserver", "NonlinearGuarantees", "design_nonlinear_observer"]
 
 Array = NDArray[np.float64]
+#: Largest model for which ``certify="region"`` builds its SDP (measured: 11 states 11 s and 0.3 GB,
+#: 21 states over 300 s and 5 GB; 41 states made the solver abort on a 32 GB allocation).
+MAX_REGION_STATES = 15
 Bounds = Sequence[tuple[float, float]]
 
 
@@ -554,6 +557,12 @@ def design_nonlinear_observer(
     if certify == "region":
         if method != "lmi" or schedule is not None:
             raise ArgumentError("certify='region' designs one gain by LMI: pass method='lmi' and schedule=None")
+        if n > MAX_REGION_STATES:
+            raise DesignError(
+                f"certify='region' is offered up to {MAX_REGION_STATES} states, the model has {n}: its LMI has "
+                "one multiplier per tray at each of 8 flow vertices, and the SDP outgrows memory (11 trays: "
+                "11 s and 0.3 GB; 21 trays: over 5 GB); use certify='points'"
+            )
         return _design_over_region(
             model,
             col,
