@@ -175,8 +175,8 @@ impl<P: Model, O: Observer> ClosedLoop<P, O> {
         Ok(s)
     }
 
-    /// The full plant state at stage state `s` during step `step` into `self.x`, and the plant
-    /// derivative into `self.dx` or `dx`; with `with_y`, the measurement into `self.y`.
+    /// The plant derivative at stage state `s` during step `step` into `self.dx` or `dx`; with
+    /// `with_y`, the full plant state into `self.x` and the measurement into `self.y`.
     #[inline]
     fn measure(&mut self, step: usize, s: &[f64], dx: Option<&mut [f64]>, with_y: bool) -> Result<()> {
         let (u, d) = (self.u.at(step), self.d.at(step));
@@ -184,10 +184,11 @@ impl<P: Model, O: Observer> ClosedLoop<P, O> {
             Some(dx) => dx,
             None => &mut self.dx[..],
         };
-        self.plant.derivative(&s[..self.np], u, d, dx, &mut self.x)?;
+        self.plant.derivative(&s[..self.np], u, d, dx)?;
         if !with_y {
             return Ok(());
         }
+        self.plant.full_state(&s[..self.np], &mut self.x);
         match &self.meas {
             Measurements::Recorded(y) => self.y.copy_from_slice(y.at(step)),
             Measurements::Plant(c) => c.apply(&self.x, &mut self.y),

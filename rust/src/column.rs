@@ -325,10 +325,11 @@ impl Model for ColumnModel {
         xs.copy_from_slice(x);
     }
     #[inline]
-    fn derivative(&mut self, xs: &[f64], u: &[f64], d: &[f64], dxs: &mut [f64], x: &mut [f64]) -> Result<()> {
-        self.col.rhs(xs, u, d, &mut self.prof, dxs)?;
+    fn derivative(&mut self, xs: &[f64], u: &[f64], d: &[f64], dxs: &mut [f64]) -> Result<()> {
+        self.col.rhs(xs, u, d, &mut self.prof, dxs)
+    }
+    fn full_state(&self, xs: &[f64], x: &mut [f64]) {
         x.copy_from_slice(xs);
-        Ok(())
     }
 }
 

@@ -266,11 +266,12 @@ impl Model for DescriptorModel {
         self.plant.differential_coordinates(x, xs);
     }
     #[inline]
-    fn derivative(&mut self, xs: &[f64], u: &[f64], d: &[f64], dxs: &mut [f64], x: &mut [f64]) -> Result<()> {
+    fn derivative(&mut self, xs: &[f64], u: &[f64], d: &[f64], dxs: &mut [f64]) -> Result<()> {
         self.sched.weights(u, &[], &mut self.wt);
-        self.plant.rhs(xs, u, d, &self.wt, &mut self.work, dxs)?;
+        self.plant.rhs(xs, u, d, &self.wt, &mut self.work, dxs)
+    }
+    fn full_state(&self, _xs: &[f64], x: &mut [f64]) {
         self.plant.state_of(&self.work, x);
-        Ok(())
     }
     fn weights(&self) -> &[f64] {
         &self.wt

@@ -28,9 +28,13 @@ pub trait Model {
     /// The integrated state of the full state `x` into `xs`; `x` also seeds the solve of the
     /// algebraic part (warm start).
     fn integrated_state(&mut self, x: &[f64], xs: &mut [f64]);
-    /// The derivative of the integrated state `xs` into `dxs`, and the full state into `x`,
-    /// for the known input `u` and the unknown input `d`.
-    fn derivative(&mut self, xs: &[f64], u: &[f64], d: &[f64], dxs: &mut [f64], x: &mut [f64]) -> Result<()>;
+    /// The derivative of the integrated state `xs` into `dxs`, for the known input `u` and the
+    /// unknown input `d`.
+    fn derivative(&mut self, xs: &[f64], u: &[f64], d: &[f64], dxs: &mut [f64]) -> Result<()>;
+    /// The full state at the `xs` of the last [`Model::derivative`] call into `x` (algebraic part
+    /// solved there). Asked for only when an output or a record needs it: a plain integration skips
+    /// the copy (criterion `column/*/rk4_step` through the loop).
+    fn full_state(&self, xs: &[f64], x: &mut [f64]);
     /// The scheduling weights of the last [`Model::derivative`] call (`n_weights` values).
     fn weights(&self) -> &[f64] {
         &[]
@@ -55,7 +59,8 @@ impl Model for NoPlant {
         Ok(())
     }
     fn integrated_state(&mut self, _x: &[f64], _xs: &mut [f64]) {}
-    fn derivative(&mut self, _: &[f64], _: &[f64], _: &[f64], _: &mut [f64], _: &mut [f64]) -> Result<()> {
+    fn derivative(&mut self, _: &[f64], _: &[f64], _: &[f64], _: &mut [f64]) -> Result<()> {
         Ok(())
     }
+    fn full_state(&self, _xs: &[f64], _x: &mut [f64]) {}
 }

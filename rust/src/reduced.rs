@@ -180,10 +180,11 @@ impl Model for ReducedModel {
         }
     }
     #[inline]
-    fn derivative(&mut self, xs: &[f64], u: &[f64], d: &[f64], dxs: &mut [f64], x: &mut [f64]) -> Result<()> {
-        self.red.rhs(xs, u, d, &mut self.work, dxs)?;
+    fn derivative(&mut self, xs: &[f64], u: &[f64], d: &[f64], dxs: &mut [f64]) -> Result<()> {
+        self.red.rhs(xs, u, d, &mut self.work, dxs)
+    }
+    fn full_state(&self, _xs: &[f64], x: &mut [f64]) {
         x.copy_from_slice(&self.work.x);
-        Ok(())
     }
 }
 
