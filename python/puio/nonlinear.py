@@ -590,13 +590,23 @@ def design_nonlinear_observer(
         sel = [i for i, (u, _) in enumerate(pts) if node is None or np.allclose(u, node)]
         if not sel:
             raise DesignError(f"no feasible operating point of the region at (L, V) = {node}")
-        Abar = np.array([_augmented(col, U, xs[i], *pts[i]) for i in sel])
         where = "over the region" if node is None else f"at (L, V) = {tuple(float(v) for v in node)}"
         if method == "riccati":
+            # the gain at the Jacobian of the point's steady state at the middle of d (a grid point
+            # when the grid has a middle: its steady state is already known)
             uc = region.centre[0] if node is None else node
-            Ac = _augmented(col, U, col.steady_state(uc, d_mid), uc, d_mid)
+            known = [i for i, (u, d) in enumerate(pts) if np.allclose(u, uc) and np.allclose(d, d_mid)]
+            xc = xs[known[0]] if known else col.steady_state(uc, d_mid)
+            Ac = _augmented(col, U, xc, uc, d_mid)
             Kb, P = _riccati_gain(Ac, Cbar, Q, R, sigma)
+            if search_p:  # one Lyapunov matrix for this gain at every Jacobian of this point (over d)
+                Abar = np.array([_augmented(col, U, xs[i], *pts[i]) for i in sel])
+                _, Pc = certify_decay(Abar - Kb[None] @ Cbar[None], solver=solver, iters=6)
+                P = P if Pc is None else Pc
+            else:  # the Riccati solution certifies the gain at the Jacobian it was computed at
+                Abar = Ac[None]
         else:
+            Abar = np.array([_augmented(col, U, xs[i], *pts[i]) for i in sel])
             res = solve_observer_lmi(
                 Abar,
                 Cbar,
@@ -617,12 +627,6 @@ def design_nonlinear_observer(
                     + ", or method='riccati'"
                 )
             Kb, P = res.Kbar[0], res.P
-        if method == "riccati":
-            if search_p:  # one Lyapunov matrix for this gain at every Jacobian of this point (over d)
-                _, Pc = certify_decay(Abar - Kb[None] @ Cbar[None], solver=solver, iters=6)
-                P = P if Pc is None else Pc
-            else:  # the Riccati solution certifies the gain at the Jacobian it was computed at
-                Abar = Ac[None]
         Ks.append(Kb)
         Ps.append(P)
         Lams.append(Abar - Kb[None] @ Cbar[None])

@@ -10,7 +10,7 @@ use nalgebra::{DMatrix, DVector, DVectorView, DVectorViewMut, Dyn, LU};
 
 use crate::error::{Error, Result};
 use crate::model::Model;
-use crate::scheduler::{Scheduler, Source};
+use crate::scheduler::{blend, Scheduler, Source};
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct DescriptorPlant {
@@ -131,14 +131,13 @@ impl DescriptorPlant {
         let same = w.cached && w.key[..j] == *wt && w.key[j..j + nu] == *u && w.key[j + nu..] == *d;
         if !same {
             w.cached = false;
-            w.a.fill(0.0);
             w.b.fill(0.0);
             let (u, d) = (DVectorView::from_slice(u, nu), DVectorView::from_slice(d, self.l));
+            blend(&mut w.a, &self.at, wt);
             for (i, &wi) in wt.iter().enumerate() {
                 if wi == 0.0 {
                     continue;
                 }
-                w.a.zip_apply(&self.at[i], |a, b| *a += wi * b);
                 w.b.gemv(wi, &self.bt[i], &u, 1.0);
                 w.b.gemv(wi, &self.rt[i], &d, 1.0);
                 w.b.axpy(wi, &self.kt[i], 1.0);

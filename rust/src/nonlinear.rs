@@ -20,7 +20,7 @@ use crate::column::{Column, VleProfile};
 use crate::error::{check_finite, Error, Result};
 use crate::observer::{Observer, ObserverShape};
 use crate::output::Output;
-use crate::scheduler::Scheduler;
+use crate::scheduler::{blend, BlendKey, Scheduler};
 
 /// A model `E x' = g(x, u, d)` evaluated at a given full state (no algebraic solve): what a
 /// nonlinear observer predicts with.
@@ -130,8 +130,7 @@ pub struct NonlinearObserver<B: Balances> {
     wt: Vec<f64>,
     k_blend: DMatrix<f64>,
     phi_blend: DMatrix<f64>,
-    key: Vec<f64>,
-    cached: bool,
+    key: BlendKey,
     xhat: DVector<f64>,
     dclip: Vec<f64>,
     g: DVector<f64>,
@@ -193,8 +192,7 @@ impl<B: Balances> NonlinearObserver<B> {
             wt: vec![0.0; j],
             k_blend: DMatrix::zeros(n, p),
             phi_blend: DMatrix::zeros(l, p),
-            key: vec![f64::NAN; j],
-            cached: false,
+            key: BlendKey::new(j),
             xhat: DVector::zeros(n),
             dclip: vec![0.0; l],
             g: DVector::zeros(n),
@@ -214,19 +212,10 @@ impl<B: Balances> NonlinearObserver<B> {
     }
 
     fn blend_gains(&mut self) {
-        if self.cached && self.key == self.wt {
-            return;
+        if self.key.changed(&self.wt) {
+            blend(&mut self.k_blend, &self.k, &self.wt);
+            blend(&mut self.phi_blend, &self.phi, &self.wt);
         }
-        self.k_blend.fill(0.0);
-        self.phi_blend.fill(0.0);
-        for (i, &wi) in self.wt.iter().enumerate() {
-            if wi != 0.0 {
-                self.k_blend.zip_apply(&self.k[i], |b, a| *b += wi * a);
-                self.phi_blend.zip_apply(&self.phi[i], |b, a| *b += wi * a);
-            }
-        }
-        self.key.copy_from_slice(&self.wt);
-        self.cached = true;
     }
 }
 

@@ -16,7 +16,7 @@
 use nalgebra::{DMatrix, DVector, DVectorView, DVectorViewMut};
 
 use crate::error::{Error, Result};
-use crate::scheduler::Scheduler;
+use crate::scheduler::{blend, BlendKey, Scheduler};
 
 /// What the closed loop needs of an observer with state `s = [z; dhat]`.
 pub trait Observer {
@@ -58,8 +58,7 @@ pub struct ObserverWork {
     innovation: DVector<f64>,
     blend: DMatrix<f64>,
     phi_blend: DMatrix<f64>,
-    key: Vec<f64>,
-    cached: bool,
+    key: BlendKey,
     pub xhat: DVector<f64>,
 }
 
@@ -163,8 +162,7 @@ impl PiObserver {
             innovation: DVector::zeros(self.p),
             blend: DMatrix::zeros(self.n, width),
             phi_blend: DMatrix::zeros(self.l, self.p),
-            key: vec![0.0; self.blocks.len()],
-            cached: false,
+            key: BlendKey::new(self.blocks.len()),
             xhat: DVector::zeros(self.n),
         }
     }
@@ -199,18 +197,9 @@ impl PiObserver {
         self.estimate(z, y, w);
         w.innovation.copy_from_slice(y);
         w.innovation.gemv_tr(-1.0, &self.ct, &w.xhat, 1.0);
-        if !(w.cached && w.key == *wt) {
-            w.blend.fill(0.0);
-            w.phi_blend.fill(0.0);
-            for (i, &wi) in wt.iter().enumerate() {
-                if wi == 0.0 {
-                    continue;
-                }
-                w.blend.zip_apply(&self.blocks[i], |b, a| *b += wi * a);
-                w.phi_blend.zip_apply(&self.phi[i], |b, a| *b += wi * a);
-            }
-            w.key.copy_from_slice(wt);
-            w.cached = true;
+        if w.key.changed(wt) {
+            blend(&mut w.blend, &self.blocks, wt);
+            blend(&mut w.phi_blend, &self.phi, wt);
         }
         // `dz = blend v` and `ddhat = phi_blend innovation` as column axpys over nalgebra's
         // column-major storage: on these short products nalgebra's `gemv` cost 15 % more at

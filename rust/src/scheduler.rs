@@ -1,6 +1,8 @@
 //! Scheduling weights as data: multilinear interpolation over a tensor grid of operating points,
 //! driven by known signals (entries of `u` or `y`). Mirrors `puio.MultilinearScheduler`.
 
+use nalgebra::DMatrix;
+
 use crate::error::{Error, Result};
 
 /// Largest number of scheduling variables (2^q grid corners are visited per evaluation).
@@ -128,6 +130,41 @@ impl Scheduler {
             }
             w[self.vertex_of_grid[flat]] += weight;
         }
+    }
+}
+
+/// `out = sum_i w_i stack_i`, skipping zero weights: the blend of per-vertex matrices.
+#[inline]
+pub fn blend(out: &mut DMatrix<f64>, stack: &[DMatrix<f64>], w: &[f64]) {
+    out.fill(0.0);
+    for (m, &wi) in stack.iter().zip(w) {
+        if wi != 0.0 {
+            out.zip_apply(m, |o, a| *o += wi * a);
+        }
+    }
+}
+
+/// The weights a blend was made for: blends are redone only when the weights change (a scheduler on
+/// `u` holds them over a step, so the four RK4 stages share one blend).
+#[derive(Debug, Clone)]
+pub struct BlendKey {
+    key: Vec<f64>,
+    valid: bool,
+}
+
+impl BlendKey {
+    pub fn new(len: usize) -> Self {
+        BlendKey { key: vec![0.0; len], valid: false }
+    }
+    /// Whether `w` differs from the weights of the last blend; if so, `w` becomes the key.
+    #[inline]
+    pub fn changed(&mut self, w: &[f64]) -> bool {
+        if self.valid && self.key == w {
+            return false;
+        }
+        self.key.copy_from_slice(w);
+        self.valid = true;
+        true
     }
 }
 
