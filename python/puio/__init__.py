@@ -31,6 +31,7 @@ from .observer import PIObserver, observer_gain_matrices
 from .polytopic import MultilinearScheduler, PolytopicSystem
 from .reduction import ReducedColumn
 from .result import SimulationResult
+from .sensors import SensorLayout, sensor_layout, steady_state_gain
 from .simulate import estimate, simulate
 from .vle import Antoine, ConstantVolatility, ModifiedRaoult, VanLaar, ethanol_water
 
@@ -62,6 +63,9 @@ __all__ = [
     "NonlinearObserver",
     "NonlinearGuarantees",
     "Region",
+    "sensor_layout",
+    "SensorLayout",
+    "steady_state_gain",
     "observer_gain_matrices",
     "Antoine",
     "VanLaar",

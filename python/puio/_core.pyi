@@ -73,7 +73,18 @@ class Observer:
 @final
 class NonlinearObserver:
     def __new__(
-        cls, column: Column, u: _F, m: _F, k: _F, phi: _F, c: _F, scheduler: Scheduler, d_lo: _F, d_hi: _F
+        cls,
+        column: Column,
+        u: _F,
+        m: _F,
+        k: _F,
+        phi: _F,
+        c: _F,
+        scheduler: Scheduler,
+        d_lo: _F,
+        d_hi: _F,
+        reduced: ReducedColumn | None = None,
+        temperature: bool = False,
     ) -> Self: ...
 
 @final
@@ -97,6 +108,7 @@ def simulate(
     dhat0: _F | None = None,
     progress_every: int = 0,
     progress: Callable[[int], object] | None = None,
+    temperature: bool = False,
 ) -> _F: ...
 def estimate(
     observer: Observer | NonlinearObserver,

@@ -105,17 +105,20 @@ def run(
     dhat0: ArrayLike | None = None,
     noise: Array | None = None,
     held: bool = False,
+    temperature: bool = False,
     progress: Progress = False,
     info: dict | None = None,
 ) -> SimulationResult:
     """Runs the compiled ``plant`` (and the compiled ``observer`` with ``shape = (n, l)``, its
-    states and unknown inputs) on the grid ``g`` from the full state ``x0``; measures ``y = C x``."""
+    estimated states and unknown inputs) on the grid ``g`` from the full state ``x0``; measures
+    ``y = C x``, or the bubble points of the trays that ``C`` selects with ``temperature``."""
     starts = (_optional("z0", z0), _optional("xhat0", xhat0), _optional("dhat0", dhat0))
     rec, timing = _call_core(
         g,
         progress,
         lambda every, callback: _core.simulate(
-            plant, C, observer, x0, g.u, g.d, noise, g.dt, g.n_steps, g.every, held, *starts, every, callback
+            plant, C, observer, x0, g.u, g.d, noise, g.dt, g.n_steps, g.every, held, *starts, every, callback,
+            temperature,
         ),
     )
     return _result(rec, g, x0.size, C.shape[0], *shape, t=None, info=dict(info or {}, **timing))

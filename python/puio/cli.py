@@ -9,7 +9,7 @@ from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
 
-from .errors import PuioError
+from .errors import ArgumentError, PuioError
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -41,8 +41,10 @@ def _parser() -> argparse.ArgumentParser:
         formatter_class=defaults,
         help="scaling study: model, observer design and simulation cost per number of trays",
         description="For each number of trays: build the column (alpha 1.5, holdup 0.5, the 41-tray benchmark's "
-        "flows), reduce it, build the four-vertex polytope, design the observer and simulate the nonlinear column "
-        "with it after a reflux step. Prints a table (design time, time per step of the plant and of plant + "
+        "flows), place --sensors composition sensors (puio.sensor_layout), design the nonlinear observer and "
+        "simulate the nonlinear column with it after a reflux step; with --sensors all, the paper's layout "
+        "instead (every algebraic tray of the reduced column measured, N - 3 sensors) and the LPV observer of "
+        "the four-vertex polytope. Prints a table (design time, time per step of the plant and of plant + "
         "observer, estimation accuracy) with fitted log-log exponents; writes scale.png and scale.json.",
     )
     s.add_argument("--trays", type=int, nargs="+", default=[5, 11, 21, 41, 81, 161], help="column sizes")
@@ -54,8 +56,28 @@ def _parser() -> argparse.ArgumentParser:
         default="auto",
         help="observer design method ('auto': the LMIs up to 21 trays, Riccati above)",
     )
+    s.add_argument(
+        "--sensors",
+        default="4",
+        help="composition sensors per column (nonlinear observer), or 'all' (the paper's layout, LPV observer)",
+    )
+    s.add_argument(
+        "--formulation",
+        choices=["dynamic", "compartment"],
+        default="dynamic",
+        help="with a sensor count: every tray an observer state, or the compartment model",
+    )
     s.add_argument("--out", default="puio-scale", help="output directory")
     return p
+
+
+def _sensors(value: str) -> int | None:
+    if value == "all":
+        return None
+    try:
+        return int(value)
+    except ValueError:
+        raise ArgumentError(f"`--sensors` must be an integer >= 2 or 'all', got {value!r}") from None
 
 
 def _scale(args: argparse.Namespace) -> None:
@@ -65,7 +87,14 @@ def _scale(args: argparse.Namespace) -> None:
     matplotlib.use("Agg")
     from .scale import scale_study
 
-    study = scale_study(args.trays, t_end=args.t_end, dt=args.dt, method=args.method)
+    study = scale_study(
+        args.trays,
+        t_end=args.t_end,
+        dt=args.dt,
+        method=args.method,
+        sensors=_sensors(args.sensors),
+        formulation=args.formulation,
+    )
     print(study.table())
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -9,7 +9,7 @@ molar overflow: ``L`` above the feed tray, ``L + F`` from it down, ``D = V - L``
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -359,16 +359,31 @@ class Column:
             f"steady state not found in {max_iter} iterations: residual max|g| = {np.max(np.abs(f * self.holdup)):.3e}"
         )
 
-    def reduce(self, dynamic_trays: ArrayLike | None = None) -> ReducedColumn:
+    def reduce(
+        self,
+        dynamic_trays: ArrayLike | str | None = None,
+        *,
+        measured: Sequence[int] | None = None,
+        output: str = "composition",
+    ) -> ReducedColumn:
         """The singular-perturbation (descriptor) model with the given trays kept dynamic.
 
-        See :class:`puio.ReducedColumn` for how the holdups are aggregated.
+        See :class:`puio.ReducedColumn` for how the holdups are aggregated. With ``measured``
+        (a few sensors) the default is the compartment model: the sensor trays, the feed tray and
+        both ends dynamic, each carrying the holdup of its section; the nonlinear observer
+        eliminates the other trays inside its model (docs: "A real column with four temperature
+        sensors").
 
         Parameters
         ----------
-        dynamic_trays : array_like of int, optional
-            Trays (counted from 1 at the top) that stay dynamic; default: condenser, feed tray,
-            reboiler, as in the paper's eq. (29).
+        dynamic_trays : array_like of int or "all", optional
+            Trays (counted from 1 at the top) that stay dynamic (``"all"``: every tray); default:
+            condenser, feed tray, reboiler, as in the paper's eq. (29), and the ``measured`` trays.
+        measured : sequence of int, optional
+            Trays with a sensor (from 1); default: the algebraic trays.
+        output : {"composition", "temperature"}
+            What the sensors read: mole fractions, or bubble-point temperatures (the unit of the
+            VLE's Antoine constants, degC for :func:`puio.ethanol_water`).
 
         Examples
         --------
@@ -376,4 +391,4 @@ class Column:
         >>> red.dynamic_trays, np.diag(red.E).tolist()
         ([1, 3, 5], [0.75, 0.0, 1.0, 0.0, 0.75])
         """
-        return ReducedColumn(self, dynamic_trays)
+        return ReducedColumn(self, dynamic_trays, measured=measured, output=output)

@@ -43,6 +43,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core, io
 from ._validate import as_array, integer, positive
+from ._formulation import Formulation, formulation
 from .column import Column
 from .errors import ArgumentError, ConvergenceError, DesignError
 from .lmi import certify_decay, solve_observer_lmi, solve_region_lmi
@@ -211,9 +212,11 @@ class NonlinearObserver:
     model : Column or ReducedColumn
         The model the observer runs (its balances ``g``; ``E`` its holdups).
     E, C : ndarray
-        ``E`` of ``E x' = g`` and the output matrix (measured trays).
+        ``E`` of ``E x' = g`` on the observer's states, and the output matrix (the measured trays
+        of the full state, shape ``(p, N)``).
     U, M : ndarray
-        ``U E + M C = I``.
+        ``U E + M C = I`` on the observer's states (``M = 0`` unless ``formulation`` is
+        ``"descriptor"``).
     K, Phi : ndarray, shapes (J, n, p), (J, l, p)
         The gains, one per node of the schedule (``J = 1``: constant gains).
     P : ndarray
@@ -230,6 +233,13 @@ class NonlinearObserver:
         The design arguments.
     design_time : float
         Seconds.
+    output : {"composition", "temperature"}
+        What the sensors read (temperatures in the unit of the VLE's Antoine constants).
+    formulation : {"descriptor", "dynamic", "compartment"}
+        How the states follow from the sensors (module ``puio._formulation``): every tray a state
+        with ``xhat = z + M y`` (``"descriptor"``, every algebraic tray measured) or ``M = 0``
+        (``"dynamic"``), or the dynamic trays of a compartment model with its other trays
+        eliminated (``"compartment"``).
     """
 
     model: Column | ReducedColumn
@@ -246,6 +256,8 @@ class NonlinearObserver:
     guarantees: NonlinearGuarantees
     requested: dict = field(default_factory=dict)
     design_time: float = 0.0
+    output: str = "composition"
+    formulation: str = "descriptor"
 
     @property
     def column(self) -> Column:
@@ -253,7 +265,33 @@ class NonlinearObserver:
 
     @property
     def n_states(self) -> int:
+        """Trays estimated (the width of ``xhat``: every tray of the column)."""
+        return self.column.trays
+
+    @property
+    def n_observer_states(self) -> int:
+        """The observer's own states (the width of ``z``): the dynamic trays of a compartment
+        model, every tray otherwise."""
         return self.U.shape[0]
+
+    @property
+    def _form(self) -> Formulation:
+        states = (
+            np.asarray(self.model.dynamic_trays) - 1
+            if self.formulation == "compartment" and isinstance(self.model, ReducedColumn)
+            else np.arange(self.column.trays)
+        )
+        return Formulation(
+            model=self.model,
+            kind=self.formulation,
+            output=self.output,
+            measured=tuple(self.measured),
+            states=states,
+            E=self.E,
+            U=self.U,
+            M=self.M,
+            C=self.C,
+        )
 
     @property
     def n_inputs(self) -> int:
@@ -286,14 +324,16 @@ class NonlinearObserver:
         Parameters
         ----------
         x : array_like, shape (N,)
-            Tray compositions.
+            Tray compositions (a compartment model solves its eliminated trays from them).
         u, d : array_like, shape (2,)
             ``(L, V)`` and ``(F, zF)``.
         """
-        Abar = _augmented(self.column, self.U, x, u, d)
-        w = self.scheduler.weights(u=np.asarray(u, float)) if self.scheduler is not None else np.ones(1)
+        form = self._form
+        ua, da = self.column._u(u), self.column._d(d)
+        Abar, Cbar = form.jacobians(form.full_state(self.column._x(x), ua, da), ua, da)
+        w = self.scheduler.weights(u=ua) if self.scheduler is not None else np.ones(1)
         Kbar = np.tensordot(w, np.concatenate([self.K, self.Phi], axis=1), axes=1)
-        return Abar - Kbar @ _cbar(self.C, self.n_unknown_inputs)
+        return Abar - Kbar @ Cbar
 
     def start(self, u0: ArrayLike, y0: ArrayLike) -> tuple[Array, Array]:
         """The default start ``(xhat0, dhat0)``: the steady state at ``u0`` whose measurements are
@@ -304,15 +344,17 @@ class NonlinearObserver:
         u0 : array_like, shape (2,)
             The first input.
         y0 : array_like, shape (p,)
-            The first measurement.
+            The first measurement (compositions or temperatures, as the sensors read).
         """
         col = self.column
         ua, ya = col._u(u0), as_array("y0", y0, shape=(self.n_outputs,))
         lo, hi = self.d_bounds[:, 0], self.d_bounds[:, 1]
         d = 0.5 * (lo + hi)
 
+        form = self._form
+
         def residual(dd: Array) -> Array:
-            return self.C @ col.steady_state(ua, dd) - ya
+            return form.outputs(col.steady_state(ua, dd)) - ya
 
         r = residual(d)
         for _ in range(20):  # Gauss-Newton on d, kept in the region (a finite-difference Jacobian)
@@ -341,6 +383,7 @@ class NonlinearObserver:
         io.save(self, path)
 
     def _compiled(self) -> Any:
+        reduced = self.model._core if self.formulation == "compartment" else None
         return _core.NonlinearObserver(
             self.column._core,
             self.U,
@@ -351,42 +394,18 @@ class NonlinearObserver:
             compiled_scheduler(self.scheduler, self.K.shape[0], "observer"),
             self.d_bounds[:, 0].copy(),
             self.d_bounds[:, 1].copy(),
+            reduced=reduced,
+            temperature=self.output == "temperature",
         )
 
     def __repr__(self) -> str:
         g = self.guarantees
         return (
-            f"NonlinearObserver(n_states={self.n_states}, n_outputs={self.n_outputs}, "
+            f"NonlinearObserver(n_states={self.n_states}, n_observer_states={self.n_observer_states}, "
+            f"formulation={self.formulation!r}, output={self.output!r}, n_outputs={self.n_outputs}, "
             f"n_unknown_inputs={self.n_unknown_inputs}, n_gains={self.K.shape[0]}, certified={g.certified!r}, "
             f"decay={g.decay:.4g}, radius={g.radius:.4g}, sampled_stable={g.sampled_fraction:.2f})"
         )
-
-
-def _cbar(C: Array, l_: int) -> Array:
-    return np.hstack([C, np.zeros((C.shape[0], l_))])
-
-
-def _augmented(col: Column, U: Array, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> Array:
-    """``[[U J_x, U J_d], [0, 0]]`` at ``(x, u, d)``."""
-    Jx, _, Jd = col.balance_jacobians(x, u, d)
-    n, l_ = Jx.shape[0], Jd.shape[1]
-    top = np.hstack([U @ Jx, U @ Jd])
-    return np.vstack([top, np.zeros((l_, n + l_))])
-
-
-def _measured_matrix(model: Column | ReducedColumn, measured: Sequence[int] | None) -> Array:
-    n = model.trays
-    if measured is None:
-        if isinstance(model, ReducedColumn):
-            measured = model.default_measured()
-        else:
-            raise ArgumentError("`measured` must name the measured trays (from 1) for a full Column")
-    meas = [int(m) for m in measured]
-    if not meas or any(m < 1 or m > n for m in meas) or len(set(meas)) != len(meas):
-        raise ArgumentError(f"`measured` must be distinct trays in 1..{n}, got {list(measured)}")
-    C = np.zeros((len(meas), n))
-    C[np.arange(len(meas)), np.asarray(meas) - 1] = 1.0
-    return C
 
 
 def _dhat_bounds(region: Region, given: Any) -> Array:
@@ -401,15 +420,24 @@ def _dhat_bounds(region: Region, given: Any) -> Array:
 
 def _riccati_gain(Abar: Array, Cbar: Array, Q: Array, R: Array, sigma: float) -> tuple[Array, Array]:
     """The steady-state Kalman gain of the augmented model (states and random-walk ``d``) with the
-    degree of stability ``sigma`` (the Riccati equation of ``Abar + sigma I``), and the Lyapunov
-    matrix ``S^-1`` of its error dynamics."""
+    degree of stability ``sigma`` (the Riccati equation of ``Abar + sigma I``), and a Lyapunov
+    matrix of its error dynamics: ``S^-1``, or, where ``S`` is too ill-conditioned to invert (weakly
+    observed modes of a long column), the solution of ``Lam^T P + P Lam = -I``."""
     na = Abar.shape[0]
     try:
         S = sla.solve_continuous_are((Abar + sigma * np.eye(na)).T, Cbar.T, Q, R)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise DesignError(f"the Riccati equation of the observer has no stabilising solution ({exc})") from None
     S = 0.5 * (S + S.T)
-    return S @ Cbar.T @ np.linalg.inv(R), np.linalg.inv(S)
+    K = S @ Cbar.T @ np.linalg.inv(R)
+    w = np.linalg.eigvalsh(S)
+    if w.min() > 1e-12 * w.max():
+        return K, np.linalg.inv(S)
+    lam = Abar - K @ Cbar
+    if np.linalg.eigvals(lam).real.max() >= 0:
+        raise DesignError("the Riccati gain does not stabilise the observer's error dynamics at a design point")
+    P = sla.solve_continuous_lyapunov(lam.T, -np.eye(na))
+    return K, 0.5 * (P + P.T)
 
 
 def design_nonlinear_observer(
@@ -423,6 +451,7 @@ def design_nonlinear_observer(
     sample_time: float = 1.0,
     process: tuple[float, float, float] = (1e-6, 1e-2, 1e-4),
     measured: Sequence[int] | None = None,
+    output: str | None = None,
     schedule: str | None = "u",
     dhat_bounds: ArrayLike | None = None,
     gain_bound: float | None = None,
@@ -463,7 +492,7 @@ def design_nonlinear_observer(
         ``"lmi"``: pole-disk radius (bounds the observer's speed, so RK4 steps stay large).
     noise : float or array_like
         ``"riccati"``: standard deviation of the measurement noise of one sample, one value or one
-        per output (mole fraction).
+        per output (mole fraction, or the temperature unit for temperature sensors).
     sample_time : float
         ``"riccati"``: the sampling period of the measurements (min); the continuous-time
         measurement-noise intensity is ``noise**2 * sample_time`` (what a discrete Kalman filter
@@ -472,7 +501,14 @@ def design_nonlinear_observer(
         ``"riccati"``: intensities of the process noise on the states, of the random walk of
         ``F`` and of that of ``zF`` (per minute).
     measured : sequence of int, optional
-        Measured trays (from 1); default the reduced column's algebraic trays.
+        Measured trays (from 1); default the reduced column's ``measured`` trays (else its
+        algebraic trays). Any few trays work: a full ``Column`` is observed with every tray a state,
+        a reduced column whose unmeasured trays are algebraic as a compartment model (those trays
+        eliminated inside the observer's model).
+    output : {"composition", "temperature"}, optional
+        What the sensors read; default the reduced column's ``output`` (else ``"composition"``).
+        Temperatures are bubble points in the unit of the VLE's Antoine constants (degC for
+        :func:`puio.ethanol_water`), and ``noise`` is then in that unit too.
     schedule : {"u", None}
         Gains per ``(L, V)`` point, or one gain.
     dhat_bounds : array_like, shape (2, 2), optional
@@ -534,12 +570,9 @@ def design_nonlinear_observer(
     sigma = positive("decay", decay, allow_zero=True)
     r = None if radius is None else positive("radius", radius)
     n_samples = integer("n_samples", n_samples, minimum=0)
-    col = model if isinstance(model, Column) else model.column
-    E = np.diag(col.holdup) if isinstance(model, Column) else model.E
-    C = _measured_matrix(model, measured)
-    U, M = observer_gain_matrices(E, C)
+    form = formulation(model, measured, output)
+    col, E, C, U, M = form.column, form.E, form.C, form.U, form.M
     n, p, l_ = U.shape[0], C.shape[0], 2
-    Cbar = _cbar(C, l_)
     pts, xs = region.steady_states(col)
     xb = region.composition_bounds(col, xs)
     if method == "riccati":
@@ -557,6 +590,12 @@ def design_nonlinear_observer(
     if certify == "region":
         if method != "lmi" or schedule is not None:
             raise ArgumentError("certify='region' designs one gain by LMI: pass method='lmi' and schedule=None")
+        if form.kind != "descriptor":
+            raise ArgumentError(
+                "certify='region' covers composition sensors with every algebraic tray measured (the descriptor "
+                f"formulation); this layout is the {form.kind!r} formulation ({form.output} sensors): use "
+                "certify='points'"
+            )
         if n > MAX_REGION_STATES:
             raise DesignError(
                 f"certify='region' is offered up to {MAX_REGION_STATES} states, the model has {n}: its LMI has "
@@ -564,12 +603,7 @@ def design_nonlinear_observer(
                 "11 s and 0.3 GB; 21 trays: over 5 GB); use certify='points'"
             )
         return _design_over_region(
-            model,
-            col,
-            E,
-            C,
-            U,
-            M,
+            form,
             region,
             xb,
             _dhat_bounds(region, dhat_bounds),
@@ -597,16 +631,16 @@ def design_nonlinear_observer(
             uc = region.centre[0] if node is None else node
             known = [i for i, (u, d) in enumerate(pts) if np.allclose(u, uc) and np.allclose(d, d_mid)]
             xc = xs[known[0]] if known else col.steady_state(uc, d_mid)
-            Ac = _augmented(col, U, xc, uc, d_mid)
-            Kb, P = _riccati_gain(Ac, Cbar, Q, R, sigma)
+            Ac, Cc = form.jacobians(xc, uc, d_mid)
+            Kb, P = _riccati_gain(Ac, Cc, Q, R, sigma)
             if search_p:  # one Lyapunov matrix for this gain at every Jacobian of this point (over d)
-                Abar = np.array([_augmented(col, U, xs[i], *pts[i]) for i in sel])
-                _, Pc = certify_decay(Abar - Kb[None] @ Cbar[None], solver=solver, iters=6)
+                Abar, Cbar = _stack([form.jacobians(xs[i], *pts[i]) for i in sel])
+                _, Pc = certify_decay(Abar - Kb[None] @ Cbar, solver=solver, iters=6)
                 P = P if Pc is None else Pc
             else:  # the Riccati solution certifies the gain at the Jacobian it was computed at
-                Abar = Ac[None]
+                Abar, Cbar = Ac[None], Cc[None]
         else:
-            Abar = np.array([_augmented(col, U, xs[i], *pts[i]) for i in sel])
+            Abar, Cbar = _stack([form.jacobians(xs[i], *pts[i]) for i in sel])
             res = solve_observer_lmi(
                 Abar,
                 Cbar,
@@ -629,7 +663,7 @@ def design_nonlinear_observer(
             Kb, P = res.Kbar[0], res.P
         Ks.append(Kb)
         Ps.append(P)
-        Lams.append(Abar - Kb[None] @ Cbar[None])
+        Lams.append(Abar - Kb[None] @ Cbar)
         n_design += Abar.shape[0]
     Kbar = np.array(Ks)
     frozen = [_guarantees(L_, P_, Kbar[i : i + 1]) for i, (L_, P_) in enumerate(zip(Lams, Ps, strict=True))]
@@ -640,7 +674,7 @@ def design_nonlinear_observer(
             f"(asked {sigma}), radius {radius_c:.6g} (asked {r}); try a larger `margin`"
         )
     sched = MultilinearScheduler(np.array(nodes), signals=[("u", 0), ("u", 1)]) if schedule == "u" else None
-    sampled = _sampled_decay(col, U, Cbar, Kbar, sched, region, xb, n_samples, seed)
+    sampled = _sampled_decay(form, Kbar, sched, region, xb, n_samples, seed)
     guar = NonlinearGuarantees(
         certified="points",
         decay=float(decay_c),
@@ -650,7 +684,13 @@ def design_nonlinear_observer(
         gain_norm=float(max(np.linalg.norm(k, 2) for k in Kbar)),
     )
     requested = dict(
-        method=method, decay=sigma, radius=r, schedule=schedule, gain_bound=gain_bound, measured=C.argmax(1) + 1
+        method=method,
+        decay=sigma,
+        radius=r,
+        schedule=schedule,
+        gain_bound=gain_bound,
+        measured=C.argmax(1) + 1,
+        output=form.output,
     )
     if method == "riccati":
         requested.update(noise=std, sample_time=h, process=q)
@@ -669,7 +709,14 @@ def design_nonlinear_observer(
         guarantees=guar,
         requested=requested,
         design_time=time.perf_counter() - t0,
+        output=form.output,
+        formulation=form.kind,
     )
+
+
+def _stack(pairs: list[tuple[Array, Array]]) -> tuple[Array, Array]:
+    """``(Abar (J, na, na), Cbar (J, p, na))`` from per-point pairs."""
+    return np.array([a for a, _ in pairs]), np.array([c for _, c in pairs])
 
 
 def _region_points(region: Region, xb: Array, n: int, seed: int) -> list[tuple[Array, Array, Array]]:
@@ -688,9 +735,7 @@ def _region_points(region: Region, xb: Array, n: int, seed: int) -> list[tuple[A
 
 
 def _sampled_decay(
-    col: Column,
-    U: Array,
-    Cbar: Array,
+    form: Formulation,
     Kbar: Array,
     sched: MultilinearScheduler | None,
     region: Region,
@@ -699,12 +744,16 @@ def _sampled_decay(
     seed: int,
 ) -> Array:
     """``-max Re eig`` of the frozen error matrix at ``n`` points of the region (with the gain
-    scheduled there)."""
+    scheduled there; a compartment model's eliminated trays solved at each point)."""
     out = []
     for x, u, d in _region_points(region, xb, n, seed):
+        xf = form.sample_state(x, u, d)
+        if xf is None:
+            continue
         w = sched.weights(u=u) if sched is not None else np.ones(1)
         K = np.tensordot(w, Kbar, axes=1)
-        out.append(float(-np.linalg.eigvals(_augmented(col, U, x, u, d) - K @ Cbar).real.max()))
+        Abar, Cbar = form.jacobians(xf, u, d)
+        out.append(float(-np.linalg.eigvals(Abar - K @ Cbar).real.max()))
     return np.array(out)
 
 
@@ -774,12 +823,7 @@ def _region_polytope(col: Column, U: Array, region: Region, xb: Array, dhat_b: A
 
 
 def _design_over_region(
-    model: Column | ReducedColumn,
-    col: Column,
-    E: Array,
-    C: Array,
-    U: Array,
-    M: Array,
+    form: Formulation,
     region: Region,
     xb: Array,
     dhat_b: Array,
@@ -792,8 +836,9 @@ def _design_over_region(
     seed: int,
     t0: float,
 ) -> NonlinearObserver:
+    model, col, E, C, U, M = form.model, form.column, form.E, form.C, form.U, form.M
     n = U.shape[0]
-    Cbar = _cbar(C, 2)
+    Cbar = np.hstack([C, np.zeros((C.shape[0], 2))])
     A0, B, Cd = _region_polytope(col, U, region, xb, dhat_b)
     res = solve_region_lmi(
         A0, B, Cd, Cbar, decay=sigma, radius=r, margin=margin, solver=solver, solver_options=solver_options
@@ -813,7 +858,7 @@ def _design_over_region(
     # Lyapunov decay at Jacobians sampled in the region (all >= the certified decay if the region holds)
     lam = A0 - Kbar[None] @ Cbar[None]
     g = _guarantees(lam, res.P, Kbar[None])
-    sampled = _sampled_lyapunov_decay(col, U, Cbar, Kbar, res.P, region, xb, n_samples, seed)
+    sampled = _sampled_lyapunov_decay(form, Kbar, res.P, region, xb, n_samples, seed)
     guar = NonlinearGuarantees(
         certified="region",
         decay=float(sigma),
@@ -846,9 +891,7 @@ def _design_over_region(
 
 
 def _sampled_lyapunov_decay(
-    col: Column,
-    U: Array,
-    Cbar: Array,
+    form: Formulation,
     Kbar: Array,
     P: Array,
     region: Region,
@@ -861,7 +904,8 @@ def _sampled_lyapunov_decay(
     Li = np.linalg.inv(np.linalg.cholesky(P))
     out = []
     for x, u, d in _region_points(region, xb, n, seed):
-        lam = _augmented(col, U, x, u, d) - Kbar @ Cbar
+        Abar, Cbar = form.jacobians(x, u, d)
+        lam = Abar - Kbar @ Cbar
         X = Li @ (lam.T @ P + P @ lam) @ Li.T
         out.append(float(-np.linalg.eigvalsh(0.5 * (X + X.T)).max() / 2))
     return np.array(out)
@@ -909,6 +953,11 @@ def _to_arrays(obs: NonlinearObserver) -> dict[str, np.ndarray]:
         ),
         requested=obs.requested,
         design_time=obs.design_time,
+        output=obs.output,
+        formulation=obs.formulation,
+        reduced=None
+        if isinstance(obs.model, Column)
+        else dict(measured=obs.model.measured, output=obs.model.output),
     )
     return {
         **{name: np.asarray(getattr(obs, name)) for name in _MATRICES},
@@ -921,7 +970,14 @@ def _from_arrays(data: Any) -> NonlinearObserver:
     spec = io.decode_json(data["spec"])
     c = spec["column"]
     col = Column(int(c["trays"]), int(c["feed_tray"]), c["holdup"], _vle_from_spec(c["vle"]))
-    model: Column | ReducedColumn = col if spec["dynamic_trays"] is None else col.reduce(spec["dynamic_trays"])
+    red = spec.get("reduced") or {}
+    model: Column | ReducedColumn = (
+        col
+        if spec["dynamic_trays"] is None
+        else col.reduce(
+            spec["dynamic_trays"], measured=red.get("measured"), output=red.get("output", "composition")
+        )
+    )
     r = spec["region"]
     region = Region(u=r["u"], d=r["d"], x=r["x"], margin=r["margin"], grid=int(r["grid"]))
     s = spec["scheduler"]
@@ -943,6 +999,8 @@ def _from_arrays(data: Any) -> NonlinearObserver:
         guarantees=guar,
         requested=spec["requested"],
         design_time=float(spec["design_time"]),
+        output=str(spec.get("output", "composition")),
+        formulation=str(spec.get("formulation", "descriptor")),
         **arrays,
     )
     _check_loaded(obs)
@@ -951,8 +1009,18 @@ def _from_arrays(data: Any) -> NonlinearObserver:
 
 def _check_loaded(obs: NonlinearObserver) -> None:
     """A loaded observer must be consistent: shapes, U E + M C = I, gains finite."""
-    n, p = obs.column.trays, obs.C.shape[0]
-    shapes = {"E": (n, n), "U": (n, n), "M": (n, p), "P": (n + 2, n + 2), "d_bounds": (2, 2)}
+    if obs.output not in ("composition", "temperature") or obs.formulation not in (
+        "descriptor",
+        "dynamic",
+        "compartment",
+    ):
+        raise ArgumentError(f"`path`: unknown output {obs.output!r} or formulation {obs.formulation!r}")
+    if obs.formulation == "compartment" and not isinstance(obs.model, ReducedColumn):
+        raise ArgumentError("`path`: a compartment observer needs its reduced column (dynamic_trays)")
+    n, p, N = obs.n_observer_states, obs.C.shape[0], obs.column.trays
+    if obs.formulation == "compartment" and n != len(obs.model.dynamic_trays):  # type: ignore[union-attr]
+        raise ArgumentError("`path`: the stored U does not fit the dynamic trays of the stored reduced column")
+    shapes = {"E": (n, n), "U": (n, n), "M": (n, p), "C": (p, N), "P": (n + 2, n + 2), "d_bounds": (2, 2)}
     for name, shape in shapes.items():
         if getattr(obs, name).shape != shape:
             raise ArgumentError(f"`path`: the stored {name} has shape {getattr(obs, name).shape}, expected {shape}")
@@ -966,7 +1034,7 @@ def _check_loaded(obs: NonlinearObserver) -> None:
     for name in _MATRICES:
         if not np.all(np.isfinite(getattr(obs, name))):
             raise ArgumentError(f"`path`: the stored {name} is not finite")
-    if not np.allclose(obs.U @ obs.E + obs.M @ obs.C, np.eye(n), atol=1e-8):
+    if not np.allclose(obs.U @ obs.E + obs.M @ obs.C[:, obs._form.states], np.eye(n), atol=1e-8):
         raise ArgumentError("`path`: the stored U, M do not satisfy U E + M C = I")
 
 

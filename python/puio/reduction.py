@@ -11,6 +11,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core, _run
 from ._deprecated import warn_renamed
+from ._sensors import check_output, tray_list
 from ._signals import SignalLike
 from ._validate import as_array, integer
 from .descriptor import DescriptorSystem
@@ -62,8 +63,17 @@ class ReducedColumn:
     ----------
     column : Column
         The full column.
-    dynamic_trays : array_like of int, optional
-        Trays (from 1) that stay dynamic; default: condenser, feed tray, reboiler.
+    dynamic_trays : array_like of int or "all", optional
+        Trays (from 1) that stay dynamic; ``"all"``: every tray. Default: condenser, feed tray,
+        reboiler, and the ``measured`` trays when given (the compartment model of a few sensors).
+    measured : sequence of int, optional
+        The trays with a sensor (from 1): the default output of :meth:`linearize` and of the
+        observer designs. Default: the algebraic trays (the paper's choice).
+    output : {"composition", "temperature"}
+        What the sensors read: the light-component mole fraction, or the bubble-point temperature
+        of the tray (in the temperature unit of the VLE's Antoine constants: degC for
+        :func:`puio.ethanol_water`). Temperatures need a :class:`puio.ModifiedRaoult` VLE and the
+        nonlinear observer (:func:`puio.design_observer` with ``region=``).
 
     Examples
     --------
@@ -74,12 +84,25 @@ class ReducedColumn:
     (3, [[0.0, 1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0, 0.0]])
     """
 
-    def __init__(self, column: Column, dynamic_trays: ArrayLike | None = None) -> None:
+    def __init__(
+        self,
+        column: Column,
+        dynamic_trays: ArrayLike | str | None = None,
+        *,
+        measured: Sequence[int] | None = None,
+        output: str = "composition",
+    ) -> None:
         if not isinstance(getattr(column, "_core", None), _core.Column):
             raise ArgumentError("`column` must be a puio.Column")
         n = column.trays
-        if dynamic_trays is None:
-            dyn = [1, column.feed_tray, n]
+        self.output = check_output(output, column.vle)
+        self.measured = None if measured is None else tray_list("measured", measured, n)
+        if isinstance(dynamic_trays, str):
+            if dynamic_trays != "all":
+                raise ArgumentError(f"`dynamic_trays` must be tray numbers or 'all', got {dynamic_trays!r}")
+            dyn = list(range(1, n + 1))
+        elif dynamic_trays is None:
+            dyn = sorted({1, column.feed_tray, n, *(self.measured or [])})
         else:
             raw = np.atleast_1d(np.asarray(dynamic_trays))
             dyn = [integer("dynamic_trays", int(v) if float(v).is_integer() else v, minimum=1, maximum=n) for v in raw]
@@ -101,12 +124,14 @@ class ReducedColumn:
         return [p for p in range(1, self.trays + 1) if p not in self.dynamic_trays]
 
     def default_measured(self) -> list[int]:
-        """The algebraic trays (on 5 trays: 2 and 4, the paper's choice).
+        """The ``measured`` trays given to :meth:`Column.reduce`, else the algebraic trays (on 5
+        trays: 2 and 4, the paper's choice).
 
-        A PI observer needs impulse observability, ``rank [E; C] = n``: every algebraic tray must
-        be measured (tray temperatures give that in practice) or made dynamic.
+        The paper's PI observer of the descriptor model needs impulse observability,
+        ``rank [E; C] = n``: every algebraic tray measured or made dynamic. The nonlinear observer
+        also takes fewer sensors: it eliminates the unmeasured algebraic trays inside its model.
         """
-        return self.algebraic_trays
+        return list(self.measured) if self.measured is not None else self.algebraic_trays
 
     def balances(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> Array:
         """``g(x, u, d)``: the right side of ``E x' = g``.
@@ -302,7 +327,12 @@ class ReducedColumn:
         return poly
 
     def __reduce__(self) -> tuple:  # pickled as its parameters (the compiled core is rebuilt)
-        return (ReducedColumn, (self.column, list(self.dynamic_trays)))
+        return (_rebuild, (self.column, list(self.dynamic_trays), self.measured, self.output))
 
     def __repr__(self) -> str:
-        return f"ReducedColumn(trays={self.trays}, dynamic_trays={self.dynamic_trays})"
+        extra = "" if self.measured is None else f", measured={self.measured}, output={self.output!r}"
+        return f"ReducedColumn(trays={self.trays}, dynamic_trays={self.dynamic_trays}{extra})"
+
+
+def _rebuild(column: Column, dynamic_trays: list[int], measured: list[int] | None, output: str) -> ReducedColumn:
+    return ReducedColumn(column, dynamic_trays, measured=measured, output=output)

@@ -1,10 +1,13 @@
 """Scaling study: how model building, observer design and simulation grow with the number of trays.
 
 For each N: build the column (alpha = 1.5, holdup 0.5, feed in the middle, the 41-tray benchmark's
-flows L = 2.70629, V = 3.20629, F = 1, zF = 0.5), find its steady state, reduce it (condenser,
-feed tray, reboiler dynamic; every algebraic tray measured, as a PI observer needs), build the
-four-vertex polytope over (L, V) +- ``box``, design the observer, and simulate the nonlinear
-column with the observer after a reflux step. Behind ``puio scale``.
+flows L = 2.70629, V = 3.20629, F = 1, zF = 0.5) and find its steady state. Then, with a fixed
+number of sensors (``sensors=4``, the default): place them with :func:`puio.sensor_layout`, design
+the nonlinear observer over (L, V) +- ``box`` (every tray a state, or the compartment model), and
+simulate the nonlinear column with it after a reflux step: the observer's cost grows linearly with
+the trays. With ``sensors=None`` (the paper's layout): reduce the column (condenser, feed tray,
+reboiler dynamic; every algebraic tray measured, N - 3 sensors, as the paper's PI observer needs),
+build the four-vertex polytope and design the LPV observer. Behind ``puio scale``.
 """
 
 from __future__ import annotations
@@ -19,7 +22,9 @@ import numpy as np
 
 from .column import Column
 from .errors import ArgumentError, PuioError
+from .nonlinear import Region, design_nonlinear_observer
 from .observer import design_observer
+from .sensors import sensor_layout
 from .simulate import simulate
 from .vle import ConstantVolatility, ModifiedRaoult
 
@@ -122,6 +127,8 @@ def scale_study(
     decay: float = 0.002,
     method: str = "auto",
     vle: ConstantVolatility | ModifiedRaoult | None = None,
+    sensors: int | None = 4,
+    formulation: str = "dynamic",
     verbose: bool = False,
 ) -> ScaleStudy:
     """Runs the study for each N in ``trays`` (see the module docstring).
@@ -135,12 +142,21 @@ def scale_study(
     box : float
         Half-width of the (L, V) box of the polytope, relative.
     decay : float
-        Requested decay rate of the observer.
+        Requested decay rate of the LPV observer (``sensors=None``).
     method : {"auto", "lmi", "riccati"}
-        Observer design; ``"auto"`` uses the LMIs up to 21 trays and the Riccati design above (the
-        LMI's cost grows like a power of the number of states; see the README).
+        LPV observer design (``sensors=None``); ``"auto"`` uses the LMIs up to 21 trays and the
+        Riccati design above (the LMI's cost grows like a power of the number of states).
     vle : VLE model, optional
         Constant volatility 1.5 by default.
+    sensors : int or None
+        Composition sensors per column (placed by :func:`puio.sensor_layout`), observed by the
+        nonlinear observer; None: the paper's layout (every algebraic tray measured) and the LPV
+        observer.
+    formulation : {"dynamic", "compartment"}
+        With ``sensors``: every tray a state of the observer, or the compartment model (sensor
+        trays, feed tray and both ends; the other trays eliminated).
+    verbose : bool
+        Print each row as it is done.
 
     Returns
     -------
@@ -150,12 +166,15 @@ def scale_study(
     vle = ConstantVolatility(1.5) if vle is None else vle
     if method not in ("auto", "lmi", "riccati"):
         raise ArgumentError(f"`method` must be 'auto', 'lmi' or 'riccati', got {method!r}")
+    if formulation not in ("dynamic", "compartment"):
+        raise ArgumentError(f"`formulation` must be 'dynamic' or 'compartment', got {formulation!r}")
+    if sensors is not None and (isinstance(sensors, bool) or not isinstance(sensors, int) or sensors < 2):
+        raise ArgumentError(f"`sensors` must be an integer >= 2 or None, got {sensors!r}")
+    if sensors is not None:
+        return _few_sensor_study(list(trays), t_end, dt, box, vle, sensors, formulation, verbose)
     rows = []
     say = print if verbose else (lambda *a, **k: None)
-    for N in trays:
-        if int(N) != N or N < 5:
-            raise ArgumentError(f"`trays` must hold integers >= 5, got {N!r}")
-        N = int(N)
+    for N in map(_check_trays, trays):
         t0 = time.perf_counter()
         col = Column(N, N // 2 + 1, 0.5, vle)
         red = col.reduce()
@@ -227,5 +246,85 @@ def scale_study(
         "plant+observer": _fit(n, [r.loop_time_per_step_us for r in rows]),
         "design": _fit(n, [r.design_time_s for r in rows]),
     }
-    settings = dict(trays=list(trays), t_end=t_end, dt=dt, box=box, decay=decay, method=method, vle=repr(vle))
+    settings = dict(
+        trays=list(trays), t_end=t_end, dt=dt, box=box, decay=decay, method=method, vle=repr(vle), sensors=None
+    )
     return ScaleStudy(rows, {k: v for k, v in exps.items() if v is not None}, settings)
+
+
+def _check_trays(N: Any) -> int:
+    if isinstance(N, bool) or int(N) != N or N < 5:
+        raise ArgumentError(f"`trays` must hold integers >= 5, got {N!r}")
+    return int(N)
+
+
+def _few_sensor_study(
+    trays: list[int], t_end: float, dt: float, box: float, vle: Any, k: int, formulation: str, verbose: bool
+) -> ScaleStudy:
+    """The study with ``k`` sensors and the nonlinear observer (see :func:`scale_study`)."""
+    rows = []
+    say = print if verbose else (lambda *a, **kw: None)
+    n_steps = int(round(t_end / dt))
+    t_grid = np.arange(n_steps + 1) * dt
+    u = np.column_stack([np.where(t_grid >= 10.0, L0 * (1 + box / 2), L0), np.full(n_steps + 1, V0)])
+    for N in map(_check_trays, trays):
+        t0 = time.perf_counter()
+        col = Column(N, N // 2 + 1, 0.5, vle)
+        x0 = col.steady_state((L0, V0), D0)
+        meas = sensor_layout(col, (L0, V0), D0, n_sensors=min(k, N), noise=1e-3).trays
+        model = col if formulation == "dynamic" else col.reduce(measured=meas)
+        model_time = time.perf_counter() - t0
+        plant_only = simulate(col, t_end=t_end, dt=dt, u=u, d=D0, x0=x0, record_every=100)
+        plant_step = plant_only.info["core_time"] / n_steps
+        region = Region(
+            u=[(L0 * (1 - box), L0 * (1 + box)), (V0 * (1 - box), V0 * (1 + box))], d=[D0[:1] * 2, D0[1:] * 2]
+        )
+        t0 = time.perf_counter()
+        try:
+            obs = design_nonlinear_observer(model, region=region, measured=meas, n_samples=0)
+        except PuioError as exc:
+            rows.append(
+                ScaleRow(
+                    N,
+                    k,
+                    model_time,
+                    "riccati",
+                    time.perf_counter() - t0,
+                    None,
+                    plant_step * 1e6,
+                    None,
+                    None,
+                    None,
+                    f"design failed: {exc}",
+                )
+            )
+            say(rows[-1])
+            continue
+        design_time = time.perf_counter() - t0
+        res = simulate(col, obs, t_end=t_end, dt=dt, u=u, d=D0, x0=x0, dhat0=D0, record_every=100, check_step=False)
+        e = np.abs(res.error)
+        after = res.t >= t_end / 2
+        rows.append(
+            ScaleRow(
+                trays=N,
+                measurements=len(meas),
+                model_time_s=model_time,
+                design_method=f"nl-{formulation[:4]}",
+                design_time_s=design_time,
+                certified_decay=obs.decay,
+                plant_time_per_step_us=plant_step * 1e6,
+                loop_time_per_step_us=res.info["core_time"] / n_steps * 1e6,
+                error_rms=float(np.sqrt(np.mean(e[after] ** 2))),
+                error_final=float(e[-1].max()),
+                note=f"sensors {meas}",
+            )
+        )
+        say(rows[-1])
+    n = [r.trays for r in rows]
+    exps = {
+        "plant": _fit(n, [r.plant_time_per_step_us for r in rows]),
+        "plant+observer": _fit(n, [r.loop_time_per_step_us for r in rows]),
+        "design": _fit(n, [r.design_time_s for r in rows]),
+    }
+    settings = dict(trays=trays, t_end=t_end, dt=dt, box=box, vle=repr(vle), sensors=k, formulation=formulation)
+    return ScaleStudy(rows, {key: v for key, v in exps.items() if v is not None}, settings)

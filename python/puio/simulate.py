@@ -52,8 +52,9 @@ def _check_start(obs: PIObserver | NonlinearObserver, z0: Any, xhat0: Any, dhat0
     if z0 is not None and xhat0 is not None:
         raise ArgumentError("give the observer start as `z0` or as `xhat0`, not both")
     n, l_ = obs.n_states, obs.n_unknown_inputs
+    nz = obs.n_observer_states if isinstance(obs, NonlinearObserver) else n
     return (
-        None if z0 is None else as_array("z0", z0, shape=(n,)),
+        None if z0 is None else as_array("z0", z0, shape=(nz,)),
         None if xhat0 is None else as_array("xhat0", xhat0, shape=(n,)),
         None if dhat0 is None else as_array("dhat0", dhat0, shape=(l_,)),
     )
@@ -105,8 +106,9 @@ def simulate(
     record_every : int
         Record every k-th step (and the start).
     noise : float or array_like, optional
-        Standard deviation of white Gaussian measurement noise (one value or one per output),
-        drawn per step and held over it.
+        Standard deviation of white Gaussian measurement noise (one value or one per output, in
+        the sensors' unit: mole fraction, or the temperature unit of temperature sensors), drawn
+        per step and held over it.
     seed : int, optional
         Seed of the noise; the same seed gives bit-identical results. Recorded in ``info``.
     measurement : {"continuous", "held"}
@@ -166,8 +168,8 @@ def simulate(
         if check_step:
             _check_observer_step(g.dt, observer, low.x0, g.u[0])
         if isinstance(observer, NonlinearObserver) and z0 is None and xhat0 is None:
-            # default start: the steady state consistent with the first measurement
-            xhat0, d_start = observer.start(g.u[0], low.C @ low.x0)
+            # default start: the steady state consistent with the first (noise-free) measurement
+            xhat0, d_start = observer.start(g.u[0], observer._form.outputs(low.x0))
             dhat0 = d_start if dhat0 is None else dhat0
         start = _check_start(observer, z0, xhat0, dhat0)
         cobs, shape = compiled_observer(observer), (observer.n_states, observer.n_unknown_inputs)
@@ -192,6 +194,7 @@ def simulate(
         dhat0=start[2],
         noise=vs,
         held=measurement == "held",
+        temperature=isinstance(observer, NonlinearObserver) and observer.output == "temperature",
         progress=progress,
         info=info,
     )

@@ -64,6 +64,19 @@ impl<P: Model, O: Observer> ClosedLoop<P, O> {
         held: bool,
     ) -> Result<Self> {
         let out = Output::new(c, plant.n_states())?;
+        Self::with_output(plant, obs, out, u, d, noise, held)
+    }
+
+    /// As [`ClosedLoop::new`] with the plant's output map given (e.g. tray temperatures).
+    pub fn with_output(
+        plant: P,
+        obs: Option<O>,
+        out: Output,
+        u: Signal,
+        d: Signal,
+        noise: Option<Signal>,
+        held: bool,
+    ) -> Result<Self> {
         if let Some((nu, nd)) = plant.input_widths() {
             if u.width() != nu {
                 return Err(Error::invalid(
@@ -157,7 +170,8 @@ impl<P: Model, O: Observer> ClosedLoop<P, O> {
                 (dhat, z.clone())
             }
             ObserverStart::Xhat { xhat, dhat } => {
-                check_len("xhat0", xhat, sh.n)?;
+                let ne = self.obs.as_ref().map_or(sh.n, |o| o.n_estimate());
+                check_len("xhat0", xhat, ne)?;
                 check_finite("xhat0", xhat)?;
                 let xs = s.clone();
                 self.measure(0, &xs, None, true)?;
@@ -189,9 +203,9 @@ impl<P: Model, O: Observer> ClosedLoop<P, O> {
             return Ok(());
         }
         self.plant.full_state(&s[..self.np], &mut self.x);
-        match &self.meas {
+        match &mut self.meas {
             Measurements::Recorded(y) => self.y.copy_from_slice(y.at(step)),
-            Measurements::Plant(c) => c.apply(&self.x, &mut self.y),
+            Measurements::Plant(c) => c.apply(&self.x, &mut self.y)?,
         }
         if let Some(v) = &self.noise {
             for (y, e) in self.y.iter_mut().zip(v.at(step)) {
@@ -207,7 +221,7 @@ impl<P: Model, O: Observer> ClosedLoop<P, O> {
         match &self.obs {
             Some(o) => {
                 let s = o.shape();
-                (self.nx, self.p, s.n, s.l, s.j)
+                (self.nx, self.p, o.n_estimate(), s.l, s.j)
             }
             None => (self.nx, self.p, 0, 0, self.plant.n_weights()),
         }
@@ -264,9 +278,9 @@ impl<P: Model, O: Observer> Ode for ClosedLoop<P, O> {
         let np = self.np;
         match &mut self.obs {
             Some(o) => {
-                let (xhat, wt) = o.estimate(&s[np..], self.u.at(step), &self.y);
+                let (xhat, wt) = o.estimate(&s[np..], self.u.at(step), &self.y)?;
                 rest[..n].copy_from_slice(xhat);
-                rest[n..n + l].copy_from_slice(&s[np + n..]);
+                rest[n..n + l].copy_from_slice(&s[s.len() - l..]);
                 rest[n + l..].copy_from_slice(wt);
             }
             None => rest.copy_from_slice(self.plant.weights()),

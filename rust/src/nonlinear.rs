@@ -4,9 +4,15 @@
 //!
 //! ```text
 //! xhat  = clip(z + M y)                      (compositions kept in their physical range)
-//! z'    = U g(xhat, u, dhat) + K (y - C xhat)
-//! dhat' = Phi (y - C xhat)                   (held at its bounds when it would wind up past them)
+//! z'    = U g(xhat, u, dhat) + K (y - h(xhat))
+//! dhat' = Phi (y - h(xhat))                  (held at its bounds when it would wind up past them)
 //! ```
+//!
+//! `h` is the [`Output`] map of the full state: measured compositions (`C x`) or the bubble-point
+//! temperatures of the measured trays. A compartment model eliminates its algebraic trays inside
+//! [`ColumnBalances`] (solved for `xhat`, `u`, `dhat` at every evaluation), so its observer states
+//! are the dynamic trays and `h` reads the solved full state: a sensor on an eliminated tray has a
+//! direct term in `dhat`.
 //!
 //! `g` is evaluated at the full estimate, with no algebraic solve: for a reduced column the
 //! algebraic residuals enter the error dynamics through the columns of `U` on the algebraic rows.
@@ -17,39 +23,71 @@ use nalgebra::{DMatrix, DVector, DVectorView, DVectorViewMut};
 use nalgebra_sparse::CsrMatrix;
 
 use crate::column::{Column, VleProfile};
+use crate::reduced::{ReducedColumn, ReducedWork};
 use crate::error::{check_finite, Error, Result};
 use crate::observer::{Observer, ObserverShape};
 use crate::output::Output;
 use crate::scheduler::{blend, BlendKey, Scheduler};
 
-/// A model `E x' = g(x, u, d)` evaluated at a given full state (no algebraic solve): what a
-/// nonlinear observer predicts with.
+/// A model `E x' = g(x, u, d)` evaluated at a given state (the observer's states): what a
+/// nonlinear observer predicts with. A model may eliminate algebraic states inside (solve them
+/// for the given states, `u` and `d`): its full state then differs from the observer's.
 pub trait Balances {
+    /// Length of the observer's state (what `balances` takes).
     fn n_states(&self) -> usize;
+    /// Length of the full state (what outputs and records read).
+    fn n_full(&self) -> usize {
+        self.n_states()
+    }
     /// Widths `(u, d)`.
     fn input_widths(&self) -> (usize, usize);
-    /// `g(x, u, d)` into `out`.
+    /// `g(x, u, d)` into `out` (`n_states` long); an eliminating model solves its algebraic states
+    /// first and keeps the full state for [`Balances::full_state`].
     fn balances(&mut self, x: &[f64], u: &[f64], d: &[f64], out: &mut [f64]) -> Result<()>;
+    /// Solves the eliminated states for `x`, `u`, `d` (nothing to do for a model that eliminates
+    /// none).
+    fn complete(&mut self, x: &[f64], u: &[f64], d: &[f64]) -> Result<()>;
+    /// The full state at the last `balances` or `complete` call: `x` itself when nothing is
+    /// eliminated.
+    fn full_state<'a>(&'a self, x: &'a [f64]) -> &'a [f64];
+    /// The observer's states taken from a full state.
+    fn states_of(&self, full: &[f64], x: &mut [f64]);
     /// Physical bounds of the states (the estimate is clipped to them).
     fn state_bounds(&self) -> (f64, f64);
 }
 
-/// The tray balances of a column (full or reduced: only `E`, hence `U`, differs).
+/// The tray balances of a column: full or reduced with every algebraic tray measured (only `E`,
+/// hence `U`, differs), or a compartment model whose algebraic trays are eliminated (solved by
+/// Newton at every evaluation, warm-started) so that the observer's states are its dynamic trays.
 #[derive(Debug, Clone)]
 pub struct ColumnBalances {
     col: Column,
     prof: VleProfile,
+    eliminated: Option<(ReducedColumn, ReducedWork)>,
 }
 
 impl ColumnBalances {
     pub fn new(col: Column) -> Self {
         let prof = VleProfile::new(col.trays());
-        ColumnBalances { col, prof }
+        ColumnBalances { col, prof, eliminated: None }
+    }
+
+    /// The balances of the dynamic trays of `red`, its algebraic trays eliminated.
+    pub fn eliminating(red: ReducedColumn) -> Self {
+        let col = red.column().clone();
+        let work = ReducedWork::new(col.trays());
+        ColumnBalances { prof: VleProfile::new(col.trays()), col, eliminated: Some((red, work)) }
     }
 }
 
 impl Balances for ColumnBalances {
     fn n_states(&self) -> usize {
+        match &self.eliminated {
+            Some((red, _)) => red.n_dynamic(),
+            None => self.col.trays(),
+        }
+    }
+    fn n_full(&self) -> usize {
         self.col.trays()
     }
     fn input_widths(&self) -> (usize, usize) {
@@ -57,7 +95,45 @@ impl Balances for ColumnBalances {
     }
     #[inline]
     fn balances(&mut self, x: &[f64], u: &[f64], d: &[f64], out: &mut [f64]) -> Result<()> {
-        self.col.balances_at(x, u, d, &mut self.prof, out)
+        match &mut self.eliminated {
+            None => self.col.balances_at(x, u, d, &mut self.prof, out),
+            Some((red, w)) => {
+                for (&p, v) in red.dynamic_indices().iter().zip(x) {
+                    w.x[p] = *v;
+                }
+                // on success `w.g` holds the balances at the solved state
+                red.solve_algebraic(u, d, w)?;
+                for (o, &p) in out.iter_mut().zip(red.dynamic_indices()) {
+                    *o = w.g[p];
+                }
+                Ok(())
+            }
+        }
+    }
+    fn complete(&mut self, x: &[f64], u: &[f64], d: &[f64]) -> Result<()> {
+        if let Some((red, w)) = &mut self.eliminated {
+            for (&p, v) in red.dynamic_indices().iter().zip(x) {
+                w.x[p] = *v;
+            }
+            red.solve_algebraic(u, d, w)?;
+        }
+        Ok(())
+    }
+    fn full_state<'a>(&'a self, x: &'a [f64]) -> &'a [f64] {
+        match &self.eliminated {
+            Some((_, w)) => &w.x,
+            None => x,
+        }
+    }
+    fn states_of(&self, full: &[f64], x: &mut [f64]) {
+        match &self.eliminated {
+            Some((red, _)) => {
+                for (v, &p) in x.iter_mut().zip(red.dynamic_indices()) {
+                    *v = full[p];
+                }
+            }
+            None => x.copy_from_slice(full),
+        }
     }
     fn state_bounds(&self) -> (f64, f64) {
         (0.0, 1.0)
@@ -139,8 +215,9 @@ pub struct NonlinearObserver<B: Balances> {
 }
 
 impl<B: Balances> NonlinearObserver<B> {
-    /// `u (n x n)`, `m (n x p)`, `c (p x n)` row-major; `k (J, n, p)` and `phi (J, l, p)` stacked
-    /// per vertex of `sched`; `d_lo`, `d_hi`: the range that `dhat` may not wind up past.
+    /// `u (n x n)`, `m (n x p)` row-major with `n` the model's states; `k (J, n, p)` and
+    /// `phi (J, l, p)` stacked per vertex of `sched`; `out`: the output map of the model's full
+    /// state; `d_lo`, `d_hi`: the range that `dhat` may not wind up past.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         model: B,
@@ -148,15 +225,17 @@ impl<B: Balances> NonlinearObserver<B> {
         m: &[f64],
         k: &[f64],
         phi: &[f64],
-        c: &[f64],
+        out: Output,
         sched: Scheduler,
         d_lo: &[f64],
         d_hi: &[f64],
     ) -> Result<Self> {
-        let n = model.n_states();
+        let (n, nf) = (model.n_states(), model.n_full());
         let (nu, l) = model.input_widths();
         let j = sched.n_vertices();
-        let out = Output::new(c, n)?;
+        if !out.fits(nf) {
+            return Err(Error::invalid("C", format!("an output map of the {nf} states of the model")));
+        }
         let p = out.n_outputs();
         let sizes = [
             ("U", u.len(), n * n),
@@ -173,6 +252,9 @@ impl<B: Balances> NonlinearObserver<B> {
         }
         for (name, v) in [("U", u), ("M", m), ("K", k), ("Phi", phi)] {
             check_finite(name, v)?;
+        }
+        if matches!(out, Output::Temperature { .. }) && m.iter().any(|v| *v != 0.0) {
+            return Err(Error::invalid("M", "M = 0 with temperature measurements (xhat = z + M y mixes units)"));
         }
         if d_lo.iter().zip(d_hi).any(|(a, b)| a.partial_cmp(b).is_none_or(|o| o.is_gt())) {
             return Err(Error::invalid("dhat bounds", "lower <= upper (not NaN) for every unknown input"));
@@ -201,13 +283,17 @@ impl<B: Balances> NonlinearObserver<B> {
         })
     }
 
-    /// `xhat = clip(z + M y)` into `self.xhat` and the weights at `(u, y)` into `self.wt`.
+    /// `xhat = clip(z + M y)` into `self.xhat`, the clipped `dhat` into `self.dclip` and the
+    /// weights at `(u, y)` into `self.wt`.
     #[inline]
-    fn estimate_into(&mut self, z: &[f64], u: &[f64], y: &[f64]) {
+    fn estimate_into(&mut self, z: &[f64], dhat: &[f64], u: &[f64], y: &[f64]) {
         self.xhat.copy_from_slice(z);
         self.m.apply(1.0, self.xhat.as_mut_slice(), 1.0, y);
         let (lo, hi) = self.model.state_bounds();
         self.xhat.apply(|v| *v = v.clamp(lo, hi));
+        for ((c, d), (lo, hi)) in self.dclip.iter_mut().zip(dhat).zip(self.d_lo.iter().zip(&self.d_hi)) {
+            *c = d.clamp(*lo, *hi);
+        }
         self.sched.weights(u, y, &mut self.wt);
     }
 
@@ -225,8 +311,12 @@ impl<B: Balances> Observer for NonlinearObserver<B> {
         ObserverShape { n: self.n, nu, p: self.m.ncols(), l, j: self.wt.len() }
     }
 
+    fn n_estimate(&self) -> usize {
+        self.model.n_full()
+    }
+
     fn z_of(&self, xhat0: &[f64], y0: &[f64], z: &mut [f64]) {
-        z.copy_from_slice(xhat0);
+        self.model.states_of(xhat0, z);
         self.m.apply(1.0, z, -1.0, y0);
     }
 
@@ -235,13 +325,10 @@ impl<B: Balances> Observer for NonlinearObserver<B> {
         let n = self.n;
         let (z, dhat) = s.split_at(n);
         let (dz, ddhat) = ds.split_at_mut(n);
-        self.estimate_into(z, u, y);
+        self.estimate_into(z, dhat, u, y);
         self.blend_gains();
-        for ((c, d), (lo, hi)) in self.dclip.iter_mut().zip(dhat).zip(self.d_lo.iter().zip(&self.d_hi)) {
-            *c = d.clamp(*lo, *hi);
-        }
         self.model.balances(self.xhat.as_slice(), u, &self.dclip, self.g.as_mut_slice())?;
-        self.c.apply(self.xhat.as_slice(), &mut self.cx);
+        self.c.apply(self.model.full_state(self.xhat.as_slice()), &mut self.cx)?;
         for ((e, yk), cx) in self.innovation.iter_mut().zip(y).zip(&self.cx) {
             *e = yk - cx;
         }
@@ -258,10 +345,12 @@ impl<B: Balances> Observer for NonlinearObserver<B> {
         Ok(())
     }
 
-    fn estimate(&mut self, s: &[f64], u: &[f64], y: &[f64]) -> (&[f64], &[f64]) {
+    fn estimate(&mut self, s: &[f64], u: &[f64], y: &[f64]) -> Result<(&[f64], &[f64])> {
         let n = self.n;
-        self.estimate_into(&s[..n], u, y);
-        (self.xhat.as_slice(), &self.wt)
+        let (z, dhat) = s.split_at(n);
+        self.estimate_into(z, dhat, u, y);
+        self.model.complete(self.xhat.as_slice(), u, &self.dclip)?;
+        Ok((self.model.full_state(self.xhat.as_slice()), &self.wt))
     }
 }
 
@@ -282,7 +371,7 @@ mod tests {
             &[0.0; 3],
             &[0.1, 0.2, 0.3],
             &[2.0, -1.0],
-            &[0.0, 1.0, 0.0],
+            Output::new(&[0.0, 1.0, 0.0], 3).unwrap(),
             Scheduler::single(),
             &[0.5, 0.0],
             &[1.5, 1.0],
@@ -306,7 +395,7 @@ mod tests {
         obs.derivative(&s, &u, &y, &mut ds).unwrap();
         assert_eq!((ds[3], ds[4]), (0.0, 0.0));
         // the estimate is clipped to [0, 1]
-        let (xh, _) = obs.estimate(&[1.2, -0.1, 0.5, 1.0, 0.5], &u, &y);
+        let (xh, _) = obs.estimate(&[1.2, -0.1, 0.5, 1.0, 0.5], &u, &y).unwrap();
         assert_eq!(xh, &[1.0, 0.0, 0.5]);
     }
 }

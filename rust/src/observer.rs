@@ -26,12 +26,18 @@ pub trait Observer {
         let s = self.shape();
         s.n + s.l
     }
-    /// `z` such that the estimate at the first measurement `y0` is `xhat0`.
+    /// Length of the state estimate `xhat` (the observer's states, or the full state when the
+    /// observer eliminates algebraic states).
+    fn n_estimate(&self) -> usize {
+        self.shape().n
+    }
+    /// `z` such that the estimate at the first measurement `y0` is `xhat0` (`n_estimate` long).
     fn z_of(&self, xhat0: &[f64], y0: &[f64], z: &mut [f64]);
     /// The derivative of the observer state `s` into `ds`, for known input `u` and measurement `y`.
     fn derivative(&mut self, s: &[f64], u: &[f64], y: &[f64], ds: &mut [f64]) -> Result<()>;
-    /// The state estimate and the scheduling weights at `s`, `u`, `y` (for recording).
-    fn estimate(&mut self, s: &[f64], u: &[f64], y: &[f64]) -> (&[f64], &[f64]);
+    /// The state estimate (`n_estimate` long) and the scheduling weights at `s`, `u`, `y` (for
+    /// recording).
+    fn estimate(&mut self, s: &[f64], u: &[f64], y: &[f64]) -> Result<(&[f64], &[f64])>;
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -264,10 +270,10 @@ impl Observer for PolytopicObserver {
         self.obs.rhs(&self.wt, s, u, y, &mut self.work, ds);
         Ok(())
     }
-    fn estimate(&mut self, s: &[f64], u: &[f64], y: &[f64]) -> (&[f64], &[f64]) {
+    fn estimate(&mut self, s: &[f64], u: &[f64], y: &[f64]) -> Result<(&[f64], &[f64])> {
         self.sched.weights(u, y, &mut self.wt);
         self.obs.estimate(&s[..self.obs.n], y, &mut self.work);
-        (self.work.xhat.as_slice(), &self.wt)
+        Ok((self.work.xhat.as_slice(), &self.wt))
     }
 }
 

@@ -22,7 +22,7 @@ pub struct ReducedColumn {
 pub struct ReducedWork {
     pub prof: VleProfile,
     jac: Tridiagonal,
-    g: Vec<f64>,
+    pub(crate) g: Vec<f64>,
     cp: Vec<f64>,
     dp: Vec<f64>,
     /// Full tray state (dynamic trays from the integrator, algebraic trays warm starts).

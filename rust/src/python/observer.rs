@@ -6,8 +6,9 @@ use pyo3::prelude::*;
 
 use super::convert::{vec1, vec2, vec3};
 use super::errors::guard;
-use super::models::{PyColumn, PyScheduler};
-use crate::error::check_len;
+use super::models::{PyColumn, PyReducedColumn, PyScheduler};
+use crate::error::{check_len, Error};
+use crate::output::Output;
 use crate::nonlinear::{ColumnBalances, NonlinearObserver};
 use crate::observer::{ObserverShape, PiObserver, PolytopicObserver};
 
@@ -81,10 +82,13 @@ pub struct PyNonlinearObserver {
 #[pymethods]
 impl PyNonlinearObserver {
     /// `U (n,n)`, `M (n,p)`, gain stacks `K (J,n,p)`, `Phi (J,l,p)` over the vertices of the
-    /// scheduler, `C (p,n)`, and the range `[d_lo, d_hi]` of the unknown-input estimate.
+    /// scheduler, `C (p,N)` on the column's `N` trays, and the range `[d_lo, d_hi]` of the
+    /// unknown-input estimate. With `reduced`, the observer's states are its dynamic trays
+    /// (`n` of them) and its algebraic trays are eliminated; with `temperature`, the measurements
+    /// are the bubble points of the trays that the rows of `C` select.
     #[new]
     #[allow(clippy::too_many_arguments)]
-    #[pyo3(signature = (column, u, m, k, phi, c, scheduler, d_lo, d_hi))]
+    #[pyo3(signature = (column, u, m, k, phi, c, scheduler, d_lo, d_hi, reduced=None, temperature=false))]
     fn new(
         column: &PyColumn,
         u: PyReadonlyArray2<'_, f64>,
@@ -95,16 +99,32 @@ impl PyNonlinearObserver {
         scheduler: &PyScheduler,
         d_lo: PyReadonlyArray1<'_, f64>,
         d_hi: PyReadonlyArray1<'_, f64>,
+        reduced: Option<PyRef<'_, PyReducedColumn>>,
+        temperature: bool,
     ) -> PyResult<Self> {
         guard(|| {
-            let model = ColumnBalances::new(column.inner.clone());
+            let model = match &reduced {
+                Some(r) => {
+                    if r.inner.column() != &column.inner {
+                        return Err(Error::invalid("reduced", "a reduction of `column`").into());
+                    }
+                    ColumnBalances::eliminating(r.inner.clone())
+                }
+                None => ColumnBalances::new(column.inner.clone()),
+            };
+            let (c, trays) = (vec2(&c).0, column.inner.trays());
+            let out = if temperature {
+                Output::temperature(&c, trays, column.inner.vle())?
+            } else {
+                Output::new(&c, trays)?
+            };
             let inner = NonlinearObserver::new(
                 model,
                 &vec2(&u).0,
                 &vec2(&m).0,
                 &vec3(&k).0,
                 &vec3(&phi).0,
-                &vec2(&c).0,
+                out,
                 scheduler.inner.clone(),
                 &vec1(&d_lo),
                 &vec1(&d_hi),

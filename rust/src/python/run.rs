@@ -17,6 +17,7 @@ use crate::closed_loop::{ClosedLoop, ObserverStart};
 use crate::column::ColumnModel;
 use crate::error::Error;
 use crate::model::Model;
+use crate::output::Output;
 use crate::observer::{Observer, PolytopicObserver};
 use crate::reduced::ReducedModel;
 use crate::rk4::{integrate_observed, n_records, Ode, Signal};
@@ -142,7 +143,7 @@ type StartArgs<'py> = (
 fn run_with<'py, P: Model + Send, O: Observer + Send>(
     py: Python<'py>,
     plant: P,
-    c: &[f64],
+    c: &Output,
     obs: Option<O>,
     start: &StartArgs<'py>,
     x0: &[f64],
@@ -159,7 +160,7 @@ fn run_with<'py, P: Model + Send, O: Observer + Send>(
         )?),
         None => None,
     };
-    let lp = ClosedLoop::new(plant, obs, c, u, d, noise, held)?;
+    let lp = ClosedLoop::with_output(plant, obs, c.clone(), u, d, noise, held)?;
     run(py, lp, x0, start.as_ref(), r)
 }
 
@@ -168,7 +169,7 @@ fn run_with<'py, P: Model + Send, O: Observer + Send>(
 fn run_plant<'py, P: Model + Send>(
     py: Python<'py>,
     plant: P,
-    c: &[f64],
+    c: &Output,
     obs: Option<&ObserverArg<'py>>,
     start: &StartArgs<'py>,
     x0: &[f64],
@@ -188,11 +189,13 @@ fn run_plant<'py, P: Model + Send>(
 }
 
 /// Plant + observer, or the plant alone: `plant` is a compiled `Column`, `ReducedColumn` or
-/// `DescriptorPlant`; `x0` its full initial state; `c` the output matrix (`(0, n)`: no outputs).
+/// `DescriptorPlant`; `x0` its full initial state; `c` the output matrix (`(0, n)`: no outputs);
+/// `temperature`: the measurements are the bubble points of the trays that the rows of `c`
+/// select (a column plant with a temperature VLE).
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
 #[pyo3(signature = (plant, c, observer, x0, u, d, noise, dt, n_steps, every, held,
-                    z0=None, xhat0=None, dhat0=None, progress_every=0, progress=None))]
+                    z0=None, xhat0=None, dhat0=None, progress_every=0, progress=None, temperature=false))]
 pub fn simulate<'py>(
     py: Python<'py>,
     plant: &Bound<'py, PyAny>,
@@ -211,6 +214,7 @@ pub fn simulate<'py>(
     dhat0: Option<PyReadonlyArray1<'py, f64>>,
     progress_every: usize,
     progress: Option<Py<PyAny>>,
+    temperature: bool,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     guard(|| {
         let plant: PlantArg<'_> = plant.extract().map_err(|_| {
@@ -224,6 +228,22 @@ pub fn simulate<'py>(
         let signals = (signal("u", &u)?, signal("d", &d)?, noise);
         let (x0, c) = (vec1(&x0), vec2(&c).0);
         let r = Run { dt, n_steps, every, progress_every, progress };
+        let col = match &plant {
+            PlantArg::Column(p) => Some(&p.inner),
+            PlantArg::Reduced(p) => Some(p.inner.column()),
+            PlantArg::Descriptor(_) => None,
+        };
+        let n = match &plant {
+            PlantArg::Descriptor(p) => p.inner.n_states(),
+            _ => col.map_or(0, |c| c.trays()),
+        };
+        let c = match (temperature, col) {
+            (false, _) => Output::new(&c, n)?,
+            (true, Some(col)) => Output::temperature(&c, n, col.vle())?,
+            (true, None) => {
+                return Err(Error::invalid("plant", "a column (Column or ReducedColumn) for temperature outputs").into())
+            }
+        };
         match plant {
             PlantArg::Column(p) => {
                 let m = ColumnModel::new(p.inner.clone());
