@@ -60,17 +60,19 @@ def solve_observer_lmi(
 ) -> LmiResult:
     """Solves the observer LMIs; returns the status and, when solved, ``P`` and ``Kbar_i``
     (with ``common_gain``, one ``W`` and so one gain for every matrix of ``Abar``: then
-    ``Kbar`` has one entry)."""
+    ``Kbar`` has one entry). ``Cbar`` is one output matrix, or one per matrix of ``Abar``
+    (shape ``(J, p, na)``: outputs that depend on the operating point)."""
     import cvxpy as cp  # here, not at the top: importing cvxpy takes over a second
 
     J, na, _ = Abar.shape
-    p = Cbar.shape[0]
+    p = Cbar.shape[-2]
+    Cs = Cbar if Cbar.ndim == 3 else np.broadcast_to(Cbar, (J, *Cbar.shape))  # one output matrix per matrix of Abar
     P = cp.Variable((na, na), symmetric=True)
     W = [cp.Variable((na, p))] * J if common_gain else [cp.Variable((na, p)) for _ in range(J)]
     eye = np.eye(na)
     cons = [P >> eye]
     for i in range(J):
-        S = P @ Abar[i] - W[i] @ Cbar
+        S = P @ Abar[i] - W[i] @ Cs[i]
         cons.append(_sym(S + S.T + 2 * decay * P) << -margin * eye)
         if radius is not None:
             D = cp.bmat([[-radius * P, S], [S.T, -radius * P]])

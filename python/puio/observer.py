@@ -247,7 +247,12 @@ def observer_gain_matrices(
     T = np.vstack([E, C])
     r, _ = numerical_rank(T)
     if r < n:
-        raise DesignError(f"impulse unobservable: rank [E; C] = {r} < n = {n}, so U E + M C = I has no solution")
+        raise DesignError(
+            f"impulse unobservable: rank [E; C] = {r} < n = {n}, so U E + M C = I has no solution; measure every "
+            "algebraic state, make the unmeasured ones dynamic (for a column: Column.reduce(dynamic_trays=...)), or, "
+            "for a column with a few sensors, use the nonlinear observer, which eliminates the unmeasured trays: "
+            "puio.design_observer(column.reduce(measured=[...]), region=puio.Region(...))"
+        )
     Tp: NDArray[Any] = np.linalg.pinv(T)
     Pi = np.eye(T.shape[0]) - T @ Tp
     if Z is not None:

@@ -192,10 +192,54 @@ def observer_rhs(obs, w: Array, z: Array, dhat: Array, u: Array, y: Array) -> tu
     return dz, dd
 
 
+def _observer_full_state(obs, xs: Array, u: Array, d: Array) -> Array:
+    """The full tray state of a nonlinear observer's states ``xs``: ``xs`` itself, or, for a
+    compartment model, ``xs`` on its dynamic trays with the other trays solved from their balances
+    ``g_a(x) = 0`` (scipy's ``fsolve``, independent of the compiled Newton solve)."""
+    if obs.formulation != "compartment":
+        return xs
+    from scipy.optimize import fsolve
+
+    col = obs.column
+    n = col.trays
+    dyn = np.asarray(obs.model.dynamic_trays) - 1
+    alg = np.setdiff1d(np.arange(n), dyn)
+
+    def full(xa: Array) -> Array:
+        x = np.empty(n)
+        x[dyn], x[alg] = xs, xa
+        return x
+
+    def resid(xa: Array) -> Array:
+        x = full(xa)
+        return column_balances(x, vle(col.vle, x)[0], u, d, col.feed_tray)[alg]
+
+    start = np.interp(alg, dyn, xs)
+    xa, info, _, msg = fsolve(resid, start, xtol=1e-14, full_output=True)  # "no further improvement" is fine
+    if np.abs(info["fvec"]).max() > 1e-11:
+        raise RuntimeError(f"the algebraic trays were not solved: {msg}")
+    return np.clip(full(xa), 0.0, 1.0)
+
+
+def observer_outputs(obs, x: Array) -> Array:
+    """``h(x)`` of a nonlinear observer's sensors at a full tray state: the measured compositions,
+    or their bubble-point temperatures."""
+    xm = obs.C @ x
+    return xm if obs.output == "composition" else vle(obs.column.vle, xm)[2]
+
+
+def nonlinear_observer_estimate(obs, z: Array, dhat: Array, u: Array, y: Array) -> Array:
+    """The full state estimate of a nonlinear observer: ``clip(z + M y)`` on its states, the
+    eliminated trays of a compartment model solved."""
+    lo, hi = obs.d_bounds[:, 0], obs.d_bounds[:, 1]
+    return _observer_full_state(obs, np.clip(z + obs.M @ y, 0.0, 1.0), u, np.clip(dhat, lo, hi))
+
+
 def nonlinear_observer_rhs(obs, z: Array, dhat: Array, u: Array, y: Array) -> tuple[Array, Array]:
     """``(z', dhat')`` of the nonlinear PI observer of a column (``puio.NonlinearObserver``), in numpy:
-    ``xhat = clip(z + M y)``, ``z' = U g(xhat, u, clip(dhat)) + K (y - C xhat)``,
-    ``dhat' = Phi (y - C xhat)`` held at the bounds of ``obs.d_bounds``.
+    ``xhat = clip(z + M y)`` (completed by the eliminated trays of a compartment model),
+    ``z' = U g_s(xhat, u, clip(dhat)) + K (y - h(xhat))``, ``dhat' = Phi (y - h(xhat))`` held at the
+    bounds of ``obs.d_bounds``; ``g_s`` the balances of the observer's states, ``h`` its sensors.
 
     Parameters
     ----------
@@ -207,12 +251,15 @@ def nonlinear_observer_rhs(obs, z: Array, dhat: Array, u: Array, y: Array) -> tu
         Known input and measurement.
     """
     col = obs.column
-    xhat = np.clip(z + obs.M @ y, 0.0, 1.0)
     lo, hi = obs.d_bounds[:, 0], obs.d_bounds[:, 1]
     w = np.ones(1) if obs.scheduler is None else obs.scheduler.weights(u=u)
     K, Phi = np.tensordot(w, obs.K, 1), np.tensordot(w, obs.Phi, 1)
-    g = column_balances(xhat, vle(col.vle, xhat)[0], u, np.clip(dhat, lo, hi), col.feed_tray)
-    e = y - obs.C @ xhat
+    dcl = np.clip(dhat, lo, hi)
+    xhat = nonlinear_observer_estimate(obs, z, dhat, u, y)
+    g = column_balances(xhat, vle(col.vle, xhat)[0], u, dcl, col.feed_tray)
+    if obs.formulation == "compartment":
+        g = g[np.asarray(obs.model.dynamic_trays) - 1]
+    e = y - observer_outputs(obs, xhat)
     dd = Phi @ e
     dd[((dhat >= hi) & (dd > 0)) | ((dhat <= lo) & (dd < 0))] = 0.0
     return obs.U @ g + K @ e, dd
@@ -362,13 +409,17 @@ def _closed_loop(
     (``n_plant`` entries) and the full state ``x``. Returns ``{"x"}`` and with an observer started
     at ``s0 = [z; dhat]`` also ``{"xhat", "dhat"}``.
     """
-    n_obs = 0 if observer is None else observer.n_states
+    nonlinear = observer is not None and _is_nonlinear(observer)
+    n_obs = 0 if observer is None else (observer.n_observer_states if nonlinear else observer.n_states)
+
+    def measure(x: Array) -> Array:
+        return observer_outputs(observer, x) if nonlinear else C @ x
 
     def f(t, step, state):
         dxp, x = plant(step, state[:n_plant])
         if observer is None:
             return dxp
-        u, y = _row(u_rows, step), C @ x
+        u, y = _row(u_rows, step), measure(x)
         z, dhat = state[n_plant : n_plant + n_obs], state[n_plant + n_obs :]
         if _is_nonlinear(observer):
             dz, dd = nonlinear_observer_rhs(observer, z, dhat, u, y)
@@ -382,9 +433,21 @@ def _closed_loop(
     x = np.array([plant(j * record_every, st[:n_plant])[1] for j, st in enumerate(rec)])
     out = {"x": x}
     if observer is not None:
-        out["xhat"] = rec[:, n_plant : n_plant + n_obs] + (x @ C.T) @ observer.M.T
-        if _is_nonlinear(observer):
-            out["xhat"] = np.clip(out["xhat"], 0.0, 1.0)
+        if nonlinear:
+            out["xhat"] = np.array(
+                [
+                    nonlinear_observer_estimate(
+                        observer,
+                        st[n_plant : n_plant + n_obs],
+                        st[n_plant + n_obs :],
+                        _row(u_rows, j * record_every),
+                        measure(xj),
+                    )
+                    for j, (st, xj) in enumerate(zip(rec, x, strict=True))
+                ]
+            )
+        else:
+            out["xhat"] = rec[:, n_plant : n_plant + n_obs] + (x @ C.T) @ observer.M.T
         out["dhat"] = rec[:, n_plant + n_obs :]
     return out
 
