@@ -16,6 +16,7 @@ nav:
       - Building a column model: column.md
       - Designing an observer: observer.md
       - Estimating a nonlinear column: nonlinear-observer.md
+      - Four temperature sensors: sensors.md
       - Running on recorded data: recorded-data.md
       - Scaling and batches: scaling.md
   - API reference:

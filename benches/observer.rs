@@ -9,7 +9,7 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use puio::rk4::Signal;
 use puio::{
     ClosedLoop, Column, ColumnBalances, ColumnModel, DescriptorModel, DescriptorPlant, NonlinearObserver,
-    ObserverShape, Ode, PiObserver, PlantShape, PolytopicObserver, Rk4, Scheduler, Source, Vle,
+    ObserverShape, Ode, Output, PiObserver, PlantShape, PolytopicObserver, Rk4, Scheduler, Source, Vle,
 };
 use std::hint::black_box;
 
@@ -178,7 +178,7 @@ fn nonlinear(c: &mut Criterion) {
                 &m,
                 &k,
                 &phi,
-                &cm,
+                Output::new(&cm, n).unwrap(),
                 Scheduler::single(),
                 &[0.0, 0.0],
                 &[2.0, 1.0],

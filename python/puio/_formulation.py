@@ -25,7 +25,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -36,7 +35,7 @@ from .errors import ArgumentError, ConvergenceError, DesignError
 from .observer import observer_gain_matrices
 from .reduction import ReducedColumn
 
-__all__ = ["Formulation", "formulation", "measured_trays", "temperature_unit"]
+__all__ = ["Formulation", "formulation", "measured_trays"]
 
 Array = NDArray[np.float64]
 
@@ -59,7 +58,7 @@ class Formulation:
     kind: str
     output: str
     measured: tuple[int, ...]
-    states: Array  # 0-based trays that are observer states
+    states: NDArray[np.intp]  # 0-based trays that are observer states
     E: Array
     U: Array
     M: Array
@@ -91,7 +90,7 @@ class Formulation:
         xm = self.C @ x
         if self.output == "composition":
             return xm
-        return self.column.vle.bubble_point(np.clip(xm, 0.0, 1.0))
+        return self.column.vle.bubble_point(np.clip(xm, 0.0, 1.0))  # type: ignore[union-attr]
 
     def _output_slopes(self, x: Array) -> Array:
         """``dh_k/dx_m`` of each sensor at its tray's composition (1 for compositions; the slope of
@@ -101,7 +100,7 @@ class Formulation:
             return np.ones_like(xm)
         h = 1e-6
         lo, hi = np.clip(xm - h, 0.0, 1.0), np.clip(xm + h, 0.0, 1.0)
-        bp = self.column.vle.bubble_point
+        bp = self.column.vle.bubble_point  # type: ignore[union-attr]
         return (bp(hi) - bp(lo)) / (hi - lo)
 
     def jacobians(self, x: Array, u: Array, d: Array) -> tuple[Array, Array]:
@@ -166,22 +165,20 @@ def formulation(model: Column | ReducedColumn, measured: Sequence[int] | None, o
     C = _selection(meas, N)
     if isinstance(model, Column):
         E = np.diag(col.holdup)
-        states = np.arange(N)
+        states = np.arange(N, dtype=np.intp)
         kind = "descriptor" if output == "composition" else "dynamic"
     else:
         E = model.E
         alg = [p for p in model.algebraic_trays]
         if not alg:
-            states, kind = np.arange(N), "descriptor" if output == "composition" else "dynamic"
+            states, kind = np.arange(N, dtype=np.intp), "descriptor" if output == "composition" else "dynamic"
         elif output == "composition" and set(alg) <= set(meas):
-            states, kind = np.arange(N), "descriptor"
+            states, kind = np.arange(N, dtype=np.intp), "descriptor"
         else:
-            states, kind = np.asarray(model.dynamic_trays) - 1, "compartment"
+            states, kind = np.asarray(model.dynamic_trays, dtype=np.intp) - 1, "compartment"
             E = np.diag(np.diag(model.E)[states])
     if kind == "descriptor":
         U, M = observer_gain_matrices(E, C)
     else:
         U, M = np.diag(1.0 / np.diag(E)), np.zeros((states.size, len(meas)))
-    return Formulation(
-        model=model, kind=kind, output=output, measured=tuple(meas), states=states, E=E, U=U, M=M, C=C
-    )
+    return Formulation(model=model, kind=kind, output=output, measured=tuple(meas), states=states, E=E, U=U, M=M, C=C)

@@ -42,12 +42,12 @@ import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core, io
-from ._validate import as_array, integer, positive
 from ._formulation import Formulation, formulation
+from ._validate import as_array, integer, positive
 from .column import Column
 from .errors import ArgumentError, ConvergenceError, DesignError
 from .lmi import certify_decay, solve_observer_lmi, solve_region_lmi
-from .observer import _guarantees, observer_gain_matrices
+from .observer import _guarantees
 from .polytopic import MultilinearScheduler, compiled_scheduler
 from .reduction import ReducedColumn
 from .vle import Antoine, ConstantVolatility, ModifiedRaoult, VanLaar
@@ -276,10 +276,10 @@ class NonlinearObserver:
 
     @property
     def _form(self) -> Formulation:
-        states = (
-            np.asarray(self.model.dynamic_trays) - 1
+        states: NDArray[np.intp] = (
+            np.asarray(self.model.dynamic_trays, dtype=np.intp) - 1
             if self.formulation == "compartment" and isinstance(self.model, ReducedColumn)
-            else np.arange(self.column.trays)
+            else np.arange(self.column.trays, dtype=np.intp)
         )
         return Formulation(
             model=self.model,
@@ -383,7 +383,9 @@ class NonlinearObserver:
         io.save(self, path)
 
     def _compiled(self) -> Any:
-        reduced = self.model._core if self.formulation == "compartment" else None
+        reduced = (
+            self.model._core if isinstance(self.model, ReducedColumn) and self.formulation == "compartment" else None
+        )
         return _core.NonlinearObserver(
             self.column._core,
             self.U,
@@ -572,7 +574,7 @@ def design_nonlinear_observer(
     n_samples = integer("n_samples", n_samples, minimum=0)
     form = formulation(model, measured, output)
     col, E, C, U, M = form.column, form.E, form.C, form.U, form.M
-    n, p, l_ = U.shape[0], C.shape[0], 2
+    n, p = U.shape[0], C.shape[0]
     pts, xs = region.steady_states(col)
     xb = region.composition_bounds(col, xs)
     if method == "riccati":
@@ -955,9 +957,7 @@ def _to_arrays(obs: NonlinearObserver) -> dict[str, np.ndarray]:
         design_time=obs.design_time,
         output=obs.output,
         formulation=obs.formulation,
-        reduced=None
-        if isinstance(obs.model, Column)
-        else dict(measured=obs.model.measured, output=obs.model.output),
+        reduced=None if isinstance(obs.model, Column) else dict(measured=obs.model.measured, output=obs.model.output),
     )
     return {
         **{name: np.asarray(getattr(obs, name)) for name in _MATRICES},
@@ -974,9 +974,7 @@ def _from_arrays(data: Any) -> NonlinearObserver:
     model: Column | ReducedColumn = (
         col
         if spec["dynamic_trays"] is None
-        else col.reduce(
-            spec["dynamic_trays"], measured=red.get("measured"), output=red.get("output", "composition")
-        )
+        else col.reduce(spec["dynamic_trays"], measured=red.get("measured"), output=red.get("output", "composition"))
     )
     r = spec["region"]
     region = Region(u=r["u"], d=r["d"], x=r["x"], margin=r["margin"], grid=int(r["grid"]))

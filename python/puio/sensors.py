@@ -57,7 +57,7 @@ def steady_state_gain(column: Column, u: ArrayLike, d: ArrayLike, *, output: str
     if output == "temperature":
         h = 1e-6
         lo, hi = np.clip(x - h, 0.0, 1.0), np.clip(x + h, 0.0, 1.0)
-        bp = column.vle.bubble_point
+        bp = column.vle.bubble_point  # type: ignore[union-attr]
         G = ((bp(hi) - bp(lo)) / (hi - lo))[:, None] * G
     return G
 

@@ -23,10 +23,10 @@ use nalgebra::{DMatrix, DVector, DVectorView, DVectorViewMut};
 use nalgebra_sparse::CsrMatrix;
 
 use crate::column::{Column, VleProfile};
-use crate::reduced::{ReducedColumn, ReducedWork};
 use crate::error::{check_finite, Error, Result};
 use crate::observer::{Observer, ObserverShape};
 use crate::output::Output;
+use crate::reduced::{ReducedColumn, ReducedWork};
 use crate::scheduler::{blend, BlendKey, Scheduler};
 
 /// A model `E x' = g(x, u, d)` evaluated at a given state (the observer's states): what a
@@ -254,7 +254,10 @@ impl<B: Balances> NonlinearObserver<B> {
             check_finite(name, v)?;
         }
         if matches!(out, Output::Temperature { .. }) && m.iter().any(|v| *v != 0.0) {
-            return Err(Error::invalid("M", "M = 0 with temperature measurements (xhat = z + M y mixes units)"));
+            return Err(Error::invalid(
+                "M",
+                "M = 0 with temperature measurements (xhat = z + M y mixes units)",
+            ));
         }
         if d_lo.iter().zip(d_hi).any(|(a, b)| a.partial_cmp(b).is_none_or(|o| o.is_gt())) {
             return Err(Error::invalid("dhat bounds", "lower <= upper (not NaN) for every unknown input"));

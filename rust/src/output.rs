@@ -15,7 +15,11 @@ pub enum Output {
     Dense(DMatrix<f64>),
     /// Bubble-point temperatures of the selected trays, in the unit of the VLE's Antoine
     /// constants (degC for the presets); `guess` keeps the last bubble points as warm starts.
-    Temperature { idx: Vec<usize>, vle: Vle, guess: Vec<f64> },
+    Temperature {
+        idx: Vec<usize>,
+        vle: Vle,
+        guess: Vec<f64>,
+    },
 }
 
 /// The selected column of each row of a row-major `p x n` matrix, when every row is a unit row.
@@ -59,7 +63,10 @@ impl Output {
             ));
         }
         let Some(idx) = selection(c, n) else {
-            return Err(Error::invalid("C", "one measured tray per row (unit rows) for temperature measurements"));
+            return Err(Error::invalid(
+                "C",
+                "one measured tray per row (unit rows) for temperature measurements",
+            ));
         };
         let guess = vec![f64::NAN; idx.len()];
         Ok(Output::Temperature { idx, vle: vle.clone(), guess })

@@ -8,9 +8,9 @@ use super::convert::{vec1, vec2, vec3};
 use super::errors::guard;
 use super::models::{PyColumn, PyReducedColumn, PyScheduler};
 use crate::error::{check_len, Error};
-use crate::output::Output;
 use crate::nonlinear::{ColumnBalances, NonlinearObserver};
 use crate::observer::{ObserverShape, PiObserver, PolytopicObserver};
+use crate::output::Output;
 
 /// The compiled PI observer (stacked vertex matrices) with its scheduler.
 #[pyclass(name = "Observer", module = "puio._core", frozen)]

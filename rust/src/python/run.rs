@@ -17,8 +17,8 @@ use crate::closed_loop::{ClosedLoop, ObserverStart};
 use crate::column::ColumnModel;
 use crate::error::Error;
 use crate::model::Model;
-use crate::output::Output;
 use crate::observer::{Observer, PolytopicObserver};
+use crate::output::Output;
 use crate::reduced::ReducedModel;
 use crate::rk4::{integrate_observed, n_records, Ode, Signal};
 
@@ -241,7 +241,11 @@ pub fn simulate<'py>(
             (false, _) => Output::new(&c, n)?,
             (true, Some(col)) => Output::temperature(&c, n, col.vle())?,
             (true, None) => {
-                return Err(Error::invalid("plant", "a column (Column or ReducedColumn) for temperature outputs").into())
+                return Err(Error::invalid(
+                    "plant",
+                    "a column (Column or ReducedColumn) for temperature outputs",
+                )
+                .into())
             }
         };
         match plant {
