@@ -401,4 +401,42 @@ mod tests {
         let (xh, _) = obs.estimate(&[1.2, -0.1, 0.5, 1.0, 0.5], &u, &y).unwrap();
         assert_eq!(xh, &[1.0, 0.0, 0.5]);
     }
+
+    #[test]
+    fn an_eliminating_model_solves_its_algebraic_trays_and_reads_its_sensors_on_the_full_state() {
+        let col = Column::new(7, 4, &[0.5], Vle::ethanol_water()).unwrap();
+        let mut e = vec![0.0; 7];
+        for (p, h) in [(0, 1.0), (3, 1.5), (6, 1.0)] {
+            e[p] = h;
+        }
+        let red = ReducedColumn::new(col.clone(), &e).unwrap();
+        let mut bal = ColumnBalances::eliminating(red);
+        assert_eq!((bal.n_states(), bal.n_full()), (3, 7));
+        let (u, d) = ([2.0, 2.5], [1.0, 0.5]);
+        let xs = [0.8, 0.45, 0.1];
+        let mut g = [0.0; 3];
+        bal.balances(&xs, &u, &d, &mut g).unwrap();
+        let full = bal.full_state(&xs).to_vec();
+        // the dynamic trays are the given states, the algebraic trays' balances vanish
+        assert_eq!([full[0], full[3], full[6]], xs);
+        let mut prof = VleProfile::new(7);
+        col.vle_profile(&full, &mut prof).unwrap();
+        let mut all = [0.0; 7];
+        col.balances(&full, &prof.y, &u, &d, &mut all);
+        for p in [1, 2, 4, 5] {
+            assert!(all[p].abs() < 1e-12, "tray {}: {}", p + 1, all[p]);
+        }
+        for (gk, p) in g.iter().zip([0, 3, 6]) {
+            assert!((gk - all[p]).abs() < 1e-12, "{gk} vs {}", all[p]);
+        }
+        // a temperature sensor on an eliminated tray reads the bubble point of the solved state
+        let mut out = Output::temperature(&[0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0], 7, col.vle()).unwrap();
+        let mut t = [0.0];
+        out.apply(&full, &mut t).unwrap();
+        let want = col.vle().eval(full[4], f64::NAN).unwrap().temperature;
+        assert!((t[0] - want).abs() < 1e-9);
+        let mut back = [0.0; 3];
+        bal.states_of(&full, &mut back);
+        assert_eq!(back, xs);
+    }
 }
