@@ -77,7 +77,8 @@ def test_bad_cli_arguments_exit_nonzero(tmp_path):
 
 
 def test_scale_command_writes_table_plot_and_json(tmp_path, capsys):
-    assert cli.main(["scale", "--trays", "5", "11", "41", "81", "--t-end", "20", "--out", str(tmp_path)]) == 0
+    argv = ["scale", "--trays", "5", "11", "41", "81", "--t-end", "20", "--sensors", "all", "--out", str(tmp_path)]
+    assert cli.main(argv) == 0
     out = capsys.readouterr().out
     assert "fitted exponents" in out
     data = json.loads((tmp_path / "scale.json").read_text())
@@ -90,3 +91,14 @@ def test_scale_command_writes_table_plot_and_json(tmp_path, capsys):
         assert r["error_rms"] < 0.02  # from an initial error of 0.01 on every tray, with model mismatch
     assert (tmp_path / "scale.png").read_bytes()[:4] == b"\x89PNG"
     assert "plant" in data["exponents"]
+
+
+def test_scale_with_four_sensors_uses_the_nonlinear_observer(tmp_path, capsys):
+    argv = ["scale", "--trays", "11", "41", "--t-end", "20", "--formulation", "compartment", "--out", str(tmp_path)]
+    assert cli.main(argv) == 0
+    data = json.loads((tmp_path / "scale.json").read_text())
+    assert data["settings"]["sensors"] == 4 and data["settings"]["formulation"] == "compartment"
+    for r in data["rows"]:
+        assert r["measurements"] == 4 and r["design_method"] == "nonlinear", r
+        assert r["error_rms"] < 0.01  # from a 2 % error of F-hat, on the nonlinear column
+    assert cli.main(["scale", "--sensors", "x", "--out", str(tmp_path)]) == 2

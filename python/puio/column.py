@@ -13,6 +13,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
+import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core, _run
@@ -30,6 +31,14 @@ Vle = ConstantVolatility | ModifiedRaoult
 
 #: Largest flow (kmol/min) an operating point may have: far above any column, far below overflow.
 MAX_FLOW = 1e12
+
+
+def _tridiagonal_solve(A: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``A^-1 b`` for a tridiagonal ``A`` (the column's Jacobians are), by LAPACK's banded solver."""
+    n = A.shape[0]
+    ab = np.zeros((3, n))
+    ab[0, 1:], ab[1], ab[2, :-1] = np.diagonal(A, 1), np.diagonal(A), np.diagonal(A, -1)
+    return sla.solve_banded((1, 1), ab, b, check_finite=False)
 
 
 def _bounded(name: str, a: NDArray[np.float64], bound: float, what: str) -> NDArray[np.float64]:
@@ -310,7 +319,7 @@ class Column:
         flows = min(ua[1] - ua[0], ua[0] + da[0] - ua[1])
         steps = int(min(2e6, max(1e3, 30 * self.holdup.sum() / flows / dt)))
         xs = np.asarray(self.integrate(x, t_end=steps * dt, dt=dt, u=ua, d=da, record_every=steps).x)
-        return self._continuation(xs[-1], ua, da, tol, max_iter)
+        return self._continuation(np.clip(xs[-1], 0.0, 1.0), ua, da, tol, max_iter)
 
     def _continuation(self, x, ua, da, tol, max_iter):
         scale = tol * max(1.0, da[0])
@@ -332,13 +341,18 @@ class Column:
             if stalled >= 30 and res < floor:
                 return x
             J = self.jacobian(x, ua, da)
-            # An implicit-Euler step of length tau (stable for any tau on this stable system) ...
-            dx = np.linalg.solve(eye / tau - J, f)
+            # An implicit-Euler step of length tau (stable for any tau on this stable system), on the
+            # tridiagonal Jacobian (a banded solve: O(N), where a dense one was most of the design time
+            # of a 161-tray observer) ...
+            dx = _tridiagonal_solve(eye / tau - J, f)
             # fraction to the boundary: at most 90 % of the way to 0 or 1 (mole fractions of very
             # pure trays are tiny; clipping them to 0 would stall the iteration)
             with np.errstate(divide="ignore", invalid="ignore"):
                 room = np.where(dx < 0, -x / dx, np.where(dx > 0, (1 - x) / dx, np.inf))
             frac = min(1.0, 0.9 * float(np.min(room)))
+            if not (np.all(np.isfinite(dx)) and frac >= 0.0):  # a singular step: shorten tau and retry
+                tau *= 0.5
+                continue
             x_new = x + frac * dx
             f_new = self.rhs(x_new, ua, da)
             gn_new = np.linalg.norm(f_new * self.holdup)

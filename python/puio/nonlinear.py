@@ -45,7 +45,7 @@ from . import _core, io
 from ._formulation import Formulation, formulation
 from ._validate import as_array, integer, positive
 from .column import Column
-from .errors import ArgumentError, ConvergenceError, DesignError
+from .errors import ArgumentError, ConvergenceError, DesignError, PuioError
 from .lmi import certify_decay, solve_observer_lmi, solve_region_lmi
 from .observer import _guarantees
 from .polytopic import MultilinearScheduler, compiled_scheduler
@@ -141,7 +141,11 @@ class Region:
             except Exception:  # an infeasible corner of the box (e.g. V >= L + F): not a point
                 continue
             pts.append((u, d))
-            xs.append(column.steady_state(u, d))
+            # warm-started from the previous grid point (fewer iterations), cold when that fails
+            try:
+                xs.append(column.steady_state(u, d, x0=xs[-1]) if xs else column.steady_state(u, d))
+            except PuioError:
+                xs.append(column.steady_state(u, d))
         if not pts:
             raise DesignError("no point of the region is a feasible operating point (need L < V < L + F)")
         return pts, np.array(xs)

@@ -11,6 +11,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+import scipy.optimize
 from numpy.typing import NDArray
 
 from .polytopic import PolytopicSystem
@@ -198,8 +199,6 @@ def _observer_full_state(obs, xs: Array, u: Array, d: Array) -> Array:
     ``g_a(x) = 0`` (scipy's ``fsolve``, independent of the compiled Newton solve)."""
     if obs.formulation != "compartment":
         return xs
-    from scipy.optimize import fsolve
-
     col = obs.column
     n = col.trays
     dyn = np.asarray(obs.model.dynamic_trays) - 1
@@ -215,7 +214,9 @@ def _observer_full_state(obs, xs: Array, u: Array, d: Array) -> Array:
         return column_balances(x, vle(col.vle, x)[0], u, d, col.feed_tray)[alg]
 
     start = np.interp(alg, dyn, xs)
-    xa, info, _, msg = fsolve(resid, start, xtol=1e-14, full_output=True)  # "no further improvement" is fine
+    xa, info, _, msg = scipy.optimize.fsolve(
+        resid, start, xtol=1e-14, full_output=True
+    )  # "no further improvement" is fine
     if np.abs(info["fvec"]).max() > 1e-11:
         raise RuntimeError(f"the algebraic trays were not solved: {msg}")
     return np.clip(full(xa), 0.0, 1.0)

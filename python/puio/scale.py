@@ -301,7 +301,18 @@ def _few_sensor_study(
             say(rows[-1])
             continue
         design_time = time.perf_counter() - t0
-        res = simulate(col, obs, t_end=t_end, dt=dt, u=u, d=D0, x0=x0, dhat0=D0, record_every=100, check_step=False)
+        res = simulate(
+            col,
+            obs,
+            t_end=t_end,
+            dt=dt,
+            u=u,
+            d=D0,
+            x0=x0,
+            dhat0=(0.98 * D0[0], D0[1]),
+            record_every=100,
+            check_step=False,
+        )
         e = np.abs(res.error)
         after = res.t >= t_end / 2
         rows.append(
@@ -309,14 +320,14 @@ def _few_sensor_study(
                 trays=N,
                 measurements=len(meas),
                 model_time_s=model_time,
-                design_method=f"nl-{formulation[:4]}",
+                design_method="nonlinear",
                 design_time_s=design_time,
                 certified_decay=obs.decay,
                 plant_time_per_step_us=plant_step * 1e6,
                 loop_time_per_step_us=res.info["core_time"] / n_steps * 1e6,
                 error_rms=float(np.sqrt(np.mean(e[after] ** 2))),
                 error_final=float(e[-1].max()),
-                note=f"sensors {meas}",
+                note=f"{formulation}, sensors {meas}",
             )
         )
         say(rows[-1])
