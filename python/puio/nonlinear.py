@@ -134,7 +134,8 @@ class Region:
         column : Column
             The column whose steady states are computed.
         """
-        pts, xs = [], []
+        pts: list[tuple[Array, Array]] = []
+        xs: list[Array] = []
         for u, d in self.operating_points():
             try:
                 column.check_operating_point(u, d)
