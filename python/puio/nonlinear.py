@@ -434,7 +434,10 @@ def _riccati_gain(Abar: Array, Cbar: Array, Q: Array, R: Array, sigma: float) ->
     try:
         S = sla.solve_continuous_are((Abar + sigma * np.eye(na)).T, Cbar.T, Q, R)
     except (np.linalg.LinAlgError, ValueError) as exc:
-        raise DesignError(f"the Riccati equation of the observer has no stabilising solution ({exc})") from None
+        raise DesignError(
+            f"the Riccati equation of the observer has no stabilising solution ({exc}): the sensors may not tell "
+            "F from zF (one sensor never can; puio.sensor_layout ranks trays that do)"
+        ) from None
     S = 0.5 * (S + S.T)
     K = S @ Cbar.T @ np.linalg.inv(R)
     w = np.linalg.eigvalsh(S)
@@ -442,7 +445,10 @@ def _riccati_gain(Abar: Array, Cbar: Array, Q: Array, R: Array, sigma: float) ->
         return K, np.linalg.inv(S)
     lam = Abar - K @ Cbar
     if np.linalg.eigvals(lam).real.max() >= 0:
-        raise DesignError("the Riccati gain does not stabilise the observer's error dynamics at a design point")
+        raise DesignError(
+            "the Riccati gain does not stabilise the observer's error dynamics at a design point: the sensors may "
+            "not tell F from zF (one sensor never can; puio.sensor_layout ranks trays that do)"
+        )
     P = sla.solve_continuous_lyapunov(lam.T, -np.eye(na))
     return K, 0.5 * (P + P.T)
 

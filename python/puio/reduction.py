@@ -277,6 +277,11 @@ class ReducedColumn:
         measured : sequence of int, optional
             Measured trays, from 1.
         """
+        if self.output != "composition":
+            raise ArgumentError(
+                "the linearised (LPV) model measures compositions; this reduced column's sensors read "
+                f"{self.output}s: design the nonlinear observer instead, puio.design_observer(reduced, region=...)"
+            )
         ua, da = self.column.check_operating_point(u, d)
         xs = self.steady_state(ua, da)
         A, B, R = self.column.balance_jacobians(xs, ua, da)
