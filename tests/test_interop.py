@@ -197,7 +197,7 @@ def test_files_of_a_newer_version_or_unknown_kind_are_refused(tmp_path):
     with pytest.raises(puio.ArgumentError, match="unknown kind 'Spaceship'"):
         puio.load(tmp_path / "kind.npz")
     np.savez(tmp_path / "short.npz", **head, __version__=np.array(2), E=np.eye(2))
-    with pytest.raises(puio.ArgumentError, match="DescriptorSystem file without the array 'A'"):
+    with pytest.raises(puio.ArgumentError, match=r"DescriptorSystem file\): the array 'A' is missing"):
         puio.load(tmp_path / "short.npz")
 
 

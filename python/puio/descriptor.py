@@ -6,7 +6,7 @@ and is truthy when the property holds.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -488,9 +488,9 @@ def _to_arrays(sys: DescriptorSystem) -> dict[str, np.ndarray]:
     }
 
 
-def _from_arrays(data: Mapping[str, np.ndarray]) -> DescriptorSystem:
-    sys = DescriptorSystem(data["E"], data["A"], data["B"], data["R"], data["C"], data["offset"])
-    meta = io.decode_json(data["metadata"])
+def _from_arrays(data: io.Stored) -> DescriptorSystem:
+    sys = DescriptorSystem(*[data.real(k, allow_empty=True) for k in ("E", "A", "B", "R", "C", "offset")])
+    meta = data.json("metadata")
     if meta is not None:
         sys.metadata = meta
     return sys

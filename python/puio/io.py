@@ -21,7 +21,8 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
+import zipfile
+import zlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,9 +30,11 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ArgumentError
+from ._files import atomic_open
+from ._validate import as_array, integer, real
+from .errors import ArgumentError, PuioError
 
-__all__ = ["save", "load", "load_observer", "register", "encode_json", "decode_json", "FORMAT", "VERSION"]
+__all__ = ["save", "load", "load_observer", "register", "encode_json", "decode_json", "FORMAT", "VERSION", "MAX_BYTES"]
 
 FORMAT = "puio-npz"
 VERSION = 2
@@ -44,7 +47,7 @@ class _Codec:
     kind: str
     cls: type
     to_arrays: Callable[[Any], Arrays]
-    from_arrays: Callable[[Mapping[str, np.ndarray]], Any]
+    from_arrays: Callable[["Stored"], Any]
 
 
 _BY_KIND: dict[str, _Codec] = {}
@@ -52,7 +55,7 @@ _BY_CLASS: dict[type, _Codec] = {}
 
 
 def register(
-    kind: str, cls: type, to_arrays: Callable[[Any], Arrays], from_arrays: Callable[[Mapping[str, np.ndarray]], Any]
+    kind: str, cls: type, to_arrays: Callable[[Any], Arrays], from_arrays: Callable[[Stored], Any]
 ) -> None:
     """Makes ``cls`` savable with :func:`save` and loadable with :func:`load` under the name ``kind``.
 
@@ -84,20 +87,8 @@ def _atomic_write(path: Path, arrays: Arrays) -> None:
     path = Path(path)
     if path.suffix != ".npz":
         raise ArgumentError(f"`path` must end in .npz, got {str(path)!r}")
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise ArgumentError(f"`path`: folder {str(folder)!r} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)  # type: ignore[arg-type]
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_open(path, name="path") as fh:
+        np.savez(fh, **arrays)  # type: ignore[arg-type]
 
 
 def _header(kind: str) -> Arrays:
@@ -117,7 +108,7 @@ def encode_json(obj: Any) -> np.ndarray:
     return np.array(json.dumps(obj, default=default))
 
 
-def decode_json(a: np.ndarray) -> Any:
+def decode_json(a: np.ndarray | str) -> Any:
     """The inverse of :func:`encode_json` (ndarrays come back as ndarrays)."""
 
     def hook(d: dict) -> Any:
@@ -165,69 +156,197 @@ def save(obj: Any, path: str | Path) -> None:
     _atomic_write(Path(path), {**_header(codec.kind), **payload})
 
 
-def _read(path: str | Path) -> tuple[str, Arrays]:
+#: Largest total size, in bytes, of the arrays of one file that :func:`load` inflates (1 GiB);
+#: pass ``max_bytes`` to load larger files. Checked in the zip directory and in each array's
+#: ``.npy`` header before anything is read.
+MAX_BYTES = 2**30
+#: Largest number of arrays in one file.
+MAX_ARRAYS = 10_000
+#: The dtype kinds a file may hold: floats (float32 and other widths converted to float64 where a
+#: real array is expected), signed/unsigned integers, booleans and unicode strings (header, JSON).
+_KINDS = "fiubU"
+
+
+class Stored(Mapping[str, np.ndarray]):
+    """The arrays of a file, as given to the ``from_arrays`` of a codec: a missing key, and an array
+    of the wrong kind, shape or value, is an :class:`~puio.ArgumentError` naming the key (and
+    :func:`load` adds the file)."""
+
+    def __init__(self, arrays: Mapping[str, np.ndarray]) -> None:
+        self._arrays = dict(arrays)
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        try:
+            return self._arrays[key]
+        except KeyError:
+            raise ArgumentError(f"the array {key!r} is missing") from None
+
+    def __iter__(self) -> Any:
+        return iter(self._arrays)
+
+    def __len__(self) -> int:
+        return len(self._arrays)
+
+    def real(self, key: str, **kw: Any) -> np.ndarray:
+        """The array ``key`` as finite float64 (float32 and integers converted), checked like
+        :func:`puio._validate.as_array` (``ndim``, ``shape``, ``allow_empty``)."""
+        a = self[key]
+        if a.dtype.kind not in "fiu":
+            raise ArgumentError(f"the array {key!r} must hold real numbers, got dtype {a.dtype}")
+        return as_array(key, a, **kw)
+
+    def number(self, key: str) -> float:
+        """The 0-d array ``key`` as a finite float."""
+        return real(key, self.real(key, ndim=0, allow_empty=True))
+
+    def text(self, key: str) -> str:
+        """The 0-d string array ``key``."""
+        a = self[key]
+        if a.dtype.kind != "U" or a.ndim != 0:
+            raise ArgumentError(f"the array {key!r} must be a single string, got dtype {a.dtype} and shape {a.shape}")
+        return str(a)
+
+    def json(self, key: str) -> Any:
+        """The JSON text stored in ``key`` by :func:`encode_json`, decoded."""
+        try:
+            return decode_json(self.text(key))
+        except (ValueError, RecursionError) as exc:
+            raise ArgumentError(f"the array {key!r} is not valid JSON ({type(exc).__name__})") from None
+
+
+def _where(p: Path) -> str:
+    return f"`path`: {str(p)!r}"
+
+
+def _read_members(p: Path, max_bytes: int) -> dict[str, np.ndarray]:
+    """The arrays of the zip ``p``, after checking the sizes declared in the zip directory and in
+    each ``.npy`` header against ``max_bytes`` and the dtypes against :data:`_KINDS`."""
+    fmt = np.lib.format
+    arrays: dict[str, np.ndarray] = {}
+    with zipfile.ZipFile(p) as zf:
+        infos = zf.infolist()
+        if len(infos) > MAX_ARRAYS:
+            raise ArgumentError(f"{_where(p)} holds {len(infos)} arrays, more than {MAX_ARRAYS}")
+        total = sum(i.file_size for i in infos)
+        if total > max_bytes:
+            raise ArgumentError(
+                f"{_where(p)} inflates to {total / 2**20:.1f} MiB, more than the limit of {max_bytes / 2**20:.0f} MiB "
+                "(pass `max_bytes` to load larger files)"
+            )
+        for info in infos:
+            if not info.filename.endswith(".npy") or info.is_dir():
+                raise ArgumentError(f"{_where(p)} holds {info.filename!r}, which is not a .npy array")
+            key = info.filename[: -len(".npy")]
+            with zf.open(info) as fh:
+                version = fmt.read_magic(fh)
+                if version == (1, 0):
+                    shape, fortran, dtype = fmt.read_array_header_1_0(fh)
+                elif version == (2, 0):
+                    shape, fortran, dtype = fmt.read_array_header_2_0(fh)
+                else:
+                    raise ArgumentError(f"{_where(p)}: the array {key!r} has .npy format {version}, not 1.0 or 2.0")
+                if dtype.hasobject or dtype.names is not None or dtype.kind not in _KINDS or dtype.subdtype:
+                    raise ArgumentError(
+                        f"{_where(p)}: the array {key!r} has dtype {dtype}; puio files hold only real numbers, "
+                        "integers, booleans and strings"
+                    )
+                nbytes = int(np.prod([int(s) for s in shape], dtype=object)) * dtype.itemsize
+                if nbytes > info.file_size or nbytes > max_bytes:
+                    raise ArgumentError(
+                        f"{_where(p)}: the header of array {key!r} declares shape {shape} ({nbytes:.3g} bytes) but the "
+                        f"file holds {info.file_size} bytes for it (limit {max_bytes})"
+                    )
+                fh.seek(0)
+                arrays[key] = fmt.read_array(fh, allow_pickle=False)
+    return arrays
+
+
+def _read(path: str | Path, max_bytes: int = MAX_BYTES) -> tuple[str, Arrays]:
+    if not isinstance(path, (str, os.PathLike)):
+        raise ArgumentError(f"`path` must be a str or Path, got {type(path).__name__}")
     p = Path(path)
     if not p.is_file():
         raise ArgumentError(f"`path`: no file {str(p)!r}")
+    if not zipfile.is_zipfile(p):
+        raise ArgumentError(f"{_where(p)} is not a {FORMAT} file (not a .npz zip archive)")
     try:
-        data = np.load(p, allow_pickle=False)
-    except (OSError, ValueError) as exc:
-        raise ArgumentError(f"`path`: {str(p)!r} is not a puio .npz file ({exc})") from None
-    if not isinstance(data, np.lib.npyio.NpzFile):
-        raise ArgumentError(f"`path`: {str(p)!r} is a single .npy array, not a {FORMAT} file")
-    with data:
-        if "__format__" not in data or str(data["__format__"]) != FORMAT:
-            raise ArgumentError(f"`path`: {str(p)!r} is not a {FORMAT} file")
-        try:
-            version = int(data["__version__"])
-            kind = str(data["__kind__"])
-        except (KeyError, TypeError, ValueError):
-            raise ArgumentError(f"`path`: {str(p)!r} has a damaged {FORMAT} header (version or kind)") from None
-        if version > VERSION:
-            raise ArgumentError(
-                f"`path`: {str(p)!r} has format version {version}, newer than this puio reads ({VERSION}); "
-                "upgrade puio to load it"
-            )
-        if version < 1:
-            raise ArgumentError(f"`path`: {str(p)!r} has format version {version}; versions start at 1")
-        arrays = {name: data[name] for name in data.files if not name.startswith("__")}
-    for v in range(version, VERSION):
-        arrays = _UPGRADES[v](kind, arrays)
+        data = _read_members(p, max_bytes)
+    except PuioError:
+        raise
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, NotImplementedError, zlib.error, MemoryError) as exc:
+        raise ArgumentError(f"{_where(p)} is damaged or not a {FORMAT} file ({type(exc).__name__}: {exc})") from None
+    head = Stored(data)
+    try:
+        if head.text("__format__") != FORMAT:
+            raise ArgumentError(f"`__format__` is {head.text('__format__')!r:.40}, not {FORMAT!r}")
+        v = head["__version__"]
+        if v.ndim != 0 or v.dtype.kind not in "iu":
+            raise ArgumentError(f"`__version__` must be one integer, got dtype {v.dtype} and shape {v.shape}")
+        version = int(v)
+        kind = head.text("__kind__")
+    except ArgumentError as exc:
+        raise ArgumentError(f"{_where(p)} is not a {FORMAT} file or its header is damaged: {exc}") from None
+    if version > VERSION:
+        raise ArgumentError(
+            f"{_where(p)} has format version {version}, newer than this puio reads ({VERSION}); upgrade puio to load it"
+        )
+    if version < 1:
+        raise ArgumentError(f"{_where(p)} has format version {version}; versions start at 1")
+    arrays = {name: a for name, a in data.items() if not name.startswith("__")}
+    for v_ in range(version, VERSION):
+        arrays = _UPGRADES[v_](kind, arrays)
     return kind, arrays
 
 
 def _decode(kind: str, arrays: Arrays, path: str | Path) -> Any:
+    where = _where(Path(path))
     if kind not in _BY_KIND:
-        raise ArgumentError(
-            f"`path`: {str(path)!r} holds an unknown kind {kind!r} (known: {', '.join(sorted(_BY_KIND))})"
-        )
+        raise ArgumentError(f"{where} holds an unknown kind {kind!r:.60} (known: {', '.join(sorted(_BY_KIND))})")
     try:
-        return _BY_KIND[kind].from_arrays(arrays)
-    except KeyError as exc:
-        raise ArgumentError(f"`path`: {str(path)!r} is a {kind} file without the array {exc}") from None
+        return _BY_KIND[kind].from_arrays(Stored(arrays))
+    except PuioError as exc:  # keep the class (DimensionError, DesignError, ...), add the file
+        raise type(exc)(f"{where} (a {kind} file): {exc}") from None
+    except (Exception, RecursionError) as exc:  # a damaged file must not give a raw error
+        raise ArgumentError(f"{where} (a {kind} file) is damaged: {type(exc).__name__}: {exc}") from None
 
 
-def load(path: str | Path) -> Any:
-    """Loads what :func:`save` wrote: a PIObserver, DescriptorSystem, PolytopicSystem or
-    SimulationResult (checks the format name and version; older versions are upgraded).
+def _max_bytes(max_bytes: Any) -> int:
+    return integer("max_bytes", max_bytes, minimum=0)
+
+
+def load(path: str | Path, *, max_bytes: int = MAX_BYTES) -> Any:
+    """Loads what :func:`save` wrote: a PIObserver, NonlinearObserver, DescriptorSystem,
+    PolytopicSystem or SimulationResult (checks the format name and version; older versions are
+    upgraded).
+
+    Nothing in the file is trusted: the sizes in the zip directory and in every array header are
+    checked against ``max_bytes`` before anything is inflated, every array against the dtype, shape
+    and finiteness its class needs, and an observer's guarantees are recomputed from its matrices
+    (a file whose stored guarantees differ is refused). Every failure is an
+    :class:`~puio.ArgumentError` (or :class:`~puio.DimensionError`) naming the file and the array.
 
     Parameters
     ----------
     path : str or Path
         File written by :func:`save`.
+    max_bytes : int
+        Largest total size of the arrays, inflated, in bytes (default :data:`MAX_BYTES`, 1 GiB).
     """
-    return _decode(*_read(path), path)
+    return _decode(*_read(path, _max_bytes(max_bytes)), path)
 
 
-def load_observer(path: str | Path) -> Any:
-    """Loads a :class:`PIObserver` saved with :func:`save` or :meth:`PIObserver.save`.
+def load_observer(path: str | Path, *, max_bytes: int = MAX_BYTES) -> Any:
+    """Loads a :class:`PIObserver` saved with :func:`save` or :meth:`PIObserver.save` (checked as
+    :func:`load` does).
 
     Parameters
     ----------
     path : str or Path
         File written by :func:`save`.
+    max_bytes : int
+        Largest total size of the arrays, inflated, in bytes (default :data:`MAX_BYTES`, 1 GiB).
     """
-    kind, arrays = _read(path)
+    kind, arrays = _read(path, _max_bytes(max_bytes))
     if kind != "PIObserver":
         raise ArgumentError(f"`path` holds a {kind}, not a PIObserver")
     return _decode(kind, arrays, path)

@@ -917,8 +917,10 @@ def _to_arrays(obs: NonlinearObserver) -> dict[str, np.ndarray]:
     }
 
 
-def _from_arrays(data: Any) -> NonlinearObserver:
-    spec = io.decode_json(data["spec"])
+def _from_arrays(data: io.Stored) -> NonlinearObserver:
+    spec = data.json("spec")
+    if not isinstance(spec, dict):
+        raise ArgumentError(f"the array 'spec' must hold a JSON object, got {type(spec).__name__}")
     c = spec["column"]
     col = Column(int(c["trays"]), int(c["feed_tray"]), c["holdup"], _vle_from_spec(c["vle"]))
     model: Column | ReducedColumn = col if spec["dynamic_trays"] is None else col.reduce(spec["dynamic_trays"])
@@ -932,10 +934,12 @@ def _from_arrays(data: Any) -> NonlinearObserver:
         decay=float(g["decay"]),
         radius=float(g["radius"]),
         n_design_points=int(g["n_design_points"]),
-        sampled_decay=np.asarray(data["sampled_decay"], float),
+        sampled_decay=data.real("sampled_decay", ndim=1, allow_empty=True),
         gain_norm=float(g["gain_norm"]),
     )
-    arrays = {name: np.asarray(data[name], dtype=float) for name in _MATRICES}
+    if guar.certified not in ("points", "region"):
+        raise ArgumentError(f"the stored certificate kind {guar.certified!r:.40} is not 'points' or 'region'")
+    arrays = {name: data.real(name, allow_empty=True) for name in _MATRICES}
     obs = NonlinearObserver(
         model=model,
         region=region,
@@ -968,6 +972,22 @@ def _check_loaded(obs: NonlinearObserver) -> None:
             raise ArgumentError(f"`path`: the stored {name} is not finite")
     if not np.allclose(obs.U @ obs.E + obs.M @ obs.C, np.eye(n), atol=1e-8):
         raise ArgumentError("`path`: the stored U, M do not satisfy U E + M C = I")
+    try:
+        np.linalg.cholesky(0.5 * (obs.P + obs.P.T))
+    except np.linalg.LinAlgError:
+        raise ArgumentError("`path`: the stored P is not positive definite") from None
+    g = obs.guarantees
+    if not (np.isfinite(g.decay) and np.isfinite(g.radius) and g.radius >= 0):
+        raise ArgumentError(f"`path`: the stored guarantees are not finite (decay {g.decay}, radius {g.radius})")
+    # the gain norm is recomputed from the stored gains (the decay certificates need the design's
+    # Jacobians, which are not stored: see the docs, "Loading files")
+    Kbar = np.concatenate([obs.K, obs.Phi], axis=1)
+    true_norm = float(max(np.linalg.norm(k, 2) for k in Kbar))
+    if abs(true_norm - g.gain_norm) > 1e-6 * max(1.0, true_norm):
+        raise ArgumentError(
+            f"`path`: the stored gain norm {g.gain_norm:.6g} is not that of the stored gains ({true_norm:.6g}): "
+            "the file was altered or damaged after it was written"
+        )
 
 
 io.register("NonlinearObserver", NonlinearObserver, _to_arrays, _from_arrays)

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import functools
 import time
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -36,7 +35,7 @@ from . import io
 from ._deprecated import renamed_keyword, warn_renamed
 from ._validate import as_array, positive
 from .descriptor import DescriptorSystem, numerical_rank
-from .errors import ArgumentError, DesignError
+from .errors import ArgumentError, DesignError, DimensionError
 from .lmi import solve_observer_lmi
 from .polytopic import MultilinearScheduler, PolytopicSystem, check_weights
 
@@ -106,6 +105,9 @@ class PIObserver:
     guarantees: Guarantees
     requested: dict = field(default_factory=dict)
     design_time: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check_observer(self)
 
     @property
     def k(self) -> Array:
@@ -548,6 +550,68 @@ def _max_feasible_decay(Abar, Cbar, sigma, r, kappa, kw, iters: int = 8) -> floa
 _GAINS = ("U", "M", "N", "G", "L", "H", "Phi", "K", "P", "offset", "E", "C")
 
 
+def _check_observer(obs: PIObserver) -> None:
+    """The constructor's checks: every matrix a finite float array of a shape consistent with the
+    others, ``U E + M C = I``, ``P`` symmetric positive definite (converted to float64 in place)."""
+    for name in _GAINS:
+        object.__setattr__(obs, name, as_array(name, getattr(obs, name), allow_empty=True))
+    N, E, C = obs.N, obs.E, obs.C
+    if N.ndim != 3 or N.shape[1] != N.shape[2] or N.shape[0] < 1 or N.shape[1] < 1:
+        raise DimensionError(f"`N` must have shape (J, n, n) with J, n >= 1, got {N.shape}")
+    J, n = N.shape[:2]
+    if E.ndim != 2 or E.shape[1] != n:
+        raise DimensionError(f"`E` must have shape (m, {n}), got {E.shape}")
+    if C.ndim != 2 or C.shape[1] != n or C.shape[0] < 1:
+        raise DimensionError(f"`C` must have shape (p, {n}) with p >= 1, got {C.shape}")
+    m, p = E.shape[0], C.shape[0]
+    H = obs.H
+    if H.ndim != 3 or H.shape[:2] != (J, n):
+        raise DimensionError(f"`H` must have shape ({J}, {n}, l), got {H.shape}")
+    l_ = H.shape[2]
+    G = obs.G
+    if G.ndim != 3 or G.shape[:2] != (J, n):
+        raise DimensionError(f"`G` must have shape ({J}, {n}, k), got {G.shape}")
+    want = {
+        "U": (n, m),
+        "M": (n, p),
+        "L": (J, n, p),
+        "K": (J, n, p),
+        "Phi": (J, l_, p),
+        "P": (n + l_, n + l_),
+        "offset": (J, m),
+    }
+    for name, shape in want.items():
+        if getattr(obs, name).shape != shape:
+            raise DimensionError(f"`{name}` must have shape {shape}, got {getattr(obs, name).shape}")
+    scale = 1.0 + max(float(np.abs(obs.U).max(initial=0)) * float(np.abs(E).max(initial=0)), 1.0)
+    if not np.allclose(obs.U @ E + obs.M @ C, np.eye(n), atol=1e-8 * scale):
+        raise ArgumentError("`U`, `M` must satisfy U E + M C = I")
+    P = obs.P
+    if not np.allclose(P, P.T, rtol=1e-10, atol=1e-12 * max(1.0, float(np.abs(P).max()))):
+        raise ArgumentError("`P` must be symmetric")
+    try:
+        np.linalg.cholesky(0.5 * (P + P.T))
+    except np.linalg.LinAlgError:
+        raise ArgumentError("`P` must be positive definite (it is the Lyapunov certificate)") from None
+    if obs.scheduler is not None and not isinstance(obs.scheduler, MultilinearScheduler):
+        raise ArgumentError(f"`scheduler` must be a MultilinearScheduler or None, got {type(obs.scheduler).__name__}")
+    if obs.scheduler is not None and obs.scheduler.n_vertices != J:
+        raise DimensionError(f"`scheduler` has {obs.scheduler.n_vertices} vertices, the gains {J}")
+    if obs.scheduler is None and J != 1:
+        raise ArgumentError(f"`scheduler` is needed: the gains have {J} vertices")
+    if not isinstance(obs.guarantees, Guarantees):
+        raise ArgumentError(f"`guarantees` must be a Guarantees, got {type(obs.guarantees).__name__}")
+    if not isinstance(obs.requested, dict):
+        raise ArgumentError(f"`requested` must be a dict, got {type(obs.requested).__name__}")
+    object.__setattr__(obs, "design_time", positive("design_time", obs.design_time, allow_zero=True))
+
+
+def _recomputed(obs: PIObserver) -> Guarantees:
+    """The guarantees of ``obs`` computed from its matrices (error matrices, P, gains)."""
+    Kbar = np.concatenate([obs.K, obs.Phi], axis=1)
+    return _guarantees(obs.error_matrices(), 0.5 * (obs.P + obs.P.T), Kbar)
+
+
 def _to_arrays(obs: PIObserver) -> dict[str, np.ndarray]:
     g = obs.guarantees
     return {
@@ -563,21 +627,32 @@ def _to_arrays(obs: PIObserver) -> dict[str, np.ndarray]:
     }
 
 
-def _from_arrays(data: Mapping[str, np.ndarray]) -> PIObserver:
-    g = Guarantees(
-        decay=float(data["g_decay"]),
-        radius=float(data["g_radius"]),
-        spectral_abscissa=data["g_spectral_abscissa"],
-        max_modulus=data["g_max_modulus"],
-        gain_norm=data["g_gain_norm"],
-    )
-    return PIObserver(
-        **{name: data[name] for name in _GAINS},
+def _from_arrays(data: io.Stored) -> PIObserver:
+    provisional = Guarantees(0.0, 0.0, np.zeros(0), np.zeros(0), np.zeros(0))
+    requested = data.json("requested")
+    obs = PIObserver(
+        **{name: data.real(name, allow_empty=True) for name in _GAINS},
         scheduler=MultilinearScheduler._from_arrays(data, "sched_"),
-        guarantees=g,
-        requested=io.decode_json(data["requested"]),
-        design_time=float(data["design_time"]),
+        guarantees=provisional,
+        requested=requested if isinstance(requested, dict) else {},
+        design_time=data.number("design_time"),
     )
+    if not isinstance(requested, dict):
+        raise ArgumentError(f"the array 'requested' must hold a JSON object, got {type(requested).__name__}")
+    # The guarantees are recomputed from the matrices, never taken from the file; stored ones that
+    # differ mean the file was altered (or damaged) after it was written.
+    g = _recomputed(obs)
+    stored = {"decay": data.number("g_decay"), "radius": data.number("g_radius")}
+    tol = 1e-6 * max(1.0, g.radius)
+    for name, value in stored.items():
+        true = getattr(g, name)
+        if abs(value - true) > tol:
+            raise ArgumentError(
+                f"the stored guarantee {name} = {value:.6g} is not what the stored matrices give ({true:.6g}): "
+                "the file was altered or damaged after it was written"
+            )
+    object.__setattr__(obs, "guarantees", g)
+    return obs
 
 
 io.register("PIObserver", PIObserver, _to_arrays, _from_arrays)

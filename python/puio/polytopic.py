@@ -65,7 +65,10 @@ class MultilinearScheduler:
     def __init__(self, points: ArrayLike, signals: Sequence[tuple[str, int]], offset: ArrayLike | None = None) -> None:
         pts = as_array("points", points, ndim=2)
         J, q = pts.shape
-        sig = list(signals)
+        try:
+            sig = list(signals)
+        except TypeError:
+            raise ArgumentError(f"`signals` must be a sequence of ('u', i) or ('y', i), got {signals!r:.80}") from None
         if len(sig) != q:
             raise DimensionError(f"`signals` must name one signal per scheduling variable ({q}), got {len(sig)}")
         for s in sig:
@@ -74,6 +77,7 @@ class MultilinearScheduler:
                 and len(s) == 2
                 and s[0] in ("u", "y")
                 and isinstance(s[1], (int, np.integer))
+                and not isinstance(s[1], (bool, np.bool_))
                 and s[1] >= 0
             ):
                 raise ArgumentError(f"`signals` entries must be ('u', i) or ('y', i) with i >= 0, got {s!r}")
@@ -185,8 +189,20 @@ class MultilinearScheduler:
         """The scheduler stored by :meth:`_to_arrays` under ``prefix``, or None if there is none."""
         if f"{prefix}points" not in data:
             return None
-        signals = [(str(v).split(":")[0], int(str(v).split(":")[1])) for v in data[f"{prefix}signals"]]
-        return cls(data[f"{prefix}points"], signals, data[f"{prefix}offset"])
+        raw = data[f"{prefix}signals"]
+        if raw.dtype.kind != "U" or raw.ndim != 1:
+            raise ArgumentError(f"the array '{prefix}signals' must be strings 'u:i' or 'y:i', got dtype {raw.dtype}")
+        signals = []
+        for v in raw.tolist():
+            kind, _, index = v.partition(":")
+            if kind not in ("u", "y") or not index.isdigit() or len(index) > 9:
+                raise ArgumentError(f"the array '{prefix}signals' holds {v!r:.40}, not 'u:i' or 'y:i'")
+            signals.append((kind, int(index)))
+        getter = getattr(data, "real", None)
+        points, offset = data[f"{prefix}points"], data[f"{prefix}offset"]
+        if getter is not None:  # a puio.io.Stored: dtype-checked, errors name the array
+            points, offset = getter(f"{prefix}points", ndim=2), getter(f"{prefix}offset", ndim=1)
+        return cls(points, signals, offset)
 
     def __repr__(self) -> str:
         axes = [a.tolist() for a in self.axes]
@@ -395,10 +411,11 @@ def _to_arrays(sys: PolytopicSystem) -> dict[str, np.ndarray]:
     }
 
 
-def _from_arrays(data: Mapping[str, np.ndarray]) -> PolytopicSystem:
+def _from_arrays(data: io.Stored) -> PolytopicSystem:
     sched = MultilinearScheduler._from_arrays(data, "sched_")
-    sys = PolytopicSystem(data["E"], data["C"], data["A"], data["B"], data["R"], data["offset"], sched)
-    meta = io.decode_json(data["metadata"])
+    E, C, A, B, R, off = (data.real(k, allow_empty=True) for k in ("E", "C", "A", "B", "R", "offset"))
+    sys = PolytopicSystem(E, C, A, B, R, off, sched)
+    meta = data.json("metadata")
     if meta is not None:
         sys.metadata = meta
     return sys

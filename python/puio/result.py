@@ -3,7 +3,6 @@ plus plotting, saving and conversion to pandas / xarray."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -11,7 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import io
-from .errors import ArgumentError
+from .errors import ArgumentError, DimensionError
 
 __all__ = ["SimulationResult"]
 
@@ -171,9 +170,26 @@ def _to_arrays(res: SimulationResult) -> dict[str, np.ndarray]:
     return arrays
 
 
-def _from_arrays(data: Mapping[str, np.ndarray]) -> SimulationResult:
-    fields: dict[str, Any] = {name: (data[name] if name in data else None) for name in _ARRAYS}
-    return SimulationResult(**fields, info=io.decode_json(data["info"]))
+def _from_arrays(data: io.Stored) -> SimulationResult:
+    fields: dict[str, Any] = {
+        name: (data.real(name, ndim=1 if name == "t" else 2, allow_empty=True) if name in data else None)
+        for name in _ARRAYS
+    }
+    for name in ("t", "y", "u", "weights"):
+        if fields[name] is None:
+            raise ArgumentError(f"the array {name!r} is missing")
+    n = fields["t"].shape[0]
+    for name, a in fields.items():
+        if a is not None and a.shape[0] != n:
+            raise DimensionError(f"the array {name!r} has {a.shape[0]} rows, the time array {n}")
+    if (fields["xhat"] is None) != (fields["dhat"] is None):
+        raise ArgumentError("the arrays 'xhat' and 'dhat' must be both present or both absent")
+    if n > 1 and not np.all(np.diff(fields["t"]) > 0):
+        raise ArgumentError("the array 't' must be increasing")
+    info = data.json("info")
+    if not isinstance(info, dict):
+        raise ArgumentError(f"the array 'info' must hold a JSON object, got {type(info).__name__}")
+    return SimulationResult(**fields, info=info)
 
 
 io.register("SimulationResult", SimulationResult, _to_arrays, _from_arrays)
