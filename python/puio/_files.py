@@ -28,7 +28,15 @@ from typing import IO, Any
 
 from .errors import ArgumentError
 
-__all__ = ["atomic_open", "atomic_write_text", "output_folder", "sweep_stale", "STALE_AFTER_S", "TMP_MARK"]
+__all__ = [
+    "atomic_open",
+    "atomic_write_text",
+    "output_folder",
+    "save_figure",
+    "sweep_stale",
+    "STALE_AFTER_S",
+    "TMP_MARK",
+]
 
 #: A temporary file of a dead write older than this (seconds) is removed even if its pid is alive
 #: (the pid may have been reused).
@@ -135,6 +143,14 @@ def atomic_write_text(path: str | Path, text: str, *, name: str = "path") -> Non
     """Writes ``text`` (UTF-8) to ``path`` with :func:`atomic_open`."""
     with atomic_open(path, name=name, text=True) as fh:
         fh.write(text)
+
+
+def save_figure(fig: Any, path: str | Path, *, name: str = "path", dpi: int = 120) -> None:
+    """Saves the matplotlib figure ``fig`` to ``path`` with :func:`atomic_open` (the format from the
+    file's suffix, PNG by default)."""
+    fmt = Path(path).suffix.lstrip(".").lower() or "png"
+    with atomic_open(path, name=name) as fh:
+        fig.savefig(fh, format=fmt, dpi=dpi)
 
 
 def output_folder(name: str, path: str | Path) -> Path:

@@ -7,8 +7,10 @@ import json
 import sys
 from collections.abc import Sequence
 from dataclasses import asdict
-from pathlib import Path
 
+from ._files import atomic_write_text, output_folder
+from ._signals import step_grid
+from ._validate import positive
 from .errors import PuioError
 
 
@@ -59,20 +61,27 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _scale(args: argparse.Namespace) -> None:
-
+    out = output_folder("--out", args.out)  # before any work: a bad --out fails at once
+    t_end, dt, _ = step_grid(positive("--t-end", args.t_end), positive("--dt", args.dt))
     import matplotlib
 
     matplotlib.use("Agg")
     from .scale import scale_study
 
-    study = scale_study(args.trays, t_end=args.t_end, dt=args.dt, method=args.method)
+    study = scale_study(args.trays, t_end=t_end, dt=dt, method=args.method)
     print(study.table())
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     study.plot(out / "scale.png")
     data = dict(rows=[asdict(r) for r in study.rows], exponents=study.exponents, settings=study.settings)
-    (out / "scale.json").write_text(json.dumps(data, indent=2))
+    atomic_write_text(out / "scale.json", json.dumps(data, indent=2), name="--out")
     print(f"wrote scale.png and scale.json to {out}")
+
+
+def _reproduce(args: argparse.Namespace) -> None:
+    out = output_folder("--out", args.out)
+    dt = positive("--dt", args.dt)
+    from .reproduce import reproduce
+
+    reproduce(out, dt=dt, verbose=not args.quiet)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -84,9 +93,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     try:
         if args.command == "reproduce":
-            from .reproduce import reproduce
-
-            reproduce(args.out, dt=args.dt, verbose=not args.quiet)
+            _reproduce(args)
         elif args.command == "scale":
             _scale(args)
     except PuioError as exc:

@@ -47,16 +47,14 @@ class _Codec:
     kind: str
     cls: type
     to_arrays: Callable[[Any], Arrays]
-    from_arrays: Callable[["Stored"], Any]
+    from_arrays: Callable[[Stored], Any]
 
 
 _BY_KIND: dict[str, _Codec] = {}
 _BY_CLASS: dict[type, _Codec] = {}
 
 
-def register(
-    kind: str, cls: type, to_arrays: Callable[[Any], Arrays], from_arrays: Callable[[Stored], Any]
-) -> None:
+def register(kind: str, cls: type, to_arrays: Callable[[Any], Arrays], from_arrays: Callable[[Stored], Any]) -> None:
     """Makes ``cls`` savable with :func:`save` and loadable with :func:`load` under the name ``kind``.
 
     ``to_arrays(obj)`` returns the arrays to store (names must not start with ``__``, which the file

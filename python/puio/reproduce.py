@@ -25,6 +25,8 @@ import numpy as np
 
 from . import examples as ex
 from . import plots
+from ._files import atomic_write_text, output_folder, save_figure
+from ._validate import positive
 from .column import Column
 from .compare import compare_models
 from .design import design_observer
@@ -129,7 +131,7 @@ def _unknown_input_errors(
 
 def _save(fig: Any, path: Path) -> str:
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, name="out")
     import matplotlib.pyplot as plt
 
     plt.close(fig)
@@ -147,8 +149,8 @@ def reproduce(out: str | Path = "puio-reproduce", *, dt: float = 0.01, verbose: 
     import matplotlib.pyplot as plt
 
     t_all = time.perf_counter()
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_folder("out", out)  # checked (created, writable) before any work
+    dt = positive("dt", dt)
     say = print if verbose else (lambda *a, **k: None)
     pulse = ex.PAPER_PULSE
     sc = ex.PAPER_SCENARIO
@@ -346,8 +348,7 @@ def reproduce(out: str | Path = "puio-reproduce", *, dt: float = 0.01, verbose: 
     say("own column: fig 8 done")
 
     metrics["total_run_time_s"] = time.perf_counter() - t_all
-    with open(out / "metrics.json", "w", encoding="utf-8") as fh:
-        json.dump(metrics, fh, indent=2, default=_json_default)
+    atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2, default=_json_default), name="out")
     say(f"wrote {len(metrics['figures'])} figures and metrics.json to {out} in {metrics['total_run_time_s']:.1f} s")
     return metrics
 

@@ -17,6 +17,9 @@ from typing import Any
 
 import numpy as np
 
+from ._files import save_figure
+from ._signals import step_grid
+from ._validate import integer_like, positive
 from .column import Column
 from .errors import ArgumentError, PuioError
 from .observer import design_observer
@@ -101,7 +104,7 @@ class ScaleStudy:
         ax.set_title("puio scaling study")
         fig.tight_layout()
         if path is not None:
-            fig.savefig(path, dpi=120)
+            save_figure(fig, path)
         return fig
 
 
@@ -150,6 +153,12 @@ def scale_study(
     vle = ConstantVolatility(1.5) if vle is None else vle
     if method not in ("auto", "lmi", "riccati"):
         raise ArgumentError(f"`method` must be 'auto', 'lmi' or 'riccati', got {method!r}")
+    # every argument checked before the first (long) size runs
+    t_end, dt, _ = step_grid(t_end, dt)
+    box, decay = positive("box", box), positive("decay", decay, allow_zero=True)
+    if isinstance(trays, (str, bytes)) or not isinstance(trays, Sequence) or len(trays) == 0:
+        raise ArgumentError(f"`trays` must be a non-empty sequence of integers >= 5, got {trays!r:.80}")
+    trays = [integer_like(f"trays[{i}]", N, minimum=5, maximum=100_000) for i, N in enumerate(trays)]
     rows = []
     say = print if verbose else (lambda *a, **k: None)
     for N in trays:
