@@ -48,16 +48,11 @@ def sample(name: str, value: SignalLike, *, width: int, n_steps: int, dt: float)
                 f"(> {MAX_CALLABLE_STEPS}); pass a constant or an array sampled on the step grid"
             )
         times = np.arange(n_steps + 1) * dt
-        try:
-            rows = [np.asarray(value(float(t)), dtype=float).reshape(-1) for t in times[:1]]
-        except Exception as exc:  # the user's function failed: say so with its own error
-            raise ArgumentError(f"`{name}`: calling it at t = 0 failed: {exc!r}") from exc
-        if rows[0].size != width:
-            raise DimensionError(f"`{name}`(t) must return {width} values, got {rows[0].size}")
+        rows = [_row(name, value, 0.0, width)]
         out = np.empty((n_steps + 1, width))
         out[0] = rows[0]
         for k in range(1, n_steps + 1):
-            out[k] = np.asarray(value(float(times[k])), dtype=float).reshape(width)
+            out[k] = _row(name, value, float(times[k]), width)
         if not np.all(np.isfinite(out)):
             k = int(np.argwhere(~np.isfinite(out))[0][0])
             raise ArgumentError(f"`{name}`(t) must be finite; at t = {times[k]} it returned {out[k].tolist()}")
@@ -71,6 +66,18 @@ def sample(name: str, value: SignalLike, *, width: int, n_steps: int, dt: float)
         f"`{name}` must be {width} values, a callable of t, or an array of shape ({n_steps}, {width}) or "
         f"({n_steps + 1}, {width}) on the step grid; got shape {arr.shape}"
     )
+
+
+def _row(name: str, f: Callable[[float], Any], t: float, width: int) -> NDArray[np.float64]:
+    """``f(t)`` as ``width`` real numbers (bool, strings and complex refused), naming ``t``."""
+    try:
+        raw = f(t)
+    except Exception as exc:  # the user's function failed: say so with its own error
+        raise ArgumentError(f"`{name}`: calling it at t = {t} failed: {exc!r}") from exc
+    a = raw if isinstance(raw, np.ndarray) and raw.dtype == np.float64 else as_array(f"{name}(t = {t})", raw)
+    if a.size != width:
+        raise DimensionError(f"`{name}`(t) must return {width} values; at t = {t} it returned {a.size}")
+    return a.reshape(width)
 
 
 def record_every_arg(value: Any, n_steps: int) -> int:

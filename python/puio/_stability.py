@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import SimulationError
+from .errors import ArgumentError, SimulationError
 
 __all__ = ["rk4_max_step", "check_step"]
 
@@ -37,21 +37,42 @@ def rk4_max_step(eigenvalues: ArrayLike) -> float:
     >>> round(rk4_max_step([-1.0]), 4)  # the real-axis limit of RK4
     2.7853
     """
-    lam = np.unique(np.asarray(eigenvalues, dtype=complex).ravel())
+    lam = np.unique(_eigenvalues(eigenvalues))
     lam = lam[lam.real < 0]
     if lam.size == 0:
         return float("inf")
-    # Along the ray h -> h * lam the stable set of RK4 is an interval [0, h*]; bisect for h*
-    # (vectorised over the eigenvalues). Rays that stay stable up to 3 / |lam| (close to the
-    # imaginary axis, where RK4 reaches about 2.83 / |lam|) are cut there: a conservative limit.
-    lo, hi = np.zeros(lam.size), 3.0 / np.abs(lam)
-    stable_far = _rk4_amplification(lam * hi) <= 1.0
+    # Along the ray h -> h * lam the stable set of RK4 is an interval [0, h*]; h* = c / |lam| with c
+    # depending on the direction only, so bisect for c on the unit directions (vectorised; no
+    # overflow for tiny |lam|, whose bound is then inf). Rays that stay stable up to c = 3 (close
+    # to the imaginary axis, where RK4 reaches about 2.83) are cut there: a conservative limit.
+    mod = np.abs(lam)
+    unit = lam.real / mod + 1j * (lam.imag / mod)  # real divisions: exact for subnormal |lam|
+    lo, hi = np.zeros(lam.size), np.full(lam.size, 3.0)
+    stable_far = _rk4_amplification(unit * hi) <= 1.0
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        ok = _rk4_amplification(lam * mid) <= 1.0
+        ok = _rk4_amplification(unit * mid) <= 1.0
         lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
-    lo = np.where(stable_far, 3.0 / np.abs(lam), lo)
-    return float(lo.min())
+    c = np.where(stable_far, 3.0, lo)
+    with np.errstate(over="ignore", divide="ignore"):
+        return float((c / mod).min())
+
+
+def _eigenvalues(value: ArrayLike) -> NDArray[np.complex128]:
+    """``value`` as finite complex eigenvalues (real and complex numbers; bool and strings refused)."""
+    a = np.asarray(value) if not isinstance(value, np.ndarray) else value
+    if a.dtype.kind not in "iufc" or (a.dtype.kind == "O" and a.size):
+        if a.dtype.kind == "O":
+            try:
+                a = np.array(value, dtype=complex)
+            except (TypeError, ValueError, OverflowError):
+                raise ArgumentError("`eigenvalues` must be real or complex numbers") from None
+        else:
+            raise ArgumentError(f"`eigenvalues` must be real or complex numbers, got dtype {a.dtype}")
+    out = np.asarray(a, dtype=complex).ravel()
+    if not np.all(np.isfinite(out)):
+        raise ArgumentError("`eigenvalues` must be finite")
+    return out
 
 
 def check_step(dt: float, eigenvalues: NDArray[Any], what: str) -> None:

@@ -50,6 +50,8 @@ def real(name: str, value: Any, *, finite: bool = True) -> float:
         value = value[()]
     if _not_real(value):
         raise ArgumentError(f"`{name}` must be a real number, got {_kind_name(value)} ({value!r:.80})")
+    if isinstance(value, (np.float32, np.float16)):
+        value = str(value)  # the shortest decimal of the float32: np.float32(0.1) is 0.1, not 0.10000000149
     try:
         v = float(value)
     except OverflowError:

@@ -18,11 +18,14 @@ cvxpy is imported when the LMIs are built (it takes over a second to import), no
 from __future__ import annotations
 
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from .errors import ArgumentError
 
 if TYPE_CHECKING:
     import cvxpy as cp
@@ -43,6 +46,27 @@ class LmiResult:
 def _sym(M: cp.Expression) -> cp.Expression:
     """The symmetric part of ``M`` (cvxpy needs it spelled out to accept a matrix inequality)."""
     return 0.5 * (M + M.T)
+
+
+def check_solver(solver: Any, solver_options: Any) -> dict[str, Any]:
+    """``solver`` must be an installed cvxpy solver and ``solver_options`` a dict of keyword
+    arguments (names as strings); returns the options (an empty dict for None)."""
+    import cvxpy as cp
+
+    if not isinstance(solver, str):
+        raise ArgumentError(f"`solver` must be the name of a cvxpy solver (a string), got {solver!r:.80}")
+    installed = cp.installed_solvers()
+    if solver.upper() not in installed:
+        raise ArgumentError(
+            f"`solver`: {solver!r:.40} is not an installed cvxpy solver (installed: {', '.join(installed)})"
+        )
+    if solver_options is None:
+        return {}
+    if not isinstance(solver_options, Mapping) or not all(isinstance(k, str) for k in solver_options):
+        raise ArgumentError(
+            f"`solver_options` must be a dict of keyword arguments for the solver, got {solver_options!r:.80}"
+        )
+    return dict(solver_options)
 
 
 def solve_observer_lmi(
@@ -83,6 +107,8 @@ def solve_observer_lmi(
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)  # "inaccurate" is judged from the recomputed guarantees
             prob.solve(solver=solver, verbose=verbose, **(solver_options or {}))
+    except TypeError as exc:  # the solver refuses an option: the caller's mistake, not infeasibility
+        raise ArgumentError(f"`solver_options`: {solver} refuses them ({exc})") from None
     except (cp.error.SolverError, ValueError) as exc:  # ValueError: cvxpy refuses non-finite data
         return LmiResult(f"solver error: {exc}", None, None, 0.0)
     t = float(prob.solver_stats.solve_time or 0.0) if prob.solver_stats else 0.0
@@ -193,6 +219,8 @@ def solve_region_lmi(
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)
             prob.solve(solver=solver, **(solver_options or {}))
+    except TypeError as exc:  # the solver refuses an option: the caller's mistake, not infeasibility
+        raise ArgumentError(f"`solver_options`: {solver} refuses them ({exc})") from None
     except (cp.error.SolverError, ValueError) as exc:
         return LmiResult(f"solver error: {exc}", None, None, 0.0)
     t = float(prob.solver_stats.solve_time or 0.0) if prob.solver_stats else 0.0

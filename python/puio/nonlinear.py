@@ -45,7 +45,7 @@ from . import _core, io
 from ._validate import as_array, integer, positive
 from .column import Column
 from .errors import ArgumentError, ConvergenceError, DesignError
-from .lmi import certify_decay, solve_observer_lmi, solve_region_lmi
+from .lmi import certify_decay, check_solver, solve_observer_lmi, solve_region_lmi
 from .observer import _guarantees, observer_gain_matrices
 from .polytopic import MultilinearScheduler, compiled_scheduler
 from .reduction import ReducedColumn
@@ -531,6 +531,8 @@ def design_nonlinear_observer(
         raise ArgumentError(f"`method` must be 'riccati' or 'lmi', got {method!r}")
     if schedule not in ("u", None):
         raise ArgumentError(f"`schedule` must be 'u' or None, got {schedule!r}")
+    if method == "lmi" or certify == "region":
+        solver_options = check_solver(solver, solver_options)
     sigma = positive("decay", decay, allow_zero=True)
     r = None if radius is None else positive("radius", radius)
     n_samples = integer("n_samples", n_samples, minimum=0)

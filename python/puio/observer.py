@@ -33,10 +33,10 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import io
 from ._deprecated import renamed_keyword, warn_renamed
-from ._validate import as_array, positive
+from ._validate import as_array, choice, positive, real
 from .descriptor import DescriptorSystem, numerical_rank
 from .errors import ArgumentError, DesignError, DimensionError
-from .lmi import solve_observer_lmi
+from .lmi import check_solver, solve_observer_lmi
 from .polytopic import MultilinearScheduler, PolytopicSystem, check_weights
 
 __all__ = ["PIObserver", "design_observer", "observer_gain_matrices"]
@@ -245,7 +245,15 @@ def observer_gain_matrices(
     >>> bool(np.allclose(U @ sys.E + M @ sys.C, np.eye(5)))
     True
     """
+    E = as_array("E", E, ndim=2)
+    C = as_array("C", C, ndim=2)
     m, n = E.shape
+    if C.shape[1] != n:
+        raise DimensionError(f"`C` must have {n} columns (as many as `E`), got shape {C.shape}")
+    variant = choice("variant", variant, ("general", "paper"))
+    w = real("algebraic_weight", algebraic_weight)
+    if A is not None:
+        A = as_array("A", A, shape=(m, n))
     T = np.vstack([E, C])
     r, _ = numerical_rank(T)
     if r < n:
@@ -258,7 +266,6 @@ def observer_gain_matrices(
     elif variant == "paper":
         UM = Tp
     elif variant == "general":
-        w = float(algebraic_weight)
         null_E = sla.null_space(E.T)  # columns w with w^T E = 0: the algebraic equations
         if null_E.shape[1] == 0:
             UM = Tp
@@ -390,6 +397,13 @@ def design_observer(
     """
     t0 = time.perf_counter()
     poly = _as_polytope(system)
+    method = choice("method", method, ("lmi", "riccati"))
+    variant = choice("variant", variant, ("general", "paper"))
+    real("algebraic_weight", algebraic_weight)
+    solver_options = check_solver(solver, solver_options) if method == "lmi" else solver_options
+    for flag, value in (("verbose", verbose), ("find_max_decay", find_max_decay)):
+        if value is not None and not isinstance(value, (bool, np.bool_)):
+            raise ArgumentError(f"`{flag}` must be True or False, got {value!r:.80}")
     sigma = positive("decay", decay, allow_zero=True)
     r = None if radius is None else positive("radius", radius)
     kappa = None if gain_bound is None else positive("gain_bound", gain_bound)

@@ -7,7 +7,7 @@ vertices and which known signals make up ``rho``), so that the compiled loop can
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -15,7 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core, io
 from ._deprecated import renamed_keyword, warn_renamed
-from ._validate import as_array
+from ._validate import as_array, integer
 from .descriptor import Check, DescriptorSystem, Report
 from .errors import ArgumentError, DimensionError
 
@@ -119,9 +119,7 @@ class MultilinearScheduler:
             src = u if kind == "u" else y
             if src is None:
                 raise ArgumentError(f"the scheduler needs `{kind}` (it follows {kind}[{i}])")
-            a = np.atleast_1d(np.asarray(src, dtype=float))
-            if not np.all(np.isfinite(a)):
-                raise ArgumentError(f"`{kind}` must be finite for the scheduler")
+            a = np.atleast_1d(as_array(kind, src))
             if a.shape[-1] <= i:
                 raise DimensionError(f"`{kind}` must have at least {i + 1} entries for the scheduler, got {a.shape}")
             cols.append(a[..., i])
@@ -135,9 +133,11 @@ class MultilinearScheduler:
         rho : array_like, shape (..., q)
             Scheduling variables; clipped to the grid.
         """
-        r = np.asarray(rho, dtype=float)
-        if not np.all(np.isfinite(r)):
-            raise ArgumentError("`rho` (the scheduling variables) must be finite")
+        r = np.atleast_1d(as_array("rho", rho, allow_empty=True))
+        if r.shape[-1] != self.n_variables:
+            raise DimensionError(
+                f"`rho` must have {self.n_variables} scheduling variable(s) on its last axis, got shape {r.shape}"
+            )
         lead = r.shape[:-1]
         r = r.reshape(-1, self.n_variables)
         sizes = [a.size for a in self.axes]
@@ -300,9 +300,16 @@ class PolytopicSystem:
         scheduler : MultilinearScheduler, optional
             How the weights follow the known signals.
         """
+        if isinstance(vertices, (str, bytes, DescriptorSystem)) or not isinstance(vertices, Iterable):
+            raise ArgumentError(f"`vertices` must be a sequence of DescriptorSystem, got {type(vertices).__name__}")
         vs = list(vertices)
         if not vs:
             raise DimensionError("`vertices` must hold at least one DescriptorSystem")
+        for i, v in enumerate(vs):
+            if not isinstance(v, DescriptorSystem):
+                raise ArgumentError(f"`vertices[{i}]` must be a DescriptorSystem, got {type(v).__name__}")
+        if scheduler is not None and not isinstance(scheduler, MultilinearScheduler):
+            raise ArgumentError(f"`scheduler` must be a MultilinearScheduler or None, got {type(scheduler).__name__}")
         for i, v in enumerate(vs):
             if not (np.array_equal(v.E, vs[0].E) and np.array_equal(v.C, vs[0].C)):
                 raise ArgumentError(f"`vertices`: vertex {i} has another E or C than vertex 0 (they must be shared)")
@@ -344,7 +351,7 @@ class PolytopicSystem:
         i : int
             Vertex index, from 0.
         """
-        return self._vertices[i]
+        return self._vertices[integer("i", i, minimum=0, maximum=self.n_vertices - 1)]
 
     @property
     def vertices(self) -> list[DescriptorSystem]:

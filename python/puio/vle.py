@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
-from ._validate import as_array, positive
+from ._validate import as_array, positive, real
 from .errors import ArgumentError
 
 __all__ = ["Antoine", "VanLaar", "ConstantVolatility", "ModifiedRaoult", "ethanol_water"]
@@ -41,6 +41,12 @@ class Antoine:
     b: float
     c: float
     units: str = "mmHg, degC"
+
+    def __post_init__(self) -> None:
+        for name in ("a", "b", "c"):
+            object.__setattr__(self, name, real(name, getattr(self, name)))
+        if not isinstance(self.units, str):
+            raise ArgumentError(f"`units` must be a string, got {type(self.units).__name__}")
 
     def psat(self, temperature: ArrayLike) -> NDArray[np.float64]:
         """Vapour pressure at ``temperature``.
