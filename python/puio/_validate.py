@@ -85,10 +85,11 @@ def as_array(
     ndim: int | None = None,
     shape: tuple[int | None, ...] | None = None,
     allow_empty: bool = False,
+    finite: bool = True,
 ) -> NDArray[np.float64]:
-    """``value`` as a finite float64 array of the given number of dimensions / shape (real numbers
-    only: bool, string, complex and object arrays of non-numbers are refused; float32 and integer
-    arrays are converted)."""
+    """``value`` as a finite (unless ``finite=False``) float64 array of the given number of
+    dimensions / shape (real numbers only: bool, string, complex and object arrays of non-numbers
+    are refused; float32 and integer arrays are converted)."""
     if isinstance(value, np.ndarray):
         if value.dtype.kind == "O":
             _scan(name, value.tolist())
@@ -112,7 +113,7 @@ def as_array(
             raise DimensionError(f"`{name}` must have shape {want}, got {arr.shape}")
     if arr.size == 0 and not allow_empty:
         raise DimensionError(f"`{name}` must not be empty, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if finite and not np.all(np.isfinite(arr)):
         bad = np.argwhere(~np.isfinite(arr))[0]
         raise ArgumentError(f"`{name}` must be finite; entry {tuple(int(i) for i in bad)} is {arr[tuple(bad)]}")
     return arr

@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import io
 from ._deprecated import renamed_keyword, warn_renamed
-from ._validate import as_array, integer
+from ._validate import as_array, integer_like
 from .errors import ArgumentError, DimensionError, ModelError
 
 __all__ = ["Check", "Report", "DescriptorSystem", "numerical_rank"]
@@ -194,7 +194,7 @@ class DescriptorSystem:
         if D.size and np.any(D != 0):
             raise ModelError("`sys` has a nonzero D (direct feedthrough); puio's outputs are y = C x")
         n_in = B.shape[1]
-        unk = [integer("unknown_inputs", int(i), minimum=0, maximum=n_in - 1) for i in unknown_inputs]
+        unk = [integer_like("unknown_inputs", i, minimum=0, maximum=n_in - 1) for i in unknown_inputs]
         if len(set(unk)) != len(unk):
             raise ArgumentError(f"`unknown_inputs` must be distinct input indices, got {list(unknown_inputs)}")
         known = [i for i in range(n_in) if i not in unk]

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import itertools
 import time
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -42,7 +42,7 @@ import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core, io
-from ._validate import as_array, integer, positive
+from ._validate import as_array, integer, integer_like, positive
 from .column import Column
 from .errors import ArgumentError, ConvergenceError, DesignError
 from .lmi import certify_decay, check_solver, solve_observer_lmi, solve_region_lmi
@@ -291,7 +291,7 @@ class NonlinearObserver:
             ``(L, V)`` and ``(F, zF)``.
         """
         Abar = _augmented(self.column, self.U, x, u, d)
-        w = self.scheduler.weights(u=np.asarray(u, float)) if self.scheduler is not None else np.ones(1)
+        w = self.scheduler.weights(u=as_array("u", u, shape=(2,))) if self.scheduler is not None else np.ones(1)
         Kbar = np.tensordot(w, np.concatenate([self.K, self.Phi], axis=1), axes=1)
         return Abar - Kbar @ _cbar(self.C, self.n_unknown_inputs)
 
@@ -381,7 +381,9 @@ def _measured_matrix(model: Column | ReducedColumn, measured: Sequence[int] | No
             measured = model.default_measured()
         else:
             raise ArgumentError("`measured` must name the measured trays (from 1) for a full Column")
-    meas = [int(m) for m in measured]
+    if isinstance(measured, (str, bytes)) or not isinstance(measured, Iterable):
+        raise ArgumentError(f"`measured` must be a sequence of tray numbers, got {measured!r:.80}")
+    meas = [integer_like("measured", m) for m in measured]
     if not meas or any(m < 1 or m > n for m in meas) or len(set(meas)) != len(meas):
         raise ArgumentError(f"`measured` must be distinct trays in 1..{n}, got {list(measured)}")
     C = np.zeros((len(meas), n))

@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike, NDArray
 from . import _core, _run
 from ._deprecated import warn_renamed
 from ._signals import SignalLike
-from ._validate import as_array, integer
+from ._validate import as_array, integer_like
 from .descriptor import DescriptorSystem
 from .errors import ArgumentError, ModelError
 from .polytopic import MultilinearScheduler, PolytopicSystem
@@ -81,8 +81,8 @@ class ReducedColumn:
         if dynamic_trays is None:
             dyn = [1, column.feed_tray, n]
         else:
-            raw = np.atleast_1d(np.asarray(dynamic_trays))
-            dyn = [integer("dynamic_trays", int(v) if float(v).is_integer() else v, minimum=1, maximum=n) for v in raw]
+            raw = np.atleast_1d(np.asarray(dynamic_trays, dtype=object)).ravel()
+            dyn = [integer_like("dynamic_trays", v, minimum=1, maximum=n) for v in raw]
             if len(set(dyn)) != len(dyn) or not dyn:
                 raise ArgumentError(f"`dynamic_trays` must be distinct tray numbers in 1..{n}, got {list(raw)}")
         self.column = column
@@ -230,7 +230,7 @@ class ReducedColumn:
         meas = (
             self.default_measured()
             if measured is None
-            else [integer("measured", int(m), minimum=1, maximum=self.trays) for m in measured]
+            else [integer_like("measured", m, minimum=1, maximum=self.trays) for m in measured]
         )
         if not meas:
             raise ArgumentError("`measured` must name at least one tray")

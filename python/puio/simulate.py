@@ -272,7 +272,7 @@ def estimate(
         i = int(np.argmax(np.abs(steps - dt) > 1e-9 * max(1.0, abs(ts[-1]))))
         raise ArgumentError(f"`t` must be equally spaced; the step from t[{i}] to t[{i + 1}] is {steps[i]}, not {dt}")
     n = ts.size - 1
-    ya = np.asarray(y, dtype=float)
+    ya = as_array("y", y, allow_empty=True, finite=False)  # NaN marks a missing sample
     if ya.shape != (ts.size, observer.n_outputs):
         raise DimensionError(f"`y` must have shape ({ts.size}, {observer.n_outputs}), got {ya.shape}")
     if missing not in ("raise", "hold"):

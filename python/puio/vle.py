@@ -56,7 +56,7 @@ class Antoine:
         temperature : array_like
             In the temperature unit of ``units``.
         """
-        t = np.asarray(temperature, dtype=float)
+        t = as_array("temperature", temperature, allow_empty=True)
         return 10.0 ** (self.a - self.b / (self.c + t))
 
     def boiling_point(self, pressure: float) -> float:
@@ -67,7 +67,7 @@ class Antoine:
         pressure : float
             In the pressure unit of ``units``.
         """
-        return float(self.b / (self.a - np.log10(pressure)) - self.c)
+        return float(self.b / (self.a - np.log10(positive("pressure", pressure))) - self.c)
 
 
 @dataclass(frozen=True)
@@ -92,6 +92,10 @@ class VanLaar:
     a12: float
     a21: float
 
+    def __post_init__(self) -> None:
+        for name in ("a12", "a21"):
+            object.__setattr__(self, name, real(name, getattr(self, name)))
+
     def ln_gamma(self, x: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``(ln g1, ln g2)`` at liquid fractions ``x``.
 
@@ -100,7 +104,7 @@ class VanLaar:
         x : array_like
             Liquid mole fractions of the light component.
         """
-        x = np.asarray(x, dtype=float)
+        x = as_array("x", x, allow_empty=True)
         if self.a12 == 0 and self.a21 == 0:
             return np.zeros_like(x), np.zeros_like(x)
         den = self.a12 * x + self.a21 * (1 - x)
