@@ -179,6 +179,12 @@ class Stored(Mapping[str, np.ndarray]):
         except KeyError:
             raise ArgumentError(f"the array {key!r} is missing") from None
 
+    def __contains__(self, key: object) -> bool:
+        return key in self._arrays
+
+    def get(self, key: str, default: Any = None) -> Any:
+        return self._arrays.get(key, default)
+
     def __iter__(self) -> Any:
         return iter(self._arrays)
 
@@ -206,8 +212,9 @@ class Stored(Mapping[str, np.ndarray]):
 
     def json(self, key: str) -> Any:
         """The JSON text stored in ``key`` by :func:`encode_json`, decoded."""
+        text = self.text(key)
         try:
-            return decode_json(self.text(key))
+            return decode_json(text)
         except (ValueError, RecursionError) as exc:
             raise ArgumentError(f"the array {key!r} is not valid JSON ({type(exc).__name__})") from None
 
@@ -235,6 +242,8 @@ def _read_members(p: Path, max_bytes: int) -> dict[str, np.ndarray]:
             if not info.filename.endswith(".npy") or info.is_dir():
                 raise ArgumentError(f"{_where(p)} holds {info.filename!r}, which is not a .npy array")
             key = info.filename[: -len(".npy")]
+            if key in arrays:
+                raise ArgumentError(f"{_where(p)} holds the array {key!r} twice")
             with zf.open(info) as fh:
                 version = fmt.read_magic(fh)
                 if version == (1, 0):

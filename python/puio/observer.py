@@ -611,8 +611,6 @@ def _check_observer(obs: PIObserver) -> None:
         raise ArgumentError(f"`scheduler` must be a MultilinearScheduler or None, got {type(obs.scheduler).__name__}")
     if obs.scheduler is not None and obs.scheduler.n_vertices != J:
         raise DimensionError(f"`scheduler` has {obs.scheduler.n_vertices} vertices, the gains {J}")
-    if obs.scheduler is None and J != 1:
-        raise ArgumentError(f"`scheduler` is needed: the gains have {J} vertices")
     if not isinstance(obs.guarantees, Guarantees):
         raise ArgumentError(f"`guarantees` must be a Guarantees, got {type(obs.guarantees).__name__}")
     if not isinstance(obs.requested, dict):
