@@ -14,8 +14,17 @@ from puio import cli
 @pytest.fixture(scope="module")
 def reproduced(tmp_path_factory):
     out = tmp_path_factory.mktemp("rep")
+    victim = tmp_path_factory.mktemp("victim") / "precious.txt"
+    victim.write_text("precious")
+    (out / "metrics.json").symlink_to(victim)  # a planted link must not be written through
     assert cli.main(["reproduce", "--out", str(out), "--quiet"]) == 0
+    assert victim.read_text() == "precious" and not (out / "metrics.json").is_symlink()
     return out, json.loads((out / "metrics.json").read_text())
+
+
+def test_reproduce_leaves_no_temporary_file(reproduced):
+    out, _ = reproduced
+    assert not [p.name for p in out.iterdir() if p.name.startswith(".")]
 
 
 def test_reproduce_writes_every_figure(reproduced):
