@@ -74,7 +74,13 @@ def _row(name: str, f: Callable[[float], Any], t: float, width: int) -> NDArray[
         raw = f(t)
     except Exception as exc:  # the user's function failed: say so with its own error
         raise ArgumentError(f"`{name}`: calling it at t = {t} failed: {exc!r}") from exc
-    a = raw if isinstance(raw, np.ndarray) and raw.dtype == np.float64 else as_array(f"{name}(t = {t})", raw)
+    try:  # fast path (one call per step): numpy's conversion, then its dtype; finiteness is checked after
+        a = np.asarray(raw)
+        ok = a.dtype.kind in "iuf"
+    except (TypeError, ValueError, OverflowError):
+        ok = False
+    if not ok:
+        a = as_array(f"{name}(t = {t})", raw)  # names what is wrong (bool, string, complex, ...)
     if a.size != width:
         raise DimensionError(f"`{name}`(t) must return {width} values; at t = {t} it returned {a.size}")
     return a.reshape(width)

@@ -63,19 +63,36 @@ def real(name: str, value: Any, *, finite: bool = True) -> float:
     return v
 
 
+_REFUSED = (bool, np.bool_, str, bytes, np.str_, np.bytes_, complex, np.complexfloating)
+
+
 def _scan(name: str, value: Any, depth: int = 0) -> None:
     """Refuses bools, strings and complex values hidden in nested lists/tuples (numpy would turn
-    ``[True, 1.0]`` into floats and ``[1j, 1]`` into complex)."""
+    ``[True, 1.0]`` into floats and ``[1j, 1]`` into complex). Looks at the set of element types
+    (one pass in C over an object array), so long lists stay cheap."""
     if depth > 64:
         raise ArgumentError(f"`{name}` is nested more than 64 levels deep; arrays have at most 64 dimensions")
-    if isinstance(value, (list, tuple)):
-        for v in value:
-            _scan(name, v, depth + 1)
-    elif isinstance(value, np.ndarray):
-        if value.dtype.kind not in _REAL_KINDS and value.dtype.kind != "O":
+    if isinstance(value, np.ndarray) and value.dtype.kind != "O":
+        if value.dtype.kind not in _REAL_KINDS:
             raise ArgumentError(f"`{name}` must hold real numbers, got an array of dtype {value.dtype}")
-    elif _not_real(value):
-        raise ArgumentError(f"`{name}` must hold real numbers, got {_kind_name(value)} ({value!r:.80})")
+        return
+    if not isinstance(value, (list, tuple, np.ndarray)):
+        if _not_real(value):
+            raise ArgumentError(f"`{name}` must hold real numbers, got {_kind_name(value)} ({value!r:.80})")
+        return
+    try:
+        items = np.array(value, dtype=object).ravel().tolist()
+    except ValueError:  # ragged: numpy refuses later; look at the items one by one
+        items = list(value)
+    for kind in set(map(type, items)):
+        if issubclass(kind, (list, tuple, np.ndarray)) or issubclass(kind, _REFUSED) or _not_real_type(kind):
+            for v in items:
+                if type(v) is kind:
+                    _scan(name, v, depth + 1)
+
+
+def _not_real_type(kind: type) -> bool:
+    return not issubclass(kind, (numbers.Real, np.integer, np.floating))
 
 
 def as_array(
