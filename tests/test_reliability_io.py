@@ -262,9 +262,14 @@ def test_the_limit_is_configurable(observer, tmp_path):
         puio.load(path, max_bytes=True)
 
 
-def test_bad_path_arguments(tmp_path):
-    with pytest.raises(puio.ArgumentError, match="`path` must be a str or Path"):
-        puio.load(3)
+def test_bad_path_arguments(observer, tmp_path):
+    for bad in (3, None, b"x.npz"):
+        with pytest.raises(puio.ArgumentError, match="`path` must be a str or Path"):
+            puio.load(bad)
+        with pytest.raises(puio.ArgumentError, match="`path` must be a str or Path"):
+            puio.save(observer, bad)
+    with pytest.raises(puio.ArgumentError, match="must end in .npz"):
+        puio.save(observer, tmp_path / "x.txt")
     with pytest.raises(puio.ArgumentError, match="no file"):
         puio.load(tmp_path / "none.npz")
 

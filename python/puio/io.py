@@ -81,8 +81,14 @@ def _codec_of(obj: Any) -> _Codec:
     raise ArgumentError(f"`obj` must be one of {', '.join(sorted(_BY_KIND))}, got {type(obj).__name__}")
 
 
+def _path_arg(path: Any) -> Path:
+    if not isinstance(path, (str, os.PathLike)) or isinstance(os.fspath(path), bytes):
+        raise ArgumentError(f"`path` must be a str or Path, got {type(path).__name__}")
+    return Path(path)
+
+
 def _atomic_write(path: Path, arrays: Arrays) -> None:
-    path = Path(path)
+    path = _path_arg(path)
     if path.suffix != ".npz":
         raise ArgumentError(f"`path` must end in .npz, got {str(path)!r}")
     with atomic_open(path, name="path") as fh:
@@ -147,6 +153,7 @@ def save(obj: Any, path: str | Path) -> None:
     True
     """
     codec = _codec_of(obj)
+    path = _path_arg(path)
     payload = codec.to_arrays(obj)
     bad = [name for name in payload if name.startswith("__")]
     if bad:
@@ -269,9 +276,7 @@ def _read_members(p: Path, max_bytes: int) -> dict[str, np.ndarray]:
 
 
 def _read(path: str | Path, max_bytes: int = MAX_BYTES) -> tuple[str, Arrays]:
-    if not isinstance(path, (str, os.PathLike)):
-        raise ArgumentError(f"`path` must be a str or Path, got {type(path).__name__}")
-    p = Path(path)
+    p = _path_arg(path)
     if not p.is_file():
         raise ArgumentError(f"`path`: no file {str(p)!r}")
     if not zipfile.is_zipfile(p):
