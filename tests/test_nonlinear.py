@@ -266,6 +266,19 @@ def test_save_and_load_round_trip(tmp_path, column, observer):
     np.savez(tmp_path / "bad.npz", **data)
     with pytest.raises(puio.ArgumentError, match="U E"):
         puio.load(tmp_path / "bad.npz")
+    # gains negated, or a decay written in that the gains do not have: refused (recomputed on loading)
+    data = dict(np.load(path))
+    data["K"], data["Phi"] = -data["K"], -data["Phi"]
+    np.savez(tmp_path / "bad.npz", **data)
+    with pytest.raises(puio.ArgumentError, match="gain norm|stored decay"):
+        puio.load(tmp_path / "bad.npz")
+    data = dict(np.load(path))
+    spec = puio.io.decode_json(data["spec"])
+    spec["guarantees"]["decay"] = 1e9
+    data["spec"] = puio.io.encode_json(spec)
+    np.savez(tmp_path / "bad.npz", **data)
+    with pytest.raises(puio.ArgumentError, match="stored decay 1e"):
+        puio.load(tmp_path / "bad.npz")
 
 
 def test_region_certificate_refuses_models_too_large_for_its_sdp():

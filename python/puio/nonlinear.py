@@ -963,35 +963,45 @@ def _check_loaded(obs: NonlinearObserver) -> None:
     shapes = {"E": (n, n), "U": (n, n), "M": (n, p), "P": (n + 2, n + 2), "d_bounds": (2, 2)}
     for name, shape in shapes.items():
         if getattr(obs, name).shape != shape:
-            raise ArgumentError(f"`path`: the stored {name} has shape {getattr(obs, name).shape}, expected {shape}")
+            raise ArgumentError(f"the stored {name} has shape {getattr(obs, name).shape}, expected {shape}")
     J = obs.K.shape[0]
     if (
         obs.K.shape != (J, n, p)
         or obs.Phi.shape != (J, 2, p)
         or (obs.scheduler is not None and obs.scheduler.n_vertices != J)
     ):
-        raise ArgumentError("`path`: the stored gains do not fit the stored schedule and sizes")
+        raise ArgumentError("the stored gains do not fit the stored schedule and sizes")
     for name in _MATRICES:
         if not np.all(np.isfinite(getattr(obs, name))):
-            raise ArgumentError(f"`path`: the stored {name} is not finite")
+            raise ArgumentError(f"the stored {name} is not finite")
     if not np.allclose(obs.U @ obs.E + obs.M @ obs.C, np.eye(n), atol=1e-8):
-        raise ArgumentError("`path`: the stored U, M do not satisfy U E + M C = I")
+        raise ArgumentError("the stored U, M do not satisfy U E + M C = I")
     try:
         np.linalg.cholesky(0.5 * (obs.P + obs.P.T))
     except np.linalg.LinAlgError:
-        raise ArgumentError("`path`: the stored P is not positive definite") from None
+        raise ArgumentError("the stored P is not positive definite") from None
     g = obs.guarantees
     if not (np.isfinite(g.decay) and np.isfinite(g.radius) and g.radius >= 0):
-        raise ArgumentError(f"`path`: the stored guarantees are not finite (decay {g.decay}, radius {g.radius})")
-    # the gain norm is recomputed from the stored gains (the decay certificates need the design's
-    # Jacobians, which are not stored: see the docs, "Loading files")
+        raise ArgumentError(f"the stored guarantees are not finite (decay {g.decay}, radius {g.radius})")
+    # the gain norm is recomputed from the stored gains, and the stored decay is checked against the
+    # stored gains at the steady states of the region's grid (a necessary condition of the
+    # certificate: every frozen error matrix there has its eigenvalues left of -decay)
     Kbar = np.concatenate([obs.K, obs.Phi], axis=1)
     true_norm = float(max(np.linalg.norm(k, 2) for k in Kbar))
     if abs(true_norm - g.gain_norm) > 1e-6 * max(1.0, true_norm):
         raise ArgumentError(
-            f"`path`: the stored gain norm {g.gain_norm:.6g} is not that of the stored gains ({true_norm:.6g}): "
+            f"the stored gain norm {g.gain_norm:.6g} is not that of the stored gains ({true_norm:.6g}): "
             "the file was altered or damaged after it was written"
         )
+    pts, xs = obs.region.steady_states(obs.column)
+    for (u, d), x in zip(pts, xs, strict=True):
+        abscissa = float(np.linalg.eigvals(obs.error_matrix(x, u, d)).real.max())
+        if abscissa > -g.decay + 1e-6 * max(1.0, abs(abscissa), g.radius):
+            raise ArgumentError(
+                f"the stored decay {g.decay:.6g} is not what the stored gains give: at the steady state of "
+                f"u = {np.round(u, 6).tolist()}, d = {np.round(d, 6).tolist()} the error matrix has an eigenvalue "
+                f"with real part {abscissa:.6g} > -{g.decay:.6g}; the file was altered or damaged after it was written"
+            )
 
 
 io.register("NonlinearObserver", NonlinearObserver, _to_arrays, _from_arrays)
