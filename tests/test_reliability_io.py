@@ -397,3 +397,28 @@ def test_concurrent_saves_of_one_file_from_threads(observer, tmp_path):
 def test_register_refuses_reserved_kind_names():
     with pytest.raises(puio.ArgumentError):
         io.register("", object, lambda o: {}, lambda d: None)
+
+
+def test_flipped_bits_load_the_same_values_or_are_refused(tmp_path):
+    """Any single flipped bit: a puio error, or (a flip in a timestamp, a padding byte) the same
+    arrays; the CRC of every member is checked, so no value changes silently."""
+    sys_ = puio.examples.paper()
+    path = tmp_path / "s.npz"
+    puio.save(sys_, path)
+    blob = path.read_bytes()
+    rng = np.random.default_rng(1)
+    outcomes = {"same": 0, "refused": 0}
+    for _ in range(300):
+        b = bytearray(blob)
+        b[int(rng.integers(len(b)))] ^= 1 << int(rng.integers(8))
+        bad = tmp_path / "flip.npz"
+        bad.write_bytes(bytes(b))
+        try:
+            back = puio.load(bad)
+        except puio.PuioError:
+            outcomes["refused"] += 1
+            continue
+        for name in ("E", "A", "B", "R", "C", "offset"):
+            assert np.array_equal(getattr(back, name), getattr(sys_, name)), f"{name} changed silently"
+        outcomes["same"] += 1
+    assert outcomes["refused"] > 200, outcomes

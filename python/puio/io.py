@@ -272,6 +272,8 @@ def _read_members(p: Path, max_bytes: int) -> dict[str, np.ndarray]:
                     )
                 fh.seek(0)
                 arrays[key] = fmt.read_array(fh, allow_pickle=False)
+                if fh.read(1):  # reading to the end also makes zipfile check the CRC of the member
+                    raise ArgumentError(f"{_where(p)}: the array {key!r} is followed by bytes that are not part of it")
     return arrays
 
 
