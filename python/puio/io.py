@@ -172,6 +172,12 @@ MAX_ARRAYS = 10_000
 _KINDS = "fiubU"
 
 
+class MissingArrayError(ArgumentError, KeyError):
+    """A file lacks an array its class needs (also a ``KeyError``, for codecs that look keys up)."""
+
+    __str__ = Exception.__str__  # the message, not KeyError's repr of it
+
+
 class Stored(Mapping[str, np.ndarray]):
     """The arrays of a file, as given to the ``from_arrays`` of a codec: a missing key, and an array
     of the wrong kind, shape or value, is an :class:`~puio.ArgumentError` naming the key (and
@@ -184,7 +190,7 @@ class Stored(Mapping[str, np.ndarray]):
         try:
             return self._arrays[key]
         except KeyError:
-            raise ArgumentError(f"the array {key!r} is missing") from None
+            raise MissingArrayError(f"the array {key!r} is missing") from None
 
     def __contains__(self, key: object) -> bool:
         return key in self._arrays
@@ -318,6 +324,8 @@ def _decode(kind: str, arrays: Arrays, path: str | Path) -> Any:
         raise ArgumentError(f"{where} holds an unknown kind {kind!r:.60} (known: {', '.join(sorted(_BY_KIND))})")
     try:
         return _BY_KIND[kind].from_arrays(Stored(arrays))
+    except MissingArrayError as exc:
+        raise ArgumentError(f"{where} (a {kind} file): {exc}") from None
     except PuioError as exc:  # keep the class (DimensionError, DesignError, ...), add the file
         raise type(exc)(f"{where} (a {kind} file): {exc}") from None
     except (Exception, RecursionError) as exc:  # a damaged file must not give a raw error
