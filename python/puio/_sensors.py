@@ -3,9 +3,10 @@ and the observers)."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from typing import Any
 
+from ._validate import integer_like
 from .errors import ArgumentError
 
 __all__ = ["OUTPUTS", "check_output", "tray_list"]
@@ -27,13 +28,11 @@ def check_output(output: Any, vle: Any) -> str:
 
 
 def tray_list(name: str, trays: Sequence[int], n: int) -> list[int]:
-    """Distinct tray numbers in 1..n (integers, or floats that are integers)."""
-    try:
-        values = list(trays)
-        out = [int(m) for m in values]
-        exact = all(not isinstance(m, bool) and float(m) == int(m) for m in values)
-    except (TypeError, ValueError):
-        raise ArgumentError(f"`{name}` must be tray numbers (integers from 1), got {trays!r}") from None
-    if not exact or not out or any(m < 1 or m > n for m in out) or len(set(out)) != len(out):
+    """Distinct tray numbers in 1..n (integers, or floats that are integers; not bools or strings)."""
+    if isinstance(trays, (str, bytes)) or not isinstance(trays, Iterable):
+        raise ArgumentError(f"`{name}` must be a sequence of tray numbers (integers from 1), got {trays!r:.80}")
+    values = list(trays)
+    out = [integer_like(name, m) for m in values]
+    if not out or any(m < 1 or m > n for m in out) or len(set(out)) != len(out):
         raise ArgumentError(f"`{name}` must be distinct trays in 1..{n}, got {values}")
     return out

@@ -46,7 +46,7 @@ from ._formulation import Formulation, formulation
 from ._validate import as_array, integer, positive
 from .column import Column
 from .errors import ArgumentError, ConvergenceError, DesignError, PuioError
-from .lmi import certify_decay, solve_observer_lmi, solve_region_lmi
+from .lmi import certify_decay, check_solver, solve_observer_lmi, solve_region_lmi
 from .observer import _guarantees
 from .polytopic import MultilinearScheduler, compiled_scheduler
 from .reduction import ReducedColumn
@@ -580,6 +580,8 @@ def design_nonlinear_observer(
         raise ArgumentError(f"`method` must be 'riccati' or 'lmi', got {method!r}")
     if schedule not in ("u", None):
         raise ArgumentError(f"`schedule` must be 'u' or None, got {schedule!r}")
+    if method == "lmi" or certify == "region":
+        solver_options = check_solver(solver, solver_options)
     sigma = positive("decay", decay, allow_zero=True)
     r = None if radius is None else positive("radius", radius)
     n_samples = integer("n_samples", n_samples, minimum=0)
@@ -977,8 +979,10 @@ def _to_arrays(obs: NonlinearObserver) -> dict[str, np.ndarray]:
     }
 
 
-def _from_arrays(data: Any) -> NonlinearObserver:
-    spec = io.decode_json(data["spec"])
+def _from_arrays(data: io.Stored) -> NonlinearObserver:
+    spec = data.json("spec")
+    if not isinstance(spec, dict):
+        raise ArgumentError(f"the array 'spec' must hold a JSON object, got {type(spec).__name__}")
     c = spec["column"]
     col = Column(int(c["trays"]), int(c["feed_tray"]), c["holdup"], _vle_from_spec(c["vle"]))
     red = spec.get("reduced") or {}
@@ -997,10 +1001,12 @@ def _from_arrays(data: Any) -> NonlinearObserver:
         decay=float(g["decay"]),
         radius=float(g["radius"]),
         n_design_points=int(g["n_design_points"]),
-        sampled_decay=np.asarray(data["sampled_decay"], float),
+        sampled_decay=data.real("sampled_decay", ndim=1, allow_empty=True),
         gain_norm=float(g["gain_norm"]),
     )
-    arrays = {name: np.asarray(data[name], dtype=float) for name in _MATRICES}
+    if guar.certified not in ("points", "region"):
+        raise ArgumentError(f"the stored certificate kind {guar.certified!r:.40} is not 'points' or 'region'")
+    arrays = {name: data.real(name, allow_empty=True) for name in _MATRICES}
     obs = NonlinearObserver(
         model=model,
         region=region,
@@ -1032,19 +1038,49 @@ def _check_loaded(obs: NonlinearObserver) -> None:
     shapes = {"E": (n, n), "U": (n, n), "M": (n, p), "C": (p, N), "P": (n + 2, n + 2), "d_bounds": (2, 2)}
     for name, shape in shapes.items():
         if getattr(obs, name).shape != shape:
-            raise ArgumentError(f"`path`: the stored {name} has shape {getattr(obs, name).shape}, expected {shape}")
+            raise ArgumentError(f"the stored {name} has shape {getattr(obs, name).shape}, expected {shape}")
     J = obs.K.shape[0]
     if (
         obs.K.shape != (J, n, p)
         or obs.Phi.shape != (J, 2, p)
         or (obs.scheduler is not None and obs.scheduler.n_vertices != J)
     ):
-        raise ArgumentError("`path`: the stored gains do not fit the stored schedule and sizes")
+        raise ArgumentError("the stored gains do not fit the stored schedule and sizes")
     for name in _MATRICES:
         if not np.all(np.isfinite(getattr(obs, name))):
-            raise ArgumentError(f"`path`: the stored {name} is not finite")
+            raise ArgumentError(f"the stored {name} is not finite")
     if not np.allclose(obs.U @ obs.E + obs.M @ obs.C[:, obs._form.states], np.eye(n), atol=1e-8):
-        raise ArgumentError("`path`: the stored U, M do not satisfy U E + M C = I")
+        raise ArgumentError("the stored U, M do not satisfy U E + M C = I")
+    try:
+        np.linalg.cholesky(0.5 * (obs.P + obs.P.T))
+    except np.linalg.LinAlgError:
+        raise ArgumentError("the stored P is not positive definite") from None
+    g = obs.guarantees
+    if not (np.isfinite(g.decay) and np.isfinite(g.radius) and g.radius >= 0):
+        raise ArgumentError(f"the stored guarantees are not finite (decay {g.decay}, radius {g.radius})")
+    # the gain norm is recomputed from the stored gains, and the stored decay is checked against the
+    # stored gains at the design points every method certifies (each gain node at the middle of the
+    # region's d): a necessary condition of the certificate, every frozen error matrix there has its
+    # eigenvalues left of -decay
+    Kbar = np.concatenate([obs.K, obs.Phi], axis=1)
+    true_norm = float(max(np.linalg.norm(k, 2) for k in Kbar))
+    if abs(true_norm - g.gain_norm) > 1e-6 * max(1.0, true_norm):
+        raise ArgumentError(
+            f"the stored gain norm {g.gain_norm:.6g} is not that of the stored gains ({true_norm:.6g}): "
+            "the file was altered or damaged after it was written"
+        )
+    u_mid, d_mid = obs.region.centre
+    nodes = [u_mid] if obs.scheduler is None else [np.asarray(v, float) for v in obs.scheduler.points]
+    for u in nodes:
+        x = obs.column.steady_state(u, d_mid)
+        abscissa = float(np.linalg.eigvals(obs.error_matrix(x, u, d_mid)).real.max())
+        if abscissa > -g.decay + 1e-6 * max(1.0, abs(abscissa), g.radius):
+            raise ArgumentError(
+                f"the stored decay {g.decay:.6g} is not what the stored gains give: at the steady state of "
+                f"u = {np.round(u, 6).tolist()}, d = {np.round(d_mid, 6).tolist()} the error matrix has an "
+                f"eigenvalue with real part {abscissa:.6g} > -{g.decay:.6g}; the file was altered or damaged after "
+                "it was written"
+            )
 
 
 io.register("NonlinearObserver", NonlinearObserver, _to_arrays, _from_arrays)

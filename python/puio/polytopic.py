@@ -7,7 +7,7 @@ vertices and which known signals make up ``rho``), so that the compiled loop can
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -15,7 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core, io
 from ._deprecated import renamed_keyword, warn_renamed
-from ._validate import as_array
+from ._validate import as_array, integer
 from .descriptor import Check, DescriptorSystem, Report
 from .errors import ArgumentError, DimensionError
 
@@ -65,7 +65,10 @@ class MultilinearScheduler:
     def __init__(self, points: ArrayLike, signals: Sequence[tuple[str, int]], offset: ArrayLike | None = None) -> None:
         pts = as_array("points", points, ndim=2)
         J, q = pts.shape
-        sig = list(signals)
+        try:
+            sig = list(signals)
+        except TypeError:
+            raise ArgumentError(f"`signals` must be a sequence of ('u', i) or ('y', i), got {signals!r:.80}") from None
         if len(sig) != q:
             raise DimensionError(f"`signals` must name one signal per scheduling variable ({q}), got {len(sig)}")
         for s in sig:
@@ -74,6 +77,7 @@ class MultilinearScheduler:
                 and len(s) == 2
                 and s[0] in ("u", "y")
                 and isinstance(s[1], (int, np.integer))
+                and not isinstance(s[1], (bool, np.bool_))
                 and s[1] >= 0
             ):
                 raise ArgumentError(f"`signals` entries must be ('u', i) or ('y', i) with i >= 0, got {s!r}")
@@ -115,9 +119,7 @@ class MultilinearScheduler:
             src = u if kind == "u" else y
             if src is None:
                 raise ArgumentError(f"the scheduler needs `{kind}` (it follows {kind}[{i}])")
-            a = np.atleast_1d(np.asarray(src, dtype=float))
-            if not np.all(np.isfinite(a)):
-                raise ArgumentError(f"`{kind}` must be finite for the scheduler")
+            a = np.atleast_1d(as_array(kind, src))
             if a.shape[-1] <= i:
                 raise DimensionError(f"`{kind}` must have at least {i + 1} entries for the scheduler, got {a.shape}")
             cols.append(a[..., i])
@@ -131,9 +133,11 @@ class MultilinearScheduler:
         rho : array_like, shape (..., q)
             Scheduling variables; clipped to the grid.
         """
-        r = np.asarray(rho, dtype=float)
-        if not np.all(np.isfinite(r)):
-            raise ArgumentError("`rho` (the scheduling variables) must be finite")
+        r = np.atleast_1d(as_array("rho", rho, allow_empty=True))
+        if r.shape[-1] != self.n_variables:
+            raise DimensionError(
+                f"`rho` must have {self.n_variables} scheduling variable(s) on its last axis, got shape {r.shape}"
+            )
         lead = r.shape[:-1]
         r = r.reshape(-1, self.n_variables)
         sizes = [a.size for a in self.axes]
@@ -185,8 +189,20 @@ class MultilinearScheduler:
         """The scheduler stored by :meth:`_to_arrays` under ``prefix``, or None if there is none."""
         if f"{prefix}points" not in data:
             return None
-        signals = [(str(v).split(":")[0], int(str(v).split(":")[1])) for v in data[f"{prefix}signals"]]
-        return cls(data[f"{prefix}points"], signals, data[f"{prefix}offset"])
+        raw = data[f"{prefix}signals"]
+        if raw.dtype.kind != "U" or raw.ndim != 1:
+            raise ArgumentError(f"the array '{prefix}signals' must be strings 'u:i' or 'y:i', got dtype {raw.dtype}")
+        signals = []
+        for v in raw.tolist():
+            kind, _, index = v.partition(":")
+            if kind not in ("u", "y") or not index.isdigit() or len(index) > 9:
+                raise ArgumentError(f"the array '{prefix}signals' holds {v!r:.40}, not 'u:i' or 'y:i'")
+            signals.append((kind, int(index)))
+        getter = getattr(data, "real", None)
+        points, offset = data[f"{prefix}points"], data[f"{prefix}offset"]
+        if getter is not None:  # a puio.io.Stored: dtype-checked, errors name the array
+            points, offset = getter(f"{prefix}points", ndim=2), getter(f"{prefix}offset", ndim=1)
+        return cls(points, signals, offset)
 
     def __repr__(self) -> str:
         axes = [a.tolist() for a in self.axes]
@@ -284,9 +300,16 @@ class PolytopicSystem:
         scheduler : MultilinearScheduler, optional
             How the weights follow the known signals.
         """
+        if isinstance(vertices, (str, bytes, DescriptorSystem)) or not isinstance(vertices, Iterable):
+            raise ArgumentError(f"`vertices` must be a sequence of DescriptorSystem, got {type(vertices).__name__}")
         vs = list(vertices)
         if not vs:
             raise DimensionError("`vertices` must hold at least one DescriptorSystem")
+        for i, v in enumerate(vs):
+            if not isinstance(v, DescriptorSystem):
+                raise ArgumentError(f"`vertices[{i}]` must be a DescriptorSystem, got {type(v).__name__}")
+        if scheduler is not None and not isinstance(scheduler, MultilinearScheduler):
+            raise ArgumentError(f"`scheduler` must be a MultilinearScheduler or None, got {type(scheduler).__name__}")
         for i, v in enumerate(vs):
             if not (np.array_equal(v.E, vs[0].E) and np.array_equal(v.C, vs[0].C)):
                 raise ArgumentError(f"`vertices`: vertex {i} has another E or C than vertex 0 (they must be shared)")
@@ -328,7 +351,7 @@ class PolytopicSystem:
         i : int
             Vertex index, from 0.
         """
-        return self._vertices[i]
+        return self._vertices[integer("i", i, minimum=0, maximum=self.n_vertices - 1)]
 
     @property
     def vertices(self) -> list[DescriptorSystem]:
@@ -395,10 +418,11 @@ def _to_arrays(sys: PolytopicSystem) -> dict[str, np.ndarray]:
     }
 
 
-def _from_arrays(data: Mapping[str, np.ndarray]) -> PolytopicSystem:
+def _from_arrays(data: io.Stored) -> PolytopicSystem:
     sched = MultilinearScheduler._from_arrays(data, "sched_")
-    sys = PolytopicSystem(data["E"], data["C"], data["A"], data["B"], data["R"], data["offset"], sched)
-    meta = io.decode_json(data["metadata"])
+    E, C, A, B, R, off = (data.real(k, allow_empty=True) for k in ("E", "C", "A", "B", "R", "offset"))
+    sys = PolytopicSystem(E, C, A, B, R, off, sched)
+    meta = data.json("metadata")
     if meta is not None:
         sys.metadata = meta
     return sys

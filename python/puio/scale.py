@@ -20,6 +20,9 @@ from typing import Any
 
 import numpy as np
 
+from ._files import save_figure
+from ._signals import step_grid
+from ._validate import integer_like, positive
 from .column import Column
 from .errors import ArgumentError, PuioError
 from .nonlinear import Region, design_nonlinear_observer
@@ -106,7 +109,7 @@ class ScaleStudy:
         ax.set_title("puio scaling study")
         fig.tight_layout()
         if path is not None:
-            fig.savefig(path, dpi=120)
+            save_figure(fig, path)
         return fig
 
 
@@ -166,6 +169,12 @@ def scale_study(
     vle = ConstantVolatility(1.5) if vle is None else vle
     if method not in ("auto", "lmi", "riccati"):
         raise ArgumentError(f"`method` must be 'auto', 'lmi' or 'riccati', got {method!r}")
+    # every argument checked before the first (long) size runs
+    t_end, dt, _ = step_grid(t_end, dt)
+    box, decay = positive("box", box), positive("decay", decay, allow_zero=True)
+    if isinstance(trays, (str, bytes)) or not isinstance(trays, Sequence) or len(trays) == 0:
+        raise ArgumentError(f"`trays` must be a non-empty sequence of integers >= 5, got {trays!r:.80}")
+    trays = [integer_like(f"trays[{i}]", N, minimum=5, maximum=100_000) for i, N in enumerate(trays)]
     if formulation not in ("dynamic", "compartment"):
         raise ArgumentError(f"`formulation` must be 'dynamic' or 'compartment', got {formulation!r}")
     if sensors is not None and (isinstance(sensors, bool) or not isinstance(sensors, int) or sensors < 2):
@@ -174,7 +183,7 @@ def scale_study(
         return _few_sensor_study(list(trays), t_end, dt, box, vle, sensors, formulation, verbose)
     rows = []
     say = print if verbose else (lambda *a, **k: None)
-    for N in map(_check_trays, trays):
+    for N in trays:
         t0 = time.perf_counter()
         col = Column(N, N // 2 + 1, 0.5, vle)
         red = col.reduce()
@@ -252,12 +261,6 @@ def scale_study(
     return ScaleStudy(rows, {k: v for k, v in exps.items() if v is not None}, settings)
 
 
-def _check_trays(N: Any) -> int:
-    if isinstance(N, bool) or int(N) != N or N < 5:
-        raise ArgumentError(f"`trays` must hold integers >= 5, got {N!r}")
-    return int(N)
-
-
 def _few_sensor_study(
     trays: list[int], t_end: float, dt: float, box: float, vle: Any, k: int, formulation: str, verbose: bool
 ) -> ScaleStudy:
@@ -267,7 +270,7 @@ def _few_sensor_study(
     n_steps = int(round(t_end / dt))
     t_grid = np.arange(n_steps + 1) * dt
     u = np.column_stack([np.where(t_grid >= 10.0, L0 * (1 + box / 2), L0), np.full(n_steps + 1, V0)])
-    for N in map(_check_trays, trays):
+    for N in trays:
         t0 = time.perf_counter()
         col = Column(N, N // 2 + 1, 0.5, vle)
         x0 = col.steady_state((L0, V0), D0)

@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
-from ._validate import as_array, positive
+from ._validate import as_array, positive, real
 from .errors import ArgumentError
 
 __all__ = ["Antoine", "VanLaar", "ConstantVolatility", "ModifiedRaoult", "ethanol_water"]
@@ -42,6 +42,12 @@ class Antoine:
     c: float
     units: str = "mmHg, degC"
 
+    def __post_init__(self) -> None:
+        for name in ("a", "b", "c"):
+            object.__setattr__(self, name, real(name, getattr(self, name)))
+        if not isinstance(self.units, str):
+            raise ArgumentError(f"`units` must be a string, got {type(self.units).__name__}")
+
     def psat(self, temperature: ArrayLike) -> NDArray[np.float64]:
         """Vapour pressure at ``temperature``.
 
@@ -50,7 +56,7 @@ class Antoine:
         temperature : array_like
             In the temperature unit of ``units``.
         """
-        t = np.asarray(temperature, dtype=float)
+        t = as_array("temperature", temperature, allow_empty=True)
         return 10.0 ** (self.a - self.b / (self.c + t))
 
     def boiling_point(self, pressure: float) -> float:
@@ -61,7 +67,7 @@ class Antoine:
         pressure : float
             In the pressure unit of ``units``.
         """
-        return float(self.b / (self.a - np.log10(pressure)) - self.c)
+        return float(self.b / (self.a - np.log10(positive("pressure", pressure))) - self.c)
 
 
 @dataclass(frozen=True)
@@ -86,6 +92,10 @@ class VanLaar:
     a12: float
     a21: float
 
+    def __post_init__(self) -> None:
+        for name in ("a12", "a21"):
+            object.__setattr__(self, name, real(name, getattr(self, name)))
+
     def ln_gamma(self, x: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``(ln g1, ln g2)`` at liquid fractions ``x``.
 
@@ -94,7 +104,7 @@ class VanLaar:
         x : array_like
             Liquid mole fractions of the light component.
         """
-        x = np.asarray(x, dtype=float)
+        x = as_array("x", x, allow_empty=True)
         if self.a12 == 0 and self.a21 == 0:
             return np.zeros_like(x), np.zeros_like(x)
         den = self.a12 * x + self.a21 * (1 - x)
