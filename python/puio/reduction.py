@@ -154,6 +154,69 @@ class ReducedColumn:
         """
         return self.column.balance_jacobians(x, u, d)[0]
 
+    def kvalue_form(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> tuple[Array, Array, Array]:
+        """The paper's "K-value form" ``(A, B, R)`` of the balances at ``(x, u, d)``.
+
+        Each vapour fraction is written ``y_p = K_p x_p`` with the equilibrium ratio
+        ``K_p = y_p / x_p`` of the point (``dy/dx`` where ``x_p = 0``), so that
+        ``A x + F zF e_f = g(x, u, d)`` holds exactly at ``x`` (``e_f`` the feed tray): ``A`` is
+        not the Jacobian ``dg/dx`` (:meth:`balance_jacobian`) but the state matrix the paper prints
+        for its vertices. ``B = dg/du`` and ``R = dg/dd`` at the point (as in :meth:`linearize`).
+        See :func:`puio.examples.paper_points` for the points of the paper's matrices.
+
+        Parameters
+        ----------
+        x : array_like, shape (N,)
+            Tray compositions, condenser first, in [0, 1]; any point, not only a steady state.
+        u, d : array_like, shape (2,)
+            ``(L, V)`` and ``(F, zF)``, as in :meth:`Column.rhs`.
+
+        Returns
+        -------
+        (ndarray, ndarray, ndarray)
+            ``A`` (N, N), tridiagonal; ``B`` (N, 2); ``R`` (N, 2).
+
+        Raises
+        ------
+        ArgumentError
+            If ``x`` is not in [0, 1] or ``u``, ``d`` have the wrong shape.
+
+        Examples
+        --------
+        >>> import puio
+        >>> red = puio.Column(5, 3, 0.5, puio.ConstantVolatility(1.5)).reduce()
+        >>> x, u, d = np.array([0.9, 0.7, 0.5, 0.3, 0.1]), [2.0, 2.5], [1.0, 0.5]
+        >>> A, B, R = red.kvalue_form(x, u, d)
+        >>> g = A @ x
+        >>> g[2] += 1.0 * 0.5  # F zF on the feed tray
+        >>> bool(np.allclose(g, red.balances(x, u, d)))
+        True
+        """
+        col = self.column
+        xa, ua, da = col._x(x), col._u(u), col._d(d)
+        if np.any((xa < 0) | (xa > 1)):
+            raise ArgumentError(f"`x` must hold mole fractions in [0, 1], got min {xa.min()}, max {xa.max()}")
+        y, slope, _ = col.vle.equilibrium(xa)
+        K = np.where(xa > 1e-12, y / np.maximum(xa, 1e-300), slope)
+        L, V = float(ua[0]), float(ua[1])
+        F = float(da[0])
+        n, f = self.trays, col.feed_tray - 1
+        A = np.zeros((n, n))
+        for p in range(n):
+            if p < n - 1:
+                A[p, p + 1] += V * K[p + 1]  # vapour from below
+            if p > 0:
+                A[p, p] -= V * K[p]  # vapour leaving (the condenser's x1 leaves as L + D = V instead)
+                A[p, p - 1] += L if p <= f else L + F  # liquid from above
+            if p == 0:
+                A[p, p] -= V
+            elif p == n - 1:
+                A[p, p] -= L + F - V  # bottoms
+            else:
+                A[p, p] -= L if p < f else L + F  # liquid leaving
+        _, B, R = col.balance_jacobians(xa, ua, da)
+        return A, B, R
+
     def jacobian(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> Array:
         """Deprecated name of :meth:`balance_jacobian` (it is ``dg/dx``, not ``df/dx``).
 
