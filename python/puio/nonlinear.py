@@ -45,7 +45,7 @@ from . import _core, io
 from ._validate import as_array, integer, positive
 from .column import Column
 from .errors import ArgumentError, ConvergenceError, DesignError
-from .lmi import certify_decay, solve_observer_lmi, solve_region_lmi
+from .lmi import certify_decay, noise_covariance, solve_observer_lmi, solve_region_lmi
 from .observer import _guarantees, observer_gain_matrices
 from .polytopic import MultilinearScheduler, compiled_scheduler
 from .reduction import ReducedColumn
@@ -433,6 +433,7 @@ def design_nonlinear_observer(
     margin: float = 1e-6,
     solver: str = "CLARABEL",
     solver_options: dict | None = None,
+    objective: str = "trace",
 ) -> NonlinearObserver:
     """Designs the nonlinear PI observer of a column over ``region`` (see the module docstring).
 
@@ -463,7 +464,8 @@ def design_nonlinear_observer(
         ``"lmi"``: pole-disk radius (bounds the observer's speed, so RK4 steps stay large).
     noise : float or array_like
         ``"riccati"``: standard deviation of the measurement noise of one sample, one value or one
-        per output (mole fraction).
+        per output (mole fraction). ``"lmi"`` with ``objective="h2"``/``"hinf"``: the noise weighting
+        (a standard deviation, one per output, or a covariance matrix).
     sample_time : float
         ``"riccati"``: the sampling period of the measurements (min); the continuous-time
         measurement-noise intensity is ``noise**2 * sample_time`` (what a discrete Kalman filter
@@ -502,6 +504,10 @@ def design_nonlinear_observer(
         ``"lmi"``: cvxpy SDP solver.
     solver_options : dict, optional
         ``"lmi"``: passed to the solver.
+    objective : {"trace", "h2", "hinf"}
+        ``"lmi"`` with ``certify="points"``: what the LMI minimises (as in
+        :func:`puio.observer.design_observer`; ``"h2"``/``"hinf"`` weigh the measurement ``noise``
+        to ``dhat``).
 
     Returns
     -------
@@ -554,6 +560,10 @@ def design_nonlinear_observer(
         Q, R = np.diag(np.r_[np.full(n, q[0]), q[1:]]), np.diag(std**2 * h)
     if certify not in ("points", "region"):
         raise ArgumentError(f"`certify` must be 'points' or 'region', got {certify!r}")
+    if objective not in ("trace", "h2", "hinf"):
+        raise ArgumentError(f"`objective` must be 'trace', 'h2' or 'hinf', got {objective!r}")
+    if objective != "trace" and (method != "lmi" or certify != "points"):
+        raise ArgumentError(f"`objective={objective!r}` needs method='lmi' and certify='points'")
     if certify == "region":
         if method != "lmi" or schedule is not None:
             raise ArgumentError("certify='region' designs one gain by LMI: pass method='lmi' and schedule=None")
@@ -617,6 +627,9 @@ def design_nonlinear_observer(
                 solver=solver,
                 solver_options=solver_options,
                 common_gain=True,
+                objective=objective,
+                M=M,
+                noise=None if objective == "trace" else noise_covariance(noise, p) / np.max(noise_covariance(noise, p)),
             )
             if res.P is None or res.Kbar is None:
                 raise DesignError(
@@ -652,6 +665,8 @@ def design_nonlinear_observer(
     requested = dict(
         method=method, decay=sigma, radius=r, schedule=schedule, gain_bound=gain_bound, measured=C.argmax(1) + 1
     )
+    if objective != "trace":
+        requested.update(objective=objective, noise=noise_covariance(noise, p))
     if method == "riccati":
         requested.update(noise=std, sample_time=h, process=q)
     return NonlinearObserver(

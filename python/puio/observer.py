@@ -22,6 +22,7 @@ which keeps ``U E + M C = I`` and makes the algebraic residuals act on the error
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import time
 from collections.abc import Mapping
@@ -37,7 +38,7 @@ from ._deprecated import renamed_keyword, warn_renamed
 from ._validate import as_array, positive
 from .descriptor import DescriptorSystem, numerical_rank
 from .errors import ArgumentError, DesignError
-from .lmi import solve_observer_lmi
+from .lmi import OBJECTIVES, noise_covariance, noise_gains, solve_observer_lmi
 from .polytopic import MultilinearScheduler, PolytopicSystem, check_weights
 
 __all__ = ["PIObserver", "design_observer", "observer_gain_matrices"]
@@ -61,6 +62,15 @@ class Guarantees:
     """Largest eigenvalue modulus of each vertex error matrix."""
     gain_norm: Array
     """``||Kbar_i||_2`` per vertex."""
+    noise_gain: Array | None = None
+    """Per vertex, the H2 norm from measurement noise to ``dhat`` (recomputed from the matrices by a
+    Lyapunov equation, see :meth:`PIObserver.noise_gain`), for the design's ``noise`` covariance
+    (unit white noise on every output when none was given). With per-sample measurement noise of
+    standard deviation ``s`` at step ``dt``, the stationary standard deviation of ``dhat`` is about
+    ``noise_gain * s * sqrt(dt)`` (for the unit-noise gain)."""
+    noise_bound: float | None = None
+    """``objective="h2"``/``"hinf"``: the bound the LMIs proved on that norm at every vertex (and every
+    frozen convex combination), for the design's noise; at least ``noise_gain.max()`` for ``"h2"``."""
 
 
 @dataclass(frozen=True)
@@ -152,6 +162,98 @@ class PIObserver:
             File to write (must end in ``.npz``).
         """
         io.save(self, path)
+
+    def start(self, u0: ArrayLike, y0: ArrayLike) -> tuple[Array, Array]:
+        """The default start ``(xhat0, dhat0)`` of :func:`puio.simulate` and :func:`puio.estimate`:
+        the observer's own equilibrium consistent with the first measurement, like
+        :meth:`puio.NonlinearObserver.start`.
+
+        At the weights of ``(u0, y0)`` it solves, in least squares,
+        ``U (A x + B u0 + R d + offset) = 0`` and ``C x = y0`` for ``(x, d)`` (``U A = N + K C``,
+        ``U B = G``, ``U R = H``): started there, ``z`` and ``dhat`` do not move while ``u`` and ``y``
+        stay, so there is no start-up swing from a wrong guess (the error that is left is the
+        plant's distance from that equilibrium). Give ``z0`` or ``xhat0`` (and ``dhat0``) to
+        override it.
+
+        Parameters
+        ----------
+        u0 : array_like, shape (k,)
+            The first known input.
+        y0 : array_like, shape (p,)
+            The first measurement.
+
+        Returns
+        -------
+        (ndarray, ndarray)
+            ``xhat0`` (n,) and ``dhat0`` (l,).
+
+        Examples
+        --------
+        >>> import puio
+        >>> sys = puio.examples.paper()
+        >>> obs = puio.design_observer(sys, decay=0.3, radius=30.0)
+        >>> xhat0, dhat0 = obs.start([0.0, 0.0], [0.0, 0.0])
+        >>> bool(np.allclose(xhat0, 0.0) and np.allclose(dhat0, 0.0))
+        True
+        """
+        ua = as_array("u0", u0, shape=(self.n_inputs,))
+        ya = as_array("y0", y0, shape=(self.n_outputs,))
+        if self.scheduler is not None:
+            w = self.scheduler.weights(u=ua, y=ya)
+        else:
+            w = np.full(self.n_vertices, 1.0 / self.n_vertices)
+        n, l_, p = self.n_states, self.n_unknown_inputs, self.n_outputs
+        UA = np.tensordot(w, self.N + self.K @ self.C, 1)
+        H = np.tensordot(w, self.H, 1)
+        rhs0 = np.tensordot(w, self.G, 1) @ ua + self.U @ (w @ self.offset)
+        lhs = np.block([[UA, H], [self.C, np.zeros((p, l_))]])
+        sol, *_ = np.linalg.lstsq(lhs, np.r_[-rhs0, ya], rcond=None)
+        if not np.all(np.isfinite(sol)):
+            raise DesignError("the observer's equilibrium at the first measurement is not finite; pass xhat0")
+        return sol[:n], sol[n:]
+
+    def noise_gain(self, noise: ArrayLike = 1.0, *, norm: str = "h2") -> Array:
+        """Per vertex, the gain from measurement noise to the unknown-input estimate ``dhat``,
+        recomputed from the observer's matrices.
+
+        The noise ``v`` of ``y = C x + v`` enters the error through ``L`` and ``M`` (see
+        :mod:`puio.lmi`); the H2 norm is ``sqrt(trace(Cz X Cz^T))`` with ``X`` the Gramian of the
+        vertex error dynamics (a Lyapunov equation), the Hinf norm the peak over frequency.
+
+        Parameters
+        ----------
+        noise : float, array_like of shape (p,) or (p, p)
+            Noise standard deviation (one value, or one per output) or covariance matrix.
+        norm : {"h2", "hinf"}
+            Which norm.
+
+        Returns
+        -------
+        ndarray, shape (J,)
+            One value per vertex; for per-sample noise of standard deviation ``s`` at step
+            ``dt``, ``dhat`` has a stationary standard deviation of about ``h2 * sqrt(dt)`` with
+            ``noise=s``.
+
+        Examples
+        --------
+        >>> import puio
+        >>> obs = puio.design_observer(puio.examples.paper(), decay=0.05, radius=30.0)
+        >>> bool(np.all(obs.noise_gain(1e-3) > 0))
+        True
+        """
+        if norm not in ("h2", "hinf"):
+            raise ArgumentError(f"`norm` must be 'h2' or 'hinf', got {norm!r}")
+        cov = noise_covariance(noise, self.n_outputs)
+        return noise_gains(*self._augmented(), self.M, cov, norm=norm)
+
+    def _augmented(self) -> tuple[Array, Array, Array]:
+        """``(Abar, Kbar, Cbar)`` of the vertices, rebuilt from the gains (``U A_i = N_i + K_i C``)."""
+        J, n, l_ = self.n_vertices, self.n_states, self.n_unknown_inputs
+        Abar = np.zeros((J, n + l_, n + l_))
+        Abar[:, :n, :n] = self.N + self.K @ self.C
+        Abar[:, :n, n:] = self.H
+        Kbar = np.concatenate([self.K, self.Phi], axis=1)
+        return Abar, Kbar, np.hstack([self.C, np.zeros((self.n_outputs, l_))])
 
     def error_matrices(self) -> Array:
         """Vertex error matrices ``[[N_i, H_i], [-Phi_i C, 0]]``, shape (J, n + l, n + l)."""
@@ -289,7 +391,7 @@ def _pbh_failures(Abar: Array, Cbar: Array, decay: float) -> list[tuple[complex,
     return bad
 
 
-def _guarantees(Lam: Array, P: Array, Kbar: Array) -> Guarantees:
+def _guarantees(Lam: Array, P: Array, Kbar: Array, noise_gain: Array | None = None) -> Guarantees:
     Lc = np.linalg.cholesky(P)  # P = Lc Lc^T
     decays, radii = [], []
     for A in Lam:
@@ -305,6 +407,7 @@ def _guarantees(Lam: Array, P: Array, Kbar: Array) -> Guarantees:
         spectral_abscissa=np.array([e.real.max() for e in eig]),
         max_modulus=np.array([np.abs(e).max() for e in eig]),
         gain_norm=np.array([np.linalg.norm(k, 2) for k in Kbar]),
+        noise_gain=noise_gain,
     )
 
 
@@ -322,6 +425,8 @@ def design_observer(
     solver_options: dict | None = None,
     find_max_decay: bool | None = None,
     method: str = "lmi",
+    objective: str = "trace",
+    noise: ArrayLike | None = None,
     verbose: bool = False,
 ) -> PIObserver:
     """Designs a PI unknown-input observer by LMIs, with a guaranteed decay rate and pole disk.
@@ -337,7 +442,8 @@ def design_observer(
         Confine the error poles to the disk ``|s| <= radius`` (bounds the observer's speed, so a
         sensible fixed step can integrate it). No bound when omitted.
     gain_bound : float, optional
-        Bound on ``||Kbar_i||_2``.
+        Bound on ``||Kbar_i||_2`` itself (``Kbar_i = P^-1 W_i``, bounded through a Schur complement
+        with a free scale, see :mod:`puio.lmi`; not the conservative ``||W_i|| <= kappa, P >= I``).
     variant : {"general", "paper"}
         How ``U``, ``M`` are chosen; ``"paper"`` is the paper's literal ``pinv([E; C])``, which is
         not detectable on the paper's own example (kept to show why).
@@ -362,13 +468,24 @@ def design_observer(
         states, but it certifies only what that one P proves: when the vertices differ a lot the
         certificate can fall short of ``decay`` and a ``DesignError`` says by how much. The disk
         ``radius`` is not imposed, only checked.
+    objective : {"trace", "h2", "hinf"}
+        ``method="lmi"``: what the LMIs minimise among the observers with the decay and disk.
+        ``"trace"``: ``trace(P)`` (the paper's LMI (24); it does not weigh the gains or the noise).
+        ``"h2"``: the H2 norm from measurement noise (covariance from ``noise``) to ``dhat`` (the
+        variance of ``dhat`` under white noise); ``"hinf"``: its peak gain over frequency. The
+        gains are free in directions the noise does not reach: add ``gain_bound`` to keep them small.
+    noise : float, array_like of shape (p,) or (p, p), optional
+        Measurement noise: a standard deviation (one value or one per output, as :func:`puio.simulate`
+        takes it) or a covariance matrix. Weighs the outputs in ``"h2"``/``"hinf"`` (default: the same
+        on every output) and sets the covariance of :attr:`Guarantees.noise_gain`.
     verbose : bool
         Print the solver's log.
 
     Returns
     -------
     PIObserver
-        With its guarantees recomputed from the returned matrices.
+        With its guarantees recomputed from the returned matrices (decay, radius, gains, and the
+        noise-to-``dhat`` H2 norm).
 
     Raises
     ------
@@ -385,6 +502,16 @@ def design_observer(
     >>> obs = puio.design_observer(puio.examples.paper(), decay=0.3, radius=30.0)
     >>> obs.decay >= 0.3 and obs.radius <= 30.0
     True
+
+    Noise-aware: the same decay with the least ``dhat`` noise and a bounded gain.
+
+    >>> quiet = puio.design_observer(puio.examples.paper(), decay=0.05, radius=30.0, objective="h2",
+    ...                              noise=1e-3, gain_bound=20.0)
+    >>> loud = puio.design_observer(puio.examples.paper(), decay=0.05, radius=30.0, noise=1e-3)
+    >>> bool(quiet.guarantees.noise_gain.max() < loud.guarantees.noise_gain.max())
+    True
+    >>> bool(quiet.guarantees.gain_norm.max() <= 20.0)
+    True
     """
     t0 = time.perf_counter()
     poly = _as_polytope(system)
@@ -398,6 +525,11 @@ def design_observer(
         raise ArgumentError(f"`decay` ({sigma:g}) above 1e12 per minute is not a decay rate an observer can have")
     if r is not None and r <= sigma:
         raise ArgumentError(f"`radius` ({r}) must exceed `decay` ({sigma}): the disk must reach left of -decay")
+    if objective not in OBJECTIVES:
+        raise ArgumentError(f"`objective` must be one of {', '.join(map(repr, OBJECTIVES))}, got {objective!r}")
+    if objective != "trace" and method != "lmi":
+        raise ArgumentError(f"`objective={objective!r}` is an LMI objective: use method='lmi'")
+    cov = noise_covariance(1.0 if noise is None else noise, poly.n_outputs)
     E, C = poly.E, poly.C
     n, l_, p = poly.n_states, poly.n_unknown_inputs, poly.n_outputs
     U, M = observer_gain_matrices(E, C, variant=variant, Z=Z, algebraic_weight=algebraic_weight, A=poly.A.mean(axis=0))
@@ -428,22 +560,31 @@ def design_observer(
                 f"the augmented pair has real part > -{sigma}"
             )
     if method == "riccati":
-        return _design_riccati(poly, U, M, Abar, Cbar, sigma, r, kappa, variant, t0)
+        return _design_riccati(poly, U, M, Abar, Cbar, sigma, r, kappa, variant, t0, cov)
     if method != "lmi":
         raise ArgumentError(f"`method` must be 'lmi' or 'riccati', got {method!r}")
-    kw: dict[str, Any] = dict(margin=margin, solver=solver, solver_options=solver_options, verbose=verbose)
+    # the noise objectives are scale-free in the covariance: solve with it normalised (solver accuracy)
+    kw: dict[str, Any] = dict(
+        margin=margin,
+        solver=solver,
+        solver_options=solver_options,
+        verbose=verbose,
+        objective=objective,
+        M=M,
+        noise=cov / max(float(np.abs(cov).max()), 1e-300),
+    )
     # Solve a hair inside the requested region so that the recomputed guarantees meet it exactly.
     s_in, r_in = sigma * (1 + 1e-4) + 1e-7, None if r is None else r * (1 - 1e-4)
     res = solve_observer_lmi(Abar, Cbar, decay=s_in, radius=r_in, gain_bound=kappa, **kw)
     if res.P is None:
-        msg = f"LMI (24) with decay {sigma}"
+        msg = f"LMI (24) with decay {sigma}" + ("" if objective == "trace" else f" (objective {objective!r})")
         if r is not None:
             msg += f" and disk radius {r}"
         if kappa is not None:
             msg += f" and gain bound {kappa}"
         msg += f" is infeasible (solver status: {res.status})"
         if r is not None or kappa is not None:
-            alone = solve_observer_lmi(Abar, Cbar, decay=sigma, **kw)
+            alone = solve_observer_lmi(Abar, Cbar, decay=sigma, **{**kw, "objective": "trace"})
             if alone.P is not None:
                 msg += f"; the decay LMI alone is feasible, so the disk/gain bound is too tight for decay {sigma}"
         if find_max_decay if find_max_decay is not None else na <= 30:
@@ -454,9 +595,26 @@ def design_observer(
                 else "; not even decay 0 is feasible with these bounds"
             )
         raise DesignError(msg)
-    req = dict(decay=sigma, radius=r, gain_bound=kappa, variant=variant, solver=solver, method="lmi")
-    obs = _observer_from_gains(poly, U, M, Abar, Cbar, res.Kbar, res.P, req, t0)
+    req = dict(
+        decay=sigma,
+        radius=r,
+        gain_bound=kappa,
+        variant=variant,
+        solver=solver,
+        method="lmi",
+        objective=objective,
+        noise=None if noise is None else cov,
+    )
+    obs = _observer_from_gains(poly, U, M, Abar, Cbar, res.Kbar, res.P, req, t0, cov)
+    if objective != "trace" and res.bound is not None:
+        bound = res.bound * float(np.sqrt(np.abs(cov).max()))
+        obs = dataclasses.replace(obs, guarantees=dataclasses.replace(obs.guarantees, noise_bound=bound))
     g = obs.guarantees
+    if kappa is not None and g.gain_norm.max() > kappa * (1 + 1e-6):
+        raise DesignError(
+            f"the solver returned {res.status}, but the recomputed gain norm {g.gain_norm.max():.6g} exceeds "
+            f"gain_bound {kappa}; try a larger `margin` or another solver"
+        )
     if g.decay < sigma or (r is not None and g.radius > r):
         raise DesignError(
             f"the solver returned {res.status}, but the recomputed guarantees fail: certified decay {g.decay:.6g} "
@@ -465,7 +623,7 @@ def design_observer(
     return obs
 
 
-def _observer_from_gains(poly, U, M, Abar, Cbar, Kbar, P, requested, t0) -> PIObserver:
+def _observer_from_gains(poly, U, M, Abar, Cbar, Kbar, P, requested, t0, cov=None) -> PIObserver:
     n, C = poly.n_states, poly.C
     K, Phi = Kbar[:, :n, :], Kbar[:, n:, :]
     N = U @ poly.A - K @ C
@@ -483,13 +641,15 @@ def _observer_from_gains(poly, U, M, Abar, Cbar, Kbar, P, requested, t0) -> PIOb
         E=poly.E,
         C=C,
         scheduler=poly.scheduler,
-        guarantees=_guarantees(Abar - Kbar @ Cbar, P, Kbar),
+        guarantees=_guarantees(
+            Abar - Kbar @ Cbar, P, Kbar, noise_gains(Abar, Kbar, Cbar, M, np.eye(Cbar.shape[0]) if cov is None else cov)
+        ),
         requested=requested,
         design_time=time.perf_counter() - t0,
     )
 
 
-def _design_riccati(poly, U, M, Abar, Cbar, sigma, r, kappa, variant, t0) -> PIObserver:
+def _design_riccati(poly, U, M, Abar, Cbar, sigma, r, kappa, variant, t0, cov=None) -> PIObserver:
     """One gain from the Riccati equation of the vertex mean shifted by ``s >= sigma``; the shift is
     raised until the common certificate ``P = X^-1`` proves ``sigma`` at every vertex (a larger
     shift buys robustness to the spread of the vertices with larger gains)."""
@@ -507,7 +667,7 @@ def _design_riccati(poly, U, M, Abar, Cbar, sigma, r, kappa, variant, t0) -> PIO
             X = 0.5 * (X + X.T)
             P = np.linalg.inv(X)
             obs = _observer_from_gains(
-                poly, U, M, Abar, Cbar, np.repeat((X @ Cbar.T)[None], J, axis=0), 0.5 * (P + P.T), req, t0
+                poly, U, M, Abar, Cbar, np.repeat((X @ Cbar.T)[None], J, axis=0), 0.5 * (P + P.T), req, t0, cov
             )
         except (np.linalg.LinAlgError, ValueError) as exc:
             last_exc = exc
@@ -557,6 +717,8 @@ def _to_arrays(obs: PIObserver) -> dict[str, np.ndarray]:
         "g_spectral_abscissa": g.spectral_abscissa,
         "g_max_modulus": g.max_modulus,
         "g_gain_norm": g.gain_norm,
+        **({} if g.noise_gain is None else {"g_noise_gain": g.noise_gain}),
+        **({} if g.noise_bound is None else {"g_noise_bound": np.array(g.noise_bound)}),
         "requested": io.encode_json(obs.requested),
         "design_time": np.array(obs.design_time),
         **(obs.scheduler._to_arrays("sched_") if obs.scheduler is not None else {}),
@@ -570,6 +732,8 @@ def _from_arrays(data: Mapping[str, np.ndarray]) -> PIObserver:
         spectral_abscissa=data["g_spectral_abscissa"],
         max_modulus=data["g_max_modulus"],
         gain_norm=data["g_gain_norm"],
+        noise_gain=data["g_noise_gain"] if "g_noise_gain" in data else None,
+        noise_bound=float(data["g_noise_bound"]) if "g_noise_bound" in data else None,
     )
     return PIObserver(
         **{name: data[name] for name in _GAINS},

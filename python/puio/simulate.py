@@ -99,9 +99,12 @@ def simulate(
         frozen model (linear plant) at the first inputs. For a descriptor plant only its
         differential part counts; the algebraic part is solved.
     z0, xhat0 : array_like, optional
-        Observer start as ``z`` or as the estimate ``xhat = z + M y`` (not both). Default ``z0 = 0``.
+        Observer start as ``z`` or as the estimate ``xhat = z + M y`` (not both). Default: the
+        observer's ``start(u(0), y(0))``, the equilibrium consistent with the first measurement
+        (:meth:`PIObserver.start`, :meth:`NonlinearObserver.start`); ``z0 = 0`` is the paper's start.
     dhat0 : array_like, optional
-        Start of the unknown-input estimate (default 0).
+        Start of the unknown-input estimate (default: from ``start`` when neither ``z0`` nor
+        ``xhat0`` is given, else 0).
     record_every : int
         Record every k-th step (and the start).
     noise : float or array_like, optional
@@ -158,6 +161,8 @@ def simulate(
     if check_step:
         _check_dt(g.dt, low.eigenvalues, "plant (eigenvalues at the start)")
     cobs, shape, start = None, (0, 0), (None, None, None)
+    p = low.C.shape[0]
+    vs, used_seed = _run.noise_samples(noise, p, g.n_steps, seed)
     if observer is not None:
         if observer.n_states != low.x0.size:
             raise DimensionError(f"the observer has {observer.n_states} states, the plant {low.x0.size}")
@@ -165,14 +170,13 @@ def simulate(
             raise DimensionError(f"the observer takes {observer.n_inputs} inputs, `u` has {g.u.shape[1]}")
         if check_step:
             _check_observer_step(g.dt, observer, low.x0, g.u[0])
-        if isinstance(observer, NonlinearObserver) and z0 is None and xhat0 is None:
+        if z0 is None and xhat0 is None:
             # default start: the steady state consistent with the first measurement
-            xhat0, d_start = observer.start(g.u[0], low.C @ low.x0)
+            y0 = low.C @ low.x0 + (0.0 if vs is None else vs[0])  # what the observer sees first
+            xhat0, d_start = observer.start(g.u[0], y0)
             dhat0 = d_start if dhat0 is None else dhat0
         start = _check_start(observer, z0, xhat0, dhat0)
         cobs, shape = compiled_observer(observer), (observer.n_states, observer.n_unknown_inputs)
-    p = low.C.shape[0]
-    vs, used_seed = _run.noise_samples(noise, p, g.n_steps, seed)
     info = dict(
         plant=type(plant).__name__,
         observer=repr(observer) if observer is not None else None,
@@ -230,7 +234,7 @@ def estimate(
     y : array_like, shape (T, p)
         Measurements at the sample times; must be finite.
     z0, xhat0, dhat0 : array_like, optional
-        Observer start (as in :func:`simulate`); default ``z0 = 0``, ``dhat0 = 0``.
+        Observer start (as in :func:`simulate`); default the observer's ``start(u[0], y[0])``.
     record_every : int
         Keep every k-th estimate.
     missing : {"raise", "hold"}
@@ -290,7 +294,7 @@ def estimate(
     g = _run.grid(n * dt, dt, u, np.zeros(1), widths=(observer.n_inputs, 1), record_every=record_every)
     if check_step:
         _check_observer_step(dt, observer)
-    if isinstance(observer, NonlinearObserver) and z0 is None and xhat0 is None:
+    if z0 is None and xhat0 is None:
         xhat0, d_start = observer.start(g.u[0], ya[0])
         dhat0 = d_start if dhat0 is None else dhat0
     z, xh, dh = _check_start(observer, z0, xhat0, dhat0)
