@@ -125,7 +125,7 @@ def noise_gains(Abar: Array, Kbar: Array, Cbar: Array, M: Array, cov: Array, nor
             w = np.r_[0.0, np.logspace(-4, np.log10(10 * np.abs(ev).max() + 1.0), 400)]
             eye = np.eye(A.shape[0])
 
-            def peak(w_: float) -> float:
+            def peak(w_: float, A: Array = A, B: Array = B, eye: Array = eye) -> float:
                 return float(np.linalg.norm(Cz @ np.linalg.solve(1j * w_ * eye - A, B), 2))
 
             vals = [peak(x) for x in w]
@@ -193,7 +193,7 @@ def solve_observer_lmi(
             D = cp.bmat([[-radius * P, S], [S.T, -radius * P]])
             cons.append(_sym(D) << -margin * np.eye(2 * na))
         if alpha is not None:
-            G = cp.bmat([[gain_bound**2 * alpha * np.eye(p), W[i].T], [W[i], P]])
+            G = cp.bmat([[float(gain_bound or 0.0) ** 2 * alpha * np.eye(p), W[i].T], [W[i], P]])
             cons.append(_sym(G) >> 0)
         if objective != "trace":
             B0 = np.zeros((na, p))
