@@ -20,7 +20,10 @@ def reproduced(tmp_path_factory):
 
 def test_reproduce_writes_every_figure(reproduced):
     out, m = reproduced
-    assert sorted(m["figures"]) == ["fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "fig8"]
+    assert sorted(m["figures"]) == ["fig2", "fig3", "fig4", "fig5", "fig6", "fig7", "fig8", "fig9"]
+    assert sorted(m["figure_sources"]) == sorted(m["figures"])
+    for fig in ("fig3", "fig4", "fig5", "fig6"):  # the paper's figures on its nonlinear column
+        assert m["figure_sources"][fig]["plant"] == "paper_column (nonlinear)"
     for name in m["figures"].values():
         data = (out / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
@@ -37,10 +40,23 @@ def test_reproduce_metrics_are_recomputed_and_honest(reproduced):
     assert est["state_rms_after_transient"] < 1e-3
     assert est["unknown_input_settling_after_rise"] is not None and est["unknown_input_settling_after_rise"] < 20
     assert est["unknown_input_settling_after_fall"] < 20
-    own = m["own_column_open_loop"]
-    # Measured: reduced-model RMS 9.5e-6, LPV RMS 1.0e-2 (peak 5.1e-2) against the nonlinear column.
-    assert own["rms"]["reduced"] < 1e-4 and own["rms"]["lpv"] < 2e-2
-    assert len(own["max_abs_A_difference_to_paper_vertices"]) == 4
+    ol = m["paper_column_open_loop"]
+    # the K-value form of the paper column reproduces the printed vertices (measured: A 0.0127, B 0.0044)
+    assert len(ol["kvalue_form_vs_printed_vertices"]) == 4
+    for v in ol["kvalue_form_vs_printed_vertices"]:
+        assert v["A"] <= 0.05 and v["B"] <= 0.01 and v["R"] <= 0.01
+    assert min(ol["jacobian_vs_printed_A"]) > 1.0  # they are not Jacobians
+    # Measured: reduced RMS 4.7e-5; the paper's LPV model RMS 0.128, puio's (corner Jacobians) 0.176
+    assert ol["rms"]["reduced"] < 1e-3 and ol["rms"]["paper_lpv"] > 0.05 and ol["rms"]["own_lpv"] > 0.05
+    pc = m["paper_column_observers"]
+    # on its nonlinear column the paper's LPV observer explains the model error as feed flow
+    # (measured |F - Fhat| up to 4.42 kmol/min); the nonlinear observer meets the pulse (0.0037)
+    lpv_true = pc["paper_lpv_observer"]["estimation"]["true_errors"]
+    nl_true = pc["nonlinear_observer"]["estimation"]["true_errors"]
+    assert lpv_true["max_abs_dhat_minus_d_outside_pulse_edges"][0] > 1.0
+    assert nl_true["max_abs_dhat_minus_d_outside_pulse_edges"][0] < 0.008
+    assert nl_true["max_abs_x_minus_xhat_after_startup"] < 0.01 < lpv_true["max_abs_x_minus_xhat_after_startup"]
+    assert pc["noise_aware_lpv_observer"]["design"]["max_gain_norm"] <= 20.0
     obs = m["own_column_observer"]
     assert obs["observer"]["certified_decay"] >= 0.04
     # Measured at the grid centre: state RMS 1.2e-3 after 30 min, estimate back within 5% 44 min after the fall.

@@ -1,16 +1,19 @@
 """``puio reproduce``: the paper's section IV scenario as figures and a metrics file.
 
-Two plants are used, and the metrics say which produced which figure:
+Three plants are used, and ``metrics.json`` says which plant and which observer made each figure:
 
-* **The paper's printed LPV model** (:func:`puio.examples.paper`, deviation variables around the
-  centre of its (L, V) box) is the plant and the design model for Figs. 2, 4, 5 and 6: operating
-  point changes through (L, V) (:data:`puio.examples.PAPER_SCENARIO`), the unknown input a 0.08
-  pulse in the feed flow F on 120 <= t <= 140 min.
-* **puio's own 5-tray ethanol–water column** (the paper's holdups, F = 1, zF = 0.5) is the
-  nonlinear plant of Fig. 3 (nonlinear column vs its LPV model, open loop) and of Fig. 7 (the
-  nonlinear column with a PI observer designed on its own reduced LPV model). Its operating box
-  is chosen inside the region where its linearisations behave (bottoms not nearly pure water);
-  how far its linearisations are from the paper's printed vertices is reported too.
+* **The paper's nonlinear column** (:func:`puio.examples.paper_column`: the 5-tray ethanol–water
+  column whose K-value form at the decoded points is the printed matrices) is the plant of
+  Figs. 2–6, as the paper says of its figures: Fig. 3 compares it in open loop with the paper's
+  LPV model (:func:`puio.examples.paper_absolute`), puio's own LPV model (steady-state Jacobians
+  at the corners of the same (L, V) box) and the reduced (DAE) model; Figs. 4–6 run the paper's
+  LPV observer (decay 0.2, radius 30, trace(P)) and, beside it, the nonlinear observer
+  (``design_observer(reduced_column, region=...)``) on it. Inputs: :data:`puio.examples.PAPER_SCENARIO`
+  (absolute (L, V)), F = 1 with the 0.08 pulse on 120 <= t <= 140 min, zF = 0.47.
+* **The paper's printed LPV model** (:func:`puio.examples.paper`, deviation variables) as the
+  plant of its own observer: Fig. 9 (the method on its own model, exact to rounding).
+* **puio's own 5-tray column** (F = 1, zF = 0.5, a box where its linearisations behave): Fig. 7
+  (the observer of its own 3x3 LPV model) and Fig. 8 (nonlinear vs LPV observer, operating point moving).
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ from .result import SimulationResult
 from .simulate import simulate
 from .vle import ethanol_water
 
-__all__ = ["reproduce", "OWN_BOX", "OWN_SCENARIO"]
+__all__ = ["reproduce", "OWN_BOX", "OWN_SCENARIO", "PAPER_BOX", "PAPER_D0"]
 
 #: Grid of operating points (L, V) of puio's own column model (3 x 3, F = 1, zF = 0.5).
 OWN_BOX = ((1.10, 1.175, 1.25), (1.62, 1.69, 1.76))
@@ -45,9 +48,14 @@ OWN_BOX = ((1.10, 1.175, 1.25), (1.62, 1.69, 1.76))
 OWN_SCENARIO = ex.PaperScenario(levels=((1.14, 1.655), (1.21, 1.655), (1.21, 1.725), (1.14, 1.725), (1.175, 1.69)))
 #: Operating point of Fig. 7: the centre of the grid (a grid point, where the LPV model is exact).
 OWN_CENTRE = (1.175, 1.69)
+#: The paper's (L, V) box (the corners of its vertices) and the disturbance of its decoded points.
+PAPER_BOX = ((0.9468, 1.3154), (1.5668, 1.9354))
+PAPER_D0 = (1.0, 0.47)
 PAPER_DESIGN: dict[str, Any] = dict(decay=0.2, radius=30.0)
+#: The noise-aware design of the paper's LPV model (issue 15): decay 0.05, H2 noise-to-dhat.
+NOISE_DESIGN: dict[str, Any] = dict(decay=0.05, radius=30.0, objective="h2", noise=1e-3, gain_bound=20.0)
 OWN_DESIGN: dict[str, Any] = dict(decay=0.04, radius=20.0)
-#: The nonlinear observer of Fig. 8 (Kalman gains; ``design_observer`` on the reduced column).
+#: The nonlinear observer of Figs. 4-6 and 8 (Kalman gains; ``design_observer`` on the reduced column).
 NONLINEAR_DESIGN: dict[str, Any] = dict(method="riccati", noise=1e-3, process=(1e-6, 1e-2, 1e-4))
 STATE_NAMES = ["x1 condenser", "x2", "x3 feed tray", "x4", "x5 reboiler"]
 
@@ -136,10 +144,37 @@ def _save(fig: Any, path: Path) -> str:
     return path.name
 
 
-def reproduce(out: str | Path = "puio-reproduce", *, dt: float = 0.01, verbose: bool = True) -> dict[str, Any]:
-    """Runs the reproduction and writes ``fig2..fig7`` PNG files and ``metrics.json`` to ``out``.
+def _true_errors(res: SimulationResult, d0: Any, pulse: ex.PaperPulse, transient: float) -> dict[str, Any]:
+    """The estimation metrics of a run on an absolute-variable plant, with ``d`` and ``dhat`` taken
+    relative to the nominal ``d0`` (so the pulse is the unknown input of the metrics)."""
+    if res.d is None or res.dhat is None:
+        raise ArgumentError("the estimation metrics need a run with an observer")
+    dev = dataclasses.replace(res, d=res.d - np.asarray(d0), dhat=res.dhat - np.asarray(d0))
+    m = _estimation_metrics(dev, pulse, transient)
+    m["true_errors"] = dict(
+        max_abs_dhat_minus_d_outside_pulse_edges=m["unknown_input_errors"]["max_outside_edges"],
+        max_abs_x_minus_xhat_after_startup=m["state_peak_after_transient"],
+        startup_min=transient,
+    )
+    return m
 
-    Returns the metrics dictionary.
+
+def reproduce(out: str | Path = "puio-reproduce", *, dt: float = 0.01, verbose: bool = True) -> dict[str, Any]:
+    """Runs the reproduction and writes ``fig2..fig9`` PNG files and ``metrics.json`` to ``out``.
+
+    Parameters
+    ----------
+    out : str or Path
+        Output folder (created if missing).
+    dt : float
+        RK4 step (min).
+    verbose : bool
+        Print progress.
+
+    Returns
+    -------
+    dict
+        The metrics (also written to ``metrics.json``).
     """
     import matplotlib
 
@@ -152,9 +187,149 @@ def reproduce(out: str | Path = "puio-reproduce", *, dt: float = 0.01, verbose: 
     say = print if verbose else (lambda *a, **k: None)
     pulse = ex.PAPER_PULSE
     sc = ex.PAPER_SCENARIO
-    metrics: dict[str, Any] = {"figures": {}}
+    k = max(1, int(round(0.1 / dt)))
+    metrics: dict[str, Any] = {"figures": {}, "figure_sources": {}}
+    src = metrics["figure_sources"]
 
-    # --- the paper's printed LPV model: Figs. 2, 4, 5, 6 -----------------------------------
+    # --- the paper's nonlinear column as the plant: Figs. 2-6 -------------------------------
+    pcol = ex.paper_column()
+    pred = pcol.reduce()
+    pabs = ex.paper_absolute()
+    own_poly = pred.polytope(L=PAPER_BOX[0], V=PAPER_BOX[1], d=PAPER_D0)
+    cmp_paper = compare_models(pred, pabs, t_end=sc.t_end, dt=dt, u=sc.absolute, d=PAPER_D0, record_every=k)
+    cmp_own = compare_models(pred, own_poly, t_end=sc.t_end, dt=dt, u=sc.absolute, d=PAPER_D0, record_every=k)
+    printed = ex.paper(corrected=True)
+    kform, jac = [], []
+    for i, (x, u, d) in enumerate(ex.paper_points()):
+        A, B, R = pred.kvalue_form(x, u, d)
+        kform.append(
+            dict(
+                A=float(np.abs(A - printed.A[i]).max()),
+                B=float(np.abs(B - printed.B[i]).max()),
+                R=float(np.abs(R - printed.R[i]).max()),
+            )
+        )
+        jac.append(float(np.abs(pred.balance_jacobian(x, u, d) - printed.A[i]).max()))
+    metrics["paper_column_open_loop"] = dict(
+        plant="the paper's nonlinear column (examples.paper_column: 5 trays, ethanol-water, pressure "
+        f"{ex.PAPER_PRESSURE} mmHg fitted), F = 1, zF = 0.47, (L, V) of PAPER_SCENARIO",
+        models=dict(
+            paper_lpv="the printed matrices (B4[4,2] corrected) with affine terms from the decoded points "
+            "(examples.paper_absolute)",
+            own_lpv="puio's steady-state Jacobians at the 4 corners of the paper's (L, V) box (ReducedColumn.polytope)",
+            reduced="the reduced DAE column (condenser, feed tray, reboiler dynamic)",
+        ),
+        rms=dict(paper_lpv=cmp_paper.rms["lpv"], own_lpv=cmp_own.rms["lpv"], reduced=cmp_paper.rms["reduced"]),
+        peak=dict(paper_lpv=cmp_paper.peak["lpv"], own_lpv=cmp_own.peak["lpv"], reduced=cmp_paper.peak["reduced"]),
+        kvalue_form_vs_printed_vertices=kform,
+        jacobian_vs_printed_A=jac,
+    )
+    fig, axs = plt.subplots(3, 1, sharex=True, figsize=(7.5, 7.5))
+    for a, j in zip(axs, (0, 2, 4), strict=True):
+        a.plot(cmp_paper.t, cmp_paper.full[:, j], "k-", lw=1.6, label="nonlinear column (paper_column)")
+        a.plot(cmp_paper.t, cmp_paper.lpv[:, j], "r--", lw=1.2, label="paper's LPV model")
+        a.plot(cmp_own.t, cmp_own.lpv[:, j], "g-.", lw=1.0, label="puio's LPV model (Jacobians)")
+        a.plot(cmp_paper.t, cmp_paper.reduced[:, j], "b:", lw=1.2, label="reduced (DAE) model")
+        a.set_ylabel(f"{STATE_NAMES[j]} [mol. fr.]")
+        a.grid(alpha=0.3)
+    axs[0].legend(fontsize=7)
+    axs[-1].set_xlabel("time [min]")
+    axs[0].set_title("Fig. 3 - the paper's nonlinear column vs LPV singular models (open loop)", fontsize=10)
+    metrics["figures"]["fig3"] = _save(fig, out / "fig3_nonlinear_vs_lpv.png")
+    src["fig3"] = dict(plant="paper_column (nonlinear)", models=["paper_lpv", "own_lpv", "reduced"], observer=None)
+    say(f"paper column: fig 3 done (LPV RMS: paper's {cmp_paper.rms['lpv']:.3g}, puio's {cmp_own.rms['lpv']:.3g})")
+
+    lpv_obs = design_observer(pabs, **PAPER_DESIGN)
+    quiet_obs = design_observer(pabs, **NOISE_DESIGN)
+    pregion = Region(u=list(PAPER_BOX), d=[PAPER_D0[:1] * 2, PAPER_D0[1:] * 2])
+    pnl_obs = design_observer(pred, region=pregion, **NONLINEAR_DESIGN)
+    d_abs = lambda t: [PAPER_D0[0] + pulse(t), PAPER_D0[1]]  # noqa: E731
+    prun: dict[str, SimulationResult] = {}
+    pm: dict[str, Any] = {}
+    for name, o, what in (
+        ("paper_lpv_observer", lpv_obs, "the paper's LPV observer (LMI (24), trace(P), decay 0.2, radius 30)"),
+        ("noise_aware_lpv_observer", quiet_obs, "the LPV observer of the paper's model, objective='h2' at decay 0.05"),
+        ("nonlinear_observer", pnl_obs, "the nonlinear PI observer (reduced paper column, Kalman gains over the box)"),
+    ):
+        r = simulate(pcol, o, t_end=sc.t_end, dt=dt, u=sc.absolute, d=d_abs, record_every=k)
+        prun[name] = r
+        pm[name] = dict(
+            observer=what,
+            design=_observer_metrics(o) if isinstance(o, PIObserver) else dict(NONLINEAR_DESIGN),
+            start="the default: the observer's equilibrium consistent with y(0) and u(0)",
+            simulation=dict(dt=dt, steps=r.info["n_steps"], run_time_s=r.info["run_time"]),
+            estimation=_true_errors(r, PAPER_D0, pulse, transient=30.0),
+        )
+    g = pnl_obs.guarantees
+    pm["nonlinear_observer"]["certified"] = dict(
+        what=f"frozen error dynamics at {g.n_design_points} steady-state Jacobians",
+        decay=g.decay,
+        sampled_stable_fraction=g.sampled_fraction,
+        gain_norm=g.gain_norm,
+    )
+    metrics["paper_column_observers"] = dict(
+        plant="the paper's nonlinear column (examples.paper_column), full 5-tray model, F = 1 + 0.08 pulse, zF = 0.47",
+        **pm,
+    )
+    rl, rn, rq = prun["paper_lpv_observer"], prun["nonlinear_observer"], prun["noise_aware_lpv_observer"]
+    assert rl.dhat is not None and rn.dhat is not None and rq.dhat is not None and rl.d is not None
+
+    fig, axs = plt.subplots(3, 1, sharex=True, figsize=(7.5, 7.5))
+    plots.inputs(rl, ax=axs[:2], names=["L (reflux)", "V (boil-up)"])
+    plots.weights(rl, ax=axs[2])
+    axs[0].set_title("Fig. 2 - inputs and scheduling weights (paper's LPV observer on the paper column)")
+    metrics["figures"]["fig2"] = _save(fig, out / "fig2_inputs_weights.png")
+    src["fig2"] = dict(plant="paper_column (nonlinear)", observer="paper_lpv_observer (its weights)")
+
+    fig, axs = plt.subplots(3, 1, sharex=True, figsize=(7.5, 7.5))
+    for a, j in zip(axs, (0, 2, 4), strict=True):
+        a.plot(rl.t, rl.x[:, j], "k-", lw=1.6, label="nonlinear column")
+        a.plot(rl.t, rl.xhat[:, j], "r--", lw=1.1, label="paper's LPV observer")
+        a.plot(rn.t, rn.xhat[:, j], "b:", lw=1.4, label="nonlinear observer")
+        lo, hi = rl.x[:, j].min(), rl.x[:, j].max()
+        a.set_ylim(lo - 0.5 * (hi - lo) - 0.02, hi + 0.5 * (hi - lo) + 0.02)
+        a.set_ylabel(f"{STATE_NAMES[j]} [mol. fr.]")
+        a.grid(alpha=0.3)
+    axs[0].legend(fontsize=7)
+    axs[-1].set_xlabel("time [min]")
+    axs[0].set_title("Fig. 4 - states of the paper's nonlinear column and their estimates", fontsize=10)
+    metrics["figures"]["fig4"] = _save(fig, out / "fig4_states_estimates.png")
+    src["fig4"] = dict(plant="paper_column (nonlinear)", observer=["paper_lpv_observer", "nonlinear_observer"])
+
+    fig, axs = plt.subplots(3, 1, sharex=True, figsize=(7.5, 7.5))
+    for a, j in zip(axs, (0, 2, 4), strict=True):
+        a.semilogy(rl.t, np.maximum(np.abs(rl.error[:, j]), 1e-9), "r-", lw=1.0, label="paper's LPV observer")
+        a.semilogy(rn.t, np.maximum(np.abs(rn.error[:, j]), 1e-9), "b-", lw=1.0, label="nonlinear observer")
+        a.set_ylabel(f"|e| {STATE_NAMES[j]}")
+        a.grid(alpha=0.3)
+    axs[0].legend(fontsize=7)
+    axs[-1].set_xlabel("time [min]")
+    axs[0].set_title("Fig. 5 - estimation error |x - x̂| on the paper's nonlinear column", fontsize=10)
+    metrics["figures"]["fig5"] = _save(fig, out / "fig5_errors.png")
+    src["fig5"] = src["fig4"]
+
+    fig, axs = plt.subplots(2, 1, figsize=(7.5, 6.0))
+    for a in axs:
+        a.plot(rl.t, rl.d[:, 0], "k-", lw=1.6, label="F (true)")
+        a.plot(rl.t, rl.dhat[:, 0], "r--", lw=1.0, label="F̂ paper's LPV observer (decay 0.2)")
+        a.plot(rq.t, rq.dhat[:, 0], "m-.", lw=1.0, label="F̂ LPV observer, objective='h2' (decay 0.05)")
+        a.plot(rn.t, rn.dhat[:, 0], "b:", lw=1.6, label="F̂ nonlinear observer")
+        a.set_ylabel("F [kmol/min]")
+        a.grid(alpha=0.3)
+    axs[0].legend(fontsize=7)
+    axs[1].set_xlim(pulse.start - 20, pulse.end + 40)
+    axs[1].set_ylim(PAPER_D0[0] - 0.1, PAPER_D0[0] + pulse.magnitude + 0.1)
+    axs[1].set_title("zoom on the pulse", fontsize=9)
+    axs[1].set_xlabel("time [min]")
+    axs[0].set_title("Fig. 6 - unknown input (0.08 pulse in F) on the paper's nonlinear column", fontsize=10)
+    metrics["figures"]["fig6"] = _save(fig, out / "fig6_unknown_input.png")
+    src["fig6"] = dict(
+        plant="paper_column (nonlinear)",
+        observer=["paper_lpv_observer", "noise_aware_lpv_observer", "nonlinear_observer"],
+    )
+    say("paper column: figs 2, 4, 5, 6 done")
+
+    # --- the paper's printed LPV model as its own plant: Fig. 9 ------------------------------
     sys = ex.paper()
     obs = design_observer(sys, **PAPER_DESIGN)
     say(f"paper model: designed {obs}")
@@ -167,79 +342,35 @@ def reproduce(out: str | Path = "puio-reproduce", *, dt: float = 0.01, verbose: 
         d=lambda t: [pulse(t), 0.0],
         xhat0=np.zeros(5),
         x0=[0.02, 0.0, 0.02, 0.0, -0.02],
-        record_every=max(1, int(round(0.1 / dt))),
+        record_every=k,
     )
     metrics["paper_lpv"] = dict(
         plant="paper's printed LPV model (examples.paper), deviation variables",
         observer=_observer_metrics(obs),
+        start="xhat0 = 0 against x0 = (0.02, 0, 0.02, 0, -0.02) (the paper's kind of start)",
         simulation=dict(dt=dt, steps=res.info["n_steps"], run_time_s=res.info["run_time"]),
         estimation=_estimation_metrics(res, pulse, transient=30.0),
     )
+    assert res.dhat is not None and res.d is not None
+    fig, axs = plt.subplots(4, 1, sharex=True, figsize=(7.5, 8.5))
+    plots.states(res, ax=axs[:3], which=[0, 2, 4], names=STATE_NAMES, unit="Δ mol. fr.")
+    axs[3].plot(res.t, res.d[:, 0], "k-", lw=1.4, label="ΔF (true)")
+    axs[3].plot(res.t, res.dhat[:, 0], "r--", lw=1.1, label="ΔF̂")
+    axs[3].set_ylim(-0.1, 0.2)
+    axs[3].set_ylabel("ΔF [kmol/min]")
+    axs[3].legend(fontsize=8)
+    axs[3].grid(alpha=0.3)
+    axs[3].set_xlabel("time [min]")
+    axs[0].set_title("Fig. 9 - the paper's LPV model as its own plant (states, pulse in F)", fontsize=10)
+    metrics["figures"]["fig9"] = _save(fig, out / "fig9_lpv_plant.png")
+    src["fig9"] = dict(plant="paper's printed LPV model (examples.paper)", observer="paper_lpv (decay 0.2, radius 30)")
+    say(f"paper model: fig 9 done ({res.info['run_time']:.2f} s simulation)")
 
-    fig, axs = plt.subplots(3, 1, sharex=True, figsize=(7.5, 7.5))
-    plots.inputs(res, ax=axs[:2], names=["L (reflux)", "V (boil-up)"], offset=ex.PAPER_CENTRE_LV)
-    plots.weights(res, ax=axs[2])
-    axs[0].set_title("Fig. 2 - inputs and scheduling weights (paper's LPV model)")
-    metrics["figures"]["fig2"] = _save(fig, out / "fig2_inputs_weights.png")
-
-    fig = plots.states(res, names=STATE_NAMES, unit="Δ mol. fr.")
-    fig.axes[0].set_title("Fig. 4 - states and estimates (paper's LPV model as plant)")
-    metrics["figures"]["fig4"] = _save(fig, out / "fig4_states_estimates.png")
-
-    fig = plots.errors(res, names=STATE_NAMES)
-    fig.axes[0].set_title("Fig. 5 - estimation error |x - x̂|")
-    metrics["figures"]["fig5"] = _save(fig, out / "fig5_errors.png")
-
-    fig, axs = plt.subplots(2, 1, figsize=(7.5, 5.5))
-    for a in axs:
-        plots.unknown_inputs(res, ax=[a], which=[0], names=["ΔF feed flow"], units=["kmol/min"])
-    axs[1].set_xlim(pulse.start - 20, pulse.end + 40)
-    assert res.dhat is not None
-    win = (res.t >= pulse.start - 20) & (res.t <= pulse.end + 40)
-    lo, hi = min(res.dhat[win, 0].min(), 0.0), max(res.dhat[win, 0].max(), pulse.magnitude)
-    axs[1].set_ylim(lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo))
-    axs[1].set_title("zoom on the pulse", fontsize=9)
-    axs[0].set_title("Fig. 6 - unknown input (0.08 pulse in F) and its estimate")
-    metrics["figures"]["fig6"] = _save(fig, out / "fig6_unknown_input.png")
-    say(f"paper model: figs 2, 4, 5, 6 done ({res.info['run_time']:.2f} s simulation)")
-
-    # --- puio's own nonlinear column: Figs. 3 and 7 ------------------------------------------
+    # --- puio's own nonlinear column: Figs. 7 and 8 ------------------------------------------
     col = Column(5, 3, [0.073, 0.1, 0.69, 0.1, 189.4], ethanol_water())
     red = col.reduce()
     d0 = (1.0, 0.5)
-    t0 = time.perf_counter()
     poly = red.polytope(L=OWN_BOX[0], V=OWN_BOX[1], d=d0)
-    build_time = time.perf_counter() - t0
-    k = max(1, int(round(0.1 / dt)))
-    cmp = compare_models(red, poly, t_end=OWN_SCENARIO.t_end, dt=dt, u=OWN_SCENARIO.absolute, d=d0, record_every=k)
-    mismatch: list[float | str] = []
-    for i, (L, V) in enumerate(ex.PAPER_VERTICES_LV):
-        try:
-            lin = red.linearize((L, V), d0)
-            mismatch.append(float(np.abs(lin.A - sys.A[i]).max()))
-        except Exception as exc:  # an infeasible vertex for our model: say so
-            mismatch.append(f"not computable: {exc}")
-    metrics["own_column_open_loop"] = dict(
-        plant="puio 5-tray ethanol-water column (holdups 0.073, 0.1, 0.69, 0.1, 189.4 kmol; F = 1, zF = 0.5)",
-        lpv_grid=dict(L=OWN_BOX[0], V=OWN_BOX[1], vertices=poly.n_vertices, build_time_s=build_time),
-        rms=cmp.rms,
-        peak=cmp.peak,
-        max_abs_A_difference_to_paper_vertices=mismatch,
-        note="the LPV model interpolates affine linearisations; its frozen equilibria differ from the "
-        "nonlinear steady states between grid points, which is most of the LPV error",
-    )
-    fig, axs = plt.subplots(3, 1, sharex=True, figsize=(7.5, 7.0))
-    for a, j in zip(axs, (0, 2, 4), strict=True):
-        a.plot(cmp.t, cmp.full[:, j], "k-", lw=1.4, label="nonlinear column")
-        a.plot(cmp.t, cmp.lpv[:, j], "r--", lw=1.2, label="LPV descriptor model")
-        a.set_ylabel(f"{STATE_NAMES[j]} [mol. fr.]")
-        a.grid(alpha=0.3)
-    axs[0].legend(fontsize=8)
-    axs[-1].set_xlabel("time [min]")
-    axs[0].set_title("Fig. 3 - nonlinear column vs LPV singular model (open loop)")
-    metrics["figures"]["fig3"] = _save(fig, out / "fig3_nonlinear_vs_lpv.png")
-    say(f"own column: fig 3 done (LPV RMS {cmp.rms['lpv']:.3g}, peak {cmp.peak['lpv']:.3g})")
-
     own_obs = design_observer(poly, **OWN_DESIGN)
     runs = {}
     for name, u_own in (
@@ -272,7 +403,7 @@ def reproduce(out: str | Path = "puio-reproduce", *, dt: float = 0.01, verbose: 
         plant="puio 5-tray ethanol-water column (nonlinear), observer designed on its 3x3 LPV model",
         observer=_observer_metrics(own_obs),
         fig7="held_at_grid_centre",
-        note="with the operating point moving, the LPV model error (see own_column_open_loop) enters the "
+        note="with the operating point moving, the LPV model error enters the "
         "estimates: the PI observer explains it as unknown input",
         **{name: m for name, (_, m) in runs.items()},
     )
@@ -285,6 +416,7 @@ def reproduce(out: str | Path = "puio-reproduce", *, dt: float = 0.01, verbose: 
         f"Fig. 7 - nonlinear column at (L, V) = {OWN_CENTRE} with the observer of its LPV model", fontsize=10
     )
     metrics["figures"]["fig7"] = _save(fig, out / "fig7_nonlinear_plant_observer.png")
+    src["fig7"] = dict(plant="puio's own 5-tray column (nonlinear)", observer="LPV observer of its own 3x3 LPV model")
     say("own column: fig 7 done")
 
     # --- the nonlinear observer on the nonlinear column, operating point moving: Fig. 8 ------
@@ -343,6 +475,9 @@ def reproduce(out: str | Path = "puio-reproduce", *, dt: float = 0.01, verbose: 
     axs[0].set_xlabel("")
     fig.suptitle("Fig. 8 - nonlinear column, operating point moving: nonlinear vs LPV observer", fontsize=10)
     metrics["figures"]["fig8"] = _save(fig, out / "fig8_nonlinear_observer.png")
+    src["fig8"] = dict(
+        plant="puio's own 5-tray column (nonlinear)", observer=["nonlinear observer", "LPV observer of its LPV model"]
+    )
     say("own column: fig 8 done")
 
     metrics["total_run_time_s"] = time.perf_counter() - t_all
