@@ -272,7 +272,10 @@ def reproduce(out: str | Path = "puio-reproduce", *, dt: float = 0.01, verbose: 
         **pm,
     )
     rl, rn, rq = prun["paper_lpv_observer"], prun["nonlinear_observer"], prun["noise_aware_lpv_observer"]
-    assert rl.dhat is not None and rn.dhat is not None and rq.dhat is not None and rl.d is not None
+    if rl.dhat is None or rn.dhat is None or rq.dhat is None or rl.d is None or rl.x is None:
+        raise ArgumentError("the observer runs recorded no estimates")  # a plant run with an observer does
+    if rl.xhat is None or rn.xhat is None:
+        raise ArgumentError("the observer runs recorded no state estimates")
 
     fig, axs = plt.subplots(3, 1, sharex=True, figsize=(7.5, 7.5))
     plots.inputs(rl, ax=axs[:2], names=["L (reflux)", "V (boil-up)"])
