@@ -354,7 +354,25 @@ def reproduce(out: str | Path = "puio-reproduce", *, dt: float = 0.01, verbose: 
         simulation=dict(dt=dt, steps=res.info["n_steps"], run_time_s=res.info["run_time"]),
         estimation=_estimation_metrics(res, pulse, transient=30.0),
     )
-    assert res.dhat is not None and res.d is not None
+    if res.dhat is None or res.d is None:
+        raise ArgumentError("the observer run recorded no unknown-input estimate")
+    # the start-up swing: the paper's start (xhat0 = 0) against the default start from y(0), u(0)
+    res_default = simulate(
+        sys, obs, t_end=60.0, dt=dt, u=sc.deviation, d=lambda t: [pulse(t), 0.0], x0=[0.02, 0.0, 0.02, 0.0, -0.02]
+    )
+    early = res.t <= 60.0
+    if res_default.dhat is None or res_default.xhat is None:
+        raise ArgumentError("the observer run recorded no unknown-input estimate")
+    metrics["paper_lpv"]["startup_swing"] = dict(
+        what="dhat (F) over the first 60 min, plant started at x0 = (0.02, 0, 0.02, 0, -0.02), d = 0",
+        paper_start_xhat0_zero=dict(min=float(res.dhat[early, 0].min()), max=float(res.dhat[early, 0].max())),
+        default_start_from_measurements=dict(
+            min=float(res_default.dhat[:, 0].min()),
+            max=float(res_default.dhat[:, 0].max()),
+            xhat0=res_default.xhat[0],
+            dhat0=res_default.dhat[0],
+        ),
+    )
     fig, axs = plt.subplots(4, 1, sharex=True, figsize=(7.5, 8.5))
     plots.states(res, ax=axs[:3], which=[0, 2, 4], names=STATE_NAMES, unit="Δ mol. fr.")
     axs[3].plot(res.t, res.d[:, 0], "k-", lw=1.4, label="ΔF (true)")
