@@ -57,6 +57,7 @@ def test_reproduce_metrics_are_recomputed_and_honest(reproduced):
     assert nl_true["max_abs_dhat_minus_d_outside_pulse_edges"][0] < 0.008
     assert nl_true["max_abs_x_minus_xhat_after_startup"] < 0.01 < lpv_true["max_abs_x_minus_xhat_after_startup"]
     assert pc["noise_aware_lpv_observer"]["design"]["max_gain_norm"] <= 20.0
+    assert "falls short" in m["closing_note"]
     obs = m["own_column_observer"]
     assert obs["observer"]["certified_decay"] >= 0.04
     # Measured at the grid centre: state RMS 1.2e-3 after 30 min, estimate back within 5% 44 min after the fall.

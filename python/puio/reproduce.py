@@ -501,6 +501,22 @@ def reproduce(out: str | Path = "puio-reproduce", *, dt: float = 0.01, verbose: 
     )
     say("own column: fig 8 done")
 
+    lt = pm["paper_lpv_observer"]["estimation"]["true_errors"]
+    nt = pm["nonlinear_observer"]["estimation"]["true_errors"]
+    qt = pm["noise_aware_lpv_observer"]["estimation"]["true_errors"]
+    metrics["closing_note"] = (
+        "On the nonlinear column its matrices decode to (paper_column), the paper's LPV model is "
+        f"{cmp_paper.rms['lpv']:.3g} RMS off in open loop (peak {cmp_paper.peak['lpv']:.3g}; the reduced model "
+        f"{cmp_paper.rms['reduced']:.2g}), and the paper's LPV observer reads that error as feed flow: "
+        f"|F - Fhat| up to {lt['max_abs_dhat_minus_d_outside_pulse_edges'][0]:.3g} kmol/min outside the pulse "
+        f"edges, |x - xhat| up to {lt['max_abs_x_minus_xhat_after_startup']:.3g} after start-up (the noise-aware "
+        f"LPV observer: {qt['max_abs_dhat_minus_d_outside_pulse_edges'][0]:.3g}, "
+        f"{qt['max_abs_x_minus_xhat_after_startup']:.3g}). The 0.08 pulse is not recovered: the paper's method "
+        "falls short on its own nonlinear plant. The nonlinear observer running the column model meets it: "
+        f"|F - Fhat| up to {nt['max_abs_dhat_minus_d_outside_pulse_edges'][0]:.2g}, |x - xhat| up to "
+        f"{nt['max_abs_x_minus_xhat_after_startup']:.2g}. On its own printed LPV model (Fig. 9) the paper's "
+        "observer works as the paper shows."
+    )
     metrics["total_run_time_s"] = time.perf_counter() - t_all
     with open(out / "metrics.json", "w", encoding="utf-8") as fh:
         json.dump(metrics, fh, indent=2, default=_json_default)
