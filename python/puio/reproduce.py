@@ -83,6 +83,9 @@ def _observer_metrics(obs: PIObserver) -> dict[str, Any]:
         max_real_part=float(g.spectral_abscissa.max()),
         max_modulus=float(g.max_modulus.max()),
         max_gain_norm=float(g.gain_norm.max()),
+        noise_to_dhat_h2_per_vertex=obs.noise_gain(1e-3),
+        noise_to_dhat_note="H2 norm from output noise of std 1e-3 per output to dhat; the std of dhat for per-step "
+        "noise of that size at step dt is about this times sqrt(dt)",
         design_time_s=obs.design_time,
     )
 
