@@ -58,9 +58,10 @@ def test_hinf_bound_holds():
 
 
 def test_gain_bound_is_on_kbar_itself():
-    """At decay 0.2 the old bound (||W|| <= kappa with P >= I) was infeasible below kappa = 300."""
-    obs = puio.design_observer(ex.paper(), decay=0.2, radius=30.0, gain_bound=250.0, find_max_decay=False)
-    assert obs.guarantees.gain_norm.max() <= 250.0
+    """At decay 0.2, radius 30 the old bound (||W|| <= kappa with P >= I) was infeasible up to kappa = 1e4;
+    the bound on Kbar itself is feasible at 120 (measured gain norm 88.6)."""
+    obs = puio.design_observer(ex.paper(), decay=0.2, radius=30.0, gain_bound=120.0, find_max_decay=False)
+    assert obs.guarantees.gain_norm.max() <= 120.0
     assert obs.decay >= 0.2
 
 
