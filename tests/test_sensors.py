@@ -203,3 +203,30 @@ def test_few_sensor_observers_round_trip_through_save_and_load(tmp_path, ew):
     a = puio.simulate(ew, obs, t_end=1.0, dt=0.01, u=U0, d=[1.02, 0.5], check_step=False)
     b = puio.simulate(ew, back, t_end=1.0, dt=0.01, u=U0, d=[1.02, 0.5], check_step=False)
     np.testing.assert_array_equal(a.dhat, b.dhat)
+
+
+def test_estimate_substeps_a_fast_observer_on_coarse_samples(ew):
+    """Data sampled more coarsely than RK4 is stable at on the observer: estimate takes several RK4
+    steps per sample (the sample held), and agrees with the same sampled-data observer run on the data
+    repeated at the fine step."""
+    from puio.simulate import _observer_eigenvalues
+
+    obs = puio.design_observer(ew, region=region(), measured=[3, 8, 10], output="temperature", noise=0.05, n_samples=0)
+    h = puio.rk4_max_step(_observer_eigenvalues(obs))
+    spacing = round(3 * h, 3)
+    sim = puio.simulate(
+        ew, obs, t_end=40 * spacing, dt=spacing / 8, u=U0, d=[1.03, 0.5], measurement="held", check_step=False
+    )
+    t, y = sim.t[::8], sim.y[::8]  # the data a historian keeps
+    est = puio.estimate(obs, t, u=U0, y=y, xhat0=sim.xhat[0], dhat0=sim.dhat[0])
+    k = est.info["substeps"]
+    assert k == int(np.ceil(spacing / (0.95 * h))) and k > 1
+    assert np.all(np.isfinite(est.dhat)) and np.abs(est.dhat[-1] - [1.03, 0.5]).max() < 0.05
+    with pytest.raises(puio.SimulationError, match="too large"):
+        puio.estimate(obs, t, u=U0, y=y, substeps=1)
+    fine = puio.estimate(
+        obs, sim.t, u=U0, y=np.repeat(y, 8, axis=0)[: sim.t.size], xhat0=sim.xhat[0], dhat0=sim.dhat[0]
+    )
+    eight = puio.estimate(obs, t, u=U0, y=y, xhat0=sim.xhat[0], dhat0=sim.dhat[0], substeps=8)
+    np.testing.assert_allclose(eight.dhat, fine.dhat[::8], atol=1e-12)
+    np.testing.assert_allclose(eight.t, t)

@@ -20,7 +20,8 @@ from . import _run
 from ._lower import compiled_observer, input_widths, lower_plant
 from ._signals import SignalLike
 from ._stability import check_step as _check_dt
-from ._validate import as_array, positive
+from ._stability import rk4_max_step
+from ._validate import as_array, integer, positive
 from .column import Column
 from .descriptor import DescriptorSystem
 from .errors import ArgumentError, DimensionError
@@ -36,15 +37,39 @@ Array = NDArray[np.float64]
 Plant = Column | ReducedColumn | DescriptorSystem | PolytopicSystem
 
 
-def _check_observer_step(dt: float, obs: PIObserver | NonlinearObserver, x: Any = None, u: Any = None) -> None:
+def _observer_eigenvalues(obs: PIObserver | NonlinearObserver, x: Any = None, u: Any = None) -> NDArray[Any]:
+    """The eigenvalues RK4 must be stable on: the vertex error matrices of an LPV observer; the frozen
+    error matrix at the start (the region's centre by default) and the certified radius of a
+    nonlinear one."""
     if isinstance(obs, NonlinearObserver):
-        # the frozen error matrix at the start (and the radius the design certified)
         ud = obs.region.centre if x is None else (u, obs.region.centre[1])
         xs = obs.column.steady_state(*obs.region.centre) if x is None else x
         eigs = np.linalg.eigvals(obs.error_matrix(xs, ud[0], ud[1]))
-        _check_dt(dt, np.r_[eigs, -obs.guarantees.radius], "observer")
-        return
-    _check_dt(dt, np.concatenate([np.linalg.eigvals(a) for a in obs.error_matrices()]), "observer")
+        return np.r_[eigs, -obs.guarantees.radius]
+    return np.concatenate([np.linalg.eigvals(a) for a in obs.error_matrices()])
+
+
+def _check_observer_step(dt: float, obs: PIObserver | NonlinearObserver, x: Any = None, u: Any = None) -> None:
+    _check_dt(dt, _observer_eigenvalues(obs, x, u), "observer")
+
+
+def _refine(g: _run.Grid, t: Array, y: Array, k: int) -> tuple[_run.Grid, Array, Array]:
+    """The grid, times and data of ``k`` RK4 steps per sample interval, each sample held over its
+    ``k`` steps (the sample times themselves are kept exactly)."""
+    if k == 1:
+        return g, t, y
+
+    def held(a: Array) -> Array:
+        if a.shape[0] == 1:
+            return a
+        rows = np.repeat(a[: g.n_steps], k, axis=0)
+        return np.vstack([rows, a[g.n_steps :]]) if a.shape[0] > g.n_steps else rows
+
+    n = g.n_steps * k
+    fine = t[0] + np.arange(n + 1) * (g.dt / k)
+    fine[::k] = t
+    inner = _run.Grid(dt=g.dt / k, n_steps=n, every=g.every * k, u=held(g.u), d=g.d)
+    return inner, fine, held(y)
 
 
 def _check_start(obs: PIObserver | NonlinearObserver, z0: Any, xhat0: Any, dhat0: Any) -> tuple[Any, Any, Any]:
@@ -100,9 +125,12 @@ def simulate(
         frozen model (linear plant) at the first inputs. For a descriptor plant only its
         differential part counts; the algebraic part is solved.
     z0, xhat0 : array_like, optional
-        Observer start as ``z`` or as the estimate ``xhat = z + M y`` (not both). Default ``z0 = 0``.
+        Observer start as ``z`` or as the estimate ``xhat = z + M y`` (not both). Default: the
+        observer's ``start(u(0), y(0))``, the equilibrium consistent with the first measurement
+        (:meth:`PIObserver.start`, :meth:`NonlinearObserver.start`); ``z0 = 0`` is the paper's start.
     dhat0 : array_like, optional
-        Start of the unknown-input estimate (default 0).
+        Start of the unknown-input estimate (default: from ``start`` when neither ``z0`` nor
+        ``xhat0`` is given, else 0).
     record_every : int
         Record every k-th step (and the start).
     noise : float or array_like, optional
@@ -160,6 +188,8 @@ def simulate(
     if check_step:
         _check_dt(g.dt, low.eigenvalues, "plant (eigenvalues at the start)")
     cobs, shape, start = None, (0, 0), (None, None, None)
+    p = low.C.shape[0]
+    vs, used_seed = _run.noise_samples(noise, p, g.n_steps, seed)
     if observer is not None:
         if observer.n_states != low.x0.size:
             raise DimensionError(f"the observer has {observer.n_states} states, the plant {low.x0.size}")
@@ -167,14 +197,15 @@ def simulate(
             raise DimensionError(f"the observer takes {observer.n_inputs} inputs, `u` has {g.u.shape[1]}")
         if check_step:
             _check_observer_step(g.dt, observer, low.x0, g.u[0])
-        if isinstance(observer, NonlinearObserver) and z0 is None and xhat0 is None:
-            # default start: the steady state consistent with the first (noise-free) measurement
-            xhat0, d_start = observer.start(g.u[0], observer._form.outputs(low.x0))
+        if z0 is None and xhat0 is None:
+            # default start: the steady state consistent with the first measurement, as the observer
+            # sees it (its sensors' outputs of the plant's start, with the noise of the first sample)
+            y_true = observer._form.outputs(low.x0) if isinstance(observer, NonlinearObserver) else low.C @ low.x0
+            y0 = y_true + (0.0 if vs is None else vs[0])
+            xhat0, d_start = observer.start(g.u[0], y0)
             dhat0 = d_start if dhat0 is None else dhat0
         start = _check_start(observer, z0, xhat0, dhat0)
         cobs, shape = compiled_observer(observer), (observer.n_states, observer.n_unknown_inputs)
-    p = low.C.shape[0]
-    vs, used_seed = _run.noise_samples(noise, p, g.n_steps, seed)
     info = dict(
         plant=type(plant).__name__,
         observer=repr(observer) if observer is not None else None,
@@ -214,6 +245,7 @@ def estimate(
     record_every: int = 1,
     missing: str = "raise",
     check_step: bool = True,
+    substeps: int | None = None,
     progress: bool | Callable[[int], Any] = False,
 ) -> SimulationResult:
     """Runs a designed observer alone over recorded data (e.g. loaded from a CSV file).
@@ -233,7 +265,7 @@ def estimate(
     y : array_like, shape (T, p)
         Measurements at the sample times; must be finite.
     z0, xhat0, dhat0 : array_like, optional
-        Observer start (as in :func:`simulate`); default ``z0 = 0``, ``dhat0 = 0``.
+        Observer start (as in :func:`simulate`); default the observer's ``start(u[0], y[0])``.
     record_every : int
         Keep every k-th estimate.
     missing : {"raise", "hold"}
@@ -242,7 +274,12 @@ def estimate(
         the gap (as a data historian would; a gap at the very start is still refused). ``inf`` is
         always refused.
     check_step : bool
-        Refuse a sample spacing at which RK4 is unstable for the observer (vertex error matrices).
+        Check that RK4 is stable on the observer (vertex error matrices, or the nonlinear observer's
+        frozen error matrix) at its step; with ``substeps`` given, refuse a step at which it is not.
+    substeps : int, optional
+        RK4 steps per sample interval, each sample held over them. Default: as few as make RK4
+        stable on the observer (1 when the spacing allows it; a fast observer on data sampled every
+        minute takes several), or 1 with ``check_step=False``. ``info["substeps"]`` says how many.
     progress : bool or callable
         As in :func:`simulate`.
 
@@ -291,17 +328,30 @@ def estimate(
             f"`y` must be finite; sample {i} (t = {ts[i]}) is not (pass missing='hold' to hold the last measurement)"
         )
     g = _run.grid(n * dt, dt, u, np.zeros(1), widths=(observer.n_inputs, 1), record_every=record_every)
-    if check_step:
-        _check_observer_step(dt, observer)
-    if isinstance(observer, NonlinearObserver) and z0 is None and xhat0 is None:
+    if substeps is None:
+        k = 1
+        if check_step:  # as few RK4 steps per sample as make RK4 stable on the observer
+            h = rk4_max_step(_observer_eigenvalues(observer))
+            k = 1 if dt <= h else int(np.ceil(dt / (0.95 * h)))
+    else:
+        k = integer("substeps", substeps, minimum=1)
+        if check_step:
+            _check_observer_step(dt / k, observer)
+    if k > 1 and n * k > 100_000_000:
+        raise ArgumentError(
+            f"the observer needs {k} RK4 steps per sample of `t` (spacing {dt}) to be stable, {n * k} steps in all: "
+            "too many; resample the data more finely or design a slower observer (larger noise, smaller process)"
+        )
+    if z0 is None and xhat0 is None:
         xhat0, d_start = observer.start(g.u[0], ya[0])
         dhat0 = d_start if dhat0 is None else dhat0
     z, xh, dh = _check_start(observer, z0, xhat0, dhat0)
+    g, t_run, y_run = _refine(g, ts, ya, k)
     res = _run.run_recorded(
         compiled_observer(observer),
         g,
-        ts,
-        ya,
+        t_run,
+        y_run,
         shape=(observer.n_states, observer.n_unknown_inputs),
         z0=z,
         xhat0=xh,
@@ -310,6 +360,7 @@ def estimate(
         info=dict(plant="data", observer=repr(observer)),
     )
     res.info["run_time"] = time.perf_counter() - t_start
+    res.info["substeps"] = k
     return res
 
 
