@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import itertools
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -444,12 +445,19 @@ def _riccati_gain(Abar: Array, Cbar: Array, Q: Array, R: Array, sigma: float) ->
     if w.min() > 1e-12 * w.max():
         return K, np.linalg.inv(S)
     lam = Abar - K @ Cbar
-    if np.linalg.eigvals(lam).real.max() >= 0:
+    ev = np.linalg.eigvals(lam)
+    if ev.real.max() >= -1e-9 * max(1.0, float(np.abs(ev).max())):
         raise DesignError(
-            "the Riccati gain does not stabilise the observer's error dynamics at a design point: the sensors may "
-            "not tell F from zF (one sensor never can; puio.sensor_layout ranks trays that do)"
+            "the Riccati gain does not stabilise the observer's error dynamics at a design point (spectral "
+            f"abscissa {ev.real.max():.3g}): the sensors may not tell F from zF (one sensor never can; "
+            "puio.sensor_layout ranks trays that do)"
         )
-    P = sla.solve_continuous_lyapunov(lam.T, -np.eye(na))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)  # a near-singular Lyapunov equation: no certificate
+        try:
+            P = sla.solve_continuous_lyapunov(lam.T, -np.eye(na))
+        except (RuntimeWarning, np.linalg.LinAlgError, ValueError) as exc:
+            raise DesignError(f"no Lyapunov certificate of the Riccati gain at a design point ({exc})") from None
     return K, 0.5 * (P + P.T)
 
 
