@@ -28,12 +28,14 @@ def _parser() -> argparse.ArgumentParser:
     r = sub.add_parser(
         "reproduce",
         formatter_class=defaults,
-        help="reproduce the paper's section IV (figures 2-6, plus 7) and write metrics.json",
-        description="Designs the PI observer on the paper's printed four-vertex LPV model and simulates the "
-        "section IV scenario (operating-point changes through (L, V), a 0.08 pulse in the feed flow on "
-        "120..140 min); runs puio's own 5-tray ethanol-water column against its LPV model (Fig. 3) and with "
-        "an observer of its own (Fig. 7). Writes PNG figures and metrics.json (RMS and peak errors, settling "
-        "times, run times, which model produced which figure).",
+        help="reproduce the paper's section IV (figures 2-9) and write metrics.json",
+        description="Figs. 2-6: the paper's nonlinear column (decoded from its matrices, puio.examples.paper_column) "
+        "as the plant, in the section IV scenario (operating-point changes through (L, V), a 0.08 pulse in the feed "
+        "flow on 120..140 min), with the paper's LPV observer, a noise-aware LPV observer and the nonlinear "
+        "observer; Fig. 3 compares the nonlinear column with the paper's LPV model, puio's own and the reduced "
+        "model. Fig. 9: the paper's printed LPV model as its own plant. Figs. 7-8: puio's own 5-tray column with "
+        "its LPV observer and its nonlinear observer. Writes PNG figures and metrics.json (true errors, settling "
+        "times, run times, which plant and observer made each figure).",
     )
     r.add_argument("--out", default="puio-reproduce", help="output directory")
     r.add_argument("--dt", type=float, default=0.01, help="RK4 step in minutes")
