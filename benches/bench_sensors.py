@@ -1,6 +1,8 @@
 """Few sensors on long columns (issue 14): accuracy of the nonlinear observer with 4 sensors placed by
 ``puio.sensor_layout`` on the nonlinear column, design times at 41, 81 and 161 trays, for both
-formulations (every tray a state; the compartment model). Prints the README's tables.
+formulations (every tray a state; the compartment model), and the observer against the augmented EKF
+in numpy (``puio.reference.augmented_ekf``) on the same recorded temperatures. Prints the README's
+tables.
 
     python benches/bench_sensors.py [--out bench_sensors.json]
 
@@ -69,6 +71,80 @@ def accuracy(vle: str, output: str, formulation: str, noise: float | None) -> di
     )
 
 
+def against_ekf() -> dict:
+    """41-tray ethanol-water column, 4 temperature sensors sampled every 0.05 min with 0.05 degC noise,
+    +5 % step of F at 10 min: puio's observers (``estimate`` on the samples) and the numpy EKF on the
+    same samples, each with the random-walk intensity of F (from 1e-5 to 1e-2) that gives it the
+    smallest RMS error of F after 30 minutes."""
+    col = puio.Column(41, 21, 0.5, puio.ethanol_water())
+    u0, h, sd = [2.7, 3.2], 0.05, 0.05
+    layout = puio.sensor_layout(col, u0, D0, n_sensors=4, output="temperature", noise=sd)
+    region = puio.Region(u=[(u0[0] - 0.05, u0[0] + 0.05), (u0[1] - 0.05, u0[1] + 0.05)], d=[(0.95, 1.1), (0.45, 0.55)])
+    plant = puio.simulate(
+        col, t_end=150.0, dt=0.01, u=u0, d=lambda t: [1.0 if t < 10 else 1.0 + STEP, 0.5], record_every=5
+    )
+    # the samples a historian keeps: the compositions' bubble points plus noise, every 0.05 min
+    rng = np.random.default_rng(7)
+    T = col.vle.bubble_point(plant.x[:, np.array(layout.trays) - 1].ravel()).reshape(-1, 4)
+    y = T + sd * rng.standard_normal(T.shape)
+    t, F = plant.t, plant.d[:, 0]
+    late = t >= 40.0
+
+    def metrics(dhat: np.ndarray) -> dict:
+        e = np.abs(dhat[:, 0] - F)
+        return dict(
+            rms=float(np.sqrt(np.mean(e[late] ** 2))),
+            max_after_60=float(e[t >= 70].max()),
+            bias_percent=float(abs(dhat[t >= 120, 0].mean() - F[-1]) / F[-1] * 100),
+        )
+
+    out: dict = {"sensors": layout.trays}
+    for form in ("dynamic", "compartment"):
+        best = None
+        for q in (1e-5, 1e-4, 1e-3, 1e-2):
+            model = col if form == "dynamic" else col.reduce(measured=layout.trays, output="temperature")
+            obs = puio.design_observer(
+                model,
+                region=region,
+                measured=layout.trays if form == "dynamic" else None,
+                output="temperature",
+                noise=sd,
+                sample_time=h,
+                process=(1e-6, q, q / 100),
+                n_samples=0,
+            )
+            est = puio.estimate(obs, t, u=u0, y=y, xhat0=plant.x[0], dhat0=list(D0))
+            m = dict(q_F=q, **metrics(est.dhat), us_per_sample=1e6 * est.info["core_time"] / (t.size - 1))
+            if best is None or m["rms"] < best["rms"]:
+                best = m
+        out[f"puio_{form}"] = best
+    best = None
+    n = col.trays
+    C = np.zeros((4, n))
+    C[np.arange(4), np.array(layout.trays) - 1] = 1.0
+    for q in (1e-5, 1e-4, 1e-3, 1e-2):
+        ekf = puio.reference.augmented_ekf(
+            col.vle,
+            col.feed_tray,
+            col.holdup,
+            C,
+            t,
+            np.tile(u0, (t.size, 1)),
+            y,
+            plant.x[0],
+            np.array(D0),
+            P0=np.diag([1e-4] * n + [1e-2, 1e-4]),
+            Q=np.diag([1e-6] * n + [q, q / 100]),
+            R=sd**2 * np.eye(4),
+            output="temperature",
+        )
+        m = dict(q_F=q, **metrics(ekf["dhat"]), us_per_sample=1e6 * ekf["time_per_step"])
+        if best is None or m["rms"] < best["rms"]:
+            best = m
+    out["numpy_ekf"] = best
+    return out
+
+
 def design_time(trays: int, formulation: str) -> dict:
     col = puio.Column(trays, trays // 2 + 1, 0.5, puio.ConstantVolatility(1.5))
     u0 = [2.70629, 3.20629]
@@ -102,6 +178,20 @@ def main() -> None:
             f"| {r['design_s']:.2f} | {100 * r['within_fraction_of_step']:.1f} % | {r['bias_percent']:.3f} "
             f"| {r['settle_15_percent_min']:.1f} min |"
         )
+    peer = against_ekf()
+    print(
+        f"\nthe same 41-tray ethanol-water column, temperature sensors {peer['sensors']} sampled every 0.05 min "
+        "(0.05 degC noise), +5 % step of F at 10 min; the observers and the EKF on the same samples, each with its "
+        "best Q_F; |F - F_hat|:\n"
+    )
+    print("| estimator | Q_F | RMS after 30 min | max after 60 min | bias % | µs per sample | cost vs EKF |")
+    print("|---|---:|---:|---:|---:|---:|---:|")
+    for name in ("puio_dynamic", "puio_compartment", "numpy_ekf"):
+        r = peer[name]
+        print(
+            f"| {name} | {r['q_F']:g} | {r['rms']:.4f} | {r['max_after_60']:.4f} | {r['bias_percent']:.3f} "
+            f"| {r['us_per_sample']:.1f} | {r['us_per_sample'] / peer['numpy_ekf']['us_per_sample']:.4f} |"
+        )
     times = [design_time(n, f) for n in (41, 81, 161) for f in ("dynamic", "compartment")]
     print("\nsensor layout + observer design, 4 composition sensors (alpha 1.5):\n")
     print("| trays | formulation | seconds |")
@@ -109,7 +199,7 @@ def main() -> None:
     for t in times:
         print(f"| {t['trays']} | {t['formulation']} | {t['layout_and_design_s']:.2f} |")
     with open(args.out, "w") as f:
-        json.dump(dict(accuracy=rows, design=times), f, indent=2)
+        json.dump(dict(accuracy=rows, ekf=peer, design=times), f, indent=2)
 
 
 if __name__ == "__main__":

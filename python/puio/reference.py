@@ -322,11 +322,13 @@ def augmented_ekf(
     P0: Array,
     Q: Array,
     R: Array,
+    output: str = "composition",
 ) -> dict[str, Any]:
     """The extended Kalman filter a practitioner writes for this job, in numpy: the full column
     model augmented with random-walk unknown inputs ``(F, zF)``, continuous-discrete (RK4 of the
     state and the Riccati differential equation of the covariance over each sample interval,
-    then the measurement update), on measurements ``y = C x`` sampled at the times ``t``.
+    then the measurement update), on measurements ``y = C x`` (or their bubble-point temperatures)
+    sampled at the times ``t``.
 
     Parameters
     ----------
@@ -347,6 +349,9 @@ def augmented_ekf(
     P0, Q, R : ndarray
         Initial covariance, process-noise intensity (per minute) of ``[x; d]`` and measurement
         covariance.
+    output : {"composition", "temperature"}
+        What the sensors read: ``C x``, or the bubble points of the trays ``C`` selects (linearised
+        with the slope of the bubble point, by central differences).
 
     Returns
     -------
@@ -378,10 +383,18 @@ def augmented_ekf(
             k4 = rhs(s + dt * k3[0], P + dt * k3[1], u)
             s = s + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
             P = P + dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-        S = Cb @ P @ Cb.T + R
-        K = np.linalg.solve(S, Cb @ P).T
-        s = s + K @ (y_rows[k] - Cb @ s)
-        P = (np.eye(n + 2) - K @ Cb) @ P
+        x = np.clip(s[:n], 0.0, 1.0)
+        if output == "temperature":
+            xm, h = C @ x, 1e-6
+            lo, hi = np.clip(xm - h, 0, 1), np.clip(xm + h, 0, 1)
+            H = ((vle(model, hi)[2] - vle(model, lo)[2]) / (hi - lo))[:, None] * Cb
+            pred = vle(model, xm)[2]
+        else:
+            H, pred = Cb, C @ x
+        S = H @ P @ H.T + R
+        K = np.linalg.solve(S, H @ P).T
+        s = s + K @ (y_rows[k] - pred)
+        P = (np.eye(n + 2) - K @ H) @ P
         P = 0.5 * (P + P.T)
         xs[k], ds_out[k] = np.clip(s[:n], 0.0, 1.0), s[n:]
     return {"xhat": xs, "dhat": ds_out, "time_per_step": (time.perf_counter() - t0) / max(1, t.size - 1)}
