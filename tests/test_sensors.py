@@ -230,3 +230,37 @@ def test_estimate_substeps_a_fast_observer_on_coarse_samples(ew):
     eight = puio.estimate(obs, t, u=U0, y=y, xhat0=sim.xhat[0], dhat0=sim.dhat[0], substeps=8)
     np.testing.assert_allclose(eight.dhat, fine.dhat[::8], atol=1e-12)
     np.testing.assert_allclose(eight.t, t)
+
+
+def test_the_numpy_ekf_peer_reads_temperatures_too(ew):
+    """The EKF peer of the benchmark with temperature sensors follows a +4 % feed step, as puio's
+    observer does on the same samples."""
+    obs = puio.design_observer(
+        ew, region=region(), measured=[3, 8, 10], output="temperature", noise=0.05, sample_time=0.05, n_samples=0
+    )
+    sim = puio.simulate(
+        ew,
+        obs,
+        t_end=60.0,
+        dt=0.05,
+        u=U0,
+        d=lambda t: [1.0 if t < 5 else 1.04, 0.5],
+        measurement="held",
+    )
+    ekf = reference.augmented_ekf(
+        ew.vle,
+        ew.feed_tray,
+        ew.holdup,
+        obs.C,
+        sim.t,
+        sim.u,
+        sim.y,
+        sim.x[0],
+        np.array(D0),
+        P0=np.diag([1e-4] * 11 + [1e-2, 1e-4]),
+        Q=np.diag([1e-6] * 11 + [1e-3, 1e-5]),
+        R=1e-4 * np.eye(3),
+        output="temperature",
+    )
+    assert abs(ekf["dhat"][-1, 0] - 1.04) < 5e-3 and abs(sim.dhat[-1, 0] - 1.04) < 5e-3
+    assert np.abs(ekf["xhat"][-1] - sim.x[-1]).max() < 5e-3
