@@ -10,7 +10,7 @@
 //! The loop is generic over the plant and the observer: every call below is static.
 
 use crate::error::{check_finite, check_len, Error, Result};
-use crate::model::{Model, NoPlant};
+use crate::model::{Model, NoPlant, Violation};
 use crate::observer::Observer;
 use crate::output::Output;
 use crate::rk4::{Ode, Signal};
@@ -49,6 +49,12 @@ pub struct ClosedLoop<P: Model, O: Observer> {
     /// the held measurement, so holding costs no extra plant evaluation.
     take_held: bool,
     dx: Vec<f64>,
+    /// The run's scale (the largest of 1, `|x0|`, `|u|`, `|d|`, `|y|` of recorded data and the
+    /// observer start), set by [`ClosedLoop::initial_state`]: states without a physical range may
+    /// not grow past [`crate::model::GROWTH`] times it.
+    scale: f64,
+    /// Start time of the step in progress (the step length is known at its end).
+    t_begin: f64,
 }
 
 impl<P: Model, O: Observer> ClosedLoop<P, O> {
@@ -131,6 +137,8 @@ impl<P: Model, O: Observer> ClosedLoop<P, O> {
             y_held: vec![0.0; p],
             take_held: false,
             dx: vec![0.0; np],
+            scale: 1.0,
+            t_begin: 0.0,
         })
     }
 
@@ -139,6 +147,12 @@ impl<P: Model, O: Observer> ClosedLoop<P, O> {
     /// as `xhat` is turned into `z` with the first measurement, exactly as the loop measures it.
     pub fn initial_state(&mut self, x0: &[f64], start: Option<&ObserverStart>) -> Result<Vec<f64>> {
         self.plant.check_state(x0)?;
+        let recorded = match &self.meas {
+            Measurements::Recorded(y) => y.max_abs(),
+            Measurements::Plant(_) => 0.0,
+        };
+        let inputs = self.u.max_abs().max(self.d.max_abs()).max(recorded);
+        self.scale = x0.iter().fold(inputs.max(1.0), |m, v| m.max(v.abs()));
         let mut s = vec![0.0; self.np];
         self.plant.integrated_state(x0, &mut s);
         let Some(sh) = self.obs.as_ref().map(|o| o.shape()) else {
@@ -172,7 +186,13 @@ impl<P: Model, O: Observer> ClosedLoop<P, O> {
         check_finite("dhat0", dhat)?;
         s.extend_from_slice(&z);
         s.extend_from_slice(dhat);
+        self.scale = s[self.np..].iter().fold(self.scale, |m, v| m.max(v.abs()));
         Ok(s)
+    }
+
+    /// A failed per-step check as the error of the run.
+    fn out_of_range(t: f64, step: usize, v: Violation) -> Error {
+        Error::OutOfRange { t, step, what: v.what, cause: v.cause }
     }
 
     /// The plant derivative at stage state `s` during step `step` into `self.dx` or `dx`; with
@@ -226,8 +246,32 @@ impl<P: Model, O: Observer> Ode for ClosedLoop<P, O> {
         self.np + self.obs.as_ref().map_or(0, |o| o.dim())
     }
 
-    fn begin_step(&mut self, _t: f64, _step: usize, _s: &[f64]) -> Result<()> {
+    fn begin_step(&mut self, t: f64, step: usize, _s: &[f64]) -> Result<()> {
         self.take_held = self.held && self.obs.is_some();
+        self.t_begin = t;
+        // the inputs of the step, before it is taken (a column's flows must stay feasible)
+        match self.plant.check_inputs(self.u.at(step), self.d.at(step)) {
+            None => Ok(()),
+            Some(v) => Err(Self::out_of_range(t, step, v)),
+        }
+    }
+
+    /// After each step: the plant's state in its range (or bound) and the observer's state; the
+    /// run stops at the first step that leaves it, with the time, the step and the likely cause.
+    fn end_step(&mut self, t: f64, step: usize, s: &[f64]) -> Result<()> {
+        let np = self.np;
+        let taken = step.saturating_sub(1);
+        let dt = t - self.t_begin;
+        let (u, d) = (self.u.at(taken), self.d.at(taken));
+        if let Some(v) = self.plant.check_integrated(&s[..np], u, d, dt, self.scale) {
+            return Err(Self::out_of_range(t, step, v));
+        }
+        if let Some(o) = &mut self.obs {
+            let y = if self.held { &self.y_held } else { &self.y };
+            if let Some(v) = o.check_state(&s[np..], y, self.scale) {
+                return Err(Self::out_of_range(t, step, v));
+            }
+        }
         Ok(())
     }
 

@@ -12,8 +12,8 @@
 //! ```
 //! The right-hand sides before division by `M_p` are the tray *balances* `g_p(x, u, d)`.
 
-use crate::error::{check_finite, check_len, Error, Result};
-use crate::model::Model;
+use crate::error::{check_finite, check_len, num, Error, Result};
+use crate::model::{Model, Violation, RANGE_TOL, RK4_REAL_LIMIT};
 use crate::vle::Vle;
 
 /// Column geometry and thermodynamics. Construct with [`Column::new`].
@@ -135,6 +135,93 @@ impl Column {
                 Err(Error::invalid(arg, format!("mole fractions in [0, 1] (tray {} holds {})", i + 1, x[i])))
             }
         }
+    }
+
+    /// The inputs of a run step checked for feasibility, as `Column.check_operating_point` does at
+    /// the start: `L > 0`, `F > 0`, `D = V - L > 0`, `B = L + F - V > 0`, `zF` in [0, 1].
+    /// O(1), allocates only the message of a failure.
+    pub fn check_flows(u: &[f64], d: &[f64]) -> Option<Violation> {
+        let (l, v, f, zf) = (u[0], u[1], d[0], d[1]);
+        let bad = if !(l > 0.0) {
+            "the reflux L must be > 0"
+        } else if !(f > 0.0) {
+            "the feed flow F must be > 0"
+        } else if !(v > l) {
+            "the distillate D = V - L must be > 0 (V > L)"
+        } else if !(v < l + f) {
+            "the bottoms B = L + F - V must be > 0 (V < L + F)"
+        } else if !(0.0..=1.0).contains(&zf) {
+            "the feed composition zF must be in [0, 1]"
+        } else {
+            return None;
+        };
+        Some(Violation {
+            what: format!(
+                "infeasible column inputs (L = {}, V = {}, F = {}, zF = {}): {bad}",
+                num(l),
+                num(v),
+                num(f),
+                num(zf)
+            ),
+            cause: "the inputs u = (L, V) or d = (F, zF) left the column's operating range during the run; \
+                    keep L < V < L + F, F > 0 and zF in [0, 1] over the whole horizon"
+                .into(),
+        })
+    }
+
+    /// The first tray of `xs` (the trays `trays[k]`, or all trays in order when `trays` is empty)
+    /// outside [0, 1] by more than [`RANGE_TOL`] (or not finite), as a [`Violation`] whose cause
+    /// names the step `dt`: the inputs were feasible (checked before the step), so RK4 at this
+    /// step is the likely cause. O(n), allocates only on failure.
+    pub fn check_range(
+        &self,
+        xs: &[f64],
+        trays: &[usize],
+        u: &[f64],
+        d: &[f64],
+        dt: f64,
+    ) -> Option<Violation> {
+        let k = xs.iter().position(|v| !(*v >= -RANGE_TOL && *v <= 1.0 + RANGE_TOL))?;
+        let tray = if trays.is_empty() { k } else { trays[k] };
+        let what = format!(
+            "the column left its physical range: tray {} holds the mole fraction {}, outside [0, 1]",
+            tray + 1,
+            num(xs[k])
+        );
+        let rate = self.fastest_rate_bound(xs, trays, u, d);
+        let cause = match rate {
+            Some(r) if dt * r > RK4_REAL_LIMIT => format!(
+                "the inputs of the step were feasible, so the likely cause is the step: dt = {dt} is too large \
+                 for RK4 here (the column's fastest rate is at most {} /min by Gershgorin's bound on its \
+                 Jacobian, and RK4 is stable for dt <= {} on it); reduce dt",
+                num(r),
+                num(RK4_REAL_LIMIT / r)
+            ),
+            _ => format!(
+                "the inputs of the step were feasible, so the likely cause is the step: dt = {dt} too large for \
+                 RK4 at this point of the run (or inputs that change too fast); reduce dt"
+            ),
+        };
+        Some(Violation { what, cause })
+    }
+
+    /// Gershgorin's bound on the largest |eigenvalue| of `df/dx` at `xs` clipped to [0, 1], for the
+    /// full column (`trays` empty; `None` for a reduced one, whose aggregated holdups and algebraic
+    /// trays give other rates). Called only when a check fails (it allocates).
+    fn fastest_rate_bound(&self, xs: &[f64], trays: &[usize], u: &[f64], d: &[f64]) -> Option<f64> {
+        if !trays.is_empty() {
+            return None;
+        }
+        let n = self.n;
+        let x: Vec<f64> = xs.iter().map(|v| if v.is_finite() { v.clamp(0.0, 1.0) } else { 0.5 }).collect();
+        let mut prof = VleProfile::new(n);
+        self.vle_profile(&x, &mut prof).ok()?;
+        let mut jac = Tridiagonal { lower: vec![0.0; n], diag: vec![0.0; n], upper: vec![0.0; n] };
+        self.balance_jacobian(&prof, u, d, &mut jac);
+        let r = (0..n)
+            .map(|p| (jac.lower[p].abs() + jac.diag[p].abs() + jac.upper[p].abs()) / self.holdup[p])
+            .fold(0.0, f64::max);
+        r.is_finite().then_some(r)
     }
 
     /// Fills `prof` with `y(x_p)`, `dy/dx(x_p)` (bubble points warm-started from `prof`).
@@ -331,6 +418,21 @@ impl Model for ColumnModel {
     fn full_state(&self, xs: &[f64], x: &mut [f64]) {
         x.copy_from_slice(xs);
     }
+    #[inline]
+    fn check_inputs(&self, u: &[f64], d: &[f64]) -> Option<Violation> {
+        Column::check_flows(u, d)
+    }
+    #[inline]
+    fn check_integrated(
+        &mut self,
+        xs: &[f64],
+        u: &[f64],
+        d: &[f64],
+        dt: f64,
+        _scale: f64,
+    ) -> Option<Violation> {
+        self.col.check_range(xs, &[], u, d, dt)
+    }
 }
 
 #[cfg(test)]
@@ -354,6 +456,29 @@ mod tests {
         assert!(Column::new(5, 2, &[0.0], v.clone()).is_err());
         assert!(Column::new(5, 2, &[1.0, 1.0], v.clone()).is_err());
         assert!(Column::new(5, 2, &[f64::NAN], v).is_err());
+    }
+
+    #[test]
+    fn flows_and_ranges_are_checked_per_step() {
+        assert!(Column::check_flows(&[2.0, 2.5], &[1.0, 0.5]).is_none());
+        for (u, d, needle) in [
+            ([2.0, 2.5], [-0.1, 0.5], "F must be > 0"),
+            ([2.0, 2.5], [1.0, 1.5], "zF must be in [0, 1]"),
+            ([2.6, 2.5], [1.0, 0.5], "V > L"),
+            ([2.0, 3.5], [1.0, 0.5], "V < L + F"),
+            ([0.0, 0.5], [1.0, 0.5], "L must be > 0"),
+            ([f64::NAN, 2.5], [1.0, 0.5], "L must be > 0"),
+        ] {
+            let v = Column::check_flows(&u, &d).expect("infeasible");
+            assert!(v.what.contains(needle), "{}", v.what);
+        }
+        let c = col(5);
+        let (u, d) = ([2.0, 2.5], [1.0, 0.5]);
+        assert!(c.check_range(&[1.0, 0.5, 0.0, 1e-7 - 1e-7, 1.0 + 1e-9], &[], &u, &d, 0.1).is_none());
+        let v = c.check_range(&[0.9, 0.5, 1.2, 0.3, 0.1], &[], &u, &d, 10.0).unwrap();
+        assert!(v.what.contains("tray 3") && v.cause.contains("too large for RK4"), "{v:?}");
+        let v = c.check_range(&[0.9, f64::NAN], &[0, 4], &u, &d, 0.1).unwrap();
+        assert!(v.what.contains("tray 5"), "{v:?}");
     }
 
     #[test]

@@ -8,8 +8,8 @@
 
 use nalgebra::{DMatrix, DVector, DVectorView, DVectorViewMut, Dyn, LU};
 
-use crate::error::{Error, Result};
-use crate::model::Model;
+use crate::error::{num, Error, Result};
+use crate::model::{Model, Violation, GROWTH};
 use crate::scheduler::{blend, Scheduler, Source};
 
 #[derive(Debug, Clone, PartialEq)]
@@ -221,6 +221,8 @@ pub struct DescriptorModel {
     sched: Scheduler,
     work: DescriptorWork,
     wt: Vec<f64>,
+    /// The largest `|offset|` entry of the vertices: part of the run's scale (the growth bound).
+    offset_scale: f64,
 }
 
 impl DescriptorModel {
@@ -237,7 +239,8 @@ impl DescriptorModel {
         }
         sched.check_signals(plant.nu, 0)?;
         let work = plant.work();
-        Ok(DescriptorModel { plant, sched, work, wt: vec![0.0; j] })
+        let offset_scale = plant.kt.iter().flat_map(|k| k.iter()).fold(0.0, |m: f64, v| m.max(v.abs()));
+        Ok(DescriptorModel { plant, sched, work, wt: vec![0.0; j], offset_scale })
     }
     pub fn plant(&self) -> &DescriptorPlant {
         &self.plant
@@ -274,6 +277,41 @@ impl Model for DescriptorModel {
     }
     fn weights(&self) -> &[f64] {
         &self.wt
+    }
+    /// The state may not grow past [`GROWTH`] times the run's scale (and the plant's offsets): a
+    /// linear plant has no physical range, so this catches a blow-up long before it overflows.
+    #[inline]
+    fn check_integrated(
+        &mut self,
+        xs: &[f64],
+        u: &[f64],
+        d: &[f64],
+        _dt: f64,
+        scale: f64,
+    ) -> Option<Violation> {
+        let scale = scale.max(self.offset_scale);
+        let bound = GROWTH * scale;
+        let k = xs.iter().position(|v| !(v.abs() <= bound))?;
+        // the full state (algebraic part solved) names the state that grew; on failure only
+        let n = self.plant.n;
+        let mut dx = vec![0.0; xs.len()];
+        let mut x = vec![0.0; n];
+        let what = if self.derivative(xs, u, d, &mut dx).is_ok() {
+            self.full_state(xs, &mut x);
+            let i = (0..n).max_by(|&a, &b| x[a].abs().total_cmp(&x[b].abs())).unwrap_or(0);
+            format!(
+                "state x[{i}] = {} of the linear plant grew past {GROWTH:.0e} times the run's scale",
+                num(x[i])
+            )
+        } else {
+            format!("differential coordinate {k} = {} of the linear plant grew past {GROWTH:.0e} times the run's scale", num(xs[k]))
+        };
+        Some(Violation {
+            what: format!("{what} ({}: the largest of 1, |x0|, |u|, |d| and |offset|)", num(scale)),
+            cause: "likely causes: an unstable plant (or vertex), a dt too large for RK4 (see puio.rk4_max_step; \
+                    check_step=False skips that check), or inputs far out of scale"
+                .into(),
+        })
     }
 }
 

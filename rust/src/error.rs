@@ -14,6 +14,10 @@ pub enum Error {
     NonFinite { t: f64, step: usize, what: String },
     /// A progress callback asked to stop (e.g. the user pressed Ctrl-C) after `step` steps.
     Interrupted { step: usize },
+    /// A state left its physical range, grew past its bound, or the inputs of a step are
+    /// infeasible, during a run (caught before the run goes non-finite). `what` says which state
+    /// or input and its value, `cause` the likely cause and what to do.
+    OutOfRange { t: f64, step: usize, what: String, cause: String },
 }
 
 impl Error {
@@ -31,6 +35,9 @@ impl fmt::Display for Error {
                 write!(f, "non-finite {what} at t = {t} (step {step})")
             }
             Error::Interrupted { step } => write!(f, "interrupted after step {step}"),
+            Error::OutOfRange { t, step, what, cause } => {
+                write!(f, "{what} at t = {t} (step {step}); {cause}")
+            }
         }
     }
 }
@@ -54,4 +61,15 @@ pub fn check_len(arg: &str, v: &[f64], n: usize) -> Result<()> {
     } else {
         Err(Error::invalid(arg, format!("length {n}, got {}", v.len())))
     }
+}
+
+/// A number for a message: plain for moderate magnitudes (up to 6 decimals, trailing zeros
+/// trimmed), in scientific notation for huge or tiny ones.
+pub fn num(v: f64) -> String {
+    let a = v.abs();
+    if !v.is_finite() || (a != 0.0 && !(1e-4..1e6).contains(&a)) {
+        return if v.is_finite() { format!("{v:.3e}") } else { format!("{v}") };
+    }
+    let s = format!("{v:.6}");
+    s.trim_end_matches('0').trim_end_matches('.').to_string()
 }

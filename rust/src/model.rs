@@ -11,6 +11,27 @@
 
 use crate::error::Result;
 
+/// How far past its bound a state may grow in a run of a model without physical bounds (a linear
+/// plant): `GROWTH` times the run's scale (the largest of 1, `|x0|`, `|u|`, `|d|` and the model's
+/// own constants), then the run stops with [`crate::Error::OutOfRange`].
+pub const GROWTH: f64 = 1e6;
+
+/// How far outside [0, 1] a mole fraction may step before the run stops: well above round-off
+/// and RK4's truncation error at a stable step, far below anything physical.
+pub const RANGE_TOL: f64 = 1e-6;
+
+/// The real-axis stability limit of classical RK4: stable for `dt |lambda| <= 2.785` on a real
+/// eigenvalue `lambda < 0` (`puio.rk4_max_step([-1.0])`).
+pub const RK4_REAL_LIMIT: f64 = 2.785;
+
+/// What a per-step check found: which state or input, with its value (`what`), and the likely
+/// cause with what to do (`cause`). Built only when a check fails.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Violation {
+    pub what: String,
+    pub cause: String,
+}
+
 /// A model that RK4 can integrate, with its algebraic part (if any) solved at every call.
 pub trait Model {
     /// Length of the integrated state `xs`.
@@ -38,6 +59,24 @@ pub trait Model {
     /// The scheduling weights of the last [`Model::derivative`] call (`n_weights` values).
     fn weights(&self) -> &[f64] {
         &[]
+    }
+    /// Checks the inputs of a step before it is taken (a column's flows must stay feasible).
+    /// Called once per step: O(1), no allocation unless it fails.
+    fn check_inputs(&self, _u: &[f64], _d: &[f64]) -> Option<Violation> {
+        None
+    }
+    /// Checks the integrated state `xs` after a step of length `dt` taken with inputs `u`, `d`:
+    /// a physical range (a column's mole fractions) or growth past [`GROWTH`] times `scale`
+    /// (a linear plant). O(n) per step, no allocation unless it fails.
+    fn check_integrated(
+        &mut self,
+        _xs: &[f64],
+        _u: &[f64],
+        _d: &[f64],
+        _dt: f64,
+        _scale: f64,
+    ) -> Option<Violation> {
+        None
     }
 }
 

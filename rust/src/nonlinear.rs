@@ -17,7 +17,8 @@ use nalgebra::{DMatrix, DVector, DVectorView, DVectorViewMut};
 use nalgebra_sparse::CsrMatrix;
 
 use crate::column::{Column, VleProfile};
-use crate::error::{check_finite, Error, Result};
+use crate::error::{check_finite, num, Error, Result};
+use crate::model::Violation;
 use crate::observer::{Observer, ObserverShape};
 use crate::output::Output;
 use crate::scheduler::{blend, BlendKey, Scheduler};
@@ -262,6 +263,49 @@ impl<B: Balances> Observer for NonlinearObserver<B> {
         let n = self.n;
         self.estimate_into(&s[..n], u, y);
         (self.xhat.as_slice(), &self.wt)
+    }
+
+    /// The estimate before clipping, `z + M y`, may not leave its bounds by more than their width,
+    /// nor `dhat` its range by more than the range's width (at least 1): clipping would otherwise
+    /// hide an observer that diverges. Non-finite values are refused too.
+    fn check_state(&mut self, s: &[f64], y: &[f64], _scale: f64) -> Option<Violation> {
+        let n = self.n;
+        let (lo, hi) = self.model.state_bounds();
+        let w = hi - lo;
+        self.xhat.copy_from_slice(&s[..n]);
+        self.m.apply(1.0, self.xhat.as_mut_slice(), 1.0, y);
+        if let Some(i) = self.xhat.iter().position(|v| !(*v >= lo - w && *v <= hi + w)) {
+            return Some(Violation {
+                what: format!(
+                    "the nonlinear observer diverged: its estimate of tray {} before clipping is {}, far \
+                     outside [{lo}, {hi}]",
+                    i + 1,
+                    num(self.xhat[i])
+                ),
+                cause:
+                    "likely causes: a dt too large for RK4 on the observer, inputs or measurements outside \
+                        the region it was designed for, or a start far from the plant; reduce dt or redesign \
+                        over a region that covers the run"
+                        .into(),
+            });
+        }
+        let dhat = &s[n..];
+        for (i, ((d, a), b)) in dhat.iter().zip(&self.d_lo).zip(&self.d_hi).enumerate() {
+            let w = (b - a).max(1.0);
+            if !(*d >= a - w && *d <= b + w) {
+                return Some(Violation {
+                    what: format!(
+                        "the nonlinear observer diverged: its unknown-input estimate dhat[{i}] = {} is far \
+                         outside its range [{a}, {b}]",
+                        num(*d)
+                    ),
+                    cause: "likely causes: a dt too large for RK4 on the observer, or measurements outside the \
+                            region it was designed for; reduce dt or redesign over a region that covers the run"
+                        .into(),
+                });
+            }
+        }
+        None
     }
 }
 

@@ -15,7 +15,8 @@
 
 use nalgebra::{DMatrix, DVector, DVectorView, DVectorViewMut};
 
-use crate::error::{Error, Result};
+use crate::error::{num, Error, Result};
+use crate::model::{Violation, GROWTH};
 use crate::scheduler::{blend, BlendKey, Scheduler};
 
 /// What the closed loop needs of an observer with state `s = [z; dhat]`.
@@ -32,6 +33,27 @@ pub trait Observer {
     fn derivative(&mut self, s: &[f64], u: &[f64], y: &[f64], ds: &mut [f64]) -> Result<()>;
     /// The state estimate and the scheduling weights at `s`, `u`, `y` (for recording).
     fn estimate(&mut self, s: &[f64], u: &[f64], y: &[f64]) -> (&[f64], &[f64]);
+    /// Checks the observer state `s = [z; dhat]` after a step, `y` the last measurement: by
+    /// default finite and within [`GROWTH`] times the run's `scale` (an observer that diverges is
+    /// stopped long before it overflows). O(n) per step, allocates only on failure.
+    fn check_state(&mut self, s: &[f64], _y: &[f64], scale: f64) -> Option<Violation> {
+        let bound = GROWTH * scale;
+        let i = s.iter().position(|v| !(v.abs() <= bound))?;
+        let n = self.shape().n;
+        let name = if i < n { format!("z[{i}]") } else { format!("dhat[{}]", i - n) };
+        Some(Violation {
+            what: format!(
+                "the observer state {name} = {} grew past {GROWTH:.0e} times the run's scale ({}: the \
+                 largest of 1, |x0|, |u|, |d|, |y| and the observer start)",
+                num(s[i]),
+                num(scale)
+            ),
+            cause:
+                "likely causes: an observer that is not stable on this plant or data, a dt too large for RK4 \
+                    (see puio.rk4_max_step), or measurements far out of scale"
+                    .into(),
+        })
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]

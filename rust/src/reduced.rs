@@ -5,7 +5,7 @@
 
 use crate::column::{Column, Tridiagonal, VleProfile};
 use crate::error::{Error, Result};
-use crate::model::Model;
+use crate::model::{Model, Violation};
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReducedColumn {
@@ -185,6 +185,21 @@ impl Model for ReducedModel {
     }
     fn full_state(&self, _xs: &[f64], x: &mut [f64]) {
         x.copy_from_slice(&self.work.x);
+    }
+    #[inline]
+    fn check_inputs(&self, u: &[f64], d: &[f64]) -> Option<Violation> {
+        Column::check_flows(u, d)
+    }
+    #[inline]
+    fn check_integrated(
+        &mut self,
+        xs: &[f64],
+        u: &[f64],
+        d: &[f64],
+        dt: f64,
+        _scale: f64,
+    ) -> Option<Violation> {
+        self.red.col.check_range(xs, &self.red.dyn_idx, u, d, dt)
     }
 }
 

@@ -17,6 +17,11 @@ pub trait Ode {
     fn begin_step(&mut self, _t: f64, _step: usize, _x: &[f64]) -> Result<()> {
         Ok(())
     }
+    /// Called after each step with the new state (at `t` = the step's end, `step` = steps done),
+    /// before the finiteness check: a system checks its physical range here (default: nothing).
+    fn end_step(&mut self, _t: f64, _step: usize, _x: &[f64]) -> Result<()> {
+        Ok(())
+    }
     /// Length of one recorded sample (default: the state itself).
     fn record_dim(&self) -> usize {
         self.dim()
@@ -133,6 +138,7 @@ pub fn integrate_observed<S: Ode + ?Sized, F: FnMut(usize) -> Result<()>>(
         let t = t0 + s as f64 * dt;
         sys.begin_step(t, s, x)?;
         rk.step(sys, t, s, dt, x)?;
+        sys.end_step(t + dt, s + 1, x)?;
         if let Some(i) = x.iter().position(|v| !v.is_finite()) {
             return Err(Error::NonFinite { t: t + dt, step: s + 1, what: format!("state (component {i})") });
         }
@@ -171,6 +177,10 @@ impl Signal {
     }
     pub fn width(&self) -> usize {
         self.width
+    }
+    /// The largest magnitude of its values (0 for an empty signal).
+    pub fn max_abs(&self) -> f64 {
+        self.data.iter().fold(0.0, |m: f64, v| m.max(v.abs()))
     }
     /// The value held during step `step` (the last row past the end).
     #[inline]

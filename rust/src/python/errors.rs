@@ -19,7 +19,9 @@ impl From<Error> for PyErr {
         match e {
             Error::Invalid { .. } => ArgumentError::new_err(msg),
             Error::NoConvergence { .. } => ConvergenceError::new_err(msg),
-            Error::NonFinite { .. } | Error::Interrupted { .. } => SimulationError::new_err(msg),
+            Error::NonFinite { .. } | Error::Interrupted { .. } | Error::OutOfRange { .. } => {
+                SimulationError::new_err(msg)
+            }
         }
     }
 }
