@@ -266,8 +266,9 @@ def test_dt_too_large_is_refused_before_running(paper, cv_column_observer):
     # The 5-tray column with holdup 0.5 has an eigenvalue near -12: RK4 needs dt < ~0.23.
     with pytest.raises(puio.SimulationError, match="plant"):
         puio.simulate(col, t_end=10.0, dt=0.5, u=u, d=[1.0, 0.5])
-    # forced anyway, the state blows up and the error names time and step
-    with pytest.raises(puio.SimulationError, match=r"non-finite .* at t = .* \(step \d+\)"):
+    # forced anyway, the observer's state grows and the run stops long before it overflows, naming
+    # the state, the time and the step
+    with pytest.raises(puio.SimulationError, match=r"z\[\d\] = .* grew past 1e6 times .* at t = .* \(step \d+\)"):
         puio.simulate(sys, obs, t_end=500.0, dt=0.5, u=[0.0, 0.0], d=[0.0, 0.0], xhat0=XHAT0, check_step=False)
 
 

@@ -100,11 +100,9 @@ def lower_plant(
         x = col.steady_state(u0, d0) if x0 is None else col._x(x0, "x0")
         if isinstance(plant, ReducedColumn):
             x = plant.solve_algebraic(x, u0, d0)
-            jac = plant.balance_jacobian(x, u0, d0)
-            zeros = np.zeros((col.trays, 1))
-            eigs = DescriptorSystem(plant.E, jac, zeros, zeros, np.eye(col.trays)).finite_poles()
+            eigs = plant._step_eigenvalues(x, u0, d0)
         else:
-            eigs = np.linalg.eigvals(col.jacobian(x, u0, d0))
+            eigs = col._step_eigenvalues(x, u0, d0)
         C = observer.C if observer is not None else np.eye(col.trays)
         if C.shape[1] != col.trays:
             raise DimensionError(f"the observer has {C.shape[1]} states, the column {col.trays} trays")

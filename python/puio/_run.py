@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
+from ._memory import check_fits
 from ._progress import step_progress
 from ._signals import SignalLike, record_every_arg, sample, step_grid
 from ._validate import as_array, integer
@@ -63,6 +64,7 @@ def noise_samples(noise: Any, p: int, n_steps: int, seed: Any) -> tuple[Array | 
         raise DimensionError(f"`noise` must be one standard deviation >= 0 or {p} of them (one per output)")
     if (n_steps + 1) * p * 8 > 2**33:
         raise DimensionError(f"`noise` for {n_steps} steps would need more than 8 GiB; simulate shorter horizons")
+    check_fits(f"`noise` for {n_steps} steps of {p} outputs", 16.0 * (n_steps + 1) * p, "simulate shorter horizons")
     if seed is None:
         seed = int(np.random.default_rng().integers(0, 2**63 - 1))
     seed = integer("seed", seed, minimum=0)
@@ -111,6 +113,7 @@ def run(
     """Runs the compiled ``plant`` (and the compiled ``observer`` with ``shape = (n, l)``, its
     states and unknown inputs) on the grid ``g`` from the full state ``x0``; measures ``y = C x``."""
     starts = (_optional("z0", z0), _optional("xhat0", xhat0), _optional("dhat0", dhat0))
+    _check_record(g, x0.size + C.shape[0] + sum(shape))
     rec, timing = _call_core(
         g,
         progress,
@@ -119,6 +122,18 @@ def run(
         ),
     )
     return _result(rec, g, x0.size, C.shape[0], *shape, t=None, info=dict(info or {}, **timing))
+
+
+def _check_record(g: Grid, width: int) -> None:
+    """Refuses a run whose record (``n_records`` rows of at least ``width`` values, plus the inputs
+    at the records) would not fit in memory, before the compiled loop allocates it."""
+    n_rec = g.n_steps // g.every + 1
+    row = width + 1 + g.u.shape[1] + g.d.shape[1]  # + at least one weight, + u and d at the records
+    check_fits(
+        f"the record of a run of {g.n_steps} steps ({n_rec} samples of about {row} values)",
+        8.0 * n_rec * row,
+        "record less often (`record_every`) or run a shorter horizon",
+    )
 
 
 def _call_core(g: Grid, progress: Progress, call: Callable[[int, Any], Array]) -> tuple[Array, dict]:
@@ -145,6 +160,7 @@ def run_recorded(
 ) -> SimulationResult:
     """Runs the compiled ``observer`` alone on recorded ``y`` (and ``g.u``), held per step."""
     starts = (_optional("z0", z0), _optional("xhat0", xhat0), _optional("dhat0", dhat0))
+    _check_record(g, y.shape[1] + sum(shape))
     rec, timing = _call_core(
         g,
         progress,

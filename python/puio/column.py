@@ -13,10 +13,13 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core, _run
+from ._memory import check_fits
 from ._signals import SignalLike
+from ._stability import check_step as _check_dt
 from ._validate import as_array, integer
 from .errors import ArgumentError, ConvergenceError, DimensionError, ModelError
 from .reduction import ReducedColumn
@@ -99,6 +102,14 @@ class Column:
     def _x(self, x: ArrayLike, name: str = "x") -> NDArray[np.float64]:
         return _bounded(name, as_array(name, x, shape=(self.trays,)), 1e6, "mole fractions (states)")
 
+    def _x0(self, x0: ArrayLike) -> NDArray[np.float64]:
+        """A start of a run: mole fractions in [0, 1]."""
+        x = self._x(x0, "x0")
+        if np.any((x < 0) | (x > 1)):
+            i = int(np.argmax((x < 0) | (x > 1)))
+            raise ArgumentError(f"`x0` must hold mole fractions in [0, 1]; tray {i + 1} holds {x[i]}")
+        return x
+
     @staticmethod
     def _u(u: ArrayLike) -> NDArray[np.float64]:
         return _bounded("u", as_array("u", u, shape=(2,)), MAX_FLOW, "flows (kmol/min)")
@@ -159,6 +170,7 @@ class Column:
         u: SignalLike,
         d: SignalLike,
         record_every: int = 1,
+        check_step: bool = True,
         progress: bool | Callable[[int], Any] = False,
     ) -> SimulationResult:
         """Integrates the column by fixed-step RK4 in the compiled core (GIL released), through the
@@ -176,6 +188,9 @@ class Column:
             ``n_steps + 1``) rows. Held constant over each step.
         record_every : int
             Record every k-th step (the initial state is always recorded).
+        check_step : bool
+            Refuse a ``dt`` at which RK4 is unstable for the column's eigenvalues at the start
+            (as :func:`puio.simulate` does).
         progress : bool or callable
             As in :func:`puio.simulate`.
 
@@ -185,6 +200,15 @@ class Column:
             ``t`` of shape ``(n_steps // record_every + 1,)`` and ``x`` of shape ``(len(t), N)``;
             ``y`` has no columns, ``xhat`` and ``dhat`` are None.
 
+        Raises
+        ------
+        ModelError
+            If the first inputs are infeasible (see :meth:`check_operating_point`).
+        SimulationError
+            ``dt`` too large for RK4 at the start; or, during the run, inputs that become
+            infeasible, or a tray leaving [0, 1] by more than 1e-3 (with the time, step, tray and
+            likely cause).
+
         Examples
         --------
         >>> col = Column(5, 3, 0.5, ConstantVolatility(1.5))
@@ -193,7 +217,10 @@ class Column:
         ([0.0, 0.5, 1.0], (3, 5))
         """
         g = _run.grid(t_end, dt, u, d, widths=(2, 2), record_every=record_every)
-        x = self._x(x0, "x0")
+        x = self._x0(x0)
+        ua, da = self.check_operating_point(g.u[0], g.d[0])
+        if check_step:
+            _check_dt(g.dt, self._step_eigenvalues(np.clip(x, 0, 1), ua, da), "column (eigenvalues at the start)")
         C = np.zeros((0, self.trays))
         return _run.run(self._core, g, x, C=C, progress=progress, info=dict(plant="Column", observer=None))
 
@@ -239,6 +266,12 @@ class Column:
         u, d : array_like, shape (2,)
             ``(L, V)`` and ``(F, zF)``, as in :meth:`rhs`.
 
+        Raises
+        ------
+        ArgumentError
+            If the dense matrix would not fit in the available memory (checked before
+            allocating; e.g. 100000 trays need 80 GB).
+
         Examples
         --------
         >>> col = Column(5, 3, 0.5, ConstantVolatility(1.5))
@@ -246,7 +279,8 @@ class Column:
         >>> bool(np.all(np.triu(J, 2) == 0) and np.all(np.tril(J, -2) == 0))
         True
         """
-        return self.balance_jacobians(x, u, d)[0] / self.holdup[:, None]
+        bands, _, _ = self._core.balance_jacobians(self._x(x), self._u(u), self._d(d))
+        return self._dense(bands / self.holdup, "`Column.jacobian`")
 
     def balance_jacobians(self, x: ArrayLike, u: ArrayLike, d: ArrayLike):
         """``(dg/dx, dg/du, dg/dd)`` of the tray balances ``g = M x'``: shapes (N, N), (N, 2), (N, 2).
@@ -257,8 +291,47 @@ class Column:
             Liquid light-component fractions, condenser first.
         u, d : array_like, shape (2,)
             ``(L, V)`` and ``(F, zF)``, as in :meth:`rhs`.
+
+        Raises
+        ------
+        ArgumentError
+            If the dense ``dg/dx`` would not fit in the available memory (checked before allocating).
         """
-        return self._core.balance_jacobians(self._x(x), self._u(u), self._d(d))
+        bands, du, dd = self._core.balance_jacobians(self._x(x), self._u(u), self._d(d))
+        return self._dense(bands, "`Column.balance_jacobians`"), du, dd
+
+    def _dense(self, bands: NDArray[np.float64], what: str) -> NDArray[np.float64]:
+        """The dense ``N x N`` tridiagonal matrix of ``bands`` (rows lower, diag, upper), once it is
+        known to fit in memory."""
+        n = self.trays
+        check_fits(
+            f"{what} of {n} trays (a dense {n} x {n} matrix)",
+            8.0 * n * n,
+            "use fewer trays (the compiled simulation itself needs only O(N) memory)",
+        )
+        J = np.zeros((n, n))
+        i = np.arange(n)
+        J[i, i] = bands[1]
+        J[i[1:], i[:-1]] = bands[0, 1:]
+        J[i[:-1], i[1:]] = bands[2, :-1]
+        return J
+
+    def _step_eigenvalues(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> NDArray[np.float64]:
+        """The extreme eigenvalues of ``df/dx`` at ``(x, u, d)`` for the RK4 step check, in O(N)
+        memory: the Jacobian is tridiagonal with off-diagonal products >= 0 (Theorem 1), so it is
+        similar to a symmetric tridiagonal matrix (``e_p = sqrt(upper_p lower_{p+1})``)."""
+        bands, _, _ = self._core.balance_jacobians(self._x(x), self._u(u), self._d(d))
+        f = bands / self.holdup
+        prod = f[2, :-1] * f[0, 1:]
+        if np.any(prod < 0):  # not symmetrisable: the dense eigenvalues (memory checked)
+            return np.linalg.eigvals(self._dense(f, "the RK4 step check"))
+        if self.trays == 1:
+            return f[1].copy()
+        lo, hi = (
+            sla.eigvalsh_tridiagonal(f[1], np.sqrt(prod), select="i", select_range=(k, k))[0]
+            for k in (0, self.trays - 1)
+        )
+        return np.array([lo, hi])
 
     def steady_state(
         self, u: ArrayLike, d: ArrayLike, *, x0: ArrayLike | None = None, tol: float = 1e-12, max_iter: int = 500
@@ -289,6 +362,8 @@ class Column:
             If the operating point is infeasible.
         ConvergenceError
             If the residual does not reach ``tol`` in ``max_iter`` iterations.
+        ArgumentError
+            If its dense Newton matrices would not fit in the available memory (checked first).
 
         Examples
         --------
@@ -298,6 +373,12 @@ class Column:
         (0.99, 0.01)
         """
         ua, da = self.check_operating_point(u, d)
+        n = self.trays
+        check_fits(
+            f"`Column.steady_state` of {n} trays (its Newton iteration on dense {n} x {n} matrices)",
+            4 * 8.0 * n * n,
+            "use fewer trays",
+        )
         x = np.full(self.trays, da[1]) if x0 is None else np.clip(self._x(x0, "x0"), 0, 1)
         try:
             return self._continuation(x, ua, da, tol, max_iter)

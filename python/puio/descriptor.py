@@ -37,6 +37,28 @@ def numerical_rank(M: ArrayLike, rtol: float | None = None) -> tuple[int, NDArra
     return int(np.sum(s > tol)), s
 
 
+def _balanced_pencil(E: Array, A: Array) -> tuple[Array, Array]:
+    """``(D1 E D2, D1 A D2)`` with diagonal ``D1``, ``D2`` of powers of 2 chosen so that the largest
+    entry of ``|E| + |A|`` in each row and column is about 1 (rows, then columns, repeated until
+    nothing changes). Exact in floating point; zero rows and columns are left alone."""
+    M = np.abs(E) + np.abs(A)
+    lr, lc = np.zeros(M.shape[0]), np.zeros(M.shape[1])
+    with np.errstate(divide="ignore"):
+        for _ in range(8):
+            S = M * np.exp2(lr[:, None] + lc[None, :])
+            rmax = S.max(axis=1) if S.size else np.zeros(0)
+            dr = np.where(rmax > 0, -np.round(np.log2(np.where(rmax > 0, rmax, 1.0))), 0.0)
+            lr += dr
+            S = M * np.exp2(lr[:, None] + lc[None, :])
+            cmax = S.max(axis=0) if S.size else np.zeros(0)
+            dc = np.where(cmax > 0, -np.round(np.log2(np.where(cmax > 0, cmax, 1.0))), 0.0)
+            lc += dc
+            if not dr.any() and not dc.any():
+                break
+    D = np.exp2(lr)[:, None] * np.exp2(lc)[None, :]
+    return E * D, A * D
+
+
 @dataclass(frozen=True)
 class Check:
     """The outcome of one structural test: ``bool(check)`` says whether it passed.
@@ -316,34 +338,45 @@ class DescriptorSystem:
         """Regularity, ``det(sE - A)`` not identically zero (paper's Definition 2).
 
         Tested as full rank of ``sE - A`` at random complex ``s`` (a singular pencil is rank
-        deficient for every ``s``).
+        deficient for every ``s``), after balancing: rows and columns of the pencil are scaled by
+        powers of 2 (which changes neither regularity nor any digit) so that the largest entry of
+        each is about 1, and ``|s|`` is taken at the ratio of the balanced norms of ``A`` and ``E``.
+        Entries of very different magnitudes (1e16 next to 1) are then judged by the relative
+        tolerance of the rank test, not lost in it.
 
         Examples
         --------
         >>> sys = DescriptorSystem([[0, 0], [0, 0]], [[1, 0], [0, 0]], [[0], [0]], [[0], [0]], [[1, 1]])
         >>> sys.check_regular().passed
         False
+        >>> DescriptorSystem([[1, 0], [0, 1e16]], [[-1, 0], [0, -1]], [[0], [0]], [[0], [0]], [[1, 1]]).is_regular()
+        True
         """
         self._square()
         n = self.n_states
+        E, A = _balanced_pencil(self.E, self.A)
         rng = np.random.default_rng(0)
         worst = n
         smin = np.inf
-        scale = max(1.0, float(np.linalg.norm(self.A, 2)), float(np.linalg.norm(self.E, 2)))
+        ne, na = float(np.linalg.norm(E, 2)), float(np.linalg.norm(A, 2))
+        scale = na / ne if ne > 0 and na > 0 else 1.0
         for _ in range(3):
             re, im = (float(v) for v in rng.normal(size=2))
             s = complex(re, im) * scale
-            r, sv = numerical_rank(s * self.E - self.A)
+            r, sv = numerical_rank(s * E - A)
             worst = min(worst, r) if r < n else worst
             if r == n:
                 return Check(
-                    "regular", True, f"rank(sE - A) = {n} at s = {s:.3g}; smallest singular value {sv[-1]:.3g}"
+                    "regular",
+                    True,
+                    f"rank(sE - A) = {n} at s = {s:.3g} (balanced pencil); smallest singular value {sv[-1]:.3g} "
+                    f"of {sv[0]:.3g}",
                 )
             smin = min(smin, sv[-1])
         return Check(
             "regular",
             False,
-            f"sE - A has rank {worst} < n = {n} at random s (smallest singular value {smin:.3g}): "
+            f"sE - A has rank {worst} < n = {n} at random s (balanced pencil; smallest singular value {smin:.3g}): "
             "det(sE - A) = 0 for every s",
         )
 

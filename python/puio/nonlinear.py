@@ -42,6 +42,7 @@ import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core, io
+from ._memory import check_fits
 from ._validate import as_array, integer, positive
 from .column import Column
 from .errors import ArgumentError, ConvergenceError, DesignError
@@ -122,6 +123,13 @@ class Region:
 
     def operating_points(self) -> list[tuple[Array, Array]]:
         """``(u, d)`` on the ``grid``-point tensor grid of the box."""
+        count = self.grid**4
+        # each point a tuple of two small arrays (about 300 bytes), then a steady state and a Jacobian
+        check_fits(
+            f"a Region grid of {self.grid} points per axis ({count} operating points)",
+            300.0 * count,
+            "use a smaller `grid`",
+        )
         axes = [np.linspace(lo, hi, self.grid) for lo, hi in (*np.asarray(self.u), *np.asarray(self.d))]
         return [(np.array(p[:2]), np.array(p[2:])) for p in itertools.product(*axes)]
 

@@ -11,7 +11,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _core, _run
 from ._deprecated import warn_renamed
+from ._memory import check_fits
 from ._signals import SignalLike
+from ._stability import check_step as _check_dt
 from ._validate import as_array, integer
 from .descriptor import DescriptorSystem
 from .errors import ArgumentError, ModelError
@@ -88,6 +90,7 @@ class ReducedColumn:
         self.column = column
         self.dynamic_trays = sorted(dyn)
         self._dyn0 = [p - 1 for p in self.dynamic_trays]
+        check_fits(f"a ReducedColumn of {n} trays (its dense {n} x {n} E)", 8.0 * n * n, "use fewer trays")
         self.E = np.diag(aggregate_holdups(column.holdup, self._dyn0))
         self.E.setflags(write=False)
         self._core = _core.ReducedColumn(column._core, np.diag(self.E).copy())
@@ -154,6 +157,13 @@ class ReducedColumn:
         """
         return self.column.balance_jacobians(x, u, d)[0]
 
+    def _step_eigenvalues(self, x: Array, u: Array, d: Array) -> NDArray[Any]:
+        """The finite poles of the linearisation at the full state ``x`` (algebraic trays solved),
+        for the RK4 step check."""
+        zeros = np.zeros((self.trays, 1))
+        jac = self.balance_jacobian(x, u, d)
+        return DescriptorSystem(self.E, jac, zeros, zeros, np.eye(self.trays)).finite_poles()
+
     def jacobian(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> Array:
         """Deprecated name of :meth:`balance_jacobian` (it is ``dg/dx``, not ``df/dx``).
 
@@ -198,6 +208,7 @@ class ReducedColumn:
         u: SignalLike,
         d: SignalLike,
         record_every: int = 1,
+        check_step: bool = True,
         progress: bool | Callable[[int], Any] = False,
     ) -> SimulationResult:
         """RK4 of the dynamic trays, the algebraic trays solved at every stage, through the same
@@ -213,6 +224,9 @@ class ReducedColumn:
             As in :meth:`puio.Column.integrate`.
         record_every : int
             Record every k-th step (the initial state is always recorded).
+        check_step : bool
+            Refuse a ``dt`` at which RK4 is unstable for the model's finite poles at the start
+            (as :func:`puio.simulate` does).
         progress : bool or callable
             As in :func:`puio.simulate`.
 
@@ -220,9 +234,20 @@ class ReducedColumn:
         -------
         SimulationResult
             With ``x`` the full tray states (algebraic trays solved).
+
+        Raises
+        ------
+        ModelError
+            If the first inputs are infeasible (see :meth:`puio.Column.check_operating_point`).
+        SimulationError
+            As :meth:`puio.Column.integrate`.
         """
         g = _run.grid(t_end, dt, u, d, widths=(2, 2), record_every=record_every)
-        x = self.column._x(x0, "x0")
+        x = self.column._x0(x0)
+        ua, da = self.column.check_operating_point(g.u[0], g.d[0])
+        if check_step:
+            xs = self.solve_algebraic(np.clip(x, 0, 1), ua, da)
+            _check_dt(g.dt, self._step_eigenvalues(xs, ua, da), "reduced column (finite poles at the start)")
         C = np.zeros((0, self.trays))
         return _run.run(self._core, g, x, C=C, progress=progress, info=dict(plant="ReducedColumn", observer=None))
 
@@ -295,6 +320,12 @@ class ReducedColumn:
         for a, b in points:
             if not a < b < a + da[0]:
                 raise ModelError(f"grid point (L, V) = ({a}, {b}) is infeasible: need L < V < L + F = {a + da[0]}")
+        n = self.trays
+        check_fits(
+            f"`polytope` over {len(points)} grid points of {n} trays ({len(points)} dense {n} x {n} matrices, twice)",
+            16.0 * len(points) * n * n,
+            "use fewer grid points or trays",
+        )
         vs = [self.linearize((a, b), da, measured=measured) for a, b in points]
         sched = MultilinearScheduler(np.array(points), signals=[("u", 0), ("u", 1)])
         poly = PolytopicSystem.from_vertices(vs, scheduler=sched)

@@ -224,7 +224,8 @@ def estimate(
     observer : PIObserver
         A designed observer (:func:`design_observer`).
     t : array_like, shape (T,)
-        Equally spaced sample times (min), increasing.
+        Equally spaced sample times (min), increasing: every step within 1e-6 of the mean step
+        (relative to the step, so an offset such as 1e14 cannot hide a zero-length step).
     u : array_like, shape (T, k) or (k,)
         Known inputs at the sample times (or a constant).
     y : array_like, shape (T, p)
@@ -266,11 +267,7 @@ def estimate(
         raise DimensionError(f"`t` must hold at least 2 sample times, got {ts.size}")
     if np.abs(ts).max() > 1e15:
         raise ArgumentError(f"`t` must be times in minutes below 1e15, got {np.abs(ts).max():.3g}")
-    steps = np.diff(ts)
-    dt = positive("t (its spacing)", steps[0])
-    if np.any(np.abs(steps - dt) > 1e-9 * max(1.0, abs(ts[-1]))):
-        i = int(np.argmax(np.abs(steps - dt) > 1e-9 * max(1.0, abs(ts[-1]))))
-        raise ArgumentError(f"`t` must be equally spaced; the step from t[{i}] to t[{i + 1}] is {steps[i]}, not {dt}")
+    dt = _spacing(ts)
     n = ts.size - 1
     ya = np.asarray(y, dtype=float)
     if ya.shape != (ts.size, observer.n_outputs):
@@ -308,6 +305,41 @@ def estimate(
     )
     res.info["run_time"] = time.perf_counter() - t_start
     return res
+
+
+#: Largest relative deviation of one sample step from the mean step of equally spaced times.
+SPACING_RTOL = 1e-6
+
+
+def _spacing(ts: Array) -> float:
+    """The step of the equally spaced, increasing times ``ts``. Every step must be positive and
+    equal to the mean step within :data:`SPACING_RTOL` of it (plus the rounding of the times
+    themselves): a tolerance relative to the step, not to ``|t|``, so times offset by 1e14 cannot
+    hide zero-length steps. Times so large that their rounding is not small against the step
+    are refused."""
+    steps = np.diff(ts)
+    mean = (ts[-1] - ts[0]) / steps.size
+    rounding = 2 * np.finfo(float).eps * float(np.abs(ts).max())
+    if mean > 0 and rounding > 1e-3 * mean:
+        raise ArgumentError(
+            f"`t`: times up to {np.abs(ts).max():.6g} cannot resolve their step {mean:.6g} (float rounding "
+            f"{rounding:.3g}); subtract the start time, e.g. t - t[0]"
+        )
+    if not np.all(steps > 0):
+        i = int(np.argmax(~(steps > 0)))
+        raise ArgumentError(
+            f"`t` must be increasing; the step from t[{i}] = {float(ts[i])!r} to t[{i + 1}] = {float(ts[i + 1])!r} "
+            f"is {float(steps[i])!r}"
+        )
+    dt = positive("t (its spacing)", mean)
+    bad = np.abs(steps - dt) > SPACING_RTOL * dt + rounding
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ArgumentError(
+            f"`t` must be equally spaced; the step from t[{i}] to t[{i + 1}] is {float(steps[i])!r}, not {dt!r} "
+            f"(within {SPACING_RTOL:g} of it)"
+        )
+    return float(steps[0])  # the first step (as recorded by simulate), within the tolerance of the mean
 
 
 def _hold_gaps(y: Array, t: Array) -> Array:

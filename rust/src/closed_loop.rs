@@ -276,13 +276,13 @@ impl<P: Model, O: Observer> Ode for ClosedLoop<P, O> {
     }
 
     #[inline]
-    fn rhs(&mut self, _t: f64, step: usize, s: &[f64], ds: &mut [f64]) -> Result<()> {
+    fn rhs(&mut self, t: f64, step: usize, s: &[f64], ds: &mut [f64]) -> Result<()> {
         let np = self.np;
         let (dplant, dobs) = ds.split_at_mut(np);
         // y is needed at every stage by a continuous-time observer, and at the first stage of a
         // step (the step-start state) by a sampled-data one, which holds it over the step
         let with_y = self.obs.is_some() && (!self.held || self.take_held);
-        self.measure(step, s, Some(dplant), with_y)?;
+        self.measure(step, s, Some(dplant), with_y).map_err(|e| during_step(e, t, step))?;
         if self.take_held {
             self.y_held.copy_from_slice(&self.y);
             self.take_held = false;
@@ -316,6 +316,22 @@ impl<P: Model, O: Observer> Ode for ClosedLoop<P, O> {
             None => rest.copy_from_slice(self.plant.weights()),
         }
         Ok(())
+    }
+}
+
+/// A solve of the plant that failed inside an RK4 stage, with the time and step it happened at and
+/// the likely cause (a stage that left the physical range, or inputs out of range).
+fn during_step(e: Error, t: f64, step: usize) -> Error {
+    match e {
+        Error::NoConvergence { what, detail } => Error::NoConvergence {
+            what,
+            detail: format!(
+                "{detail}, in an RK4 stage at t = {} (step {step}); likely causes: a dt too large for RK4 (the stage \
+                 left the physical range) or inputs out of range",
+                crate::error::num(t)
+            ),
+        },
+        e => e,
     }
 }
 

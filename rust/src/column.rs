@@ -189,16 +189,17 @@ impl Column {
             num(xs[k])
         );
         let rate = self.fastest_rate_bound(xs, trays, u, d);
+        let dts = num(dt);
         let cause = match rate {
             Some(r) if dt * r > RK4_REAL_LIMIT => format!(
-                "the inputs of the step were feasible, so the likely cause is the step: dt = {dt} is too large \
+                "the inputs of the step were feasible, so the likely cause is the step: dt = {dts} is too large \
                  for RK4 here (the column's fastest rate is at most {} /min by Gershgorin's bound on its \
                  Jacobian, and RK4 is stable for dt <= {} on it); reduce dt",
                 num(r),
                 num(RK4_REAL_LIMIT / r)
             ),
             _ => format!(
-                "the inputs of the step were feasible, so the likely cause is the step: dt = {dt} too large for \
+                "the inputs of the step were feasible, so the likely cause is the step: dt = {dts} too large for \
                  RK4 at this point of the run (or inputs that change too fast); reduce dt"
             ),
         };
@@ -474,7 +475,7 @@ mod tests {
         }
         let c = col(5);
         let (u, d) = ([2.0, 2.5], [1.0, 0.5]);
-        assert!(c.check_range(&[1.0, 0.5, 0.0, 1e-7 - 1e-7, 1.0 + 1e-9], &[], &u, &d, 0.1).is_none());
+        assert!(c.check_range(&[1.0, 0.5, 0.0, -1e-4, 1.0 + 1e-4], &[], &u, &d, 0.1).is_none());
         let v = c.check_range(&[0.9, 0.5, 1.2, 0.3, 0.1], &[], &u, &d, 10.0).unwrap();
         assert!(v.what.contains("tray 3") && v.cause.contains("too large for RK4"), "{v:?}");
         let v = c.check_range(&[0.9, f64::NAN], &[0, 4], &u, &d, 0.1).unwrap();

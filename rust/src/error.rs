@@ -36,7 +36,7 @@ impl fmt::Display for Error {
             }
             Error::Interrupted { step } => write!(f, "interrupted after step {step}"),
             Error::OutOfRange { t, step, what, cause } => {
-                write!(f, "{what} at t = {t} (step {step}); {cause}")
+                write!(f, "{what} at t = {} (step {step}); {cause}", num(*t))
             }
         }
     }

@@ -16,9 +16,12 @@ use crate::error::Result;
 /// own constants), then the run stops with [`crate::Error::OutOfRange`].
 pub const GROWTH: f64 = 1e6;
 
-/// How far outside [0, 1] a mole fraction may step before the run stops: well above round-off
-/// and RK4's truncation error at a stable step, far below anything physical.
-pub const RANGE_TOL: f64 = 1e-6;
+/// How far outside [0, 1] a mole fraction may step before the run stops. Not round-off: a stable
+/// run started on the boundary can overshoot it by RK4's truncation error (-3e-5 on the 5-tray
+/// ethanol-water column started at x = 0 with dt at 90 % of the RK4 limit, the VLE clipping the
+/// stages), so the tolerance leaves 30 times that; an unstable step grows past it within a few
+/// steps, long before the values are meaningless.
+pub const RANGE_TOL: f64 = 1e-3;
 
 /// The real-axis stability limit of classical RK4: stable for `dt |lambda| <= 2.785` on a real
 /// eigenvalue `lambda < 0` (`puio.rk4_max_step([-1.0])`).

@@ -151,7 +151,10 @@ impl PyColumn {
         })
     }
 
-    /// Jacobians of the balances `(dg/dx (n x n), dg/du (n x 2), dg/dd (n x 2))`.
+    /// Jacobians of the balances: `dg/dx` as its three bands `(3, n)` (rows `lower`, `diag`,
+    /// `upper`: `lower[p] = dg_p/dx_{p-1}`, `upper[p] = dg_p/dx_{p+1}`, unused ends 0), `dg/du`
+    /// `(n, 2)` and `dg/dd` `(n, 2)`. The dense `n x n` matrix is Python's to build, after it has
+    /// checked that it fits in memory.
     #[allow(clippy::type_complexity)]
     fn balance_jacobians<'py>(
         &self,
@@ -165,18 +168,15 @@ impl PyColumn {
             let n = self.inner.trays();
             let mut jac = Tridiagonal { lower: vec![0.0; n], diag: vec![0.0; n], upper: vec![0.0; n] };
             self.inner.balance_jacobian(&prof, &u, &d, &mut jac);
-            let dense = jac.dense();
             let (mut du, mut dd) = (vec![0.0; 2 * n], vec![0.0; 2 * n]);
             self.inner.balance_input_jacobian(&x, &prof.y, &d, &mut du, &mut dd);
-            for part in [dense.as_slice(), &du, &dd] {
+            let Tridiagonal { mut lower, diag, upper } = jac;
+            lower.extend_from_slice(&diag);
+            lower.extend_from_slice(&upper);
+            for part in [&lower, &du, &dd] {
                 finite_result("x, u, d (Jacobian)", part)?;
             }
-            // nalgebra is column-major: its storage is the transpose's row-major layout
-            Ok((
-                array2(py, dense.transpose().as_slice().to_vec(), n, n)?,
-                array2(py, du, n, 2)?,
-                array2(py, dd, n, 2)?,
-            ))
+            Ok((array2(py, lower, 3, n)?, array2(py, du, n, 2)?, array2(py, dd, n, 2)?))
         })
     }
 
