@@ -316,7 +316,7 @@ class Column:
         J[i[:-1], i[1:]] = bands[2, :-1]
         return J
 
-    def _step_eigenvalues(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> NDArray[np.float64]:
+    def _step_eigenvalues(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> NDArray[Any]:
         """The extreme eigenvalues of ``df/dx`` at ``(x, u, d)`` for the RK4 step check, in O(N)
         memory: the Jacobian is tridiagonal with off-diagonal products >= 0 (Theorem 1), so it is
         similar to a symmetric tridiagonal matrix (``e_p = sqrt(upper_p lower_{p+1})``)."""
@@ -324,7 +324,7 @@ class Column:
         f = bands / self.holdup
         prod = f[2, :-1] * f[0, 1:]
         if np.any(prod < 0):  # not symmetrisable: the dense eigenvalues (memory checked)
-            return np.linalg.eigvals(self._dense(f, "the RK4 step check"))
+            return np.asarray(np.linalg.eigvals(self._dense(f, "the RK4 step check")), dtype=np.complex128)
         if self.trays == 1:
             return f[1].copy()
         lo, hi = (

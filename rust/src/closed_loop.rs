@@ -377,6 +377,42 @@ mod tests {
     }
 
     #[test]
+    fn a_linear_plant_that_grows_past_its_bound_stops_the_run_where_the_analytic_solution_does() {
+        // x' = x from x0 = 1: the bound 1e6 * max(1, |x0|, |u|) is passed at t = ln(1e6) = 13.8
+        let s = PlantShape { n: 1, r: 1, nu: 1, l: 0, j: 1 };
+        let plant = DescriptorPlant::new(s, &[1.0], &[1.0], &[], &[0.0], &[1.0], &[1.0]).unwrap();
+        let plant = DescriptorModel::new(plant, Scheduler::single()).unwrap();
+        let (u, d) = (Signal::constant(&[0.0]), Signal::constant(&[0.0; 0]));
+        let mut lp = ClosedLoop::<_, PolytopicObserver>::new(plant, None, &[1.0], u, d, None, false).unwrap();
+        let mut x = lp.initial_state(&[1.0], None).unwrap();
+        let mut out = vec![0.0; lp.record_dim() * 3];
+        let err = integrate(&mut lp, &mut x, 0.0, 0.01, 3000, 1500, &mut out).unwrap_err();
+        let Error::OutOfRange { t, step, what, .. } = err else { panic!("{err:?}") };
+        assert_eq!(step, (1e6f64.ln() / 0.01).ceil() as usize, "{t} {what}");
+        assert!(what.contains("x[0]"), "{what}");
+    }
+
+    #[test]
+    fn an_observer_that_diverges_is_stopped() {
+        // the observer z' = +2 z (unstable) on the stable plant: z passes 1e6 at t = ln(1e6) / 2
+        let s = PlantShape { n: 1, r: 1, nu: 1, l: 0, j: 1 };
+        let plant = DescriptorPlant::new(s, &[-1.0], &[1.0], &[], &[0.0], &[1.0], &[1.0]).unwrap();
+        let plant = DescriptorModel::new(plant, Scheduler::single()).unwrap();
+        let os = ObserverShape { n: 1, nu: 1, p: 1, l: 0, j: 1 };
+        let pi = PiObserver::new(os, &[2.0], &[0.0], &[0.0], &[], &[0.0], &[], &[1.0], &[0.0]).unwrap();
+        let obs = PolytopicObserver::new(pi, Scheduler::single()).unwrap();
+        let (u, d) = (Signal::constant(&[0.0]), Signal::constant(&[0.0; 0]));
+        let mut lp = ClosedLoop::new(plant, Some(obs), &[1.0], u, d, None, false).unwrap();
+        let z = ObserverStart::Z { z: vec![1.0], dhat: vec![] };
+        let mut x = lp.initial_state(&[0.5], Some(&z)).unwrap();
+        let mut out = vec![0.0; lp.record_dim() * 2];
+        let err = integrate(&mut lp, &mut x, 0.0, 0.01, 2000, 2000, &mut out).unwrap_err();
+        let Error::OutOfRange { step, what, .. } = err else { panic!("{err:?}") };
+        assert_eq!(step, (1e6f64.ln() / 2.0 / 0.01).ceil() as usize, "{what}");
+        assert!(what.contains("observer state z[0]"), "{what}");
+    }
+
+    #[test]
     fn mismatched_parts_are_refused() {
         let s = PlantShape { n: 1, r: 1, nu: 1, l: 0, j: 1 };
         let plant = DescriptorPlant::new(s, &[-1.0], &[1.0], &[], &[0.0], &[1.0], &[1.0]).unwrap();

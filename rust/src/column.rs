@@ -142,13 +142,15 @@ impl Column {
     /// O(1), allocates only the message of a failure.
     pub fn check_flows(u: &[f64], d: &[f64]) -> Option<Violation> {
         let (l, v, f, zf) = (u[0], u[1], d[0], d[1]);
-        let bad = if !(l > 0.0) {
+        // `a > b` that is false for NaN, as a comparison clippy accepts
+        let gt = |a: f64, b: f64| a.partial_cmp(&b) == Some(std::cmp::Ordering::Greater);
+        let bad = if !gt(l, 0.0) {
             "the reflux L must be > 0"
-        } else if !(f > 0.0) {
+        } else if !gt(f, 0.0) {
             "the feed flow F must be > 0"
-        } else if !(v > l) {
+        } else if !gt(v, l) {
             "the distillate D = V - L must be > 0 (V > L)"
-        } else if !(v < l + f) {
+        } else if !gt(l + f, v) {
             "the bottoms B = L + F - V must be > 0 (V < L + F)"
         } else if !(0.0..=1.0).contains(&zf) {
             "the feed composition zF must be in [0, 1]"
@@ -181,7 +183,7 @@ impl Column {
         d: &[f64],
         dt: f64,
     ) -> Option<Violation> {
-        let k = xs.iter().position(|v| !(*v >= -RANGE_TOL && *v <= 1.0 + RANGE_TOL))?;
+        let k = xs.iter().position(|v| !(-RANGE_TOL..=1.0 + RANGE_TOL).contains(v))?;
         let tray = if trays.is_empty() { k } else { trays[k] };
         let what = format!(
             "the column left its physical range: tray {} holds the mole fraction {}, outside [0, 1]",

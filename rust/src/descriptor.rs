@@ -291,7 +291,7 @@ impl Model for DescriptorModel {
     ) -> Option<Violation> {
         let scale = scale.max(self.offset_scale);
         let bound = GROWTH * scale;
-        let k = xs.iter().position(|v| !(v.abs() <= bound))?;
+        let k = xs.iter().position(|v| !v.is_finite() || v.abs() > bound)?;
         // the full state (algebraic part solved) names the state that grew; on failure only
         let n = self.plant.n;
         let mut dx = vec![0.0; xs.len()];

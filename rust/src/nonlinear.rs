@@ -274,7 +274,7 @@ impl<B: Balances> Observer for NonlinearObserver<B> {
         let w = hi - lo;
         self.xhat.copy_from_slice(&s[..n]);
         self.m.apply(1.0, self.xhat.as_mut_slice(), 1.0, y);
-        if let Some(i) = self.xhat.iter().position(|v| !(*v >= lo - w && *v <= hi + w)) {
+        if let Some(i) = self.xhat.iter().position(|v| !(lo - w..=hi + w).contains(v)) {
             return Some(Violation {
                 what: format!(
                     "the nonlinear observer diverged: its estimate of tray {} before clipping is {}, far \
@@ -292,7 +292,7 @@ impl<B: Balances> Observer for NonlinearObserver<B> {
         let dhat = &s[n..];
         for (i, ((d, a), b)) in dhat.iter().zip(&self.d_lo).zip(&self.d_hi).enumerate() {
             let w = (b - a).max(1.0);
-            if !(*d >= a - w && *d <= b + w) {
+            if !(a - w..=b + w).contains(d) {
                 return Some(Violation {
                     what: format!(
                         "the nonlinear observer diverged: its unknown-input estimate dhat[{i}] = {} is far \

@@ -38,7 +38,7 @@ pub trait Observer {
     /// stopped long before it overflows). O(n) per step, allocates only on failure.
     fn check_state(&mut self, s: &[f64], _y: &[f64], scale: f64) -> Option<Violation> {
         let bound = GROWTH * scale;
-        let i = s.iter().position(|v| !(v.abs() <= bound))?;
+        let i = s.iter().position(|v| !v.is_finite() || v.abs() > bound)?;
         let n = self.shape().n;
         let name = if i < n { format!("z[{i}]") } else { format!("dhat[{}]", i - n) };
         Some(Violation {
