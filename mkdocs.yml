@@ -18,6 +18,7 @@ nav:
       - Estimating a nonlinear column: nonlinear-observer.md
       - Running on recorded data: recorded-data.md
       - Scaling and batches: scaling.md
+      - What stops a run: checks.md
   - API reference:
       - api/index.md
       - Column models: api/column.md

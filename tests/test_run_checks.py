@@ -37,6 +37,15 @@ def x0(col):
     return col.steady_state(U0, D0)
 
 
+def _log(outcome: str) -> None:
+    """With ``PUIO_ROBUSTNESS_LOG=path``, appends the outcome of a property case (for the counts of the
+    issue's closing note), as ``tests/test_robustness.py`` does."""
+    log = os.environ.get("PUIO_ROBUSTNESS_LOG")
+    if log:
+        with open(log, "a") as fh:
+            fh.write(f"{os.environ.get('PYTEST_CURRENT_TEST', '?').split(' ')[0]}\t{outcome}\n")
+
+
 def _run_error(fn) -> str:
     with pytest.raises(puio.SimulationError) as info:
         fn()
@@ -197,7 +206,9 @@ def test_nonlinear_observer_never_returns_nan(nonlinear, L, V, F, zF, y, dt, che
         except puio.PuioError as exc:
             outcomes.append(type(exc).__name__)
             assert str(exc)
+            _log(type(exc).__name__)
             continue
+        _log("valid")
         assert np.all(np.isfinite(res.xhat)) and np.all(np.isfinite(res.dhat))
         assert np.all((res.xhat >= 0) & (res.xhat <= 1))
         lo, hi = nl.d_bounds[:, 0], nl.d_bounds[:, 1]
@@ -220,8 +231,10 @@ def test_nonlinear_observer_refuses_a_state_out_of_range(nonlinear, bad, where, 
     kw = {which: x}
     if which == "xhat0":
         kw["dhat0"] = [1.0, 0.5]
-    with pytest.raises(puio.PuioError):
+    with pytest.raises(puio.PuioError) as info:
         puio.simulate(col, nl, t_end=0.1, dt=0.01, u=[1.17, 1.69], d=[1.0, 0.5], **kw)
+    assert which in str(info.value)
+    _log(type(info.value).__name__)
 
 
 # --- the time grid of recorded data ------------------------------------------------------------------

@@ -52,11 +52,24 @@ def _check_start(obs: PIObserver | NonlinearObserver, z0: Any, xhat0: Any, dhat0
     if z0 is not None and xhat0 is not None:
         raise ArgumentError("give the observer start as `z0` or as `xhat0`, not both")
     n, l_ = obs.n_states, obs.n_unknown_inputs
-    return (
+    z, xh, dh = (
         None if z0 is None else as_array("z0", z0, shape=(n,)),
         None if xhat0 is None else as_array("xhat0", xhat0, shape=(n,)),
         None if dhat0 is None else as_array("dhat0", dhat0, shape=(l_,)),
     )
+    if isinstance(obs, NonlinearObserver):
+        # its estimate is clipped to [0, 1] and dhat held in its range: a start outside them would be
+        # clipped silently, so it is refused
+        if xh is not None and np.any((xh < 0) | (xh > 1)):
+            i = int(np.argmax((xh < 0) | (xh > 1)))
+            raise ArgumentError(f"`xhat0` must hold mole fractions in [0, 1]; tray {i + 1} holds {xh[i]}")
+        lo, hi = obs.d_bounds[:, 0], obs.d_bounds[:, 1]
+        if dh is not None and np.any((dh < lo) | (dh > hi)):
+            i = int(np.argmax((dh < lo) | (dh > hi)))
+            raise ArgumentError(
+                f"`dhat0` must lie in the observer's range `d_bounds` ([{lo[i]}, {hi[i]}] for entry {i}), got {dh[i]}"
+            )
+    return z, xh, dh
 
 
 def simulate(
@@ -115,7 +128,7 @@ def simulate(
         sampled-data observer; exactly what :func:`estimate` does on recorded data).
     check_step : bool
         Refuse a ``dt`` at which RK4 is unstable for the plant (eigenvalues at the start) or the
-        observer (vertex error matrices).
+        observer (vertex error matrices). The checks during the run stay on either way.
     progress : bool or callable
         ``True``: a tqdm progress bar (when tqdm is installed); a callable is called with the number
         of steps done, about 200 times over the run (raise from it to stop the run). Either way a
@@ -131,10 +144,13 @@ def simulate(
         Bad arguments: ``dt <= 0``, wrong lengths of sampled inputs, plant/observer mismatch,
         ``x0`` outside [0, 1] for a column.
     SimulationError
-        ``dt`` too large for RK4 (before running), or the state became non-finite (with the time
-        and step where it happened).
+        ``dt`` too large for RK4 (before running); or, during the run (with the time, the step,
+        the tray or state and the likely cause): a column's inputs that become infeasible, a
+        column tray leaving [0, 1] by more than 1e-3, a linear plant's state or an observer's state
+        growing past 1e6 times the run's scale, the nonlinear observer's estimate far outside its
+        bounds, or any state non-finite (see the user guide, "What stops a run").
     ModelError
-        A descriptor plant of index > 1 or with a non-square E.
+        A descriptor plant of index > 1 or with a non-square E; a column's first inputs infeasible.
 
     Examples
     --------
@@ -249,6 +265,15 @@ def estimate(
     SimulationResult
         With ``x = d = None``; ``xhat``, ``dhat``, ``weights`` and the data ``y``, ``u`` (with
         ``missing="hold"``, ``y`` holds the filled data the observer saw).
+
+    Raises
+    ------
+    ArgumentError
+        Times that are not increasing and equally spaced (within 1e-6 of the mean step), times too
+        large to resolve their step, non-finite data.
+    SimulationError
+        ``dt`` too large for RK4 on the observer (before running), or an observer state that
+        diverges during the run (as in :func:`simulate`).
 
     Examples
     --------

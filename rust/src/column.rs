@@ -16,6 +16,10 @@ use crate::error::{check_finite, check_len, num, Error, Result};
 use crate::model::{Model, Violation, RANGE_TOL, RK4_REAL_LIMIT};
 use crate::vle::Vle;
 
+/// Largest change (K) of a bubble point predicted from the last one by its slope; beyond it the
+/// last bubble point itself warm-starts the iteration.
+const MAX_PREDICTION: f64 = 20.0;
+
 /// Column geometry and thermodynamics. Construct with [`Column::new`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Column {
@@ -236,7 +240,13 @@ impl Column {
             y.iter_mut().zip(dydx.iter_mut()).zip(temperature.iter_mut()).zip(x_prev.iter_mut()).zip(dtdx);
         for (xp, ((((y, k), t), xo), dt)) in x.iter().zip(rows).take(self.n) {
             let xp = xp.clamp(0.0, 1.0);
-            let guess = if dt.is_finite() { *t + *dt * (xp - *xo) } else { *t };
+            // the prediction only for a small move: after a jump (an estimate clipped from 0 to 1)
+            // the slope at the old point can send the guess thousands of kelvin away, where the
+            // warm-started iteration creeps (seen as a bubble point not converging at x = 1)
+            let guess = match *t + *dt * (xp - *xo) {
+                g if dt.is_finite() && (g - *t).abs() <= MAX_PREDICTION => g,
+                _ => *t,
+            };
             let pt = self.vle.eval(xp, guess)?;
             *y = pt.y;
             *k = pt.dydx;
@@ -482,6 +492,21 @@ mod tests {
         assert!(v.what.contains("tray 3") && v.cause.contains("too large for RK4"), "{v:?}");
         let v = c.check_range(&[0.9, f64::NAN], &[0, 4], &u, &d, 0.1).unwrap();
         assert!(v.what.contains("tray 5"), "{v:?}");
+    }
+
+    #[test]
+    fn warm_started_bubble_points_survive_any_jump_of_the_state() {
+        // a clipped estimate can jump from anywhere in [0, 1] to anywhere: the warm start must not
+        // send the bubble-point iteration astray (it once failed at x = 1 from T = 2637 K)
+        let c = Column::new(3, 1, &[1.0], Vle::ethanol_water()).unwrap();
+        let grid: Vec<f64> = (0..=40).map(|i| i as f64 / 40.0).chain([1e-9, 1.0 - 1e-9]).collect();
+        for &a in &grid {
+            for &b in &grid {
+                let mut prof = VleProfile::new(3);
+                c.vle_profile(&[a, a, a], &mut prof).unwrap();
+                c.vle_profile(&[b, a, 1.0 - b], &mut prof).unwrap_or_else(|e| panic!("{a} -> {b}: {e}"));
+            }
+        }
     }
 
     #[test]
