@@ -187,7 +187,12 @@ impl Column {
         d: &[f64],
         dt: f64,
     ) -> Option<Violation> {
-        let k = xs.iter().position(|v| !(-RANGE_TOL..=1.0 + RANGE_TOL).contains(v))?;
+        let range = -RANGE_TOL..=1.0 + RANGE_TOL;
+        // branch-free over all trays (vectorises); the position only when one is out
+        if xs.iter().fold(true, |ok, v| ok & range.contains(v)) {
+            return None;
+        }
+        let k = xs.iter().position(|v| !range.contains(v))?;
         let tray = if trays.is_empty() { k } else { trays[k] };
         let what = format!(
             "the column left its physical range: tray {} holds the mole fraction {}, outside [0, 1]",

@@ -291,6 +291,9 @@ impl Model for DescriptorModel {
     ) -> Option<Violation> {
         let scale = scale.max(self.offset_scale);
         let bound = GROWTH * scale;
+        if xs.iter().fold(true, |ok, v| ok & (v.abs() <= bound)) {
+            return None;
+        }
         let k = xs.iter().position(|v| !v.is_finite() || v.abs() > bound)?;
         // the full state (algebraic part solved) names the state that grew; on failure only
         let n = self.plant.n;

@@ -38,6 +38,9 @@ pub trait Observer {
     /// stopped long before it overflows). O(n) per step, allocates only on failure.
     fn check_state(&mut self, s: &[f64], _y: &[f64], scale: f64) -> Option<Violation> {
         let bound = GROWTH * scale;
+        if s.iter().fold(true, |ok, v| ok & (v.abs() <= bound)) {
+            return None;
+        }
         let i = s.iter().position(|v| !v.is_finite() || v.abs() > bound)?;
         let n = self.shape().n;
         let name = if i < n { format!("z[{i}]") } else { format!("dhat[{}]", i - n) };
