@@ -136,4 +136,44 @@ proptest! {
         ).unwrap();
         prop_assert!(PolytopicObserver::new(obs, Scheduler::new(vec![vec![0.0, 1.0]], vec![0, 1], vec![(Source::U, 0)], vec![0.0]).unwrap()).is_err());
     }
+
+    /// The in-run checks: a column run with inputs that may become infeasible and steps that may be
+    /// too large for RK4 either records states inside [0, 1] (within the tolerance) or stops with
+    /// a run error; it never records a value outside the range.
+    #[test]
+    fn column_runs_stay_in_range_or_stop(
+        l0 in 0.5f64..3.0, v0 in 0.5f64..4.0, f0 in -0.5f64..2.0, zf0 in -0.2f64..1.2,
+        slope in -0.3f64..0.3, dt in prop_oneof![Just(0.01), Just(0.1), Just(0.5), Just(2.0)],
+        reduced in any::<bool>(),
+    ) {
+        let col = Column::new(5, 2, &[0.5], Vle::ConstantVolatility { alpha: 2.0 }).unwrap();
+        let steps = 40;
+        let (mut u, mut d) = (Vec::new(), Vec::new());
+        for k in 0..=steps {
+            let t = k as f64 * dt;
+            u.extend_from_slice(&[l0 + slope * t, v0]);
+            d.extend_from_slice(&[f0, zf0 - slope * t]);
+        }
+        let (u, d) = (Signal::new("u", u, 2).unwrap(), Signal::new("d", d, 2).unwrap());
+        fn run<P: Model>(plant: P, u: Signal, d: Signal, dt: f64, steps: usize) -> Result<Vec<f64>, puio::Error> {
+            let mut lp = ClosedLoop::<P, PolytopicObserver>::new(plant, None, &[], u, d, None, false)?;
+            let mut s = lp.initial_state(&[0.9, 0.7, 0.5, 0.3, 0.1], None)?;
+            let mut out = vec![0.0; lp.record_dim() * n_records(steps, 1)];
+            integrate(&mut lp, &mut s, 0.0, dt, steps, 1, &mut out)?;
+            Ok(out)
+        }
+        let r = if reduced {
+            let red = ReducedColumn::new(col, &[1.0, 0.0, 1.0, 0.0, 1.0]).unwrap();
+            run(ReducedModel::new(red), u, d, dt, steps)
+        } else {
+            run(ColumnModel::new(col), u, d, dt, steps)
+        };
+        match r {
+            Ok(out) => prop_assert!(out.iter().all(|v| (-1e-3..=1.0 + 1e-3).contains(v)), "{out:?}"),
+            Err(e) => prop_assert!(
+                matches!(e, puio::Error::OutOfRange { .. } | puio::Error::NoConvergence { .. } | puio::Error::NonFinite { .. }),
+                "{e:?}"
+            ),
+        }
+    }
 }
