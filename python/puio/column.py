@@ -333,8 +333,6 @@ class Column:
         prod = f[2, :-1] * f[0, 1:]
         if np.any(prod < 0):  # not symmetrisable: the dense eigenvalues (memory checked)
             return np.asarray(np.linalg.eigvals(self._dense(f, "the RK4 step check")), dtype=np.complex128)
-        if self.trays == 1:
-            return f[1].copy()
         lo, hi = (
             sla.eigvalsh_tridiagonal(f[1], np.sqrt(prod), select="i", select_range=(k, k))[0]
             for k in (0, self.trays - 1)
