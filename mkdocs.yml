@@ -19,6 +19,7 @@ nav:
       - Four temperature sensors: sensors.md
       - Running on recorded data: recorded-data.md
       - Scaling and batches: scaling.md
+      - What stops a run: checks.md
   - API reference:
       - api/index.md
       - Column models: api/column.md

@@ -78,11 +78,24 @@ def _check_start(obs: PIObserver | NonlinearObserver, z0: Any, xhat0: Any, dhat0
         raise ArgumentError("give the observer start as `z0` or as `xhat0`, not both")
     n, l_ = obs.n_states, obs.n_unknown_inputs
     nz = obs.n_observer_states if isinstance(obs, NonlinearObserver) else n
-    return (
+    z, xh, dh = (
         None if z0 is None else as_array("z0", z0, shape=(nz,)),
         None if xhat0 is None else as_array("xhat0", xhat0, shape=(n,)),
         None if dhat0 is None else as_array("dhat0", dhat0, shape=(l_,)),
     )
+    if isinstance(obs, NonlinearObserver):
+        # its estimate is clipped to [0, 1] and dhat held in its range: a start outside them would be
+        # clipped silently, so it is refused
+        if xh is not None and np.any((xh < 0) | (xh > 1)):
+            i = int(np.argmax((xh < 0) | (xh > 1)))
+            raise ArgumentError(f"`xhat0` must hold mole fractions in [0, 1]; tray {i + 1} holds {xh[i]}")
+        lo, hi = obs.d_bounds[:, 0], obs.d_bounds[:, 1]
+        if dh is not None and np.any((dh < lo) | (dh > hi)):
+            i = int(np.argmax((dh < lo) | (dh > hi)))
+            raise ArgumentError(
+                f"`dhat0` must lie in the observer's range `d_bounds` ([{lo[i]}, {hi[i]}] for entry {i}), got {dh[i]}"
+            )
+    return z, xh, dh
 
 
 def simulate(
@@ -145,7 +158,7 @@ def simulate(
         sampled-data observer; exactly what :func:`estimate` does on recorded data).
     check_step : bool
         Refuse a ``dt`` at which RK4 is unstable for the plant (eigenvalues at the start) or the
-        observer (vertex error matrices).
+        observer (vertex error matrices). The checks during the run stay on either way.
     progress : bool or callable
         ``True``: a tqdm progress bar (when tqdm is installed); a callable is called with the number
         of steps done, about 200 times over the run (raise from it to stop the run). Either way a
@@ -161,10 +174,13 @@ def simulate(
         Bad arguments: ``dt <= 0``, wrong lengths of sampled inputs, plant/observer mismatch,
         ``x0`` outside [0, 1] for a column.
     SimulationError
-        ``dt`` too large for RK4 (before running), or the state became non-finite (with the time
-        and step where it happened).
+        ``dt`` too large for RK4 (before running); or, during the run (with the time, the step,
+        the tray or state and the likely cause): a column's inputs that become infeasible, a
+        column tray leaving [0, 1] by more than 1e-3, a linear plant's state or an observer's state
+        growing past 1e6 times the run's scale, the nonlinear observer's estimate far outside its
+        bounds, or any state non-finite (see the user guide, "What stops a run").
     ModelError
-        A descriptor plant of index > 1 or with a non-square E.
+        A descriptor plant of index > 1 or with a non-square E; a column's first inputs infeasible.
 
     Examples
     --------
@@ -259,7 +275,8 @@ def estimate(
     observer : PIObserver
         A designed observer (:func:`design_observer`).
     t : array_like, shape (T,)
-        Equally spaced sample times (min), increasing.
+        Equally spaced sample times (min), increasing: every step within 1e-6 of the mean step
+        (relative to the step, so an offset such as 1e14 cannot hide a zero-length step).
     u : array_like, shape (T, k) or (k,)
         Known inputs at the sample times (or a constant).
     y : array_like, shape (T, p)
@@ -289,6 +306,15 @@ def estimate(
         With ``x = d = None``; ``xhat``, ``dhat``, ``weights`` and the data ``y``, ``u`` (with
         ``missing="hold"``, ``y`` holds the filled data the observer saw).
 
+    Raises
+    ------
+    ArgumentError
+        Times that are not increasing and equally spaced (within 1e-6 of the mean step), times too
+        large to resolve their step, non-finite data.
+    SimulationError
+        ``dt`` too large for RK4 on the observer (before running), or an observer state that
+        diverges during the run (as in :func:`simulate`).
+
     Examples
     --------
     >>> import numpy as np, puio
@@ -306,11 +332,7 @@ def estimate(
         raise DimensionError(f"`t` must hold at least 2 sample times, got {ts.size}")
     if np.abs(ts).max() > 1e15:
         raise ArgumentError(f"`t` must be times in minutes below 1e15, got {np.abs(ts).max():.3g}")
-    steps = np.diff(ts)
-    dt = positive("t (its spacing)", steps[0])
-    if np.any(np.abs(steps - dt) > 1e-9 * max(1.0, abs(ts[-1]))):
-        i = int(np.argmax(np.abs(steps - dt) > 1e-9 * max(1.0, abs(ts[-1]))))
-        raise ArgumentError(f"`t` must be equally spaced; the step from t[{i}] to t[{i + 1}] is {steps[i]}, not {dt}")
+    dt = _spacing(ts)
     n = ts.size - 1
     ya = as_array("y", y, allow_empty=True, finite=False)  # NaN marks a missing sample
     if ya.shape != (ts.size, observer.n_outputs):
@@ -362,6 +384,41 @@ def estimate(
     res.info["run_time"] = time.perf_counter() - t_start
     res.info["substeps"] = k
     return res
+
+
+#: Largest relative deviation of one sample step from the mean step of equally spaced times.
+SPACING_RTOL = 1e-6
+
+
+def _spacing(ts: Array) -> float:
+    """The step of the equally spaced, increasing times ``ts``. Every step must be positive and
+    equal to the mean step within :data:`SPACING_RTOL` of it (plus the rounding of the times
+    themselves): a tolerance relative to the step, not to ``|t|``, so times offset by 1e14 cannot
+    hide zero-length steps. Times so large that their rounding is not small against the step
+    are refused."""
+    steps = np.diff(ts)
+    mean = (ts[-1] - ts[0]) / steps.size
+    rounding = 2 * np.finfo(float).eps * float(np.abs(ts).max())
+    if mean > 0 and rounding > 1e-3 * mean:
+        raise ArgumentError(
+            f"`t`: times up to {np.abs(ts).max():.6g} cannot resolve their step {mean:.6g} (float rounding "
+            f"{rounding:.3g}); subtract the start time, e.g. t - t[0]"
+        )
+    if not np.all(steps > 0):
+        i = int(np.argmax(~(steps > 0)))
+        raise ArgumentError(
+            f"`t` must be increasing; the step from t[{i}] = {float(ts[i])!r} to t[{i + 1}] = {float(ts[i + 1])!r} "
+            f"is {float(steps[i])!r}"
+        )
+    dt = positive("t (its spacing)", mean)
+    bad = np.abs(steps - dt) > SPACING_RTOL * dt + rounding
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ArgumentError(
+            f"`t` must be equally spaced; the step from t[{i}] to t[{i + 1}] is {float(steps[i])!r}, not {dt!r} "
+            f"(within {SPACING_RTOL:g} of it)"
+        )
+    return float(steps[0])  # the first step (as recorded by simulate), within the tolerance of the mean
 
 
 def _hold_gaps(y: Array, t: Array) -> Array:

@@ -10,7 +10,7 @@
 //! The loop is generic over the plant and the observer: every call below is static.
 
 use crate::error::{check_finite, check_len, Error, Result};
-use crate::model::{Model, NoPlant};
+use crate::model::{Model, NoPlant, Violation};
 use crate::observer::Observer;
 use crate::output::Output;
 use crate::rk4::{Ode, Signal};
@@ -49,6 +49,12 @@ pub struct ClosedLoop<P: Model, O: Observer> {
     /// the held measurement, so holding costs no extra plant evaluation.
     take_held: bool,
     dx: Vec<f64>,
+    /// The run's scale (the largest of 1, `|x0|`, `|u|`, `|d|`, `|y|` of recorded data and the
+    /// observer start), set by [`ClosedLoop::initial_state`]: states without a physical range may
+    /// not grow past [`crate::model::GROWTH`] times it.
+    scale: f64,
+    /// Start time of the step in progress (the step length is known at its end).
+    t_begin: f64,
 }
 
 impl<P: Model, O: Observer> ClosedLoop<P, O> {
@@ -144,6 +150,8 @@ impl<P: Model, O: Observer> ClosedLoop<P, O> {
             y_held: vec![0.0; p],
             take_held: false,
             dx: vec![0.0; np],
+            scale: 1.0,
+            t_begin: 0.0,
         })
     }
 
@@ -152,6 +160,12 @@ impl<P: Model, O: Observer> ClosedLoop<P, O> {
     /// as `xhat` is turned into `z` with the first measurement, exactly as the loop measures it.
     pub fn initial_state(&mut self, x0: &[f64], start: Option<&ObserverStart>) -> Result<Vec<f64>> {
         self.plant.check_state(x0)?;
+        let recorded = match &self.meas {
+            Measurements::Recorded(y) => y.max_abs(),
+            Measurements::Plant(_) => 0.0,
+        };
+        let inputs = self.u.max_abs().max(self.d.max_abs()).max(recorded);
+        self.scale = x0.iter().fold(inputs.max(1.0), |m, v| m.max(v.abs()));
         let mut s = vec![0.0; self.np];
         self.plant.integrated_state(x0, &mut s);
         let Some(sh) = self.obs.as_ref().map(|o| o.shape()) else {
@@ -186,7 +200,13 @@ impl<P: Model, O: Observer> ClosedLoop<P, O> {
         check_finite("dhat0", dhat)?;
         s.extend_from_slice(&z);
         s.extend_from_slice(dhat);
+        self.scale = s[self.np..].iter().fold(self.scale, |m, v| m.max(v.abs()));
         Ok(s)
+    }
+
+    /// A failed per-step check as the error of the run.
+    fn out_of_range(t: f64, step: usize, v: Violation) -> Error {
+        Error::OutOfRange { t, step, what: v.what, cause: v.cause }
     }
 
     /// The plant derivative at stage state `s` during step `step` into `self.dx` or `dx`; with
@@ -240,19 +260,43 @@ impl<P: Model, O: Observer> Ode for ClosedLoop<P, O> {
         self.np + self.obs.as_ref().map_or(0, |o| o.dim())
     }
 
-    fn begin_step(&mut self, _t: f64, _step: usize, _s: &[f64]) -> Result<()> {
+    fn begin_step(&mut self, t: f64, step: usize, _s: &[f64]) -> Result<()> {
         self.take_held = self.held && self.obs.is_some();
+        self.t_begin = t;
+        // the inputs of the step, before it is taken (a column's flows must stay feasible)
+        match self.plant.check_inputs(self.u.at(step), self.d.at(step)) {
+            None => Ok(()),
+            Some(v) => Err(Self::out_of_range(t, step, v)),
+        }
+    }
+
+    /// After each step: the plant's state in its range (or bound) and the observer's state; the
+    /// run stops at the first step that leaves it, with the time, the step and the likely cause.
+    fn end_step(&mut self, t: f64, step: usize, s: &[f64]) -> Result<()> {
+        let np = self.np;
+        let taken = step.saturating_sub(1);
+        let dt = t - self.t_begin;
+        let (u, d) = (self.u.at(taken), self.d.at(taken));
+        if let Some(v) = self.plant.check_integrated(&s[..np], u, d, dt, self.scale) {
+            return Err(Self::out_of_range(t, step, v));
+        }
+        if let Some(o) = &mut self.obs {
+            let y = if self.held { &self.y_held } else { &self.y };
+            if let Some(v) = o.check_state(&s[np..], y, self.scale) {
+                return Err(Self::out_of_range(t, step, v));
+            }
+        }
         Ok(())
     }
 
     #[inline]
-    fn rhs(&mut self, _t: f64, step: usize, s: &[f64], ds: &mut [f64]) -> Result<()> {
+    fn rhs(&mut self, t: f64, step: usize, s: &[f64], ds: &mut [f64]) -> Result<()> {
         let np = self.np;
         let (dplant, dobs) = ds.split_at_mut(np);
         // y is needed at every stage by a continuous-time observer, and at the first stage of a
         // step (the step-start state) by a sampled-data one, which holds it over the step
         let with_y = self.obs.is_some() && (!self.held || self.take_held);
-        self.measure(step, s, Some(dplant), with_y)?;
+        self.measure(step, s, Some(dplant), with_y).map_err(|e| during_step(e, t, step))?;
         if self.take_held {
             self.y_held.copy_from_slice(&self.y);
             self.take_held = false;
@@ -286,6 +330,22 @@ impl<P: Model, O: Observer> Ode for ClosedLoop<P, O> {
             None => rest.copy_from_slice(self.plant.weights()),
         }
         Ok(())
+    }
+}
+
+/// A solve of the plant that failed inside an RK4 stage, with the time and step it happened at and
+/// the likely cause (a stage that left the physical range, or inputs out of range).
+fn during_step(e: Error, t: f64, step: usize) -> Error {
+    match e {
+        Error::NoConvergence { what, detail } => Error::NoConvergence {
+            what,
+            detail: format!(
+                "{detail}, in an RK4 stage at t = {} (step {step}); likely causes: a dt too large for RK4 (the stage \
+                 left the physical range) or inputs out of range",
+                crate::error::num(t)
+            ),
+        },
+        e => e,
     }
 }
 
@@ -328,6 +388,42 @@ mod tests {
         assert_eq!(lp.initial_state(&[0.8], Some(&z)).unwrap(), vec![0.8, 0.25]);
         assert!(lp.initial_state(&[0.8], None).is_err());
         assert!(lp.initial_state(&[0.8, 1.0], Some(&z)).is_err());
+    }
+
+    #[test]
+    fn a_linear_plant_that_grows_past_its_bound_stops_the_run_where_the_analytic_solution_does() {
+        // x' = x from x0 = 1: the bound 1e6 * max(1, |x0|, |u|) is passed at t = ln(1e6) = 13.8
+        let s = PlantShape { n: 1, r: 1, nu: 1, l: 0, j: 1 };
+        let plant = DescriptorPlant::new(s, &[1.0], &[1.0], &[], &[0.0], &[1.0], &[1.0]).unwrap();
+        let plant = DescriptorModel::new(plant, Scheduler::single()).unwrap();
+        let (u, d) = (Signal::constant(&[0.0]), Signal::constant(&[0.0; 0]));
+        let mut lp = ClosedLoop::<_, PolytopicObserver>::new(plant, None, &[1.0], u, d, None, false).unwrap();
+        let mut x = lp.initial_state(&[1.0], None).unwrap();
+        let mut out = vec![0.0; lp.record_dim() * 3];
+        let err = integrate(&mut lp, &mut x, 0.0, 0.01, 3000, 1500, &mut out).unwrap_err();
+        let Error::OutOfRange { t, step, what, .. } = err else { panic!("{err:?}") };
+        assert_eq!(step, (1e6f64.ln() / 0.01).ceil() as usize, "{t} {what}");
+        assert!(what.contains("x[0]"), "{what}");
+    }
+
+    #[test]
+    fn an_observer_that_diverges_is_stopped() {
+        // the observer z' = +2 z (unstable) on the stable plant: z passes 1e6 at t = ln(1e6) / 2
+        let s = PlantShape { n: 1, r: 1, nu: 1, l: 0, j: 1 };
+        let plant = DescriptorPlant::new(s, &[-1.0], &[1.0], &[], &[0.0], &[1.0], &[1.0]).unwrap();
+        let plant = DescriptorModel::new(plant, Scheduler::single()).unwrap();
+        let os = ObserverShape { n: 1, nu: 1, p: 1, l: 0, j: 1 };
+        let pi = PiObserver::new(os, &[2.0], &[0.0], &[0.0], &[], &[0.0], &[], &[1.0], &[0.0]).unwrap();
+        let obs = PolytopicObserver::new(pi, Scheduler::single()).unwrap();
+        let (u, d) = (Signal::constant(&[0.0]), Signal::constant(&[0.0; 0]));
+        let mut lp = ClosedLoop::new(plant, Some(obs), &[1.0], u, d, None, false).unwrap();
+        let z = ObserverStart::Z { z: vec![1.0], dhat: vec![] };
+        let mut x = lp.initial_state(&[0.5], Some(&z)).unwrap();
+        let mut out = vec![0.0; lp.record_dim() * 2];
+        let err = integrate(&mut lp, &mut x, 0.0, 0.01, 2000, 2000, &mut out).unwrap_err();
+        let Error::OutOfRange { step, what, .. } = err else { panic!("{err:?}") };
+        assert_eq!(step, (1e6f64.ln() / 2.0 / 0.01).ceil() as usize, "{what}");
+        assert!(what.contains("observer state z[0]"), "{what}");
     }
 
     #[test]
