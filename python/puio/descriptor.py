@@ -42,21 +42,25 @@ def _balanced_pencil(E: Array, A: Array) -> tuple[Array, Array]:
     entry of ``|E| + |A|`` in each row and column is about 1 (rows, then columns, repeated until
     nothing changes). Exact in floating point; zero rows and columns are left alone."""
     M = np.abs(E) + np.abs(A)
-    lr, lc = np.zeros(M.shape[0]), np.zeros(M.shape[1])
+    lr, lc = np.zeros(M.shape[0], dtype=np.int64), np.zeros(M.shape[1], dtype=np.int64)
+
+    def scaled(X: Array) -> Array:  # X * 2^(lr_i + lc_j), exact; zeros stay zero (ldexp, not a product)
+        with np.errstate(over="ignore"):
+            return np.ldexp(X, lr[:, None] + lc[None, :])
+
     with np.errstate(divide="ignore"):
         for _ in range(8):
-            S = M * np.exp2(lr[:, None] + lc[None, :])
+            S = scaled(M)
             rmax = S.max(axis=1) if S.size else np.zeros(0)
-            dr = np.where(rmax > 0, -np.round(np.log2(np.where(rmax > 0, rmax, 1.0))), 0.0)
+            dr = np.where(rmax > 0, -np.round(np.log2(np.where(rmax > 0, rmax, 1.0))), 0.0).astype(np.int64)
             lr += dr
-            S = M * np.exp2(lr[:, None] + lc[None, :])
+            S = scaled(M)
             cmax = S.max(axis=0) if S.size else np.zeros(0)
-            dc = np.where(cmax > 0, -np.round(np.log2(np.where(cmax > 0, cmax, 1.0))), 0.0)
+            dc = np.where(cmax > 0, -np.round(np.log2(np.where(cmax > 0, cmax, 1.0))), 0.0).astype(np.int64)
             lc += dc
             if not dr.any() and not dc.any():
                 break
-    D = np.exp2(lr)[:, None] * np.exp2(lc)[None, :]
-    return E * D, A * D
+    return scaled(E), scaled(A)
 
 
 @dataclass(frozen=True)
