@@ -150,7 +150,9 @@ def scale_study(
         LPV observer design (``sensors=None``); ``"auto"`` uses the LMIs up to 21 trays and the
         Riccati design above (the LMI's cost grows like a power of the number of states).
     vle : VLE model, optional
-        Constant volatility 1.5 by default.
+        Constant volatility 1.5 by default; with ``sensors``, ``alpha = 1.5^(40 / (N - 1))`` by default,
+        which keeps the separation of the 41-tray column (a 321-tray column at alpha 1.5 is pure to
+        1e-28 at the benchmark's flows, and four sensors cannot tell F from zF there).
     sensors : int or None
         Composition sensors per column (placed by :func:`puio.sensor_layout`), observed by the
         nonlinear observer; None: the paper's layout (every algebraic tray measured) and the LPV
@@ -166,7 +168,7 @@ def scale_study(
     ScaleStudy
         Use ``.table()`` and ``.plot(path)``.
     """
-    vle = ConstantVolatility(1.5) if vle is None else vle
+    given_vle, vle = vle, ConstantVolatility(1.5) if vle is None else vle
     if method not in ("auto", "lmi", "riccati"):
         raise ArgumentError(f"`method` must be 'auto', 'lmi' or 'riccati', got {method!r}")
     # every argument checked before the first (long) size runs
@@ -180,7 +182,7 @@ def scale_study(
     if sensors is not None and (isinstance(sensors, bool) or not isinstance(sensors, int) or sensors < 2):
         raise ArgumentError(f"`sensors` must be an integer >= 2 or None, got {sensors!r}")
     if sensors is not None:
-        return _few_sensor_study(list(trays), t_end, dt, box, vle, sensors, formulation, verbose)
+        return _few_sensor_study(list(trays), t_end, dt, box, given_vle, sensors, formulation, verbose)
     rows = []
     say = print if verbose else (lambda *a, **k: None)
     for N in trays:
@@ -272,7 +274,10 @@ def _few_sensor_study(
     u = np.column_stack([np.where(t_grid >= 10.0, L0 * (1 + box / 2), L0), np.full(n_steps + 1, V0)])
     for N in trays:
         t0 = time.perf_counter()
-        col = Column(N, N // 2 + 1, 0.5, vle)
+        # without a given VLE the separation per column is kept: alpha^(N - 1) = 1.5^40, the 41-tray
+        # column's (at alpha 1.5 a 321-tray column is pure to 1e-28, and no sensor sees the feed there)
+        vle_n = ConstantVolatility(1.5 ** (40 / (N - 1))) if vle is None else vle
+        col = Column(N, N // 2 + 1, 0.5, vle_n)
         x0 = col.steady_state((L0, V0), D0)
         meas = sensor_layout(col, (L0, V0), D0, n_sensors=min(k, N), noise=1e-3).trays
         model = col if formulation == "dynamic" else col.reduce(measured=meas)
@@ -291,7 +296,7 @@ def _few_sensor_study(
                     N,
                     k,
                     model_time,
-                    "riccati",
+                    "nonlinear",
                     time.perf_counter() - t0,
                     None,
                     plant_step * 1e6,
@@ -340,5 +345,13 @@ def _few_sensor_study(
         "plant+observer": _fit(n, [r.loop_time_per_step_us for r in rows]),
         "design": _fit(n, [r.design_time_s for r in rows]),
     }
-    settings = dict(trays=trays, t_end=t_end, dt=dt, box=box, vle=repr(vle), sensors=k, formulation=formulation)
+    settings = dict(
+        trays=trays,
+        t_end=t_end,
+        dt=dt,
+        box=box,
+        vle="alpha = 1.5^(40 / (N - 1))" if vle is None else repr(vle),
+        sensors=k,
+        formulation=formulation,
+    )
     return ScaleStudy(rows, {key: v for key, v in exps.items() if v is not None}, settings)
