@@ -150,8 +150,8 @@ def scale_study(
         LPV observer design (``sensors=None``); ``"auto"`` uses the LMIs up to 21 trays and the
         Riccati design above (the LMI's cost grows like a power of the number of states).
     vle : VLE model, optional
-        Constant volatility 1.5 by default; with ``sensors``, ``alpha = 1.5^(40 / (N - 1))`` by default,
-        which keeps the separation of the 41-tray column (a 321-tray column at alpha 1.5 is pure to
+        Constant volatility 1.5 by default; with ``sensors``, ``alpha = 1.5^(40 / (N - 1))`` above 41
+        trays by default, which keeps the separation of the 41-tray column (a 321-tray column at alpha 1.5 is pure to
         1e-28 at the benchmark's flows, and four sensors cannot tell F from zF there).
     sensors : int or None
         Composition sensors per column (placed by :func:`puio.sensor_layout`), observed by the
@@ -274,9 +274,9 @@ def _few_sensor_study(
     u = np.column_stack([np.where(t_grid >= 10.0, L0 * (1 + box / 2), L0), np.full(n_steps + 1, V0)])
     for N in trays:
         t0 = time.perf_counter()
-        # without a given VLE the separation per column is kept: alpha^(N - 1) = 1.5^40, the 41-tray
-        # column's (at alpha 1.5 a 321-tray column is pure to 1e-28, and no sensor sees the feed there)
-        vle_n = ConstantVolatility(1.5 ** (40 / (N - 1))) if vle is None else vle
+        # without a given VLE, columns above 41 trays keep its separation: alpha^(N - 1) = 1.5^40 (at
+        # alpha 1.5 a 321-tray column is pure to 1e-28, and no sensor sees the feed there)
+        vle_n = ConstantVolatility(1.5 ** (40 / max(40, N - 1))) if vle is None else vle
         col = Column(N, N // 2 + 1, 0.5, vle_n)
         x0 = col.steady_state((L0, V0), D0)
         meas = sensor_layout(col, (L0, V0), D0, n_sensors=min(k, N), noise=1e-3).trays
@@ -350,7 +350,7 @@ def _few_sensor_study(
         t_end=t_end,
         dt=dt,
         box=box,
-        vle="alpha = 1.5^(40 / (N - 1))" if vle is None else repr(vle),
+        vle="alpha = 1.5^(40 / max(40, N - 1))" if vle is None else repr(vle),
         sensors=k,
         formulation=formulation,
     )
