@@ -161,7 +161,10 @@ def benchmark_column(rows, quick: bool) -> None:
     # whose error is no larger than solve_ivp's (errors against RK4 at dt / 4 on the same records).
     puio_err = {}
     for h in (0.01, 0.02, 0.05, 0.1, 0.2, 0.25):
-        xh = col.integrate(x0, t_end=t_end, dt=h, u=u, d=D41, record_every=int(round(1.0 / h))).x
+        try:
+            xh = col.integrate(x0, t_end=t_end, dt=h, u=u, d=D41, record_every=int(round(1.0 / h))).x
+        except puio.SimulationError:  # RK4 unstable at this step (integrate refuses it): not a candidate
+            continue
         puio_err[h] = float(np.abs(xh - x_fine).max())
     for method in ("RK45", "LSODA"):
         for rtol in (1e-6,) if quick else (1e-6, 1e-9):

@@ -13,6 +13,11 @@ from .errors import ArgumentError, SimulationError
 __all__ = ["rk4_max_step", "check_step"]
 
 
+#: The stability limit of classical RK4 on the negative real axis: the real root of
+#: ``|1 + z + z^2/2 + z^3/6 + z^4/24| = 1`` other than 0 is ``z = -2.785293563405...``.
+_RK4_REAL = 2.785293563405282
+
+
 def _rk4_amplification(z: NDArray[np.complex128]) -> NDArray[np.float64]:
     return np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)
 
@@ -46,14 +51,17 @@ def rk4_max_step(eigenvalues: ArrayLike) -> float:
     # overflow for tiny |lam|, whose bound is then inf). Rays that stay stable up to c = 3 (close
     # to the imaginary axis, where RK4 reaches about 2.83) are cut there: a conservative limit.
     mod = np.abs(lam)
-    unit = lam.real / mod + 1j * (lam.imag / mod)  # real divisions: exact for subnormal |lam|
-    lo, hi = np.zeros(lam.size), np.full(lam.size, 3.0)
-    stable_far = _rk4_amplification(unit * hi) <= 1.0
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        ok = _rk4_amplification(unit * mid) <= 1.0
-        lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
-    c = np.where(stable_far, 3.0, lo)
+    c = np.full(lam.size, _RK4_REAL)  # the real axis: a known constant (a column's modes are real)
+    cx = lam.imag != 0
+    if cx.any():
+        unit = lam.real[cx] / mod[cx] + 1j * (lam.imag[cx] / mod[cx])  # real divisions: exact for subnormal |lam|
+        lo, hi = np.zeros(unit.size), np.full(unit.size, 3.0)
+        stable_far = _rk4_amplification(unit * hi) <= 1.0
+        for _ in range(55):
+            mid = 0.5 * (lo + hi)
+            ok = _rk4_amplification(unit * mid) <= 1.0
+            lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+        c[cx] = np.where(stable_far, 3.0, lo)
     with np.errstate(over="ignore", divide="ignore"):
         return float((c / mod).min())
 
