@@ -133,7 +133,9 @@ def forty_one_tray() -> dict:
     bias = []
     for u in [(2.65, 3.15), (2.65, 3.26), (2.76, 3.15), (2.76, 3.26), tuple(u0)]:
         x = col.steady_state(u, [1.0, 0.5])
-        r = puio.simulate(red, obs, t_end=300.0, dt=0.02, u=u, d=[1.0, 0.5], xhat0=x + 2e-3, dhat0=[1.02, 0.5])
+        r = puio.simulate(
+            red, obs, t_end=300.0, dt=0.02, u=u, d=[1.0, 0.5], xhat0=np.clip(x + 2e-3, 0, 1), dhat0=[1.02, 0.5]
+        )
         bias.append(float(abs(r.dhat[-1, 0] - 1.0)))
     return dict(
         design_time_s=design,

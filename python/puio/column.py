@@ -35,12 +35,15 @@ Vle = ConstantVolatility | ModifiedRaoult
 MAX_FLOW = 1e12
 
 
-def _tridiagonal_solve(A: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``A^-1 b`` for a tridiagonal ``A`` (the column's Jacobians are), by LAPACK's banded solver."""
-    n = A.shape[0]
+def _implicit_euler_step(bands: NDArray[np.float64], tau: float, f: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``(I / tau - J)^-1 f`` for the tridiagonal ``J`` given by its ``bands`` (rows lower, diagonal,
+    upper, as the compiled core returns them), by LAPACK's banded solver: O(N)."""
+    n = f.size
     ab = np.zeros((3, n))
-    ab[0, 1:], ab[1], ab[2, :-1] = np.diagonal(A, 1), np.diagonal(A), np.diagonal(A, -1)
-    return sla.solve_banded((1, 1), ab, b, check_finite=False)
+    ab[0, 1:] = -bands[2, :-1]  # J[p, p + 1]
+    ab[1] = 1.0 / tau - bands[1]
+    ab[2, :-1] = -bands[0, 1:]  # J[p + 1, p]
+    return sla.solve_banded((1, 1), ab, f, check_finite=False)
 
 
 def _bounded(name: str, a: NDArray[np.float64], bound: float, what: str) -> NDArray[np.float64]:
@@ -400,15 +403,17 @@ class Column:
         return self._continuation(np.clip(xs[-1], 0.0, 1.0), ua, da, tol, max_iter)
 
     def _continuation(self, x, ua, da, tol, max_iter):
+        # the compiled core directly: the iterates stay in [0, 1] (fraction to the boundary), and the
+        # arguments were checked by steady_state
+        core, holdup = self._core, self.holdup
         scale = tol * max(1.0, da[0])
-        f = self.rhs(x, ua, da)
-        gn = np.linalg.norm(f * self.holdup)
-        tau = 0.1 * float(self.holdup.min())
-        eye = np.eye(self.trays)
+        f = core.rhs(x, ua, da)
+        gn = np.linalg.norm(f * holdup)
+        tau = 0.1 * float(holdup.min())
         floor = 1e-8 * max(1.0, da[0])
         best, best_x, stalled = np.inf, x, 0
         for _ in range(max_iter):
-            res = np.max(np.abs(f * self.holdup))
+            res = np.max(np.abs(f * holdup))
             if res < scale:
                 return x
             # Long, very pure columns have Jacobians so ill-conditioned that Newton's method stalls
@@ -418,11 +423,11 @@ class Column:
             best, stalled = (res, 0) if res < 0.9 * best else (min(best, res), stalled + 1)
             if stalled >= 30 and res < floor:
                 return x
-            J = self.jacobian(x, ua, da)
+            bands = core.balance_jacobians(x, ua, da)[0] / holdup
             # An implicit-Euler step of length tau (stable for any tau on this stable system), on the
             # tridiagonal Jacobian (a banded solve: O(N), where a dense one was most of the design time
             # of a 161-tray observer) ...
-            dx = _tridiagonal_solve(eye / tau - J, f)
+            dx = _implicit_euler_step(bands, tau, f)
             # fraction to the boundary: at most 90 % of the way to 0 or 1 (mole fractions of very
             # pure trays are tiny; clipping them to 0 would stall the iteration)
             with np.errstate(divide="ignore", invalid="ignore"):
@@ -432,8 +437,8 @@ class Column:
                 tau *= 0.5
                 continue
             x_new = x + frac * dx
-            f_new = self.rhs(x_new, ua, da)
-            gn_new = np.linalg.norm(f_new * self.holdup)
+            f_new = core.rhs(x_new, ua, da)
+            gn_new = np.linalg.norm(f_new * holdup)
             # ... accepted unless the residual jumps; tau at least doubles on every accepted full
             # step (so the iteration turns into Newton's method), shrinks with a step cut short
             # at the boundary (the step was too long), and halves on a rejected one.
