@@ -264,3 +264,37 @@ def test_the_numpy_ekf_peer_reads_temperatures_too(ew):
     )
     assert abs(ekf["dhat"][-1, 0] - 1.04) < 5e-3 and abs(sim.dhat[-1, 0] - 1.04) < 5e-3
     assert np.abs(ekf["xhat"][-1] - sim.x[-1]).max() < 5e-3
+
+
+def test_what_a_new_user_gets_wrong_is_refused_with_the_reason():
+    """Cases of the hostile review of the few-sensor API: wrong units, sensors that cannot see the
+    feed, conflicting arguments, starts out of range, a hard steady state."""
+    col = puio.Column(41, 21, 0.5, puio.ethanol_water())
+    reg = puio.Region(u=[(2.65, 2.75), (3.15, 3.25)], d=[(0.95, 1.1), (0.45, 0.55)])
+    # the steady state at the edge of the observer's range of d is found (it used to fail, blaming a dt)
+    x = col.steady_state([2.7, 3.2], [1.35625, 0.325])
+    assert np.abs(col.rhs(x, [2.7, 3.2], [1.35625, 0.325])).max() < 1e-9
+    red = col.reduce(measured=[21, 22, 23, 41], output="temperature")
+    obs = puio.design_observer(red, region=reg, noise=0.05, process=(1e-6, 1e-4, 1e-6), n_samples=0)
+    sim = puio.simulate(col, obs, t_end=2.0, dt=0.01, u=U0, d=[1.02, 0.5], measurement="held")
+    with pytest.raises(ArgumentError, match="kelvin"):  # temperatures in K instead of degC
+        puio.estimate(obs, sim.t, u=U0, y=sim.y + 273.15)
+    with pytest.raises(ArgumentError, match="mole fractions"):  # a composition observer fed temperatures
+        comp = puio.design_observer(col.reduce(measured=[21, 22, 23, 41]), region=reg, n_samples=0)
+        puio.estimate(comp, sim.t, u=U0, y=sim.y)
+    with pytest.raises(ArgumentError, match="built for"):  # other sensors than the reduced column's
+        puio.design_observer(red, region=reg, measured=[10, 30], noise=0.05, n_samples=0)
+    with pytest.raises(ArgumentError, match="built for"):
+        puio.design_observer(red, region=reg, output="composition", n_samples=0)
+    with pytest.raises(DesignError, match="cannot tell F from zF"):  # two sensors in the flat top section
+        puio.design_observer(
+            col.reduce([1, 21, 41], measured=[10, 30], output="temperature"),
+            region=reg,
+            noise=0.05,
+            process=(1e-6, 1e-4, 1e-6),
+            n_samples=0,
+        )
+    with pytest.raises(ArgumentError, match="x0"):
+        puio.simulate(col, obs, t_end=1.0, dt=0.01, u=U0, d=D0, x0=np.full(41, 1.2))
+    with pytest.raises(DesignError, match="can tell F from zF at this operating point"):
+        puio.sensor_layout(col, U0, [1.0, 0.0], output="temperature", noise=0.05)

@@ -157,6 +157,18 @@ def formulation(model: Column | ReducedColumn, measured: Sequence[int] | None, o
     if not isinstance(model, (Column, ReducedColumn)):
         raise ArgumentError(f"`model` must be a puio.Column or ReducedColumn, got {type(model).__name__}")
     col = model if isinstance(model, Column) else model.column
+    if isinstance(model, ReducedColumn) and model.measured is not None:
+        # a reduced column built for its sensors (its dynamic trays were chosen for them) keeps them
+        if measured is not None and tray_list("measured", measured, model.trays) != list(model.measured):
+            raise ArgumentError(
+                f"`measured` = {list(measured)} differs from the sensors {model.measured} this reduced column was "
+                "built for (its dynamic trays follow them): reduce the column again with measured=..."
+            )
+        if output is not None and output != model.output:
+            raise ArgumentError(
+                f"`output` = {output!r} differs from the {model.output!r} sensors this reduced column was built for: "
+                "reduce the column again with output=..."
+            )
     if output is None:
         output = model.output if isinstance(model, ReducedColumn) else "composition"
     output = check_output(output, col.vle)

@@ -79,9 +79,12 @@ def _sensors(value: str) -> int | None:
     if value == "all":
         return None
     try:
-        return int(value)
+        k = int(value)
     except ValueError:
-        raise ArgumentError(f"`--sensors` must be an integer >= 2 or 'all', got {value!r}") from None
+        k = 0
+    if k < 2:
+        raise ArgumentError(f"`--sensors` must be an integer >= 2 or 'all', got {value!r}")
+    return k
 
 
 def _scale(args: argparse.Namespace) -> None:

@@ -21,7 +21,7 @@ from ._memory import check_fits
 from ._signals import SignalLike
 from ._stability import check_step as _check_dt
 from ._validate import as_array, integer
-from .errors import ArgumentError, ConvergenceError, DimensionError, ModelError
+from .errors import ArgumentError, ConvergenceError, DimensionError, ModelError, PuioError
 from .reduction import ReducedColumn
 from .result import SimulationResult
 from .vle import ConstantVolatility, ModifiedRaoult
@@ -395,11 +395,20 @@ class Column:
             pass
         # Fallback: the column is globally attracting (Theorem 1 (iii)); integrate towards the
         # steady state with the compiled RK4 for many residence times, then polish.
-        J = self.jacobian(x, ua, da)
-        dt = 0.5 / float(np.max(np.abs(np.diag(J))))
+        # The step: RK4's real-axis limit (2.78) over a Gershgorin bound of the Jacobian that holds at
+        # every profile on the way (the VLE's largest slope over [0, 1]), with a margin.
+        slope = float(np.max(self.vle.equilibrium(np.linspace(0.0, 1.0, 201))[1]))
+        rate = float(np.max(2.0 * (ua[0] + da[0] + ua[1] * slope) / self.holdup))
+        dt = 2.0 / rate
         flows = min(ua[1] - ua[0], ua[0] + da[0] - ua[1])
         steps = int(min(2e6, max(1e3, 30 * self.holdup.sum() / flows / dt)))
-        xs = np.asarray(self.integrate(x, t_end=steps * dt, dt=dt, u=ua, d=da, record_every=steps).x)
+        try:
+            xs = np.asarray(self.integrate(x, t_end=steps * dt, dt=dt, u=ua, d=da, record_every=steps).x)
+        except PuioError as exc:
+            raise ConvergenceError(
+                f"steady state of (L, V) = {ua.tolist()}, (F, zF) = {da.tolist()} not found: the continuation did not "
+                f"converge, and integrating towards it failed ({exc})"
+            ) from None
         return self._continuation(np.clip(xs[-1], 0.0, 1.0), ua, da, tol, max_iter)
 
     def _continuation(self, x, ua, da, tol, max_iter):
@@ -453,7 +462,8 @@ class Column:
         if best < floor:
             return best_x
         raise ConvergenceError(
-            f"steady state not found in {max_iter} iterations: residual max|g| = {np.max(np.abs(f * self.holdup)):.3e}"
+            f"steady state of (L, V) = {np.asarray(ua).tolist()}, (F, zF) = {np.asarray(da).tolist()} not found in "
+            f"{max_iter} iterations: residual max|g| = {np.max(np.abs(f * self.holdup)):.3e}"
         )
 
     def reduce(

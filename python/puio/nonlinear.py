@@ -150,12 +150,10 @@ class Region:
                 column.check_operating_point(u, d)
             except Exception:  # an infeasible corner of the box (e.g. V >= L + F): not a point
                 continue
+            # warm-started from the previous grid point (fewer iterations); cold, then by continuation
+            # from the previous point in four steps of (u, d), when that fails (long azeotropic columns)
+            xs.append(_steady_state_near(column, u, d, pts[-1] if pts else None, xs[-1] if xs else None))
             pts.append((u, d))
-            # warm-started from the previous grid point (fewer iterations), cold when that fails
-            try:
-                xs.append(column.steady_state(u, d, x0=xs[-1]) if xs else column.steady_state(u, d))
-            except PuioError:
-                xs.append(column.steady_state(u, d))
         if not pts:
             raise DesignError("no point of the region is a feasible operating point (need L < V < L + F)")
         return pts, np.array(xs)
@@ -180,6 +178,26 @@ class Region:
         lo = np.clip(xs.min(axis=0) - self.margin, 0.0, 1.0)
         hi = np.clip(xs.max(axis=0) + self.margin, 0.0, 1.0)
         return np.column_stack([lo, hi])
+
+
+def _steady_state_near(
+    column: Column, u: Array, d: Array, prev: tuple[Array, Array] | None, x_prev: Array | None
+) -> Array:
+    """The steady state at ``(u, d)``: from the neighbour's ``x_prev``, cold, or by continuation from
+    the neighbour's ``(u, d)`` (the last failure is raised)."""
+    if prev is None or x_prev is None:
+        return column.steady_state(u, d)
+    try:
+        return column.steady_state(u, d, x0=x_prev)
+    except PuioError:
+        pass
+    try:
+        return column.steady_state(u, d)
+    except PuioError:
+        x = x_prev
+        for s in (0.25, 0.5, 0.75, 1.0):
+            x = column.steady_state(prev[0] + s * (u - prev[0]), prev[1] + s * (d - prev[1]), x0=x)
+        return x
 
 
 @dataclass(frozen=True)
@@ -445,7 +463,8 @@ def _riccati_gain(Abar: Array, Cbar: Array, Q: Array, R: Array, sigma: float) ->
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise DesignError(
             f"the Riccati equation of the observer has no stabilising solution ({exc}): the sensors may not tell "
-            "F from zF (one sensor never can; puio.sensor_layout ranks trays that do)"
+            "F from zF (one sensor never can; puio.sensor_layout ranks trays that do), or `noise` and `process` are "
+            "out of scale with each other"
         ) from None
     S = 0.5 * (S + S.T)
     K = S @ Cbar.T @ np.linalg.inv(R)
@@ -713,6 +732,12 @@ def design_nonlinear_observer(
     Kbar = np.array(Ks)
     frozen = [_guarantees(L_, P_, Kbar[i : i + 1]) for i, (L_, P_) in enumerate(zip(Lams, Ps, strict=True))]
     decay_c, radius_c = min(g.decay for g in frozen), max(g.radius for g in frozen)
+    if decay_c <= 0.0:
+        raise DesignError(
+            f"the designed gains do not make the error dynamics decay at every design point (certified decay "
+            f"{decay_c:.3g} <= 0): the sensors {list(form.measured)} cannot tell F from zF there, or the noise and "
+            "process intensities are out of scale; puio.sensor_layout ranks trays that can"
+        )
     if method == "lmi" and (decay_c < sigma - 1e-9 or (r is not None and radius_c > r + 1e-9)):
         raise DesignError(
             f"the solver succeeded, but the recomputed guarantees fail: decay {decay_c:.6g} "

@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 from ._sensors import check_output, tray_list
 from ._validate import integer, positive
 from .column import Column
-from .errors import ArgumentError
+from .errors import ArgumentError, DesignError
 
 __all__ = ["SensorLayout", "sensor_layout", "steady_state_gain"]
 
@@ -138,6 +138,11 @@ def sensor_layout(
     -------
     SensorLayout
 
+    Raises
+    ------
+    DesignError
+        No ``n_sensors`` of the candidates can tell ``F`` from ``zF`` there (a gain of rank < 2).
+
     Examples
     --------
     >>> import puio
@@ -174,6 +179,12 @@ def sensor_layout(
                 if score(trial) > base * (1 + 1e-9):
                     chosen, base, improved = trial, score(trial), True
     s_min = score(chosen)
+    if not (np.isfinite(s_min) and s_min > 1e-12 * max(1.0, float(np.abs(Gs).max()))):
+        raise DesignError(
+            f"no {k} of the candidate trays can tell F from zF at this operating point (smallest singular value "
+            f"{s_min:.3g} of their steady-state gain): e.g. zF = 0 or 1, or trays in a pinch; try other candidates "
+            "or another operating point"
+        )
     ranking = sorted(cand, key=lambda c: -float(np.linalg.norm(Gs[c - 1])))
     return SensorLayout(
         trays=sorted(chosen),

@@ -349,6 +349,8 @@ def estimate(
         raise ArgumentError(
             f"`y` must be finite; sample {i} (t = {ts[i]}) is not (pass missing='hold' to hold the last measurement)"
         )
+    if isinstance(observer, NonlinearObserver):
+        _check_sensor_range(observer, ya)
     g = _run.grid(n * dt, dt, u, np.zeros(1), widths=(observer.n_inputs, 1), record_every=record_every)
     if substeps is None:
         k = 1
@@ -419,6 +421,27 @@ def _spacing(ts: Array) -> float:
             f"(within {SPACING_RTOL:g} of it)"
         )
     return float(steps[0])  # the first step (as recorded by simulate), within the tolerance of the mean
+
+
+def _check_sensor_range(obs: NonlinearObserver, y: Array) -> None:
+    """Recorded measurements must be what the observer's sensors can read: mole fractions near
+    [0, 1], or temperatures near the bubble points of the column's VLE (a wrong unit is refused)."""
+    if obs.output == "temperature":
+        t_light, t_heavy = (float(v) for v in obs.column.vle.bubble_point([1.0, 0.0]))  # type: ignore[union-attr]
+        lo, hi = min(t_light, t_heavy), max(t_light, t_heavy)
+        span = hi - lo
+        lo, hi, what = lo - 0.5 * span, hi + 0.5 * span, f"temperatures of this VLE ({lo:.4g} to {hi:.4g}"
+    else:
+        lo, hi, what = -0.5, 1.5, "mole fractions (0 to 1"
+    bad = (y < lo) | (y > hi)
+    if np.any(bad):
+        i, j = (int(v) for v in np.argwhere(bad)[0])
+        unit = " in the unit of its Antoine constants, degC for puio.ethanol_water(); kelvin reads 273.15 higher"
+        raise ArgumentError(
+            f"`y[{i}, {j}]` = {y[i, j]:.6g} is not one of the observer's {what}"
+            + (unit if obs.output == "temperature" else "")
+            + "): check the unit and the sensor order"
+        )
 
 
 def _hold_gaps(y: Array, t: Array) -> Array:
