@@ -286,7 +286,8 @@ def test_what_a_new_user_gets_wrong_is_refused_with_the_reason():
         puio.design_observer(red, region=reg, measured=[10, 30], noise=0.05, n_samples=0)
     with pytest.raises(ArgumentError, match="built for"):
         puio.design_observer(red, region=reg, output="composition", n_samples=0)
-    with pytest.raises(DesignError, match="cannot tell F from zF"):  # two sensors in the flat top section
+    # two sensors in the flat top section: refused by the Riccati equation or by the recomputed decay
+    with pytest.raises(DesignError, match="tell F from zF"):
         puio.design_observer(
             col.reduce([1, 21, 41], measured=[10, 30], output="temperature"),
             region=reg,
@@ -298,3 +299,13 @@ def test_what_a_new_user_gets_wrong_is_refused_with_the_reason():
         puio.simulate(col, obs, t_end=1.0, dt=0.01, u=U0, d=D0, x0=np.full(41, 1.2))
     with pytest.raises(DesignError, match="can tell F from zF at this operating point"):
         puio.sensor_layout(col, U0, [1.0, 0.0], output="temperature", noise=0.05)
+
+
+def test_the_bubble_point_slope_is_the_derivative_of_the_bubble_point():
+    vle = puio.ethanol_water()
+    x = np.linspace(0.0, 1.0, 21)[1:-1]
+    h = 1e-6
+    fd = (vle.bubble_point(x + h) - vle.bubble_point(x - h)) / (2 * h)
+    np.testing.assert_allclose(vle.bubble_point_slope(x), fd, rtol=1e-6, atol=1e-6)
+    with pytest.raises(ArgumentError, match=r"\[0, 1\]"):
+        vle.bubble_point_slope([1.2])

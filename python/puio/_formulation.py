@@ -94,14 +94,11 @@ class Formulation:
 
     def _output_slopes(self, x: Array) -> Array:
         """``dh_k/dx_m`` of each sensor at its tray's composition (1 for compositions; the slope of
-        the bubble point, by central differences, for temperatures)."""
+        the bubble point for temperatures)."""
         xm = self.C @ x
         if self.output == "composition":
             return np.ones_like(xm)
-        h = 1e-6
-        lo, hi = np.clip(xm - h, 0.0, 1.0), np.clip(xm + h, 0.0, 1.0)
-        bp = self.column.vle.bubble_point  # type: ignore[union-attr]
-        return (bp(hi) - bp(lo)) / (hi - lo)
+        return self.column.vle.bubble_point_slope(np.clip(xm, 0.0, 1.0))  # type: ignore[union-attr]
 
     def jacobians(self, x: Array, u: Array, d: Array) -> tuple[Array, Array]:
         """``(Abar, Cbar)`` of the augmented error at the full state ``x`` (consistent for a

@@ -97,10 +97,7 @@ def lower_plant(
     if isinstance(plant, (Column, ReducedColumn)):
         col = plant if isinstance(plant, Column) else plant.column
         u0, d0 = col.check_operating_point(u0, d0)
-        x = col.steady_state(u0, d0) if x0 is None else col._x(x0, "x0")
-        if np.any((x < 0) | (x > 1)):
-            i = int(np.argmax((x < 0) | (x > 1)))
-            raise ArgumentError(f"`x0` must hold mole fractions in [0, 1]; tray {i + 1} holds {x[i]}")
+        x = col.steady_state(u0, d0) if x0 is None else col._x0(x0)
         if isinstance(plant, ReducedColumn):
             x = plant.solve_algebraic(x, u0, d0)
             eigs = plant._step_eigenvalues(x, u0, d0)

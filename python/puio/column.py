@@ -113,12 +113,12 @@ class Column:
     def _x(self, x: ArrayLike, name: str = "x") -> NDArray[np.float64]:
         return _bounded(name, as_array(name, x, shape=(self.trays,)), 1e6, "mole fractions (states)")
 
-    def _x0(self, x0: ArrayLike) -> NDArray[np.float64]:
-        """A start of a run: mole fractions in [0, 1]."""
-        x = self._x(x0, "x0")
+    def _x0(self, x0: ArrayLike, name: str = "x0") -> NDArray[np.float64]:
+        """A profile that must be physical (a start of a run or of an estimate): mole fractions in [0, 1]."""
+        x = self._x(x0, name)
         if np.any((x < 0) | (x > 1)):
             i = int(np.argmax((x < 0) | (x > 1)))
-            raise ArgumentError(f"`x0` must hold mole fractions in [0, 1]; tray {i + 1} holds {x[i]}")
+            raise ArgumentError(f"`{name}` must hold mole fractions in [0, 1]; tray {i + 1} holds {x[i]}")
         return x
 
     @staticmethod

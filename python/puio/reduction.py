@@ -221,9 +221,7 @@ class ReducedColumn:
         True
         """
         col = self.column
-        xa, ua, da = col._x(x), col._u(u), col._d(d)
-        if np.any((xa < 0) | (xa > 1)):
-            raise ArgumentError(f"`x` must hold mole fractions in [0, 1], got min {xa.min()}, max {xa.max()}")
+        xa, ua, da = col._x0(x, "x"), col._u(u), col._d(d)
         y, slope, _ = col.vle.equilibrium(xa)
         K = np.where(xa > 1e-12, y / np.maximum(xa, 1e-300), slope)
         L, V = float(ua[0]), float(ua[1])

@@ -172,7 +172,7 @@ def scale_study(
     if method not in ("auto", "lmi", "riccati"):
         raise ArgumentError(f"`method` must be 'auto', 'lmi' or 'riccati', got {method!r}")
     # every argument checked before the first (long) size runs
-    t_end, dt, _ = step_grid(t_end, dt)
+    t_end, dt, n_steps = step_grid(t_end, dt)
     box, decay = positive("box", box), positive("decay", decay, allow_zero=True)
     if isinstance(trays, (str, bytes)) or not isinstance(trays, Sequence) or len(trays) == 0:
         raise ArgumentError(f"`trays` must be a non-empty sequence of integers >= 5, got {trays!r:.80}")
@@ -181,177 +181,126 @@ def scale_study(
         raise ArgumentError(f"`formulation` must be 'dynamic' or 'compartment', got {formulation!r}")
     if sensors is not None and (isinstance(sensors, bool) or not isinstance(sensors, int) or sensors < 2):
         raise ArgumentError(f"`sensors` must be an integer >= 2 or None, got {sensors!r}")
-    if sensors is not None:
-        return _few_sensor_study(list(trays), t_end, dt, box, given_vle, sensors, formulation, verbose)
-    rows = []
+    t_grid = np.arange(n_steps + 1) * dt
+    u = np.column_stack([np.where(t_grid >= 10.0, L0 * (1 + box / 2), L0), np.full(n_steps + 1, V0)])
     say = print if verbose else (lambda *a, **k: None)
+    rows = []
     for N in trays:
-        t0 = time.perf_counter()
-        col = Column(N, N // 2 + 1, 0.5, vle)
-        red = col.reduce()
-        poly = red.polytope(L=(L0 * (1 - box), L0 * (1 + box)), V=(V0 * (1 - box), V0 * (1 + box)), d=D0)
-        x0 = col.steady_state((L0, V0), D0)
-        model_time = time.perf_counter() - t0
-        meth = method if method != "auto" else ("lmi" if N <= 21 else "riccati")
-        n_steps = int(round(t_end / dt))
-
-        t_grid = np.arange(n_steps + 1) * dt
-        u = np.column_stack([np.where(t_grid >= 10.0, L0 * (1 + box / 2), L0), np.full(n_steps + 1, V0)])
-        plant_only = simulate(col, t_end=t_end, dt=dt, u=u, d=D0, x0=x0, record_every=100)
-        plant_step = plant_only.info["core_time"] / n_steps
-        t0 = time.perf_counter()
-        try:
-            obs = design_observer(poly, decay=decay, method=meth)
-            design_time = time.perf_counter() - t0
-        except PuioError as exc:
-            design_time = time.perf_counter() - t0
-            rows.append(
-                ScaleRow(
-                    N,
-                    poly.n_outputs,
-                    model_time,
-                    meth,
-                    design_time,
-                    None,
-                    plant_step * 1e6,
-                    None,
-                    None,
-                    None,
-                    f"design failed: {exc}",
-                )
-            )
-            say(rows[-1])
-            continue
-        res = simulate(
-            col,
-            obs,
-            t_end=t_end,
-            dt=dt,
-            u=u,
-            d=D0,
-            x0=x0,
-            xhat0=np.clip(x0 + 0.01, 0, 1),
-            dhat0=D0,
-            record_every=100,
-        )
-        e = np.abs(res.error)
-        after = res.t >= t_end / 2
-        rows.append(
-            ScaleRow(
-                trays=N,
-                measurements=poly.n_outputs,
-                model_time_s=model_time,
-                design_method=meth,
-                design_time_s=design_time,
-                certified_decay=obs.decay,
-                plant_time_per_step_us=plant_step * 1e6,
-                loop_time_per_step_us=res.info["core_time"] / n_steps * 1e6,
-                error_rms=float(np.sqrt(np.mean(e[after] ** 2))),
-                error_final=float(e[-1].max()),
-            )
-        )
-        say(rows[-1])
+        if sensors is None:
+            row = _paper_layout_size(N, vle, box, decay, method, t_end, dt, u)
+        else:
+            row = _few_sensor_size(N, given_vle, box, sensors, formulation, t_end, dt, u)
+        rows.append(row)
+        say(row)
     n = [r.trays for r in rows]
     exps = {
         "plant": _fit(n, [r.plant_time_per_step_us for r in rows]),
         "plant+observer": _fit(n, [r.loop_time_per_step_us for r in rows]),
         "design": _fit(n, [r.design_time_s for r in rows]),
     }
-    settings = dict(
-        trays=list(trays), t_end=t_end, dt=dt, box=box, decay=decay, method=method, vle=repr(vle), sensors=None
-    )
+    settings: dict[str, Any] = dict(trays=list(trays), t_end=t_end, dt=dt, box=box, sensors=sensors)
+    if sensors is None:
+        settings.update(decay=decay, method=method, vle=repr(vle))
+    else:
+        vle_name = "alpha = 1.5^(40 / max(40, N - 1))" if given_vle is None else repr(given_vle)
+        settings.update(formulation=formulation, vle=vle_name)
     return ScaleStudy(rows, {k: v for k, v in exps.items() if v is not None}, settings)
 
 
-def _few_sensor_study(
-    trays: list[int], t_end: float, dt: float, box: float, vle: Any, k: int, formulation: str, verbose: bool
-) -> ScaleStudy:
-    """The study with ``k`` sensors and the nonlinear observer (see :func:`scale_study`)."""
-    rows = []
-    say = print if verbose else (lambda *a, **kw: None)
-    n_steps = int(round(t_end / dt))
-    t_grid = np.arange(n_steps + 1) * dt
-    u = np.column_stack([np.where(t_grid >= 10.0, L0 * (1 + box / 2), L0), np.full(n_steps + 1, V0)])
-    for N in trays:
-        t0 = time.perf_counter()
-        # without a given VLE, columns above 41 trays keep its separation: alpha^(N - 1) = 1.5^40 (at
-        # alpha 1.5 a 321-tray column is pure to 1e-28, and no sensor sees the feed there)
-        vle_n = ConstantVolatility(1.5 ** (40 / max(40, N - 1))) if vle is None else vle
-        col = Column(N, N // 2 + 1, 0.5, vle_n)
-        x0 = col.steady_state((L0, V0), D0)
-        meas = sensor_layout(col, (L0, V0), D0, n_sensors=min(k, N), noise=1e-3).trays
-        model = col if formulation == "dynamic" else col.reduce(measured=meas)
-        model_time = time.perf_counter() - t0
-        plant_only = simulate(col, t_end=t_end, dt=dt, u=u, d=D0, x0=x0, record_every=100)
-        plant_step = plant_only.info["core_time"] / n_steps
-        region = Region(
-            u=[(L0 * (1 - box), L0 * (1 + box)), (V0 * (1 - box), V0 * (1 + box))], d=[D0[:1] * 2, D0[1:] * 2]
-        )
-        t0 = time.perf_counter()
-        try:
-            obs = design_nonlinear_observer(model, region=region, measured=meas, n_samples=0)
-        except PuioError as exc:
-            rows.append(
-                ScaleRow(
-                    N,
-                    k,
-                    model_time,
-                    "nonlinear",
-                    time.perf_counter() - t0,
-                    None,
-                    plant_step * 1e6,
-                    None,
-                    None,
-                    None,
-                    f"design failed: {exc}",
-                )
-            )
-            say(rows[-1])
-            continue
-        design_time = time.perf_counter() - t0
-        res = simulate(
-            col,
-            obs,
-            t_end=t_end,
-            dt=dt,
-            u=u,
-            d=D0,
-            x0=x0,
-            dhat0=(0.98 * D0[0], D0[1]),
-            record_every=100,
-            check_step=False,
-        )
-        e = np.abs(res.error)
-        after = res.t >= t_end / 2
-        rows.append(
-            ScaleRow(
-                trays=N,
-                measurements=len(meas),
-                model_time_s=model_time,
-                design_method="nonlinear",
-                design_time_s=design_time,
-                certified_decay=obs.decay,
-                plant_time_per_step_us=plant_step * 1e6,
-                loop_time_per_step_us=res.info["core_time"] / n_steps * 1e6,
-                error_rms=float(np.sqrt(np.mean(e[after] ** 2))),
-                error_final=float(e[-1].max()),
-                note=f"{formulation}, sensors {meas}",
-            )
-        )
-        say(rows[-1])
-    n = [r.trays for r in rows]
-    exps = {
-        "plant": _fit(n, [r.plant_time_per_step_us for r in rows]),
-        "plant+observer": _fit(n, [r.loop_time_per_step_us for r in rows]),
-        "design": _fit(n, [r.design_time_s for r in rows]),
-    }
-    settings = dict(
-        trays=trays,
-        t_end=t_end,
-        dt=dt,
-        box=box,
-        vle="alpha = 1.5^(40 / max(40, N - 1))" if vle is None else repr(vle),
-        sensors=k,
-        formulation=formulation,
+def _paper_layout_size(
+    N: int, vle: Any, box: float, decay: float, method: str, t_end: float, dt: float, u: np.ndarray
+) -> ScaleRow:
+    """One size of the paper's layout: the reduced column, every algebraic tray measured, the LPV
+    observer of the four-vertex polytope, started 0.01 off on every tray."""
+    t0 = time.perf_counter()
+    col = Column(N, N // 2 + 1, 0.5, vle)
+    poly = col.reduce().polytope(L=(L0 * (1 - box), L0 * (1 + box)), V=(V0 * (1 - box), V0 * (1 + box)), d=D0)
+    x0 = col.steady_state((L0, V0), D0)
+    meth = method if method != "auto" else ("lmi" if N <= 21 else "riccati")
+    return _measure(
+        N,
+        poly.n_outputs,
+        meth,
+        col,
+        x0,
+        time.perf_counter() - t0,
+        lambda: design_observer(poly, decay=decay, method=meth),
+        dict(xhat0=np.clip(x0 + 0.01, 0, 1), dhat0=D0),
+        t_end,
+        dt,
+        u,
     )
-    return ScaleStudy(rows, {key: v for key, v in exps.items() if v is not None}, settings)
+
+
+def _few_sensor_size(
+    N: int, vle: Any, box: float, k: int, formulation: str, t_end: float, dt: float, u: np.ndarray
+) -> ScaleRow:
+    """One size with ``k`` sensors (placed by :func:`sensor_layout`) and the nonlinear observer,
+    F-hat started 2 % off."""
+    t0 = time.perf_counter()
+    # without a given VLE, columns above 41 trays keep its separation: alpha^(N - 1) = 1.5^40 (at
+    # alpha 1.5 a 321-tray column is pure to 1e-28, and no sensor sees the feed there)
+    col = Column(N, N // 2 + 1, 0.5, ConstantVolatility(1.5 ** (40 / max(40, N - 1))) if vle is None else vle)
+    x0 = col.steady_state((L0, V0), D0)
+    meas = sensor_layout(col, (L0, V0), D0, n_sensors=min(k, N), noise=1e-3).trays
+    model = col if formulation == "dynamic" else col.reduce(measured=meas)
+    region = Region(u=[(L0 * (1 - box), L0 * (1 + box)), (V0 * (1 - box), V0 * (1 + box))], d=[D0[:1] * 2, D0[1:] * 2])
+    return _measure(
+        N,
+        len(meas),
+        "nonlinear",
+        col,
+        x0,
+        time.perf_counter() - t0,
+        lambda: design_nonlinear_observer(model, region=region, measured=meas, n_samples=0),
+        dict(dhat0=(0.98 * D0[0], D0[1]), check_step=False),
+        t_end,
+        dt,
+        u,
+        note=f"{formulation}, sensors {meas}",
+    )
+
+
+def _measure(
+    N: int,
+    p: int,
+    method: str,
+    col: Column,
+    x0: np.ndarray,
+    model_time: float,
+    design: Any,
+    start: dict,
+    t_end: float,
+    dt: float,
+    u: np.ndarray,
+    note: str = "",
+) -> ScaleRow:
+    """The row of one size: the plant alone and the plant with the observer that ``design()`` gives,
+    after the reflux step ``u``; the RMS error over the second half of the run."""
+    n_steps = u.shape[0] - 1
+    plant_step = simulate(col, t_end=t_end, dt=dt, u=u, d=D0, x0=x0, record_every=100).info["core_time"] / n_steps
+    t0 = time.perf_counter()
+    try:
+        obs = design()
+    except PuioError as exc:
+        fail = f"design failed: {exc}"
+        return ScaleRow(
+            N, p, model_time, method, time.perf_counter() - t0, None, plant_step * 1e6, None, None, None, fail
+        )
+    design_time = time.perf_counter() - t0
+    res = simulate(col, obs, t_end=t_end, dt=dt, u=u, d=D0, x0=x0, record_every=100, **start)
+    e = np.abs(res.error)
+    after = res.t >= t_end / 2
+    return ScaleRow(
+        trays=N,
+        measurements=p,
+        model_time_s=model_time,
+        design_method=method,
+        design_time_s=design_time,
+        certified_decay=obs.decay,
+        plant_time_per_step_us=plant_step * 1e6,
+        loop_time_per_step_us=res.info["core_time"] / n_steps * 1e6,
+        error_rms=float(np.sqrt(np.mean(e[after] ** 2))),
+        error_final=float(e[-1].max()),
+        note=note,
+    )

@@ -29,7 +29,7 @@ def steady_state_gain(column: Column, u: ArrayLike, d: ArrayLike, *, output: str
     """``dy_p/dd`` at the steady state of ``(u, d)`` for a sensor on every tray ``p``: shape (N, 2).
 
     ``dx/dd = -J_x^-1 J_d`` from the balance Jacobians; a temperature sensor multiplies its row by
-    the slope of the bubble point ``dT/dx`` at the tray's composition.
+    the slope of the bubble point ``dT/dx`` at the tray's composition (``bubble_point_slope``).
 
     Parameters
     ----------
@@ -55,10 +55,7 @@ def steady_state_gain(column: Column, u: ArrayLike, d: ArrayLike, *, output: str
     Jx, _, Jd = column.balance_jacobians(x, ua, da)
     G = -np.linalg.solve(Jx, Jd)
     if output == "temperature":
-        h = 1e-6
-        lo, hi = np.clip(x - h, 0.0, 1.0), np.clip(x + h, 0.0, 1.0)
-        bp = column.vle.bubble_point  # type: ignore[union-attr]
-        G = ((bp(hi) - bp(lo)) / (hi - lo))[:, None] * G
+        G = column.vle.bubble_point_slope(np.clip(x, 0.0, 1.0))[:, None] * G  # type: ignore[union-attr]
     return G
 
 

@@ -86,9 +86,8 @@ def _check_start(obs: PIObserver | NonlinearObserver, z0: Any, xhat0: Any, dhat0
     if isinstance(obs, NonlinearObserver):
         # its estimate is clipped to [0, 1] and dhat held in its range: a start outside them would be
         # clipped silently, so it is refused
-        if xh is not None and np.any((xh < 0) | (xh > 1)):
-            i = int(np.argmax((xh < 0) | (xh > 1)))
-            raise ArgumentError(f"`xhat0` must hold mole fractions in [0, 1]; tray {i + 1} holds {xh[i]}")
+        if xh is not None:
+            obs.column._x0(xh, "xhat0")
         lo, hi = obs.d_bounds[:, 0], obs.d_bounds[:, 1]
         if dh is not None and np.any((dh < lo) | (dh > hi)):
             i = int(np.argmax((dh < lo) | (dh > hi)))

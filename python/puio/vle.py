@@ -111,6 +111,14 @@ class VanLaar:
         return self.a12 * (self.a21 * (1 - x) / den) ** 2, self.a21 * (self.a12 * x / den) ** 2
 
 
+def _fractions(x: ArrayLike) -> NDArray[np.float64]:
+    """``x`` as a 1-D array of mole fractions in [0, 1]."""
+    xa = as_array("x", np.atleast_1d(x), ndim=1)
+    if np.any((xa < 0) | (xa > 1)):
+        raise ArgumentError(f"`x` must hold mole fractions in [0, 1], got min {xa.min()}, max {xa.max()}")
+    return xa
+
+
 class _VleBase:
     _core: _core.Vle
 
@@ -128,10 +136,7 @@ class _VleBase:
         >>> round(float(y[0]), 4), round(float(k[0]), 4)
         (0.6667, 0.8889)
         """
-        xa = as_array("x", np.atleast_1d(x), ndim=1)
-        if np.any((xa < 0) | (xa > 1)):
-            raise ArgumentError(f"`x` must hold mole fractions in [0, 1], got min {xa.min()}, max {xa.max()}")
-        return self._core.eval(xa)
+        return self._core.eval(_fractions(x))
 
     def y(self, x: ArrayLike) -> NDArray[np.float64]:
         """Vapour fraction of the light component in equilibrium with liquid ``x``.
@@ -225,6 +230,23 @@ class ModifiedRaoult(_VleBase):
             Liquid mole fractions of the light component, in [0, 1].
         """
         return self.equilibrium(x)[2]
+
+    def bubble_point_slope(self, x: ArrayLike) -> NDArray[np.float64]:
+        """``dT/dx`` of the bubble point at liquid ``x`` (analytic, from the bubble-point equation):
+        what a temperature sensor's reading changes by per unit of mole fraction.
+
+        Parameters
+        ----------
+        x : array_like
+            Liquid mole fractions of the light component, in [0, 1].
+
+        Examples
+        --------
+        >>> vle = ethanol_water()
+        >>> bool(vle.bubble_point_slope([0.05])[0] < 0)  # more ethanol boils cooler
+        True
+        """
+        return self._core.temperature_slope(_fractions(x))
 
     def __repr__(self) -> str:
         return (

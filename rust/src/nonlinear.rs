@@ -98,14 +98,13 @@ impl Balances for ColumnBalances {
     fn balances(&mut self, x: &[f64], u: &[f64], d: &[f64], out: &mut [f64]) -> Result<()> {
         match &mut self.eliminated {
             None => self.col.balances_at(x, u, d, &mut self.prof, out),
-            Some((red, w)) => {
-                for (&p, v) in red.dynamic_indices().iter().zip(x) {
-                    w.x[p] = *v;
-                }
+            Some(_) => {
+                self.complete(x, u, d)?;
                 // on success `w.g` holds the balances at the solved state
-                red.solve_algebraic(u, d, w)?;
-                for (o, &p) in out.iter_mut().zip(red.dynamic_indices()) {
-                    *o = w.g[p];
+                if let Some((red, w)) = &self.eliminated {
+                    for (o, &p) in out.iter_mut().zip(red.dynamic_indices()) {
+                        *o = w.g[p];
+                    }
                 }
                 Ok(())
             }

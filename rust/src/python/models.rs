@@ -71,6 +71,22 @@ impl PyVle {
             Ok((PyArray1::from_vec(py, y), PyArray1::from_vec(py, k), PyArray1::from_vec(py, t)))
         })
     }
+
+    /// `dT/dx` of the bubble point at each entry of `x` (analytic; NaN for constant volatility).
+    fn temperature_slope<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        guard(|| {
+            let x = vec1(&x);
+            let s = x
+                .iter()
+                .map(|&v| self.inner.eval(v, f64::NAN).map(|p| p.dtdx))
+                .collect::<Result<Vec<_>, _>>()?;
+            Ok(PyArray1::from_vec(py, s))
+        })
+    }
 }
 
 /// The compiled N-tray column (see `column.rs`).
