@@ -357,7 +357,7 @@ class Column:
         u, d : array_like, shape (2,)
             ``(L, V)`` and ``(F, zF)``; must satisfy ``L < V < L + F``, ``zF`` in [0, 1].
         x0 : array_like, optional
-            Starting profile (default: ``zF`` on every tray).
+            Starting profile (default: ``zF`` on every tray; tried too when the given start fails).
         tol : float
             Bound on ``max |g_p|`` (kmol/min), relative to ``F``. On long, very pure columns the
             Newton iteration can stall at a round-off floor above ``tol``; a floor below
@@ -388,11 +388,14 @@ class Column:
             4 * 8.0 * n * n,
             "use fewer trays",
         )
-        x = np.full(self.trays, da[1]) if x0 is None else np.clip(self._x(x0, "x0"), 0, 1)
-        try:
-            return self._continuation(x, ua, da, tol, max_iter)
-        except ConvergenceError:
-            pass
+        cold = np.full(self.trays, da[1])
+        x = cold if x0 is None else np.clip(self._x(x0, "x0"), 0, 1)
+        # from the given start, then (if it was given and failed) from the feed composition on every tray
+        for start in (x,) if x0 is None else (x, cold):
+            try:
+                return self._continuation(start, ua, da, tol, max_iter)
+            except ConvergenceError:
+                pass
         # Fallback: the column is globally attracting (Theorem 1 (iii)); integrate towards the
         # steady state with the compiled RK4 for many residence times, then polish.
         # The step: RK4's real-axis limit (2.78) over a Gershgorin bound of the Jacobian that holds at

@@ -183,16 +183,12 @@ class Region:
 def _steady_state_near(
     column: Column, u: Array, d: Array, prev: tuple[Array, Array] | None, x_prev: Array | None
 ) -> Array:
-    """The steady state at ``(u, d)``: from the neighbour's ``x_prev``, cold, or by continuation from
-    the neighbour's ``(u, d)`` (the last failure is raised)."""
+    """The steady state at ``(u, d)``: from the neighbour's ``x_prev`` (``steady_state`` also tries a
+    cold start), or by continuation from the neighbour's ``(u, d)`` (the last failure is raised)."""
     if prev is None or x_prev is None:
         return column.steady_state(u, d)
     try:
         return column.steady_state(u, d, x0=x_prev)
-    except PuioError:
-        pass
-    try:
-        return column.steady_state(u, d)
     except PuioError:
         x = x_prev
         for s in (0.25, 0.5, 0.75, 1.0):
