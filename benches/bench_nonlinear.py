@@ -18,7 +18,7 @@ import numpy as np
 
 import puio
 from puio import reference
-from puio.reproduce import OWN_BOX, OWN_DESIGN, OWN_SCENARIO
+from puio.studies.reproduce import OWN_BOX, OWN_DESIGN, OWN_SCENARIO
 
 HOLDUPS = [0.073, 0.1, 0.69, 0.1, 189.4]
 BOX5 = dict(u=[(1.10, 1.25), (1.62, 1.76)], d=[(1.0, 1.0), (0.5, 0.5)])

@@ -5,7 +5,7 @@ import json
 import pytest
 
 from puio import cli
-from puio.scale import ScaleRow, ScaleStudy
+from puio.studies.scale import ScaleRow, ScaleStudy
 
 
 @pytest.mark.parametrize(

@@ -27,16 +27,16 @@ API_PAGES = Path(__file__).resolve().parent.parent / "docs" / "api"
 
 # The modules that have had examples; each must keep at least one.
 MODULES_WITH_EXAMPLES = [
-    "puio.vle",
-    "puio.column",
-    "puio.descriptor",
-    "puio.polytopic",
-    "puio.observer",
-    "puio.examples",
-    "puio.reduction",
-    "puio.simulate",
+    "puio.column.vle",
+    "puio.column.model",
+    "puio.systems.descriptor",
+    "puio.systems.polytopic",
+    "puio.observers.pi",
+    "puio.studies.examples",
+    "puio.column.reduced",
+    "puio.simulation.loop",
     "puio.io",
-    "puio.batch",
+    "puio.simulation.batch",
 ]
 
 
@@ -154,8 +154,12 @@ def public_callables() -> Iterator[tuple[str, Callable[..., Any], str | None, se
 
 def test_public_api_is_found():
     names = {name for name, *_ in public_callables()}
-    expected_names = ["puio.simulate.simulate", "puio.column.Column", "puio.column.Column.integrate"]
-    expected_names += ["puio.observer.PIObserver.error_matrix", "puio.vle._VleBase.equilibrium", "puio.reference.rk4"]
+    expected_names = ["puio.simulation.loop.simulate", "puio.column.model.Column", "puio.column.model.Column.integrate"]
+    expected_names += [
+        "puio.observers.pi.PIObserver.error_matrix",
+        "puio.column.vle._VleBase.equilibrium",
+        "puio.testing.reference.rk4",
+    ]
     for expected in expected_names:
         assert expected in names, f"{expected} missing from the checked callables"
 

@@ -18,41 +18,68 @@ PACKAGE = Path(__file__).resolve().parent.parent / "python" / "puio"
 
 #: Function-level imports that keep start-up fast, as ``(importer, imported)``: ``puio --help`` must
 #: not load the reproduce and scale stacks (matplotlib, the designs), nor the version lookup.
-LAZY_FOR_SPEED = {("cli", "__init__"), ("cli", "scale"), ("cli", "reproduce")}
+LAZY_FOR_SPEED = {("cli", "__init__"), ("cli", "studies.scale"), ("cli", "studies.reproduce")}
 
 #: Third-party packages that may be imported inside functions: optional extras, or slow to import.
 OPTIONAL = {"matplotlib", "pandas", "xarray", "control", "scipy.signal", "tqdm", "dask", "cvxpy"}  # cvxpy: 1.2 s
 
 #: puio modules that may be imported inside functions, as ``(importer, imported)``.
-LAZY_INTERNAL = {("result", "plots")}
+LAZY_INTERNAL = {("simulation.result", "studies.plots")}
 
 
 @dataclass(frozen=True)
 class Import:
-    importer: str  # module stem, "__init__" for the package
-    imported: str  # a puio module stem, or the dotted name of another package
+    importer: str  # dotted module name below puio ("column.model"), "__init__" for the package
+    imported: str  # a puio module (dotted, as the importer), or the dotted name of another package
     internal: bool
     in_function: bool
     line: int
 
 
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(PACKAGE).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts = parts[:-1]
+    return ".".join(parts) or "__init__"
+
+
 def _modules() -> set[str]:
-    return {p.name.split(".")[0] for p in PACKAGE.iterdir() if p.suffix in (".py", ".so", ".pyd", ".pyi")}
+    """Every module of the package, dotted below puio (subpackages by their ``__init__``)."""
+    out = {_module_name(p) for p in PACKAGE.rglob("*.py")}
+    out |= {p.name.split(".")[0] for p in PACKAGE.iterdir() if p.suffix in (".so", ".pyd", ".pyi")}
+    return out
+
+
+def _resolve(name: str, modules: set[str]) -> str:
+    """The module a dotted name below puio refers to: the longest prefix that is a module."""
+    parts = name.split(".")
+    for k in range(len(parts), 0, -1):
+        if ".".join(parts[:k]) in modules:
+            return ".".join(parts[:k])
+    return name
 
 
 def _imports(path: Path, modules: set[str]) -> list[Import]:
-    me = path.stem
+    me = _module_name(path)
+    is_package = path.name == "__init__.py"
     out: list[Import] = []
 
     def add(target: str, internal: bool, node: ast.stmt, depth: int) -> None:
         out.append(Import(me, target, internal, depth > 0, node.lineno))
 
-    def internal_from(module: str | None, names: list[str], node: ast.stmt, depth: int) -> None:
-        if module:  # from .x import y / from puio.x import y
-            add(module.split(".")[0], True, node, depth)
-        else:  # from . import x, y: submodules, or names of the package's __init__
-            for name in names:
-                add(name if name in modules else "__init__", True, node, depth)
+    def base(level: int) -> list[str]:  # the package that a relative import of this level starts from
+        pkg = [] if me == "__init__" else me.split(".")
+        if not is_package:
+            pkg = pkg[:-1]
+        return pkg[: len(pkg) - (level - 1)] if level > 1 else pkg
+
+    def internal_from(prefix: list[str], module: str | None, names: list[str], node: ast.stmt, depth: int) -> None:
+        # from .x import y / from puio.x import y / from . import x: y (or x) may be a submodule, or
+        # a name defined by the module (a package's __init__ when nothing follows the dots)
+        where = [*prefix, *(module.split(".") if module else [])]
+        for name in names:
+            dotted = ".".join([*where, name])
+            add(dotted if dotted in modules else _resolve(".".join(where), modules) or "__init__", True, node, depth)
 
     def visit(node: ast.AST, depth: int) -> None:
         if isinstance(node, ast.If) and ast.unparse(node.test) in ("TYPE_CHECKING", "typing.TYPE_CHECKING"):
@@ -61,15 +88,15 @@ def _imports(path: Path, modules: set[str]) -> list[Import]:
             mod = node.module
             names = [a.name for a in node.names]
             if node.level > 0:
-                internal_from(mod, names, node, depth)
+                internal_from(base(node.level), mod, names, node, depth)
             elif mod is not None and (mod == "puio" or mod.startswith("puio.")):
-                internal_from(mod.partition(".")[2] or None, names, node, depth)
+                internal_from([], mod.partition(".")[2] or None, names, node, depth)
             else:
                 add(mod or "", False, node, depth)
         elif isinstance(node, ast.Import):
             for a in node.names:
                 if a.name == "puio" or a.name.startswith("puio."):
-                    add(a.name.partition(".")[2].split(".")[0] or "__init__", True, node, depth)
+                    add(_resolve(a.name.partition(".")[2], modules) or "__init__", True, node, depth)
                 else:
                     add(a.name, False, node, depth)
         inner = depth + isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
@@ -82,7 +109,7 @@ def _imports(path: Path, modules: set[str]) -> list[Import]:
 
 def import_graph() -> list[Import]:
     modules = _modules()
-    return [imp for path in sorted(PACKAGE.glob("*.py")) for imp in _imports(path, modules)]
+    return [imp for path in sorted(PACKAGE.rglob("*.py")) for imp in _imports(path, modules)]
 
 
 def cycles(edges: set[tuple[str, str]]) -> list[list[str]]:
@@ -127,15 +154,16 @@ def cycles(edges: set[tuple[str, str]]) -> list[list[str]]:
 def _describe(comp: list[str], imports: list[Import]) -> str:
     inside = [i for i in imports if i.internal and i.importer in comp and i.imported in comp]
     return "; ".join(
-        f"{i.importer}.py:{i.line} imports {i.imported}{' (in a function)' if i.in_function else ''}" for i in inside
+        f"{i.importer}:{i.line} imports {i.imported}{' (in a function)' if i.in_function else ''}" for i in inside
     )
 
 
 def test_the_graph_is_read():  # the checker sees the imports it is meant to see
     imports = import_graph()
     edges = {(i.importer, i.imported) for i in imports if i.internal}
-    assert ("simulate", "column") in edges and ("__init__", "simulate") in edges and ("io", "errors") in edges
-    assert any(i.importer == "result" and i.imported == "plots" and i.in_function for i in imports)
+    assert ("simulation.loop", "column.model") in edges and ("__init__", "simulation.loop") in edges
+    assert ("io", "errors") in edges and ("column.model", "column.vle") in edges
+    assert any(i.importer == "simulation.result" and i.imported == "studies.plots" and i.in_function for i in imports)
     assert cycles({("a", "b"), ("b", "c"), ("c", "a"), ("c", "d")}) == [["a", "b", "c"]]
     assert cycles({("a", "a")}) == [["a"]] and cycles({("a", "b")}) == []
 
@@ -149,7 +177,7 @@ def test_no_import_cycles_among_puio_modules():
 
 def test_io_knows_no_puio_class():  # the classes register themselves with puio.io
     internal = {i.imported for i in import_graph() if i.importer == "io" and i.internal}
-    assert internal <= {"errors", "_validate", "_files"}, internal  # helpers, no class
+    assert internal <= {"errors", "_util.validate", "_util.files"}, internal  # helpers, no class
 
 
 def test_function_level_imports_are_only_of_optional_packages():
@@ -162,5 +190,5 @@ def test_function_level_imports_are_only_of_optional_packages():
         else:
             ok = i.imported in OPTIONAL or i.imported.split(".")[0] in OPTIONAL
         if not ok:
-            bad.append(f"{i.importer}.py:{i.line} imports {i.imported} inside a function")
+            bad.append(f"{i.importer}:{i.line} imports {i.imported} inside a function")
     assert not bad, "; ".join(bad)

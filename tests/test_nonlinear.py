@@ -9,7 +9,7 @@ import pytest
 
 import puio
 from puio import reference
-from puio.reproduce import OWN_SCENARIO
+from puio.studies.reproduce import OWN_SCENARIO
 
 HOLDUPS = [0.073, 0.1, 0.69, 0.1, 189.4]
 BOX = dict(u=[(1.10, 1.25), (1.62, 1.76)], d=[(1.0, 1.0), (0.5, 0.5)])

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import puio
-from puio.examples import PAPER_CENTRE_LV, PAPER_VERTICES_LV
+from puio.studies.examples import PAPER_CENTRE_LV, PAPER_VERTICES_LV
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "paper_example.json"
 if not SHARED.exists():  # a fresh clone outside the workspace: the committed copy of the same file

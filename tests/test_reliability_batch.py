@@ -49,7 +49,7 @@ def test_ctrl_c_cancels_pending_and_stops_running_scenarios():
 
 
 def test_the_interrupted_batch_cleans_its_stop_flag():
-    from puio import batch
+    from puio.simulation import batch
 
     sys_ = puio.examples.paper()
     out = puio.simulate_many([dict(plant=sys_, t_end=1.0, dt=0.1, u=[0.0, 0.0], d=[0.0, 0.0])] * 2, progress=False)

@@ -8,7 +8,8 @@ import os
 import pytest
 
 import puio
-from puio import _files, cli
+from puio import cli
+from puio._util import files as _files
 
 
 @pytest.fixture
@@ -18,11 +19,11 @@ def no_work(monkeypatch):
     def boom(*a, **k):
         raise AssertionError("the computation started before the arguments were checked")
 
-    import puio.reproduce
-    import puio.scale
+    import puio.studies.reproduce
+    import puio.studies.scale
 
-    monkeypatch.setattr(puio.scale, "scale_study", boom)
-    monkeypatch.setattr(puio.reproduce, "reproduce", boom)
+    monkeypatch.setattr(puio.studies.scale, "scale_study", boom)
+    monkeypatch.setattr(puio.studies.reproduce, "reproduce", boom)
 
 
 def _bad_outs(tmp_path):
@@ -60,25 +61,25 @@ def test_bad_numbers_fail_before_any_work(argv, option, tmp_path, capsys, no_wor
 
 
 def test_scale_study_checks_every_size_before_the_first(monkeypatch):
-    import puio.scale
+    import puio.studies.scale
 
     def boom(*a, **k):
         raise AssertionError("a column was built before all sizes were checked")
 
-    monkeypatch.setattr(puio.scale, "Column", boom)
+    monkeypatch.setattr(puio.studies.scale, "Column", boom)
     for trays, match in (([5, 3], r"trays\[1\]"), ([5, True], r"trays\[1\]"), ("41", "trays"), ([], "trays")):
         with pytest.raises(puio.ArgumentError, match=match):
-            puio.scale.scale_study(trays)
+            puio.studies.scale.scale_study(trays)
     with pytest.raises(puio.ArgumentError, match="t_end"):
-        puio.scale.scale_study([5], t_end=-1.0)
+        puio.studies.scale.scale_study([5], t_end=-1.0)
 
 
 def test_scale_writes_through_no_symlink(tmp_path, monkeypatch, capsys):
-    import puio.scale
-    from puio.scale import ScaleRow, ScaleStudy
+    import puio.studies.scale
+    from puio.studies.scale import ScaleRow, ScaleStudy
 
     rows = [ScaleRow(5, 2, 0.1, "lmi", 0.2, 0.01, 1.0, 10.0, 1e-3, 1e-3)]
-    monkeypatch.setattr(puio.scale, "scale_study", lambda *a, **k: ScaleStudy(rows, {}, {}))
+    monkeypatch.setattr(puio.studies.scale, "scale_study", lambda *a, **k: ScaleStudy(rows, {}, {}))
     victim = tmp_path / "victim.txt"
     victim.write_text("precious")
     out = tmp_path / "out"

@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 import puio
-from puio import _files, io
+from puio import io
+from puio._util import files as _files
 
 
 @pytest.fixture(scope="module")
@@ -109,7 +110,7 @@ def test_float32_files_load_converted(observer, stored, tmp_path):
         scheduler=observer.scheduler,
         guarantees=observer.guarantees,
     )
-    from puio.observer import _recomputed
+    from puio.observers.pi import _recomputed
 
     g = _recomputed(back)
     arrays.update(g_decay=np.array(g.decay), g_radius=np.array(g.radius))

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import puio
-from puio import _validate
-from puio.observer import observer_gain_matrices
+from puio._util import validate as _validate
+from puio.observers.pi import observer_gain_matrices
 
 
 @pytest.fixture(scope="module")

@@ -10,8 +10,8 @@ import pytest
 
 import puio
 from puio import reference
-from puio._formulation import formulation
 from puio.errors import ArgumentError, DesignError
+from puio.observers.formulation import formulation
 
 U0, D0 = [2.7, 3.2], [1.0, 0.5]
 
@@ -209,7 +209,7 @@ def test_estimate_substeps_a_fast_observer_on_coarse_samples(ew):
     """Data sampled more coarsely than RK4 is stable at on the observer: estimate takes several RK4
     steps per sample (the sample held), and agrees with the same sampled-data observer run on the data
     repeated at the fine step."""
-    from puio.simulate import _observer_eigenvalues
+    from puio.simulation.loop import _observer_eigenvalues
 
     obs = puio.design_observer(ew, region=region(), measured=[3, 8, 10], output="temperature", noise=0.05, n_samples=0)
     h = puio.rk4_max_step(_observer_eigenvalues(obs))

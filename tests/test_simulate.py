@@ -193,7 +193,7 @@ def test_compiled_scheduler_matches_the_python_one(rng):
     rng.shuffle(pts)
     s = puio.MultilinearScheduler(pts, signals=[("u", 1), ("y", 0), ("u", 0)], offset=[0.1, 0.0, -0.2])
     from puio import _core
-    from puio.polytopic import compiled_scheduler as _scheduler
+    from puio.systems.polytopic import compiled_scheduler as _scheduler
 
     cs = _scheduler(s, s.n_vertices, "test")
     for _ in range(200):
@@ -205,7 +205,7 @@ def test_compiled_scheduler_matches_the_python_one(rng):
 
 def test_compiled_observer_rhs_matches_numpy(paper, rng):
     sys, obs = paper
-    from puio._lower import compiled_observer as _compiled_observer
+    from puio.simulation.lowering import compiled_observer as _compiled_observer
 
     c = _compiled_observer(obs)
     for _ in range(20):

@@ -7,14 +7,12 @@ the compiled core ``puio._core``.
 
 from __future__ import annotations
 
-from . import errors, examples, reference
+from . import errors
 from ._core import __version__
-from ._stability import rk4_max_step
-from .batch import ScenarioFailure, simulate_many
-from .column import Column
-from .compare import ModelComparison, compare_models
-from .descriptor import Check, DescriptorSystem, Report
-from .design import design_observer
+from .column.model import Column
+from .column.reduced import ReducedColumn
+from .column.sensors import SensorLayout, sensor_layout, steady_state_gain
+from .column.vle import Antoine, ConstantVolatility, ModifiedRaoult, VanLaar, ethanol_water
 from .errors import (
     ArgumentError,
     ConvergenceError,
@@ -26,14 +24,18 @@ from .errors import (
     SimulationError,
 )
 from .io import load, load_observer, save
-from .nonlinear import NonlinearGuarantees, NonlinearObserver, Region
-from .observer import PIObserver, observer_gain_matrices
-from .polytopic import MultilinearScheduler, PolytopicSystem
-from .reduction import ReducedColumn
-from .result import SimulationResult
-from .sensors import SensorLayout, sensor_layout, steady_state_gain
-from .simulate import estimate, simulate
-from .vle import Antoine, ConstantVolatility, ModifiedRaoult, VanLaar, ethanol_water
+from .observers.design import design_observer
+from .observers.nonlinear import NonlinearGuarantees, NonlinearObserver, Region
+from .observers.pi import PIObserver, observer_gain_matrices
+from .simulation.batch import ScenarioFailure, simulate_many
+from .simulation.loop import estimate, simulate
+from .simulation.result import SimulationResult
+from .simulation.step_size import rk4_max_step
+from .studies import examples
+from .studies.compare import ModelComparison, compare_models
+from .systems.descriptor import Check, DescriptorSystem, Report
+from .systems.polytopic import MultilinearScheduler, PolytopicSystem
+from .testing import reference
 
 __all__ = [
     "__version__",

@@ -8,10 +8,10 @@ import sys
 from collections.abc import Sequence
 from dataclasses import asdict
 
-from ._files import atomic_write_text, output_folder
-from ._signals import step_grid
-from ._validate import positive
+from ._util.files import atomic_write_text, output_folder
+from ._util.validate import positive
 from .errors import ArgumentError, PuioError
+from .simulation.signals import step_grid
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -93,7 +93,7 @@ def _scale(args: argparse.Namespace) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
-    from .scale import scale_study
+    from .studies.scale import scale_study
 
     study = scale_study(
         args.trays,
@@ -113,7 +113,7 @@ def _scale(args: argparse.Namespace) -> None:
 def _reproduce(args: argparse.Namespace) -> None:
     out = output_folder("--out", args.out)
     dt = positive("--dt", args.dt)
-    from .reproduce import reproduce
+    from .studies.reproduce import reproduce
 
     reproduce(out, dt=dt, verbose=not args.quiet)
 

@@ -30,8 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from ._files import atomic_open
-from ._validate import as_array, integer, real
+from ._util.files import atomic_open
+from ._util.validate import as_array, integer, real
 from .errors import ArgumentError, PuioError
 
 __all__ = ["save", "load", "load_observer", "register", "encode_json", "decode_json", "FORMAT", "VERSION", "MAX_BYTES"]
@@ -206,7 +206,7 @@ class Stored(Mapping[str, np.ndarray]):
 
     def real(self, key: str, **kw: Any) -> np.ndarray:
         """The array ``key`` as finite float64 (float32 and integers converted), checked like
-        :func:`puio._validate.as_array` (``ndim``, ``shape``, ``allow_empty``)."""
+        :func:`puio._util.validate.as_array` (``ndim``, ``shape``, ``allow_empty``)."""
         a = self[key]
         if a.dtype.kind not in "fiu":
             raise ArgumentError(f"the array {key!r} must hold real numbers, got dtype {a.dtype}")

@@ -1,0 +1,193 @@
+"""What a nonlinear observer of a column estimates from what it measures: its states, its output map
+and the Jacobians its gains are designed at (design.md sections 5 and 6).
+
+Three formulations, chosen from the model and the sensors:
+
+* ``"descriptor"``: ``E x' = g(x, u, d)`` on every tray with ``U E + M C = I`` and
+  ``xhat = z + M y`` (``E`` the holdups, zero on algebraic trays): every algebraic tray must be
+  measured (composition outputs). The paper's form; a full :class:`Column` with composition
+  sensors uses it too (``E`` nonsingular).
+* ``"dynamic"``: every tray a state (``E`` nonsingular), ``U = E^-1``, ``M = 0``: the observer is
+  ``x' = E^-1 g(xhat, u, dhat) + K (y - h(xhat))``, any sensors, any output map ``h`` (composition
+  or bubble-point temperature).
+* ``"compartment"``: a reduced column whose unmeasured algebraic trays are eliminated inside the
+  model (solved for the dynamic trays, ``u`` and ``dhat`` at every evaluation): the observer's
+  states are the dynamic trays (each carrying the holdup of its section), ``U = E_d^-1``,
+  ``M = 0``; a sensor on an eliminated tray reads the solved state, so its output has a direct term
+  in ``d`` (``Cbar = [C_x, C_d]`` in the design).
+
+The linearisation of the compartment model is the Schur complement of the balance Jacobian on the
+algebraic trays: ``x_a = x_a(x_d, u, d)`` with ``dx_a/dx_d = -J_aa^-1 J_ad`` and
+``dx_a/dd = -J_aa^-1 J_a,d``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..column.measurements import check_output, tray_list
+from ..column.model import Column
+from ..column.reduced import ReducedColumn
+from ..errors import ArgumentError, ConvergenceError, DesignError
+from .pi import observer_gain_matrices
+
+__all__ = ["Formulation", "formulation", "measured_trays"]
+
+Array = NDArray[np.float64]
+
+
+def measured_trays(model: Column | ReducedColumn, measured: Sequence[int] | None) -> list[int]:
+    """The measured trays (from 1): ``measured``, or the reduced column's own."""
+    if measured is None:
+        if isinstance(model, ReducedColumn):
+            return model.default_measured()
+        raise ArgumentError("`measured` must name the measured trays (from 1) for a full Column")
+    return tray_list("measured", measured, model.trays)
+
+
+@dataclass(frozen=True)
+class Formulation:
+    """The states, output map and Jacobians of a nonlinear observer of ``model`` (see the module
+    docstring)."""
+
+    model: Column | ReducedColumn
+    kind: str
+    output: str
+    measured: tuple[int, ...]
+    states: NDArray[np.intp]  # 0-based trays that are observer states
+    E: Array
+    U: Array
+    M: Array
+    C: Array  # (p, N): the measured trays of the full state
+
+    @property
+    def column(self) -> Column:
+        return self.model if isinstance(self.model, Column) else self.model.column
+
+    @property
+    def n(self) -> int:
+        """Observer states."""
+        return int(self.states.size)
+
+    @property
+    def eliminated(self) -> bool:
+        return self.kind == "compartment"
+
+    def full_state(self, x: Array, u: Array, d: Array) -> Array:
+        """The full tray state from ``x`` (a full state whose observer states count; the eliminated
+        trays are solved for them, ``u`` and ``d``, starting from ``x``)."""
+        if not self.eliminated:
+            return np.asarray(x, dtype=float)
+        assert isinstance(self.model, ReducedColumn)
+        return self.model.solve_algebraic(x, u, d)
+
+    def outputs(self, x: Array) -> Array:
+        """``h(x)`` of a full state: the measured compositions or their bubble points."""
+        xm = self.C @ x
+        if self.output == "composition":
+            return xm
+        return self.column.vle.bubble_point(np.clip(xm, 0.0, 1.0))  # type: ignore[union-attr]
+
+    def _output_slopes(self, x: Array) -> Array:
+        """``dh_k/dx_m`` of each sensor at its tray's composition (1 for compositions; the slope of
+        the bubble point for temperatures)."""
+        xm = self.C @ x
+        if self.output == "composition":
+            return np.ones_like(xm)
+        return self.column.vle.bubble_point_slope(np.clip(xm, 0.0, 1.0))  # type: ignore[union-attr]
+
+    def jacobians(self, x: Array, u: Array, d: Array) -> tuple[Array, Array]:
+        """``(Abar, Cbar)`` of the augmented error at the full state ``x`` (consistent for a
+        compartment model): ``Abar = [[U J_x, U J_d], [0, 0]]`` and ``Cbar = [C_x, C_d]``."""
+        col = self.column
+        Jx, _, Jd = col.balance_jacobians(x, u, d)
+        n, l_, N = self.n, Jd.shape[1], col.trays
+        meas = np.asarray(self.measured) - 1
+        if self.eliminated:
+            s = self.states
+            a = np.setdiff1d(np.arange(N), s)
+            Jaa = Jx[np.ix_(a, a)]
+            try:
+                Xs = -np.linalg.solve(Jaa, Jx[np.ix_(a, s)])
+                Xd = -np.linalg.solve(Jaa, Jd[a])
+            except np.linalg.LinAlgError:
+                raise DesignError("the algebraic trays' Jacobian is singular at a design point") from None
+            A = Jx[np.ix_(s, s)] + Jx[np.ix_(s, a)] @ Xs
+            B = Jd[s] + Jx[np.ix_(s, a)] @ Xd
+            # d x_full / d (x_s, d): identity on the states, the Schur rows on the eliminated trays
+            dX = np.zeros((N, n + l_))
+            dX[s, np.arange(n)] = 1.0
+            dX[a, :n], dX[a, n:] = Xs, Xd
+            Cbar = dX[meas]
+        else:
+            A, B = Jx, Jd
+            Cbar = np.hstack([self.C, np.zeros((self.C.shape[0], l_))])
+        Cbar = self._output_slopes(x)[:, None] * Cbar
+        Abar = np.zeros((n + l_, n + l_))
+        Abar[:n, :n], Abar[:n, n:] = self.U @ A, self.U @ B
+        return Abar, Cbar
+
+    def sample_state(self, x: Array, u: Array, d: Array) -> Array | None:
+        """A full state of the model at a sampled ``x`` (its eliminated trays solved), or None when
+        the solve fails there."""
+        if not self.eliminated:
+            return x
+        try:
+            return self.full_state(x, u, d)
+        except ConvergenceError:
+            return None
+
+
+def _selection(trays: Sequence[int], n: int) -> Array:
+    C = np.zeros((len(trays), n))
+    C[np.arange(len(trays)), np.asarray(trays) - 1] = 1.0
+    return C
+
+
+def formulation(model: Column | ReducedColumn, measured: Sequence[int] | None, output: str | None) -> Formulation:
+    """The formulation for ``model``, its sensors and their kind (see the module docstring); a
+    sensor layout that no formulation can use gets an error that says what would work."""
+    if not isinstance(model, (Column, ReducedColumn)):
+        raise ArgumentError(f"`model` must be a puio.Column or ReducedColumn, got {type(model).__name__}")
+    col = model if isinstance(model, Column) else model.column
+    if isinstance(model, ReducedColumn) and model.measured is not None:
+        # a reduced column built for its sensors (its dynamic trays were chosen for them) keeps them
+        if measured is not None and tray_list("measured", measured, model.trays) != list(model.measured):
+            raise ArgumentError(
+                f"`measured` = {list(measured)} differs from the sensors {model.measured} this reduced column was "
+                "built for (its dynamic trays follow them): reduce the column again with measured=..."
+            )
+        if output is not None and output != model.output:
+            raise ArgumentError(
+                f"`output` = {output!r} differs from the {model.output!r} sensors this reduced column was built for: "
+                "reduce the column again with output=..."
+            )
+    if output is None:
+        output = model.output if isinstance(model, ReducedColumn) else "composition"
+    output = check_output(output, col.vle)
+    meas = measured_trays(model, measured)
+    N = col.trays
+    C = _selection(meas, N)
+    if isinstance(model, Column):
+        E = np.diag(col.holdup)
+        states = np.arange(N, dtype=np.intp)
+        kind = "descriptor" if output == "composition" else "dynamic"
+    else:
+        E = model.E
+        alg = [p for p in model.algebraic_trays]
+        if not alg:
+            states, kind = np.arange(N, dtype=np.intp), "descriptor" if output == "composition" else "dynamic"
+        elif output == "composition" and set(alg) <= set(meas):
+            states, kind = np.arange(N, dtype=np.intp), "descriptor"
+        else:
+            states, kind = np.asarray(model.dynamic_trays, dtype=np.intp) - 1, "compartment"
+            E = np.diag(np.diag(model.E)[states])
+    if kind == "descriptor":
+        U, M = observer_gain_matrices(E, C)
+    else:
+        U, M = np.diag(1.0 / np.diag(E)), np.zeros((states.size, len(meas)))
+    return Formulation(model=model, kind=kind, output=output, measured=tuple(meas), states=states, E=E, U=U, M=M, C=C)

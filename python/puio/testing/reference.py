@@ -1,0 +1,579 @@
+"""Pure-numpy reference implementations: the yardstick for tests and benchmarks.
+
+Written independently of the compiled core (vectorised numpy, its own bubble-point iteration)
+so that agreement between the two means something. Slow by design of numpy, not on purpose.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import scipy.optimize
+from numpy.typing import NDArray
+
+from ..column.vle import ConstantVolatility, ModifiedRaoult
+from ..systems.polytopic import PolytopicSystem
+
+__all__ = [
+    "vle",
+    "column_balances",
+    "column_rhs",
+    "rk4",
+    "observer_rhs",
+    "nonlinear_observer_rhs",
+    "column_jacobians",
+    "augmented_ekf",
+    "simulate_descriptor",
+    "simulate_column",
+]
+
+Array = NDArray[np.float64]
+
+
+def vle(
+    model: ConstantVolatility | ModifiedRaoult, x: Array, t_guess: Array | None = None
+) -> tuple[Array, Array, Array]:
+    """``(y, dy/dx, T)`` of ``model`` at ``x``, in numpy.
+
+    Parameters
+    ----------
+    model : ConstantVolatility or ModifiedRaoult
+        The VLE model.
+    x : ndarray
+        Liquid light-component fractions (clipped to [0, 1]).
+    t_guess : ndarray, optional
+        Start of the bubble-point iteration (default: between the boiling points).
+    """
+    x = np.clip(np.asarray(x, dtype=float), 0.0, 1.0)
+    if isinstance(model, ConstantVolatility):
+        a = model.alpha
+        den = 1 + (a - 1) * x
+        return a * x / den, a / den**2, np.full_like(x, np.nan)
+    lt, hv, act, p = model.light, model.heavy, model.activity, model.pressure
+    a12, a21 = act.a12, act.a21
+    if a12 == 0 and a21 == 0:
+        lg1 = lg2 = dl1 = dl2 = np.zeros_like(x)
+    else:
+        den = a12 * x + a21 * (1 - x)
+        s, t = a21 * (1 - x) / den, a12 * x / den
+        q = a12 * a21 / den**2
+        lg1, lg2, dl1, dl2 = a12 * s**2, a21 * t**2, -2 * a12 * s * q, 2 * a21 * t * q
+    g1, g2 = np.exp(lg1), np.exp(lg2)
+    ln10 = np.log(10.0)
+
+    def psat(an, temp):
+        return 10.0 ** (an.a - an.b / (an.c + temp)), ln10 * an.b / (an.c + temp) ** 2
+
+    temp = (x * lt.boiling_point(p) + (1 - x) * hv.boiling_point(p)) if t_guess is None else np.array(t_guess, float)
+    # Newton on ln S(T) - ln P, vectorised; steps are capped so the iteration stays in the domain.
+    for _ in range(100):
+        p1, d1 = psat(lt, temp)
+        p2, d2 = psat(hv, temp)
+        s1, s2 = x * g1 * p1, (1 - x) * g2 * p2
+        f = np.log(s1 + s2) - np.log(p)
+        step = -f / ((s1 * d1 + s2 * d2) / (s1 + s2))
+        step = np.clip(step, -50.0, 50.0)
+        temp = temp + step
+        if np.max(np.abs(step)) < 1e-11:
+            break
+    p1, d1 = psat(lt, temp)
+    p2, d2 = psat(hv, temp)
+    s1, s2 = x * g1 * p1, (1 - x) * g2 * p2
+    pp1, pp2 = g1 * p1, g2 * p2
+    s_x = pp1 * (1 + x * dl1) - pp2 * (1 - (1 - x) * dl2)
+    dtdx = -s_x / (s1 * d1 + s2 * d2)
+    y = s1 / (s1 + s2)
+    dydx = (pp1 * (1 + x * dl1) + x * pp1 * d1 * dtdx) / p
+    return y, dydx, temp
+
+
+def column_balances(x: Array, y: Array, u: Array, d: Array, feed_tray: int) -> Array:
+    """Tray balances ``M x'`` of eq. (27)/(28), vectorised; ``feed_tray`` counted from 1.
+
+    Parameters
+    ----------
+    x, y : ndarray, shape (N,)
+        Liquid and vapour light-component fractions, condenser first.
+    u, d : ndarray, shape (2,)
+        ``(L, V)`` and ``(F, zF)``.
+    feed_tray : int
+        Feed tray, from 1.
+    """
+    L, V = u
+    F, zF = d
+    n = x.size
+    f = feed_tray - 1
+    idx = np.arange(n)
+    lin = np.where(idx <= f, L, L + F)
+    lout = np.where(idx < f, L, L + F)
+    g = np.empty(n)
+    g[1:-1] = V * (y[2:] - y[1:-1]) + lin[1:-1] * x[:-2] - lout[1:-1] * x[1:-1]
+    g[0] = V * (y[1] - x[0])
+    g[-1] = (L + F) * x[-2] - (L + F - V) * x[-1] - V * y[-1]
+    g[f] += F * zF
+    return g
+
+
+def column_rhs(
+    model: ConstantVolatility | ModifiedRaoult, feed_tray: int, holdup: Array, x: Array, u: Array, d: Array
+) -> Array:
+    """``x' = f(x, u, d)`` of the column, in numpy.
+
+    Parameters
+    ----------
+    model : ConstantVolatility or ModifiedRaoult
+        The VLE model.
+    feed_tray : int
+        Feed tray, from 1.
+    holdup : ndarray, shape (N,)
+        Tray holdups (kmol).
+    x : ndarray, shape (N,)
+        Tray compositions, condenser first.
+    u, d : ndarray, shape (2,)
+        ``(L, V)`` and ``(F, zF)``.
+    """
+    y = vle(model, x)[0]
+    return column_balances(x, y, u, d, feed_tray) / holdup
+
+
+def rk4(f: Callable[[float, int, Array], Array], x0: Array, dt: float, n_steps: int, record_every: int = 1) -> Array:
+    """Classical RK4 of ``x' = f(t, step, x)`` (inputs held per step); records every k-th step.
+
+    Parameters
+    ----------
+    f : callable
+        ``f(t, step, x)``, the derivative.
+    x0 : ndarray
+        Initial state.
+    dt : float
+        Step.
+    n_steps : int
+        Number of steps.
+    record_every : int
+        Record every k-th step (the initial state is always recorded).
+    """
+    x = np.array(x0, dtype=float)
+    out = [x.copy()]
+    for s in range(n_steps):
+        t = s * dt
+        k1 = f(t, s, x)
+        k2 = f(t + dt / 2, s, x + dt / 2 * k1)
+        k3 = f(t + dt / 2, s, x + dt / 2 * k2)
+        k4 = f(t + dt, s, x + dt * k3)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        if (s + 1) % record_every == 0:
+            out.append(x.copy())
+    return np.array(out)
+
+
+def observer_rhs(obs, w: Array, z: Array, dhat: Array, u: Array, y: Array) -> tuple[Array, Array]:
+    """``(z', dhat')`` of the PI observer (paper eq. (4) with affine terms), in numpy.
+
+    Parameters
+    ----------
+    obs : PIObserver
+        The observer.
+    w : ndarray, shape (J,)
+        Vertex weights.
+    z, dhat : ndarray
+        Observer state and unknown-input estimate.
+    u, y : ndarray
+        Known inputs and measurements.
+    """
+    xhat = z + obs.M @ y
+    innov = y - obs.C @ xhat
+    dz = np.zeros_like(z)
+    dd = np.zeros_like(dhat)
+    for i, wi in enumerate(w):
+        dz += wi * (obs.N[i] @ z + obs.G[i] @ u + obs.L[i] @ y + obs.H[i] @ dhat + obs.U @ obs.offset[i])
+        dd += wi * (obs.Phi[i] @ innov)
+    return dz, dd
+
+
+def _observer_full_state(obs, xs: Array, u: Array, d: Array) -> Array:
+    """The full tray state of a nonlinear observer's states ``xs``: ``xs`` itself, or, for a
+    compartment model, ``xs`` on its dynamic trays with the other trays solved from their balances
+    ``g_a(x) = 0`` (scipy's ``fsolve``, independent of the compiled Newton solve)."""
+    if obs.formulation != "compartment":
+        return xs
+    col = obs.column
+    n = col.trays
+    dyn = np.asarray(obs.model.dynamic_trays) - 1
+    alg = np.setdiff1d(np.arange(n), dyn)
+
+    def full(xa: Array) -> Array:
+        x = np.empty(n)
+        x[dyn], x[alg] = xs, xa
+        return x
+
+    def resid(xa: Array) -> Array:
+        x = full(xa)
+        return column_balances(x, vle(col.vle, x)[0], u, d, col.feed_tray)[alg]
+
+    start = np.interp(alg, dyn, xs)
+    xa, info, _, msg = scipy.optimize.fsolve(
+        resid, start, xtol=1e-14, full_output=True
+    )  # "no further improvement" is fine
+    if np.abs(info["fvec"]).max() > 1e-11:
+        raise RuntimeError(f"the algebraic trays were not solved: {msg}")
+    return np.clip(full(xa), 0.0, 1.0)
+
+
+def observer_outputs(obs, x: Array) -> Array:
+    """``h(x)`` of a nonlinear observer's sensors at a full tray state: the measured compositions,
+    or their bubble-point temperatures."""
+    xm = obs.C @ x
+    return xm if obs.output == "composition" else vle(obs.column.vle, xm)[2]
+
+
+def nonlinear_observer_estimate(obs, z: Array, dhat: Array, u: Array, y: Array) -> Array:
+    """The full state estimate of a nonlinear observer: ``clip(z + M y)`` on its states, the
+    eliminated trays of a compartment model solved."""
+    lo, hi = obs.d_bounds[:, 0], obs.d_bounds[:, 1]
+    return _observer_full_state(obs, np.clip(z + obs.M @ y, 0.0, 1.0), u, np.clip(dhat, lo, hi))
+
+
+def nonlinear_observer_rhs(obs, z: Array, dhat: Array, u: Array, y: Array) -> tuple[Array, Array]:
+    """``(z', dhat')`` of the nonlinear PI observer of a column (``puio.NonlinearObserver``), in numpy:
+    ``xhat = clip(z + M y)`` (completed by the eliminated trays of a compartment model),
+    ``z' = U g_s(xhat, u, clip(dhat)) + K (y - h(xhat))``, ``dhat' = Phi (y - h(xhat))`` held at the
+    bounds of ``obs.d_bounds``; ``g_s`` the balances of the observer's states, ``h`` its sensors.
+
+    Parameters
+    ----------
+    obs : NonlinearObserver
+        The observer (its column's VLE, feed tray and gains are read).
+    z, dhat : ndarray
+        Observer state.
+    u, y : ndarray
+        Known input and measurement.
+    """
+    col = obs.column
+    lo, hi = obs.d_bounds[:, 0], obs.d_bounds[:, 1]
+    w = np.ones(1) if obs.scheduler is None else obs.scheduler.weights(u=u)
+    K, Phi = np.tensordot(w, obs.K, 1), np.tensordot(w, obs.Phi, 1)
+    dcl = np.clip(dhat, lo, hi)
+    xhat = nonlinear_observer_estimate(obs, z, dhat, u, y)
+    g = column_balances(xhat, vle(col.vle, xhat)[0], u, dcl, col.feed_tray)
+    if obs.formulation == "compartment":
+        g = g[np.asarray(obs.model.dynamic_trays) - 1]
+    e = y - observer_outputs(obs, xhat)
+    dd = Phi @ e
+    dd[((dhat >= hi) & (dd > 0)) | ((dhat <= lo) & (dd < 0))] = 0.0
+    return obs.U @ g + K @ e, dd
+
+
+def _is_nonlinear(observer) -> bool:
+    return hasattr(observer, "d_bounds")
+
+
+def column_jacobians(
+    model: ConstantVolatility | ModifiedRaoult, feed_tray: int, holdup: Array, x: Array, u: Array, d: Array
+) -> tuple[Array, Array]:
+    """``(df/dx, df/dd)`` of the column's ``x' = f(x, u, d)``, analytic, in numpy.
+
+    Parameters
+    ----------
+    model : ConstantVolatility or ModifiedRaoult
+        The VLE model.
+    feed_tray : int
+        Feed tray, from 1.
+    holdup : ndarray, shape (N,)
+        Tray holdups (kmol).
+    x : ndarray, shape (N,)
+        Tray compositions, condenser first.
+    u, d : ndarray, shape (2,)
+        ``(L, V)`` and ``(F, zF)``.
+    """
+    L, V = u
+    F, zF = d
+    n, f = x.size, feed_tray - 1
+    k = vle(model, x)[1]
+    idx = np.arange(n)
+    lin = np.where(idx <= f, L, L + F)
+    lout = np.where(idx < f, L, L + F)
+    J = np.zeros((n, n))
+    J[0, 0], J[0, 1] = -V, V * k[1]
+    r = np.arange(1, n - 1)
+    J[r, r - 1], J[r, r], J[r, r + 1] = lin[r], -V * k[r] - lout[r], V * k[r + 1]
+    J[-1, -2], J[-1, -1] = L + F, -(L + F - V) - V * k[-1]
+    Jd = np.zeros((n, 2))
+    Jd[r, 0] = (idx[r] > f) * x[r - 1] - (idx[r] >= f) * x[r]
+    Jd[f, 0] += zF
+    Jd[f, 1] = F
+    Jd[-1, 0] = x[-2] - x[-1]
+    return J / holdup[:, None], Jd / holdup[:, None]
+
+
+def augmented_ekf(
+    model: ConstantVolatility | ModifiedRaoult,
+    feed_tray: int,
+    holdup: Array,
+    C: Array,
+    t: Array,
+    u_rows: Array,
+    y_rows: Array,
+    x0: Array,
+    d0: Array,
+    *,
+    P0: Array,
+    Q: Array,
+    R: Array,
+    output: str = "composition",
+) -> dict[str, Any]:
+    """The extended Kalman filter a practitioner writes for this job, in numpy: the full column
+    model augmented with random-walk unknown inputs ``(F, zF)``, continuous-discrete (RK4 of the
+    state and the Riccati differential equation of the covariance over each sample interval,
+    then the measurement update), on measurements ``y = C x`` (or their bubble-point temperatures)
+    sampled at the times ``t``.
+
+    Parameters
+    ----------
+    model : ConstantVolatility or ModifiedRaoult
+        The VLE model.
+    feed_tray : int
+        Feed tray, from 1.
+    holdup : ndarray, shape (N,)
+        Tray holdups (kmol).
+    C : ndarray, shape (p, N)
+        Output matrix.
+    t : ndarray, shape (T,)
+        Equally spaced sample times.
+    u_rows, y_rows : ndarray, shapes (T, 2), (T, p)
+        Inputs held over each interval, and the measurements at the sample times.
+    x0, d0 : ndarray
+        Initial estimates of the states and of ``d``.
+    P0, Q, R : ndarray
+        Initial covariance, process-noise intensity (per minute) of ``[x; d]`` and measurement
+        covariance.
+    output : {"composition", "temperature"}
+        What the sensors read: ``C x``, or the bubble points of the trays ``C`` selects (linearised
+        with the slope of the bubble point, by central differences).
+
+    Returns
+    -------
+    dict
+        ``"xhat"``, ``"dhat"`` (filtered, one row per sample) and ``"time_per_step"`` (seconds).
+    """
+    n = x0.size
+    Cb = np.hstack([C, np.zeros((C.shape[0], 2))])
+    dt = float(t[1] - t[0])
+    s = np.r_[x0, d0].astype(float)
+    P = np.array(P0, dtype=float)
+
+    def rhs(st: Array, Pm: Array, u: Array) -> tuple[Array, Array]:
+        x, d = np.clip(st[:n], 0.0, 1.0), st[n:]
+        Jx, Jd = column_jacobians(model, feed_tray, holdup, x, u, d)
+        A = np.zeros((n + 2, n + 2))
+        A[:n, :n], A[:n, n:] = Jx, Jd
+        ds = np.r_[column_rhs(model, feed_tray, holdup, x, u, d), 0.0, 0.0]
+        return ds, A @ Pm + Pm @ A.T + Q
+
+    xs, ds_out = np.empty((t.size, n)), np.empty((t.size, 2))
+    t0 = time.perf_counter()
+    for k in range(t.size):
+        if k > 0:  # predict over [t_{k-1}, t_k] with the input held there
+            u = u_rows[k - 1]
+            k1 = rhs(s, P, u)
+            k2 = rhs(s + dt / 2 * k1[0], P + dt / 2 * k1[1], u)
+            k3 = rhs(s + dt / 2 * k2[0], P + dt / 2 * k2[1], u)
+            k4 = rhs(s + dt * k3[0], P + dt * k3[1], u)
+            s = s + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+            P = P + dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        x = np.clip(s[:n], 0.0, 1.0)
+        if output == "temperature":
+            xm, h = C @ x, 1e-6
+            lo, hi = np.clip(xm - h, 0, 1), np.clip(xm + h, 0, 1)
+            H = ((vle(model, hi)[2] - vle(model, lo)[2]) / (hi - lo))[:, None] * Cb
+            pred = vle(model, xm)[2]
+        else:
+            H, pred = Cb, C @ x
+        S = H @ P @ H.T + R
+        K = np.linalg.solve(S, H @ P).T
+        s = s + K @ (y_rows[k] - pred)
+        P = (np.eye(n + 2) - K @ H) @ P
+        P = 0.5 * (P + P.T)
+        xs[k], ds_out[k] = np.clip(s[:n], 0.0, 1.0), s[n:]
+    return {"xhat": xs, "dhat": ds_out, "time_per_step": (time.perf_counter() - t0) / max(1, t.size - 1)}
+
+
+def _row(a: Array, step: int) -> Array:
+    """The row of a signal held during step ``step`` (the last one past the end)."""
+    return a[min(step, len(a) - 1)]
+
+
+def _closed_loop(
+    plant,
+    n_plant: int,
+    C: Array,
+    u_rows: Array,
+    x0: Array,
+    dt: float,
+    n_steps: int,
+    record_every: int,
+    observer,
+    s0: Array | None,
+) -> dict[str, Array]:
+    """RK4 of ``plant`` and, if given, a PI observer on ``y = C x`` (seen at every stage), stacked.
+
+    ``plant(step, xp) -> (xp', x)`` gives the derivative of the integrated plant state ``xp``
+    (``n_plant`` entries) and the full state ``x``. Returns ``{"x"}`` and with an observer started
+    at ``s0 = [z; dhat]`` also ``{"xhat", "dhat"}``.
+    """
+    nonlinear = observer is not None and _is_nonlinear(observer)
+    n_obs = 0 if observer is None else (observer.n_observer_states if nonlinear else observer.n_states)
+
+    def measure(x: Array) -> Array:
+        return observer_outputs(observer, x) if nonlinear else C @ x
+
+    def f(t, step, state):
+        dxp, x = plant(step, state[:n_plant])
+        if observer is None:
+            return dxp
+        u, y = _row(u_rows, step), measure(x)
+        z, dhat = state[n_plant : n_plant + n_obs], state[n_plant + n_obs :]
+        if _is_nonlinear(observer):
+            dz, dd = nonlinear_observer_rhs(observer, z, dhat, u, y)
+        else:
+            w = np.ones(1) if observer.scheduler is None else observer.scheduler.weights(u=u, y=y)
+            dz, dd = observer_rhs(observer, w, z, dhat, u, y)
+        return np.concatenate([dxp, dz, dd])
+
+    start = np.asarray(x0, float) if observer is None else np.concatenate([x0, s0])
+    rec = rk4(f, start, dt, n_steps, record_every)
+    x = np.array([plant(j * record_every, st[:n_plant])[1] for j, st in enumerate(rec)])
+    out = {"x": x}
+    if observer is not None:
+        if nonlinear:
+            out["xhat"] = np.array(
+                [
+                    nonlinear_observer_estimate(
+                        observer,
+                        st[n_plant : n_plant + n_obs],
+                        st[n_plant + n_obs :],
+                        _row(u_rows, j * record_every),
+                        measure(xj),
+                    )
+                    for j, (st, xj) in enumerate(zip(rec, x, strict=True))
+                ]
+            )
+        else:
+            out["xhat"] = rec[:, n_plant : n_plant + n_obs] + (x @ C.T) @ observer.M.T
+        out["dhat"] = rec[:, n_plant + n_obs :]
+    return out
+
+
+def simulate_descriptor(
+    poly,
+    x0: Array,
+    dt: float,
+    n_steps: int,
+    u_rows: Array,
+    d_rows: Array,
+    record_every: int = 1,
+    observer=None,
+    s0: Array | None = None,
+) -> dict[str, Array]:
+    """RK4 of a polytopic (or single) descriptor plant ``E x' = sum w_i (A_i x + B_i u + R_i d + offset_i)``,
+    optionally with a PI observer on ``y = C x`` (seen at every stage).
+
+    Index-1 plants only: with ``E = U S V^T`` (SVD), the differential coordinates ``V_1^T x`` are
+    integrated and the algebraic ones solved exactly at every stage. Inputs are held per step;
+    the plant's weights come from its scheduler on ``u``. Returns ``{"x"}`` (full states) and, with
+    an observer started at ``s0 = [z; dhat]``, ``{"xhat", "dhat"}`` as well.
+
+    Parameters
+    ----------
+    poly : PolytopicSystem or DescriptorSystem
+        The plant.
+    x0 : ndarray
+        Initial state.
+    dt : float
+        RK4 step.
+    n_steps : int
+        Number of steps.
+    u_rows, d_rows : ndarray
+        Known and unknown inputs, one row per step (held over it; the last row past the end).
+    record_every : int
+        Record every k-th step.
+    observer : PIObserver, optional
+        Runs alongside, on ``y = C x``.
+    s0 : ndarray, optional
+        The observer's start ``[z; dhat]``.
+    """
+    if not isinstance(poly, PolytopicSystem):
+        poly = PolytopicSystem.from_vertices([poly])
+    Us, s, Vt = np.linalg.svd(poly.E)
+    r = int(np.sum(s > max(poly.E.shape) * np.finfo(float).eps * (s[0] if s.size else 0)))
+    V = Vt.T
+    At = np.einsum("ij,vjk,kl->vil", Us.T, poly.A, V)
+    Bt = np.einsum("ij,vjk->vik", Us.T, poly.B)
+    Rt = np.einsum("ij,vjk->vik", Us.T, poly.R)
+    offset_t = poly.offset @ Us
+    sr = s[:r]
+
+    def full(xi1, step):
+        u = _row(u_rows, step)
+        w = np.ones(1) if poly.n_vertices == 1 else poly.scheduler.weights(u=u)
+        A = np.tensordot(w, At, 1)
+        b = np.tensordot(w, Bt, 1) @ u + np.tensordot(w, Rt, 1) @ _row(d_rows, step) + w @ offset_t
+        xi2 = np.linalg.solve(A[r:, r:], -(A[r:, :r] @ xi1 + b[r:])) if r < A.shape[0] else np.zeros(0)
+        return A, b, np.concatenate([xi1, xi2])
+
+    def plant(step, xi1):
+        A, b, xi = full(xi1, step)
+        return (A[:r] @ xi + b[:r]) / sr, V @ xi
+
+    xi1 = (Vt @ np.asarray(x0, float))[:r]
+    return _closed_loop(plant, r, poly.C, u_rows, xi1, dt, n_steps, record_every, observer, s0)
+
+
+def simulate_column(
+    model: ConstantVolatility | ModifiedRaoult,
+    feed_tray: int,
+    holdup: Array,
+    x0: Array,
+    dt: float,
+    n_steps: int,
+    u_rows: Array,
+    d_rows: Array,
+    record_every: int = 1,
+    observer=None,
+    s0: Array | None = None,
+) -> dict[str, Array]:
+    """RK4 of the full nonlinear column, optionally with a PI observer on ``y = C x`` (the
+    observer's ``C``), in numpy. Returns ``{"x"}`` and, with an observer, ``{"xhat", "dhat"}``.
+
+    Parameters
+    ----------
+    model : ConstantVolatility or ModifiedRaoult
+        The VLE model.
+    feed_tray : int
+        Feed tray, from 1.
+    holdup : ndarray, shape (N,)
+        Tray holdups (kmol).
+    x0 : ndarray
+        Initial state.
+    dt : float
+        RK4 step.
+    n_steps : int
+        Number of steps.
+    u_rows, d_rows : ndarray
+        Known and unknown inputs, one row per step (held over it; the last row past the end).
+    record_every : int
+        Record every k-th step.
+    observer : PIObserver or NonlinearObserver, optional
+        Runs alongside, on ``y = C x``.
+    s0 : ndarray, optional
+        The observer's start ``[z; dhat]``.
+    """
+    n = np.asarray(x0).size
+
+    def plant(step, x):
+        return column_rhs(model, feed_tray, holdup, x, _row(u_rows, step), _row(d_rows, step)), x
+
+    C = np.eye(n) if observer is None else observer.C
+    return _closed_loop(plant, n, C, u_rows, np.asarray(x0, float), dt, n_steps, record_every, observer, s0)
