@@ -1,6 +1,6 @@
 """Observer design time: the paper's example, and a 41-tray column linearised at four operating points.
 
-python benches/bench_design.py [--skip-41]
+python benches/python/bench_design.py [--skip-41]
 """
 
 from __future__ import annotations

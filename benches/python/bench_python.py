@@ -1,6 +1,6 @@
 """Python benchmark: puio against its peers on the same work, in one process, as ratios.
 
-    python benches/bench_python.py [--quick]
+    python benches/python/bench_python.py [--quick]
 
 Sections (each prints peer time / puio time, so > 1 means puio is faster):
 

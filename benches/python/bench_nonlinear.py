@@ -2,7 +2,7 @@
 observer (the paper's method) and an augmented extended Kalman filter in numpy (the peer a
 practitioner writes), on the same plant, sensors and noise; and the cost of the observer.
 
-Run: ``python benches/bench_nonlinear.py`` (about two minutes on 2 cores; ``--quick`` shortens the
+Run: ``python benches/python/bench_nonlinear.py`` (about two minutes on 2 cores; ``--quick`` shortens the
 EKF runs). Prints markdown tables (the README's) and writes ``bench_nonlinear.json``.
 """
 

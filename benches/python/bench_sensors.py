@@ -4,7 +4,7 @@ formulations (every tray a state; the compartment model), and the observer again
 in numpy (``puio.reference.augmented_ekf``) on the same recorded temperatures. Prints the README's
 tables.
 
-    python benches/bench_sensors.py [--out bench_sensors.json]
+    python benches/python/bench_sensors.py [--out bench_sensors.json]
 
 A +5 % step of F at 10 min; "within" is max |F - F_hat| from 60 min after the step to the end, as a
 fraction of the step; "bias" is |mean F_hat - F| over the last 30 minutes, in % of F.
