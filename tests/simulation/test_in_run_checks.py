@@ -39,7 +39,7 @@ def x0(col):
 
 def _log(outcome: str) -> None:
     """With ``PUIO_ROBUSTNESS_LOG=path``, appends the outcome of a property case (for the counts of the
-    issue's closing note), as ``tests/test_robustness.py`` does."""
+    issue's closing note), as ``tests/test_properties.py`` does."""
     log = os.environ.get("PUIO_ROBUSTNESS_LOG")
     if log:
         with open(log, "a") as fh:

@@ -136,7 +136,7 @@ def test_to_xarray(designed):
     assert np.array_equal(ds["dhat"].values, res.dhat)
 
 
-V1 = os.path.join(os.path.dirname(__file__), "data", "v1")
+V1 = os.path.join(os.path.dirname(os.path.dirname(__file__)), "data", "v1")
 
 
 def _stored(name):

@@ -9,9 +9,9 @@ import pytest
 import puio
 from puio.studies.examples import PAPER_CENTRE_LV, PAPER_VERTICES_LV
 
-SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "paper_example.json"
+SHARED = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "paper_example.json"
 if not SHARED.exists():  # a fresh clone outside the workspace: the committed copy of the same file
-    SHARED = Path(__file__).resolve().parent / "data" / "paper_example.json"
+    SHARED = Path(__file__).resolve().parents[1] / "data" / "paper_example.json"
 
 
 @pytest.fixture(scope="module")
