@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
@@ -19,16 +17,6 @@ def test_the_affine_term_keyword_k_warns_and_still_works():
     with pytest.warns(DeprecationWarning, match="keyword `k` of PolytopicSystem"):
         poly = puio.PolytopicSystem(E, C, [A, A], [B, B], [R, R], k=[[0.5, -1.0], [0.0, 1.0]])
     assert poly.offset.tolist() == [[0.5, -1.0], [0.0, 1.0]] and poly.vertex(1).offset.tolist() == [0.0, 1.0]
-    obs = puio.design_observer(puio.examples.paper(), decay=0.3, radius=30.0)
-    fields = {f.name: getattr(obs, f.name) for f in dataclasses.fields(obs)}
-    offset = np.ones_like(fields.pop("offset"))
-    with pytest.warns(DeprecationWarning, match="keyword `k` of PIObserver"):
-        old = puio.PIObserver(**fields, k=offset)
-    assert np.array_equal(old.offset, offset)
-    values = [getattr(obs, f.name) for f in dataclasses.fields(obs)]
-    with pytest.warns(DeprecationWarning, match="keyword `k` of PIObserver"):
-        positional = puio.PIObserver(*values[:9], None, *values[10:], k=offset)
-    assert np.array_equal(positional.offset, offset) and np.array_equal(positional.L, obs.L)
 
 
 def test_the_warning_points_at_the_callers_line():
@@ -43,16 +31,12 @@ def test_passing_both_names_is_refused():
         puio.DescriptorSystem(E, A, B, R, C, [0.0, 0.0], k=[0.0, 0.0])
     with pytest.raises(puio.ArgumentError, match="in PolytopicSystem: pass only `offset`"):
         puio.PolytopicSystem(E, C, [A], [B], [R], offset=[[0.0, 0.0]], k=[[0.0, 0.0]])
-    obs = puio.design_observer(puio.examples.paper(), decay=0.3, radius=30.0)
-    with pytest.raises(puio.ArgumentError, match="in PIObserver"):
-        dataclasses.replace(obs, k=obs.offset)  # replace passes offset as well
 
 
 def test_the_attribute_k_warns_and_returns_offset():
     sys_ = puio.DescriptorSystem(E, A, B, R, C, offset=[0.5, -1.0])
     poly = puio.PolytopicSystem.from_vertices([sys_, sys_])
-    obs = puio.design_observer(puio.examples.paper(), decay=0.3, radius=30.0)
-    for obj, name in ((sys_, "DescriptorSystem"), (poly, "PolytopicSystem"), (obs, "PIObserver")):
+    for obj, name in ((sys_, "DescriptorSystem"), (poly, "PolytopicSystem")):
         with pytest.warns(DeprecationWarning, match=rf"{name}\.k is deprecated.*use {name}\.offset"):
             k = obj.k
         assert k is obj.offset

@@ -8,7 +8,7 @@ import pytest
 
 import puio
 from puio._util import validate as _validate
-from puio.observers.pi import observer_gain_matrices
+from puio.observers.gain_matrices import observer_gain_matrices
 
 
 @pytest.fixture(scope="module")

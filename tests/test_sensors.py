@@ -40,7 +40,7 @@ def run_both(col, obs, n=150, dt=0.01, noise=None):
     res = puio.simulate(
         col, obs, t_end=n * dt, dt=dt, u=u_rows, d=d_rows, x0=x0, xhat0=xhat0, dhat0=dhat0, check_step=False
     )
-    z0 = obs._form.states  # the observer's states: xhat0 on them (M = 0 here)
+    z0 = obs.form.states  # the observer's states: xhat0 on them (M = 0 here)
     s0 = np.r_[xhat0[z0] - obs.M @ reference.observer_outputs(obs, x0), dhat0]
     ref = reference.simulate_column(col.vle, col.feed_tray, col.holdup, x0, dt, n, u_rows, d_rows, observer=obs, s0=s0)
     return res, ref

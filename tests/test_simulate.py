@@ -205,9 +205,7 @@ def test_compiled_scheduler_matches_the_python_one(rng):
 
 def test_compiled_observer_rhs_matches_numpy(paper, rng):
     sys, obs = paper
-    from puio.simulation.lowering import compiled_observer as _compiled_observer
-
-    c = _compiled_observer(obs)
+    c = obs.compiled()
     for _ in range(20):
         w = rng.dirichlet(np.ones(4))
         s = rng.normal(size=7)

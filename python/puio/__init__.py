@@ -25,8 +25,10 @@ from .errors import (
 )
 from .io import load, load_observer, save
 from .observers.design import design_observer
-from .observers.nonlinear import NonlinearGuarantees, NonlinearObserver, Region
-from .observers.pi import PIObserver, observer_gain_matrices
+from .observers.gain_matrices import observer_gain_matrices
+from .observers.nonlinear import NonlinearGuarantees, NonlinearObserver
+from .observers.pi import PIObserver
+from .observers.region import Region
 from .simulation.batch import ScenarioFailure, simulate_many
 from .simulation.loop import estimate, simulate
 from .simulation.result import SimulationResult

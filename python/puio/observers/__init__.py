@@ -1,3 +1,7 @@
-"""Observers: the front door :func:`~puio.design_observer` (:mod:`.design`), the polytopic PI
-observer of an LPV model (:mod:`.pi`), the nonlinear PI observer that runs the column model
-(:mod:`.nonlinear`), what each estimates (:mod:`.formulation`) and the LMIs (:mod:`.lmi`)."""
+"""Observers: the front door :func:`~puio.design_observer` (:mod:`.design`); the polytopic PI
+observer of an LPV model (:mod:`.pi`) and its designs (:mod:`.pi_design`); the nonlinear PI observer
+that runs the column model (:mod:`.nonlinear`), its region (:mod:`.region`), its designs
+(:mod:`.nonlinear_design`) and its certificate over the region (:mod:`.certificate`); and what they
+share: what each estimates (:mod:`.formulation`), ``U E + M C = I`` (:mod:`.gain_matrices`), the
+LMIs (:mod:`.lmi`), the Riccati equation (:mod:`.riccati`), the guarantees a Lyapunov matrix gives
+(:mod:`.guarantees`) and how a front routes its options to a method (:mod:`.routing`)."""

@@ -1,5 +1,6 @@
 """What a nonlinear observer of a column estimates from what it measures: its states, its output map
-and the Jacobians its gains are designed at (design.md sections 5 and 6).
+and the Jacobians its gains are designed at (the docs' pages on the nonlinear observer and on
+sensors, docs/nonlinear-observer.md and docs/sensors.md).
 
 Three formulations, chosen from the model and the sensors:
 
@@ -33,7 +34,7 @@ from ..column.measurements import check_output, tray_list
 from ..column.model import Column
 from ..column.reduced import ReducedColumn
 from ..errors import ArgumentError, ConvergenceError, DesignError
-from .pi import observer_gain_matrices
+from .gain_matrices import observer_gain_matrices
 
 __all__ = ["Formulation", "formulation", "measured_trays"]
 

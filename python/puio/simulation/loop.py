@@ -25,7 +25,7 @@ from ..observers.pi import PIObserver
 from ..systems.descriptor import DescriptorSystem
 from ..systems.polytopic import PolytopicSystem
 from . import driver as _run
-from .lowering import compiled_observer, input_widths, lower_plant
+from .lowering import input_widths, lower_plant
 from .result import SimulationResult
 from .signals import SignalLike
 from .step_size import check_step as _check_dt
@@ -215,12 +215,12 @@ def simulate(
         if z0 is None and xhat0 is None:
             # default start: the steady state consistent with the first measurement, as the observer
             # sees it (its sensors' outputs of the plant's start, with the noise of the first sample)
-            y_true = observer._form.outputs(low.x0) if isinstance(observer, NonlinearObserver) else low.C @ low.x0
+            y_true = observer.form.outputs(low.x0) if isinstance(observer, NonlinearObserver) else low.C @ low.x0
             y0 = y_true + (0.0 if vs is None else vs[0])
             xhat0, d_start = observer.start(g.u[0], y0)
             dhat0 = d_start if dhat0 is None else dhat0
         start = _check_start(observer, z0, xhat0, dhat0)
-        cobs, shape = compiled_observer(observer), (observer.n_states, observer.n_unknown_inputs)
+        cobs, shape = observer.compiled(), (observer.n_states, observer.n_unknown_inputs)
     info = dict(
         plant=type(plant).__name__,
         observer=repr(observer) if observer is not None else None,
@@ -371,7 +371,7 @@ def estimate(
     z, xh, dh = _check_start(observer, z0, xhat0, dhat0)
     g, t_run, y_run = _refine(g, ts, ya, k)
     res = _run.run_recorded(
-        compiled_observer(observer),
+        observer.compiled(),
         g,
         t_run,
         y_run,

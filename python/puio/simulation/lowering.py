@@ -19,7 +19,7 @@ from ..observers.pi import PIObserver
 from ..systems.descriptor import DescriptorSystem, numerical_rank
 from ..systems.polytopic import PolytopicSystem, compiled_scheduler
 
-__all__ = ["Lowered", "input_widths", "lower_plant", "compiled_observer"]
+__all__ = ["Lowered", "input_widths", "lower_plant"]
 
 Array = NDArray[np.float64]
 
@@ -49,14 +49,6 @@ def input_widths(plant: Any) -> tuple[int, int]:
     raise ArgumentError(
         f"`plant` must be a puio.Column, ReducedColumn, DescriptorSystem or PolytopicSystem, got {type(plant).__name__}"
     )
-
-
-def compiled_observer(obs: PIObserver | NonlinearObserver) -> Any:
-    if isinstance(obs, NonlinearObserver):
-        return obs._compiled()
-    uk = obs.offset @ obs.U.T
-    sched = compiled_scheduler(obs.scheduler, obs.n_vertices, "observer")
-    return _core.Observer(obs.N, obs.G, obs.L, obs.H, obs.Phi, uk, obs.C, obs.M, sched)
 
 
 def _compiled_descriptor(poly: PolytopicSystem) -> Any:

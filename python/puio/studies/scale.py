@@ -26,8 +26,8 @@ from ..column.model import Column
 from ..column.sensors import sensor_layout
 from ..column.vle import ConstantVolatility, ModifiedRaoult
 from ..errors import ArgumentError, PuioError
-from ..observers.nonlinear import Region, design_nonlinear_observer
-from ..observers.pi import design_observer
+from ..observers.design import design_lpv_observer, design_nonlinear_observer
+from ..observers.region import Region
 from ..simulation.loop import simulate
 from ..simulation.signals import step_grid
 
@@ -224,7 +224,7 @@ def _paper_layout_size(
         col,
         x0,
         time.perf_counter() - t0,
-        lambda: design_observer(poly, decay=decay, method=meth),
+        lambda: design_lpv_observer(poly, decay=decay, method=meth),
         dict(xhat0=np.clip(x0 + 0.01, 0, 1), dhat0=D0),
         t_end,
         dt,

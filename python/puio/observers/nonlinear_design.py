@@ -1,0 +1,484 @@
+"""The designs of the nonlinear observer over a :class:`~puio.observers.region.Region`, one function
+per method (:data:`METHODS`, :data:`REGION_METHODS`), each with only its own parameters; the front
+:func:`puio.observers.design.design_nonlinear_observer` routes ``method`` and ``certify`` to them,
+as :func:`puio.design_observer` does for a column model.
+
+What each certifies (the nonlinear observer's page of the docs, docs/nonlinear-observer.md):
+
+* :func:`design_nonlinear_riccati` (``method="riccati"``, the default) and
+  :func:`design_nonlinear_lmi` (``method="lmi"``), both ``certify="points"``: gains computed at the
+  Jacobians of the steady states of a grid over the region (by the Kalman-filter Riccati equation,
+  or by LMI (24) with the disk), scheduled over the known inputs ``(L, V)``; a Lyapunov matrix per
+  grid point certifies the frozen error dynamics there, and the guarantees also report the frozen
+  decay at Jacobians sampled across the region's box of states and inputs.
+* :func:`design_nonlinear_region` (``method="lmi", certify="region"``): one gain and one Lyapunov
+  matrix over a polytope that contains every Jacobian of the region (vertices in the flows, the
+  S-procedure with a diagonal multiplier over the per-tray VLE slopes and composition terms):
+  certified for every trajectory that stays in the region. Feasible for small regions and low
+  decay rates; on the reproduce box it is not (the VLE slopes swing too much), and the error says
+  so.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .._util.validate import as_array, integer, positive
+from ..column.model import Column
+from ..column.reduced import ReducedColumn
+from ..errors import ArgumentError, DesignError
+from .certificate import MAX_REGION_STATES, design_over_region, points_observer
+from .formulation import Formulation, formulation
+from .lmi import certify_decay, check_solver, noise_covariance, solve_observer_lmi
+from .nonlinear import NonlinearObserver
+from .region import Region, estimate_bounds
+from .riccati import riccati_certificate, riccati_gain
+
+__all__ = ["METHODS", "REGION_METHODS", "design_nonlinear_riccati", "design_nonlinear_lmi", "design_nonlinear_region"]
+
+Array = NDArray[np.float64]
+
+#: What to try when the sensors cannot tell the two unknown inputs apart.
+_SENSOR_HINT = ": the sensors may not tell F from zF (one sensor never can; puio.sensor_layout ranks trays that do)"
+
+
+def _common(
+    model: Any, region: Any, schedule: Any, decay: Any, n_samples: Any, measured: Any, output: Any
+) -> tuple[float, int, Formulation]:
+    """The checks every design makes; ``(decay, n_samples, formulation)``."""
+    if not isinstance(model, (Column, ReducedColumn)):
+        raise ArgumentError(f"`model` must be a puio.Column or ReducedColumn, got {type(model).__name__}")
+    if not isinstance(region, Region):
+        raise ArgumentError(f"`region` must be a puio.Region, got {type(region).__name__}")
+    if schedule not in ("u", None):
+        raise ArgumentError(f"`schedule` must be 'u' or None, got {schedule!r}")
+    sigma = positive("decay", decay, allow_zero=True)
+    n_samples = integer("n_samples", n_samples, minimum=0)
+    return sigma, n_samples, formulation(model, measured, output)
+
+
+def _stack(pairs: list[tuple[Array, Array]]) -> tuple[Array, Array]:
+    """``(Abar (J, na, na), Cbar (J, p, na))`` from per-point pairs."""
+    return np.array([a for a, _ in pairs]), np.array([c for _, c in pairs])
+
+
+def _nodes(pts: list[tuple[Array, Array]], schedule: str | None) -> list[Array | None]:
+    """The ``(L, V)`` points of the gain schedule (``[None]``: one gain for the region)."""
+    if schedule != "u":
+        return [None]
+    lv = [np.unique([u[0] for u, _ in pts]), np.unique([u[1] for u, _ in pts])]
+    return [np.array(v) for v in itertools.product(*lv)]
+
+
+def _at_node(pts: list[tuple[Array, Array]], node: Array | None) -> list[int]:
+    """The operating points of the grid at the ``(L, V)`` of ``node`` (all of them for None)."""
+    sel = [i for i, (u, _) in enumerate(pts) if node is None or np.allclose(u, node)]
+    if not sel:
+        raise DesignError(f"no feasible operating point of the region at (L, V) = {node}")
+    return sel
+
+
+def design_nonlinear_riccati(
+    model: Column | ReducedColumn,
+    *,
+    region: Region,
+    decay: float = 0.0,
+    noise: float | ArrayLike = 1e-3,
+    sample_time: float = 1.0,
+    process: tuple[float, float, float] = (1e-6, 1e-2, 1e-4),
+    measured: Sequence[int] | None = None,
+    output: str | None = None,
+    schedule: str | None = "u",
+    dhat_bounds: ArrayLike | None = None,
+    search_p: bool = False,
+    solver: str = "CLARABEL",
+    n_samples: int = 2000,
+    seed: int = 0,
+) -> NonlinearObserver:
+    """The nonlinear observer with Kalman gains (``method="riccati"``): at each point, the
+    steady-state Kalman gain of the augmented Jacobian (states plus random-walk unknown inputs),
+    with the measurement ``noise`` and the ``process`` intensities; well damped, and it weighs
+    noise.
+
+    The gains are computed at the Jacobians of the steady states of the region's grid: one gain per
+    ``(L, V)`` point of the grid (``schedule="u"``, blended multilinearly in ``(L, V)`` while running,
+    as an extended Kalman filter's gain follows the operating point), or one gain for all
+    (``schedule=None``). Either way the certificate holds at those points (frozen error dynamics),
+    not for the nonlinear error dynamics between them: :attr:`NonlinearObserver.guarantees` says so
+    and reports the frozen decay at Jacobians sampled across the region's box of states and inputs.
+
+    Parameters
+    ----------
+    model : Column or ReducedColumn
+        The nonlinear model the observer runs.
+    region : Region
+        Inputs, unknown inputs and compositions the gains are designed for.
+    decay : float
+        A prescribed degree of stability (the Riccati equation of ``Abar + decay I``; 0 by default:
+        large values give large gains).
+    noise : float or array_like
+        Standard deviation of the measurement noise of one sample, one value or one per output
+        (mole fraction, or the temperature unit for temperature sensors).
+    sample_time : float
+        The sampling period of the measurements (min); the continuous-time measurement-noise
+        intensity is ``noise**2 * sample_time`` (what a discrete Kalman filter sampling at that
+        period assumes).
+    process : (float, float, float)
+        Intensities of the process noise on the states, of the random walk of ``F`` and of that of
+        ``zF`` (per minute).
+    measured : sequence of int, optional
+        Measured trays (from 1); default the reduced column's ``measured`` trays (else its
+        algebraic trays). Any few trays work: a full ``Column`` is observed with every tray a state,
+        a reduced column whose unmeasured trays are algebraic as a compartment model (those trays
+        eliminated inside the observer's model).
+    output : {"composition", "temperature"}, optional
+        What the sensors read; default the reduced column's ``output`` (else ``"composition"``).
+        Temperatures are bubble points in the unit of the VLE's Antoine constants (degC for
+        :func:`puio.ethanol_water`), and ``noise`` is then in that unit too.
+    schedule : {"u", None}
+        Gains per ``(L, V)`` point, or one gain.
+    dhat_bounds : array_like, shape (2, 2), optional
+        The range the unknown-input estimate is held in (no wind-up past it); default the region's
+        ``d`` widened by its width (at least 25 % of its centre) on each side, ``zF`` within [0, 1].
+    search_p : bool
+        Certify each gain at every Jacobian of its ``(L, V)`` point over the grid of ``d``, with
+        the Lyapunov matrix of largest decay found by an LMI in ``P`` (bisection; a few seconds on 5
+        trays). By default each gain is certified at the Jacobian it was computed at, by its
+        Riccati solution ``S^-1``.
+    solver : str
+        ``search_p``: the cvxpy SDP solver.
+    n_samples : int
+        Jacobians sampled across the region to report the frozen decay there.
+    seed : int
+        Seed of those samples.
+
+    Returns
+    -------
+    NonlinearObserver
+
+    Raises
+    ------
+    DesignError
+        The Riccati equation has no stabilising solution, or the gains do not make the error
+        dynamics decay at a design point (saying where).
+
+    Examples
+    --------
+    >>> import puio
+    >>> col = puio.Column(5, 3, [0.073, 0.1, 0.69, 0.1, 189.4], puio.ethanol_water())
+    >>> region = puio.Region(u=[(1.10, 1.25), (1.62, 1.76)], d=[(1.0, 1.0), (0.5, 0.5)])
+    >>> obs = design_nonlinear_riccati(col.reduce(), region=region, n_samples=100)
+    >>> obs.guarantees.certified, obs.K.shape, obs.decay > 0
+    ('points', (9, 5, 2), True)
+    """
+    t0 = time.perf_counter()
+    sigma, n_samples, form = _common(model, region, schedule, decay, n_samples, measured, output)
+    n, p = form.U.shape[0], form.C.shape[0]
+    std = as_array("noise", noise)
+    std = np.full(p, float(std)) if std.ndim == 0 else std
+    if std.shape != (p,) or np.any(std <= 0):
+        raise ArgumentError(f"`noise` must be one standard deviation > 0 or {p} of them (one per output)")
+    q = as_array("process", process, shape=(3,))
+    if np.any(q < 0):
+        raise ArgumentError(f"`process` intensities must be >= 0, got {q.tolist()}")
+    h = positive("sample_time", sample_time)
+    Q, R = np.diag(np.r_[np.full(n, q[0]), q[1:]]), np.diag(std**2 * h)
+    d_bounds = estimate_bounds(region, dhat_bounds)
+    pts, xs = region.steady_states(form.column)
+    xb = region.composition_bounds(form.column, xs)
+    nodes = _nodes(pts, schedule)
+    d_mid = np.asarray(region.d, dtype=float).mean(axis=1)
+    designs = []
+    for node in nodes:
+        sel = _at_node(pts, node)
+        # the gain at the Jacobian of the point's steady state at the middle of d (a grid point
+        # when the grid has a middle: its steady state is already known)
+        uc = region.centre[0] if node is None else node
+        known = [i for i, (u, d) in enumerate(pts) if np.allclose(u, uc) and np.allclose(d, d_mid)]
+        xc = xs[known[0]] if known else form.column.steady_state(uc, d_mid)
+        Ac, Cc = form.jacobians(xc, uc, d_mid)
+        try:
+            Kb, S = riccati_gain(Ac, Cc, Q, R, sigma)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            raise DesignError(
+                f"the Riccati equation of the observer has no stabilising solution ({exc}): the sensors may not "
+                "tell F from zF (one sensor never can; puio.sensor_layout ranks trays that do), or `noise` and "
+                "`process` are out of scale with each other"
+            ) from None
+        P = riccati_certificate(Ac, Cc, Kb, S, hint=_SENSOR_HINT)
+        if search_p:  # one Lyapunov matrix for this gain at every Jacobian of this point (over d)
+            Abar, Cbar = _stack([form.jacobians(xs[i], *pts[i]) for i in sel])
+            _, Pc = certify_decay(Abar - Kb[None] @ Cbar, solver=solver, iters=6)
+            P = P if Pc is None else Pc
+        else:  # the Riccati solution certifies the gain at the Jacobian it was computed at
+            Abar, Cbar = Ac[None], Cc[None]
+        designs.append((Kb, P, Abar, Cbar))
+    requested = dict(
+        method="riccati",
+        decay=sigma,
+        radius=None,
+        schedule=schedule,
+        gain_bound=None,
+        measured=form.C.argmax(1) + 1,
+        output=form.output,
+        noise=std,
+        sample_time=h,
+        process=q,
+    )
+    return points_observer(
+        form,
+        region,
+        xb,
+        nodes,
+        designs,
+        schedule=schedule,
+        asked=None,
+        d_bounds=d_bounds,
+        n_samples=n_samples,
+        seed=seed,
+        requested=requested,
+        t0=t0,
+    )
+
+
+def design_nonlinear_lmi(
+    model: Column | ReducedColumn,
+    *,
+    region: Region,
+    decay: float = 0.0,
+    radius: float | None = None,
+    gain_bound: float | None = None,
+    objective: str = "trace",
+    noise: float | ArrayLike = 1e-3,
+    measured: Sequence[int] | None = None,
+    output: str | None = None,
+    schedule: str | None = "u",
+    dhat_bounds: ArrayLike | None = None,
+    margin: float = 1e-6,
+    solver: str = "CLARABEL",
+    solver_options: dict | None = None,
+    n_samples: int = 2000,
+    seed: int = 0,
+) -> NonlinearObserver:
+    """The nonlinear observer with LMI gains (``method="lmi"``, ``certify="points"``): LMI (24) with
+    the disk of ``radius``, a certified ``decay`` with one Lyapunov matrix over every ``d`` of the
+    grid at each ``(L, V)`` point (trace(P) minimised; large gains at large decays).
+
+    The gains are scheduled over ``(L, V)`` and certified at the steady states of the region's grid,
+    as those of :func:`design_nonlinear_riccati`.
+
+    Parameters
+    ----------
+    model : Column or ReducedColumn
+        The nonlinear model the observer runs.
+    region : Region
+        Inputs, unknown inputs and compositions the gains are designed for.
+    decay : float
+        The decay rate to certify (1/min).
+    radius : float, optional
+        Pole-disk radius (bounds the observer's speed, so RK4 steps stay large).
+    gain_bound : float, optional
+        Bound on the gain norm (see :mod:`puio.observers.lmi`).
+    objective : {"trace", "h2", "hinf"}
+        What the LMI minimises (as in :func:`puio.observers.pi_design.design_lpv_lmi`;
+        ``"h2"``/``"hinf"`` weigh the measurement ``noise`` to ``dhat``).
+    noise : float or array_like
+        ``objective="h2"``/``"hinf"``: the noise weighting (a standard deviation, one per output,
+        or a covariance matrix).
+    measured : sequence of int, optional
+        Measured trays (from 1), as for :func:`design_nonlinear_riccati`.
+    output : {"composition", "temperature"}, optional
+        What the sensors read, as for :func:`design_nonlinear_riccati`.
+    schedule : {"u", None}
+        Gains per ``(L, V)`` point, or one gain.
+    dhat_bounds : array_like, shape (2, 2), optional
+        The range the unknown-input estimate is held in, as for :func:`design_nonlinear_riccati`.
+    margin : float
+        Margin of the strict LMIs.
+    solver : str
+        cvxpy SDP solver.
+    solver_options : dict, optional
+        Passed to the solver.
+    n_samples : int
+        Jacobians sampled across the region to report the frozen decay there.
+    seed : int
+        Seed of those samples.
+
+    Returns
+    -------
+    NonlinearObserver
+
+    Raises
+    ------
+    DesignError
+        The LMIs are infeasible (saying where), or the recomputed guarantees fail.
+    """
+    t0 = time.perf_counter()
+    sigma, n_samples, form = _common(model, region, schedule, decay, n_samples, measured, output)
+    solver_options = check_solver(solver, solver_options)
+    r = None if radius is None else positive("radius", radius)
+    if objective not in ("trace", "h2", "hinf"):
+        raise ArgumentError(f"`objective` must be 'trace', 'h2' or 'hinf', got {objective!r}")
+    cov = None if objective == "trace" else noise_covariance(noise, form.C.shape[0])
+    d_bounds = estimate_bounds(region, dhat_bounds)
+    pts, xs = region.steady_states(form.column)
+    xb = region.composition_bounds(form.column, xs)
+    nodes = _nodes(pts, schedule)
+    designs = []
+    for node in nodes:
+        sel = _at_node(pts, node)
+        where = "over the region" if node is None else f"at (L, V) = {tuple(float(v) for v in node)}"
+        Abar, Cbar = _stack([form.jacobians(xs[i], *pts[i]) for i in sel])
+        res = solve_observer_lmi(
+            Abar,
+            Cbar,
+            decay=sigma,
+            radius=r,
+            gain_bound=gain_bound,
+            margin=margin,
+            solver=solver,
+            solver_options=solver_options,
+            common_gain=True,
+            objective=objective,
+            M=form.M,
+            noise=None if cov is None else cov / np.max(cov),
+        )
+        if res.P is None or res.Kbar is None:
+            raise DesignError(
+                f"no Lyapunov matrix {where} ({len(sel)} Jacobians at steady states) for decay {sigma}"
+                + ("" if r is None else f" and radius {r}")
+                + f" (solver: {res.status}); try a lower decay, a larger radius, a smaller region of d"
+                + (", or schedule='u' (a gain per operating point)" if node is None else "")
+                + ", or method='riccati'"
+            )
+        designs.append((res.Kbar[0], res.P, Abar, Cbar))
+    requested = dict(
+        method="lmi",
+        decay=sigma,
+        radius=r,
+        schedule=schedule,
+        gain_bound=gain_bound,
+        measured=form.C.argmax(1) + 1,
+        output=form.output,
+    )
+    if cov is not None:
+        requested.update(objective=objective, noise=cov)
+    return points_observer(
+        form,
+        region,
+        xb,
+        nodes,
+        designs,
+        schedule=schedule,
+        asked=(sigma, r),
+        d_bounds=d_bounds,
+        n_samples=n_samples,
+        seed=seed,
+        requested=requested,
+        t0=t0,
+    )
+
+
+def design_nonlinear_region(
+    model: Column | ReducedColumn,
+    *,
+    region: Region,
+    decay: float = 0.0,
+    radius: float | None = None,
+    measured: Sequence[int] | None = None,
+    output: str | None = None,
+    schedule: None = None,
+    dhat_bounds: ArrayLike | None = None,
+    margin: float = 1e-6,
+    solver: str = "CLARABEL",
+    solver_options: dict | None = None,
+    n_samples: int = 2000,
+    seed: int = 0,
+) -> NonlinearObserver:
+    """The nonlinear observer certified over its whole region (``method="lmi", certify="region"``):
+    one gain by LMI with one Lyapunov matrix over a polytope that contains every Jacobian of the
+    region (vertices in the flows ``L``, ``V``, ``F``; the S-procedure with a diagonal multiplier
+    over the VLE slopes of the trays and the composition-dependent column of ``J_d``): certified for
+    every trajectory that stays in the region.
+
+    Composition sensors with every algebraic tray measured (the descriptor formulation) only, up to
+    ``MAX_REGION_STATES`` (15) states.
+
+    Parameters
+    ----------
+    model : Column or ReducedColumn
+        The nonlinear model the observer runs.
+    region : Region
+        Inputs, unknown inputs and compositions the certificate covers.
+    decay : float
+        The decay rate to certify (1/min).
+    radius : float, optional
+        Pole-disk radius.
+    measured : sequence of int, optional
+        Measured trays (from 1), as for :func:`design_nonlinear_riccati`.
+    output : {"composition", "temperature"}, optional
+        What the sensors read (compositions only here).
+    schedule : None
+        One gain over the region (the only choice; taken so that a call can spell it out).
+    dhat_bounds : array_like, shape (2, 2), optional
+        The range the unknown-input estimate is held in; the polytope covers it.
+    margin : float
+        Margin of the strict LMIs.
+    solver : str
+        cvxpy SDP solver.
+    solver_options : dict, optional
+        Passed to the solver.
+    n_samples : int
+        Jacobians sampled across the region at which the Lyapunov decay is checked and reported.
+    seed : int
+        Seed of those samples.
+
+    Returns
+    -------
+    NonlinearObserver
+
+    Raises
+    ------
+    DesignError
+        No such Lyapunov matrix exists (wide regions, fast decays; saying what to relax), the model
+        is too large for the SDP, or a sampled Jacobian breaks the certificate.
+    """
+    t0 = time.perf_counter()
+    sigma, n_samples, form = _common(model, region, schedule, decay, n_samples, measured, output)
+    solver_options = check_solver(solver, solver_options)
+    r = None if radius is None else positive("radius", radius)
+    if schedule is not None:
+        raise ArgumentError("certify='region' designs one gain by LMI: pass method='lmi' and schedule=None")
+    if form.kind != "descriptor":
+        raise ArgumentError(
+            "certify='region' covers composition sensors with every algebraic tray measured (the descriptor "
+            f"formulation); this layout is the {form.kind!r} formulation ({form.output} sensors): use "
+            "certify='points'"
+        )
+    n = form.U.shape[0]
+    if n > MAX_REGION_STATES:
+        raise DesignError(
+            f"certify='region' is offered up to {MAX_REGION_STATES} states, the model has {n}: its LMI has "
+            "one multiplier per tray at each of 8 flow vertices, and the SDP outgrows memory (11 trays: "
+            "11 s and 0.3 GB; 21 trays: over 5 GB); use certify='points'"
+        )
+    d_bounds = estimate_bounds(region, dhat_bounds)
+    pts, xs = region.steady_states(form.column)
+    xb = region.composition_bounds(form.column, xs)
+    return design_over_region(form, region, xb, d_bounds, sigma, r, margin, solver, solver_options, n_samples, seed, t0)
+
+
+#: The design of each ``method`` with ``certify="points"`` (the default).
+METHODS: dict[str, Callable[..., NonlinearObserver]] = {
+    "riccati": design_nonlinear_riccati,
+    "lmi": design_nonlinear_lmi,
+}
+
+#: The design of each ``method`` with ``certify="region"``.
+REGION_METHODS: dict[str, Callable[..., NonlinearObserver]] = {"lmi": design_nonlinear_region}
