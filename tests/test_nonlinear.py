@@ -287,3 +287,37 @@ def test_region_certificate_refuses_models_too_large_for_its_sdp():
     region = puio.Region(u=[(2.70, 2.71), (3.20, 3.21)], d=[(1.0, 1.0), (0.5, 0.5)])
     with pytest.raises(puio.DesignError, match="certify='points'"):
         puio.design_observer(big.reduce(), region=region, method="lmi", certify="region", schedule=None, n_samples=0)
+
+
+def test_the_front_routes_method_and_certify_and_refuses_foreign_options(column, observer):
+    """Each method is its own function with its own options; the front refuses one that the chosen
+    design does not take, naming the option and the methods that take it."""
+    from puio.observers.nonlinear_design import (
+        METHODS,
+        REGION_METHODS,
+        design_nonlinear_lmi,
+        design_nonlinear_region,
+        design_nonlinear_riccati,
+    )
+
+    assert METHODS == {"riccati": design_nonlinear_riccati, "lmi": design_nonlinear_lmi}
+    assert REGION_METHODS == {"lmi": design_nonlinear_region}
+    direct = design_nonlinear_riccati(column.reduce(), region=puio.Region(**BOX), n_samples=200)
+    assert np.array_equal(direct.K, observer.K) and np.array_equal(direct.P, observer.P)
+    red, region = column.reduce(), puio.Region(**BOX)
+    with pytest.raises(puio.ArgumentError, match=r"`radius` is not an option of method='riccati'.*method='lmi'"):
+        puio.design_observer(red, region=region, radius=20.0)
+    with pytest.raises(puio.ArgumentError, match=r"`process` is not an option of method='lmi'.*method='riccati'"):
+        puio.design_observer(red, region=region, method="lmi", process=(0.0, 0.0, 0.0))
+    with pytest.raises(puio.ArgumentError, match=r"`gain_bound` is not an option of certify='region'"):
+        puio.design_observer(red, region=region, method="lmi", certify="region", schedule=None, gain_bound=5.0)
+    with pytest.raises(puio.ArgumentError, match="certify"):
+        puio.design_observer(red, region=region, certify="everywhere")
+
+
+def test_the_observer_lowers_itself_and_shows_its_formulation(observer):
+    assert type(observer.compiled()).__name__ == "NonlinearObserver"
+    form = observer.form
+    assert form.kind == observer.formulation and form.output == observer.output
+    x = observer.column.steady_state([1.175, 1.69], [1.0, 0.5])
+    assert np.array_equal(form.outputs(x), x[np.asarray(observer.measured) - 1])

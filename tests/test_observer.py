@@ -226,3 +226,25 @@ def test_riccati_design_says_when_one_gain_cannot_cover_the_vertices(paper):
         puio.design_observer(paper, decay=0.05, method="riccati")
     with pytest.raises(puio.ArgumentError, match="method"):
         puio.design_observer(paper, decay=0.05, method="magic")
+
+
+def test_each_method_is_its_own_function_and_the_front_routes_to_it(paper, obs):
+    """puio.design_observer routes `method` to the design of that method (same numbers), and refuses an
+    option that design does not take, naming the option, the method and the method that takes it."""
+    from puio.observers.pi_design import METHODS, design_lpv_lmi, design_lpv_riccati
+
+    assert METHODS == {"lmi": design_lpv_lmi, "riccati": design_lpv_riccati}
+    direct = design_lpv_lmi(paper, decay=0.3, radius=30.0)
+    assert np.array_equal(direct.K, obs.K) and np.array_equal(direct.P, obs.P)
+    with pytest.raises(puio.ArgumentError, match=r"`solver` is not an option of method='riccati'.*method='lmi' takes"):
+        puio.design_observer(paper, decay=0.05, method="riccati", solver="CLARABEL")
+    with pytest.raises(puio.ArgumentError, match=r"`region` is not an option of method='lmi'"):
+        puio.design_observer(paper, decay=0.05, region=None)
+    with pytest.raises(TypeError):
+        design_lpv_riccati(paper, decay=0.05, margin=1e-6)  # its signature has only its own options
+
+
+def test_the_observer_lowers_itself_and_names_its_formulation(obs):
+    c = obs.compiled()
+    assert type(c).__name__ == "Observer"
+    assert obs.formulation == "descriptor"
