@@ -10,6 +10,7 @@ import pytest
 import puio
 from puio import reference
 from puio.studies.reproduce import OWN_SCENARIO
+from puio.testing.ekf import augmented_ekf, column_jacobians
 
 HOLDUPS = [0.073, 0.1, 0.69, 0.1, 189.4]
 BOX = dict(u=[(1.10, 1.25), (1.62, 1.76)], d=[(1.0, 1.0), (0.5, 0.5)])
@@ -144,13 +145,13 @@ def test_bad_designs_and_runs_are_refused(column, observer):
 
 
 def test_the_numpy_ekf_peer_tracks_a_feed_step(column):
-    """The augmented EKF of the benchmark (puio.reference) is a working peer: on the full column it
+    """The augmented EKF of the benchmark (puio.testing.ekf) is a working peer: on the full column it
     follows a +5 % feed step from the measurements of trays 2 and 4, as the nonlinear observer does."""
     u0 = [1.175, 1.69]
     step = lambda t: [1.0 if t < 5 else 1.05, 0.5]  # noqa: E731
     obs = puio.design_observer(column, region=puio.Region(**BOX), measured=[2, 4], sample_time=0.05, n_samples=0)
     res = puio.simulate(column, obs, t_end=60.0, dt=0.05, u=u0, d=step, measurement="held")
-    ekf = reference.augmented_ekf(
+    ekf = augmented_ekf(
         column.vle,
         column.feed_tray,
         column.holdup,
@@ -168,7 +169,7 @@ def test_the_numpy_ekf_peer_tracks_a_feed_step(column):
     assert abs(ekf["dhat"][0, 0] - 1.0) < 1e-6  # it starts where it was told to
     # the analytic Jacobian of the reference agrees with finite differences of its right-hand side
     x, d = res.x[-1], np.array([1.05, 0.5])
-    Jx, Jd = reference.column_jacobians(column.vle, column.feed_tray, column.holdup, x, np.array(u0), d)
+    Jx, Jd = column_jacobians(column.vle, column.feed_tray, column.holdup, x, np.array(u0), d)
     h = 1e-7
     f0 = reference.column_rhs(column.vle, column.feed_tray, column.holdup, x, np.array(u0), d)
     fd = np.column_stack(

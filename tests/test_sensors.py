@@ -12,6 +12,7 @@ import puio
 from puio import reference
 from puio.errors import ArgumentError, DesignError
 from puio.observers.formulation import formulation
+from puio.testing.ekf import augmented_ekf
 
 U0, D0 = [2.7, 3.2], [1.0, 0.5]
 
@@ -247,7 +248,7 @@ def test_the_numpy_ekf_peer_reads_temperatures_too(ew):
         d=lambda t: [1.0 if t < 5 else 1.04, 0.5],
         measurement="held",
     )
-    ekf = reference.augmented_ekf(
+    ekf = augmented_ekf(
         ew.vle,
         ew.feed_tray,
         ew.holdup,

@@ -17,8 +17,8 @@ import time
 import numpy as np
 
 import puio
-from puio import reference
 from puio.studies.reproduce import OWN_BOX, OWN_DESIGN, OWN_SCENARIO
+from puio.testing.ekf import augmented_ekf
 
 HOLDUPS = [0.073, 0.1, 0.69, 0.1, 189.4]
 BOX5 = dict(u=[(1.10, 1.25), (1.62, 1.76)], d=[(1.0, 1.0), (0.5, 0.5)])
@@ -86,7 +86,7 @@ def five_tray(quick: bool) -> dict:
 
     def ekf_run(qF: float, nz: float | None) -> tuple[dict, float]:
         r = runs[nz]
-        e = reference.augmented_ekf(
+        e = augmented_ekf(
             col.vle,
             col.feed_tray,
             col.holdup,

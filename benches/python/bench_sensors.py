@@ -1,7 +1,7 @@
-"""Few sensors on long columns (issue 14): accuracy of the nonlinear observer with 4 sensors placed by
+"""Four temperature sensors on long columns: accuracy of the nonlinear observer with 4 sensors placed by
 ``puio.sensor_layout`` on the nonlinear column, design times at 41, 81 and 161 trays, for both
 formulations (every tray a state; the compartment model), and the observer against the augmented EKF
-in numpy (``puio.reference.augmented_ekf``) on the same recorded temperatures. Prints the README's
+in numpy (``puio.testing.ekf.augmented_ekf``) on the same recorded temperatures. Prints the README's
 tables.
 
     python benches/python/bench_sensors.py [--out bench_sensors.json]
@@ -20,6 +20,7 @@ import time
 import numpy as np
 
 import puio
+from puio.testing.ekf import augmented_ekf
 
 D0 = (1.0, 0.5)
 STEP = 0.05
@@ -123,7 +124,7 @@ def against_ekf() -> dict:
     C = np.zeros((4, n))
     C[np.arange(4), np.array(layout.trays) - 1] = 1.0
     for q in (1e-5, 1e-4, 1e-3, 1e-2):
-        ekf = puio.reference.augmented_ekf(
+        ekf = augmented_ekf(
             col.vle,
             col.feed_tray,
             col.holdup,
