@@ -74,8 +74,9 @@ def test_reproduce_metrics_are_recomputed_and_honest(reproduced):
     # the LPV observer's true feed-flow error with the operating point moving (measured: 1.955)
     lpv_errors = obs["operating_point_changes"]["estimation"]["unknown_input_errors"]
     assert lpv_errors["max_outside_edges"][0] > 0.5
-    # the nonlinear observer on the same nonlinear plant and scenario (Fig. 8): the target,
-    # |F - Fhat| <= 0.008 after 30 min outside the 15 minutes after each edge (measured: 0.0024)
+    # the nonlinear observer on the same nonlinear plant and scenario (Fig. 8) meets the accuracy it is
+    # built for: |F - Fhat| <= 0.008 (10 % of the pulse) after 30 min outside the 15 minutes after each
+    # edge (measured: 0.0024)
     nl = m["own_column_nonlinear_observer"]
     errors = nl["estimation"]["unknown_input_errors"]
     assert errors["max_outside_edges"][0] <= 0.008 and errors["max_10_to_15_min_after_edges"][0] <= 0.008
