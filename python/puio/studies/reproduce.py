@@ -14,6 +14,10 @@ Three plants are used, and ``metrics.json`` says which plant and which observer 
   plant of its own observer: Fig. 9 (the method on its own model, exact to rounding).
 * **puio's own 5-tray column** (F = 1, zF = 0.5, a box where its linearisations behave): Fig. 7
   (the observer of its own 3x3 LPV model) and Fig. 8 (nonlinear vs LPV observer, operating point moving).
+
+Each study is one function below: it builds its plant, observers and runs, writes its figures (drawn by
+:mod:`.figures`) and returns its section of ``metrics.json`` (the numbers of :mod:`.metrics`);
+:func:`reproduce` runs them in turn and writes the file.
 """
 
 from __future__ import annotations
@@ -71,7 +75,7 @@ PAPER_BOX = ((0.9468, 1.3154), (1.5668, 1.9354))
 PAPER_D0 = (1.0, 0.47)
 PAPER_DESIGN: dict[str, Any] = dict(decay=0.2, radius=30.0)
 #: The noise-aware design of the paper's LPV model: a slower decay (0.05) with the H2 norm from
-#: output noise to dhat as the objective and the gains bounded, so that dhat is quieter.
+#: output noise to dhat as the objective and the gains bounded, so that dhat is less noisy.
 NOISE_DESIGN: dict[str, Any] = dict(decay=0.05, radius=30.0, objective="h2", noise=1e-3, gain_bound=20.0)
 OWN_DESIGN: dict[str, Any] = dict(decay=0.04, radius=20.0)
 #: The nonlinear observer of Figs. 4-6 and 8 (Kalman gains; ``design_observer`` on the reduced column).
