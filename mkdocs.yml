@@ -20,6 +20,11 @@ nav:
       - Running on recorded data: recorded-data.md
       - Scaling and batches: scaling.md
       - What stops a run: checks.md
+      - The mathematics: mathematics.md
+      - What puio reproduce draws: reproduce.md
+      - Benchmarks: benchmarks.md
+      - Developing puio: development.md
+      - Deprecated names: deprecated.md
   - API reference:
       - api/index.md
       - Column models: api/column.md
