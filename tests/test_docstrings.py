@@ -39,6 +39,8 @@ MODULES_WITH_EXAMPLES = [
     "puio.studies.examples",
     "puio.column.reduced",
     "puio.simulation.loop",
+    "puio.simulation.recorded",
+    "puio.column.profile",
     "puio.io",
     "puio.simulation.batch",
 ]

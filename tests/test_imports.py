@@ -1,10 +1,15 @@
-"""The import graph of the puio package has no cycles, counting imports inside functions too.
+"""The import graph of the puio package has no cycles, counting imports inside functions too, and no
+module reaches into another module's private names.
 
 The graph is read from the source with ``ast``: every ``from .x import y``, ``from . import x``,
 ``from puio.x import y`` and ``import puio.x``, at module level or inside a function. A function-level
 import is a cycle postponed, not removed, so it counts; the only imports allowed inside functions
 are of optional third-party packages (slow or not installed everywhere) and of plots.py from
 result.py (matplotlib is only needed when a plot is drawn).
+
+Private names (``_name``, not dunders) are read the same way: ``obj._name`` (and ``getattr(obj,
+"_name")``) where ``obj`` is not ``self`` or ``cls`` is allowed only when every definition of
+``_name`` in the package is in the accessing module itself; ``from .x import _name`` never is.
 """
 
 from __future__ import annotations
@@ -192,3 +197,118 @@ def test_function_level_imports_are_only_of_optional_packages():
         if not ok:
             bad.append(f"{i.importer}:{i.line} imports {i.imported} inside a function")
     assert not bad, "; ".join(bad)
+
+
+def test_the_column_model_and_its_reduction_import_one_way():
+    # model.py builds a ReducedColumn in Column.reduce (a module-level import); reduced.py uses only the
+    # public side of a Column (core, balances, steady states) and column.profile's checks, and imports
+    # model.py for annotations only (under TYPE_CHECKING, which the graph skips)
+    pair = {"column.model", "column.reduced"}
+    edges = {(i.importer, i.imported, i.in_function) for i in import_graph() if {i.importer, i.imported} == pair}
+    assert edges == {("column.model", "column.reduced", False)}, edges
+
+
+# --- private names ------------------------------------------------------------------------------------
+
+#: Private names that a module may still reach across, as ``(module or subpackage, expression)`` mapped
+#: to the reason (and the public name that will replace it). Every entry is a debt, so this stays small:
+#: the test fails when an entry is no longer needed. None today.
+PRIVATE_ACCESS_PENDING: dict[tuple[str, str], str] = {}
+
+
+def _private(name: str) -> bool:
+    return name.startswith("_") and not name.startswith("__")
+
+
+def _is_self(node: ast.AST) -> bool:
+    return isinstance(node, ast.Name) and node.id in ("self", "cls")
+
+
+def _trees() -> dict[str, ast.Module]:
+    return {_module_name(p): ast.parse(p.read_text(encoding="utf-8"), str(p)) for p in sorted(PACKAGE.rglob("*.py"))}
+
+
+def private_owners(trees: dict[str, ast.Module]) -> dict[str, set[str]]:
+    """For each private name, the modules that define it: at module level, in a class body, or as
+    ``self._name = ...`` / ``cls._name = ...``."""
+    owners: dict[str, set[str]] = {}
+    for me, tree in trees.items():
+
+        def own(name: str, me: str = me) -> None:
+            if _private(name):
+                owners.setdefault(name, set()).add(me)
+
+        bodies = [tree.body] + [n.body for n in ast.walk(tree) if isinstance(n, ast.ClassDef)]
+        for body in bodies:
+            for node in body:
+                if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                    own(node.name)
+                targets = node.targets if isinstance(node, ast.Assign) else []
+                if isinstance(node, (ast.AnnAssign, ast.AugAssign)):
+                    targets = [node.target]
+                for t in targets:
+                    if isinstance(t, ast.Name):
+                        own(t.id)
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Attribute) and isinstance(node.ctx, ast.Store) and _is_self(node.value):
+                own(node.attr)
+    return owners
+
+
+def private_reaches(trees: dict[str, ast.Module]) -> list[tuple[str, int, str]]:
+    """``(module, line, expression)`` of every use of another module's private name."""
+    owners = private_owners(trees)
+    found = []
+    for me, tree in trees.items():
+        for node in ast.walk(tree):
+            name = None
+            if isinstance(node, ast.Attribute) and _private(node.attr) and not _is_self(node.value):
+                name = node.attr
+            elif (
+                isinstance(node, ast.Call)
+                and isinstance(node.func, ast.Name)
+                and node.func.id in ("getattr", "hasattr", "setattr", "delattr")
+                and len(node.args) >= 2
+                and isinstance(node.args[1], ast.Constant)
+                and isinstance(node.args[1].value, str)
+                and _private(node.args[1].value)
+                and not _is_self(node.args[0])
+            ):
+                name = node.args[1].value
+            elif isinstance(node, ast.ImportFrom):
+                for a in node.names:
+                    if _private(a.name) and a.name != "_core":  # the compiled core is puio's own extension
+                        found.append((me, node.lineno, f"from {'.' * node.level}{node.module or ''} import {a.name}"))
+                continue
+            if name is not None and owners.get(name) != {me}:
+                found.append((me, node.lineno, ast.unparse(node)))
+    return found
+
+
+def _pending(module: str, expression: str) -> tuple[str, str] | None:
+    for where, expr in PRIVATE_ACCESS_PENDING:
+        if expr == expression and (module == where or module.startswith(where + ".")):
+            return where, expr
+    return None
+
+
+def test_the_private_name_checker_sees_what_it_is_meant_to_see():
+    trees = {
+        "a": ast.parse(
+            "class A:\n    def __init__(self):\n        self._x = 1\n    def f(self, other):\n        return other._x\n"
+        ),
+        "b": ast.parse(
+            "from .a import A, _helper\ndef g(a):\n    return a._x + getattr(a, '_x') + a.__class__.__name__\n"
+        ),
+    }
+    found = sorted(private_reaches(trees))
+    assert found == [("b", 1, "from .a import _helper"), ("b", 3, "a._x"), ("b", 3, "getattr(a, '_x')")], found
+
+
+def test_no_module_touches_another_modules_private_names():
+    found = private_reaches(_trees())
+    bad = [f"{m}:{line} {expr}" for m, line, expr in found if _pending(m, expr) is None]
+    assert not bad, "private names of other modules: " + "; ".join(bad)
+    used = {_pending(m, expr) for m, _, expr in found}
+    stale = sorted(set(PRIVATE_ACCESS_PENDING) - used)
+    assert not stale, f"PRIVATE_ACCESS_PENDING entries no longer needed (remove them): {stale}"

@@ -30,7 +30,8 @@ from .observers.nonlinear import NonlinearGuarantees, NonlinearObserver
 from .observers.pi import PIObserver
 from .observers.region import Region
 from .simulation.batch import ScenarioFailure, simulate_many
-from .simulation.loop import estimate, simulate
+from .simulation.loop import simulate
+from .simulation.recorded import estimate
 from .simulation.result import SimulationResult
 from .simulation.step_size import rk4_max_step
 from .studies import examples

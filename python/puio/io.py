@@ -6,7 +6,8 @@ Arrays round-trip bit for bit. Load with :func:`load` (any kind) or :func:`load_
 
 This module knows no puio class: each savable class registers itself with :func:`register` at the
 bottom of its own module (``kind`` is the name stored in the file, ``to_arrays`` gives the arrays to
-store, ``from_arrays`` rebuilds the object from them), so that ``save`` and ``load`` find it.
+store, ``from_arrays`` rebuilds the object from them), so that ``save`` and ``load`` find it, and
+inherits its ``save`` method from :class:`Saveable`.
 
 Format history
 --------------
@@ -34,7 +35,18 @@ from ._util.files import atomic_open
 from ._util.validate import as_array, integer, real
 from .errors import ArgumentError, PuioError
 
-__all__ = ["save", "load", "load_observer", "register", "encode_json", "decode_json", "FORMAT", "VERSION", "MAX_BYTES"]
+__all__ = [
+    "save",
+    "load",
+    "load_observer",
+    "register",
+    "Saveable",
+    "encode_json",
+    "decode_json",
+    "FORMAT",
+    "VERSION",
+    "MAX_BYTES",
+]
 
 FORMAT = "puio-npz"
 VERSION = 2
@@ -159,6 +171,22 @@ def save(obj: Any, path: str | Path) -> None:
     if bad:
         raise ArgumentError(f"`obj`: the {codec.kind} codec stores reserved names {bad} (names starting with __)")
     _atomic_write(Path(path), {**_header(codec.kind), **payload})
+
+
+class Saveable:
+    """The ``save`` method of every savable class (each also registers itself with :func:`register`)."""
+
+    def save(self, path: str | Path) -> None:
+        """Saves this object to ``path`` (``.npz``, atomic); load it with :func:`puio.load`.
+
+        The same as :func:`puio.save` ``(self, path)``.
+
+        Parameters
+        ----------
+        path : str or Path
+            File to write (must end in ``.npz``; written to a temporary file first, then renamed).
+        """
+        save(self, path)
 
 
 #: Largest total size, in bytes, of the arrays of one file that :func:`load` inflates (1 GiB);

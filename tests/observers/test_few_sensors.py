@@ -209,10 +209,10 @@ def test_estimate_substeps_a_fast_observer_on_coarse_samples(ew):
     """Data sampled more coarsely than RK4 is stable at on the observer: estimate takes several RK4
     steps per sample (the sample held), and agrees with the same sampled-data observer run on the data
     repeated at the fine step."""
-    from puio.simulation.loop import _observer_eigenvalues
+    from puio.simulation.observer_checks import observer_eigenvalues
 
     obs = puio.design_observer(ew, region=region(), measured=[3, 8, 10], output="temperature", noise=0.05, n_samples=0)
-    h = puio.rk4_max_step(_observer_eigenvalues(obs))
+    h = puio.rk4_max_step(observer_eigenvalues(obs))
     spacing = round(3 * h, 3)
     sim = puio.simulate(
         ew, obs, t_end=40 * spacing, dt=spacing / 8, u=U0, d=[1.03, 0.5], measurement="held", check_step=False

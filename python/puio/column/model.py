@@ -5,6 +5,10 @@ theoretical tray) and indexed 0..N-1 in arrays. Inputs ``u = (L, V)`` (reflux, b
 disturbances ``d = (F, zF)`` (feed flow, light fraction of the saturated-liquid feed), constant
 molar overflow: ``L`` above the feed tray, ``L + F`` from it down, ``D = V - L``,
 ``B = L + F - V``. Units: minutes, kmol, kmol/min, mole fractions of the light component.
+
+The arguments are checked by the checks every column model shares (:mod:`puio.column.profile`),
+the steady state is solved by :mod:`puio.column.steady_state`, and :meth:`Column.reduce` builds
+the descriptor model of :mod:`puio.column.reduced`.
 """
 
 from __future__ import annotations
@@ -24,36 +28,14 @@ from ..simulation import driver as _run
 from ..simulation.result import SimulationResult
 from ..simulation.signals import SignalLike
 from ..simulation.step_size import check_step as _check_dt
+from .profile import MAX_FLOW, check_disturbances, check_inputs, check_profile
 from .reduced import ReducedColumn
+from .steady_state import pseudo_transient
 from .vle import ConstantVolatility, ModifiedRaoult
 
 __all__ = ["Column"]
 
 Vle = ConstantVolatility | ModifiedRaoult
-
-
-#: Largest flow (kmol/min) an operating point may have: far above any column, far below overflow.
-MAX_FLOW = 1e12
-
-
-def _implicit_euler_step(bands: NDArray[np.float64], tau: float, f: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``(I / tau - J)^-1 f`` for the tridiagonal ``J`` given by its ``bands`` (rows lower, diagonal,
-    upper, as the compiled core returns them), by LAPACK's banded solver: O(N)."""
-    n = f.size
-    ab = np.zeros((3, n))
-    ab[0, 1:] = -bands[2, :-1]  # J[p, p + 1]
-    ab[1] = 1.0 / tau - bands[1]
-    ab[2, :-1] = -bands[0, 1:]  # J[p + 1, p]
-    return sla.solve_banded((1, 1), ab, f, check_finite=False)
-
-
-def _bounded(name: str, a: NDArray[np.float64], bound: float, what: str) -> NDArray[np.float64]:
-    if a.size and np.abs(a).max() > bound:
-        raise ArgumentError(
-            f"`{name}`: {what} of magnitude {np.abs(a).max():.3g} > {bound:g} are outside any column and overflow "
-            "the arithmetic; rescale the units"
-        )
-    return a
 
 
 class Column:
@@ -95,7 +77,7 @@ class Column:
         if not isinstance(vle, (ConstantVolatility, ModifiedRaoult)):
             raise ArgumentError(f"`vle` must be a puio VLE model (ConstantVolatility or ModifiedRaoult), got {vle!r}")
         self.vle = vle
-        self._core = _core.Column(self.trays, self.feed_tray - 1, self.holdup, vle._core)
+        self._core = _core.Column(self.trays, self.feed_tray - 1, self.holdup, vle.core)
 
     def __reduce__(self) -> tuple:  # pickled as its parameters (the compiled core is rebuilt)
         return (Column, (self.trays, self.feed_tray, np.array(self.holdup), self.vle))
@@ -110,25 +92,17 @@ class Column:
             hs = f"[{', '.join(repr(float(v)) for v in h[:3])}, ..., {', '.join(repr(float(v)) for v in h[-2:])}]"
         return f"Column(trays={self.trays}, feed_tray={self.feed_tray}, holdup={hs}, vle={self.vle!r})"
 
-    # --- argument checks -------------------------------------------------------------------
-    def _x(self, x: ArrayLike, name: str = "x") -> NDArray[np.float64]:
-        return _bounded(name, as_array(name, x, shape=(self.trays,)), 1e6, "mole fractions (states)")
+    @property
+    def core(self) -> _core.Column:
+        """The compiled column of ``puio._core`` (read-only): what :class:`ReducedColumn`, the
+        observers and :func:`puio.simulate` hand to the compiled loop."""
+        return self._core
 
-    def _x0(self, x0: ArrayLike, name: str = "x0") -> NDArray[np.float64]:
-        """A profile that must be physical (a start of a run or of an estimate): mole fractions in [0, 1]."""
-        x = self._x(x0, name)
-        if np.any((x < 0) | (x > 1)):
-            i = int(np.argmax((x < 0) | (x > 1)))
-            raise ArgumentError(f"`{name}` must hold mole fractions in [0, 1]; tray {i + 1} holds {x[i]}")
-        return x
-
-    @staticmethod
-    def _u(u: ArrayLike) -> NDArray[np.float64]:
-        return _bounded("u", as_array("u", u, shape=(2,)), MAX_FLOW, "flows (kmol/min)")
-
-    @staticmethod
-    def _d(d: ArrayLike) -> NDArray[np.float64]:
-        return _bounded("d", as_array("d", d, shape=(2,)), MAX_FLOW, "feed flow and composition")
+    def _point(
+        self, x: ArrayLike, u: ArrayLike, d: ArrayLike
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """``(x, u, d)`` checked (by the shared checks of :mod:`puio.column.profile`)."""
+        return check_profile("x", x, self.trays), check_inputs(u), check_disturbances(d)
 
     # --- the model -------------------------------------------------------------------------
     def rhs(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> NDArray[np.float64]:
@@ -153,7 +127,7 @@ class Column:
         >>> col.rhs([0.5, 0.5, 0.5], [1.0, 1.5], [1.0, 0.5]).round(4).tolist()
         [0.25, 0.0, -0.25]
         """
-        return self._core.rhs(self._x(x), self._u(u), self._d(d))
+        return self._core.rhs(*self._point(x, u, d))
 
     def balances(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> NDArray[np.float64]:
         """Tray balances ``g = M x'`` (kmol/min): the right-hand sides before division by the holdups.
@@ -171,7 +145,7 @@ class Column:
         >>> col.balances([0.5, 0.5, 0.5], [1.0, 1.5], [1.0, 0.5]).round(4).tolist()  # holdups do not enter
         [0.25, 0.0, -0.25]
         """
-        return self._core.balances(self._x(x), self._u(u), self._d(d))[0]
+        return self._core.balances(*self._point(x, u, d))[0]
 
     def integrate(
         self,
@@ -229,10 +203,10 @@ class Column:
         ([0.0, 0.5, 1.0], (3, 5))
         """
         g = _run.grid(t_end, dt, u, d, widths=(2, 2), record_every=record_every)
-        x = self._x0(x0)
+        x = check_profile("x0", x0, self.trays, physical=True)
         ua, da = self.check_operating_point(g.u[0], g.d[0])
         if check_step:
-            _check_dt(g.dt, self._step_eigenvalues(np.clip(x, 0, 1), ua, da), "column (eigenvalues at the start)")
+            _check_dt(g.dt, self.step_eigenvalues(np.clip(x, 0, 1), ua, da), "column (eigenvalues at the start)")
         C = np.zeros((0, self.trays))
         return _run.run(self._core, g, x, C=C, progress=progress, info=dict(plant="Column", observer=None))
 
@@ -249,7 +223,7 @@ class Column:
         ModelError
             Naming the violated condition (``D = V - L <= 0`` or ``B = L + F - V <= 0``, ...).
         """
-        ua, da = self._u(u), self._d(d)
+        ua, da = check_inputs(u), check_disturbances(d)
         (L, V), (F, zF) = ua, da
         if L <= 0 or F <= 0:
             raise ModelError(f"infeasible operating point: need L > 0 and F > 0, got L = {L}, F = {F}")
@@ -291,7 +265,7 @@ class Column:
         >>> bool(np.all(np.triu(J, 2) == 0) and np.all(np.tril(J, -2) == 0))
         True
         """
-        bands, _, _ = self._core.balance_jacobians(self._x(x), self._u(u), self._d(d))
+        bands, _, _ = self._core.balance_jacobians(*self._point(x, u, d))
         return self._dense(bands / self.holdup, "`Column.jacobian`")
 
     def balance_jacobians(self, x: ArrayLike, u: ArrayLike, d: ArrayLike):
@@ -309,7 +283,7 @@ class Column:
         ArgumentError
             If the dense ``dg/dx`` would not fit in the available memory (checked before allocating).
         """
-        bands, du, dd = self._core.balance_jacobians(self._x(x), self._u(u), self._d(d))
+        bands, du, dd = self._core.balance_jacobians(*self._point(x, u, d))
         return self._dense(bands, "`Column.balance_jacobians`"), du, dd
 
     def _dense(self, bands: NDArray[np.float64], what: str) -> NDArray[np.float64]:
@@ -328,11 +302,35 @@ class Column:
         J[i[:-1], i[1:]] = bands[2, :-1]
         return J
 
-    def _step_eigenvalues(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> NDArray[Any]:
-        """The extreme eigenvalues of ``df/dx`` at ``(x, u, d)`` for the RK4 step check, in O(N)
-        memory: the Jacobian is tridiagonal with off-diagonal products >= 0 (Theorem 1), so it is
-        similar to a symmetric tridiagonal matrix (``e_p = sqrt(upper_p lower_{p+1})``)."""
-        bands, _, _ = self._core.balance_jacobians(self._x(x), self._u(u), self._d(d))
+    def step_eigenvalues(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> NDArray[Any]:
+        """The extreme eigenvalues of ``df/dx`` at ``(x, u, d)``: what the RK4 step check of
+        :meth:`integrate` and :func:`puio.simulate` gives :func:`puio.rk4_max_step`.
+
+        Computed in O(N) memory: the Jacobian is tridiagonal with off-diagonal products >= 0 (the
+        paper's Theorem 1), so it is similar to a symmetric tridiagonal matrix
+        (``e_p = sqrt(upper_p lower_{p+1})``); should a product be negative, all the eigenvalues of
+        the dense Jacobian are returned instead.
+
+        Parameters
+        ----------
+        x : array_like, shape (N,)
+            Liquid light-component fractions, condenser first.
+        u, d : array_like, shape (2,)
+            ``(L, V)`` and ``(F, zF)``, as in :meth:`rhs`.
+
+        Returns
+        -------
+        ndarray
+            The smallest and the largest eigenvalue (real), or every eigenvalue (complex).
+
+        Examples
+        --------
+        >>> col = Column(5, 3, 0.5, ConstantVolatility(1.5))
+        >>> lo, hi = col.step_eigenvalues([0.9, 0.7, 0.5, 0.3, 0.1], [2.0, 2.5], [1.0, 0.5])
+        >>> bool(lo < hi < 0)
+        True
+        """
+        bands, _, _ = self._core.balance_jacobians(*self._point(x, u, d))
         f = bands / self.holdup
         prod = f[2, :-1] * f[0, 1:]
         if np.any(prod < 0):  # not symmetrisable: the dense eigenvalues (memory checked)
@@ -390,11 +388,11 @@ class Column:
             "use fewer trays",
         )
         cold = np.full(self.trays, da[1])
-        x = cold if x0 is None else np.clip(self._x(x0, "x0"), 0, 1)
+        x = cold if x0 is None else np.clip(check_profile("x0", x0, self.trays), 0, 1)
         # from the given start, then (if it was given and failed) from the feed composition on every tray
         for start in (x,) if x0 is None else (x, cold):
             try:
-                return self._continuation(start, ua, da, tol, max_iter)
+                return pseudo_transient(self._core, self.holdup, start, ua, da, tol, max_iter)
             except ConvergenceError:
                 pass
         # Fallback: the column is globally attracting (Theorem 1 (iii)); integrate towards the
@@ -413,62 +411,7 @@ class Column:
                 f"steady state of (L, V) = {ua.tolist()}, (F, zF) = {da.tolist()} not found: the continuation did not "
                 f"converge, and integrating towards it failed ({exc})"
             ) from None
-        return self._continuation(np.clip(xs[-1], 0.0, 1.0), ua, da, tol, max_iter)
-
-    def _continuation(self, x, ua, da, tol, max_iter):
-        # the compiled core directly: the iterates stay in [0, 1] (fraction to the boundary), and the
-        # arguments were checked by steady_state
-        core, holdup = self._core, self.holdup
-        scale = tol * max(1.0, da[0])
-        f = core.rhs(x, ua, da)
-        gn = np.linalg.norm(f * holdup)
-        tau = 0.1 * float(holdup.min())
-        floor = 1e-8 * max(1.0, da[0])
-        best, best_x, stalled = np.inf, x, 0
-        for _ in range(max_iter):
-            res = np.max(np.abs(f * holdup))
-            if res < scale:
-                return x
-            # Long, very pure columns have Jacobians so ill-conditioned that Newton's method stalls
-            # at its round-off floor above a tight `tol`; accept that floor when it is below 1e-8 F.
-            if res < best:
-                best_x = x
-            best, stalled = (res, 0) if res < 0.9 * best else (min(best, res), stalled + 1)
-            if stalled >= 30 and res < floor:
-                return x
-            bands = core.balance_jacobians(x, ua, da)[0] / holdup
-            # An implicit-Euler step of length tau (stable for any tau on this stable system), on the
-            # tridiagonal Jacobian (a banded solve: O(N), where a dense one was most of the design time
-            # of a 161-tray observer) ...
-            dx = _implicit_euler_step(bands, tau, f)
-            # fraction to the boundary: at most 90 % of the way to 0 or 1 (mole fractions of very
-            # pure trays are tiny; clipping them to 0 would stall the iteration)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                room = np.where(dx < 0, -x / dx, np.where(dx > 0, (1 - x) / dx, np.inf))
-            frac = min(1.0, 0.9 * float(np.min(room)))
-            if not (np.all(np.isfinite(dx)) and frac >= 0.0):  # a singular step: shorten tau and retry
-                tau *= 0.5
-                continue
-            x_new = x + frac * dx
-            f_new = core.rhs(x_new, ua, da)
-            gn_new = np.linalg.norm(f_new * holdup)
-            # ... accepted unless the residual jumps; tau at least doubles on every accepted full
-            # step (so the iteration turns into Newton's method), shrinks with a step cut short
-            # at the boundary (the step was too long), and halves on a rejected one.
-            if np.isfinite(gn_new) and gn_new < 2.0 * gn:
-                if frac < 1.0:
-                    tau *= max(0.1, frac)
-                else:
-                    tau = min(1e12, tau * max(2.0, min(1e3, gn / max(gn_new, 1e-300))))
-                x, f, gn = x_new, f_new, gn_new
-            else:
-                tau *= 0.5
-        if best < floor:
-            return best_x
-        raise ConvergenceError(
-            f"steady state of (L, V) = {np.asarray(ua).tolist()}, (F, zF) = {np.asarray(da).tolist()} not found in "
-            f"{max_iter} iterations: residual max|g| = {np.max(np.abs(f * self.holdup)):.3e}"
-        )
+        return pseudo_transient(self._core, self.holdup, np.clip(xs[-1], 0.0, 1.0), ua, da, tol, max_iter)
 
     def reduce(
         self,

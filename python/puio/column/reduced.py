@@ -1,5 +1,12 @@
 """Singular-perturbation reduction of the column to a descriptor model, and its linearisation
-into descriptor systems and polytopic LPV models."""
+into descriptor systems and polytopic LPV models.
+
+A :class:`ReducedColumn` uses only the public side of its :class:`~puio.Column` (``core``, the
+balances and their Jacobians, steady states, :meth:`~puio.Column.check_operating_point`) and the
+shared argument checks of :mod:`puio.column.profile`. So the import goes one way:
+:mod:`puio.column.model` imports this module (:meth:`Column.reduce` builds a ReducedColumn), and
+this module imports it for annotations only.
+"""
 
 from __future__ import annotations
 
@@ -10,7 +17,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _core
-from .._util.deprecated import warn_renamed
 from .._util.memory import check_fits
 from .._util.validate import as_array, integer_like
 from ..errors import ArgumentError, ModelError
@@ -21,8 +27,9 @@ from ..simulation.step_size import check_step as _check_dt
 from ..systems.descriptor import DescriptorSystem
 from ..systems.polytopic import MultilinearScheduler, PolytopicSystem
 from .measurements import check_output, tray_list
+from .profile import check_disturbances, check_inputs, check_profile
 
-if TYPE_CHECKING:  # annotations only: a Column builds its ReducedColumn, not the reverse
+if TYPE_CHECKING:  # annotations only: nothing of model.py is used at run time (model.py imports this module)
     from .model import Column
 
 __all__ = ["ReducedColumn", "aggregate_holdups"]
@@ -95,7 +102,7 @@ class ReducedColumn:
         measured: Sequence[int] | None = None,
         output: str = "composition",
     ) -> None:
-        if not isinstance(getattr(column, "_core", None), _core.Column):
+        if not isinstance(getattr(column, "core", None), _core.Column):
             raise ArgumentError("`column` must be a puio.Column")
         n = column.trays
         self.output = check_output(output, column.vle)
@@ -113,11 +120,16 @@ class ReducedColumn:
                 raise ArgumentError(f"`dynamic_trays` must be distinct tray numbers in 1..{n}, got {list(raw)}")
         self.column = column
         self.dynamic_trays = sorted(dyn)
-        self._dyn0 = [p - 1 for p in self.dynamic_trays]
         check_fits(f"a ReducedColumn of {n} trays (its dense {n} x {n} E)", 8.0 * n * n, "use fewer trays")
-        self.E = np.diag(aggregate_holdups(column.holdup, self._dyn0))
+        self.E = np.diag(aggregate_holdups(column.holdup, [p - 1 for p in self.dynamic_trays]))
         self.E.setflags(write=False)
-        self._core = _core.ReducedColumn(column._core, np.diag(self.E).copy())
+        self._core = _core.ReducedColumn(column.core, np.diag(self.E).copy())
+
+    @property
+    def core(self) -> _core.ReducedColumn:
+        """The compiled reduced column of ``puio._core`` (read-only): what the observers and
+        :func:`puio.simulate` hand to the compiled loop."""
+        return self._core
 
     @property
     def trays(self) -> int:
@@ -222,7 +234,8 @@ class ReducedColumn:
         True
         """
         col = self.column
-        xa, ua, da = col._x0(x, "x"), col._u(u), col._d(d)
+        xa = check_profile("x", x, self.trays, physical=True)
+        ua, da = check_inputs(u), check_disturbances(d)
         y, slope, _ = col.vle.equilibrium(xa)
         K = np.where(xa > 1e-12, y / np.maximum(xa, 1e-300), slope)
         L, V = float(ua[0]), float(ua[1])
@@ -244,25 +257,26 @@ class ReducedColumn:
         _, B, R = col.balance_jacobians(xa, ua, da)
         return A, B, R
 
-    def _step_eigenvalues(self, x: Array, u: Array, d: Array) -> NDArray[Any]:
-        """The finite poles of the linearisation at the full state ``x`` (algebraic trays solved),
-        for the RK4 step check."""
-        zeros = np.zeros((self.trays, 1))
-        jac = self.balance_jacobian(x, u, d)
-        return DescriptorSystem(self.E, jac, zeros, zeros, np.eye(self.trays)).finite_poles()
-
-    def jacobian(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> Array:
-        """Deprecated name of :meth:`balance_jacobian` (it is ``dg/dx``, not ``df/dx``).
+    def step_eigenvalues(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> NDArray[Any]:
+        """The finite poles of the linearisation at the full state ``x`` (its algebraic trays
+        solved, see :meth:`solve_algebraic`): what the RK4 step check of :meth:`integrate` and
+        :func:`puio.simulate` gives :func:`puio.rk4_max_step`.
 
         Parameters
         ----------
         x : array_like, shape (N,)
-            Tray compositions, condenser first.
+            Tray compositions, condenser first, algebraic trays solved.
         u, d : array_like, shape (2,)
             ``(L, V)`` and ``(F, zF)``, as in :meth:`Column.rhs`.
+
+        Returns
+        -------
+        ndarray of complex
+            The finite generalized eigenvalues of ``(dg/dx, E)``, sorted by real part.
         """
-        warn_renamed("ReducedColumn.jacobian", "ReducedColumn.balance_jacobian (dg/dx)")
-        return self.balance_jacobian(x, u, d)
+        zeros = np.zeros((self.trays, 1))
+        jac = self.balance_jacobian(x, u, d)
+        return DescriptorSystem(self.E, jac, zeros, zeros, np.eye(self.trays)).finite_poles()
 
     def steady_state(self, u: ArrayLike, d: ArrayLike) -> Array:
         """The steady state (the same equations ``g = 0`` as the full column).
@@ -284,7 +298,7 @@ class ReducedColumn:
         u, d : array_like, shape (2,)
             ``(L, V)`` and ``(F, zF)``, as in :meth:`Column.rhs`.
         """
-        return self._core.solve_algebraic(self.column._x(x), self.column._u(u), self.column._d(d))
+        return self._core.solve_algebraic(check_profile("x", x, self.trays), check_inputs(u), check_disturbances(d))
 
     def integrate(
         self,
@@ -330,11 +344,11 @@ class ReducedColumn:
             As :meth:`puio.Column.integrate`.
         """
         g = _run.grid(t_end, dt, u, d, widths=(2, 2), record_every=record_every)
-        x = self.column._x0(x0)
+        x = check_profile("x0", x0, self.trays, physical=True)
         ua, da = self.column.check_operating_point(g.u[0], g.d[0])
         if check_step:
             xs = self.solve_algebraic(np.clip(x, 0, 1), ua, da)
-            _check_dt(g.dt, self._step_eigenvalues(xs, ua, da), "reduced column (finite poles at the start)")
+            _check_dt(g.dt, self.step_eigenvalues(xs, ua, da), "reduced column (finite poles at the start)")
         C = np.zeros((0, self.trays))
         return _run.run(self._core, g, x, C=C, progress=progress, info=dict(plant="ReducedColumn", observer=None))
 

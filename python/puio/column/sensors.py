@@ -2,8 +2,9 @@
 
 A PI observer reads the unknown input through the steady-state gain ``G = dy/dd`` from ``d`` to the
 measurements: an output error ``e`` (noise, model error) becomes an unknown-input error of up to
-``|e| / sigma_min(G)`` (design.md section 5: 0.05 on the paper's column, so one mole-fraction of output
-error is about 18 kmol/min of feed). :func:`sensor_layout` picks the trays that make
+``|e| / sigma_min(G)`` (on the paper's column ``sigma_min(G)`` is 0.05, so one mole fraction of
+output error is about 18 kmol/min of feed; the user guide's "A real column with four temperature
+sensors" places the sensors of a 41-tray column). :func:`sensor_layout` picks the trays that make
 ``sigma_min(G / noise)`` largest: greedily, one tray at a time, then improved by single swaps.
 """
 

@@ -7,6 +7,7 @@ classes hold and check the constants.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TypeAlias
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -111,6 +112,10 @@ class VanLaar:
         return self.a12 * (self.a21 * (1 - x) / den) ** 2, self.a21 * (self.a12 * x / den) ** 2
 
 
+#: The compiled equilibrium model (``_core`` is also the attribute name inside the classes).
+CompiledVle: TypeAlias = _core.Vle
+
+
 def _fractions(x: ArrayLike) -> NDArray[np.float64]:
     """``x`` as a 1-D array of mole fractions in [0, 1]."""
     xa = as_array("x", np.atleast_1d(x), ndim=1)
@@ -121,6 +126,11 @@ def _fractions(x: ArrayLike) -> NDArray[np.float64]:
 
 class _VleBase:
     _core: _core.Vle
+
+    @property
+    def core(self) -> CompiledVle:
+        """The compiled equilibrium model of ``puio._core`` (read-only) that a :class:`~puio.Column` is built on."""
+        return self._core
 
     def equilibrium(self, x: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """``(y, dy/dx, T)`` at liquid fractions ``x`` in [0, 1] (``T`` is NaN where undefined).

@@ -31,6 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 from .. import _core, io
 from .._util.validate import as_array
 from ..column.model import Column
+from ..column.profile import check_disturbances, check_inputs, check_profile
 from ..column.reduced import ReducedColumn
 from ..column.vle import Antoine, ConstantVolatility, ModifiedRaoult, VanLaar
 from ..errors import ArgumentError, ConvergenceError
@@ -209,8 +210,8 @@ class NonlinearObserver:
             ``(L, V)`` and ``(F, zF)``.
         """
         form = self.form
-        ua, da = self.column._u(u), self.column._d(d)
-        Abar, Cbar = form.jacobians(form.full_state(self.column._x(x), ua, da), ua, da)
+        ua, da = check_inputs(u), check_disturbances(d)
+        Abar, Cbar = form.jacobians(form.full_state(check_profile("x", x, self.column.trays), ua, da), ua, da)
         w = self.scheduler.weights(u=ua) if self.scheduler is not None else np.ones(1)
         Kbar = np.tensordot(w, np.concatenate([self.K, self.Phi], axis=1), axes=1)
         return Abar - Kbar @ Cbar
@@ -227,7 +228,7 @@ class NonlinearObserver:
             The first measurement (compositions or temperatures, as the sensors read).
         """
         col = self.column
-        ua, ya = col._u(u0), as_array("y0", y0, shape=(self.n_outputs,))
+        ua, ya = check_inputs(u0), as_array("y0", y0, shape=(self.n_outputs,))
         lo, hi = self.d_bounds[:, 0], self.d_bounds[:, 1]
         d = 0.5 * (lo + hi)
 
@@ -272,10 +273,10 @@ class NonlinearObserver:
         puio._core.NonlinearObserver
         """
         reduced = (
-            self.model._core if isinstance(self.model, ReducedColumn) and self.formulation == "compartment" else None
+            self.model.core if isinstance(self.model, ReducedColumn) and self.formulation == "compartment" else None
         )
         return _core.NonlinearObserver(
-            self.column._core,
+            self.column.core,
             self.U,
             self.M,
             self.K,

@@ -25,7 +25,13 @@ from numpy.typing import ArrayLike, NDArray
 from .. import _core, io
 from .._util.validate import as_array, positive
 from ..errors import ArgumentError, DesignError, DimensionError
-from ..systems.polytopic import MultilinearScheduler, check_weights, compiled_scheduler
+from ..systems.polytopic import (
+    MultilinearScheduler,
+    check_weights,
+    compiled_scheduler,
+    scheduler_from_arrays,
+    scheduler_to_arrays,
+)
 from .guarantees import Guarantees, lyapunov_guarantees
 from .lmi import noise_covariance, noise_gains
 
@@ -337,7 +343,7 @@ def _to_arrays(obs: PIObserver) -> dict[str, np.ndarray]:
         **({} if g.noise_bound is None else {"g_noise_bound": np.array(g.noise_bound)}),
         "requested": io.encode_json(obs.requested),
         "design_time": np.array(obs.design_time),
-        **(obs.scheduler._to_arrays("sched_") if obs.scheduler is not None else {}),
+        **(scheduler_to_arrays(obs.scheduler, "sched_") if obs.scheduler is not None else {}),
     }
 
 
@@ -346,7 +352,7 @@ def _from_arrays(data: io.Stored) -> PIObserver:
     requested = data.json("requested")
     obs = PIObserver(
         **{name: data.real(name, allow_empty=True) for name in _GAINS},
-        scheduler=MultilinearScheduler._from_arrays(data, "sched_"),
+        scheduler=scheduler_from_arrays(data, "sched_"),
         guarantees=provisional,
         requested=requested if isinstance(requested, dict) else {},
         design_time=data.number("design_time"),

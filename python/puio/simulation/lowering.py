@@ -12,6 +12,7 @@ from numpy.typing import ArrayLike, NDArray
 from .. import _core
 from .._util.validate import as_array
 from ..column.model import Column
+from ..column.profile import check_profile
 from ..column.reduced import ReducedColumn
 from ..errors import ArgumentError, DimensionError, ModelError
 from ..observers.nonlinear import NonlinearObserver
@@ -89,16 +90,16 @@ def lower_plant(
     if isinstance(plant, (Column, ReducedColumn)):
         col = plant if isinstance(plant, Column) else plant.column
         u0, d0 = col.check_operating_point(u0, d0)
-        x = col.steady_state(u0, d0) if x0 is None else col._x0(x0)
+        x = col.steady_state(u0, d0) if x0 is None else check_profile("x0", x0, col.trays, physical=True)
         if isinstance(plant, ReducedColumn):
             x = plant.solve_algebraic(x, u0, d0)
-            eigs = plant._step_eigenvalues(x, u0, d0)
+            eigs = plant.step_eigenvalues(x, u0, d0)
         else:
-            eigs = col._step_eigenvalues(x, u0, d0)
+            eigs = col.step_eigenvalues(x, u0, d0)
         C = observer.C if observer is not None else np.eye(col.trays)
         if C.shape[1] != col.trays:
             raise DimensionError(f"the observer has {C.shape[1]} states, the column {col.trays} trays")
-        return Lowered(plant._core, C, x, eigs)
+        return Lowered(plant.core, C, x, eigs)
     poly = _as_polytope(plant)
     core = _compiled_descriptor(poly)
     n = poly.n_states

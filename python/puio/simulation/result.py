@@ -18,7 +18,7 @@ Array = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
-class SimulationResult:
+class SimulationResult(io.Saveable):
     """What :func:`simulate` (or :func:`estimate`) recorded; time on axis 0 of every array.
 
     Attributes
@@ -105,16 +105,6 @@ class SimulationResult:
         if kind not in funcs:
             raise ArgumentError(f"`kind` must be one of {sorted(funcs)}, got {kind!r}")
         return funcs[kind](self, ax=ax, **kwargs)
-
-    def save(self, path: str) -> None:
-        """Saves the result to ``path`` (``.npz``, atomic); load it with :func:`puio.load`.
-
-        Parameters
-        ----------
-        path : str
-            File to write (must end in ``.npz``).
-        """
-        io.save(self, path)
 
     def to_xarray(self) -> Any:
         """The recorded arrays as an ``xarray.Dataset`` on the ``t`` coordinate (needs xarray)."""

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..column.profile import check_profile
 from ..column.reduced import ReducedColumn
 from ..errors import InternalError
 from ..simulation import driver as _run
@@ -90,7 +91,7 @@ def compare_models(
     """
     col = reduced.column
     g = _run.grid(t_end, dt, u, d, widths=(2, 2), record_every=record_every)
-    x0a = col.steady_state(g.u[0], g.d[0]) if x0 is None else col._x(x0, "x0")
+    x0a = col.steady_state(g.u[0], g.d[0]) if x0 is None else check_profile("x0", x0, col.trays)
 
     def states(plant: Any) -> Array | None:
         return simulate(plant, t_end=t_end, dt=g.dt, u=g.u, d=g.d, x0=x0a, record_every=g.every).x

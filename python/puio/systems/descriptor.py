@@ -15,7 +15,6 @@ import scipy.linalg as sla
 from numpy.typing import ArrayLike, NDArray
 
 from .. import io
-from .._util.deprecated import renamed_keyword, warn_renamed
 from .._util.validate import as_array, integer_like
 from ..errors import ArgumentError, DimensionError, ModelError
 
@@ -105,7 +104,7 @@ def _fmt(s: NDArray[np.float64], k: int = 3) -> str:
     return ", ".join(f"{v:.3g}" for v in np.sort(s)[:k])
 
 
-class DescriptorSystem:
+class DescriptorSystem(io.Saveable):
     """A linear descriptor system ``E x' = A x + B u + R d + offset``, ``y = C x``.
 
     Parameters
@@ -121,8 +120,6 @@ class DescriptorSystem:
     offset : array_like, shape (m,), optional
         Constant affine term (``E x' = A x + B u + R d + offset``), from linearising away from the
         origin; zero by default.
-    k : array_like, optional
-        Deprecated name of ``offset`` (accepted with a ``DeprecationWarning``).
 
     Raises
     ------
@@ -146,10 +143,7 @@ class DescriptorSystem:
         R: ArrayLike,
         C: ArrayLike,
         offset: ArrayLike | None = None,
-        *,
-        k: ArrayLike | None = None,
     ) -> None:
-        offset = renamed_keyword("DescriptorSystem", "k", "offset", k, offset)
         self.E = as_array("E", E, ndim=2)
         m, n = self.E.shape
         self.A = as_array("A", A, shape=(m, n))
@@ -173,12 +167,6 @@ class DescriptorSystem:
         self.metadata: dict = {}
         for a in (self.E, self.A, self.B, self.R, self.C, self.offset):
             a.setflags(write=False)
-
-    @property
-    def k(self) -> Array:
-        """Deprecated name of :attr:`offset`."""
-        warn_renamed("DescriptorSystem.k", "DescriptorSystem.offset")
-        return self.offset
 
     # --- interop ----------------------------------------------------------------------------
     @classmethod
@@ -502,16 +490,6 @@ class DescriptorSystem:
             )
         )
         return Report(checks)
-
-    def save(self, path: str) -> None:
-        """Saves the system to ``path`` (``.npz``, atomic); load it with :func:`puio.load`.
-
-        Parameters
-        ----------
-        path : str
-            File to write (must end in ``.npz``).
-        """
-        io.save(self, path)
 
     def analyze(self) -> Report:
         """All checks: regular, impulse observable, Definition 1 (i)-(ii), PI-observer existence."""

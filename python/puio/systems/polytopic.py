@@ -14,7 +14,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _core, io
-from .._util.deprecated import renamed_keyword, warn_renamed
 from .._util.validate import as_array, integer
 from ..errors import ArgumentError, DimensionError
 from .descriptor import Check, DescriptorSystem, Report
@@ -176,34 +175,6 @@ class MultilinearScheduler:
         """
         return self.weights_at(self.rho(u, y))
 
-    def _to_arrays(self, prefix: str) -> dict[str, np.ndarray]:
-        """The scheduler as named arrays for :mod:`puio.io` (names start with ``prefix``)."""
-        return {
-            f"{prefix}points": self.points,
-            f"{prefix}signals": np.array([f"{kind}:{i}" for kind, i in self.signals]),
-            f"{prefix}offset": self.offset,
-        }
-
-    @classmethod
-    def _from_arrays(cls, data: Mapping[str, np.ndarray], prefix: str) -> MultilinearScheduler | None:
-        """The scheduler stored by :meth:`_to_arrays` under ``prefix``, or None if there is none."""
-        if f"{prefix}points" not in data:
-            return None
-        raw = data[f"{prefix}signals"]
-        if raw.dtype.kind != "U" or raw.ndim != 1:
-            raise ArgumentError(f"the array '{prefix}signals' must be strings 'u:i' or 'y:i', got dtype {raw.dtype}")
-        signals = []
-        for v in raw.tolist():
-            kind, _, index = v.partition(":")
-            if kind not in ("u", "y") or not index.isdigit() or len(index) > 9:
-                raise ArgumentError(f"the array '{prefix}signals' holds {v!r:.40}, not 'u:i' or 'y:i'")
-            signals.append((kind, int(index)))
-        getter = getattr(data, "real", None)
-        points, offset = data[f"{prefix}points"], data[f"{prefix}offset"]
-        if getter is not None:  # a puio.io.Stored: dtype-checked, errors name the array
-            points, offset = getter(f"{prefix}points", ndim=2), getter(f"{prefix}offset", ndim=1)
-        return cls(points, signals, offset)
-
     def __repr__(self) -> str:
         axes = [a.tolist() for a in self.axes]
         return (
@@ -212,7 +183,7 @@ class MultilinearScheduler:
         )
 
 
-class PolytopicSystem:
+class PolytopicSystem(io.Saveable):
     """A polytopic LPV descriptor system with shared ``E`` and ``C``.
 
     Parameters
@@ -225,8 +196,6 @@ class PolytopicSystem:
     R : array_like, shape (J, m, l)
     offset : array_like, shape (J, m), optional
         Affine terms of the local models (zero by default).
-    k : array_like, optional
-        Deprecated name of ``offset`` (accepted with a ``DeprecationWarning``).
     scheduler : MultilinearScheduler, optional
         Maps the known signals to the weights; needed to simulate, not to design.
 
@@ -252,10 +221,7 @@ class PolytopicSystem:
         R: ArrayLike,
         offset: ArrayLike | None = None,
         scheduler: MultilinearScheduler | None = None,
-        *,
-        k: ArrayLike | None = None,
     ) -> None:
-        offset = renamed_keyword("PolytopicSystem", "k", "offset", k, offset)
         A = as_array("A", A, allow_empty=True)
         if A.ndim != 3 or A.shape[0] == 0:
             raise DimensionError(f"`A` must be a non-empty stack of vertex matrices (J, m, n), got shape {A.shape}")
@@ -316,12 +282,6 @@ class PolytopicSystem:
         return cls(
             vs[0].E, vs[0].C, [v.A for v in vs], [v.B for v in vs], [v.R for v in vs], [v.offset for v in vs], scheduler
         )
-
-    @property
-    def k(self) -> Array:
-        """Deprecated name of :attr:`offset`."""
-        warn_renamed("PolytopicSystem.k", "PolytopicSystem.offset")
-        return self.offset
 
     @property
     def n_vertices(self) -> int:
@@ -386,16 +346,6 @@ class PolytopicSystem:
             w @ self.offset,
         )
 
-    def save(self, path: str) -> None:
-        """Saves the system to ``path`` (``.npz``, atomic); load it with :func:`puio.load`.
-
-        Parameters
-        ----------
-        path : str
-            File to write (must end in ``.npz``).
-        """
-        io.save(self, path)
-
     def analyze(self) -> Report:
         """The checks of :meth:`DescriptorSystem.analyze` at every vertex (names carry the vertex)."""
         out = []
@@ -410,16 +360,46 @@ class PolytopicSystem:
         )
 
 
+def scheduler_to_arrays(s: MultilinearScheduler, prefix: str) -> dict[str, np.ndarray]:
+    """The scheduler ``s`` as named arrays for :mod:`puio.io` (names start with ``prefix``): how the
+    files of polytopic systems and observers store it."""
+    return {
+        f"{prefix}points": s.points,
+        f"{prefix}signals": np.array([f"{kind}:{i}" for kind, i in s.signals]),
+        f"{prefix}offset": s.offset,
+    }
+
+
+def scheduler_from_arrays(data: Mapping[str, np.ndarray], prefix: str) -> MultilinearScheduler | None:
+    """The scheduler stored by :func:`scheduler_to_arrays` under ``prefix``, or None if there is none."""
+    if f"{prefix}points" not in data:
+        return None
+    raw = data[f"{prefix}signals"]
+    if raw.dtype.kind != "U" or raw.ndim != 1:
+        raise ArgumentError(f"the array '{prefix}signals' must be strings 'u:i' or 'y:i', got dtype {raw.dtype}")
+    signals = []
+    for v in raw.tolist():
+        kind, _, index = v.partition(":")
+        if kind not in ("u", "y") or not index.isdigit() or len(index) > 9:
+            raise ArgumentError(f"the array '{prefix}signals' holds {v!r:.40}, not 'u:i' or 'y:i'")
+        signals.append((kind, int(index)))
+    getter = getattr(data, "real", None)
+    points, offset = data[f"{prefix}points"], data[f"{prefix}offset"]
+    if getter is not None:  # a puio.io.Stored: dtype-checked, errors name the array
+        points, offset = getter(f"{prefix}points", ndim=2), getter(f"{prefix}offset", ndim=1)
+    return MultilinearScheduler(points, signals, offset)
+
+
 def _to_arrays(sys: PolytopicSystem) -> dict[str, np.ndarray]:
     return {
         **{name: getattr(sys, name) for name in ("E", "C", "A", "B", "R", "offset")},
-        **(sys.scheduler._to_arrays("sched_") if sys.scheduler is not None else {}),
+        **(scheduler_to_arrays(sys.scheduler, "sched_") if sys.scheduler is not None else {}),
         "metadata": io.encode_json(getattr(sys, "metadata", None)),
     }
 
 
 def _from_arrays(data: io.Stored) -> PolytopicSystem:
-    sched = MultilinearScheduler._from_arrays(data, "sched_")
+    sched = scheduler_from_arrays(data, "sched_")
     E, C, A, B, R, off = (data.real(k, allow_empty=True) for k in ("E", "C", "A", "B", "R", "offset"))
     sys = PolytopicSystem(E, C, A, B, R, off, sched)
     meta = data.json("metadata")
