@@ -24,7 +24,7 @@ nav:
       - What puio reproduce draws: reproduce.md
       - Benchmarks: benchmarks.md
       - Developing puio: development.md
-      - Deprecated names: deprecated.md
+      - Renamed names: renamed.md
   - API reference:
       - api/index.md
       - Column models: api/column.md
