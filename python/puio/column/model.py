@@ -24,6 +24,7 @@ from ..simulation import driver as _run
 from ..simulation.result import SimulationResult
 from ..simulation.signals import SignalLike
 from ..simulation.step_size import check_step as _check_dt
+from .operating_point import OperatingPoint, operating_point
 from .reduced import ReducedColumn
 from .vle import ConstantVolatility, ModifiedRaoult
 
@@ -503,3 +504,29 @@ class Column:
         ([1, 3, 5], [0.75, 0.0, 1.0, 0.0, 0.75])
         """
         return ReducedColumn(self, dynamic_trays, measured=measured, output=output)
+
+    # --- operating points from specifications (puio.column.operating_point) -------------------
+    def operating_point(
+        self, *, d: ArrayLike, xD: float | None = None, xB: float | None = None, D: float | None = None, **options: Any
+    ) -> OperatingPoint:
+        """The ``(L, V)`` and steady state meeting two of ``xD``, ``xB``, ``D``; see
+        :func:`puio.column.operating_point.operating_point` (the errors of unreachable specifications).
+
+        Parameters
+        ----------
+        d : array_like, shape (2,)
+            The feed ``(F, zF)``.
+        xD, xB : float, optional
+            Light fractions of the distillate and of the bottoms.
+        D : float, optional
+            Distillate rate ``V - L``, in (0, F).
+        **options
+            ``L0``, ``rtol``, ``max_reflux``, ``max_iter`` of the solver.
+
+        Examples
+        --------
+        >>> col = Column(41, 21, 0.5, ConstantVolatility(1.5))
+        >>> col.operating_point(d=[1.0, 0.5], xD=0.99, D=0.5).u.round(4).tolist()
+        [2.7063, 3.2063]
+        """
+        return operating_point(self, d=d, xD=xD, xB=xB, D=D, **options)

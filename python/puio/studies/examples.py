@@ -1,5 +1,7 @@
-"""Built-in examples: the paper's section IV four-vertex LPV descriptor model, and the nonlinear
-5-tray ethanol–water column behind its matrices (decoded from them)."""
+"""Built-in examples: the paper's section IV four-vertex LPV descriptor model, the nonlinear
+5-tray ethanol–water column behind its matrices (decoded from them), and a 41-tray ethanol–water
+column at a well-separated operating point as a plant would run it (and at the pinched point the
+guide used before)."""
 
 from __future__ import annotations
 
@@ -8,7 +10,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..column.model import Column
-from ..column.vle import Antoine, ModifiedRaoult, VanLaar
+from ..column.operating_point import OperatingPoint, operating_point, operating_point_at
+from ..column.vle import Antoine, ModifiedRaoult, VanLaar, ethanol_water
+from ..errors import ArgumentError
 from ..systems.polytopic import MultilinearScheduler, PolytopicSystem
 
 __all__ = [
@@ -25,6 +29,9 @@ __all__ = [
     "PAPER_PULSE",
     "PaperScenario",
     "PAPER_SCENARIO",
+    "ColumnPreset",
+    "ethanol_water_column",
+    "pinched_ethanol_water_column",
 ]
 
 # Section IV of the paper, transcribed as printed. State x = (x1 condenser, x2, x3 feed, x4, x5
@@ -333,3 +340,142 @@ def paper_absolute() -> PolytopicSystem:
         offs.append(col.balances(x, u, d) - _A[i] @ x - _B_CORRECTED[i] @ u - _R[i] @ d)
     sched = MultilinearScheduler(PAPER_VERTICES_LV, signals=[("u", 0), ("u", 1)])
     return PolytopicSystem(_E, _C, _A, _B_CORRECTED, _R, offset=np.array(offs), scheduler=sched)
+
+
+# --- a column as plants run it -------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ColumnPreset:
+    """A column with the operating point it runs at and the split of its feed into measured and
+    unknown inputs.
+
+    Attributes
+    ----------
+    column : Column
+        The column.
+    u : ndarray, shape (2,)
+        ``(L, V)`` (kmol/min).
+    d : ndarray, shape (2,)
+        ``(F, zF)``.
+    x : ndarray, shape (N,)
+        The steady state at ``(u, d)``.
+    point : OperatingPoint
+        The steady state with its products (``xD``, ``xB``, ``D``, ``B``, reflux ratio).
+    measured_inputs : tuple of str
+        The inputs of ``d`` a plant measures (a flowmeter on the feed: ``("F",)``).
+    unknown_inputs : tuple of str
+        The inputs left to estimate (``("zF",)``).
+    """
+
+    column: Column
+    u: np.ndarray
+    d: np.ndarray
+    x: np.ndarray
+    point: OperatingPoint
+    measured_inputs: tuple[str, ...] = ("F",)
+    unknown_inputs: tuple[str, ...] = ("zF",)
+
+    def __repr__(self) -> str:
+        p = self.point
+        return (
+            f"ColumnPreset({self.column.trays} trays, L={p.u[0]:.5g}, V={p.u[1]:.5g}, F={p.d[0]:g}, zF={p.d[1]:g}, "
+            f"xD={p.xD:.4g}, xB={p.xB:.3g}, measured={self.measured_inputs}, unknown={self.unknown_inputs})"
+        )
+
+
+def ethanol_water_column(
+    *,
+    trays: int = 41,
+    feed_tray: int | None = None,
+    holdup: float = 0.5,
+    F: float = 1.0,
+    zF: float = 0.2,
+    xD: float = 0.84,
+    xB: float = 0.002,
+    V: float | None = 0.75,
+) -> ColumnPreset:
+    """A well-separated ethanol–water column (1 atm) as a plant runs it: a feed of ``F`` = 1 kmol/min at
+    ``zF`` = 0.2, product specifications ``xD`` >= 0.84 (the mixture's azeotrope is at 0.915) and
+    ``xB`` <= 0.002, the feed flow measured and its composition the unknown
+    (:attr:`ColumnPreset.unknown_inputs`).
+
+    The distillate ``D = F (zF - xB) / (xD - xB)`` closes the material balance of the specifications;
+    the boil-up ``V`` = 0.75 (``L = V - D``) gives them with a margin: ``xD`` = 0.8465 (all the
+    ethanol fed goes up), ``xB`` about 2e-16, a temperature front from 79.8 to 99.8 degC on trays 19
+    to 25. With ``V=None`` the column runs at the least boil-up that meets both specifications
+    exactly (:meth:`Column.operating_point`: ``V`` = 0.690), where the stripping section pinches
+    (trays 21–35 at 82.05 degC).
+
+    Parameters
+    ----------
+    trays : int
+        Trays, condenser and reboiler included.
+    feed_tray : int, optional
+        Feed tray (default: the middle one, ``trays // 2 + 1``).
+    holdup : float
+        Liquid holdup of every tray (kmol).
+    F, zF : float
+        The feed (kmol/min) and its ethanol fraction.
+    xD, xB : float
+        Ethanol fractions the distillate must reach and the bottoms must not exceed.
+    V : float or None
+        The boil-up (kmol/min), or None for the least one that meets ``xD`` and ``xB``.
+
+    Returns
+    -------
+    ColumnPreset
+
+    Raises
+    ------
+    ArgumentError
+        A ``V`` at which the column misses a specification (the message gives the least ``V``).
+
+    Examples
+    --------
+    >>> plant = ethanol_water_column()
+    >>> plant.u.round(4).tolist(), round(plant.point.xD, 4), plant.point.xB < 1e-12
+    ([0.5137, 0.75], 0.8465, True)
+    >>> at_spec = ethanol_water_column(V=None)
+    >>> round(at_spec.point.u[1], 4), round(at_spec.point.xD, 4), round(at_spec.point.xB, 4)
+    (0.6903, 0.84, 0.002)
+    """
+    col = Column(trays, trays // 2 + 1 if feed_tray is None else feed_tray, holdup, ethanol_water())
+    if V is None:
+        op = operating_point(col, d=[F, zF], xD=xD, xB=xB)
+    else:
+        D = F * (zF - xB) / (xD - xB)
+        op = operating_point_at(col, [V - D, V], [F, zF])
+        if op.xD < xD or op.xB > xB:
+            least = operating_point(col, d=[F, zF], xD=xD, xB=xB).u[1]
+            raise ArgumentError(
+                f"`V` = {V}: the column gives xD = {op.xD:.4g}, xB = {op.xB:.3g}, short of xD >= {xD}, xB <= {xB}; "
+                f"the least boil-up that meets both is V = {least:.4g}"
+            )
+    return ColumnPreset(column=col, u=op.u, d=op.d, x=op.x, point=op)
+
+
+def pinched_ethanol_water_column() -> ColumnPreset:
+    """The 41-tray ethanol–water column at ``(L, V) = (2.7, 3.2)``, ``(F, zF) = (1, 0.5)``: a
+    **pinched** operating point, kept for the results obtained on it.
+
+    It copies the flows of the 41-tray constant-volatility benchmark column onto ethanol–water. With
+    ``D = V - L = 0.5`` and the distillate capped below the azeotrope (``xD`` about 0.87), the
+    material balance forces ``xB`` about 0.12: trays 21–33 sit in a pinch at ``x`` = 0.642 and
+    79.03 degC, with near-identical steady-state gains from ``(F, zF)``, so that a layout by
+    ``sigma_min`` puts several sensors on one location. A plant would not run there: see
+    :func:`ethanol_water_column`. Both ``F`` and ``zF`` are treated as unknown.
+
+    Returns
+    -------
+    ColumnPreset
+
+    Examples
+    --------
+    >>> old = pinched_ethanol_water_column()
+    >>> old.u.tolist(), old.d.tolist(), round(old.point.D, 3)
+    ([2.7, 3.2], [1.0, 0.5], 0.5)
+    """
+    col = Column(41, 21, 0.5, ethanol_water())
+    op = operating_point_at(col, [2.7, 3.2], [1.0, 0.5])
+    return ColumnPreset(column=col, u=op.u, d=op.d, x=op.x, point=op, measured_inputs=(), unknown_inputs=("F", "zF"))
