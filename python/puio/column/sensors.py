@@ -2,25 +2,50 @@
 
 A PI observer reads the unknown input through the steady-state gain ``G = dy/dd`` from ``d`` to the
 measurements: an output error ``e`` (noise, model error) becomes an unknown-input error of up to
-``|e| / sigma_min(G)`` (design.md section 5: 0.05 on the paper's column, so one mole-fraction of output
-error is about 18 kmol/min of feed). :func:`sensor_layout` picks the trays that make
-``sigma_min(G / noise)`` largest: greedily, one tray at a time, then improved by single swaps.
+``|e| / sigma_min(G)`` (0.05 on the paper's column, so one mole-fraction of output error is about
+18 kmol/min of feed). :func:`sensor_layout` picks the trays by one of two criteria, greedily (one
+tray at a time), then improved by single swaps:
+
+* ``"sigma_min"``: the largest ``sigma_min(G / noise)``. Trays in a pinch have near-identical gain
+  rows, and this criterion counts each copy as new information, so it can put several sensors on
+  one location;
+* ``"information"``: the largest smallest eigenvalue of ``G^T (R_noise + R_model)^-1 G``, where
+  ``R_model`` is a model error of each sensor's reading (a relative ``model_error`` of what a change
+  of the feed causes there, ``model_error * ||G_p * d||``) correlated between neighbouring trays
+  (``exp(-|i - j| / correlation_length)``): a second sensor next to the first repeats the first's
+  model error, so the criterion spreads the sensors over the temperature front.
+
+Either can be over a chosen subset of the unknowns (``unknown=("zF",)`` when the feed flow is
+measured), and can ask that every unknown stays observable when any one sensor is lost
+(``tolerate_loss=True``: the worst case of the criterion over the layouts with one sensor removed).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import itertools
+import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._util.validate import integer, positive
+from .._util.validate import integer, positive, real
 from ..errors import ArgumentError, DesignError
 from .measurements import check_output, tray_list
 from .model import Column
 
-__all__ = ["SensorLayout", "sensor_layout", "steady_state_gain"]
+__all__ = ["CRITERIA", "SensorLayout", "check_unknown", "layout_score", "sensor_layout", "steady_state_gain"]
+
+#: The criteria of :func:`sensor_layout`.
+CRITERIA = ("sigma_min", "information")
+#: The disturbances ``d = (F, zF)`` by name, in the order of ``d``.
+DISTURBANCES = ("F", "zF")
+#: Defaults of the ``"information"`` criterion: a model error of each reading as large as what a 0.1 %
+#: change of the feed causes there, correlated over 3 trays.
+MODEL_ERROR, CORRELATION_LENGTH = 1e-3, 3.0
+#: Up to this many layouts, :func:`sensor_layout` scores every one (exact); above, greedy and swaps.
+EXHAUSTIVE = 5000
 
 Array = NDArray[np.float64]
 
@@ -59,22 +84,98 @@ def steady_state_gain(column: Column, u: ArrayLike, d: ArrayLike, *, output: str
     return G
 
 
-def _sigma_min(rows: Array) -> float:
-    """The smallest singular value of the ``(p, 2)`` gain of a layout (its norm for one sensor)."""
-    s = np.linalg.svd(rows, compute_uv=False)
-    return float(s[-1]) if rows.shape[0] >= rows.shape[1] else 0.0
+def check_unknown(unknown: Sequence[str] | str) -> list[int]:
+    """The columns of ``d = (F, zF)`` that ``unknown`` names (a name, or distinct names), in ``d``'s order."""
+    names = [unknown] if isinstance(unknown, str) else unknown
+    try:
+        names = list(names)
+    except TypeError:
+        names = None  # type: ignore[assignment]
+    if not names or any(n not in DISTURBANCES for n in names) or len(set(names)) != len(names):
+        raise ArgumentError(f"`unknown` must name distinct inputs among 'F' and 'zF', e.g. ('zF',), got {unknown!r}")
+    return sorted(DISTURBANCES.index(n) for n in names)
+
+
+def _model_error_covariance(G: Array, d: Array, trays: Array, model_error: float, length: float) -> Array:
+    """``R_model`` of sensors on ``trays`` (from 1): standard deviations ``model_error * ||G_p * d||``
+    (what a relative change ``model_error`` of the feed moves the reading by), correlation
+    ``exp(-|i - j| / length)`` between trays ``i`` and ``j`` (none for ``length`` 0)."""
+    sd = model_error * np.linalg.norm(G[trays - 1] * d, axis=1)
+    t = trays.astype(float)
+    rho = np.exp(-np.abs(t[:, None] - t[None, :]) / length) if length > 0 else np.eye(t.size)
+    return sd[:, None] * sd[None, :] * rho
+
+
+def layout_score(
+    G: Array,
+    d: ArrayLike,
+    trays: Sequence[int],
+    *,
+    criterion: str = "sigma_min",
+    unknown: Sequence[str] | str = ("F", "zF"),
+    noise: float = 1.0,
+    model_error: float = MODEL_ERROR,
+    correlation_length: float = CORRELATION_LENGTH,
+) -> float:
+    """The criterion of :func:`sensor_layout` for sensors on ``trays``: the larger, the better.
+
+    ``"sigma_min"``: the smallest singular value of the noise-scaled gain ``G[trays] / noise`` over
+    the unknowns' columns. ``"information"``: the square root of the smallest eigenvalue of
+    ``G^T (noise^2 I + R_model)^-1 G`` (the same figure when ``model_error`` is 0). With fewer
+    sensors than unknowns: the square root of the trace (the row norm of one sensor).
+
+    Parameters
+    ----------
+    G : ndarray, shape (N, 2)
+        ``dy/dd`` of a sensor on each tray (:func:`steady_state_gain`).
+    d : array_like, shape (2,)
+        The feed ``(F, zF)`` (scales the model error).
+    trays : sequence of int
+        The sensors' trays, from 1.
+    criterion : {"sigma_min", "information"}
+        The criterion.
+    unknown : sequence of {"F", "zF"}
+        The unknown inputs the sensors must tell apart.
+    noise : float
+        Standard deviation of a sensor's noise.
+    model_error, correlation_length : float
+        The model-error term of ``"information"`` (see :func:`sensor_layout`).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> G = np.array([[1.0, 0.0], [0.0, 2.0], [1.0, 1.0]])
+    >>> round(layout_score(G, [1.0, 0.5], [1, 2]), 6), round(layout_score(G, [1.0, 0.5], [1, 2], unknown="zF"), 6)
+    (1.0, 2.0)
+    """
+    if criterion not in CRITERIA:
+        raise ArgumentError(f"`criterion` must be one of {', '.join(map(repr, CRITERIA))}, got {criterion!r}")
+    cols = check_unknown(unknown)
+    t = np.asarray(trays, dtype=int)
+    rows = G[t - 1][:, cols] / noise
+    if criterion == "sigma_min" or model_error == 0:
+        if t.size < len(cols):
+            return float(np.linalg.norm(rows))
+        return float(np.linalg.svd(rows, compute_uv=False)[-1])
+    R = np.eye(t.size) + _model_error_covariance(G, np.asarray(d, dtype=float), t, model_error, correlation_length) / (
+        noise * noise
+    )
+    info = rows.T @ np.linalg.solve(R, rows)
+    if t.size < len(cols):
+        return float(np.sqrt(max(np.trace(info), 0.0)))
+    return float(np.sqrt(max(np.linalg.eigvalsh(0.5 * (info + info.T))[0], 0.0)))
 
 
 @dataclass(frozen=True)
 class SensorLayout:
-    """Trays chosen for estimating ``(F, zF)``, with the figures that ranked them.
+    """Trays chosen for estimating the unknown feed inputs, with the figures that ranked them.
 
     Attributes
     ----------
     trays : list of int
         The chosen trays (from 1), sorted.
     sigma_min : float
-        ``sigma_min`` of the noise-scaled steady-state gain from ``(F, zF)`` to the chosen sensors:
+        ``sigma_min`` of the noise-scaled steady-state gain from the unknowns to the chosen sensors:
         the larger, the smaller the unknown-input error per unit of output error.
     feed_error : float
         ``1 / sigma_min``: the worst unknown-input error (in units of ``d``) that one standard
@@ -85,6 +186,14 @@ class SensorLayout:
         Every candidate tray, best first by its own sensitivity ``||dy_p/dd||``.
     output : str
         What the sensors read.
+    criterion : str
+        The criterion the trays were chosen by (see :func:`sensor_layout`).
+    score : float
+        Its value at the chosen trays (with ``tolerate_loss``: the worst over losing one sensor).
+    unknown : tuple of str
+        The unknown inputs the sensors tell apart.
+    tolerate_loss : bool
+        Whether the layout was chosen to keep every unknown observable when any one sensor is lost.
     """
 
     trays: list[int]
@@ -93,73 +202,25 @@ class SensorLayout:
     gain: Array
     ranking: list[int]
     output: str
+    criterion: str = "sigma_min"
+    score: float = float("nan")
+    unknown: tuple[str, ...] = DISTURBANCES
+    tolerate_loss: bool = False
 
     def __repr__(self) -> str:
+        extra = "" if self.criterion == "sigma_min" else f", criterion={self.criterion!r}, score={self.score:.4g}"
+        if self.unknown != DISTURBANCES:
+            extra += f", unknown={self.unknown!r}"
+        if self.tolerate_loss:
+            extra += ", tolerate_loss=True"
         return (
             f"SensorLayout(trays={self.trays}, output={self.output!r}, sigma_min={self.sigma_min:.4g}, "
-            f"feed_error={self.feed_error:.4g})"
+            f"feed_error={self.feed_error:.4g}{extra})"
         )
 
 
-def sensor_layout(
-    column: Column,
-    u: ArrayLike,
-    d: ArrayLike,
-    *,
-    n_sensors: int = 4,
-    output: str = "composition",
-    noise: float = 1.0,
-    candidates: Sequence[int] | None = None,
-) -> SensorLayout:
-    """Chooses ``n_sensors`` trays that make the unknown feed ``(F, zF)`` best distinguishable at the
-    steady state of ``(u, d)``: the largest ``sigma_min`` of the steady-state gain from ``d`` to the
-    sensors (see :func:`steady_state_gain`), found greedily and improved by single swaps until no swap
-    helps.
-
-    Parameters
-    ----------
-    column : Column
-        The column.
-    u, d : array_like, shape (2,)
-        The operating point ``(L, V)``, ``(F, zF)``.
-    n_sensors : int
-        Sensors to place (at least 2: one sensor cannot tell ``F`` from ``zF``).
-    output : {"composition", "temperature"}
-        What a sensor reads.
-    noise : float
-        Standard deviation of a sensor's noise (its unit): scales ``sigma_min`` and ``feed_error``.
-    candidates : sequence of int, optional
-        Trays that may carry a sensor (from 1); default every tray.
-
-    Returns
-    -------
-    SensorLayout
-
-    Raises
-    ------
-    DesignError
-        No ``n_sensors`` of the candidates can tell ``F`` from ``zF`` there (a gain of rank < 2).
-
-    Examples
-    --------
-    >>> import puio
-    >>> col = puio.Column(41, 21, 0.5, puio.ConstantVolatility(1.5))
-    >>> lay = sensor_layout(col, [2.70629, 3.20629], [1.0, 0.5], n_sensors=4)
-    >>> len(lay.trays), lay.sigma_min > 0
-    (4, True)
-    """
-    k = integer("n_sensors", n_sensors, minimum=2, maximum=column.trays if isinstance(column, Column) else None)
-    sd = positive("noise", noise)
-    G = steady_state_gain(column, u, d, output=output)
-    cand = list(range(1, column.trays + 1)) if candidates is None else tray_list("candidates", candidates, column.trays)
-    if len(cand) < k:
-        raise ArgumentError(f"`candidates` holds {len(cand)} trays, fewer than `n_sensors` = {k}")
-    Gs = G / sd
-
-    def score(trays: Sequence[int]) -> float:
-        rows = Gs[np.asarray(trays) - 1]
-        return _sigma_min(rows) if len(trays) >= 2 else float(np.linalg.norm(rows))
-
+def _greedy_then_swaps(cand: list[int], k: int, score: Callable[[Sequence[int]], float]) -> list[int]:
+    """``k`` of ``cand`` chosen greedily by ``score``, then improved by single swaps until none helps."""
     chosen: list[int] = []
     for _ in range(k):  # greedy
         best = max((c for c in cand if c not in chosen), key=lambda c: score([*chosen, c]))
@@ -175,13 +236,121 @@ def sensor_layout(
                 trial = [*chosen[:i], c, *chosen[i + 1 :]]
                 if score(trial) > base * (1 + 1e-9):
                     chosen, base, improved = trial, score(trial), True
-    s_min = score(chosen)
-    if not (np.isfinite(s_min) and s_min > 1e-12 * max(1.0, float(np.abs(Gs).max()))):
+    return chosen
+
+
+def sensor_layout(
+    column: Column,
+    u: ArrayLike,
+    d: ArrayLike,
+    *,
+    n_sensors: int = 4,
+    output: str = "composition",
+    noise: float = 1.0,
+    candidates: Sequence[int] | None = None,
+    criterion: str = "sigma_min",
+    unknown: Sequence[str] | str = ("F", "zF"),
+    tolerate_loss: bool = False,
+    model_error: float = MODEL_ERROR,
+    correlation_length: float = CORRELATION_LENGTH,
+) -> SensorLayout:
+    """Chooses ``n_sensors`` trays that make the unknown feed inputs best distinguishable at the
+    steady state of ``(u, d)``: the best value of ``criterion`` on the steady-state gain from ``d``
+    to the sensors (see :func:`steady_state_gain` and :func:`layout_score`), found greedily and
+    improved by single swaps until no swap helps.
+
+    Parameters
+    ----------
+    column : Column
+        The column.
+    u, d : array_like, shape (2,)
+        The operating point ``(L, V)``, ``(F, zF)``.
+    n_sensors : int
+        Sensors to place (at least one per unknown, and one more with ``tolerate_loss``).
+    output : {"composition", "temperature"}
+        What a sensor reads.
+    noise : float
+        Standard deviation of a sensor's noise (its unit): scales ``sigma_min`` and ``feed_error``.
+    candidates : sequence of int, optional
+        Trays that may carry a sensor (from 1); default every tray.
+    criterion : {"sigma_min", "information"}
+        ``"sigma_min"``: the largest smallest singular value of the noise-scaled gain (near-identical
+        rows of trays in a pinch each count as new information). ``"information"``: the largest
+        smallest eigenvalue of ``G^T (R_noise + R_model)^-1 G``, with a model error of each reading
+        correlated between neighbouring trays, so that sensors spread over the front.
+    unknown : sequence of {"F", "zF"}
+        The inputs the sensors must tell apart: both (the default), or ``("zF",)`` when the feed flow
+        is measured (the criterion then on the gain of ``zF`` only).
+    tolerate_loss : bool
+        Maximise the worst case of the criterion over losing any one sensor: every unknown stays
+        observable with one sensor lost.
+    model_error : float
+        ``"information"``: a sensor's model error is the reading change that this relative change of
+        the feed causes there (``model_error * ||G_p * d||``).
+    correlation_length : float
+        ``"information"``: the model errors of trays ``i`` and ``j`` correlate as
+        ``exp(-|i - j| / correlation_length)`` (0: independent).
+
+    Returns
+    -------
+    SensorLayout
+
+    Raises
+    ------
+    DesignError
+        No ``n_sensors`` of the candidates can tell the unknowns apart there (a gain of rank less
+        than the number of unknowns; with ``tolerate_loss``, after losing any one sensor).
+
+    Examples
+    --------
+    >>> import puio
+    >>> col = puio.Column(41, 21, 0.5, puio.ConstantVolatility(1.5))
+    >>> lay = sensor_layout(col, [2.70629, 3.20629], [1.0, 0.5], n_sensors=4)
+    >>> len(lay.trays), lay.sigma_min > 0
+    (4, True)
+    """
+    cols = check_unknown(unknown)
+    n_u = len(cols)
+    spare = bool(tolerate_loss)
+    least = n_u + spare
+    k = integer("n_sensors", n_sensors, minimum=least, maximum=column.trays if isinstance(column, Column) else None)
+    sd = positive("noise", noise)
+    if criterion not in CRITERIA:
+        raise ArgumentError(f"`criterion` must be one of {', '.join(map(repr, CRITERIA))}, got {criterion!r}")
+    me = real("model_error", model_error)
+    ell = real("correlation_length", correlation_length)
+    if me < 0 or ell < 0:
+        raise ArgumentError(f"`model_error` and `correlation_length` must be >= 0, got {me} and {ell}")
+    G = steady_state_gain(column, u, d, output=output)
+    _, da = column.check_operating_point(u, d)
+    cand = list(range(1, column.trays + 1)) if candidates is None else tray_list("candidates", candidates, column.trays)
+    if len(cand) < k:
+        raise ArgumentError(f"`candidates` holds {len(cand)} trays, fewer than `n_sensors` = {k}")
+    names = tuple(DISTURBANCES[c] for c in cols)
+    opts = dict(criterion=criterion, unknown=names, noise=sd, model_error=me, correlation_length=ell)
+
+    def plain(trays: Sequence[int]) -> float:
+        return layout_score(G, da, trays, **opts)  # type: ignore[arg-type]
+
+    def score(trays: Sequence[int]) -> float:
+        if not spare or len(trays) <= n_u:
+            return plain(trays)
+        return min(plain([*trays[:i], *trays[i + 1 :]]) for i in range(len(trays)))
+
+    if math.comb(len(cand), k) <= EXHAUSTIVE:  # few layouts: every one
+        chosen = list(max(itertools.combinations(cand, k), key=lambda c: score(list(c))))
+    else:
+        chosen = _greedy_then_swaps(cand, k, score)
+    value = score(chosen)
+    Gs = G[:, cols] / sd
+    if not (np.isfinite(value) and value > 1e-12 * max(1.0, float(np.abs(Gs).max()))):
+        what = "tell F from zF" if n_u == 2 else f"see {names[0]}"
         raise DesignError(
-            f"no {k} of the candidate trays can tell F from zF at this operating point (smallest singular value "
-            f"{s_min:.3g} of their steady-state gain): e.g. zF = 0 or 1, or trays in a pinch; try other candidates "
-            "or another operating point"
+            f"no {k} of the candidate trays can {what} at this operating point"
+            f"{' when any one of them is lost' if spare else ''} (criterion {criterion!r}: {value:.3g} for the best "
+            "found): e.g. zF = 0 or 1, or trays in a pinch; try other candidates or another operating point"
         )
+    s_min = layout_score(G, da, chosen, criterion="sigma_min", unknown=names, noise=sd)
     ranking = sorted(cand, key=lambda c: -float(np.linalg.norm(Gs[c - 1])))
     return SensorLayout(
         trays=sorted(chosen),
@@ -190,4 +359,8 @@ def sensor_layout(
         gain=G,
         ranking=ranking,
         output=output,
+        criterion=criterion,
+        score=value,
+        unknown=names,
+        tolerate_loss=spare,
     )
