@@ -10,6 +10,8 @@ from __future__ import annotations
 from . import errors
 from ._core import __version__
 from .column.model import Column
+from .column.observability import FrequencyGain, ObservabilityReport, observability_report
+from .column.operating_point import OperatingPoint
 from .column.reduced import ReducedColumn
 from .column.sensors import SensorLayout, sensor_layout, steady_state_gain
 from .column.vle import Antoine, ConstantVolatility, ModifiedRaoult, VanLaar, ethanol_water
@@ -82,4 +84,8 @@ __all__ = [
     "ConvergenceError",
     "SimulationError",
     "InternalError",
+    "OperatingPoint",
+    "observability_report",
+    "ObservabilityReport",
+    "FrequencyGain",
 ]
