@@ -17,12 +17,14 @@ nav:
       - Designing an observer: observer.md
       - Estimating a nonlinear column: nonlinear-observer.md
       - Four temperature sensors: sensors.md
+      - Operating points as plants run them: operating-points.md
       - Running on recorded data: recorded-data.md
       - Scaling and batches: scaling.md
       - What stops a run: checks.md
   - API reference:
       - api/index.md
       - Column models: api/column.md
+      - Operating points and observability: api/operating-points.md
       - Descriptor and LPV systems: api/systems.md
       - Observer design: api/observer.md
       - Simulation and estimation: api/simulation.md
