@@ -17,6 +17,7 @@ nav:
       - Designing an observer: observer.md
       - Estimating a nonlinear column: nonlinear-observer.md
       - Four temperature sensors: sensors.md
+      - Operating points as plants run them: operating-points.md
       - Running on recorded data: recorded-data.md
       - Scaling and batches: scaling.md
       - What stops a run: checks.md
@@ -28,6 +29,7 @@ nav:
   - API reference:
       - api/index.md
       - Column models: api/column.md
+      - Operating points and observability: api/operating-points.md
       - Descriptor and LPV systems: api/systems.md
       - Observer design: api/observer.md
       - Simulation and estimation: api/simulation.md
