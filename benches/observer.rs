@@ -6,10 +6,9 @@
 //! not a particular model.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
-use puio::rk4::Signal;
 use puio::{
     ClosedLoop, Column, ColumnBalances, ColumnModel, DescriptorModel, DescriptorPlant, NonlinearObserver,
-    ObserverShape, Ode, Output, PiObserver, PlantShape, PolytopicObserver, Rk4, Scheduler, Source, Vle,
+    ObserverShape, Ode, Output, PiObserver, PlantShape, PolytopicObserver, Rk4, Scheduler, Signal, Source, Vle,
 };
 use std::hint::black_box;
 

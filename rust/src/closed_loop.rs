@@ -13,7 +13,8 @@ use crate::error::{check_finite, check_len, Error, Result};
 use crate::model::{Model, NoPlant, Violation};
 use crate::observer::Observer;
 use crate::output::Output;
-use crate::rk4::{Ode, Signal};
+use crate::rk4::Ode;
+use crate::signal::Signal;
 
 /// Where the measurements come from.
 enum Measurements {

@@ -18,6 +18,7 @@ pub mod output;
 pub mod reduced;
 pub mod rk4;
 pub mod scheduler;
+pub mod signal;
 pub mod vle;
 
 #[cfg(feature = "python")]
@@ -32,6 +33,7 @@ pub use nonlinear::{Balances, ColumnBalances, NonlinearObserver};
 pub use observer::{Observer, ObserverShape, PiObserver, PolytopicObserver};
 pub use output::Output;
 pub use reduced::{ReducedColumn, ReducedModel, ReducedWork};
-pub use rk4::{integrate, Ode, Rk4, Signal};
+pub use rk4::{integrate, Ode, Rk4};
 pub use scheduler::{Scheduler, Source};
+pub use signal::Signal;
 pub use vle::{Antoine, VanLaar, Vle, VlePoint};

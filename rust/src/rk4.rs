@@ -153,43 +153,6 @@ pub fn integrate_observed<S: Ode + ?Sized, F: FnMut(usize) -> Result<()>>(
     Ok(())
 }
 
-/// A signal sampled on the step grid: `rows x width`, row-major; one row means constant.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Signal {
-    data: Vec<f64>,
-    width: usize,
-}
-
-impl Signal {
-    pub fn new(arg: &str, data: Vec<f64>, width: usize) -> Result<Self> {
-        if width == 0 || data.is_empty() || data.len() % width != 0 {
-            return Err(Error::invalid(arg, format!("rows of {width} values")));
-        }
-        crate::error::check_finite(arg, &data)?;
-        Ok(Signal { data, width })
-    }
-    pub fn constant(v: &[f64]) -> Self {
-        Signal { data: v.to_vec(), width: v.len() }
-    }
-    /// Number of rows (1 for a signal of no columns, which holds the empty value).
-    pub fn rows(&self) -> usize {
-        self.data.len().checked_div(self.width).unwrap_or(1).max(1)
-    }
-    pub fn width(&self) -> usize {
-        self.width
-    }
-    /// The largest magnitude of its values (0 for an empty signal).
-    pub fn max_abs(&self) -> f64 {
-        self.data.iter().fold(0.0, |m: f64, v| m.max(v.abs()))
-    }
-    /// The value held during step `step` (the last row past the end).
-    #[inline]
-    pub fn at(&self, step: usize) -> &[f64] {
-        let r = step.min(self.rows() - 1);
-        &self.data[r * self.width..(r + 1) * self.width]
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -235,7 +198,5 @@ mod tests {
         assert!(integrate(&mut Decay, &mut x, 0.0, 0.0, 1, 1, &mut out).is_err());
         assert!(integrate(&mut Decay, &mut x, 0.0, 0.1, 1, 0, &mut out).is_err());
         assert!(integrate(&mut Decay, &mut x, 0.0, 0.1, 5, 1, &mut out).is_err());
-        assert!(Signal::new("u", vec![1.0, 2.0, 3.0], 2).is_err());
-        assert!(Signal::new("u", vec![1.0, f64::NAN], 2).is_err());
     }
 }

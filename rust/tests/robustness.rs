@@ -3,10 +3,11 @@
 //! and never panics.
 
 use proptest::prelude::*;
-use puio::rk4::{integrate, n_records, Signal};
+use puio::rk4::{integrate, n_records};
 use puio::{
     Antoine, ClosedLoop, Column, ColumnModel, DescriptorPlant, Model, ObserverShape, Ode, PiObserver,
-    PlantShape, PolytopicObserver, ReducedColumn, ReducedModel, Scheduler, Source, VanLaar, Vle, VleProfile,
+    PlantShape, PolytopicObserver, ReducedColumn, ReducedModel, Scheduler, Signal, Source, VanLaar, Vle,
+    VleProfile,
 };
 
 fn any_f64() -> impl Strategy<Value = f64> {

@@ -20,7 +20,8 @@ use crate::model::Model;
 use crate::observer::{Observer, PolytopicObserver};
 use crate::output::Output;
 use crate::reduced::ReducedModel;
-use crate::rk4::{integrate_observed, n_records, Ode, Signal};
+use crate::rk4::{integrate_observed, n_records, Ode};
+use crate::signal::Signal;
 
 /// The plant argument of [`simulate`]: one of the compiled model classes.
 #[derive(FromPyObject)]
