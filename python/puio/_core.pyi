@@ -68,7 +68,9 @@ class Scheduler:
 
 @final
 class Observer:
-    def __new__(cls, n: _F, g: _F, l: _F, h: _F, phi: _F, uk: _F, c: _F, m: _F, scheduler: Scheduler) -> Self: ...
+    def __new__(
+        cls, n: _F, g: _F, l: _F, h: _F, phi: _F, u_offset: _F, c: _F, m: _F, scheduler: Scheduler
+    ) -> Self: ...
     def rhs(self, w: _F, s: _F, u: _F, y: _F) -> _F: ...
 
 @final
@@ -90,7 +92,7 @@ class NonlinearObserver:
 
 @final
 class DescriptorPlant:
-    def __new__(cls, at: _F, bt: _F, rt: _F, kt: _F, sr: _F, v: _F, scheduler: Scheduler) -> Self: ...
+    def __new__(cls, at: _F, bt: _F, rt: _F, offset_t: _F, sr: _F, v: _F, scheduler: Scheduler) -> Self: ...
 
 def simulate(
     plant: Column | ReducedColumn | DescriptorPlant,

@@ -1,4 +1,4 @@
-//! Linear (polytopic) descriptor plants `E x' = sum_i w_i (A_i x + B_i u + R_i d + k_i)`,
+//! Linear (polytopic) descriptor plants `E x' = sum_i w_i (A_i x + B_i u + R_i d + offset_i)`,
 //! integrated in SVD coordinates (the output `y = C x` is the closed loop's business).
 //!
 //! With `E = U_s S V^T` and `xi = V^T x`, the equations `U_s^T (...)` split into `r = rank E`
@@ -8,6 +8,7 @@
 
 use nalgebra::{DMatrix, DVector, DVectorView, DVectorViewMut, Dyn, LU};
 
+use crate::check::{check_args, Arg};
 use crate::error::{num, Error, Result};
 use crate::model::{Model, Violation, GROWTH};
 use crate::scheduler::{blend, Scheduler, Source};
@@ -18,11 +19,12 @@ pub struct DescriptorPlant {
     r: usize,
     nu: usize,
     l: usize,
-    /// Per vertex: `U_s^T A_i V` (n x n), `U_s^T B_i` (n x nu), `U_s^T R_i` (n x l), `U_s^T k_i`.
+    /// Per vertex: `U_s^T A_i V` (n x n), `U_s^T B_i` (n x nu), `U_s^T R_i` (n x l), and the
+    /// transformed affine term `U_s^T offset_i` (n).
     at: Vec<DMatrix<f64>>,
     bt: Vec<DMatrix<f64>>,
     rt: Vec<DMatrix<f64>>,
-    kt: Vec<DVector<f64>>,
+    offset_t: Vec<DVector<f64>>,
     sr: Vec<f64>,
     v: DMatrix<f64>,
 }
@@ -59,15 +61,15 @@ fn vertex(stack: &[f64], i: usize, rows: usize, cols: usize) -> DMatrix<f64> {
 
 impl DescriptorPlant {
     /// Transformed stacks (row-major, leading axis = vertex): `at = U_s^T A_i V (j,n,n)`,
-    /// `bt (j,n,nu)`, `rt (j,n,l)`, `kt (j,n)`, the nonzero singular values `sr (r)`, `v = V (n,n)`
-    /// (`x = V xi`).
+    /// `bt (j,n,nu)`, `rt (j,n,l)`, `offset_t = U_s^T offset_i (j,n)`, the nonzero singular values
+    /// `sr (r)`, `v = V (n,n)` (`x = V xi`).
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         s: PlantShape,
         at: &[f64],
         bt: &[f64],
         rt: &[f64],
-        kt: &[f64],
+        offset_t: &[f64],
         sr: &[f64],
         v: &[f64],
     ) -> Result<Self> {
@@ -75,22 +77,14 @@ impl DescriptorPlant {
         if n == 0 || j == 0 || r > n {
             return Err(Error::invalid("plant", "n >= 1 states, 1 <= J vertices and rank E <= n"));
         }
-        let sizes = [
-            ("A", at.len(), j * n * n),
-            ("B", bt.len(), j * n * nu),
-            ("R", rt.len(), j * n * l),
-            ("offset", kt.len(), j * n),
-            ("singular values of E", sr.len(), r),
-            ("V", v.len(), n * n),
-        ];
-        for (name, got, want) in sizes {
-            if got != want {
-                return Err(Error::invalid(name, format!("{want} values, got {got}")));
-            }
-        }
-        for (name, x) in [("A", at), ("B", bt), ("R", rt), ("offset", kt), ("V", v), ("E", sr)] {
-            crate::error::check_finite(name, x)?;
-        }
+        check_args(&[
+            Arg::per_vertex("A", at, j, n, n),
+            Arg::per_vertex("B", bt, j, n, nu),
+            Arg::per_vertex("R", rt, j, n, l),
+            Arg::per_vertex_vector("offset", offset_t, j, n),
+            Arg::vector("singular values of E", sr, r),
+            Arg::matrix("V", v, n, n),
+        ])?;
         if sr.iter().any(|&x| x <= 0.0) {
             return Err(Error::invalid("E", "positive nonzero singular values"));
         }
@@ -102,7 +96,7 @@ impl DescriptorPlant {
             at: (0..j).map(|i| vertex(at, i, n, n)).collect(),
             bt: (0..j).map(|i| vertex(bt, i, n, nu)).collect(),
             rt: (0..j).map(|i| vertex(rt, i, n, l)).collect(),
-            kt: (0..j).map(|i| DVector::from_column_slice(&kt[i * n..(i + 1) * n])).collect(),
+            offset_t: (0..j).map(|i| DVector::from_column_slice(&offset_t[i * n..(i + 1) * n])).collect(),
             sr: sr.to_vec(),
             v: DMatrix::from_row_slice(n, n, v),
         })
@@ -140,7 +134,7 @@ impl DescriptorPlant {
                 }
                 w.b.gemv(wi, &self.bt[i], &u, 1.0);
                 w.b.gemv(wi, &self.rt[i], &d, 1.0);
-                w.b.axpy(wi, &self.kt[i], 1.0);
+                w.b.axpy(wi, &self.offset_t[i], 1.0);
             }
             // nalgebra's LU takes its matrix by value (one allocation per refactorisation, at
             // most once per step); the criterion bench `linalg` shows it faster than the former
@@ -239,7 +233,7 @@ impl DescriptorModel {
         }
         sched.check_signals(plant.nu, 0)?;
         let work = plant.work();
-        let offset_scale = plant.kt.iter().flat_map(|k| k.iter()).fold(0.0, |m: f64, v| m.max(v.abs()));
+        let offset_scale = plant.offset_t.iter().flat_map(|o| o.iter()).fold(0.0, |m: f64, v| m.max(v.abs()));
         Ok(DescriptorModel { plant, sched, work, wt: vec![0.0; j], offset_scale })
     }
     pub fn plant(&self) -> &DescriptorPlant {

@@ -7,6 +7,7 @@
 //! (`model.rs`), every observer [`Observer`]: the polytopic [`PiObserver`] (the paper's) and the
 //! [`NonlinearObserver`] (`nonlinear.rs`), whose predictor is the column model itself.
 
+pub mod check;
 pub mod closed_loop;
 pub mod column;
 pub mod descriptor;

@@ -1,6 +1,8 @@
 //! The nonlinear PI unknown-input observer: the model itself is the predictor.
 //!
-//! For `E x' = g(x, u, d)`, `y = C x`, `U E + M C = I` (design.md section 5):
+//! For `E x' = g(x, u, d)` and `y = C x`, with `U E + M C = I` (so that `x = U E x + M y`: the
+//! observer's `z` estimates `U E x` and the measurement supplies the rest; see
+//! `docs/nonlinear-observer.md`):
 //!
 //! ```text
 //! xhat  = clip(z + M y)                      (compositions kept in their physical range)

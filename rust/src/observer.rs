@@ -3,18 +3,21 @@
 //! The polytopic form (paper eq. (4) with affine terms), [`PiObserver`] with its scheduler:
 //!
 //! ```text
-//! z'    = sum_i w_i (N_i z + G_i u + L_i y + H_i dhat + U k_i)
+//! z'    = sum_i w_i (N_i z + G_i u + L_i y + H_i dhat + U offset_i)
 //! xhat  = z + M y
 //! dhat' = sum_i w_i Phi_i (y - C xhat)
 //! ```
 //!
-//! The per-vertex matrices are stacked into one block `[N_i G_i L_i H_i U k_i]` per vertex
+//! with `offset_i` the affine term of vertex `i` of the plant model. The per-vertex matrices are
+//! stacked into one block `[N_i G_i L_i H_i U offset_i]` per vertex
 //! (nalgebra, column-major), applied to `v = [z; u; y; dhat; 1]` by one matrix-vector product
 //! over the blend of the current weights (a sequence of column `axpy`s, which vectorises).
-//! A nonlinear observer, whose predictor is a [`crate::Model`], implements the same trait.
+//! The nonlinear observer ([`crate::NonlinearObserver`]), whose predictor is the column model
+//! itself ([`crate::Balances`]), implements the same trait.
 
 use nalgebra::{DMatrix, DVector, DVectorView, DVectorViewMut};
 
+use crate::check::{check_args, Arg};
 use crate::error::{num, Error, Result};
 use crate::model::{Violation, GROWTH};
 use crate::scheduler::{blend, BlendKey, Scheduler};
@@ -71,7 +74,7 @@ pub struct PiObserver {
     nu: usize,
     p: usize,
     l: usize,
-    /// Per vertex: `[N_i G_i L_i H_i U k_i]`, `n x (n + nu + p + l + 1)`.
+    /// Per vertex: `[N_i G_i L_i H_i U offset_i]`, `n x (n + nu + p + l + 1)`.
     blocks: Vec<DMatrix<f64>>,
     /// Per vertex: `Phi_i`, `l x p`.
     phi: Vec<DMatrix<f64>>,
@@ -106,7 +109,7 @@ pub struct ObserverShape {
 
 impl PiObserver {
     /// Stacks (row-major, leading axis = vertex) `N (j,n,n)`, `G (j,n,nu)`, `L (j,n,p)`,
-    /// `H (j,n,l)`, `uk (j,n)` = `U k_i`, `phi (j,l,p)`, `c (p,n)`, `m (n,p)`.
+    /// `H (j,n,l)`, `u_offset (j,n)` = `U offset_i`, `phi (j,l,p)`, `c (p,n)`, `m (n,p)`.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         s: ObserverShape,
@@ -114,7 +117,7 @@ impl PiObserver {
         g: &[f64],
         l_mat: &[f64],
         h: &[f64],
-        uk: &[f64],
+        u_offset: &[f64],
         phi: &[f64],
         c: &[f64],
         m: &[f64],
@@ -123,33 +126,16 @@ impl PiObserver {
         if n == 0 || j == 0 {
             return Err(Error::invalid("observer", "at least one state and one vertex"));
         }
-        let sizes = [
-            ("N", n_mat.len(), j * n * n),
-            ("G", g.len(), j * n * nu),
-            ("L", l_mat.len(), j * n * p),
-            ("H", h.len(), j * n * l),
-            ("U offset", uk.len(), j * n),
-            ("Phi", phi.len(), j * l * p),
-            ("C", c.len(), p * n),
-            ("M", m.len(), n * p),
-        ];
-        for (name, got, want) in sizes {
-            if got != want {
-                return Err(Error::invalid(name, format!("{want} values, got {got}")));
-            }
-        }
-        for (name, v) in [
-            ("N", n_mat),
-            ("G", g),
-            ("L", l_mat),
-            ("H", h),
-            ("U offset", uk),
-            ("Phi", phi),
-            ("C", c),
-            ("M", m),
-        ] {
-            crate::error::check_finite(name, v)?;
-        }
+        check_args(&[
+            Arg::per_vertex("N", n_mat, j, n, n),
+            Arg::per_vertex("G", g, j, n, nu),
+            Arg::per_vertex("L", l_mat, j, n, p),
+            Arg::per_vertex("H", h, j, n, l),
+            Arg::per_vertex_vector("U offset", u_offset, j, n),
+            Arg::per_vertex("Phi", phi, j, l, p),
+            Arg::matrix("C", c, p, n),
+            Arg::matrix("M", m, n, p),
+        ])?;
         let width = n + nu + p + l + 1;
         let blocks = (0..j)
             .map(|i| {
@@ -160,7 +146,7 @@ impl PiObserver {
                     block.columns_mut(col, w).copy_from(&DMatrix::from_row_slice(n, w, part));
                     col += w;
                 }
-                block.column_mut(col).copy_from_slice(&uk[i * n..(i + 1) * n]);
+                block.column_mut(col).copy_from_slice(&u_offset[i * n..(i + 1) * n]);
                 block
             })
             .collect();

@@ -300,13 +300,16 @@ pub struct PyDescriptorPlant {
 
 #[pymethods]
 impl PyDescriptorPlant {
+    /// The vertex stacks in SVD coordinates `at = U_s^T A_i V (J,n,n)`, `bt = U_s^T B_i (J,n,nu)`,
+    /// `rt = U_s^T R_i (J,n,l)`, `offset_t = U_s^T offset_i (J,n)` (the affine terms), the nonzero
+    /// singular values `sr` of `E`, `v = V (n,n)` and the scheduler.
     #[new]
     #[allow(clippy::too_many_arguments)]
     fn new(
         at: PyReadonlyArray3<'_, f64>,
         bt: PyReadonlyArray3<'_, f64>,
         rt: PyReadonlyArray3<'_, f64>,
-        kt: PyReadonlyArray2<'_, f64>,
+        offset_t: PyReadonlyArray2<'_, f64>,
         sr: PyReadonlyArray1<'_, f64>,
         v: PyReadonlyArray2<'_, f64>,
         scheduler: &PyScheduler,
@@ -317,7 +320,7 @@ impl PyDescriptorPlant {
             let (r, sr3) = vec3(&rt);
             let sv = vec1(&sr);
             let shape = PlantShape { n: sa[1], r: sv.len(), nu: sb[2], l: sr3[2], j: sa[0] };
-            let plant = DescriptorPlant::new(shape, &a, &b, &r, &vec2(&kt).0, &sv, &vec2(&v).0)?;
+            let plant = DescriptorPlant::new(shape, &a, &b, &r, &vec2(&offset_t).0, &sv, &vec2(&v).0)?;
             Ok(PyDescriptorPlant { inner: DescriptorModel::new(plant, scheduler.inner.clone())? })
         })
     }

@@ -20,18 +20,19 @@ pub struct PyObserver {
 
 #[pymethods]
 impl PyObserver {
-    /// Stacks `N (J,n,n)`, `G (J,n,k)`, `L (J,n,p)`, `H (J,n,l)`, `Phi (J,l,p)`, `Uk (J,n)`,
-    /// `C (p,n)`, `M (n,p)` and the scheduler.
+    /// Stacks `N (J,n,n)`, `G (J,n,nu)`, `L (J,n,p)`, `H (J,n,l)`, `Phi (J,l,p)`,
+    /// `u_offset (J,n)` (`U offset_i`, the affine term of each vertex through `U`), `C (p,n)`,
+    /// `M (n,p)` and the scheduler.
     #[new]
     #[allow(clippy::too_many_arguments)]
-    #[pyo3(signature = (n, g, l, h, phi, uk, c, m, scheduler))]
+    #[pyo3(signature = (n, g, l, h, phi, u_offset, c, m, scheduler))]
     fn new(
         n: PyReadonlyArray3<'_, f64>,
         g: PyReadonlyArray3<'_, f64>,
         l: PyReadonlyArray3<'_, f64>,
         h: PyReadonlyArray3<'_, f64>,
         phi: PyReadonlyArray3<'_, f64>,
-        uk: PyReadonlyArray2<'_, f64>,
+        u_offset: PyReadonlyArray2<'_, f64>,
         c: PyReadonlyArray2<'_, f64>,
         m: PyReadonlyArray2<'_, f64>,
         scheduler: &PyScheduler,
@@ -43,7 +44,8 @@ impl PyObserver {
             let (hv, sh) = vec3(&h);
             let (pv, _) = vec3(&phi);
             let shape = ObserverShape { n: sn[1], nu: sg[2], p: sl[2], l: sh[2], j: sn[0] };
-            let pi = PiObserver::new(shape, &nv, &gv, &lv, &hv, &vec2(&uk).0, &pv, &vec2(&c).0, &vec2(&m).0)?;
+            let offset = vec2(&u_offset).0;
+            let pi = PiObserver::new(shape, &nv, &gv, &lv, &hv, &offset, &pv, &vec2(&c).0, &vec2(&m).0)?;
             Ok(PyObserver { inner: PolytopicObserver::new(pi, scheduler.inner.clone())? })
         })
     }
