@@ -7,8 +7,9 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use puio::{
-    ClosedLoop, Column, ColumnBalances, ColumnModel, DescriptorModel, DescriptorPlant, NonlinearObserver,
-    ObserverShape, Ode, Output, PiObserver, PlantShape, PolytopicObserver, Rk4, Scheduler, Signal, Source, Vle,
+    Balances, ClosedLoop, Column, ColumnModel, DescriptorModel, DescriptorPlant, NonlinearObserver,
+    ObserverShape, Ode, Output, PiObserver, PlantShape, PolytopicObserver, Rk4, Scheduler, Signal, Source,
+    Vle,
 };
 use std::hint::black_box;
 
@@ -87,7 +88,9 @@ fn bench(c: &mut Criterion) {
         let mut ds = vec![0.0; n + 2];
         let w = [0.1, 0.2, 0.3, 0.4];
         g.bench_with_input(BenchmarkId::new("update", n), &n, |b, _| {
-            b.iter(|| obs.rhs(black_box(&w), &s, &[0.01, -0.02], &[0.1, 0.2], &mut work, &mut ds))
+            b.iter(|| {
+                obs.derivative_at_weights(black_box(&w), &s, &[0.01, -0.02], &[0.1, 0.2], &mut work, &mut ds)
+            })
         });
         let plant_part = DescriptorModel::new(plant.clone(), scheduler()).unwrap();
         let obs_part = PolytopicObserver::new(obs.clone(), scheduler()).unwrap();
@@ -172,7 +175,7 @@ fn nonlinear(c: &mut Criterion) {
             let k = filled(n * p, &mut seed, 1.0);
             let phi = filled(2 * p, &mut seed, 0.1);
             let obs = NonlinearObserver::new(
-                ColumnBalances::new(col.clone()),
+                Balances::full(col.clone()),
                 &u,
                 &m,
                 &k,

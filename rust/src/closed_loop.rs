@@ -223,7 +223,7 @@ impl<P: Model, O: Observer> ClosedLoop<P, O> {
         if !with_y {
             return Ok(());
         }
-        self.plant.full_state(&s[..self.np], &mut self.x);
+        self.plant.full_state_into(&s[..self.np], &mut self.x);
         match &mut self.meas {
             Measurements::Recorded(y) => self.y.copy_from_slice(y.at(step)),
             Measurements::Plant(c) => c.apply(&self.x, &mut self.y)?,

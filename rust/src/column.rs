@@ -411,6 +411,12 @@ impl ColumnModel {
     pub fn column(&self) -> &Column {
         &self.col
     }
+    /// The balances `g(x, u, d)` at the full state `x` into `out` (the derivative before division
+    /// by the holdups, [`Column::balances_at`]): what a nonlinear observer predicts with.
+    #[inline]
+    pub fn balances(&mut self, x: &[f64], u: &[f64], d: &[f64], out: &mut [f64]) -> Result<()> {
+        self.col.balances_at(x, u, d, &mut self.prof, out)
+    }
 }
 
 impl Model for ColumnModel {
@@ -433,7 +439,7 @@ impl Model for ColumnModel {
     fn derivative(&mut self, xs: &[f64], u: &[f64], d: &[f64], dxs: &mut [f64]) -> Result<()> {
         self.col.rhs(xs, u, d, &mut self.prof, dxs)
     }
-    fn full_state(&self, xs: &[f64], x: &mut [f64]) {
+    fn full_state_into(&self, xs: &[f64], x: &mut [f64]) {
         x.copy_from_slice(xs);
     }
     #[inline]

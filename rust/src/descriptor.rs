@@ -186,16 +186,19 @@ impl DescriptorPlant {
         Ok(())
     }
 
-    /// The full state `x = V xi` of the last [`DescriptorPlant::rhs`] call (held in `w.xi`).
+    /// The full state `x = V xi` of the last [`DescriptorPlant::rhs`] call (held in `w.xi`), into
+    /// `x`.
     #[inline]
-    pub fn state_of(&self, w: &DescriptorWork, x: &mut [f64]) {
+    pub fn full_state_into(&self, w: &DescriptorWork, x: &mut [f64]) {
         DVectorViewMut::from_slice(x, self.n).gemv(1.0, &self.v, &w.xi, 0.0);
     }
 
-    pub fn n_differential(&self) -> usize {
+    /// Length of the integrated state: the `r = rank E` differential coordinates.
+    pub fn n_integrated(&self) -> usize {
         self.r
     }
 
+    /// Length of the full state `x`.
     pub fn n_states(&self) -> usize {
         self.n
     }
@@ -266,8 +269,8 @@ impl Model for DescriptorModel {
         self.sched.weights(u, &[], &mut self.wt);
         self.plant.rhs(xs, u, d, &self.wt, &mut self.work, dxs)
     }
-    fn full_state(&self, _xs: &[f64], x: &mut [f64]) {
-        self.plant.state_of(&self.work, x);
+    fn full_state_into(&self, _xs: &[f64], x: &mut [f64]) {
+        self.plant.full_state_into(&self.work, x);
     }
     fn weights(&self) -> &[f64] {
         &self.wt
@@ -294,7 +297,7 @@ impl Model for DescriptorModel {
         let mut dx = vec![0.0; xs.len()];
         let mut x = vec![0.0; n];
         let what = if self.derivative(xs, u, d, &mut dx).is_ok() {
-            self.full_state(xs, &mut x);
+            self.full_state_into(xs, &mut x);
             let i = (0..n).max_by(|&a, &b| x[a].abs().total_cmp(&x[b].abs())).unwrap_or(0);
             format!(
                 "state x[{i}] = {} of the linear plant grew past {GROWTH:.0e} times the run's scale",

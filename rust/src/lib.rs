@@ -2,10 +2,12 @@
 //! in `python/`, behind the `python` feature that maturin turns on.
 //!
 //! Where things are: the column RHS is [`Column::rhs`] (`column.rs`), the observer update
-//! [`PiObserver::rhs`] (`observer.rs`), the plant + observer loop [`ClosedLoop`]
-//! (`closed_loop.rs`), RK4 [`Rk4`] (`rk4.rs`); every model the loop runs implements [`Model`]
-//! (`model.rs`), every observer [`Observer`]: the polytopic [`PiObserver`] (the paper's) and the
-//! [`NonlinearObserver`] (`nonlinear.rs`), whose predictor is the column model itself.
+//! [`PiObserver::derivative_at_weights`] (`observer.rs`), the plant + observer loop [`ClosedLoop`]
+//! (`closed_loop.rs`), RK4 [`Rk4`] (`rk4.rs`) on inputs held per step ([`Signal`], `signal.rs`);
+//! every model the loop runs implements [`Model`] (`model.rs`), every observer [`Observer`]: the
+//! polytopic [`PiObserver`] (the paper's) and the [`NonlinearObserver`] (`nonlinear.rs`), whose
+//! predictor is the column model itself ([`Balances`]). The array arguments of the constructors are
+//! checked by one helper (`check.rs`).
 
 pub mod check;
 pub mod closed_loop;
@@ -30,7 +32,7 @@ pub use column::{Column, ColumnModel, Tridiagonal, VleProfile};
 pub use descriptor::{DescriptorModel, DescriptorPlant, PlantShape};
 pub use error::{Error, Result};
 pub use model::{Model, NoPlant};
-pub use nonlinear::{Balances, ColumnBalances, NonlinearObserver};
+pub use nonlinear::{Balances, NonlinearObserver};
 pub use observer::{Observer, ObserverShape, PiObserver, PolytopicObserver};
 pub use output::Output;
 pub use reduced::{ReducedColumn, ReducedModel, ReducedWork};

@@ -3,8 +3,15 @@
 //! A model is `E x' = g(x, u, d)` reduced to what an explicit integrator needs: an *integrated*
 //! state `xs` (all trays of the full column, the dynamic trays of a reduced one, the differential
 //! coordinates of a linear descriptor plant), its derivative with every algebraic part solved
-//! inside, and the *full* state `x` that the outputs are taken from. The same trait serves the
-//! plant of the closed loop and, in a nonlinear observer, the observer's own predictor.
+//! inside, and the *full* state `x` that the outputs are taken from.
+//!
+//! The sizes and states have one vocabulary in the crate: `n_states` is always the length of the
+//! full state `x`, `n_integrated` that of the integrated state `xs`; `integrated_state` takes `xs`
+//! from `x`; `full_state_into` copies the full state into a caller's buffer, `full_state` borrows
+//! it. The plant of the closed loop is a `Model`. The nonlinear observer's predictor,
+//! [`crate::Balances`], is built on the same column models ([`crate::ColumnModel`],
+//! [`crate::ReducedModel`]) and speaks this vocabulary, but evaluates the balances `g` (the
+//! derivative before division by `E`), so it is not itself a `Model`.
 //!
 //! The closed loop is generic over its model ([`crate::ClosedLoop`]), so the calls below are
 //! resolved at compile time: no dynamic dispatch on the per-stage path.
@@ -55,10 +62,10 @@ pub trait Model {
     /// The derivative of the integrated state `xs` into `dxs`, for the known input `u` and the
     /// unknown input `d`.
     fn derivative(&mut self, xs: &[f64], u: &[f64], d: &[f64], dxs: &mut [f64]) -> Result<()>;
-    /// The full state at the `xs` of the last [`Model::derivative`] call into `x` (algebraic part
-    /// solved there). Asked for only when an output or a record needs it: a plain integration skips
-    /// the copy (criterion `column/*/rk4_step` through the loop).
-    fn full_state(&self, xs: &[f64], x: &mut [f64]);
+    /// The full state at the `xs` of the last [`Model::derivative`] call, copied into `x`
+    /// (algebraic part solved there). Asked for only when an output or a record needs it: a plain
+    /// integration skips the copy (criterion `column/*/rk4_step` through the loop).
+    fn full_state_into(&self, xs: &[f64], x: &mut [f64]);
     /// The scheduling weights of the last [`Model::derivative`] call (`n_weights` values).
     fn weights(&self) -> &[f64] {
         &[]
@@ -104,5 +111,5 @@ impl Model for NoPlant {
     fn derivative(&mut self, _: &[f64], _: &[f64], _: &[f64], _: &mut [f64]) -> Result<()> {
         Ok(())
     }
-    fn full_state(&self, _xs: &[f64], _x: &mut [f64]) {}
+    fn full_state_into(&self, _xs: &[f64], _x: &mut [f64]) {}
 }

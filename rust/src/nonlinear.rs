@@ -12,9 +12,9 @@
 //!
 //! `h` is the [`Output`] map of the full state: measured compositions (`C x`) or the bubble-point
 //! temperatures of the measured trays. A compartment model eliminates its algebraic trays inside
-//! [`ColumnBalances`] (solved for `xhat`, `u`, `dhat` at every evaluation), so its observer states
-//! are the dynamic trays and `h` reads the solved full state: a sensor on an eliminated tray has a
-//! direct term in `dhat`.
+//! [`Balances::Eliminating`] (solved for `xhat`, `u`, `dhat` at every evaluation), so its observer
+//! states are the dynamic trays and `h` reads the solved full state: a sensor on an eliminated
+//! tray has a direct term in `dhat`.
 //!
 //! `g` is evaluated at the full estimate, with no algebraic solve: for a reduced column the
 //! algebraic residuals enter the error dynamics through the columns of `U` on the algebraic rows.
@@ -24,120 +24,110 @@
 use nalgebra::{DMatrix, DVector, DVectorView, DVectorViewMut};
 use nalgebra_sparse::CsrMatrix;
 
-use crate::column::{Column, VleProfile};
-use crate::error::{check_finite, num, Error, Result};
-use crate::model::Violation;
+use crate::check::{check_args, Arg};
+use crate::column::{Column, ColumnModel};
+use crate::error::{num, Error, Result};
+use crate::model::{Model, Violation};
 use crate::observer::{Observer, ObserverShape};
 use crate::output::Output;
-use crate::reduced::{ReducedColumn, ReducedWork};
+use crate::reduced::{ReducedColumn, ReducedModel};
 use crate::scheduler::{blend, BlendKey, Scheduler};
 
-/// A model `E x' = g(x, u, d)` evaluated at a given state (the observer's states): what a
-/// nonlinear observer predicts with. A model may eliminate algebraic states inside (solve them
-/// for the given states, `u` and `d`): its full state then differs from the observer's.
-pub trait Balances {
-    /// Length of the observer's state (what `balances` takes).
-    fn n_states(&self) -> usize;
-    /// Length of the full state (what outputs and records read).
-    fn n_full(&self) -> usize {
-        self.n_states()
-    }
-    /// Widths `(u, d)`.
-    fn input_widths(&self) -> (usize, usize);
-    /// `g(x, u, d)` into `out` (`n_states` long); an eliminating model solves its algebraic states
-    /// first and keeps the full state for [`Balances::full_state`].
-    fn balances(&mut self, x: &[f64], u: &[f64], d: &[f64], out: &mut [f64]) -> Result<()>;
-    /// Solves the eliminated states for `x`, `u`, `d` (nothing to do for a model that eliminates
-    /// none).
-    fn complete(&mut self, x: &[f64], u: &[f64], d: &[f64]) -> Result<()>;
-    /// The full state at the last `balances` or `complete` call: `x` itself when nothing is
-    /// eliminated.
-    fn full_state<'a>(&'a self, x: &'a [f64]) -> &'a [f64];
-    /// The observer's states taken from a full state.
-    fn states_of(&self, full: &[f64], x: &mut [f64]);
-    /// Physical bounds of the states (the estimate is clipped to them).
-    fn state_bounds(&self) -> (f64, f64);
-}
-
-/// The tray balances of a column: full or reduced with every algebraic tray measured (only `E`,
-/// hence `U`, differs), or a compartment model whose algebraic trays are eliminated (solved by
-/// Newton at every evaluation, warm-started) so that the observer's states are its dynamic trays.
+/// What a nonlinear observer predicts with: the tray balances `g(x, u, d)` of a column model (the
+/// state derivative before division by the holdups), evaluated at the observer's estimate.
+///
+/// In the vocabulary of [`Model`]: `n_states` is the full tray state (what outputs read and
+/// records hold), `n_integrated` the states the observer integrates (the length of its `z` and of
+/// the estimate that `g` takes); [`Balances::integrated_state`] takes them from a full state and
+/// [`Balances::full_state`] borrows the full state back (where [`Model::full_state_into`] copies).
+// one per observer, built once and never moved on the per-stage path: boxing the larger variant
+// would only add an indirection to every evaluation
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
-pub struct ColumnBalances {
-    col: Column,
-    prof: VleProfile,
-    eliminated: Option<(ReducedColumn, ReducedWork)>,
+pub enum Balances {
+    /// Every tray: the full column, or a reduced one with every algebraic tray measured (only `E`,
+    /// hence `U`, differs). The observer's states are the full state.
+    Full(ColumnModel),
+    /// A compartment model whose algebraic trays are eliminated (solved by Newton at every
+    /// evaluation, warm-started from the last solution): the observer's states are its dynamic
+    /// trays.
+    Eliminating(ReducedModel),
 }
 
-impl ColumnBalances {
-    pub fn new(col: Column) -> Self {
-        let prof = VleProfile::new(col.trays());
-        ColumnBalances { col, prof, eliminated: None }
+impl Balances {
+    /// The balances of every tray of `col`.
+    pub fn full(col: Column) -> Self {
+        Balances::Full(ColumnModel::new(col))
     }
 
     /// The balances of the dynamic trays of `red`, its algebraic trays eliminated.
     pub fn eliminating(red: ReducedColumn) -> Self {
-        let col = red.column().clone();
-        let work = ReducedWork::new(col.trays());
-        ColumnBalances { prof: VleProfile::new(col.trays()), col, eliminated: Some((red, work)) }
+        Balances::Eliminating(ReducedModel::new(red))
     }
-}
 
-impl Balances for ColumnBalances {
-    fn n_states(&self) -> usize {
-        match &self.eliminated {
-            Some((red, _)) => red.n_dynamic(),
-            None => self.col.trays(),
+    /// Length of the full tray state.
+    pub fn n_states(&self) -> usize {
+        match self {
+            Balances::Full(m) => m.n_states(),
+            Balances::Eliminating(m) => m.n_states(),
         }
     }
-    fn n_full(&self) -> usize {
-        self.col.trays()
+
+    /// Length of the states the observer integrates: every tray, or the dynamic trays.
+    pub fn n_integrated(&self) -> usize {
+        match self {
+            Balances::Full(m) => m.n_integrated(),
+            Balances::Eliminating(m) => m.n_integrated(),
+        }
     }
-    fn input_widths(&self) -> (usize, usize) {
+
+    /// Widths `(u, d)`: a column's `(L, V)` and `(F, zF)`.
+    pub fn input_widths(&self) -> (usize, usize) {
         (2, 2)
     }
+
+    /// `g(xs, u, d)` into `out` (`n_integrated` long) at the integrated states `xs`; an
+    /// eliminating model solves its algebraic trays first and keeps the full state for
+    /// [`Balances::full_state`].
     #[inline]
-    fn balances(&mut self, x: &[f64], u: &[f64], d: &[f64], out: &mut [f64]) -> Result<()> {
-        match &mut self.eliminated {
-            None => self.col.balances_at(x, u, d, &mut self.prof, out),
-            Some(_) => {
-                self.complete(x, u, d)?;
-                // on success `w.g` holds the balances at the solved state
-                if let Some((red, w)) = &self.eliminated {
-                    for (o, &p) in out.iter_mut().zip(red.dynamic_indices()) {
-                        *o = w.g[p];
-                    }
-                }
-                Ok(())
-            }
+    pub fn balances(&mut self, xs: &[f64], u: &[f64], d: &[f64], out: &mut [f64]) -> Result<()> {
+        match self {
+            Balances::Full(m) => m.balances(xs, u, d, out),
+            Balances::Eliminating(m) => m.balances(xs, u, d, out),
         }
     }
-    fn complete(&mut self, x: &[f64], u: &[f64], d: &[f64]) -> Result<()> {
-        if let Some((red, w)) = &mut self.eliminated {
-            for (&p, v) in red.dynamic_indices().iter().zip(x) {
-                w.x[p] = *v;
-            }
-            red.solve_algebraic(u, d, w)?;
-        }
-        Ok(())
-    }
-    fn full_state<'a>(&'a self, x: &'a [f64]) -> &'a [f64] {
-        match &self.eliminated {
-            Some((_, w)) => &w.x,
-            None => x,
+
+    /// Solves the eliminated trays for `xs`, `u`, `d` (nothing to do when none is eliminated).
+    pub fn complete(&mut self, xs: &[f64], u: &[f64], d: &[f64]) -> Result<()> {
+        match self {
+            Balances::Full(_) => Ok(()),
+            Balances::Eliminating(m) => m.complete(xs, u, d),
         }
     }
-    fn states_of(&self, full: &[f64], x: &mut [f64]) {
-        match &self.eliminated {
-            Some((red, _)) => {
-                for (v, &p) in x.iter_mut().zip(red.dynamic_indices()) {
-                    *v = full[p];
+
+    /// The full state at the last [`Balances::balances`] or [`Balances::complete`] call, borrowed:
+    /// `xs` itself when nothing is eliminated.
+    pub fn full_state<'a>(&'a self, xs: &'a [f64]) -> &'a [f64] {
+        match self {
+            Balances::Full(_) => xs,
+            Balances::Eliminating(m) => m.full_state(),
+        }
+    }
+
+    /// The integrated states of the full state `x`, into `xs` (no warm start is touched).
+    pub fn integrated_state(&self, x: &[f64], xs: &mut [f64]) {
+        match self {
+            Balances::Full(_) => xs.copy_from_slice(x),
+            Balances::Eliminating(m) => {
+                for (v, &p) in xs.iter_mut().zip(m.reduced().dynamic_indices()) {
+                    *v = x[p];
                 }
             }
-            None => x.copy_from_slice(full),
         }
     }
-    fn state_bounds(&self) -> (f64, f64) {
+
+    /// Physical bounds of the states (mole fractions; the estimate is clipped to them).
+    pub fn state_bounds(&self) -> (f64, f64) {
         (0.0, 1.0)
     }
 }
@@ -190,10 +180,10 @@ impl Map {
     }
 }
 
-/// The nonlinear PI-UIO over the balances `B`.
+/// The nonlinear PI-UIO over the balances of a column.
 #[derive(Debug, Clone)]
-pub struct NonlinearObserver<B: Balances> {
-    model: B,
+pub struct NonlinearObserver {
+    model: Balances,
     n: usize,
     u: Map,
     m: Map,
@@ -216,13 +206,13 @@ pub struct NonlinearObserver<B: Balances> {
     innovation: DVector<f64>,
 }
 
-impl<B: Balances> NonlinearObserver<B> {
-    /// `u (n x n)`, `m (n x p)` row-major with `n` the model's states; `k (J, n, p)` and
-    /// `phi (J, l, p)` stacked per vertex of `sched`; `out`: the output map of the model's full
+impl NonlinearObserver {
+    /// `u (n x n)`, `m (n x p)` row-major with `n` the model's integrated states; `k (J, n, p)`
+    /// and `phi (J, l, p)` stacked per vertex of `sched`; `out`: the output map of the model's full
     /// state; `d_lo`, `d_hi`: the range that `dhat` may not wind up past.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
-        model: B,
+        model: Balances,
         u: &[f64],
         m: &[f64],
         k: &[f64],
@@ -232,29 +222,21 @@ impl<B: Balances> NonlinearObserver<B> {
         d_lo: &[f64],
         d_hi: &[f64],
     ) -> Result<Self> {
-        let (n, nf) = (model.n_states(), model.n_full());
+        let (n, nf) = (model.n_integrated(), model.n_states());
         let (nu, l) = model.input_widths();
         let j = sched.n_vertices();
         if !out.fits(nf) {
             return Err(Error::invalid("C", format!("an output map of the {nf} states of the model")));
         }
         let p = out.n_outputs();
-        let sizes = [
-            ("U", u.len(), n * n),
-            ("M", m.len(), n * p),
-            ("K", k.len(), j * n * p),
-            ("Phi", phi.len(), j * l * p),
-            ("dhat lower bounds", d_lo.len(), l),
-            ("dhat upper bounds", d_hi.len(), l),
-        ];
-        for (name, got, want) in sizes {
-            if got != want {
-                return Err(Error::invalid(name, format!("{want} values, got {got}")));
-            }
-        }
-        for (name, v) in [("U", u), ("M", m), ("K", k), ("Phi", phi)] {
-            check_finite(name, v)?;
-        }
+        check_args(&[
+            Arg::matrix("U", u, n, n),
+            Arg::matrix("M", m, n, p),
+            Arg::per_vertex("K", k, j, n, p),
+            Arg::per_vertex("Phi", phi, j, l, p),
+            Arg::vector("dhat lower bounds", d_lo, l).any_values(),
+            Arg::vector("dhat upper bounds", d_hi, l).any_values(),
+        ])?;
         if matches!(out, Output::Temperature { .. }) && m.iter().any(|v| *v != 0.0) {
             return Err(Error::invalid(
                 "M",
@@ -310,18 +292,18 @@ impl<B: Balances> NonlinearObserver<B> {
     }
 }
 
-impl<B: Balances> Observer for NonlinearObserver<B> {
+impl Observer for NonlinearObserver {
     fn shape(&self) -> ObserverShape {
         let (nu, l) = self.model.input_widths();
         ObserverShape { n: self.n, nu, p: self.m.ncols(), l, j: self.wt.len() }
     }
 
     fn n_estimate(&self) -> usize {
-        self.model.n_full()
+        self.model.n_states()
     }
 
     fn z_of(&self, xhat0: &[f64], y0: &[f64], z: &mut [f64]) {
-        self.model.states_of(xhat0, z);
+        self.model.integrated_state(xhat0, z);
         self.m.apply(1.0, z, -1.0, y0);
     }
 
@@ -405,6 +387,7 @@ impl<B: Balances> Observer for NonlinearObserver<B> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::column::VleProfile;
     use crate::vle::Vle;
 
     #[test]
@@ -414,7 +397,7 @@ mod tests {
         // U = I, M = 0, C = [0 1 0], K = [0.1, 0.2, 0.3]^T, Phi = [[2], [-1]]
         let eye = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
         let mut obs = NonlinearObserver::new(
-            ColumnBalances::new(col.clone()),
+            Balances::full(col.clone()),
             &eye,
             &[0.0; 3],
             &[0.1, 0.2, 0.3],
@@ -455,8 +438,8 @@ mod tests {
             e[p] = h;
         }
         let red = ReducedColumn::new(col.clone(), &e).unwrap();
-        let mut bal = ColumnBalances::eliminating(red);
-        assert_eq!((bal.n_states(), bal.n_full()), (3, 7));
+        let mut bal = Balances::eliminating(red);
+        assert_eq!((bal.n_integrated(), bal.n_states()), (3, 7));
         let (u, d) = ([2.0, 2.5], [1.0, 0.5]);
         let xs = [0.8, 0.45, 0.1];
         let mut g = [0.0; 3];
@@ -481,7 +464,7 @@ mod tests {
         let want = col.vle().eval(full[4], f64::NAN).unwrap().temperature;
         assert!((t[0] - want).abs() < 1e-9);
         let mut back = [0.0; 3];
-        bal.states_of(&full, &mut back);
+        bal.integrated_state(&full, &mut back);
         assert_eq!(back, xs);
     }
 }

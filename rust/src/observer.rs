@@ -163,13 +163,9 @@ impl PiObserver {
         })
     }
 
-    pub fn shape(&self) -> ObserverShape {
+    /// Its sizes (what [`Observer::shape`] of the [`PolytopicObserver`] around it reports).
+    pub fn sizes(&self) -> ObserverShape {
         ObserverShape { n: self.n, nu: self.nu, p: self.p, l: self.l, j: self.blocks.len() }
-    }
-
-    /// Length of the observer state `[z; dhat]`.
-    pub fn dim(&self) -> usize {
-        self.n + self.l
     }
 
     pub fn work(&self) -> ObserverWork {
@@ -184,24 +180,34 @@ impl PiObserver {
         }
     }
 
-    /// `xhat = z + M y` into `w.xhat`.
+    /// The state estimate `xhat = z + M y` into `w.xhat`.
     #[inline]
-    pub fn estimate(&self, z: &[f64], y: &[f64], w: &mut ObserverWork) {
+    pub fn state_estimate(&self, z: &[f64], y: &[f64], w: &mut ObserverWork) {
         w.xhat.copy_from_slice(z);
         w.xhat.gemv(1.0, &self.m, &DVectorView::from_slice(y, self.p), 1.0);
     }
 
-    /// `z = xhat - M y`.
-    pub fn z_of(&self, xhat: &[f64], y: &[f64], z: &mut [f64]) {
+    /// The `z = xhat - M y` whose estimate at the measurement `y` is `xhat`.
+    pub fn z_for_estimate(&self, xhat: &[f64], y: &[f64], z: &mut [f64]) {
         let mut z = DVectorViewMut::from_slice(z, self.n);
         z.copy_from_slice(xhat);
         z.gemv(-1.0, &self.m, &DVectorView::from_slice(y, self.p), 1.0);
     }
 
-    /// The derivative of the observer state `s = [z; dhat]` into `ds`, for weights `wt`, known
-    /// input `u` and measurement `y`. Leaves `w.xhat` = `z + M y`.
+    /// The derivative of the observer state `s = [z; dhat]` into `ds` at the given scheduling
+    /// weights `wt` (the observer update: [`Observer::derivative`] of the [`PolytopicObserver`]
+    /// takes the weights from its scheduler first), for known input `u` and measurement `y`.
+    /// Leaves `w.xhat` = `z + M y`.
     #[inline]
-    pub fn rhs(&self, wt: &[f64], s: &[f64], u: &[f64], y: &[f64], w: &mut ObserverWork, ds: &mut [f64]) {
+    pub fn derivative_at_weights(
+        &self,
+        wt: &[f64],
+        s: &[f64],
+        u: &[f64],
+        y: &[f64],
+        w: &mut ObserverWork,
+        ds: &mut [f64],
+    ) {
         let (n, nu, p, l) = (self.n, self.nu, self.p, self.l);
         let (z, dhat) = s.split_at(n);
         let (dz, ddhat) = ds.split_at_mut(n);
@@ -211,7 +217,7 @@ impl PiObserver {
         v[n + nu..n + nu + p].copy_from_slice(y);
         v[n + nu + p..n + nu + p + l].copy_from_slice(dhat);
         v[n + nu + p + l] = 1.0;
-        self.estimate(z, y, w);
+        self.state_estimate(z, y, w);
         w.innovation.copy_from_slice(y);
         w.innovation.gemv_tr(-1.0, &self.ct, &w.xhat, 1.0);
         if w.key.changed(wt) {
@@ -252,7 +258,7 @@ pub struct PolytopicObserver {
 
 impl PolytopicObserver {
     pub fn new(obs: PiObserver, sched: Scheduler) -> Result<Self> {
-        let s = obs.shape();
+        let s = obs.sizes();
         if sched.n_vertices() != s.j {
             return Err(Error::invalid(
                 "observer",
@@ -270,20 +276,20 @@ impl PolytopicObserver {
 
 impl Observer for PolytopicObserver {
     fn shape(&self) -> ObserverShape {
-        self.obs.shape()
+        self.obs.sizes()
     }
     fn z_of(&self, xhat0: &[f64], y0: &[f64], z: &mut [f64]) {
-        self.obs.z_of(xhat0, y0, z);
+        self.obs.z_for_estimate(xhat0, y0, z);
     }
     #[inline]
     fn derivative(&mut self, s: &[f64], u: &[f64], y: &[f64], ds: &mut [f64]) -> Result<()> {
         self.sched.weights(u, y, &mut self.wt);
-        self.obs.rhs(&self.wt, s, u, y, &mut self.work, ds);
+        self.obs.derivative_at_weights(&self.wt, s, u, y, &mut self.work, ds);
         Ok(())
     }
     fn estimate(&mut self, s: &[f64], u: &[f64], y: &[f64]) -> Result<(&[f64], &[f64])> {
         self.sched.weights(u, y, &mut self.wt);
-        self.obs.estimate(&s[..self.obs.n], y, &mut self.work);
+        self.obs.state_estimate(&s[..self.obs.n], y, &mut self.work);
         Ok((self.work.xhat.as_slice(), &self.wt))
     }
 }
@@ -294,14 +300,14 @@ mod tests {
 
     #[test]
     fn scalar_observer_update_matches_the_formula() {
-        // n = 1, nu = 1, p = 1, l = 1, one vertex: z' = a z + g u + lg y + h dhat + uk
+        // n = 1, nu = 1, p = 1, l = 1, one vertex: z' = a z + g u + lg y + h dhat + U offset
         let s = ObserverShape { n: 1, nu: 1, p: 1, l: 1, j: 1 };
         let obs =
             PiObserver::new(s, &[-2.0], &[0.5], &[3.0], &[1.5], &[0.25], &[4.0], &[2.0], &[0.1]).unwrap();
         let mut w = obs.work();
         let mut ds = [0.0; 2];
         let (z, dhat, u, y) = (0.3, -0.2, 1.2, 0.7);
-        obs.rhs(&[1.0], &[z, dhat], &[u], &[y], &mut w, &mut ds);
+        obs.derivative_at_weights(&[1.0], &[z, dhat], &[u], &[y], &mut w, &mut ds);
         let xhat = z + 0.1 * y;
         assert!((ds[0] - (-2.0 * z + 0.5 * u + 3.0 * y + 1.5 * dhat + 0.25)).abs() < 1e-15);
         assert!((ds[1] - 4.0 * (y - 2.0 * xhat)).abs() < 1e-15);

@@ -158,6 +158,30 @@ impl ReducedModel {
     pub fn reduced(&self) -> &ReducedColumn {
         &self.red
     }
+    /// Solves the algebraic trays for the dynamic trays `xs`, `u`, `d`, warm-started from the last
+    /// solution: the full state is then [`ReducedModel::full_state`].
+    pub fn complete(&mut self, xs: &[f64], u: &[f64], d: &[f64]) -> Result<()> {
+        for (&p, v) in self.red.dyn_idx.iter().zip(xs) {
+            self.work.x[p] = *v;
+        }
+        self.red.solve_algebraic(u, d, &mut self.work)
+    }
+    /// The balances `g` of the dynamic trays at `xs` into `out` (`n_dynamic` long), the algebraic
+    /// trays solved first ([`ReducedModel::complete`]): what a nonlinear observer predicts with.
+    #[inline]
+    pub fn balances(&mut self, xs: &[f64], u: &[f64], d: &[f64], out: &mut [f64]) -> Result<()> {
+        self.complete(xs, u, d)?;
+        // on success `work.g` holds the balances at the solved state
+        for (o, &p) in out.iter_mut().zip(&self.red.dyn_idx) {
+            *o = self.work.g[p];
+        }
+        Ok(())
+    }
+    /// The full tray state of the last solve ([`Model::derivative`], [`ReducedModel::complete`] or
+    /// [`ReducedModel::balances`]), borrowed.
+    pub fn full_state(&self) -> &[f64] {
+        &self.work.x
+    }
 }
 
 impl Model for ReducedModel {
@@ -183,8 +207,8 @@ impl Model for ReducedModel {
     fn derivative(&mut self, xs: &[f64], u: &[f64], d: &[f64], dxs: &mut [f64]) -> Result<()> {
         self.red.rhs(xs, u, d, &mut self.work, dxs)
     }
-    fn full_state(&self, _xs: &[f64], x: &mut [f64]) {
-        x.copy_from_slice(&self.work.x);
+    fn full_state_into(&self, _xs: &[f64], x: &mut [f64]) {
+        x.copy_from_slice(self.full_state());
     }
     #[inline]
     fn check_inputs(&self, u: &[f64], d: &[f64]) -> Option<Violation> {

@@ -8,7 +8,7 @@ use super::convert::{vec1, vec2, vec3};
 use super::errors::guard;
 use super::models::{PyColumn, PyReducedColumn, PyScheduler};
 use crate::error::{check_len, Error};
-use crate::nonlinear::{ColumnBalances, NonlinearObserver};
+use crate::nonlinear::{Balances, NonlinearObserver};
 use crate::observer::{ObserverShape, PiObserver, PolytopicObserver};
 use crate::output::Output;
 
@@ -61,7 +61,7 @@ impl PyObserver {
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         guard(|| {
             let pi = self.inner.pi();
-            let sh = pi.shape();
+            let sh = pi.sizes();
             let (w, s, u, y) = (vec1(&w), vec1(&s), vec1(&u), vec1(&y));
             check_len("w", &w, sh.j)?;
             check_len("s", &s, sh.n + sh.l)?;
@@ -69,7 +69,7 @@ impl PyObserver {
             check_len("y", &y, sh.p)?;
             let mut work = pi.work();
             let mut ds = vec![0.0; sh.n + sh.l];
-            pi.rhs(&w, &s, &u, &y, &mut work, &mut ds);
+            pi.derivative_at_weights(&w, &s, &u, &y, &mut work, &mut ds);
             Ok(PyArray1::from_vec(py, ds))
         })
     }
@@ -78,7 +78,7 @@ impl PyObserver {
 /// The nonlinear PI observer over the balances of a column (full or reduced: `U` carries `E`).
 #[pyclass(name = "NonlinearObserver", module = "puio._core", frozen)]
 pub struct PyNonlinearObserver {
-    pub(super) inner: NonlinearObserver<ColumnBalances>,
+    pub(super) inner: NonlinearObserver,
 }
 
 #[pymethods]
@@ -110,9 +110,9 @@ impl PyNonlinearObserver {
                     if r.inner.column() != &column.inner {
                         return Err(Error::invalid("reduced", "a reduction of `column`").into());
                     }
-                    ColumnBalances::eliminating(r.inner.clone())
+                    Balances::eliminating(r.inner.clone())
                 }
-                None => ColumnBalances::new(column.inner.clone()),
+                None => Balances::full(column.inner.clone()),
             };
             let (c, trays) = (vec2(&c).0, column.inner.trays());
             let out = if temperature {
