@@ -68,9 +68,7 @@ class Scheduler:
 
 @final
 class Observer:
-    def __new__(
-        cls, n: _F, g: _F, l: _F, h: _F, phi: _F, u_offset: _F, c: _F, m: _F, scheduler: Scheduler
-    ) -> Self: ...
+    def __new__(cls, n: _F, g: _F, l: _F, h: _F, phi: _F, u_offset: _F, c: _F, m: _F, scheduler: Scheduler) -> Self: ...
     def rhs(self, w: _F, s: _F, u: _F, y: _F) -> _F: ...
 
 @final
