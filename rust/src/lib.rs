@@ -2,11 +2,14 @@
 //! in `python/`, behind the `python` feature that maturin turns on.
 //!
 //! Where things are: the column RHS is [`Column::rhs`] (`column.rs`), the observer update
-//! [`PiObserver::rhs`] (`observer.rs`), the plant + observer loop [`ClosedLoop`]
-//! (`closed_loop.rs`), RK4 [`Rk4`] (`rk4.rs`); every model the loop runs implements [`Model`]
-//! (`model.rs`), every observer [`Observer`]: the polytopic [`PiObserver`] (the paper's) and the
-//! [`NonlinearObserver`] (`nonlinear.rs`), whose predictor is the column model itself.
+//! [`PiObserver::derivative_at_weights`] (`observer.rs`), the plant + observer loop [`ClosedLoop`]
+//! (`closed_loop.rs`), RK4 [`Rk4`] (`rk4.rs`) on inputs held per step ([`Signal`], `signal.rs`);
+//! every model the loop runs implements [`Model`] (`model.rs`), every observer [`Observer`]: the
+//! polytopic [`PiObserver`] (the paper's) and the [`NonlinearObserver`] (`nonlinear.rs`), whose
+//! predictor is the column model itself ([`Balances`]). The array arguments of the constructors are
+//! checked by one helper (`check.rs`).
 
+pub mod check;
 pub mod closed_loop;
 pub mod column;
 pub mod descriptor;
@@ -18,6 +21,7 @@ pub mod output;
 pub mod reduced;
 pub mod rk4;
 pub mod scheduler;
+pub mod signal;
 pub mod vle;
 
 #[cfg(feature = "python")]
@@ -28,10 +32,11 @@ pub use column::{Column, ColumnModel, Tridiagonal, VleProfile};
 pub use descriptor::{DescriptorModel, DescriptorPlant, PlantShape};
 pub use error::{Error, Result};
 pub use model::{Model, NoPlant};
-pub use nonlinear::{Balances, ColumnBalances, NonlinearObserver};
+pub use nonlinear::{Balances, NonlinearObserver};
 pub use observer::{Observer, ObserverShape, PiObserver, PolytopicObserver};
 pub use output::Output;
 pub use reduced::{ReducedColumn, ReducedModel, ReducedWork};
-pub use rk4::{integrate, Ode, Rk4, Signal};
+pub use rk4::{integrate, Ode, Rk4};
 pub use scheduler::{Scheduler, Source};
+pub use signal::Signal;
 pub use vle::{Antoine, VanLaar, Vle, VlePoint};

@@ -8,7 +8,7 @@ use super::convert::{vec1, vec2, vec3};
 use super::errors::guard;
 use super::models::{PyColumn, PyReducedColumn, PyScheduler};
 use crate::error::{check_len, Error};
-use crate::nonlinear::{ColumnBalances, NonlinearObserver};
+use crate::nonlinear::{Balances, NonlinearObserver};
 use crate::observer::{ObserverShape, PiObserver, PolytopicObserver};
 use crate::output::Output;
 
@@ -20,18 +20,19 @@ pub struct PyObserver {
 
 #[pymethods]
 impl PyObserver {
-    /// Stacks `N (J,n,n)`, `G (J,n,k)`, `L (J,n,p)`, `H (J,n,l)`, `Phi (J,l,p)`, `Uk (J,n)`,
-    /// `C (p,n)`, `M (n,p)` and the scheduler.
+    /// Stacks `N (J,n,n)`, `G (J,n,nu)`, `L (J,n,p)`, `H (J,n,l)`, `Phi (J,l,p)`,
+    /// `u_offset (J,n)` (`U offset_i`, the affine term of each vertex through `U`), `C (p,n)`,
+    /// `M (n,p)` and the scheduler.
     #[new]
     #[allow(clippy::too_many_arguments)]
-    #[pyo3(signature = (n, g, l, h, phi, uk, c, m, scheduler))]
+    #[pyo3(signature = (n, g, l, h, phi, u_offset, c, m, scheduler))]
     fn new(
         n: PyReadonlyArray3<'_, f64>,
         g: PyReadonlyArray3<'_, f64>,
         l: PyReadonlyArray3<'_, f64>,
         h: PyReadonlyArray3<'_, f64>,
         phi: PyReadonlyArray3<'_, f64>,
-        uk: PyReadonlyArray2<'_, f64>,
+        u_offset: PyReadonlyArray2<'_, f64>,
         c: PyReadonlyArray2<'_, f64>,
         m: PyReadonlyArray2<'_, f64>,
         scheduler: &PyScheduler,
@@ -43,7 +44,8 @@ impl PyObserver {
             let (hv, sh) = vec3(&h);
             let (pv, _) = vec3(&phi);
             let shape = ObserverShape { n: sn[1], nu: sg[2], p: sl[2], l: sh[2], j: sn[0] };
-            let pi = PiObserver::new(shape, &nv, &gv, &lv, &hv, &vec2(&uk).0, &pv, &vec2(&c).0, &vec2(&m).0)?;
+            let offset = vec2(&u_offset).0;
+            let pi = PiObserver::new(shape, &nv, &gv, &lv, &hv, &offset, &pv, &vec2(&c).0, &vec2(&m).0)?;
             Ok(PyObserver { inner: PolytopicObserver::new(pi, scheduler.inner.clone())? })
         })
     }
@@ -59,7 +61,7 @@ impl PyObserver {
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         guard(|| {
             let pi = self.inner.pi();
-            let sh = pi.shape();
+            let sh = pi.sizes();
             let (w, s, u, y) = (vec1(&w), vec1(&s), vec1(&u), vec1(&y));
             check_len("w", &w, sh.j)?;
             check_len("s", &s, sh.n + sh.l)?;
@@ -67,7 +69,7 @@ impl PyObserver {
             check_len("y", &y, sh.p)?;
             let mut work = pi.work();
             let mut ds = vec![0.0; sh.n + sh.l];
-            pi.rhs(&w, &s, &u, &y, &mut work, &mut ds);
+            pi.derivative_at_weights(&w, &s, &u, &y, &mut work, &mut ds);
             Ok(PyArray1::from_vec(py, ds))
         })
     }
@@ -76,7 +78,7 @@ impl PyObserver {
 /// The nonlinear PI observer over the balances of a column (full or reduced: `U` carries `E`).
 #[pyclass(name = "NonlinearObserver", module = "puio._core", frozen)]
 pub struct PyNonlinearObserver {
-    pub(super) inner: NonlinearObserver<ColumnBalances>,
+    pub(super) inner: NonlinearObserver,
 }
 
 #[pymethods]
@@ -108,9 +110,9 @@ impl PyNonlinearObserver {
                     if r.inner.column() != &column.inner {
                         return Err(Error::invalid("reduced", "a reduction of `column`").into());
                     }
-                    ColumnBalances::eliminating(r.inner.clone())
+                    Balances::eliminating(r.inner.clone())
                 }
-                None => ColumnBalances::new(column.inner.clone()),
+                None => Balances::full(column.inner.clone()),
             };
             let (c, trays) = (vec2(&c).0, column.inner.trays());
             let out = if temperature {
