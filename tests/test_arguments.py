@@ -1,4 +1,4 @@
-"""Numbers are numbers, and the raw-error paths of issue 16 (part A): every bad argument is a puio
+"""Numbers are numbers, and the raw-error paths: every bad argument is a puio
 error naming it; numpy scalars and float32 are accepted."""
 
 from __future__ import annotations

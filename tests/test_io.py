@@ -1,4 +1,4 @@
-"""Reliability of load/save (issue 16, part A): nothing in a file is trusted, writes are atomic and
+"""Reliability of load/save: nothing in a file is trusted, writes are atomic and
 leave nothing behind, file modes follow the umask, symlinks are not followed."""
 
 from __future__ import annotations

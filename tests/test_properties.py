@@ -2,8 +2,7 @@
 
 Each property draws arguments of random shape and value (NaN, inf, negative, huge, wrong types)
 and requires either a valid result (finite, in range) or a ``puio.PuioError`` — never another
-exception, a crash or a hang. The number of cases per property is in ``CASES`` (the closing note
-of issue 7 quotes the totals).
+exception, a crash or a hang. The number of cases per property is in ``CASES``.
 """
 
 from __future__ import annotations

@@ -144,12 +144,12 @@ _UPGRADES: dict[int, Callable[[str, Arrays], Arrays]] = {1: _v1_to_v2}
 
 
 def save(obj: Any, path: str | Path) -> None:
-    """Saves ``obj`` (a PIObserver, DescriptorSystem, PolytopicSystem or SimulationResult) to
+    """Saves ``obj`` (any registered class: an observer, a system or a SimulationResult) to
     ``path`` (``.npz``), atomically.
 
     Parameters
     ----------
-    obj : PIObserver, DescriptorSystem, PolytopicSystem or SimulationResult
+    obj : PIObserver, NonlinearObserver, DescriptorSystem, PolytopicSystem or SimulationResult
         What to save.
     path : str or Path
         File to write (written to a temporary file first, then renamed).

@@ -136,7 +136,8 @@ def test_polytope_vertices_scheduler_and_design():
 
 
 def test_benchmark_column_a():
-    """design.md's 41-tray reference column: x_top = 0.99, x_bottom = 0.01, slowest mode ~ 194 min."""
+    """A 41-tray column at alpha = 1.5 (the long column of the user guide): x_top = 0.99,
+    x_bottom = 0.01, slowest mode ~ 194 min."""
     col = puio.Column(41, 21, 0.5, puio.ConstantVolatility(1.5))
     u, d = [2.70629, 3.20629], [1.0, 0.5]
     x = col.steady_state(u, d)

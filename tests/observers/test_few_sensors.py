@@ -1,4 +1,4 @@
-"""A few sensors on a long column (issue 14): the three formulations of the nonlinear observer
+"""A few sensors on a long column: the three formulations of the nonlinear observer
 against the numpy reference, temperature outputs, the compartment model's Jacobians against finite
 differences, the sensor-layout helper against exhaustive search, and the errors of layouts that
 cannot work."""

@@ -35,7 +35,8 @@ def test_paper_transcription_matches_shared_json(paper):
 
 
 def test_paper_vertices_are_the_jacobians_at_the_box_corners(paper):
-    """design.md: A_i[0,0] = -V, A_i[1,0] = L, A_i[2,2] = -(L+F) - V K3 with L + F = L + 1."""
+    """The paper's vertices (docs/mathematics.md#the-column-model): A_i[0,0] = -V, A_i[1,0] = L,
+    A_i[2,2] = -(L+F) - V K3 with L + F = L + 1."""
     for i, (L, V) in enumerate(PAPER_VERTICES_LV):
         assert paper.A[i, 0, 0] == pytest.approx(-V)
         assert paper.A[i, 1, 0] == pytest.approx(L)

@@ -1,4 +1,4 @@
-"""Issue 16, part B: no silent blow-ups, no crash.
+"""No silent blow-ups, no crash.
 
 Physical bounds are checked during the run (not only at t = 0): a column's flows before each step,
 its mole fractions after it, a linear plant's growth, the observer's state; requests whose dense

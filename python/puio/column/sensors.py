@@ -3,8 +3,9 @@
 A PI observer reads the unknown input through the steady-state gain ``G = dy/dd`` from ``d`` to the
 measurements: an output error ``e`` (noise, model error) becomes an unknown-input error of up to
 ``|e| / sigma_min(G)`` (the user guide's mathematics page prints ``sigma_min(G)`` of the paper's
-column, and "Four temperature sensors" places the sensors of a 41-tray column). :func:`sensor_layout` picks the trays by one of two criteria, greedily (one
-tray at a time), then improved by single swaps:
+column, and "Four temperature sensors" places the sensors of a 41-tray column).
+:func:`sensor_layout` picks the trays by one of two criteria, greedily (one tray at a time), then
+improved by single swaps:
 
 * ``"sigma_min"``: the largest ``sigma_min(G / noise)``. Trays in a pinch have near-identical gain
   rows, and this criterion counts each copy as new information, so it can put several sensors on

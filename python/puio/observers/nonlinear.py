@@ -79,7 +79,7 @@ class NonlinearGuarantees:
 
 
 @dataclass(frozen=True)
-class NonlinearObserver:
+class NonlinearObserver(io.Saveable):
     """A nonlinear PI unknown-input observer of a column; built by :func:`puio.design_observer`
     with a :class:`Column` or :class:`ReducedColumn`.
 
@@ -252,16 +252,6 @@ class NonlinearObserver:
             if np.linalg.norm(r) < 1e-12:
                 break
         return col.steady_state(ua, d), d
-
-    def save(self, path: str) -> None:
-        """Saves the observer to ``path`` (``.npz``, atomic); load it with :func:`puio.load`.
-
-        Parameters
-        ----------
-        path : str
-            File to write (must end in ``.npz``).
-        """
-        io.save(self, path)
 
     def compiled(self) -> Any:
         """The observer as the compiled core runs it (a ``puio._core.NonlinearObserver``: the column

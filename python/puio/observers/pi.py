@@ -41,7 +41,7 @@ Array = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
-class PIObserver:
+class PIObserver(io.Saveable):
     """A designed PI unknown-input observer; built by :func:`puio.design_observer`.
 
     Attributes
@@ -122,16 +122,6 @@ class PIObserver:
     def radius(self) -> float:
         """Certified pole-disk radius (recomputed)."""
         return self.guarantees.radius
-
-    def save(self, path: str) -> None:
-        """Saves the observer to ``path`` (``.npz``, atomic); load it with :func:`puio.load_observer`.
-
-        Parameters
-        ----------
-        path : str
-            File to write (must end in ``.npz``).
-        """
-        io.save(self, path)
 
     def start(self, u0: ArrayLike, y0: ArrayLike) -> tuple[Array, Array]:
         """The default start ``(xhat0, dhat0)`` of :func:`puio.simulate` and :func:`puio.estimate`:
