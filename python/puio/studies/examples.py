@@ -234,7 +234,7 @@ PAPER_PRESSURE = 1670.0
 
 
 def _decode_vertex(A: np.ndarray, B: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(x, u, d)`` of one printed vertex, read off its entries (design notes, section 1).
+    """``(x, u, d)`` of one printed vertex, read off its entries (docs/paper.md, "The paper decoded").
 
     ``A[0, 0] = -V``, ``A[1, 0] = L``, ``A[3, 2] = L + F``; ``K_p = A[p-1, p] / V``; the B column of
     V holds ``y_{p+1} - y_p`` and ``x5 - y5``, the column of L ``x_{p-1} - x_p``, and
