@@ -226,7 +226,7 @@ def operating_point(
     >>> col = puio.Column(41, 21, 0.5, puio.ConstantVolatility(1.5))
     >>> op = operating_point(col, d=[1.0, 0.5], xD=0.99, xB=0.01)
     >>> op.u.round(4).tolist(), round(op.D, 4)
-    [[2.7063, 3.2063], 0.5]
+    ([2.7063, 3.2063], 0.5)
     """
     da = as_array("d", d, shape=(2,))
     F, zF = float(da[0]), float(da[1])
