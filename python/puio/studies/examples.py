@@ -437,7 +437,7 @@ def ethanol_water_column(
     >>> plant.u.round(4).tolist(), round(plant.point.xD, 4), plant.point.xB < 1e-12
     ([0.5137, 0.75], 0.8465, True)
     >>> at_spec = ethanol_water_column(V=None)
-    >>> round(at_spec.point.u[1], 4), round(at_spec.point.xD, 4), round(at_spec.point.xB, 4)
+    >>> round(float(at_spec.point.u[1]), 4), round(at_spec.point.xD, 4), round(at_spec.point.xB, 4)
     (0.6903, 0.84, 0.002)
     """
     col = Column(trays, trays // 2 + 1 if feed_tray is None else feed_tray, holdup, ethanol_water())
