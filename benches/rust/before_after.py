@@ -93,6 +93,9 @@ def main() -> None:
     for name in both:
         b, f = statistics.median(runs["before"][name]), statistics.median(runs["after"][name])
         print(f"| {name} | {_fmt(b)} | {_fmt(f)} | {f / b:.2f} |")
+    ratios = [statistics.median(runs["after"][n]) / statistics.median(runs["before"][n]) for n in both]
+    if ratios:
+        print(f"geometric mean of after / before over {len(ratios)} benches: {statistics.geometric_mean(ratios):.2f}")
     only = sorted(set(runs["before"]) ^ set(runs["after"]))
     if only:
         print("in one revision only:", ", ".join(only))
