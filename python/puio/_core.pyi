@@ -86,6 +86,7 @@ class NonlinearObserver:
         d_hi: _F,
         reduced: ReducedColumn | None = None,
         temperature: bool = False,
+        measured_inputs: list[int] = ...,
     ) -> Self: ...
 
 @final
@@ -110,6 +111,7 @@ def simulate(
     progress_every: int = 0,
     progress: Callable[[int], object] | None = None,
     temperature: bool = False,
+    observer_u: _F | None = None,
 ) -> _F: ...
 def estimate(
     observer: Observer | NonlinearObserver,

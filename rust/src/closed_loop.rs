@@ -7,6 +7,10 @@
 //! A recorded sample is `[x (nx); y (p); xhat (n); dhat (l); weights (J)]` with an observer and
 //! `[x; y; weights]` (the plant's weights) without one.
 //!
+//! The observer's inputs are the plant's `u`, or a signal of their own
+//! ([`ClosedLoop::with_observer_inputs`]): `u` with the measured disturbances appended, as a
+//! flowmeter reads them (with its own noise), for an observer that takes some of `d` as known.
+//!
 //! The loop is generic over the plant and the observer: every call below is static.
 
 use crate::error::{check_finite, check_len, Error, Result};
@@ -38,6 +42,8 @@ pub struct ClosedLoop<P: Model, O: Observer> {
     meas: Measurements,
     u: Signal,
     d: Signal,
+    /// The observer's inputs when they are not the plant's `u` (see the module docs).
+    obs_u: Option<Signal>,
     noise: Option<Signal>,
     held: bool,
     np: usize,
@@ -98,15 +104,32 @@ impl<P: Model, O: Observer> ClosedLoop<P, O> {
                 ));
             }
         }
-        Self::assemble(plant, obs, Measurements::Plant(out), u, d, noise, held)
+        Self::assemble(plant, obs, Measurements::Plant(out), (u, d, None), noise, held)
+    }
+
+    /// As [`ClosedLoop::with_output`], the observer taking its inputs from `obs_u` (e.g. `u` with
+    /// the measured disturbances appended) rather than from the plant's `u`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn with_observer_inputs(
+        plant: P,
+        obs: O,
+        out: Output,
+        u: Signal,
+        d: Signal,
+        obs_u: Signal,
+        noise: Option<Signal>,
+        held: bool,
+    ) -> Result<Self> {
+        let lp = Self::with_output(plant, None, out, u, d, noise, held)?;
+        let Self { plant, meas, u, d, noise, .. } = lp;
+        Self::assemble(plant, Some(obs), meas, (u, d, Some(obs_u)), noise, held)
     }
 
     fn assemble(
         plant: P,
         obs: Option<O>,
         meas: Measurements,
-        u: Signal,
-        d: Signal,
+        (u, d, obs_u): (Signal, Signal, Option<Signal>),
         noise: Option<Signal>,
         held: bool,
     ) -> Result<Self> {
@@ -122,11 +145,12 @@ impl<P: Model, O: Observer> ClosedLoop<P, O> {
                     format!("{p} measurements (the plant's), got {}", s.p),
                 ));
             }
-            if s.nu != u.width() {
-                return Err(Error::invalid(
-                    "observer",
-                    format!("{} inputs (u has), got {}", u.width(), s.nu),
-                ));
+            let (width, what) = match &obs_u {
+                Some(v) => (v.width(), "the observer's input signal has"),
+                None => (u.width(), "u has"),
+            };
+            if s.nu != width {
+                return Err(Error::invalid("observer", format!("{width} inputs ({what}), got {}", s.nu)));
             }
         }
         if let Some(v) = &noise {
@@ -141,6 +165,7 @@ impl<P: Model, O: Observer> ClosedLoop<P, O> {
             meas,
             u,
             d,
+            obs_u,
             noise,
             held,
             np,
@@ -165,7 +190,8 @@ impl<P: Model, O: Observer> ClosedLoop<P, O> {
             Measurements::Recorded(y) => y.max_abs(),
             Measurements::Plant(_) => 0.0,
         };
-        let inputs = self.u.max_abs().max(self.d.max_abs()).max(recorded);
+        let own = self.obs_u.as_ref().map_or(0.0, |v| v.max_abs());
+        let inputs = self.u.max_abs().max(self.d.max_abs()).max(recorded).max(own);
         self.scale = x0.iter().fold(inputs.max(1.0), |m, v| m.max(v.abs()));
         let mut s = vec![0.0; self.np];
         self.plant.integrated_state(x0, &mut s);
@@ -252,7 +278,8 @@ impl<P: Model, O: Observer> ClosedLoop<P, O> {
 impl<O: Observer> ClosedLoop<NoPlant, O> {
     /// The observer alone on recorded measurements `y` and inputs `u`, both held per step.
     pub fn recorded(obs: O, u: Signal, y: Signal) -> Result<Self> {
-        Self::assemble(NoPlant, Some(obs), Measurements::Recorded(y), u, Signal::constant(&[0.0]), None, true)
+        let signals = (u, Signal::constant(&[0.0]), None);
+        Self::assemble(NoPlant, Some(obs), Measurements::Recorded(y), signals, None, true)
     }
 }
 
@@ -304,7 +331,8 @@ impl<P: Model, O: Observer> Ode for ClosedLoop<P, O> {
         }
         if let Some(o) = &mut self.obs {
             let y = if self.held { &self.y_held } else { &self.y };
-            o.derivative(&s[np..], self.u.at(step), y, dobs)?;
+            let u = self.obs_u.as_ref().unwrap_or(&self.u).at(step);
+            o.derivative(&s[np..], u, y, dobs)?;
         }
         Ok(())
     }
@@ -323,7 +351,8 @@ impl<P: Model, O: Observer> Ode for ClosedLoop<P, O> {
         let np = self.np;
         match &mut self.obs {
             Some(o) => {
-                let (xhat, wt) = o.estimate(&s[np..], self.u.at(step), &self.y)?;
+                let u = self.obs_u.as_ref().unwrap_or(&self.u).at(step);
+                let (xhat, wt) = o.estimate(&s[np..], u, &self.y)?;
                 rest[..n].copy_from_slice(xhat);
                 rest[n..n + l].copy_from_slice(&s[s.len() - l..]);
                 rest[n + l..].copy_from_slice(wt);

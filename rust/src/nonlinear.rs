@@ -10,6 +10,11 @@
 //! dhat' = Phi (y - h(xhat))                  (held at its bounds when it would wind up past them)
 //! ```
 //!
+//! Some of the model's disturbances `d` may be measured (a column's feed flow `F`): they are then
+//! known inputs of the observer, appended to its input vector (`[u; d_measured]`), and `dhat`
+//! estimates only the unknown ones; the model is evaluated at the full `d` assembled from both
+//! (see [`NonlinearObserver::with_measured_inputs`]).
+//!
 //! `h` is the [`Output`] map of the full state: measured compositions (`C x`) or the bubble-point
 //! temperatures of the measured trays. A compartment model eliminates its algebraic trays inside
 //! [`Balances::Eliminating`] (solved for `xhat`, `u`, `dhat` at every evaluation), so its observer
@@ -194,6 +199,10 @@ pub struct NonlinearObserver {
     sched: Scheduler,
     d_lo: Vec<f64>,
     d_hi: Vec<f64>,
+    /// Indices into the model's `d` of the measured disturbances (appended to the observer's
+    /// inputs, in this order) and of the unknown ones (the entries of `dhat`, in this order).
+    measured_d: Vec<usize>,
+    unknown_d: Vec<usize>,
     // scratch
     wt: Vec<f64>,
     k_blend: DMatrix<f64>,
@@ -201,6 +210,8 @@ pub struct NonlinearObserver {
     key: BlendKey,
     xhat: DVector<f64>,
     dclip: Vec<f64>,
+    /// The model's full `d`: measured entries from the inputs, unknown ones from `dhat` (clipped).
+    dfull: Vec<f64>,
     g: DVector<f64>,
     cx: Vec<f64>,
     innovation: DVector<f64>,
@@ -209,7 +220,8 @@ pub struct NonlinearObserver {
 impl NonlinearObserver {
     /// `u (n x n)`, `m (n x p)` row-major with `n` the model's integrated states; `k (J, n, p)`
     /// and `phi (J, l, p)` stacked per vertex of `sched`; `out`: the output map of the model's full
-    /// state; `d_lo`, `d_hi`: the range that `dhat` may not wind up past.
+    /// state; `d_lo`, `d_hi`: the range that `dhat` may not wind up past. Every disturbance of the
+    /// model is unknown (`l` of them).
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         model: Balances,
@@ -222,8 +234,41 @@ impl NonlinearObserver {
         d_lo: &[f64],
         d_hi: &[f64],
     ) -> Result<Self> {
+        Self::with_measured_inputs(model, u, m, k, phi, out, sched, d_lo, d_hi, &[])
+    }
+
+    /// As [`NonlinearObserver::new`] with the disturbances at the indices `measured` of the model's
+    /// `d` measured: the observer's inputs are `[u; d[measured]]` (in the order of `measured`), and
+    /// `dhat`, `phi`'s rows, `d_lo` and `d_hi` are over the other (unknown) disturbances, in the
+    /// order of `d`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn with_measured_inputs(
+        model: Balances,
+        u: &[f64],
+        m: &[f64],
+        k: &[f64],
+        phi: &[f64],
+        out: Output,
+        sched: Scheduler,
+        d_lo: &[f64],
+        d_hi: &[f64],
+        measured: &[usize],
+    ) -> Result<Self> {
         let (n, nf) = (model.n_integrated(), model.n_states());
-        let (nu, l) = model.input_widths();
+        let (nu_model, nd) = model.input_widths();
+        if measured.iter().any(|&i| i >= nd)
+            || (1..measured.len()).any(|i| measured[..i].contains(&measured[i]))
+            || measured.len() >= nd
+        {
+            return Err(Error::invalid(
+                "measured inputs",
+                format!(
+                    "distinct indices below {nd} (the model's disturbances), leaving at least one unknown"
+                ),
+            ));
+        }
+        let unknown_d: Vec<usize> = (0..nd).filter(|i| !measured.contains(i)).collect();
+        let (nu, l) = (nu_model + measured.len(), unknown_d.len());
         let j = sched.n_vertices();
         if !out.fits(nf) {
             return Err(Error::invalid("C", format!("an output map of the {nf} states of the model")));
@@ -258,12 +303,15 @@ impl NonlinearObserver {
             sched,
             d_lo: d_lo.to_vec(),
             d_hi: d_hi.to_vec(),
+            measured_d: measured.to_vec(),
+            unknown_d,
             wt: vec![0.0; j],
             k_blend: DMatrix::zeros(n, p),
             phi_blend: DMatrix::zeros(l, p),
             key: BlendKey::new(j),
             xhat: DVector::zeros(n),
             dclip: vec![0.0; l],
+            dfull: vec![0.0; nd],
             g: DVector::zeros(n),
             cx: vec![0.0; p],
             innovation: DVector::zeros(p),
@@ -281,7 +329,26 @@ impl NonlinearObserver {
         for ((c, d), (lo, hi)) in self.dclip.iter_mut().zip(dhat).zip(self.d_lo.iter().zip(&self.d_hi)) {
             *c = d.clamp(*lo, *hi);
         }
+        let nu = u.len() - self.measured_d.len();
+        for (&i, v) in self.measured_d.iter().zip(&u[nu..]) {
+            self.dfull[i] = *v;
+        }
+        for (&i, v) in self.unknown_d.iter().zip(&self.dclip) {
+            self.dfull[i] = *v;
+        }
         self.sched.weights(u, y, &mut self.wt);
+    }
+
+    /// Indices into the model's `d` of the measured disturbances (the observer's inputs past the
+    /// model's own) and of the unknown ones (the entries of `dhat`).
+    pub fn disturbances(&self) -> (&[usize], &[usize]) {
+        (&self.measured_d, &self.unknown_d)
+    }
+
+    /// The model's inputs (`u` without the measured disturbances appended to it).
+    #[inline]
+    fn model_inputs<'a>(&self, u: &'a [f64]) -> &'a [f64] {
+        &u[..u.len() - self.measured_d.len()]
     }
 
     fn blend_gains(&mut self) {
@@ -294,8 +361,8 @@ impl NonlinearObserver {
 
 impl Observer for NonlinearObserver {
     fn shape(&self) -> ObserverShape {
-        let (nu, l) = self.model.input_widths();
-        ObserverShape { n: self.n, nu, p: self.m.ncols(), l, j: self.wt.len() }
+        let nu = self.model.input_widths().0 + self.measured_d.len();
+        ObserverShape { n: self.n, nu, p: self.m.ncols(), l: self.unknown_d.len(), j: self.wt.len() }
     }
 
     fn n_estimate(&self) -> usize {
@@ -314,7 +381,8 @@ impl Observer for NonlinearObserver {
         let (dz, ddhat) = ds.split_at_mut(n);
         self.estimate_into(z, dhat, u, y);
         self.blend_gains();
-        self.model.balances(self.xhat.as_slice(), u, &self.dclip, self.g.as_mut_slice())?;
+        let um = self.model_inputs(u);
+        self.model.balances(self.xhat.as_slice(), um, &self.dfull, self.g.as_mut_slice())?;
         self.c.apply(self.model.full_state(self.xhat.as_slice()), &mut self.cx)?;
         for ((e, yk), cx) in self.innovation.iter_mut().zip(y).zip(&self.cx) {
             *e = yk - cx;
@@ -336,7 +404,8 @@ impl Observer for NonlinearObserver {
         let n = self.n;
         let (z, dhat) = s.split_at(n);
         self.estimate_into(z, dhat, u, y);
-        self.model.complete(self.xhat.as_slice(), u, &self.dclip)?;
+        let um = self.model_inputs(u);
+        self.model.complete(self.xhat.as_slice(), um, &self.dfull)?;
         Ok((self.model.full_state(self.xhat.as_slice()), &self.wt))
     }
 
@@ -466,5 +535,64 @@ mod tests {
         let mut back = [0.0; 3];
         bal.integrated_state(&full, &mut back);
         assert_eq!(back, xs);
+    }
+    #[test]
+    fn a_measured_disturbance_is_an_input_and_dhat_holds_only_the_unknown_ones() {
+        let col = Column::new(3, 1, &[1.0], Vle::ConstantVolatility { alpha: 2.0 }).unwrap();
+        let eye = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+        let out = || Output::new(&[0.0, 1.0, 0.0], 3).unwrap();
+        let (k, phi) = ([0.1, 0.2, 0.3], [2.0, -1.0]);
+        let mut both = NonlinearObserver::new(
+            Balances::full(col.clone()),
+            &eye,
+            &[0.0; 3],
+            &k,
+            &phi,
+            out(),
+            Scheduler::single(),
+            &[0.5, 0.0],
+            &[1.5, 1.0],
+        )
+        .unwrap();
+        // F measured: the inputs are (L, V, F), dhat is zF alone with the zF row of Phi
+        let mut zf = NonlinearObserver::with_measured_inputs(
+            Balances::full(col),
+            &eye,
+            &[0.0; 3],
+            &k,
+            &phi[1..],
+            out(),
+            Scheduler::single(),
+            &[0.0],
+            &[1.0],
+            &[0],
+        )
+        .unwrap();
+        let sh = zf.shape();
+        assert_eq!((sh.nu, sh.l, zf.dim()), (3, 1, 4));
+        assert_eq!(zf.disturbances(), (&[0usize][..], &[1usize][..]));
+        let (x, y) = ([0.8, 0.5, 0.2], [0.6]);
+        let (mut d_both, mut d_zf) = ([0.0; 5], [0.0; 4]);
+        both.derivative(&[x[0], x[1], x[2], 1.1, 0.4], &[1.0, 1.5], &y, &mut d_both).unwrap();
+        zf.derivative(&[x[0], x[1], x[2], 0.4], &[1.0, 1.5, 1.1], &y, &mut d_zf).unwrap();
+        assert_eq!(d_zf[..3], d_both[..3]);
+        assert_eq!(d_zf[3], d_both[4]);
+        // the model's own d cannot all be measured, nor an index repeated or out of range
+        for bad in [&[0usize, 1][..], &[2][..], &[0, 0][..]] {
+            let col = Column::new(3, 1, &[1.0], Vle::ConstantVolatility { alpha: 2.0 }).unwrap();
+            let r = NonlinearObserver::with_measured_inputs(
+                Balances::full(col),
+                &eye,
+                &[0.0; 3],
+                &k,
+                &[],
+                out(),
+                Scheduler::single(),
+                &[],
+                &[],
+                bad,
+            );
+            assert!(r.is_err(), "{bad:?}");
+        }
     }
 }

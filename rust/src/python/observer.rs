@@ -87,10 +87,13 @@ impl PyNonlinearObserver {
     /// scheduler, `C (p,N)` on the column's `N` trays, and the range `[d_lo, d_hi]` of the
     /// unknown-input estimate. With `reduced`, the observer's states are its dynamic trays
     /// (`n` of them) and its algebraic trays are eliminated; with `temperature`, the measurements
-    /// are the bubble points of the trays that the rows of `C` select.
+    /// are the bubble points of the trays that the rows of `C` select. `measured_inputs`: indices
+    /// into `(F, zF)` of the measured disturbances, appended to the observer's inputs (`Phi`,
+    /// `d_lo`, `d_hi` are then over the unknown ones only).
     #[new]
     #[allow(clippy::too_many_arguments)]
-    #[pyo3(signature = (column, u, m, k, phi, c, scheduler, d_lo, d_hi, reduced=None, temperature=false))]
+    #[pyo3(signature = (column, u, m, k, phi, c, scheduler, d_lo, d_hi, reduced=None, temperature=false,
+                        measured_inputs=Vec::new()))]
     fn new(
         column: &PyColumn,
         u: PyReadonlyArray2<'_, f64>,
@@ -103,6 +106,7 @@ impl PyNonlinearObserver {
         d_hi: PyReadonlyArray1<'_, f64>,
         reduced: Option<PyRef<'_, PyReducedColumn>>,
         temperature: bool,
+        measured_inputs: Vec<usize>,
     ) -> PyResult<Self> {
         guard(|| {
             let model = match &reduced {
@@ -120,7 +124,7 @@ impl PyNonlinearObserver {
             } else {
                 Output::new(&c, trays)?
             };
-            let inner = NonlinearObserver::new(
+            let inner = NonlinearObserver::with_measured_inputs(
                 model,
                 &vec2(&u).0,
                 &vec2(&m).0,
@@ -130,6 +134,7 @@ impl PyNonlinearObserver {
                 scheduler.inner.clone(),
                 &vec1(&d_lo),
                 &vec1(&d_hi),
+                &measured_inputs,
             )?;
             Ok(PyNonlinearObserver { inner })
         })

@@ -139,6 +139,10 @@ type StartArgs<'py> = (
     Option<PyReadonlyArray1<'py, f64>>,
 );
 
+/// The signals of a run: `u`, `d`, the measurement noise and the observer's own inputs (when they
+/// are not `u`: `u` with the measured disturbances appended).
+type Signals = (Signal, Signal, Option<Signal>, Option<Signal>);
+
 /// The loop of `plant` with the optional observer `O`.
 #[allow(clippy::too_many_arguments)]
 fn run_with<'py, P: Model + Send, O: Observer + Send>(
@@ -148,7 +152,7 @@ fn run_with<'py, P: Model + Send, O: Observer + Send>(
     obs: Option<O>,
     start: &StartArgs<'py>,
     x0: &[f64],
-    (u, d, noise): (Signal, Signal, Option<Signal>),
+    (u, d, noise, obs_u): Signals,
     held: bool,
     r: Run,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
@@ -161,7 +165,13 @@ fn run_with<'py, P: Model + Send, O: Observer + Send>(
         )?),
         None => None,
     };
-    let lp = ClosedLoop::with_output(plant, obs, c.clone(), u, d, noise, held)?;
+    let lp = match (obs, obs_u) {
+        (Some(o), Some(v)) => ClosedLoop::with_observer_inputs(plant, o, c.clone(), u, d, v, noise, held)?,
+        (None, Some(_)) => {
+            return Err(Error::invalid("observer_u", "no observer inputs without an observer").into());
+        }
+        (obs, None) => ClosedLoop::with_output(plant, obs, c.clone(), u, d, noise, held)?,
+    };
     run(py, lp, x0, start.as_ref(), r)
 }
 
@@ -174,7 +184,7 @@ fn run_plant<'py, P: Model + Send>(
     obs: Option<&ObserverArg<'py>>,
     start: &StartArgs<'py>,
     x0: &[f64],
-    signals: (Signal, Signal, Option<Signal>),
+    signals: Signals,
     held: bool,
     r: Run,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
@@ -192,11 +202,13 @@ fn run_plant<'py, P: Model + Send>(
 /// Plant + observer, or the plant alone: `plant` is a compiled `Column`, `ReducedColumn` or
 /// `DescriptorPlant`; `x0` its full initial state; `c` the output matrix (`(0, n)`: no outputs);
 /// `temperature`: the measurements are the bubble points of the trays that the rows of `c`
-/// select (a column plant with a temperature VLE).
+/// select (a column plant with a temperature VLE); `observer_u`: the observer's inputs when they
+/// are not `u` (`u` with the measured disturbances appended, as the sensors read them).
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
 #[pyo3(signature = (plant, c, observer, x0, u, d, noise, dt, n_steps, every, held,
-                    z0=None, xhat0=None, dhat0=None, progress_every=0, progress=None, temperature=false))]
+                    z0=None, xhat0=None, dhat0=None, progress_every=0, progress=None, temperature=false,
+                    observer_u=None))]
 pub fn simulate<'py>(
     py: Python<'py>,
     plant: &Bound<'py, PyAny>,
@@ -216,6 +228,7 @@ pub fn simulate<'py>(
     progress_every: usize,
     progress: Option<Py<PyAny>>,
     temperature: bool,
+    observer_u: Option<PyReadonlyArray2<'py, f64>>,
 ) -> PyResult<Bound<'py, PyArray2<f64>>> {
     guard(|| {
         let plant: PlantArg<'_> = plant.extract().map_err(|_| {
@@ -226,7 +239,8 @@ pub fn simulate<'py>(
         })?;
         let start = (z0, xhat0, dhat0);
         let noise = noise.as_ref().map(|v| signal("noise", v)).transpose()?;
-        let signals = (signal("u", &u)?, signal("d", &d)?, noise);
+        let obs_u = observer_u.as_ref().map(|v| signal("observer_u", v)).transpose()?;
+        let signals = (signal("u", &u)?, signal("d", &d)?, noise, obs_u);
         let (x0, c) = (vec1(&x0), vec2(&c).0);
         let r = Run { dt, n_steps, every, progress_every, progress };
         let col = match &plant {
