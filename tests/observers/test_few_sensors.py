@@ -187,7 +187,7 @@ def test_layouts_that_cannot_work_say_what_would(cv, ew):
         puio.design_observer(cv.reduce(measured=[3, 9]), region=region(), method="lmi", schedule=None, certify="region")
     with pytest.raises(ArgumentError, match="n_sensors"):
         puio.sensor_layout(cv, U0, D0, n_sensors=1)
-    with pytest.raises(DesignError, match="tell F from zF"):  # one sensor cannot see two unknown inputs
+    with pytest.raises(DesignError, match="refused before solving.*cannot be told apart"):  # one sensor, two unknowns
         puio.design_observer(ew.reduce(measured=[3]), region=region(), n_samples=0)
     with pytest.raises(ArgumentError, match="nonlinear observer"):  # the LPV model measures compositions
         ew.reduce(measured=[3, 8], output="temperature").linearize(U0, D0)

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from ..column.model import Column
 from ..errors import DesignError
 from ..systems.polytopic import MultilinearScheduler
-from .formulation import Formulation
+from .formulation import DISTURBANCES, Formulation
 from .guarantees import lyapunov_guarantees
 from .lmi import solve_region_lmi
 from .nonlinear import NonlinearGuarantees, NonlinearObserver
@@ -70,8 +70,9 @@ def points_observer(
     if decay_c <= 0.0:
         raise DesignError(
             f"the designed gains do not make the error dynamics decay at every design point (certified decay "
-            f"{decay_c:.3g} <= 0): the sensors {list(form.measured)} cannot tell F from zF there, or the noise and "
-            "process intensities are out of scale; puio.sensor_layout ranks trays that can"
+            f"{decay_c:.3g} <= 0): the sensors {list(form.measured)} cannot "
+            + ("tell F from zF" if len(form.unknown) == 2 else f"see {DISTURBANCES[form.unknown[0]]}")
+            + " there, or the noise and process intensities are out of scale; puio.sensor_layout ranks trays that can"
         )
     if asked is not None:
         sigma, r = asked
@@ -107,6 +108,7 @@ def points_observer(
         design_time=time.perf_counter() - t0,
         output=form.output,
         formulation=form.kind,
+        unknown_inputs=tuple(DISTURBANCES[i] for i in form.unknown),
     )
 
 
@@ -144,28 +146,40 @@ def slope_bounds(col: Column, xb: Array) -> Array:
     return out
 
 
-def region_polytope(col: Column, U: Array, region: Region, xb: Array, dhat_b: Array) -> tuple[Array, Array, Array]:
+def region_polytope(
+    col: Column, U: Array, region: Region, xb: Array, dhat_b: Array, unknown: tuple[int, ...] = (0, 1)
+) -> tuple[Array, Array, Array]:
     """``(A0 (V, na, na), B (V, na, m), Cd (m, na))`` such that every augmented matrix of the region
-    is ``A0_v + B_v diag(delta) Cd`` at one of the ``V`` flow vertices with ``|delta_i| <= 1``.
+    is ``A0_v + B_v diag(delta) Cd`` at one of the ``V`` flow vertices with ``|delta_i| <= 1``;
+    ``unknown`` the columns of ``d = (F, zF)`` the observer estimates (``na = n + len(unknown)``).
 
     The balances' Jacobian is ``J0(L, V, F) + sum_p q_p (e_{p-1} - e_p) e_p^T`` with the slope
     terms ``q_p = V dy/dx`` (mean value theorem: the slope somewhere between ``x_p`` and
     ``xhat_p``), and ``g(xhat, d) - g(xhat, dhat) = (F - Fhat) w + Fhat (zF - zFhat) e_f`` exactly,
-    with ``w_p = xhat_{p-1} - xhat_p`` below the feed and ``w_f = zF - xhat_f``.
+    with ``w_p = xhat_{p-1} - xhat_p`` below the feed and ``w_f = zF - xhat_f``. A measured input
+    has no error: with ``F`` measured, ``Fhat = F`` (over the region's ``F``) and only the ``zF``
+    term is left; with ``zF`` measured, only the ``F`` term, ``w_f`` over the region's ``zF``.
     """
     n, f = col.trays, col.feed_tray - 1
-    na = n + 2
+    l_ = len(unknown)
+    na = n + l_
     sb = slope_bounds(col, xb)
-    zb = np.asarray(region.d, dtype=float)[1]
+    d_reg = np.asarray(region.d, dtype=float)
+    zb = d_reg[1]
     w_lo, w_hi = np.zeros(n), np.zeros(n)
     for p in range(f + 1, n):
         w_lo[p], w_hi[p] = xb[p - 1, 0] - xb[p, 1], xb[p - 1, 1] - xb[p, 0]
     w_lo[f], w_hi[f] = zb[0] - xb[f, 1], zb[1] - xb[f, 0]
-    rows_w = list(range(f, n))
-    A0s, Bs = [], []
-    Cd_rows = [np.eye(na)[p] for p in range(1, n)] + [np.eye(na)[n]] * len(rows_w) + [np.eye(na)[n + 1]]
+    rows_w = list(range(f, n)) if 0 in unknown else []
+    Fh = dhat_b[0] if 0 in unknown else d_reg[0]  # the F the zF term is multiplied by
+    Cd_rows = [np.eye(na)[p] for p in range(1, n)]
+    if 0 in unknown:
+        Cd_rows += [np.eye(na)[n]] * len(rows_w)
+    if 1 in unknown:
+        Cd_rows += [np.eye(na)[n + l_ - 1]]
     Cd = np.array(Cd_rows)
-    for Lf, Vf, Ff in itertools.product(*np.asarray(region.u), np.asarray(region.d)[0]):
+    A0s, Bs = [], []
+    for Lf, Vf, Ff in itertools.product(*np.asarray(region.u), d_reg[0]):
         J0 = np.zeros((n, n))
         J0[0, 0] = -Vf
         for p in range(1, n - 1):
@@ -182,14 +196,15 @@ def region_polytope(col: Column, U: Array, region: Region, xb: Array, dhat_b: Ar
             J0[:, p] += qc * b
             cols.append(U @ b)
             radii.append(qr)
-        Jd = np.zeros((n, 2))
+        Jd = np.zeros((n, l_))
         for p in rows_w:  # the F column
             Jd[p, 0] = 0.5 * (w_lo[p] + w_hi[p])
             cols.append(U @ np.eye(n)[p])
             radii.append(0.5 * (w_hi[p] - w_lo[p]))
-        Jd[f, 1] = dhat_b[0].mean()  # the zF column: Fhat
-        cols.append(U @ np.eye(n)[f])
-        radii.append(0.5 * (dhat_b[0, 1] - dhat_b[0, 0]))
+        if 1 in unknown:  # the zF column: Fhat (or the measured F)
+            Jd[f, l_ - 1] = Fh.mean()
+            cols.append(U @ np.eye(n)[f])
+            radii.append(0.5 * (Fh[1] - Fh[0]))
         A0[:n, :n], A0[:n, n:] = U @ J0, U @ Jd
         B = np.zeros((na, len(cols)))
         B[:n] = np.array(cols).T * np.array(radii)
@@ -218,8 +233,9 @@ def design_over_region(
     composition bounds and ``t0`` the start time of the design."""
     model, col, E, C, U, M = form.model, form.column, form.E, form.C, form.U, form.M
     n = U.shape[0]
-    Cbar = np.hstack([C, np.zeros((C.shape[0], 2))])
-    A0, B, Cd = region_polytope(col, U, region, xb, dhat_b)
+    unknown = tuple(form.unknown)
+    Cbar = np.hstack([C, np.zeros((C.shape[0], len(unknown)))])
+    A0, B, Cd = region_polytope(col, U, region, xb, dhat_b, unknown)
     res = solve_region_lmi(
         A0, B, Cd, Cbar, decay=sigma, radius=r, margin=margin, solver=solver, solver_options=solver_options
     )
@@ -265,8 +281,16 @@ def design_over_region(
         region=region,
         d_bounds=dhat_b,
         guarantees=guar,
-        requested=dict(method="lmi", decay=sigma, radius=r, certify="region", measured=C.argmax(1) + 1),
+        requested=dict(
+            method="lmi",
+            decay=sigma,
+            radius=r,
+            certify="region",
+            measured=C.argmax(1) + 1,
+            unknown_inputs=tuple(DISTURBANCES[i] for i in unknown),
+        ),
         design_time=time.perf_counter() - t0,
+        unknown_inputs=tuple(DISTURBANCES[i] for i in unknown),
     )
 
 

@@ -162,6 +162,7 @@ def design_observer(
     process: tuple[float, float, float] = (1e-6, 1e-2, 1e-4),
     measured: Sequence[int] | None = None,
     output: str | None = None,
+    unknown_inputs: Sequence[str] = ("F", "zF"),
     schedule: str | None = "u",
     dhat_bounds: ArrayLike | None = None,
     search_p: bool = False,
@@ -203,7 +204,9 @@ def design_observer(
         (``"points"``, the default, or ``"region"`` with ``method="lmi"``) and the keyword
         arguments of :func:`puio.observers.nonlinear_design.design_nonlinear_riccati`,
         :func:`~puio.observers.nonlinear_design.design_nonlinear_lmi` or
-        :func:`~puio.observers.nonlinear_design.design_nonlinear_region` (``region`` always).
+        :func:`~puio.observers.nonlinear_design.design_nonlinear_region` (``region`` always;
+        ``unknown_inputs``, default ``("F", "zF")``: the disturbances to estimate, the others
+        measured and given to the observer, e.g. ``("zF",)`` with the feed flow metered).
 
     Returns
     -------

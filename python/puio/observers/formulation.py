@@ -17,6 +17,10 @@ Three formulations, chosen from the model and the sensors:
   ``M = 0``; a sensor on an eliminated tray reads the solved state, so its output has a direct term
   in ``d`` (``Cbar = [C_x, C_d]`` in the design).
 
+Some of the disturbances ``d = (F, zF)`` may be measured (:func:`unknown_inputs`): the observer then
+takes them as known inputs, and its augmented error holds only the unknown ones, so the columns of
+``J_d`` (and of ``C_d``) are those of the unknown inputs.
+
 The linearisation of the compartment model is the Schur complement of the balance Jacobian on the
 algebraic trays: ``x_a = x_a(x_d, u, d)`` with ``dx_a/dx_d = -J_aa^-1 J_ad`` and
 ``dx_a/dd = -J_aa^-1 J_a,d``.
@@ -36,7 +40,31 @@ from ..column.reduced import ReducedColumn
 from ..errors import ArgumentError, ConvergenceError, DesignError
 from .gain_matrices import observer_gain_matrices
 
-__all__ = ["Formulation", "formulation", "measured_trays"]
+__all__ = ["DISTURBANCES", "Formulation", "formulation", "measured_trays", "unknown_inputs"]
+
+#: The names of a column's disturbances, in the order of ``d``.
+DISTURBANCES = ("F", "zF")
+
+
+def unknown_inputs(value: object) -> tuple[str, ...]:
+    """``value`` as the names of the unknown inputs among ``DISTURBANCES`` (distinct, at least one), in
+    the order of ``d``; the others are measured. An error names ``unknown_inputs``."""
+    names = [value] if isinstance(value, str) else value
+    try:
+        names = list(names)  # type: ignore[call-overload]
+    except TypeError:
+        names = None  # type: ignore[assignment]
+    if (
+        not names
+        or any(not isinstance(n, str) or n not in DISTURBANCES for n in names)
+        or len(set(names)) != len(names)
+    ):
+        raise ArgumentError(
+            "`unknown_inputs` must name one or both of the distinct inputs 'F' and 'zF' (the others are measured), "
+            f"e.g. ('zF',) when the feed flow is measured; got {value!r}"
+        )
+    return tuple(n for n in DISTURBANCES if n in names)
+
 
 Array = NDArray[np.float64]
 
@@ -64,6 +92,7 @@ class Formulation:
     U: Array
     M: Array
     C: Array  # (p, N): the measured trays of the full state
+    unknown: tuple[int, ...] = (0, 1)  # the columns of d = (F, zF) that are unknown (the others measured)
 
     @property
     def column(self) -> Column:
@@ -103,9 +132,11 @@ class Formulation:
 
     def jacobians(self, x: Array, u: Array, d: Array) -> tuple[Array, Array]:
         """``(Abar, Cbar)`` of the augmented error at the full state ``x`` (consistent for a
-        compartment model): ``Abar = [[U J_x, U J_d], [0, 0]]`` and ``Cbar = [C_x, C_d]``."""
+        compartment model): ``Abar = [[U J_x, U J_d], [0, 0]]`` and ``Cbar = [C_x, C_d]``, ``J_d`` and
+        ``C_d`` over the unknown inputs."""
         col = self.column
         Jx, _, Jd = col.balance_jacobians(x, u, d)
+        Jd = Jd[:, list(self.unknown)]  # a measured input is known: no error of the observer in it
         n, l_, N = self.n, Jd.shape[1], col.trays
         meas = np.asarray(self.measured) - 1
         if self.eliminated:
@@ -149,8 +180,14 @@ def _selection(trays: Sequence[int], n: int) -> Array:
     return C
 
 
-def formulation(model: Column | ReducedColumn, measured: Sequence[int] | None, output: str | None) -> Formulation:
-    """The formulation for ``model``, its sensors and their kind (see the module docstring); a
+def formulation(
+    model: Column | ReducedColumn,
+    measured: Sequence[int] | None,
+    output: str | None,
+    unknown: Sequence[str] = DISTURBANCES,
+) -> Formulation:
+    """The formulation for ``model``, its sensors and their kind (see the module docstring), with the
+    disturbances ``unknown`` (names, :func:`unknown_inputs`) estimated and the others measured; a
     sensor layout that no formulation can use gets an error that says what would work."""
     if not isinstance(model, (Column, ReducedColumn)):
         raise ArgumentError(f"`model` must be a puio.Column or ReducedColumn, got {type(model).__name__}")
@@ -191,4 +228,7 @@ def formulation(model: Column | ReducedColumn, measured: Sequence[int] | None, o
         U, M = observer_gain_matrices(E, C)
     else:
         U, M = np.diag(1.0 / np.diag(E)), np.zeros((states.size, len(meas)))
-    return Formulation(model=model, kind=kind, output=output, measured=tuple(meas), states=states, E=E, U=U, M=M, C=C)
+    cols = tuple(DISTURBANCES.index(n) for n in unknown_inputs(unknown))
+    return Formulation(
+        model=model, kind=kind, output=output, measured=tuple(meas), states=states, E=E, U=U, M=M, C=C, unknown=cols
+    )

@@ -15,6 +15,10 @@ aggregated holdups of a reduced one, zero on its algebraic trays) and ``U E + M 
 ``zeta`` between the state and its estimate: a linear system whose matrices are Jacobians of the
 model. The designs, and what each certifies, are in :mod:`puio.observers.nonlinear_design`.
 
+A measured disturbance (the feed flow ``F``, read by a flowmeter) is a known input of the observer:
+``unknown_inputs=("zF",)`` at the design makes the observer's inputs ``(L, V, F)`` and its ``dhat``
+the estimate of ``zF`` alone (``Phi`` has one row), the model evaluated at the measured ``F``.
+
 Unlike the polytopic LPV observer (the paper's method), the nonlinear observer has no model error
 on the nonlinear plant: the PI observer reads any model error as unknown input, so on a nonlinear
 column the LPV observer's ``dhat`` is biased wherever the LPV model is not exact.
@@ -36,7 +40,7 @@ from ..column.reduced import ReducedColumn
 from ..column.vle import Antoine, ConstantVolatility, ModifiedRaoult, VanLaar
 from ..errors import ArgumentError, ConvergenceError
 from ..systems.polytopic import MultilinearScheduler, compiled_scheduler
-from .formulation import Formulation
+from .formulation import DISTURBANCES, Formulation
 from .region import Region
 
 __all__ = ["NonlinearObserver", "NonlinearGuarantees"]
@@ -94,15 +98,17 @@ class NonlinearObserver(io.Saveable):
         ``U E + M C = I`` on the observer's states (``M = 0`` unless ``formulation`` is
         ``"descriptor"``).
     K, Phi : ndarray, shapes (J, n, p), (J, l, p)
-        The gains, one per node of the schedule (``J = 1``: constant gains).
+        The gains, one per node of the schedule (``J = 1``: constant gains); ``l`` the unknown
+        inputs.
     P : ndarray
         A Lyapunov certificate of the augmented error (the middle node's when scheduled).
     scheduler : MultilinearScheduler or None
         Blends the gains over ``(L, V)`` (None: constant gains).
     region : Region
         The region the gains were designed for.
-    d_bounds : ndarray, shape (l, 2)
-        The range the unknown-input estimate is held in (the region's ``d``).
+    d_bounds : ndarray, shape (2, 2)
+        The range the unknown-input estimate is held in, one row per input of ``(F, zF)`` (the
+        rows of measured inputs are not used).
     guarantees : NonlinearGuarantees
         What is certified, recomputed from the matrices.
     requested : dict
@@ -116,6 +122,12 @@ class NonlinearObserver(io.Saveable):
         with ``xhat = z + M y`` (``"descriptor"``, every algebraic tray measured) or ``M = 0``
         (``"dynamic"``), or the dynamic trays of a compartment model with its other trays
         eliminated (``"compartment"``).
+    unknown_inputs : tuple of str
+        The inputs of ``d = (F, zF)`` the observer estimates; the others are measured, and are
+        inputs of the observer after ``(L, V)`` (:attr:`measured_inputs`). ``dhat`` in the
+        observer's state (``dhat0`` of :func:`puio.simulate`) holds the unknown ones only; the
+        results of :func:`puio.simulate` and :func:`puio.estimate` give ``dhat`` in the full
+        ``(F, zF)`` layout, a measured input equal to what the observer was given.
     """
 
     model: Column | ReducedColumn
@@ -134,6 +146,7 @@ class NonlinearObserver(io.Saveable):
     design_time: float = 0.0
     output: str = "composition"
     formulation: str = "descriptor"
+    unknown_inputs: tuple[str, ...] = DISTURBANCES
 
     @property
     def column(self) -> Column:
@@ -172,11 +185,28 @@ class NonlinearObserver(io.Saveable):
             U=self.U,
             M=self.M,
             C=self.C,
+            unknown=tuple(self.unknown_index),
         )
 
     @property
     def n_inputs(self) -> int:
+        """The manipulated inputs ``(L, V)`` (the measured disturbances come on top of them)."""
         return 2
+
+    @property
+    def measured_inputs(self) -> tuple[str, ...]:
+        """The inputs of ``d = (F, zF)`` the observer is given (measured), in the order of ``d``."""
+        return tuple(n for n in DISTURBANCES if n not in self.unknown_inputs)
+
+    @property
+    def unknown_index(self) -> list[int]:
+        """The columns of ``d`` that are unknown (``dhat`` estimates them, in this order)."""
+        return [DISTURBANCES.index(n) for n in self.unknown_inputs]
+
+    @property
+    def measured_index(self) -> list[int]:
+        """The columns of ``d`` that are measured (the observer's inputs after ``(L, V)``)."""
+        return [DISTURBANCES.index(n) for n in self.measured_inputs]
 
     @property
     def n_unknown_inputs(self) -> int:
@@ -216,9 +246,11 @@ class NonlinearObserver(io.Saveable):
         Kbar = np.tensordot(w, np.concatenate([self.K, self.Phi], axis=1), axes=1)
         return Abar - Kbar @ Cbar
 
-    def start(self, u0: ArrayLike, y0: ArrayLike) -> tuple[Array, Array]:
+    def start(self, u0: ArrayLike, y0: ArrayLike, d0: ArrayLike | None = None) -> tuple[Array, Array]:
         """The default start ``(xhat0, dhat0)``: the steady state at ``u0`` whose measurements are
-        closest to ``y0`` (least squares over ``d`` in the region), and that ``d``.
+        closest to ``y0`` (least squares over the unknown inputs in the region, the measured ones
+        held at ``d0``, or at the region's centre when no steady state is found there), and those
+        unknown inputs.
 
         Parameters
         ----------
@@ -226,18 +258,44 @@ class NonlinearObserver(io.Saveable):
             The first input.
         y0 : array_like, shape (p,)
             The first measurement (compositions or temperatures, as the sensors read).
+        d0 : array_like, shape (len(measured_inputs),), optional
+            The first values of the measured inputs (:attr:`measured_inputs`); required when there
+            are any.
+
+        Returns
+        -------
+        xhat0 : ndarray, shape (N,)
+        dhat0 : ndarray, shape (n_unknown_inputs,)
+            The unknown inputs only (the observer's ``dhat``).
         """
         col = self.column
         ua, ya = check_inputs(u0), as_array("y0", y0, shape=(self.n_outputs,))
-        lo, hi = self.d_bounds[:, 0], self.d_bounds[:, 1]
+        known, unk = self.measured_index, self.unknown_index
+        if known and d0 is None:
+            raise ArgumentError(
+                f"`d0`: the observer is given the measured inputs {self.measured_inputs}; pass their first values"
+            )
+        dm = np.zeros(0) if not known else as_array("d0", d0, shape=(len(known),))
+        lo, hi = self.d_bounds[unk, 0], self.d_bounds[unk, 1]
         d = 0.5 * (lo + hi)
 
         form = self.form
 
-        def residual(dd: Array) -> Array:
-            return form.outputs(col.steady_state(ua, dd)) - ya
+        def full(du: Array) -> Array:
+            out = np.empty(2)
+            out[unk], out[known] = du, dm
+            return out
 
-        r = residual(d)
+        def residual(du: Array) -> Array:
+            return form.outputs(col.steady_state(ua, full(du))) - ya
+
+        try:
+            r = residual(d)
+        except ConvergenceError:
+            # no steady state found at the measured values (the solver can stall near a regime change of
+            # the products): start from the region's centre for them instead
+            dm = self.region.centre[1][known]
+            r = residual(d)
         for _ in range(20):  # Gauss-Newton on d, kept in the region (a finite-difference Jacobian)
             h = 1e-6 * np.maximum(1.0, np.abs(d))
             try:
@@ -251,7 +309,7 @@ class NonlinearObserver(io.Saveable):
             d, r = new, rn
             if np.linalg.norm(r) < 1e-12:
                 break
-        return col.steady_state(ua, d), d
+        return col.steady_state(ua, full(d)), d
 
     def compiled(self) -> Any:
         """The observer as the compiled core runs it (a ``puio._core.NonlinearObserver``: the column
@@ -273,10 +331,11 @@ class NonlinearObserver(io.Saveable):
             self.Phi,
             self.C,
             compiled_scheduler(self.scheduler, self.K.shape[0], "observer"),
-            self.d_bounds[:, 0].copy(),
-            self.d_bounds[:, 1].copy(),
+            self.d_bounds[self.unknown_index, 0].copy(),
+            self.d_bounds[self.unknown_index, 1].copy(),
             reduced=reduced,
             temperature=self.output == "temperature",
+            measured_inputs=self.measured_index,
         )
 
     def __repr__(self) -> str:
@@ -284,7 +343,7 @@ class NonlinearObserver(io.Saveable):
         return (
             f"NonlinearObserver(n_states={self.n_states}, n_observer_states={self.n_observer_states}, "
             f"formulation={self.formulation!r}, output={self.output!r}, n_outputs={self.n_outputs}, "
-            f"n_unknown_inputs={self.n_unknown_inputs}, n_gains={self.K.shape[0]}, certified={g.certified!r}, "
+            f"unknown_inputs={self.unknown_inputs!r}, n_gains={self.K.shape[0]}, certified={g.certified!r}, "
             f"decay={g.decay:.4g}, radius={g.radius:.4g}, sampled_stable={g.sampled_fraction:.2f})"
         )
 
@@ -333,6 +392,7 @@ def _to_arrays(obs: NonlinearObserver) -> dict[str, np.ndarray]:
         design_time=obs.design_time,
         output=obs.output,
         formulation=obs.formulation,
+        unknown_inputs=list(obs.unknown_inputs),
         reduced=None if isinstance(obs.model, Column) else dict(measured=obs.model.measured, output=obs.model.output),
     )
     return {
@@ -370,6 +430,11 @@ def _from_arrays(data: io.Stored) -> NonlinearObserver:
     if guar.certified not in ("points", "region"):
         raise ArgumentError(f"the stored certificate kind {guar.certified!r:.40} is not 'points' or 'region'")
     arrays = {name: data.real(name, allow_empty=True) for name in _MATRICES}
+    unknown = spec.get("unknown_inputs", list(DISTURBANCES))  # files written before measured inputs: both unknown
+    if not isinstance(unknown, list) or not unknown or any(n not in DISTURBANCES for n in unknown):
+        raise ArgumentError(f"the stored unknown inputs {unknown!r:.60} are not names among 'F' and 'zF'")
+    if len(set(unknown)) != len(unknown):
+        raise ArgumentError(f"the stored unknown inputs {unknown!r:.60} repeat a name")
     obs = NonlinearObserver(
         model=model,
         region=region,
@@ -379,6 +444,7 @@ def _from_arrays(data: io.Stored) -> NonlinearObserver:
         design_time=float(spec["design_time"]),
         output=str(spec.get("output", "composition")),
         formulation=str(spec.get("formulation", "descriptor")),
+        unknown_inputs=tuple(n for n in DISTURBANCES if n in unknown),
         **arrays,
     )
     _check_loaded(obs)
@@ -398,14 +464,15 @@ def _check_loaded(obs: NonlinearObserver) -> None:
     n, p, N = obs.n_observer_states, obs.C.shape[0], obs.column.trays
     if obs.formulation == "compartment" and n != len(obs.model.dynamic_trays):  # type: ignore[union-attr]
         raise ArgumentError("`path`: the stored U does not fit the dynamic trays of the stored reduced column")
-    shapes = {"E": (n, n), "U": (n, n), "M": (n, p), "C": (p, N), "P": (n + 2, n + 2), "d_bounds": (2, 2)}
+    l_ = len(obs.unknown_inputs)
+    shapes = {"E": (n, n), "U": (n, n), "M": (n, p), "C": (p, N), "P": (n + l_, n + l_), "d_bounds": (2, 2)}
     for name, shape in shapes.items():
         if getattr(obs, name).shape != shape:
             raise ArgumentError(f"the stored {name} has shape {getattr(obs, name).shape}, expected {shape}")
     J = obs.K.shape[0]
     if (
         obs.K.shape != (J, n, p)
-        or obs.Phi.shape != (J, 2, p)
+        or obs.Phi.shape != (J, l_, p)
         or (obs.scheduler is not None and obs.scheduler.n_vertices != J)
     ):
         raise ArgumentError("the stored gains do not fit the stored schedule and sizes")

@@ -34,7 +34,8 @@ from ..column.model import Column
 from ..column.reduced import ReducedColumn
 from ..errors import ArgumentError, DesignError
 from .certificate import MAX_REGION_STATES, design_over_region, points_observer
-from .formulation import Formulation, formulation
+from .formulation import DISTURBANCES, Formulation, formulation, unknown_inputs
+from .identifiable import check_identifiable
 from .lmi import certify_decay, check_solver, noise_covariance, solve_observer_lmi
 from .nonlinear import NonlinearObserver
 from .region import Region, estimate_bounds
@@ -44,12 +45,16 @@ __all__ = ["METHODS", "REGION_METHODS", "design_nonlinear_riccati", "design_nonl
 
 Array = NDArray[np.float64]
 
-#: What to try when the sensors cannot tell the two unknown inputs apart.
-_SENSOR_HINT = ": the sensors may not tell F from zF (one sensor never can; puio.sensor_layout ranks trays that do)"
+
+def _sensor_hint(form: Formulation) -> str:
+    """What to try when the sensors do not see the unknown inputs (or cannot tell them apart)."""
+    if len(form.unknown) == 1:
+        return f": the sensors may not see {DISTURBANCES[form.unknown[0]]} (puio.sensor_layout ranks trays that do)"
+    return ": the sensors may not tell F from zF (one sensor never can; puio.sensor_layout ranks trays that do)"
 
 
 def _common(
-    model: Any, region: Any, schedule: Any, decay: Any, n_samples: Any, measured: Any, output: Any
+    model: Any, region: Any, schedule: Any, decay: Any, n_samples: Any, measured: Any, output: Any, unknown: Any
 ) -> tuple[float, int, Formulation]:
     """The checks every design makes; ``(decay, n_samples, formulation)``."""
     if not isinstance(model, (Column, ReducedColumn)):
@@ -60,7 +65,12 @@ def _common(
         raise ArgumentError(f"`schedule` must be 'u' or None, got {schedule!r}")
     sigma = positive("decay", decay, allow_zero=True)
     n_samples = integer("n_samples", n_samples, minimum=0)
-    return sigma, n_samples, formulation(model, measured, output)
+    return sigma, n_samples, formulation(model, measured, output, unknown_inputs(unknown))
+
+
+def form_unknown(form: Formulation) -> tuple[str, ...]:
+    """The names of the unknown inputs of ``form``."""
+    return tuple(DISTURBANCES[i] for i in form.unknown)
 
 
 def _stack(pairs: list[tuple[Array, Array]]) -> tuple[Array, Array]:
@@ -94,6 +104,7 @@ def design_nonlinear_riccati(
     process: tuple[float, float, float] = (1e-6, 1e-2, 1e-4),
     measured: Sequence[int] | None = None,
     output: str | None = None,
+    unknown_inputs: Sequence[str] = DISTURBANCES,
     schedule: str | None = "u",
     dhat_bounds: ArrayLike | None = None,
     search_p: bool = False,
@@ -131,7 +142,7 @@ def design_nonlinear_riccati(
         period assumes).
     process : (float, float, float)
         Intensities of the process noise on the states, of the random walk of ``F`` and of that of
-        ``zF`` (per minute).
+        ``zF`` (per minute; that of a measured input is not used).
     measured : sequence of int, optional
         Measured trays (from 1); default the reduced column's ``measured`` trays (else its
         algebraic trays). Any few trays work: a full ``Column`` is observed with every tray a state,
@@ -141,6 +152,10 @@ def design_nonlinear_riccati(
         What the sensors read; default the reduced column's ``output`` (else ``"composition"``).
         Temperatures are bubble points in the unit of the VLE's Antoine constants (degC for
         :func:`puio.ethanol_water`), and ``noise`` is then in that unit too.
+    unknown_inputs : sequence of {"F", "zF"}
+        The inputs of ``d = (F, zF)`` the observer estimates (default both); the others are
+        measured and given to the observer as inputs (:attr:`NonlinearObserver.unknown_inputs`):
+        ``("zF",)`` for a column whose feed flow is metered.
     schedule : {"u", None}
         Gains per ``(L, V)`` point, or one gain.
     dhat_bounds : array_like, shape (2, 2), optional
@@ -165,8 +180,11 @@ def design_nonlinear_riccati(
     Raises
     ------
     DesignError
-        The Riccati equation has no stabilising solution, or the gains do not make the error
-        dynamics decay at a design point (saying where).
+        Before solving: both ``F`` and ``zF`` unknown where the sensors cannot tell them apart
+        (:func:`puio.observability_report` at the region's centre finds them nearly collinear; the
+        error gives its verdict and the way out). After: the Riccati equation has no stabilising
+        solution, or the gains do not make the error dynamics decay at a design point (saying
+        where).
 
     Examples
     --------
@@ -178,17 +196,18 @@ def design_nonlinear_riccati(
     ('points', (9, 5, 2), True)
     """
     t0 = time.perf_counter()
-    sigma, n_samples, form = _common(model, region, schedule, decay, n_samples, measured, output)
+    sigma, n_samples, form = _common(model, region, schedule, decay, n_samples, measured, output, unknown_inputs)
     n, p = form.U.shape[0], form.C.shape[0]
     std = as_array("noise", noise)
     std = np.full(p, float(std)) if std.ndim == 0 else std
     if std.shape != (p,) or np.any(std <= 0):
         raise ArgumentError(f"`noise` must be one standard deviation > 0 or {p} of them (one per output)")
+    check_identifiable(form, region, float(np.mean(std)))
     q = as_array("process", process, shape=(3,))
     if np.any(q < 0):
         raise ArgumentError(f"`process` intensities must be >= 0, got {q.tolist()}")
     h = positive("sample_time", sample_time)
-    Q, R = np.diag(np.r_[np.full(n, q[0]), q[1:]]), np.diag(std**2 * h)
+    Q, R = np.diag(np.r_[np.full(n, q[0]), q[1:][list(form.unknown)]]), np.diag(std**2 * h)
     d_bounds = estimate_bounds(region, dhat_bounds)
     pts, xs = region.steady_states(form.column)
     xb = region.composition_bounds(form.column, xs)
@@ -207,11 +226,10 @@ def design_nonlinear_riccati(
             Kb, S = riccati_gain(Ac, Cc, Q, R, sigma)
         except (np.linalg.LinAlgError, ValueError) as exc:
             raise DesignError(
-                f"the Riccati equation of the observer has no stabilising solution ({exc}): the sensors may not "
-                "tell F from zF (one sensor never can; puio.sensor_layout ranks trays that do), or `noise` and "
-                "`process` are out of scale with each other"
+                f"the Riccati equation of the observer has no stabilising solution ({exc}){_sensor_hint(form)}, "
+                "or `noise` and `process` are out of scale with each other"
             ) from None
-        P = riccati_certificate(Ac, Cc, Kb, S, hint=_SENSOR_HINT)
+        P = riccati_certificate(Ac, Cc, Kb, S, hint=_sensor_hint(form))
         if search_p:  # one Lyapunov matrix for this gain at every Jacobian of this point (over d)
             Abar, Cbar = _stack([form.jacobians(xs[i], *pts[i]) for i in sel])
             _, Pc = certify_decay(Abar - Kb[None] @ Cbar, solver=solver, iters=6)
@@ -230,6 +248,7 @@ def design_nonlinear_riccati(
         noise=std,
         sample_time=h,
         process=q,
+        unknown_inputs=form_unknown(form),
     )
     return points_observer(
         form,
@@ -258,6 +277,7 @@ def design_nonlinear_lmi(
     noise: float | ArrayLike = 1e-3,
     measured: Sequence[int] | None = None,
     output: str | None = None,
+    unknown_inputs: Sequence[str] = DISTURBANCES,
     schedule: str | None = "u",
     dhat_bounds: ArrayLike | None = None,
     margin: float = 1e-6,
@@ -295,6 +315,8 @@ def design_nonlinear_lmi(
         Measured trays (from 1), as for :func:`design_nonlinear_riccati`.
     output : {"composition", "temperature"}, optional
         What the sensors read, as for :func:`design_nonlinear_riccati`.
+    unknown_inputs : sequence of {"F", "zF"}
+        The inputs estimated, the others measured, as for :func:`design_nonlinear_riccati`.
     schedule : {"u", None}
         Gains per ``(L, V)`` point, or one gain.
     dhat_bounds : array_like, shape (2, 2), optional
@@ -317,15 +339,18 @@ def design_nonlinear_lmi(
     Raises
     ------
     DesignError
-        The LMIs are infeasible (saying where), or the recomputed guarantees fail.
+        Before solving: both unknown inputs indistinguishable at the region's centre (as for
+        :func:`design_nonlinear_riccati`). After: the LMIs are infeasible (saying where), or the
+        recomputed guarantees fail.
     """
     t0 = time.perf_counter()
-    sigma, n_samples, form = _common(model, region, schedule, decay, n_samples, measured, output)
+    sigma, n_samples, form = _common(model, region, schedule, decay, n_samples, measured, output, unknown_inputs)
     solver_options = check_solver(solver, solver_options)
     r = None if radius is None else positive("radius", radius)
     if objective not in ("trace", "h2", "hinf"):
         raise ArgumentError(f"`objective` must be 'trace', 'h2' or 'hinf', got {objective!r}")
     cov = None if objective == "trace" else noise_covariance(noise, form.C.shape[0])
+    check_identifiable(form, region, None)
     d_bounds = estimate_bounds(region, dhat_bounds)
     pts, xs = region.steady_states(form.column)
     xb = region.composition_bounds(form.column, xs)
@@ -366,6 +391,7 @@ def design_nonlinear_lmi(
         gain_bound=gain_bound,
         measured=form.C.argmax(1) + 1,
         output=form.output,
+        unknown_inputs=form_unknown(form),
     )
     if cov is not None:
         requested.update(objective=objective, noise=cov)
@@ -393,6 +419,7 @@ def design_nonlinear_region(
     radius: float | None = None,
     measured: Sequence[int] | None = None,
     output: str | None = None,
+    unknown_inputs: Sequence[str] = DISTURBANCES,
     schedule: None = None,
     dhat_bounds: ArrayLike | None = None,
     margin: float = 1e-6,
@@ -424,6 +451,8 @@ def design_nonlinear_region(
         Measured trays (from 1), as for :func:`design_nonlinear_riccati`.
     output : {"composition", "temperature"}, optional
         What the sensors read (compositions only here).
+    unknown_inputs : sequence of {"F", "zF"}
+        The inputs estimated, the others measured, as for :func:`design_nonlinear_riccati`.
     schedule : None
         One gain over the region (the only choice; taken so that a call can spell it out).
     dhat_bounds : array_like, shape (2, 2), optional
@@ -450,7 +479,7 @@ def design_nonlinear_region(
         is too large for the SDP, or a sampled Jacobian breaks the certificate.
     """
     t0 = time.perf_counter()
-    sigma, n_samples, form = _common(model, region, schedule, decay, n_samples, measured, output)
+    sigma, n_samples, form = _common(model, region, schedule, decay, n_samples, measured, output, unknown_inputs)
     solver_options = check_solver(solver, solver_options)
     r = None if radius is None else positive("radius", radius)
     if schedule is not None:
@@ -468,6 +497,7 @@ def design_nonlinear_region(
             "one multiplier per tray at each of 8 flow vertices, and the SDP outgrows memory (11 trays: "
             "11 s and 0.3 GB; 21 trays: over 5 GB); use certify='points'"
         )
+    check_identifiable(form, region, None)
     d_bounds = estimate_bounds(region, dhat_bounds)
     pts, xs = region.steady_states(form.column)
     xb = region.composition_bounds(form.column, xs)

@@ -110,10 +110,12 @@ def run(
     temperature: bool = False,
     progress: Progress = False,
     info: dict | None = None,
+    observer_u: Array | None = None,
 ) -> SimulationResult:
     """Runs the compiled ``plant`` (and the compiled ``observer`` with ``shape = (n, l)``, its
     estimated states and unknown inputs) on the grid ``g`` from the full state ``x0``; measures
-    ``y = C x``, or the bubble points of the trays that ``C`` selects with ``temperature``."""
+    ``y = C x``, or the bubble points of the trays that ``C`` selects with ``temperature``; the
+    observer takes ``observer_u`` as its inputs when given (``u`` with measured disturbances)."""
     starts = (_optional("z0", z0), _optional("xhat0", xhat0), _optional("dhat0", dhat0))
     _check_record(g, x0.size + C.shape[0] + sum(shape))
     rec, timing = _call_core(
@@ -135,6 +137,7 @@ def run(
             every,
             callback,
             temperature,
+            observer_u,
         ),
     )
     return _result(rec, g, x0.size, C.shape[0], *shape, t=None, info=dict(info or {}, **timing))

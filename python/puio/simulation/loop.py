@@ -24,6 +24,7 @@ from ..systems.descriptor import DescriptorSystem
 from ..systems.polytopic import PolytopicSystem
 from . import driver as _run
 from .lowering import input_widths, lower_plant
+from .measured import full_dhat, input_noise_std, observer_inputs
 from .observer_checks import check_observer_step, check_start
 from .result import SimulationResult
 from .signals import SignalLike
@@ -48,6 +49,7 @@ def simulate(
     dhat0: ArrayLike | None = None,
     record_every: int = 1,
     noise: float | ArrayLike | None = None,
+    input_noise: float | dict[str, float] | None = None,
     seed: int | None = None,
     measurement: str = "continuous",
     check_step: bool = True,
@@ -61,9 +63,11 @@ def simulate(
         The nonlinear column, the reduced (DAE) column, or a linear descriptor / polytopic LPV
         model (index 1; its algebraic part is solved exactly at every RK4 stage; a polytopic
         plant needs a scheduler on ``u``).
-    observer : PIObserver, optional
+    observer : PIObserver or NonlinearObserver, optional
         Runs on the plant's measurements ``y = C x`` (``C`` is the observer's for a column, the
-        plant's for a linear model) and the known input ``u``.
+        plant's for a linear model) and the known input ``u``. A nonlinear observer designed with
+        some of ``(F, zF)`` measured (``unknown_inputs=("zF",)``) is given those columns of the
+        plant's ``d`` as well (with ``input_noise``).
     t_end, dt : float
         Horizon and fixed RK4 step (min); ``t_end`` must be a whole number of steps.
     u, d : array_like or callable
@@ -86,6 +90,11 @@ def simulate(
         Standard deviation of white Gaussian measurement noise (one value or one per output, in
         the sensors' unit: mole fraction, or the temperature unit of temperature sensors), drawn
         per step and held over it.
+    input_noise : float or dict, optional
+        Standard deviation of the noise on the measured inputs the observer is given (its
+        :attr:`~NonlinearObserver.measured_inputs`, e.g. ``{"F": 0.002}`` kmol/min for a flowmeter;
+        one value for all), drawn per step and held over it, from its own stream of ``seed``. The
+        plant runs on the true ``d``.
     seed : int, optional
         Seed of the noise; the same seed gives bit-identical results. Recorded in ``info``.
     measurement : {"continuous", "held"}
@@ -103,6 +112,9 @@ def simulate(
     Returns
     -------
     SimulationResult
+        With a nonlinear observer given measured inputs, ``dhat`` is in the full ``(F, zF)``
+        layout: the unknown ones as estimated, the measured ones as the observer was given them
+        (noise included).
 
     Raises
     ------
@@ -142,6 +154,11 @@ def simulate(
     cobs, shape, start = None, (0, 0), (None, None, None)
     p = low.C.shape[0]
     vs, used_seed = _run.noise_samples(noise, p, g.n_steps, seed)
+    in_std = input_noise_std(observer, input_noise)
+    obs_u, in_seed = observer_inputs(
+        observer, g.u, g.d, g.n_steps, in_std, used_seed if used_seed is not None else seed
+    )
+    used_seed = used_seed if used_seed is not None else (in_seed if in_std is not None else None)
     if observer is not None:
         if observer.n_states != low.x0.size:
             raise DimensionError(f"the observer has {observer.n_states} states, the plant {low.x0.size}")
@@ -154,7 +171,10 @@ def simulate(
             # sees it (its sensors' outputs of the plant's start, with the noise of the first sample)
             y_true = observer.form.outputs(low.x0) if isinstance(observer, NonlinearObserver) else low.C @ low.x0
             y0 = y_true + (0.0 if vs is None else vs[0])
-            xhat0, d_start = observer.start(g.u[0], y0)
+            if obs_u is None:
+                xhat0, d_start = observer.start(g.u[0], y0)
+            else:  # the measured inputs at the start, as the observer is given them
+                xhat0, d_start = observer.start(g.u[0], y0, d0=obs_u[0, g.u.shape[1] :])
             dhat0 = d_start if dhat0 is None else dhat0
         start = check_start(observer, z0, xhat0, dhat0)
         cobs, shape = observer.compiled(), (observer.n_states, observer.n_unknown_inputs)
@@ -163,6 +183,7 @@ def simulate(
         observer=repr(observer) if observer is not None else None,
         measurement=measurement,
         noise=None if noise is None else np.broadcast_to(np.asarray(noise, float), (p,)).tolist(),
+        input_noise=None if in_std is None else dict(zip(observer.measured_inputs, in_std.tolist(), strict=True)),  # type: ignore[union-attr]
         seed=used_seed,
     )
     res = _run.run(
@@ -180,6 +201,9 @@ def simulate(
         temperature=isinstance(observer, NonlinearObserver) and observer.output == "temperature",
         progress=progress,
         info=info,
+        observer_u=obs_u,
     )
+    if obs_u is not None:
+        res = full_dhat(observer, res, g.at_records(obs_u, res.n_samples)[:, g.u.shape[1] :])
     res.info["run_time"] = time.perf_counter() - t_start
     return res

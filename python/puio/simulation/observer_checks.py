@@ -53,7 +53,7 @@ def check_start(obs: Observer, z0: Any, xhat0: Any, dhat0: Any) -> tuple[Any, An
         # clipped silently, so it is refused
         if xh is not None:
             check_profile("xhat0", xh, obs.column.trays, physical=True)
-        lo, hi = obs.d_bounds[:, 0], obs.d_bounds[:, 1]
+        lo, hi = obs.d_bounds[obs.unknown_index, 0], obs.d_bounds[obs.unknown_index, 1]
         if dh is not None and np.any((dh < lo) | (dh > hi)):
             i = int(np.argmax((dh < lo) | (dh > hi)))
             raise ArgumentError(

@@ -10,6 +10,7 @@ Each sample is held over its interval (a sampled-data observer).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from typing import Any
@@ -22,6 +23,7 @@ from ..errors import ArgumentError, DimensionError
 from ..observers.nonlinear import NonlinearObserver
 from ..observers.pi import PIObserver
 from . import driver as _run
+from .measured import full_dhat, recorded_inputs
 from .observer_checks import Observer, check_observer_step, check_start, observer_eigenvalues
 from .result import SimulationResult
 from .step_size import rk4_max_step
@@ -43,6 +45,7 @@ def estimate(
     u: ArrayLike,
     y: ArrayLike,
     *,
+    d: ArrayLike | None = None,
     z0: ArrayLike | None = None,
     xhat0: ArrayLike | None = None,
     dhat0: ArrayLike | None = None,
@@ -69,6 +72,10 @@ def estimate(
         Known inputs at the sample times (or a constant).
     y : array_like, shape (T, p)
         Measurements at the sample times; must be finite.
+    d : array_like, shape (T, m) or (m,), optional
+        The recorded measured inputs of a nonlinear observer designed with some of ``(F, zF)``
+        measured (its ``measured_inputs``, ``m`` of them, e.g. the feed flow of a flowmeter),
+        held as ``u`` is; required for such an observer, refused for any other.
     z0, xhat0, dhat0 : array_like, optional
         Observer start (as in :func:`simulate`); default the observer's ``start(u[0], y[0])``.
     record_every : int
@@ -92,7 +99,8 @@ def estimate(
     -------
     SimulationResult
         With ``x = d = None``; ``xhat``, ``dhat``, ``weights`` and the data ``y``, ``u`` (with
-        ``missing="hold"``, ``y`` holds the filled data the observer saw).
+        ``missing="hold"``, ``y`` holds the filled data the observer saw). With measured inputs,
+        ``dhat`` is in the full ``(F, zF)`` layout, the measured ones equal to ``d``.
 
     Raises
     ------
@@ -119,10 +127,19 @@ def estimate(
     dt = _spacing(ts)
     n = ts.size - 1
     ya = _measurements(observer, y, ts, missing)
-    g = _run.grid(n * dt, dt, u, np.zeros(1), widths=(observer.n_inputs, 1), record_every=record_every)
+    dm = recorded_inputs(observer, d, ts.size)
+    nu = observer.n_inputs
+    if dm is not None:  # the observer's inputs: u with the measured inputs after it
+        ua = _run.grid(n * dt, dt, u, np.zeros(1), widths=(nu, 1), record_every=1).u
+        rows = max(ua.shape[0], dm.shape[0])
+        u = np.hstack([np.broadcast_to(ua, (rows, nu)), np.broadcast_to(dm, (rows, dm.shape[1]))])
+    g = _run.grid(
+        n * dt, dt, u, np.zeros(1), widths=(u.shape[1] if dm is not None else nu, 1), record_every=record_every
+    )  # type: ignore[union-attr]
     k = _substeps(observer, dt, n, substeps, check_step)
     if z0 is None and xhat0 is None:
-        xhat0, d_start = observer.start(g.u[0], ya[0])
+        start = observer.start(g.u[0], ya[0]) if dm is None else observer.start(g.u[0, :nu], ya[0], d0=g.u[0, nu:])  # type: ignore[union-attr]
+        xhat0, d_start = start
         dhat0 = d_start if dhat0 is None else dhat0
     z, xh, dh = check_start(observer, z0, xhat0, dhat0)
     g, t_run, y_run = _refine(g, ts, ya, k)
@@ -138,6 +155,8 @@ def estimate(
         progress=progress,
         info=dict(plant="data", observer=repr(observer)),
     )
+    if dm is not None:
+        res = dataclasses.replace(full_dhat(observer, res, res.u[:, nu:]), u=res.u[:, :nu])
     res.info["run_time"] = time.perf_counter() - t_start
     res.info["substeps"] = k
     return res
