@@ -287,8 +287,8 @@ def test_what_a_new_user_gets_wrong_is_refused_with_the_reason():
         puio.design_observer(red, region=reg, measured=[10, 30], noise=0.05, n_samples=0)
     with pytest.raises(ArgumentError, match="built for"):
         puio.design_observer(red, region=reg, output="composition", n_samples=0)
-    # two sensors in the flat top section: refused by the Riccati equation or by the recomputed decay
-    with pytest.raises(DesignError, match="tell F from zF"):
+    # two sensors in the flat top section: F and zF nearly collinear there, refused before solving
+    with pytest.raises(DesignError, match="refused before solving.*nearly collinear.*measure F"):
         puio.design_observer(
             col.reduce([1, 21, 41], measured=[10, 30], output="temperature"),
             region=reg,
