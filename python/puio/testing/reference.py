@@ -225,11 +225,30 @@ def observer_outputs(obs, x: Array) -> Array:
     return xm if obs.output == "composition" else vle(obs.column.vle, xm)[2]
 
 
+def _unknown(obs) -> list[int]:
+    """The columns of ``d`` a nonlinear observer estimates (both for one saved before it could measure any)."""
+    return list(getattr(obs, "unknown_index", [0, 1]))
+
+
+def _model_inputs(obs, u: Array, dhat: Array) -> tuple[Array, Array]:
+    """``(u_model, d)`` from the observer's inputs ``u`` (``(L, V)`` and, after them, the measured
+    disturbances) and its clipped unknown-input estimate ``dhat``: the full ``d = (F, zF)``."""
+    unk = _unknown(obs)
+    known = [i for i in range(2) if i not in unk]
+    d = np.empty(2)
+    d[unk] = dhat
+    d[known] = u[2:]
+    return u[:2], d
+
+
 def nonlinear_observer_estimate(obs, z: Array, dhat: Array, u: Array, y: Array) -> Array:
     """The full state estimate of a nonlinear observer: ``clip(z + M y)`` on its states, the
-    eliminated trays of a compartment model solved."""
-    lo, hi = obs.d_bounds[:, 0], obs.d_bounds[:, 1]
-    return _observer_full_state(obs, np.clip(z + obs.M @ y, 0.0, 1.0), u, np.clip(dhat, lo, hi))
+    eliminated trays of a compartment model solved; ``u`` the observer's inputs (``(L, V)``, then
+    any measured disturbances)."""
+    unk = _unknown(obs)
+    lo, hi = obs.d_bounds[unk, 0], obs.d_bounds[unk, 1]
+    um, d = _model_inputs(obs, np.asarray(u, float), np.clip(dhat, lo, hi))
+    return _observer_full_state(obs, np.clip(z + obs.M @ y, 0.0, 1.0), um, d)
 
 
 def nonlinear_observer_rhs(obs, z: Array, dhat: Array, u: Array, y: Array) -> tuple[Array, Array]:
@@ -245,15 +264,18 @@ def nonlinear_observer_rhs(obs, z: Array, dhat: Array, u: Array, y: Array) -> tu
     z, dhat : ndarray
         Observer state.
     u, y : ndarray
-        Known input and measurement.
+        The observer's inputs (``(L, V)``, then the measured disturbances of an observer designed
+        with ``unknown_inputs``) and the measurement.
     """
     col = obs.column
-    lo, hi = obs.d_bounds[:, 0], obs.d_bounds[:, 1]
-    w = np.ones(1) if obs.scheduler is None else obs.scheduler.weights(u=u)
+    unk = _unknown(obs)
+    lo, hi = obs.d_bounds[unk, 0], obs.d_bounds[unk, 1]
+    u = np.asarray(u, float)
+    w = np.ones(1) if obs.scheduler is None else obs.scheduler.weights(u=u[:2])
     K, Phi = np.tensordot(w, obs.K, 1), np.tensordot(w, obs.Phi, 1)
-    dcl = np.clip(dhat, lo, hi)
+    um, dcl = _model_inputs(obs, u, np.clip(dhat, lo, hi))
     xhat = nonlinear_observer_estimate(obs, z, dhat, u, y)
-    g = column_balances(xhat, vle(col.vle, xhat)[0], u, dcl, col.feed_tray)
+    g = column_balances(xhat, vle(col.vle, xhat)[0], um, dcl, col.feed_tray)
     if obs.formulation == "compartment":
         g = g[np.asarray(obs.model.dynamic_trays) - 1]
     e = y - observer_outputs(obs, xhat)
@@ -439,7 +461,11 @@ def simulate_column(
     n = np.asarray(x0).size
 
     def plant(step, x):
-        return column_rhs(model, feed_tray, holdup, x, _row(u_rows, step), _row(d_rows, step)), x
+        return column_rhs(model, feed_tray, holdup, x, _row(u_rows, step)[:2], _row(d_rows, step)), x
 
     C = np.eye(n) if observer is None else observer.C
+    known = [] if observer is None else [i for i in range(2) if i not in _unknown(observer)]
+    if known:  # the observer is given the measured disturbances after (L, V), noise-free
+        rows = max(len(u_rows), len(d_rows))
+        u_rows = np.array([np.r_[_row(u_rows, k), _row(d_rows, k)[known]] for k in range(rows)])
     return _closed_loop(plant, n, C, u_rows, np.asarray(x0, float), dt, n_steps, record_every, observer, s0)
