@@ -163,3 +163,30 @@ def test_the_measured_inputs_must_be_given(cv):
         obs.start(U0, y[0])
     est = puio.estimate(obs, t, U0, y, d=[1.0])  # a constant measured F
     np.testing.assert_array_equal(est.dhat[:, 0], 1.0)
+
+
+def test_the_plant_targets_on_a_shorter_column():
+    """The benchmark's claim (benches/python/bench_plant.py) at a smaller cost: 21 trays, four sensors
+    from sensor_layout, 0.05 degC of noise sampled every 0.5 min, a flowmeter with 0.002 kmol/min of
+    noise: no bias before a +0.01 step of zF, within 0.002 of it 60 min after."""
+    plant = puio.examples.ethanol_water_column(trays=21, V=1.2)
+    col, u, d = plant.column, plant.u, plant.d
+    trays = puio.sensor_layout(
+        col, u, d, n_sensors=4, output="temperature", noise=0.05, criterion="information", unknown=("zF",),
+        tolerate_loss=True,
+    ).trays  # fmt: skip
+    reg = puio.Region(u=[(u[0], u[0]), (u[1], u[1])], d=[(d[0] - 0.02, d[0] + 0.02), (d[1] - 0.02, d[1] + 0.02)])
+    obs = puio.design_observer(
+        col, region=reg, measured=trays, output="temperature", noise=0.05, sample_time=0.5,
+        unknown_inputs=("zF",), process=(1e-8, 1e-2, 1e-7), n_samples=0,
+    )  # fmt: skip
+    step = np.array([d[0], d[1] + 0.01])
+    sim = puio.simulate(col, t_end=160.0, dt=0.05, u=u, d=lambda t: step if t >= 80 else d, record_every=10)
+    rng = np.random.default_rng(7)
+    xs = sim.x[:, np.asarray(trays) - 1]
+    y = col.vle.bubble_point(xs.ravel()).reshape(xs.shape) + 0.05 * rng.standard_normal(xs.shape)
+    f = sim.d[:, :1] + 0.002 * rng.standard_normal((sim.t.size, 1))
+    est = puio.estimate(obs, sim.t, sim.u, y, d=f)
+    e = est.dhat[:, 1] - sim.d[:, 1]
+    assert abs(e[(est.t >= 50) & (est.t < 80)].mean()) < 1e-3
+    assert abs(e[np.searchsorted(est.t, 140.0)]) < 2e-3
