@@ -87,18 +87,16 @@ def main() -> None:
     p = plant.point
     trays = layout.trays
     print(f"{plant}\nmachine: {os.cpu_count()} cores")
-    print(
-        f"temperature front {p.temperature.min():.2f} to {p.temperature.max():.2f} degC"
-        if hasattr(p, "temperature")
-        else ""
-    )
+    temps = plant.column.vle.bubble_point(p.x)
+    print(f"temperatures {temps.min():.2f} to {temps.max():.2f} degC, xD = {p.xD:.4f}, xB = {p.xB:.2g}")
     print(f"sensor_layout (information, zF unknown, tolerate_loss): {trays}; smallest spacing {np.diff(trays).min()}")
     obs, t_design = design(plant, layout, region, ("zF",))
     print(f"design with F measured: {t_design:.2f} s, {obs}")
     rows = [run(plant, obs, trays, seed) for seed in range(1, args.seeds + 1)]
     print()
     print(
-        "| seed | bias before (target < 0.001) | sd before | error at +60 min (target < 0.002) | 10-min mean at +60 | max after +60 |"
+        "| seed | bias before (target < 0.001) | sd before | error at +60 min (target < 0.002) "
+        "| 10-min mean at +60 | max after +60 |"
     )
     print("|---:|---:|---:|---:|---:|---:|")
     for r in rows:
