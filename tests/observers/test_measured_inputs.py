@@ -4,6 +4,8 @@ matches the numpy reference in each formulation, a noise-free run with the true 
 true zF, simulate and estimate feed it the measured F (``dhat`` in the full layout), it saves and
 loads, and bad arguments are refused by name."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -190,3 +192,22 @@ def test_the_plant_targets_on_a_shorter_column():
     e = est.dhat[:, 1] - sim.d[:, 1]
     assert abs(e[(est.t >= 50) & (est.t < 80)].mean()) < 1e-3
     assert abs(e[np.searchsorted(est.t, 140.0)]) < 2e-3
+
+
+def test_a_file_written_before_measured_inputs_loads_as_both_unknown(cv, tmp_path):
+    obs = puio.design_observer(cv, region=region(), measured=[3, 9], n_samples=0)
+    path, old = tmp_path / "new.npz", tmp_path / "old.npz"
+    obs.save(path)
+    arrays = dict(np.load(path, allow_pickle=False))
+    spec = json.loads(str(arrays["spec"]))
+    del spec["unknown_inputs"], spec["requested"]["unknown_inputs"]  # as written before the key existed
+    arrays["spec"] = np.array(json.dumps(spec))
+    np.savez(old, **arrays)
+    back = puio.load(old)
+    assert back.unknown_inputs == ("F", "zF") and back.measured_inputs == ()
+    np.testing.assert_array_equal(back.Phi, obs.Phi)
+    spec["unknown_inputs"] = ["zF", "zF"]
+    arrays["spec"] = np.array(json.dumps(spec))
+    np.savez(old, **arrays)
+    with pytest.raises(ArgumentError, match="repeat"):
+        puio.load(old)
