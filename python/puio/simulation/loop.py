@@ -83,7 +83,8 @@ def simulate(
         (:meth:`PIObserver.start`, :meth:`NonlinearObserver.start`); ``z0 = 0`` is the paper's start.
     dhat0 : array_like, optional
         Start of the unknown-input estimate (default: from ``start`` when neither ``z0`` nor
-        ``xhat0`` is given, else 0).
+        ``xhat0`` is given, else 0): the observer's unknown inputs only (``zF`` alone for an
+        observer given ``F``).
     record_every : int
         Record every k-th step (and the start).
     noise : float or array_like, optional
