@@ -1,0 +1,142 @@
+//! Unit tests of `nonlinear.rs`.
+
+use super::*;
+use crate::column::VleProfile;
+use crate::vle::Vle;
+
+#[test]
+fn the_update_matches_the_formula_and_holds_dhat_at_its_bounds() {
+    let col = Column::new(3, 1, &[1.0], Vle::ConstantVolatility { alpha: 2.0 }).unwrap();
+    let (u, d) = ([1.0, 1.5], [1.0, 0.5]);
+    // U = I, M = 0, C = [0 1 0], K = [0.1, 0.2, 0.3]^T, Phi = [[2], [-1]]
+    let eye = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+    let mut obs = NonlinearObserver::new(
+        Balances::full(col.clone()),
+        &eye,
+        &[0.0; 3],
+        &[0.1, 0.2, 0.3],
+        &[2.0, -1.0],
+        Output::new(&[0.0, 1.0, 0.0], 3).unwrap(),
+        Scheduler::single(),
+        &[0.5, 0.0],
+        &[1.5, 1.0],
+    )
+    .unwrap();
+    let s = [0.8, 0.5, 0.2, d[0], d[1]];
+    let y = [0.6];
+    let mut ds = [0.0; 5];
+    obs.derivative(&s, &u, &y, &mut ds).unwrap();
+    let mut prof = VleProfile::new(3);
+    col.vle_profile(&s[..3], &mut prof).unwrap();
+    let mut g = [0.0; 3];
+    col.balances(&s[..3], &prof.y, &u, &d, &mut g);
+    let e = 0.6 - 0.5;
+    for (i, k) in [0.1, 0.2, 0.3].iter().enumerate() {
+        assert!((ds[i] - (g[i] + k * e)).abs() < 1e-14);
+    }
+    assert!((ds[3] - 2.0 * e).abs() < 1e-14 && (ds[4] + e).abs() < 1e-14);
+    // at its upper bound F-hat does not grow; zF-hat at its lower bound does not fall
+    let s = [0.8, 0.5, 0.2, 1.5, 0.0];
+    obs.derivative(&s, &u, &y, &mut ds).unwrap();
+    assert_eq!((ds[3], ds[4]), (0.0, 0.0));
+    // the estimate is clipped to [0, 1]
+    let (xh, _) = obs.estimate(&[1.2, -0.1, 0.5, 1.0, 0.5], &u, &y).unwrap();
+    assert_eq!(xh, &[1.0, 0.0, 0.5]);
+}
+
+#[test]
+fn an_eliminating_model_solves_its_algebraic_trays_and_reads_its_sensors_on_the_full_state() {
+    let col = Column::new(7, 4, &[0.5], Vle::ethanol_water()).unwrap();
+    let mut e = vec![0.0; 7];
+    for (p, h) in [(0, 1.0), (3, 1.5), (6, 1.0)] {
+        e[p] = h;
+    }
+    let red = ReducedColumn::new(col.clone(), &e).unwrap();
+    let mut bal = Balances::eliminating(red);
+    assert_eq!((bal.n_integrated(), bal.n_states()), (3, 7));
+    let (u, d) = ([2.0, 2.5], [1.0, 0.5]);
+    let xs = [0.8, 0.45, 0.1];
+    let mut g = [0.0; 3];
+    bal.balances(&xs, &u, &d, &mut g).unwrap();
+    let full = bal.full_state(&xs).to_vec();
+    // the dynamic trays are the given states, the algebraic trays' balances vanish
+    assert_eq!([full[0], full[3], full[6]], xs);
+    let mut prof = VleProfile::new(7);
+    col.vle_profile(&full, &mut prof).unwrap();
+    let mut all = [0.0; 7];
+    col.balances(&full, &prof.y, &u, &d, &mut all);
+    for p in [1, 2, 4, 5] {
+        assert!(all[p].abs() < 1e-12, "tray {}: {}", p + 1, all[p]);
+    }
+    for (gk, p) in g.iter().zip([0, 3, 6]) {
+        assert!((gk - all[p]).abs() < 1e-12, "{gk} vs {}", all[p]);
+    }
+    // a temperature sensor on an eliminated tray reads the bubble point of the solved state
+    let mut out = Output::temperature(&[0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0], 7, col.vle()).unwrap();
+    let mut t = [0.0];
+    out.apply(&full, &mut t).unwrap();
+    let want = col.vle().eval(full[4], f64::NAN).unwrap().temperature;
+    assert!((t[0] - want).abs() < 1e-9);
+    let mut back = [0.0; 3];
+    bal.integrated_state(&full, &mut back);
+    assert_eq!(back, xs);
+}
+#[test]
+fn a_measured_disturbance_is_an_input_and_dhat_holds_only_the_unknown_ones() {
+    let col = Column::new(3, 1, &[1.0], Vle::ConstantVolatility { alpha: 2.0 }).unwrap();
+    let eye = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+    let out = || Output::new(&[0.0, 1.0, 0.0], 3).unwrap();
+    let (k, phi) = ([0.1, 0.2, 0.3], [2.0, -1.0]);
+    let mut both = NonlinearObserver::new(
+        Balances::full(col.clone()),
+        &eye,
+        &[0.0; 3],
+        &k,
+        &phi,
+        out(),
+        Scheduler::single(),
+        &[0.5, 0.0],
+        &[1.5, 1.0],
+    )
+    .unwrap();
+    // F measured: the inputs are (L, V, F), dhat is zF alone with the zF row of Phi
+    let mut zf = NonlinearObserver::with_measured_inputs(
+        Balances::full(col),
+        &eye,
+        &[0.0; 3],
+        &k,
+        &phi[1..],
+        out(),
+        Scheduler::single(),
+        &[0.0],
+        &[1.0],
+        &[0],
+    )
+    .unwrap();
+    let sh = zf.shape();
+    assert_eq!((sh.nu, sh.l, zf.dim()), (3, 1, 4));
+    assert_eq!(zf.disturbances(), (&[0usize][..], &[1usize][..]));
+    let (x, y) = ([0.8, 0.5, 0.2], [0.6]);
+    let (mut d_both, mut d_zf) = ([0.0; 5], [0.0; 4]);
+    both.derivative(&[x[0], x[1], x[2], 1.1, 0.4], &[1.0, 1.5], &y, &mut d_both).unwrap();
+    zf.derivative(&[x[0], x[1], x[2], 0.4], &[1.0, 1.5, 1.1], &y, &mut d_zf).unwrap();
+    assert_eq!(d_zf[..3], d_both[..3]);
+    assert_eq!(d_zf[3], d_both[4]);
+    // the model's own d cannot all be measured, nor an index repeated or out of range
+    for bad in [&[0usize, 1][..], &[2][..], &[0, 0][..]] {
+        let col = Column::new(3, 1, &[1.0], Vle::ConstantVolatility { alpha: 2.0 }).unwrap();
+        let r = NonlinearObserver::with_measured_inputs(
+            Balances::full(col),
+            &eye,
+            &[0.0; 3],
+            &k,
+            &[],
+            out(),
+            Scheduler::single(),
+            &[],
+            &[],
+            bad,
+        );
+        assert!(r.is_err(), "{bad:?}");
+    }
+}
