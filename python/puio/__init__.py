@@ -31,6 +31,7 @@ from .observers.gain_matrices import observer_gain_matrices
 from .observers.nonlinear import NonlinearGuarantees, NonlinearObserver
 from .observers.pi import PIObserver
 from .observers.region import Region
+from .online import Estimate, OnlineEstimator
 from .simulation.batch import ScenarioFailure, simulate_many
 from .simulation.loop import simulate
 from .simulation.recorded import estimate
@@ -56,6 +57,8 @@ __all__ = [
     "load_observer",
     "ScenarioFailure",
     "estimate",
+    "OnlineEstimator",
+    "Estimate",
     "SimulationResult",
     "rk4_max_step",
     "ModelComparison",

@@ -20,6 +20,7 @@ pub mod observer;
 pub mod output;
 pub mod reduced;
 pub mod rk4;
+pub mod sampled;
 pub mod scheduler;
 pub mod signal;
 pub mod vle;

@@ -125,7 +125,9 @@ def test_estimates_stay_in_their_ranges_and_recorded_data_give_the_same_estimate
     assert res.dhat[:, 0].max() <= 1.05 + 1e-6  # held at the bound (F is really 1.2)
     assert np.all((res.xhat >= 0) & (res.xhat <= 1))
     est = puio.estimate(obs, res.t, res.u, res.y)
-    assert np.array_equal(est.xhat, res.xhat) and np.array_equal(est.dhat, res.dhat)
+    # the same sampled-data observer over the recorded intervals (simulate steps by dt): round-off
+    assert np.abs(est.xhat - res.xhat).max() < 1e-11 and np.abs(est.dhat - res.dhat).max() < 1e-11
+    assert est.info["flags"][-1] & puio.online.Flag.DHAT_AT_BOUND
 
 
 def test_bad_designs_and_runs_are_refused(column, observer):

@@ -256,8 +256,8 @@ def test_estimate_spacing_is_relative_to_the_step(paper_obs):
     y = np.zeros((5, 2))
     ok = puio.estimate(paper_obs, 1e5 + np.arange(5) * 0.01, u=[0, 0], y=y)
     assert ok.t.size == 5
-    with pytest.raises(puio.ArgumentError, match="equally spaced"):
-        puio.estimate(paper_obs, np.array([0, 0.01, 0.02, 0.03, 0.0400001]), u=[0, 0], y=y)
+    uneven = puio.estimate(paper_obs, np.array([0, 0.01, 0.02, 0.03, 0.0400001]), u=[0, 0], y=y)
+    assert uneven.t[-1] == 0.0400001  # any spacing: the observer integrates over the actual intervals
     with pytest.raises(puio.ArgumentError, match="subtract the start time"):
         puio.estimate(paper_obs, 1e14 + np.arange(5) * 0.01, u=[0, 0], y=y)
     with pytest.raises(puio.ArgumentError, match="increasing"):

@@ -91,8 +91,10 @@ def test_estimate_on_recorded_data_gives_the_simulated_estimates(paper):
     kw = dict(t_end=60.0, dt=0.01, u=ex.PAPER_SCENARIO.deviation, d=pulse_d, x0=np.zeros(5), xhat0=XHAT0)
     held = puio.simulate(sys, obs, measurement="held", **kw)
     est = puio.estimate(obs, held.t, held.u, held.y, xhat0=XHAT0)
-    assert np.array_equal(est.xhat, held.xhat) and np.array_equal(est.dhat, held.dhat)
-    assert np.array_equal(est.weights, held.weights)
+    # the same sampled-data observer; estimate integrates over the intervals t[k+1] - t[k] of the
+    # recorded times, simulate over its step dt: the same to round-off
+    assert np.abs(est.xhat - held.xhat).max() < 1e-12 and np.abs(est.dhat - held.dhat).max() < 1e-12
+    assert np.abs(est.weights - held.weights).max() < 1e-12
     # The continuous-time observer differs from the sampled one by O(dt): measured 2.0e-4 max.
     cont = puio.simulate(sys, obs, **kw)
     assert 0 < np.abs(cont.xhat - held.xhat).max() < 1e-3
@@ -289,8 +291,10 @@ def test_estimate_rejects_bad_data(paper):
     sys, obs = paper
     t = np.arange(0, 1.01, 0.01)
     y = np.zeros((t.size, 2))
-    with pytest.raises(puio.ArgumentError, match="equally spaced"):
-        puio.estimate(obs, np.r_[t[:50], t[50:] + 0.005], [0, 0], y)
+    uneven = puio.estimate(obs, np.r_[t[:50], t[50:] + 0.005], [0, 0], y)  # any spacing is accepted
+    assert uneven.t[50] == t[50] + 0.005
+    with pytest.raises(puio.ArgumentError, match="repeated"):
+        puio.estimate(obs, np.r_[t[:50], t[49:-1]], [0, 0], y)
     bad = y.copy()
     bad[17, 1] = np.nan
     with pytest.raises(puio.ArgumentError, match="sample 17"):

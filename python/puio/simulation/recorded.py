@@ -2,10 +2,11 @@
 ``(t, u, y)`` (e.g. read from a CSV file or a data historian) in the compiled core.
 
 What the data must be is checked here, each in its own function: the sample times
-(``_sample_times``, ``_spacing``: increasing and equally spaced), the measurements
-(``_measurements``: the shape, gaps held or refused; ``_check_sensor_range``: in the unit
-of the observer's sensors) and the RK4 steps per sample (``_substeps``, ``_refine``).
-Each sample is held over its interval (a sampled-data observer).
+(``_sample_times``, ``_spacing``: increasing, any spacing), the measurements (``_measurements``:
+the shape, gaps held, skipped or refused; ``_check_sensor_range``: in the unit of the observer's
+sensors), the inputs (``_inputs``) and the RK4 steps per interval (``_substeps``). Each sample is
+held over its interval (a sampled-data observer) by the compiled core that
+:class:`puio.OnlineEstimator` runs too (``puio.online.core``), so both give the same numbers.
 """
 
 from __future__ import annotations
@@ -17,21 +18,20 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._util.validate import as_array, integer, positive
+from .._util.progress import step_progress
+from .._util.validate import as_array, integer
 from ..errors import ArgumentError, DimensionError
 from ..observers.nonlinear import NonlinearObserver
 from ..observers.pi import PIObserver
-from . import driver as _run
-from .observer_checks import Observer, check_observer_step, check_start, observer_eigenvalues
+from ..online import core as _online
+from ..online.uncertainty import error_variances
+from .observer_checks import Observer
 from .result import SimulationResult
-from .step_size import rk4_max_step
+from .signals import record_every_arg
 
-__all__ = ["estimate", "SPACING_RTOL"]
+__all__ = ["estimate"]
 
 Array = NDArray[np.float64]
-
-#: Largest relative deviation of one sample step from the mean step of equally spaced times.
-SPACING_RTOL = 1e-6
 
 #: Most RK4 steps a run on recorded data may take when the observer needs several per sample.
 MAX_STEPS = 100_000_000
@@ -50,6 +50,8 @@ def estimate(
     missing: str = "raise",
     check_step: bool = True,
     substeps: int | None = None,
+    noise: ArrayLike | None = None,
+    sample_time: float | None = None,
     progress: bool | Callable[[int], Any] = False,
 ) -> SimulationResult:
     """Runs a designed observer alone over recorded data (e.g. loaded from a CSV file).
@@ -63,8 +65,8 @@ def estimate(
     observer : PIObserver
         A designed observer (:func:`design_observer`).
     t : array_like, shape (T,)
-        Equally spaced sample times (min), increasing: every step within 1e-6 of the mean step
-        (relative to the step, so an offset such as 1e14 cannot hide a zero-length step).
+        Sample times (min), strictly increasing, any spacing: the observer integrates over each
+        actual interval (a repeated or decreasing time is refused, its index named).
     u : array_like, shape (T, k) or (k,)
         Known inputs at the sample times (or a constant).
     y : array_like, shape (T, p)
@@ -73,32 +75,43 @@ def estimate(
         Observer start (as in :func:`simulate`); default the observer's ``start(u[0], y[0])``.
     record_every : int
         Keep every k-th estimate.
-    missing : {"raise", "hold"}
+    missing : {"raise", "hold", "skip"}
         What to do with NaN in ``y`` (a gap in the data): ``"raise"`` (default) refuses the data
         and names the first bad sample; ``"hold"`` holds each measurement's last finite value over
-        the gap (as a data historian would; a gap at the very start is still refused). ``inf`` is
-        always refused.
+        the gap (as a data historian would; a gap at the very start is still refused); ``"skip"``
+        skips the missing sensor's correction over the interval where the observer allows it (a
+        nonlinear observer with ``M = 0``: its innovation masked, the model predicts the sensor)
+        and holds its last value otherwise (a PI observer, a nonlinear one with ``M != 0``); such
+        samples are flagged ``Y_MISSING``. ``inf`` is always refused.
     check_step : bool
         Check that RK4 is stable on the observer (vertex error matrices, or the nonlinear observer's
         frozen error matrix) at its step; with ``substeps`` given, refuse a step at which it is not.
     substeps : int, optional
         RK4 steps per sample interval, each sample held over them. Default: as few as make RK4
-        stable on the observer (1 when the spacing allows it; a fast observer on data sampled every
-        minute takes several), or 1 with ``check_step=False``. ``info["substeps"]`` says how many.
+        stable on the observer, interval by interval (1 when the interval is within the observer's
+        stable RK4 step, else ``ceil(dt / (0.95 h))``), or 1 with ``check_step=False``.
+        ``info["substeps"]`` says the most one interval took, ``info["rk4_steps"]`` the total.
+    noise, sample_time : optional
+        The measurement noise (standard deviation per sample, one or one per sensor, or a
+        covariance) and the sampling period the standard deviations of the estimates assume
+        (default: what the design stated, and the median interval of ``t``); see
+        :mod:`puio.online.uncertainty`.
     progress : bool or callable
         As in :func:`simulate`.
 
     Returns
     -------
     SimulationResult
-        With ``x = d = None``; ``xhat``, ``dhat``, ``weights`` and the data ``y``, ``u`` (with
-        ``missing="hold"``, ``y`` holds the filled data the observer saw).
+        With ``x = d = None``; ``xhat``, ``dhat``, ``weights`` and the data ``y``, ``u`` (``y`` as
+        the observer saw it: held values with ``missing="hold"``, and for a masked sensor the
+        observer's own prediction). ``info["flags"]``: per-sample :class:`puio.online.flags.Flag`
+        bits; ``info["xhat_std"]``, ``info["dhat_std"]``: standard deviations of the estimates
+        (None when no measurement noise is stated).
 
     Raises
     ------
     ArgumentError
-        Times that are not increasing and equally spaced (within 1e-6 of the mean step), times too
-        large to resolve their step, non-finite data.
+        Times that are not increasing, times too large to resolve their step, non-finite data.
     SimulationError
         ``dt`` too large for RK4 on the observer (before running), or an observer state that
         diverges during the run (as in :func:`simulate`).
@@ -116,31 +129,86 @@ def estimate(
     if not isinstance(observer, (PIObserver, NonlinearObserver)):
         raise ArgumentError(f"`observer` must be a puio.PIObserver or NonlinearObserver, got {type(observer).__name__}")
     ts = _sample_times(t)
-    dt = _spacing(ts)
-    n = ts.size - 1
+    steps = _spacing(ts)
     ya = _measurements(observer, y, ts, missing)
-    g = _run.grid(n * dt, dt, u, np.zeros(1), widths=(observer.n_inputs, 1), record_every=record_every)
-    k = _substeps(observer, dt, n, substeps, check_step)
-    if z0 is None and xhat0 is None:
-        xhat0, d_start = observer.start(g.u[0], ya[0])
-        dhat0 = d_start if dhat0 is None else dhat0
-    z, xh, dh = check_start(observer, z0, xhat0, dhat0)
-    g, t_run, y_run = _refine(g, ts, ya, k)
-    res = _run.run_recorded(
-        observer.compiled(),
-        g,
-        t_run,
-        y_run,
-        shape=(observer.n_states, observer.n_unknown_inputs),
-        z0=z,
-        xhat0=xh,
-        dhat0=dh,
-        progress=progress,
-        info=dict(plant="data", observer=repr(observer)),
+    ua = _inputs(observer, u, ts)
+    every = record_every_arg(record_every, ts.size - 1)
+    h = _online.step_bound(observer, check_step)
+    counts = _substeps(observer, steps, substeps, check_step, h)
+    core = _online.compiled_core(
+        observer,
+        ts[0],
+        ua[0],
+        ya[0],
+        z0=z0,
+        xhat0=xhat0,
+        dhat0=dhat0,
+        h=h if substeps is None else h,
+        substeps=substeps,
+    )
+    t_core = time.perf_counter()
+    first = core.record()[None, :]
+    with step_progress(progress, ts.size - 1) as (p_every, callback):
+        rest = core.run(ts[1:], ua[1:], ya[1:], p_every, callback)
+    rec = np.vstack([first, rest])
+    core_time = time.perf_counter() - t_core
+    lay = _online.Layout.of(observer)
+    xhat, dhat, weights, y_seen = lay.split(rec)
+    flags = lay.flags(ua, ya, xhat, dhat)
+    var = error_variances(
+        observer, noise=noise, sample_time=float(np.median(steps)) if sample_time is None else sample_time
+    )
+    xstd, dstd = _online.stds(var, weights)
+    idx = np.arange(0, ts.size, every)
+    info: dict[str, Any] = dict(
+        plant="data",
+        observer=repr(observer),
+        dt=float(steps[0]),
+        n_steps=int(steps.size),
+        record_every=every,
+        core_time=core_time,
+        substeps=int(counts.max()),
+        rk4_steps=int(counts.sum()),
+        flags=flags[idx],
+        xhat_std=None if xstd is None else xstd[idx],
+        dhat_std=None if dstd is None else dstd[idx],
+    )
+    res = SimulationResult(
+        t=ts[idx],
+        x=None,
+        y=y_seen[idx],
+        u=ua[idx],
+        d=None,
+        xhat=xhat[idx],
+        dhat=dhat[idx],
+        weights=weights[idx],
+        info=info,
     )
     res.info["run_time"] = time.perf_counter() - t_start
-    res.info["substeps"] = k
     return res
+
+
+def _inputs(obs: Observer, u: Any, ts: Array) -> Array:
+    """``u`` as one row per sample time: a constant, one row per sample (or per interval: the last
+    row held), or a callable ``u(t)`` evaluated at the sample times."""
+    k = obs.n_inputs
+    if callable(u):
+        rows = [as_array("u(t)", u(float(tk))) for tk in ts]
+        ua = np.vstack([np.reshape(r, (1, -1)) for r in rows])
+    else:
+        ua = as_array("u", u)
+        if ua.ndim == 1 and ua.size == k:
+            ua = np.broadcast_to(ua, (ts.size, k))
+        elif ua.ndim == 2 and ua.shape == (1, k):
+            ua = np.broadcast_to(ua, (ts.size, k))
+        elif ua.ndim == 2 and ua.shape == (ts.size - 1, k):
+            ua = np.vstack([ua, ua[-1:]])
+    if ua.shape != (ts.size, k):
+        raise DimensionError(f"`u` must be {k} values or one row of {k} per sample time ({ts.size}), got {ua.shape}")
+    if not np.all(np.isfinite(ua)):
+        i = int(np.argwhere(~np.isfinite(ua))[0][0])
+        raise ArgumentError(f"`u` must be finite; sample {i} (t = {ts[i]}) is not")
+    return np.ascontiguousarray(ua, dtype=np.float64)
 
 
 # --- the sample times ----------------------------------------------------------------------------
@@ -154,15 +222,13 @@ def _sample_times(t: ArrayLike) -> Array:
     return ts
 
 
-def _spacing(ts: Array) -> float:
-    """The step of the equally spaced, increasing times ``ts``. Every step must be positive and
-    equal to the mean step within :data:`SPACING_RTOL` of it (plus the rounding of the times
-    themselves): a tolerance relative to the step, not to ``|t|``, so times offset by 1e14 cannot
-    hide zero-length steps. Times so large that their rounding is not small against the step
-    are refused."""
+def _spacing(ts: Array) -> Array:
+    """The sample intervals of the increasing times ``ts`` (any spacing). Every interval must be
+    positive; the first that is not (a repeated or decreasing time) is named. Times so large that
+    their rounding is not small against the mean interval are refused first."""
     steps = np.diff(ts)
-    mean = (ts[-1] - ts[0]) / steps.size
     rounding = 2 * np.finfo(float).eps * float(np.abs(ts).max())
+    mean = (ts[-1] - ts[0]) / (ts.size - 1)
     if mean > 0 and rounding > 1e-3 * mean:
         raise ArgumentError(
             f"`t`: times up to {np.abs(ts).max():.6g} cannot resolve their step {mean:.6g} (float rounding "
@@ -170,19 +236,12 @@ def _spacing(ts: Array) -> float:
         )
     if not np.all(steps > 0):
         i = int(np.argmax(~(steps > 0)))
+        what = "repeated" if steps[i] == 0 else "decreasing"
         raise ArgumentError(
-            f"`t` must be increasing; the step from t[{i}] = {float(ts[i])!r} to t[{i + 1}] = {float(ts[i + 1])!r} "
-            f"is {float(steps[i])!r}"
+            f"`t` must be increasing; the time t[{i + 1}] = {float(ts[i + 1])!r} is {what} after t[{i}] = "
+            f"{float(ts[i])!r} (step {float(steps[i])!r})"
         )
-    dt = positive("t (its spacing)", mean)
-    bad = np.abs(steps - dt) > SPACING_RTOL * dt + rounding
-    if bad.any():
-        i = int(np.argmax(bad))
-        raise ArgumentError(
-            f"`t` must be equally spaced; the step from t[{i}] to t[{i + 1}] is {float(steps[i])!r}, not {dt!r} "
-            f"(within {SPACING_RTOL:g} of it)"
-        )
-    return float(steps[0])  # the first step (as recorded by simulate), within the tolerance of the mean
+    return steps
 
 
 # --- the measurements ----------------------------------------------------------------------------
@@ -193,17 +252,22 @@ def _measurements(obs: Observer, y: ArrayLike, ts: Array, missing: str) -> Array
     ya = as_array("y", y, allow_empty=True, finite=False)  # NaN marks a missing sample
     if ya.shape != (ts.size, obs.n_outputs):
         raise DimensionError(f"`y` must have shape ({ts.size}, {obs.n_outputs}), got {ya.shape}")
-    if missing not in ("raise", "hold"):
-        raise ArgumentError(f"`missing` must be 'raise' or 'hold', got {missing!r}")
+    if missing not in ("raise", "hold", "skip"):
+        raise ArgumentError(f"`missing` must be 'raise', 'hold' or 'skip', got {missing!r}")
     if np.any(np.isinf(ya)):
         i = int(np.argwhere(np.isinf(ya))[0][0])
         raise ArgumentError(f"`y` must be finite; sample {i} (t = {ts[i]}) is infinite")
     if missing == "hold":
         ya = _hold_gaps(ya, ts)
+    if missing == "skip":
+        if isinstance(obs, NonlinearObserver):
+            _check_sensor_range(obs, ya)  # NaN compares False: a missing sensor is never out of range
+        return np.ascontiguousarray(ya)
     if not np.all(np.isfinite(ya)):
         i = int(np.argwhere(~np.isfinite(ya))[0][0])
         raise ArgumentError(
-            f"`y` must be finite; sample {i} (t = {ts[i]}) is not (pass missing='hold' to hold the last measurement)"
+            f"`y` must be finite; sample {i} (t = {ts[i]}) is not "
+            "(pass missing='hold' to hold the last measurement, or 'skip')"
         )
     if isinstance(obs, NonlinearObserver):
         _check_sensor_range(obs, ya)
@@ -250,40 +314,24 @@ def _check_sensor_range(obs: NonlinearObserver, y: Array) -> None:
 
 
 # --- the RK4 steps per sample --------------------------------------------------------------------
-def _substeps(obs: Observer, dt: float, n: int, substeps: int | None, check_step: bool) -> int:
-    """RK4 steps per sample interval ``dt`` (of ``n``): ``substeps`` (its step checked with
-    ``check_step``), else as few as make RK4 stable on the observer (1 without ``check_step``)."""
+def _substeps(obs: Observer, steps: Array, substeps: int | None, check_step: bool, h: float) -> Array:
+    """RK4 steps per sample interval (``steps``): ``substeps`` each (their step checked with
+    ``check_step``), else as few as make RK4 stable on the observer (stable step ``h``): one when
+    the interval is within ``h``, else ``ceil(dt / (0.95 h))``. The compiled core counts them the
+    same way; the total is checked here, before the run."""
     if substeps is None:
-        k = 1
-        if check_step:  # as few RK4 steps per sample as make RK4 stable on the observer
-            h = rk4_max_step(observer_eigenvalues(obs))
-            k = 1 if dt <= h else int(np.ceil(dt / (0.95 * h)))
+        counts = np.where(steps <= h, 1.0, np.ceil(steps / (0.95 * h)) if np.isfinite(h) else 1.0)
     else:
         k = integer("substeps", substeps, minimum=1)
         if check_step:
-            check_observer_step(dt / k, obs)
-    if k > 1 and n * k > MAX_STEPS:
+            _online.check_substeps(steps, k, h)
+        counts = np.full(steps.size, float(k))
+    total = float(counts.sum())
+    if total > MAX_STEPS:
+        i = int(np.argmax(counts))
         raise ArgumentError(
-            f"the observer needs {k} RK4 steps per sample of `t` (spacing {dt}) to be stable, {n * k} steps in all: "
-            "too many; resample the data more finely or design a slower observer (larger noise, smaller process)"
+            f"the observer needs {total:.0f} RK4 steps over the samples of `t` ({counts[i]:.0f} over the interval "
+            f"after t[{i}], {float(steps[i])!r} long) to be stable: too many; check the unit of `t` (minutes), "
+            "resample the data more finely or design a slower observer (larger noise, smaller process)"
         )
-    return k
-
-
-def _refine(g: _run.Grid, t: Array, y: Array, k: int) -> tuple[_run.Grid, Array, Array]:
-    """The grid, times and data of ``k`` RK4 steps per sample interval, each sample held over its
-    ``k`` steps (the sample times themselves are kept exactly)."""
-    if k == 1:
-        return g, t, y
-
-    def held(a: Array) -> Array:
-        if a.shape[0] == 1:
-            return a
-        rows = np.repeat(a[: g.n_steps], k, axis=0)
-        return np.vstack([rows, a[g.n_steps :]]) if a.shape[0] > g.n_steps else rows
-
-    n = g.n_steps * k
-    fine = t[0] + np.arange(n + 1) * (g.dt / k)
-    fine[::k] = t
-    inner = _run.Grid(dt=g.dt / k, n_steps=n, every=g.every * k, u=held(g.u), d=g.d)
-    return inner, fine, held(y)
+    return counts.astype(np.int64)

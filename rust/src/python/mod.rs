@@ -4,13 +4,15 @@
 //! - `models.rs`: the model classes (`Vle`, `Column`, `ReducedColumn`, `DescriptorPlant`) and
 //!   the `Scheduler` data;
 //! - `observer.rs`: the compiled observers (polytopic and nonlinear PI);
-//! - `run.rs`: the run driver (`simulate`, `estimate`) with the GIL released.
+//! - `run.rs`: the run driver (`simulate`, `estimate`) with the GIL released;
+//! - `sampled.rs`: the sampled-data observer on recorded or live samples (`SampledObserver`).
 
 mod convert;
 mod errors;
 mod models;
 mod observer;
 mod run;
+mod sampled;
 
 use pyo3::prelude::*;
 
@@ -23,6 +25,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<models::PyDescriptorPlant>()?;
     m.add_class::<observer::PyObserver>()?;
     m.add_class::<observer::PyNonlinearObserver>()?;
+    m.add_class::<sampled::PySampled>()?;
     m.add_function(wrap_pyfunction!(run::simulate, m)?)?;
     m.add_function(wrap_pyfunction!(run::estimate, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

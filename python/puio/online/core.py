@@ -1,0 +1,161 @@
+"""What :func:`puio.estimate` and :class:`puio.OnlineEstimator` share: the compiled sampled-data
+observer (``puio._core.SampledObserver``: RK4 over each sample interval with the sample held, the
+GIL released) built the same way for both, and its records turned into estimates, their standard
+deviations and their flags. Both run one code path, so they agree to round-off by construction.
+
+A NaN in one sensor of a sample: for a nonlinear observer with ``M = 0`` (its measurements enter
+only through the innovation ``y - h(xhat)``), that sensor's innovation is masked over the interval
+(the model predicts it); for a polytopic PI observer (``y`` also enters through ``L y`` and
+``M y``) and a nonlinear one with ``M != 0``, the sensor's last value is held.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .. import _core
+from .._util.validate import integer
+from ..errors import ArgumentError, SimulationError
+from ..observers.nonlinear import NonlinearObserver
+from ..simulation.observer_checks import check_start, observer_eigenvalues
+from ..simulation.step_size import rk4_max_step
+from .flags import Flag
+from .uncertainty import ErrorVariances
+
+__all__ = ["Layout", "masks_missing", "step_bound", "compiled_core", "check_substeps"]
+
+Array = NDArray[np.float64]
+
+
+def masks_missing(obs: Any) -> bool:
+    """Whether a missing sensor's innovation is masked (a nonlinear observer with ``M = 0``) rather
+    than its last value held."""
+    return isinstance(obs, NonlinearObserver) and not np.any(obs.M)
+
+
+def step_bound(obs: Any, check_step: bool) -> float:
+    """The largest stable RK4 step on the observer (``inf`` without ``check_step``)."""
+    return float(rk4_max_step(observer_eigenvalues(obs))) if check_step else float("inf")
+
+
+def check_substeps(intervals: Array, substeps: int | None, h: float) -> None:
+    """With a fixed number of ``substeps``, every interval's substep must be stable (``h``)."""
+    if substeps is None or intervals.size == 0 or not np.isfinite(h):
+        return
+    bad = intervals / substeps > h
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise SimulationError(
+            f"the RK4 step is too large: `substeps` = {substeps} over the interval {float(intervals[i])!r} after "
+            f"sample {i} gives RK4 steps of {float(intervals[i]) / substeps:.4g}, above the stable step {h:.4g} of the observer; give more substeps "
+            "or leave `substeps` to choose them"
+        )
+
+
+def compiled_core(
+    obs: Any,
+    t0: float,
+    u0: Array,
+    y0: Array,
+    *,
+    z0: ArrayLike | None = None,
+    xhat0: ArrayLike | None = None,
+    dhat0: ArrayLike | None = None,
+    h: float,
+    substeps: int | None = None,
+) -> Any:
+    """The compiled sampled-data observer at its first sample, started as :func:`puio.simulate`
+    starts (default: the observer's ``start(u0, y0)``)."""
+    if z0 is None and xhat0 is None:
+        if not np.all(np.isfinite(y0)):
+            j = int(np.argmax(~np.isfinite(y0)))
+            raise ArgumentError(
+                f"the first measurement y0 must be finite to start the observer from it (sensor {j} is {y0[j]}); "
+                "pass xhat0 and dhat0, or start at a complete sample"
+            )
+        xhat0, d_start = obs.start(u0, y0)
+        dhat0 = d_start if dhat0 is None else dhat0
+    z, xh, dh = check_start(obs, z0, xhat0, dhat0)
+    dh = np.zeros(obs.n_unknown_inputs) if dh is None else dh
+    k = None if substeps is None else integer("substeps", substeps, minimum=1)
+    mask = (obs.C, obs.output == "temperature", obs.column.core) if masks_missing(obs) else None
+    return _core.SampledObserver(
+        obs.compiled(),
+        float(t0),
+        np.ascontiguousarray(u0, dtype=float),
+        np.ascontiguousarray(y0, dtype=float),
+        np.ascontiguousarray(dh, dtype=float),
+        h,
+        z0=z,
+        xhat0=xh,
+        substeps=k,
+        mask=mask,
+    )
+
+
+@dataclass(frozen=True)
+class Layout:
+    """How a record ``[xhat; dhat; weights; y as seen]`` splits, and what its flags test."""
+
+    n: int
+    l: int  # noqa: E741 (the unknown inputs, as in the docs)
+    j: int
+    p: int
+    d_lo: Array | None
+    d_hi: Array | None
+    region_d: Array | None
+    region_u: Array | None
+    region_x: Array | None
+
+    @classmethod
+    def of(cls, obs: Any) -> Layout:
+        n, l_, p = obs.n_states, obs.n_unknown_inputs, obs.n_outputs
+        if isinstance(obs, NonlinearObserver):
+            reg = obs.region
+            j = obs.K.shape[0]
+            rx = None if reg.x is None else np.asarray(reg.x, float)
+            return cls(
+                n,
+                l_,
+                j,
+                p,
+                obs.d_bounds[:, 0],
+                obs.d_bounds[:, 1],
+                np.asarray(reg.d, float),
+                np.asarray(reg.u, float),
+                rx,
+            )
+        return cls(n, l_, obs.n_vertices, p, None, None, None, None, None)
+
+    def split(self, rec: Array) -> tuple[Array, Array, Array, Array]:
+        """``(xhat, dhat, weights, y_seen)`` of records ``(T, width)``."""
+        n, l_, j = self.n, self.l, self.j
+        return rec[:, :n], rec[:, n : n + l_], rec[:, n + l_ : n + l_ + j], rec[:, n + l_ + j :]
+
+    def flags(self, u: Array, y: Array, xhat: Array, dhat: Array) -> NDArray[np.int64]:
+        """The per-sample flags the estimator sets (:class:`~puio.online.flags.Flag`)."""
+        f = np.where(np.isnan(y).any(axis=1), int(Flag.Y_MISSING), 0).astype(np.int64)
+        if self.d_lo is not None and self.d_hi is not None:
+            tol = 1e-9 * np.maximum(self.d_hi - self.d_lo, 1e-12)
+            at = ((dhat <= self.d_lo + tol) | (dhat >= self.d_hi - tol)).any(axis=1)
+            f |= np.where(at, int(Flag.DHAT_AT_BOUND), 0)
+        if self.region_d is not None:
+            out = ((dhat < self.region_d[:, 0]) | (dhat > self.region_d[:, 1])).any(axis=1)
+            if self.region_x is not None and self.region_x.shape[0] == xhat.shape[1]:
+                out |= ((xhat < self.region_x[:, 0]) | (xhat > self.region_x[:, 1])).any(axis=1)
+            f |= np.where(out, int(Flag.OUTSIDE_REGION), 0)
+        if self.region_u is not None:
+            uo = ((u < self.region_u[:, 0]) | (u > self.region_u[:, 1])).any(axis=1)
+            f |= np.where(uo, int(Flag.INPUT_OUTSIDE_REGION), 0)
+        return f
+
+
+def stds(var: ErrorVariances | None, weights: Array) -> tuple[Array | None, Array | None]:
+    """``(xhat_std, dhat_std)`` per sample, or ``(None, None)`` without stated noise."""
+    if var is None:
+        return None, None
+    return var.std(weights)

@@ -1,0 +1,352 @@
+"""The online estimator: :class:`OnlineEstimator` runs a designed observer beside a plant, one
+sample (or a block of samples) at a time, on the compiled sampled-data core that
+:func:`puio.estimate` runs on a whole record (``puio.online.core``): one sample at a time gives the
+numbers of the batch run. Its state is saved and restored with ``save`` / :func:`puio.load`.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .. import _core, io
+from .._util.validate import as_array
+from ..errors import ArgumentError, DimensionError, PuioError
+from ..observers.nonlinear import NonlinearObserver
+from ..observers.pi import PIObserver
+from . import core as _c
+from .flags import Flag
+from .uncertainty import ErrorVariances, error_variances
+
+__all__ = ["OnlineEstimator", "Estimate", "BusyError"]
+
+Array = NDArray[np.float64]
+
+
+class BusyError(PuioError, RuntimeError):
+    """Another thread is updating the same :class:`OnlineEstimator` (use one per thread)."""
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """The estimate at one sample time.
+
+    Attributes
+    ----------
+    t : float
+        The sample time (min).
+    xhat, dhat : ndarray
+        The state and unknown-input estimates.
+    xhat_std, dhat_std : ndarray or None
+        Their standard deviations (:mod:`puio.online.uncertainty`); None when no measurement noise
+        is stated.
+    flags : int
+        :class:`~puio.online.flags.Flag` bits of the sample (for a block, of any of its samples).
+    """
+
+    t: float
+    xhat: Array
+    dhat: Array
+    xhat_std: Array | None
+    dhat_std: Array | None
+    flags: int
+
+    @property
+    def flag(self) -> Flag:
+        """``flags`` as a :class:`~puio.online.flags.Flag`."""
+        return Flag(self.flags)
+
+
+def _row(name: str, value: ArrayLike, width: int, rows: int, finite: bool) -> Array:
+    a = as_array(name, value, finite=False)
+    if a.ndim == 1 and a.size == width:
+        a = np.broadcast_to(a, (rows, width))
+    if a.shape != (rows, width):
+        raise DimensionError(f"`{name}` must be {width} values or {rows} rows of {width}, got shape {a.shape}")
+    if finite and not np.all(np.isfinite(a)):
+        i = int(np.argwhere(~np.isfinite(a))[0][0])
+        raise ArgumentError(f"`{name}` must be finite; row {i} is {a[i].tolist()}")
+    if np.any(np.isinf(a)):
+        i = int(np.argwhere(np.isinf(a))[0][0])
+        raise ArgumentError(f"`{name}` must be finite or NaN (a missing sensor); row {i} is {a[i].tolist()}")
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+class OnlineEstimator(io.Saveable):
+    """A designed observer running beside a plant, from its first sample on.
+
+    ``update(t, u, y)`` integrates the observer from the last sample to each new one (the last
+    sample held over the interval, any spacing, RK4 substeps as :func:`puio.estimate` takes them)
+    and returns the :class:`Estimate` there. A NaN in a sensor skips its correction where the
+    observer allows it and holds its last value otherwise (``missing="skip"`` of
+    :func:`puio.estimate`). The compiled update releases the GIL; one estimator per thread is safe,
+    and a second thread calling ``update`` on an estimator that is updating gets :class:`BusyError`.
+
+    Parameters
+    ----------
+    observer : PIObserver or NonlinearObserver
+        A designed observer.
+    t0 : float
+        Time of the first sample (min).
+    u0 : array_like, shape (k,)
+        The known inputs at ``t0``.
+    y0 : array_like, shape (p,)
+        The measurements at ``t0`` (finite, unless the start is given).
+    xhat0, dhat0 : array_like, optional
+        The start; default the observer's ``start(u0, y0)``, as :func:`puio.estimate` starts.
+    noise, sample_time, process : optional
+        What the standard deviations assume (default: what the design stated; see
+        :mod:`puio.online.uncertainty`).
+    check_step : bool
+        As in :func:`puio.estimate`.
+    substeps : int, optional
+        RK4 steps per interval (default: as few as make RK4 stable on the observer).
+
+    Examples
+    --------
+    >>> import numpy as np, puio
+    >>> obs = puio.design_observer(puio.examples.paper(), decay=0.3, radius=30.0)
+    >>> est = puio.OnlineEstimator(obs, 0.0, [0.0, 0.0], [0.0, 0.0])
+    >>> e = est.update(0.01, [0.0, 0.0], [0.0, 0.0])
+    >>> e.t, bool(np.abs(e.xhat).max() < 1e-12)
+    (0.01, True)
+    """
+
+    def __init__(
+        self,
+        observer: PIObserver | NonlinearObserver,
+        t0: float,
+        u0: ArrayLike,
+        y0: ArrayLike,
+        *,
+        xhat0: ArrayLike | None = None,
+        dhat0: ArrayLike | None = None,
+        noise: ArrayLike | None = None,
+        sample_time: float | None = None,
+        process: ArrayLike | None = None,
+        check_step: bool = True,
+        substeps: int | None = None,
+    ) -> None:
+        if not isinstance(observer, (PIObserver, NonlinearObserver)):
+            raise ArgumentError(
+                f"`observer` must be a puio.PIObserver or NonlinearObserver, got {type(observer).__name__}"
+            )
+        ts = as_array("t0", t0, ndim=0)
+        ua = _row("u0", u0, observer.n_inputs, 1, True)
+        ya = _row("y0", y0, observer.n_outputs, 1, False)
+        self._setup(observer, check_step, substeps, error_variances(observer, noise, sample_time, process))
+        _check_range(observer, ya)
+        self._core = _c.compiled_core(
+            observer, float(ts), ua[0], ya[0], xhat0=xhat0, dhat0=dhat0, h=self._h, substeps=self._substeps
+        )
+        self._last = self._estimate(np.array([float(ts)]), ua, ya, self._core.record()[None, :])
+
+    def _setup(self, observer: Any, check_step: bool, substeps: int | None, var: ErrorVariances | None) -> None:
+        self._observer = observer
+        self._check_step = bool(check_step)
+        self._substeps = substeps
+        self._h = _c.step_bound(observer, check_step)
+        self._layout = _c.Layout.of(observer)
+        self._var = var
+        self._lock = threading.Lock()
+
+    @property
+    def observer(self) -> PIObserver | NonlinearObserver:
+        return self._observer
+
+    @property
+    def t(self) -> float:
+        """Time of the last sample (min)."""
+        return float(self._core.time)
+
+    @property
+    def estimate(self) -> Estimate:
+        """The estimate at the last sample."""
+        return self._last
+
+    def _estimate(self, t: Array, u: Array, y: Array, rec: Array) -> Estimate:
+        xhat, dhat, weights, _ = self._layout.split(rec)
+        flags = self._layout.flags(u, y, xhat, dhat)
+        xs, ds = _c.stds(self._var, weights[-1:])
+        return Estimate(
+            t=float(t[-1]),
+            xhat=xhat[-1].copy(),
+            dhat=dhat[-1].copy(),
+            xhat_std=None if xs is None else xs[0],
+            dhat_std=None if ds is None else ds[0],
+            flags=int(np.bitwise_or.reduce(flags)),
+        )
+
+    def update(self, t: float | ArrayLike, u: ArrayLike, y: ArrayLike) -> Estimate:
+        """Takes one sample (``t`` a number, ``u`` of shape (k,), ``y`` of shape (p,)) or a block
+        (``t`` of shape (T,), ``u`` of shape (T, k) or (k,), ``y`` of shape (T, p)) and returns the
+        estimate at the last one.
+
+        Parameters
+        ----------
+        t : float or array_like
+            Sample times (min), after the last sample and increasing.
+        u : array_like
+            Known inputs (finite).
+        y : array_like
+            Measurements (NaN: that sensor is missing at that sample).
+
+        Returns
+        -------
+        Estimate
+            At the last sample; its ``flags`` are those of any sample of the block.
+
+        Raises
+        ------
+        ArgumentError
+            Times not after the last sample or not increasing, bad shapes, non-finite inputs. If the
+            compiled run stops at a sample (an error of the observer), the estimator stays at the
+            last sample it reached.
+        BusyError
+            Another thread is updating this estimator.
+        """
+        ta = as_array("t", t)
+        ts = ta.reshape(1) if ta.ndim == 0 else ta
+        if ts.ndim != 1 or ts.size == 0:
+            raise DimensionError(f"`t` must be a time or a 1-D array of times, got shape {ta.shape}")
+        ua = _row("u", u, self._observer.n_inputs, ts.size, True)
+        ya = _row("y", y, self._observer.n_outputs, ts.size, False)
+        _check_range(self._observer, ya)
+        if not self._lock.acquire(blocking=False):
+            raise BusyError("another thread is updating this OnlineEstimator; use one estimator per thread")
+        try:
+            steps = np.diff(np.r_[self._core.time, ts])
+            if not np.all(steps > 0):
+                i = int(np.argmax(~(steps > 0)))
+                before = self._core.time if i == 0 else ts[i - 1]
+                raise ArgumentError(
+                    f"`t` must be increasing and after the last sample: t[{i}] = {float(ts[i])!r} follows "
+                    f"{float(before)!r}"
+                )
+            if self._check_step:
+                _c.check_substeps(steps, self._substeps, self._h)
+            rec = self._core.run(ts, ua, ya)
+            self._last = self._estimate(ts, ua, ya, rec)
+            return self._last
+        finally:
+            self._lock.release()
+
+    # --- saving ----------------------------------------------------------------------------------
+    def _state(self) -> tuple:
+        return self._core.state()
+
+    def _rebuild(self, state: tuple) -> None:
+        """A fresh compiled core at ``state`` (its solvers' warm starts reset, as after loading)."""
+        t, s, u, y, _y_last, _masked, _scale, _steps = state
+        s = np.asarray(s, dtype=float)
+        l_ = self._observer.n_unknown_inputs
+        obs = self._observer
+        yfin = np.where(np.isfinite(y), y, 0.0)
+        core = _core.SampledObserver(
+            obs.compiled(),
+            float(t),
+            np.asarray(u, float),
+            yfin,
+            s[len(s) - l_ :].copy(),
+            self._h,
+            z0=s[: len(s) - l_].copy(),
+            substeps=self._substeps,
+            mask=(obs.C, obs.output == "temperature", obs.column.core) if _c.masks_missing(obs) else None,
+        )
+        core.restore(*state)
+        self._core = core
+
+    def save(self, path: Any) -> None:
+        """Saves the estimator (its observer, state and settings) to ``path`` (``.npz``, atomic);
+        :func:`puio.load` gives it back, and both continue with the same numbers bit for bit (the
+        warm starts of the compiled solvers are reset here and on loading)."""
+        with self._lock:
+            self._rebuild(self._state())
+        io.save(self, path)
+
+
+def _check_range(obs: Any, y: Array) -> None:
+    if isinstance(obs, NonlinearObserver):
+        from ..simulation.recorded import _check_sensor_range
+
+        _check_sensor_range(obs, y)  # NaN (a missing sensor) compares False: never out of range
+
+
+def _to_arrays(est: OnlineEstimator) -> dict[str, np.ndarray]:
+    obs = est._observer
+    codec = io._codec_of(obs)
+    t, s, u, y, y_last, masked, scale, steps = est._state()
+    out: dict[str, np.ndarray] = {f"observer.{k}": v for k, v in codec.to_arrays(obs).items()}
+    var = est._var
+    last = est._last
+    out.update(
+        observer_kind=np.array(codec.kind),
+        state=np.r_[t, scale, steps],
+        s=np.asarray(s),
+        u=np.asarray(u),
+        y=np.asarray(y),
+        y_last=np.asarray(y_last),
+        masked=np.asarray(masked),
+        settings=io.encode_json(dict(check_step=est._check_step, substeps=est._substeps, has_var=var is not None)),
+        last_t=np.array(last.t),
+        last_xhat=last.xhat,
+        last_dhat=last.dhat,
+        last_flags=np.array(last.flags),
+    )
+    if var is not None and last.xhat_std is not None and last.dhat_std is not None:
+        out.update(last_xhat_std=last.xhat_std, last_dhat_std=last.dhat_std)
+    if var is not None:
+        out.update(var_x=var.x, var_d=var.d, var_noise=var.noise, var_h=np.array(var.sample_time), var_q=var.process)
+    return out
+
+
+def _from_arrays(data: io.Stored) -> OnlineEstimator:
+    kind = data.text("observer_kind")
+    if kind not in ("PIObserver", "NonlinearObserver"):
+        raise ArgumentError(f"the stored observer kind {kind!r:.40} is not an observer")
+    inner = io.Stored({k[len("observer.") :]: v for k, v in data.items() if k.startswith("observer.")})
+    obs = io._BY_KIND[kind].from_arrays(inner)
+    settings = data.json("settings")
+    if not isinstance(settings, dict):
+        raise ArgumentError("the array 'settings' must hold a JSON object")
+    var = None
+    if settings.get("has_var"):
+        var = ErrorVariances(
+            x=data.real("var_x", ndim=2),
+            d=data.real("var_d", ndim=2),
+            noise=data.real("var_noise", ndim=1),
+            sample_time=data.number("var_h"),
+            process=data.real("var_q", ndim=1, allow_empty=True),
+        )
+    est = OnlineEstimator.__new__(OnlineEstimator)
+    sub = settings.get("substeps")
+    est._setup(obs, bool(settings.get("check_step", True)), None if sub is None else int(sub), var)
+    st = data.real("state", shape=(3,))
+    state = (
+        float(st[0]),
+        data.real("s", ndim=1).tolist(),
+        data.real("u", ndim=1).tolist(),
+        data.real("y", ndim=1).tolist(),
+        as_array("y_last", data["y_last"], ndim=1, finite=False, allow_empty=True).tolist(),
+        data.real("masked", ndim=1, allow_empty=True).tolist(),
+        float(st[1]),
+        int(st[2]),
+    )
+    est._rebuild(state)
+    has_std = var is not None and "last_xhat_std" in data
+    est._last = Estimate(
+        t=data.number("last_t"),
+        xhat=data.real("last_xhat", ndim=1),
+        dhat=data.real("last_dhat", ndim=1, allow_empty=True),
+        xhat_std=data.real("last_xhat_std", ndim=1) if has_std else None,
+        dhat_std=data.real("last_dhat_std", ndim=1, allow_empty=True) if has_std else None,
+        flags=int(data.number("last_flags")),
+    )
+    return est
+
+
+io.register("OnlineEstimator", OnlineEstimator, _to_arrays, _from_arrays)
