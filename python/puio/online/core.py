@@ -51,7 +51,8 @@ def check_substeps(intervals: Array, substeps: int | None, h: float) -> None:
         i = int(np.argmax(bad))
         raise SimulationError(
             f"the RK4 step is too large: `substeps` = {substeps} over the interval {float(intervals[i])!r} after "
-            f"sample {i} gives RK4 steps of {float(intervals[i]) / substeps:.4g}, above the stable step {h:.4g} of the observer; give more substeps "
+            f"sample {i} gives RK4 steps of {float(intervals[i]) / substeps:.4g}, above the stable step {h:.4g} "
+            "of the observer; give more substeps "
             "or leave `substeps` to choose them"
         )
 
