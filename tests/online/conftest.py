@@ -4,9 +4,9 @@ and records of them."""
 
 import numpy as np
 import pytest
+from online_setup import U0, irregular_times, region
 
 import puio
-from online_setup import U0, irregular_times, region
 
 
 @pytest.fixture(scope="session")

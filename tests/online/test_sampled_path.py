@@ -3,12 +3,11 @@
 
 import numpy as np
 import pytest
+from online_setup import D0, U0, irregular_times
 
 import puio
 from puio.simulation.observer_checks import observer_eigenvalues
 from puio.testing import reference as ref
-
-from online_setup import D0, U0, irregular_times
 
 
 def counts(steps, h):
