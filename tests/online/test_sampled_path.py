@@ -20,7 +20,7 @@ def numpy_sampled(rhs, s0, t, y, h, xhat_of, n):
     for k, m in enumerate(counts(np.diff(t), h)):
         dt = (t[k + 1] - t[k]) / m
         for _ in range(m):
-            f = lambda x: rhs(x, k)  # noqa: E731
+            f = lambda x, k=k: rhs(x, k)  # noqa: E731
             k1 = f(s)
             k2 = f(s + dt / 2 * k1)
             k3 = f(s + dt / 2 * k2)

@@ -94,7 +94,7 @@ def estimate(
     noise, sample_time : optional
         The measurement noise (standard deviation per sample, one or one per sensor, or a
         covariance) and the sampling period the standard deviations of the estimates assume
-        (default: what the design stated, and the median interval of ``t``); see
+        (default: what the design stated, else the median interval of ``t``); see
         :mod:`puio.online.uncertainty`.
     progress : bool or callable
         As in :func:`simulate`.
@@ -155,9 +155,8 @@ def estimate(
     lay = _online.Layout.of(observer)
     xhat, dhat, weights, y_seen = lay.split(rec)
     flags = lay.flags(ua, ya, xhat, dhat)
-    var = error_variances(
-        observer, noise=noise, sample_time=float(np.median(steps)) if sample_time is None else sample_time
-    )
+    stated = sample_time if sample_time is not None else observer.requested.get("sample_time")
+    var = error_variances(observer, noise=noise, sample_time=float(np.median(steps)) if stated is None else stated)
     xstd, dstd = _online.stds(var, weights)
     idx = np.arange(0, ts.size, every)
     info: dict[str, Any] = dict(

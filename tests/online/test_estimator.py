@@ -1,0 +1,159 @@
+"""OnlineEstimator: one sample at a time gives the batch numbers, saving and resuming continues bit for
+bit, two threads on one estimator are refused, bad input is named, flags are set."""
+
+import dataclasses
+import threading
+
+import numpy as np
+import pytest
+
+import puio
+from online_setup import D0, U0
+from puio.online import Flag
+
+
+def run_online(obs, t, u, y, blocks=None, **kw):
+    est = puio.OnlineEstimator(obs, t[0], u[0], y[0], **kw)
+    xs, ds = [est.estimate.xhat], [est.estimate.dhat]
+    k = 1
+    for size in blocks or [1] * (t.size - 1):
+        e = est.update(t[k : k + size] if size > 1 else t[k], u[k : k + size], y[k : k + size] if size > 1 else y[k])
+        xs.append(e.xhat)
+        ds.append(e.dhat)
+        k += size
+    return est, np.array(xs), np.array(ds)
+
+
+@pytest.fixture(scope="module")
+def data(temp_record):
+    t, y, x0 = temp_record
+    y = y.copy()
+    y[7, 2] = np.nan  # a missing sensor sample
+    return t, np.tile(U0, (t.size, 1)), y, x0
+
+
+def test_one_sample_at_a_time_gives_the_batch_numbers(temp_obs, data):
+    t, u, y, x0 = data
+    batch = puio.estimate(temp_obs, t, u, y, xhat0=x0, dhat0=D0, missing="skip")
+    _, xs, ds = run_online(temp_obs, t, u, y, xhat0=x0, dhat0=D0)
+    assert np.abs(xs - batch.xhat).max() <= 1e-12 and np.abs(ds - batch.dhat).max() <= 1e-12
+    # blocks of any size: the estimate at the end of each block is the batch's there
+    est, _, db = run_online(temp_obs, t, u, y, blocks=[3, 1, 10, t.size - 15], xhat0=x0, dhat0=D0)
+    assert np.abs(db[-1] - batch.dhat[-1]).max() <= 1e-12 and est.t == t[-1]
+    # default start: as estimate starts
+    default = puio.estimate(temp_obs, t, u, y, missing="skip")
+    _, _, dd = run_online(temp_obs, t, u, y)
+    assert np.abs(dd - default.dhat).max() <= 1e-12
+    # the standard deviations are the batch's, sample by sample
+    e = puio.OnlineEstimator(temp_obs, t[0], u[0], y[0], xhat0=x0, dhat0=D0).update(t[1:], u[1:], y[1:])
+    np.testing.assert_allclose(e.dhat_std, batch.info["dhat_std"][-1], rtol=1e-12)
+    assert e.flags & Flag.Y_MISSING  # sample 7 of the block
+
+
+def test_a_saved_estimator_continues_bit_for_bit(temp_obs, data, tmp_path):
+    t, u, y, x0 = data
+    est, _, _ = run_online(temp_obs, t[:20], u[:20], y[:20], xhat0=x0, dhat0=D0)
+    path = tmp_path / "est.npz"
+    est.save(path)
+    again = puio.load(path)
+    assert isinstance(again, puio.OnlineEstimator) and again.t == est.t
+    assert np.array_equal(again.estimate.dhat, est.estimate.dhat)
+    for k in range(20, t.size):
+        a, b = est.update(t[k], u[k], y[k]), again.update(t[k], u[k], y[k])
+        assert np.array_equal(a.xhat, b.xhat) and np.array_equal(a.dhat, b.dhat)
+        assert np.array_equal(a.dhat_std, b.dhat_std) and a.flags == b.flags
+    # and it is the batch run, to round-off
+    batch = puio.estimate(temp_obs, t, u, y, xhat0=x0, dhat0=D0, missing="skip")
+    assert np.abs(again.estimate.dhat - batch.dhat[-1]).max() < 1e-9
+
+
+def test_a_pi_observer_runs_online_and_holds_a_missing_sensor(paper_obs, tmp_path):
+    rng = np.random.default_rng(5)
+    t = np.cumsum(np.r_[0.0, rng.uniform(0.005, 0.03, 200)])
+    u = 0.01 * rng.standard_normal((t.size, 2))
+    y = 0.01 * rng.standard_normal((t.size, 2))
+    y[50:53, 0] = np.nan
+    batch = puio.estimate(paper_obs, t, u, y, missing="skip", noise=1e-3, sample_time=0.02)
+    est, xs, ds = run_online(paper_obs, t, u, y, noise=1e-3, sample_time=0.02)
+    assert np.abs(xs - batch.xhat).max() <= 1e-12 and np.abs(ds - batch.dhat).max() <= 1e-12
+    assert est.estimate.dhat_std.shape == (2,) and np.all(est.estimate.dhat_std > 0)
+    np.testing.assert_allclose(est.estimate.dhat_std, batch.info["dhat_std"][-1], rtol=1e-12)
+    assert puio.OnlineEstimator(paper_obs, 0.0, u[0], y[0]).estimate.dhat_std is None  # no noise stated
+    est.save(tmp_path / "pi.npz")
+    assert puio.load(tmp_path / "pi.npz").t == t[-1]
+
+
+def test_two_threads_on_one_estimator_are_refused_one_per_thread_works(paper_obs):
+    t = np.arange(20001) * 0.01
+    y = np.zeros((t.size, 2))
+    est = puio.OnlineEstimator(paper_obs, 0.0, [0, 0], [0, 0])
+    errors, started = [], threading.Event()
+
+    def long_block():
+        started.set()
+        est.update(t[1:], [0.0, 0.0], y[1:])
+
+    th = threading.Thread(target=long_block)
+    th.start()
+    started.wait()
+    refused = 0
+    while th.is_alive():
+        try:
+            est.update(1e9, [0, 0], [0, 0])
+        except puio.online.estimator.BusyError:
+            refused += 1
+            break
+        except puio.ArgumentError:  # not yet inside, or already done: the time is then not after the last
+            errors.append(1)
+            break
+    th.join()
+    assert est.t == t[-1] and (refused == 1 or errors)
+    # one estimator per thread: each gets the numbers it gets alone
+    rng = np.random.default_rng(1)
+    ys = [0.01 * rng.standard_normal((t.size, 2)) for _ in range(2)]
+    alone = [puio.estimate(paper_obs, t, [0, 0], yy).dhat[-1] for yy in ys]
+    out = [None, None]
+
+    def one(i):
+        e = puio.OnlineEstimator(paper_obs, 0.0, [0, 0], ys[i][0])
+        out[i] = e.update(t[1:], [0.0, 0.0], ys[i][1:]).dhat
+
+    ths = [threading.Thread(target=one, args=(i,)) for i in range(2)]
+    [th.start() for th in ths]
+    [th.join() for th in ths]
+    for i in range(2):
+        assert np.array_equal(out[i], alone[i])
+
+
+def test_bad_input_is_named(paper_obs):
+    est = puio.OnlineEstimator(paper_obs, 0.0, [0, 0], [0, 0])
+    est.update(0.1, [0, 0], [0, 0])
+    with pytest.raises(puio.ArgumentError, match=r"t\[0\] = 0.1 follows 0.1"):
+        est.update(0.1, [0, 0], [0, 0])
+    with pytest.raises(puio.ArgumentError, match=r"t\[1\]"):
+        est.update([0.2, 0.15], [0, 0], [[0, 0], [0, 0]])
+    with pytest.raises(puio.DimensionError, match="`y`"):
+        est.update(0.2, [0, 0], [0, 0, 0])
+    with pytest.raises(puio.ArgumentError, match="`u` must be finite"):
+        est.update(0.2, [np.nan, 0], [0, 0])
+    with pytest.raises(puio.ArgumentError, match="`y` must be finite or NaN"):
+        est.update(0.2, [0, 0], [np.inf, 0])
+    with pytest.raises(puio.ArgumentError, match="y0 must be finite"):
+        puio.OnlineEstimator(paper_obs, 0.0, [0, 0], [np.nan, 0])
+    with pytest.raises(puio.ArgumentError, match="observer"):
+        puio.OnlineEstimator("obs", 0.0, [0, 0], [0, 0])
+    assert est.t == 0.1  # nothing refused moved it
+
+
+def test_plausibility_flags(ew, temp_obs, temp_record):
+    t, y, x0 = temp_record
+    narrow = dataclasses.replace(temp_obs, d_bounds=np.array([[0.99, 1.01], [0.45, 0.55]]))
+    est = puio.OnlineEstimator(narrow, t[0], U0, y[0], xhat0=x0, dhat0=D0)
+    e = est.update(t[1:], U0, y[1:])  # F steps to 1.04: held at the bound
+    assert e.flags & Flag.DHAT_AT_BOUND and not e.flags & Flag.INPUT_OUTSIDE_REGION
+    outside = est.update(t[-1] + 0.1, [U0[0] + 0.2, U0[1] + 0.2], y[-1])
+    assert outside.flag & Flag.INPUT_OUTSIDE_REGION
+    clean = puio.OnlineEstimator(temp_obs, t[0], U0, y[0], xhat0=x0, dhat0=D0).update(t[1:5], U0, y[1:5])
+    assert clean.flags == 0
+    res = puio.estimate(narrow, t, U0, y, xhat0=x0, dhat0=D0)
+    assert (res.info["flags"] & Flag.DHAT_AT_BOUND).any() and res.info["flags"][0] == 0  # started inside
