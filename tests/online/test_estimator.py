@@ -6,9 +6,9 @@ import threading
 
 import numpy as np
 import pytest
+from online_setup import D0, U0
 
 import puio
-from online_setup import D0, U0
 from puio.online import Flag
 
 

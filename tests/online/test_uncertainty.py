@@ -3,9 +3,9 @@ solution for a Kalman gain, and a Monte Carlo over noise seeds covers the truth 
 should (a cheaper version of the benchmark's 200 seeds)."""
 
 import numpy as np
+from online_setup import D0, U0, region
 
 import puio
-from online_setup import D0, U0, region
 from puio.observers.riccati import riccati_gain
 from puio.online.uncertainty import error_variances
 
