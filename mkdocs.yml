@@ -19,6 +19,8 @@ nav:
       - Four temperature sensors: sensors.md
       - Operating points as plants run them: operating-points.md
       - Running on recorded data: recorded-data.md
+      - Running beside a plant: online.md
+      - Uncertainty of the estimates: uncertainty.md
       - Scaling and batches: scaling.md
       - What stops a run: checks.md
       - The mathematics: mathematics.md

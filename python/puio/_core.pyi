@@ -13,6 +13,7 @@ __all__ = [
     "NonlinearObserver",
     "Observer",
     "ReducedColumn",
+    "SampledObserver",
     "Scheduler",
     "Vle",
     "__version__",
@@ -91,6 +92,44 @@ class NonlinearObserver:
 @final
 class DescriptorPlant:
     def __new__(cls, at: _F, bt: _F, rt: _F, offset_t: _F, sr: _F, v: _F, scheduler: Scheduler) -> Self: ...
+
+@final
+class SampledObserver:
+    """The sampled-data observer on its samples (behind ``estimate`` and ``OnlineEstimator``)."""
+
+    def __init__(
+        self,
+        observer: Observer | NonlinearObserver,
+        t0: float,
+        u0: _F,
+        y0: _F,
+        dhat0: _F,
+        step_bound: float,
+        z0: _F | None = None,
+        xhat0: _F | None = None,
+        substeps: int | None = None,
+        mask: tuple[_F, bool, Column] | None = None,
+    ) -> None: ...
+    @property
+    def time(self) -> float: ...
+    @property
+    def record_dim(self) -> int: ...
+    def record(self) -> _F: ...
+    def run(
+        self, t: _F, u: _F, y: _F, progress_every: int = 0, progress: Callable[[int], object] | None = None
+    ) -> _F: ...
+    def state(self) -> tuple[float, list[float], list[float], list[float], list[float], list[float], float, int]: ...
+    def restore(
+        self,
+        t: float,
+        s: list[float],
+        u: list[float],
+        y: list[float],
+        y_last: list[float],
+        masked: list[float],
+        scale: float,
+        steps: int,
+    ) -> None: ...
 
 def simulate(
     plant: Column | ReducedColumn | DescriptorPlant,

@@ -137,21 +137,46 @@ class Layout:
         n, l_, j = self.n, self.l, self.j
         return rec[:, :n], rec[:, n : n + l_], rec[:, n + l_ : n + l_ + j], rec[:, n + l_ + j :]
 
+    def __post_init__(self) -> None:
+        # every plausibility test is one comparison of [dhat; dhat; u; xhat] with a lower and an upper
+        # bound vector, each entry carrying its flag bit: a handful of numpy calls per block
+        lo, hi, bits = [], [], []
+        if self.d_lo is not None and self.d_hi is not None:
+            tol = 2e-9 * np.maximum(self.d_hi - self.d_lo, 1e-12)
+            (
+                lo.append(self.d_lo + tol),
+                hi.append(self.d_hi - tol),
+                bits.append(np.full(self.l, int(Flag.DHAT_AT_BOUND))),
+            )
+        if self.region_d is not None:
+            lo.append(self.region_d[:, 0]), hi.append(self.region_d[:, 1])
+            bits.append(np.full(self.l, int(Flag.OUTSIDE_REGION)))
+        if self.region_u is not None:
+            lo.append(self.region_u[:, 0]), hi.append(self.region_u[:, 1])
+            bits.append(np.full(self.region_u.shape[0], int(Flag.INPUT_OUTSIDE_REGION)))
+        if self.region_x is not None and self.region_x.shape[0] == self.n:
+            lo.append(self.region_x[:, 0]), hi.append(self.region_x[:, 1])
+            bits.append(np.full(self.n, int(Flag.OUTSIDE_REGION)))
+        object.__setattr__(self, "_lo", np.concatenate(lo) if lo else np.zeros(0))
+        object.__setattr__(self, "_hi", np.concatenate(hi) if hi else np.zeros(0))
+        object.__setattr__(self, "_bits", np.concatenate(bits).astype(np.int64) if bits else np.zeros(0, np.int64))
+
     def flags(self, u: Array, y: Array, xhat: Array, dhat: Array) -> NDArray[np.int64]:
         """The per-sample flags the estimator sets (:class:`~puio.online.flags.Flag`)."""
-        f = np.where(np.isnan(y).any(axis=1), int(Flag.Y_MISSING), 0).astype(np.int64)
-        if self.d_lo is not None and self.d_hi is not None:
-            tol = 1e-9 * np.maximum(self.d_hi - self.d_lo, 1e-12)
-            at = ((dhat <= self.d_lo + tol) | (dhat >= self.d_hi - tol)).any(axis=1)
-            f |= np.where(at, int(Flag.DHAT_AT_BOUND), 0)
-        if self.region_d is not None:
-            out = ((dhat < self.region_d[:, 0]) | (dhat > self.region_d[:, 1])).any(axis=1)
-            if self.region_x is not None and self.region_x.shape[0] == xhat.shape[1]:
-                out |= ((xhat < self.region_x[:, 0]) | (xhat > self.region_x[:, 1])).any(axis=1)
-            f |= np.where(out, int(Flag.OUTSIDE_REGION), 0)
-        if self.region_u is not None:
-            uo = ((u < self.region_u[:, 0]) | (u > self.region_u[:, 1])).any(axis=1)
-            f |= np.where(uo, int(Flag.INPUT_OUTSIDE_REGION), 0)
+        f = np.isnan(y).any(axis=1).astype(np.int64) * int(Flag.Y_MISSING)
+        if self._bits.size:
+            parts = []
+            if self.d_lo is not None:
+                parts.append(dhat)
+            if self.region_d is not None:
+                parts.append(dhat)
+            if self.region_u is not None:
+                parts.append(u)
+            if self.region_x is not None and self.region_x.shape[0] == self.n:
+                parts.append(xhat)
+            v = np.hstack(parts)
+            hit = (v < self._lo) | (v > self._hi)
+            f |= np.bitwise_or.reduce(np.where(hit, self._bits, 0), axis=1)
         return f
 
 

@@ -62,9 +62,12 @@ class Estimate:
 
 
 def _row(name: str, value: ArrayLike, width: int, rows: int, finite: bool) -> Array:
-    a = as_array(name, value, finite=False)
+    try:
+        a = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        a = as_array(name, value, finite=False)  # its error names the argument
     if a.ndim == 1 and a.size == width:
-        a = np.broadcast_to(a, (rows, width))
+        a = a.reshape(1, width) if rows == 1 else np.broadcast_to(a, (rows, width))
     if a.shape != (rows, width):
         raise DimensionError(f"`{name}` must be {width} values or {rows} rows of {width}, got shape {a.shape}")
     if finite and not np.all(np.isfinite(a)):
@@ -139,7 +142,7 @@ class OnlineEstimator(io.Saveable):
         ua = _row("u0", u0, observer.n_inputs, 1, True)
         ya = _row("y0", y0, observer.n_outputs, 1, False)
         self._setup(observer, check_step, substeps, error_variances(observer, noise, sample_time, process))
-        _check_range(observer, ya)
+        _check_range(observer, ya, self._range)
         self._core = _c.compiled_core(
             observer, float(ts), ua[0], ya[0], xhat0=xhat0, dhat0=dhat0, h=self._h, substeps=self._substeps
         )
@@ -153,6 +156,7 @@ class OnlineEstimator(io.Saveable):
         self._layout = _c.Layout.of(observer)
         self._var = var
         self._lock = threading.Lock()
+        self._range = _sensor_range(observer)
 
     @property
     def observer(self) -> PIObserver | NonlinearObserver:
@@ -215,12 +219,13 @@ class OnlineEstimator(io.Saveable):
             raise DimensionError(f"`t` must be a time or a 1-D array of times, got shape {ta.shape}")
         ua = _row("u", u, self._observer.n_inputs, ts.size, True)
         ya = _row("y", y, self._observer.n_outputs, ts.size, False)
-        _check_range(self._observer, ya)
+        _check_range(self._observer, ya, self._range)
         if not self._lock.acquire(blocking=False):
             raise BusyError("another thread is updating this OnlineEstimator; use one estimator per thread")
         try:
-            steps = np.diff(np.r_[self._core.time, ts])
-            if not np.all(steps > 0):
+            last = self._core.time
+            steps = np.array([ts[0] - last]) if ts.size == 1 else np.diff(ts, prepend=last)
+            if not (steps > 0).all():
                 i = int(np.argmax(~(steps > 0)))
                 before = self._core.time if i == 0 else ts[i - 1]
                 raise ArgumentError(
@@ -269,11 +274,24 @@ class OnlineEstimator(io.Saveable):
         io.save(self, path)
 
 
-def _check_range(obs: Any, y: Array) -> None:
-    if isinstance(obs, NonlinearObserver):
+def _sensor_range(obs: Any) -> tuple[float, float] | None:
+    """The range of values a nonlinear observer's sensors can read (as ``estimate`` checks it)."""
+    if not isinstance(obs, NonlinearObserver):
+        return None
+    if obs.output == "temperature":
+        a, b = (float(v) for v in obs.column.vle.bubble_point([1.0, 0.0]))  # type: ignore[union-attr]
+        lo, hi = min(a, b), max(a, b)
+        return lo - 0.5 * (hi - lo), hi + 0.5 * (hi - lo)
+    return -0.5, 1.5
+
+
+def _check_range(obs: Any, y: Array, bounds: tuple[float, float] | None) -> None:
+    """Refuses measurements a nonlinear observer's sensors cannot read (NaN, a missing sensor,
+    compares False: never out of range), with the message of ``estimate``."""
+    if bounds is not None and ((y < bounds[0]) | (y > bounds[1])).any():
         from ..simulation.recorded import _check_sensor_range
 
-        _check_sensor_range(obs, y)  # NaN (a missing sensor) compares False: never out of range
+        _check_sensor_range(obs, y)
 
 
 def _to_arrays(est: OnlineEstimator) -> dict[str, np.ndarray]:
