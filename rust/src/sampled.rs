@@ -248,6 +248,8 @@ impl<O: Observer> Sampled<O> {
     }
 
     /// Holds the sample `(u, y)` from now on: a NaN in `y` masked or held (see the module docs).
+    // one index over the sensor's entries of four arrays
+    #[allow(clippy::needless_range_loop)]
     fn take_sample(&mut self, u: &[f64], y: &[f64]) -> Result<()> {
         let sh = self.held.obs.shape();
         crate::error::check_len("u", u, sh.nu)?;

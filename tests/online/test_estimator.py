@@ -155,5 +155,7 @@ def test_plausibility_flags(ew, temp_obs, temp_record):
     assert outside.flag & Flag.INPUT_OUTSIDE_REGION
     clean = puio.OnlineEstimator(temp_obs, t[0], U0, y[0], xhat0=x0, dhat0=D0).update(t[1:5], U0, y[1:5])
     assert clean.flags == 0
+    held = est.update(t[-1] + 0.2, U0, y[-1], flags=Flag.U_HELD)  # a bit set by the caller's preprocessing
+    assert held.flag & Flag.U_HELD
     res = puio.estimate(narrow, t, U0, y, xhat0=x0, dhat0=D0)
     assert (res.info["flags"] & Flag.DHAT_AT_BOUND).any() and res.info["flags"][0] == 0  # started inside

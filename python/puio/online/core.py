@@ -11,7 +11,7 @@ only through the innovation ``y - h(xhat)``), that sensor's innovation is masked
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -111,6 +111,9 @@ class Layout:
     region_d: Array | None
     region_u: Array | None
     region_x: Array | None
+    lo: Array = field(init=False, repr=False)
+    hi: Array = field(init=False, repr=False)
+    bits: NDArray[np.int64] = field(init=False, repr=False)
 
     @classmethod
     def of(cls, obs: Any) -> Layout:
@@ -140,31 +143,32 @@ class Layout:
     def __post_init__(self) -> None:
         # every plausibility test is one comparison of [dhat; dhat; u; xhat] with a lower and an upper
         # bound vector, each entry carrying its flag bit: a handful of numpy calls per block
-        lo, hi, bits = [], [], []
+        lo: list[Array] = []
+        hi: list[Array] = []
+        bits: list[Array] = []
+
+        def add(low: Array, high: Array, flag: Flag) -> None:
+            lo.append(np.asarray(low, float))
+            hi.append(np.asarray(high, float))
+            bits.append(np.full(np.size(low), int(flag), dtype=np.int64))
+
         if self.d_lo is not None and self.d_hi is not None:
             tol = 2e-9 * np.maximum(self.d_hi - self.d_lo, 1e-12)
-            (
-                lo.append(self.d_lo + tol),
-                hi.append(self.d_hi - tol),
-                bits.append(np.full(self.l, int(Flag.DHAT_AT_BOUND))),
-            )
+            add(self.d_lo + tol, self.d_hi - tol, Flag.DHAT_AT_BOUND)
         if self.region_d is not None:
-            lo.append(self.region_d[:, 0]), hi.append(self.region_d[:, 1])
-            bits.append(np.full(self.l, int(Flag.OUTSIDE_REGION)))
+            add(self.region_d[:, 0], self.region_d[:, 1], Flag.OUTSIDE_REGION)
         if self.region_u is not None:
-            lo.append(self.region_u[:, 0]), hi.append(self.region_u[:, 1])
-            bits.append(np.full(self.region_u.shape[0], int(Flag.INPUT_OUTSIDE_REGION)))
+            add(self.region_u[:, 0], self.region_u[:, 1], Flag.INPUT_OUTSIDE_REGION)
         if self.region_x is not None and self.region_x.shape[0] == self.n:
-            lo.append(self.region_x[:, 0]), hi.append(self.region_x[:, 1])
-            bits.append(np.full(self.n, int(Flag.OUTSIDE_REGION)))
-        object.__setattr__(self, "_lo", np.concatenate(lo) if lo else np.zeros(0))
-        object.__setattr__(self, "_hi", np.concatenate(hi) if hi else np.zeros(0))
-        object.__setattr__(self, "_bits", np.concatenate(bits).astype(np.int64) if bits else np.zeros(0, np.int64))
+            add(self.region_x[:, 0], self.region_x[:, 1], Flag.OUTSIDE_REGION)
+        object.__setattr__(self, "lo", np.concatenate(lo) if lo else np.zeros(0))
+        object.__setattr__(self, "hi", np.concatenate(hi) if hi else np.zeros(0))
+        object.__setattr__(self, "bits", np.concatenate(bits) if bits else np.zeros(0, np.int64))
 
     def flags(self, u: Array, y: Array, xhat: Array, dhat: Array) -> NDArray[np.int64]:
         """The per-sample flags the estimator sets (:class:`~puio.online.flags.Flag`)."""
         f = np.isnan(y).any(axis=1).astype(np.int64) * int(Flag.Y_MISSING)
-        if self._bits.size:
+        if self.bits.size:
             parts = []
             if self.d_lo is not None:
                 parts.append(dhat)
@@ -175,8 +179,8 @@ class Layout:
             if self.region_x is not None and self.region_x.shape[0] == self.n:
                 parts.append(xhat)
             v = np.hstack(parts)
-            hit = (v < self._lo) | (v > self._hi)
-            f |= np.bitwise_or.reduce(np.where(hit, self._bits, 0), axis=1)
+            hit = (v < self.lo) | (v > self.hi)
+            f |= np.bitwise_or.reduce(np.where(hit, self.bits, 0), axis=1)
         return f
 
 

@@ -172,7 +172,7 @@ class OnlineEstimator(io.Saveable):
         """The estimate at the last sample."""
         return self._last
 
-    def _estimate(self, t: Array, u: Array, y: Array, rec: Array) -> Estimate:
+    def _estimate(self, t: Array, u: Array, y: Array, rec: Array, extra: int = 0) -> Estimate:
         xhat, dhat, weights, _ = self._layout.split(rec)
         flags = self._layout.flags(u, y, xhat, dhat)
         xs, ds = _c.stds(self._var, weights[-1:])
@@ -182,10 +182,10 @@ class OnlineEstimator(io.Saveable):
             dhat=dhat[-1].copy(),
             xhat_std=None if xs is None else xs[0],
             dhat_std=None if ds is None else ds[0],
-            flags=int(np.bitwise_or.reduce(flags)),
+            flags=int(np.bitwise_or.reduce(flags)) | extra,
         )
 
-    def update(self, t: float | ArrayLike, u: ArrayLike, y: ArrayLike) -> Estimate:
+    def update(self, t: float | ArrayLike, u: ArrayLike, y: ArrayLike, *, flags: ArrayLike | None = None) -> Estimate:
         """Takes one sample (``t`` a number, ``u`` of shape (k,), ``y`` of shape (p,)) or a block
         (``t`` of shape (T,), ``u`` of shape (T, k) or (k,), ``y`` of shape (T, p)) and returns the
         estimate at the last one.
@@ -198,6 +198,9 @@ class OnlineEstimator(io.Saveable):
             Known inputs (finite).
         y : array_like
             Measurements (NaN: that sensor is missing at that sample).
+        flags : int or array_like of int, optional
+            :class:`~puio.online.flags.Flag` bits the caller's preprocessing set on the samples
+            (``U_HELD``, ``GAP``, ``DUPLICATE``), added to the estimate's.
 
         Returns
         -------
@@ -235,7 +238,9 @@ class OnlineEstimator(io.Saveable):
             if self._check_step:
                 _c.check_substeps(steps, self._substeps, self._h)
             rec = self._core.run(ts, ua, ya)
-            self._last = self._estimate(ts, ua, ya, rec)
+            self._last = self._estimate(
+                ts, ua, ya, rec, 0 if flags is None else int(np.bitwise_or.reduce(np.ravel(flags)))
+            )
             return self._last
         finally:
             self._lock.release()

@@ -18,6 +18,8 @@ use crate::observer::{Observer, PolytopicObserver};
 use crate::output::Output;
 use crate::sampled::{Sampled, SampledState, Substeps};
 
+// one per estimator, built once: boxing the larger variant would only add an indirection
+#[allow(clippy::large_enum_variant)]
 enum Inner {
     Polytopic(Sampled<PolytopicObserver>),
     Nonlinear(Sampled<NonlinearObserver>),
