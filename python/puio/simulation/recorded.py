@@ -134,7 +134,7 @@ def estimate(
     ua = _inputs(observer, u, ts)
     every = record_every_arg(record_every, ts.size - 1)
     h = _online.step_bound(observer, check_step)
-    counts = _substeps(observer, steps, substeps, check_step, h)
+    counts = _substeps(steps, substeps, check_step, h)
     core = _online.compiled_core(
         observer,
         ts[0],
@@ -143,7 +143,7 @@ def estimate(
         z0=z0,
         xhat0=xhat0,
         dhat0=dhat0,
-        h=h if substeps is None else h,
+        h=h,
         substeps=substeps,
     )
     t_core = time.perf_counter()
@@ -313,7 +313,7 @@ def _check_sensor_range(obs: NonlinearObserver, y: Array) -> None:
 
 
 # --- the RK4 steps per sample --------------------------------------------------------------------
-def _substeps(obs: Observer, steps: Array, substeps: int | None, check_step: bool, h: float) -> Array:
+def _substeps(steps: Array, substeps: int | None, check_step: bool, h: float) -> Array:
     """RK4 steps per sample interval (``steps``): ``substeps`` each (their step checked with
     ``check_step``), else as few as make RK4 stable on the observer (stable step ``h``): one when
     the interval is within ``h``, else ``ceil(dt / (0.95 h))``. The compiled core counts them the
