@@ -273,7 +273,13 @@ class OnlineEstimator(io.Saveable):
     def save(self, path: Any) -> None:
         """Saves the estimator (its observer, state and settings) to ``path`` (``.npz``, atomic);
         :func:`puio.load` gives it back, and both continue with the same numbers bit for bit (the
-        warm starts of the compiled solvers are reset here and on loading)."""
+        warm starts of the compiled solvers are reset here and on loading).
+
+        Parameters
+        ----------
+        path : str or Path
+            File to write (must end in ``.npz``; written to a temporary file first, then renamed).
+        """
         with self._lock:
             self._rebuild(self._state())
         io.save(self, path)
