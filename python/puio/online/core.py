@@ -26,7 +26,7 @@ from ..simulation.step_size import rk4_max_step
 from .flags import Flag
 from .uncertainty import ErrorVariances
 
-__all__ = ["Layout", "masks_missing", "step_bound", "compiled_core", "check_substeps"]
+__all__ = ["Layout", "masks_missing", "step_bound", "compiled_core", "check_substeps", "check_sensor_range"]
 
 Array = NDArray[np.float64]
 
@@ -96,6 +96,27 @@ def compiled_core(
         substeps=k,
         mask=mask,
     )
+
+
+def check_sensor_range(obs: NonlinearObserver, y: Array) -> None:
+    """Recorded measurements must be what the observer's sensors can read: mole fractions near
+    [0, 1], or temperatures near the bubble points of the column's VLE (a wrong unit is refused)."""
+    if obs.output == "temperature":
+        t_light, t_heavy = (float(v) for v in obs.column.vle.bubble_point([1.0, 0.0]))  # type: ignore[union-attr]
+        lo, hi = min(t_light, t_heavy), max(t_light, t_heavy)
+        span = hi - lo
+        lo, hi, what = lo - 0.5 * span, hi + 0.5 * span, f"temperatures of this VLE ({lo:.4g} to {hi:.4g}"
+    else:
+        lo, hi, what = -0.5, 1.5, "mole fractions (0 to 1"
+    bad = (y < lo) | (y > hi)
+    if np.any(bad):
+        i, j = (int(v) for v in np.argwhere(bad)[0])
+        unit = " in the unit of its Antoine constants, degC for puio.ethanol_water(); kelvin reads 273.15 higher"
+        raise ArgumentError(
+            f"`y[{i}, {j}]` = {y[i, j]:.6g} is not one of the observer's {what}"
+            + (unit if obs.output == "temperature" else "")
+            + "): check the unit and the sensor order"
+        )
 
 
 @dataclass(frozen=True)

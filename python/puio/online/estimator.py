@@ -300,9 +300,7 @@ def _check_range(obs: Any, y: Array, bounds: tuple[float, float] | None) -> None
     """Refuses measurements a nonlinear observer's sensors cannot read (NaN, a missing sensor,
     compares False: never out of range), with the message of ``estimate``."""
     if bounds is not None and ((y < bounds[0]) | (y > bounds[1])).any():
-        from ..simulation.recorded import _check_sensor_range
-
-        _check_sensor_range(obs, y)
+        _c.check_sensor_range(obs, y)
 
 
 def _to_arrays(est: OnlineEstimator) -> dict[str, np.ndarray]:

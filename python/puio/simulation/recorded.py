@@ -3,7 +3,7 @@
 
 What the data must be is checked here, each in its own function: the sample times
 (``_sample_times``, ``_spacing``: increasing, any spacing), the measurements (``_measurements``:
-the shape, gaps held, skipped or refused; ``_check_sensor_range``: in the unit of the observer's
+the shape, gaps held, skipped or refused; ``puio.online.core.check_sensor_range``: in the unit of the observer's
 sensors), the inputs (``_inputs``) and the RK4 steps per interval (``_substeps``). Each sample is
 held over its interval (a sampled-data observer) by the compiled core that
 :class:`puio.OnlineEstimator` runs too (``puio.online.core``), so both give the same numbers.
@@ -247,7 +247,7 @@ def _spacing(ts: Array) -> Array:
 def _measurements(obs: Observer, y: ArrayLike, ts: Array, missing: str) -> Array:
     """``y`` as one finite row per sample time for the observer's outputs: NaN (a gap) refused or,
     with ``missing="hold"``, filled by :func:`_hold_gaps`; ``inf`` always refused; the values in
-    the range of the sensors of a nonlinear observer (:func:`_check_sensor_range`)."""
+    the range of the sensors of a nonlinear observer (``puio.online.core.check_sensor_range``)."""
     ya = as_array("y", y, allow_empty=True, finite=False)  # NaN marks a missing sample
     if ya.shape != (ts.size, obs.n_outputs):
         raise DimensionError(f"`y` must have shape ({ts.size}, {obs.n_outputs}), got {ya.shape}")
@@ -260,7 +260,7 @@ def _measurements(obs: Observer, y: ArrayLike, ts: Array, missing: str) -> Array
         ya = _hold_gaps(ya, ts)
     if missing == "skip":
         if isinstance(obs, NonlinearObserver):
-            _check_sensor_range(obs, ya)  # NaN compares False: a missing sensor is never out of range
+            _online.check_sensor_range(obs, ya)  # NaN compares False: a missing sensor is never out of range
         return np.ascontiguousarray(ya)
     if not np.all(np.isfinite(ya)):
         i = int(np.argwhere(~np.isfinite(ya))[0][0])
@@ -269,7 +269,7 @@ def _measurements(obs: Observer, y: ArrayLike, ts: Array, missing: str) -> Array
             "(pass missing='hold' to hold the last measurement, or 'skip')"
         )
     if isinstance(obs, NonlinearObserver):
-        _check_sensor_range(obs, ya)
+        _online.check_sensor_range(obs, ya)
     return ya
 
 
@@ -289,27 +289,6 @@ def _hold_gaps(y: Array, t: Array) -> Array:
         np.maximum.accumulate(idx, out=idx)
         y[:, j] = col[idx]
     return y
-
-
-def _check_sensor_range(obs: NonlinearObserver, y: Array) -> None:
-    """Recorded measurements must be what the observer's sensors can read: mole fractions near
-    [0, 1], or temperatures near the bubble points of the column's VLE (a wrong unit is refused)."""
-    if obs.output == "temperature":
-        t_light, t_heavy = (float(v) for v in obs.column.vle.bubble_point([1.0, 0.0]))  # type: ignore[union-attr]
-        lo, hi = min(t_light, t_heavy), max(t_light, t_heavy)
-        span = hi - lo
-        lo, hi, what = lo - 0.5 * span, hi + 0.5 * span, f"temperatures of this VLE ({lo:.4g} to {hi:.4g}"
-    else:
-        lo, hi, what = -0.5, 1.5, "mole fractions (0 to 1"
-    bad = (y < lo) | (y > hi)
-    if np.any(bad):
-        i, j = (int(v) for v in np.argwhere(bad)[0])
-        unit = " in the unit of its Antoine constants, degC for puio.ethanol_water(); kelvin reads 273.15 higher"
-        raise ArgumentError(
-            f"`y[{i}, {j}]` = {y[i, j]:.6g} is not one of the observer's {what}"
-            + (unit if obs.output == "temperature" else "")
-            + "): check the unit and the sensor order"
-        )
 
 
 # --- the RK4 steps per sample --------------------------------------------------------------------
