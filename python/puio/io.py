@@ -40,6 +40,8 @@ __all__ = [
     "load",
     "load_observer",
     "register",
+    "arrays_of",
+    "from_arrays",
     "Saveable",
     "encode_json",
     "decode_json",
@@ -91,6 +93,35 @@ def _codec_of(obj: Any) -> _Codec:
         if klass in _BY_CLASS:
             return _BY_CLASS[klass]
     raise ArgumentError(f"`obj` must be one of {', '.join(sorted(_BY_KIND))}, got {type(obj).__name__}")
+
+
+def arrays_of(obj: Any) -> tuple[str, Arrays]:
+    """The kind and the arrays :func:`save` would store for ``obj`` (without the file header), for
+    a class that stores another savable object inside its own file.
+
+    Parameters
+    ----------
+    obj : object
+        An object of a registered class.
+    """
+    codec = _codec_of(obj)
+    return codec.kind, codec.to_arrays(obj)
+
+
+def from_arrays(kind: str, arrays: Stored) -> Any:
+    """The object of the registered ``kind`` rebuilt from its ``arrays`` (what :func:`arrays_of`
+    gave, checked as :func:`load` checks them).
+
+    Parameters
+    ----------
+    kind : str
+        A registered kind, e.g. ``"NonlinearObserver"``.
+    arrays : Stored
+        Its arrays.
+    """
+    if kind not in _BY_KIND:
+        raise ArgumentError(f"unknown kind {kind!r:.60}; known: {sorted(_BY_KIND)}")
+    return _BY_KIND[kind].from_arrays(arrays)
 
 
 def _path_arg(path: Any) -> Path:

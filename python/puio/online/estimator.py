@@ -144,14 +144,14 @@ class OnlineEstimator(io.Saveable):
         self._setup(observer, check_step, substeps, error_variances(observer, noise, sample_time, process))
         _check_range(observer, ya, self._range)
         self._core = _c.compiled_core(
-            observer, float(ts), ua[0], ya[0], xhat0=xhat0, dhat0=dhat0, h=self._h, substeps=self._substeps
+            observer, float(ts), ua[0], ya[0], xhat0=xhat0, dhat0=dhat0, h=self._h, substeps=self._fixed_substeps
         )
         self._last = self._estimate(np.array([float(ts)]), ua, ya, self._core.record()[None, :])
 
     def _setup(self, observer: Any, check_step: bool, substeps: int | None, var: ErrorVariances | None) -> None:
         self._observer = observer
         self._check_step = bool(check_step)
-        self._substeps = substeps
+        self._fixed_substeps = substeps
         self._h = _c.step_bound(observer, check_step)
         self._layout = _c.Layout.of(observer)
         self._var = var
@@ -236,7 +236,7 @@ class OnlineEstimator(io.Saveable):
                     f"{float(before)!r}"
                 )
             if self._check_step:
-                _c.check_substeps(steps, self._substeps, self._h)
+                _c.check_substeps(steps, self._fixed_substeps, self._h)
             rec = self._core.run(ts, ua, ya)
             self._last = self._estimate(
                 ts, ua, ya, rec, 0 if flags is None else int(np.bitwise_or.reduce(np.ravel(flags)))
@@ -249,7 +249,7 @@ class OnlineEstimator(io.Saveable):
     def _state(self) -> tuple:
         return self._core.state()
 
-    def _rebuild(self, state: tuple) -> None:
+    def _fresh_core(self, state: tuple) -> None:
         """A fresh compiled core at ``state`` (its solvers' warm starts reset, as after loading)."""
         t, s, u, y, _y_last, _masked, _scale, _steps = state
         s = np.asarray(s, dtype=float)
@@ -264,7 +264,7 @@ class OnlineEstimator(io.Saveable):
             s[len(s) - l_ :].copy(),
             self._h,
             z0=s[: len(s) - l_].copy(),
-            substeps=self._substeps,
+            substeps=self._fixed_substeps,
             mask=(obs.C, obs.output == "temperature", obs.column.core) if _c.masks_missing(obs) else None,
         )
         core.restore(*state)
@@ -281,7 +281,7 @@ class OnlineEstimator(io.Saveable):
             File to write (must end in ``.npz``; written to a temporary file first, then renamed).
         """
         with self._lock:
-            self._rebuild(self._state())
+            self._fresh_core(self._state())
         io.save(self, path)
 
 
@@ -305,20 +305,22 @@ def _check_range(obs: Any, y: Array, bounds: tuple[float, float] | None) -> None
 
 def _to_arrays(est: OnlineEstimator) -> dict[str, np.ndarray]:
     obs = est._observer
-    codec = io._codec_of(obs)
+    kind, arrays = io.arrays_of(obs)
     t, s, u, y, y_last, masked, scale, steps = est._state()
-    out: dict[str, np.ndarray] = {f"observer.{k}": v for k, v in codec.to_arrays(obs).items()}
+    out: dict[str, np.ndarray] = {f"observer.{k}": v for k, v in arrays.items()}
     var = est._var
     last = est._last
     out.update(
-        observer_kind=np.array(codec.kind),
+        observer_kind=np.array(kind),
         state=np.r_[t, scale, steps],
         s=np.asarray(s),
         u=np.asarray(u),
         y=np.asarray(y),
         y_last=np.asarray(y_last),
         masked=np.asarray(masked),
-        settings=io.encode_json(dict(check_step=est._check_step, substeps=est._substeps, has_var=var is not None)),
+        settings=io.encode_json(
+            dict(check_step=est._check_step, substeps=est._fixed_substeps, has_var=var is not None)
+        ),
         last_t=np.array(last.t),
         last_xhat=last.xhat,
         last_dhat=last.dhat,
@@ -336,7 +338,7 @@ def _from_arrays(data: io.Stored) -> OnlineEstimator:
     if kind not in ("PIObserver", "NonlinearObserver"):
         raise ArgumentError(f"the stored observer kind {kind!r:.40} is not an observer")
     inner = io.Stored({k[len("observer.") :]: v for k, v in data.items() if k.startswith("observer.")})
-    obs = io._BY_KIND[kind].from_arrays(inner)
+    obs = io.from_arrays(kind, inner)
     settings = data.json("settings")
     if not isinstance(settings, dict):
         raise ArgumentError("the array 'settings' must hold a JSON object")
@@ -363,7 +365,7 @@ def _from_arrays(data: io.Stored) -> OnlineEstimator:
         float(st[1]),
         int(st[2]),
     )
-    est._rebuild(state)
+    est._fresh_core(state)
     has_std = var is not None and "last_xhat_std" in data
     est._last = Estimate(
         t=data.number("last_t"),

@@ -155,9 +155,13 @@ def error_variances(
             ds.append(np.diag(X)[n:])
         qa = np.zeros(0) if q is None else np.asarray(q, float)
     else:
-        Abar, Kbar, Cbar = obs._augmented()
+        n, l_ = obs.n_states, obs.n_unknown_inputs
+        Abar = np.zeros((obs.n_vertices, n + l_, n + l_))  # U A_i = N_i + K_i C, as the design built them
+        Abar[:, :n, :n] = obs.N + obs.K @ obs.C
+        Abar[:, :n, n:] = obs.H
+        Kbar = np.concatenate([obs.K, obs.Phi], axis=1)
+        Cbar = np.hstack([obs.C, np.zeros((obs.n_outputs, l_))])
         B = noise_input(Abar, Kbar, Cbar, obs.M)
-        n = obs.n_states
         Q = _process(obs, q, Abar.shape[1])
         for i in range(Abar.shape[0]):
             X = _lyapunov(Abar[i] - Kbar[i] @ Cbar, B[i] @ R @ B[i].T + Q)
