@@ -19,7 +19,7 @@ from ..errors import ArgumentError, DimensionError
 from ..observers.nonlinear import NonlinearObserver
 from .result import SimulationResult
 
-__all__ = ["measured_columns", "input_noise_std", "observer_inputs", "recorded_inputs", "full_dhat"]
+__all__ = ["measured_columns", "input_noise_std", "observer_inputs", "recorded_inputs", "expand_dhat", "full_dhat"]
 
 Array = NDArray[np.float64]
 
@@ -112,13 +112,21 @@ def recorded_inputs(observer: Any, d: Any, n_samples: int) -> Array | None:
     )
 
 
+def expand_dhat(observer: Any, dhat: Array, given: Array) -> Array:
+    """``dhat`` (the observer's unknown inputs, shape ``(T, l)`` or ``(l,)``) in the full ``(F, zF)``
+    layout, the measured columns filled with ``given``; ``dhat`` itself when nothing is measured."""
+    cols = measured_columns(observer)
+    if not cols:
+        return dhat
+    full = np.empty(dhat.shape[:-1] + (2,))
+    full[..., observer.unknown_index] = dhat
+    full[..., cols] = given
+    return full
+
+
 def full_dhat(observer: Any, res: SimulationResult, given: Array | None) -> SimulationResult:
     """``res`` with ``dhat`` in the full ``(F, zF)`` layout: the unknown inputs as estimated, the
     measured ones as given to the observer (``given``: their values at the records)."""
-    cols = measured_columns(observer)
-    if not cols or res.dhat is None or given is None:
+    if not measured_columns(observer) or res.dhat is None or given is None:
         return res
-    dhat = np.empty((res.dhat.shape[0], 2))
-    dhat[:, observer.unknown_index] = res.dhat
-    dhat[:, cols] = given
-    return dataclasses.replace(res, dhat=dhat)
+    return dataclasses.replace(res, dhat=expand_dhat(observer, res.dhat, given))
