@@ -287,3 +287,7 @@ def _refine(g: _run.Grid, t: Array, y: Array, k: int) -> tuple[_run.Grid, Array,
     fine[::k] = t
     inner = _run.Grid(dt=g.dt / k, n_steps=n, every=g.every * k, u=held(g.u), d=g.d)
     return inner, fine, held(y)
+
+
+#: The range check of recorded sensor readings, public for the historian's preparation of data.
+check_sensor_range = _check_sensor_range
