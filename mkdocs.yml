@@ -19,6 +19,7 @@ nav:
       - Four temperature sensors: sensors.md
       - Operating points as plants run them: operating-points.md
       - Running on recorded data: recorded-data.md
+      - Historian data, tuning and plots: historian.md
       - Scaling and batches: scaling.md
       - What stops a run: checks.md
       - The mathematics: mathematics.md
@@ -33,6 +34,7 @@ nav:
       - Descriptor and LPV systems: api/systems.md
       - Observer design: api/observer.md
       - Simulation and estimation: api/simulation.md
+      - Historian data, tuning and plots: api/historian.md
       - Saving and loading: api/io.md
       - Errors: api/errors.md
       - Examples and reference implementation: api/examples.md

@@ -66,7 +66,7 @@ def test_tuned_q_F_is_within_1_3_of_the_best_known_with_the_truth(case, tuned):
 
 def test_the_table_is_the_likelihood_of_the_innovations(case, tuned):
     col, sensors, run, y, region = case
-    assert len(tuned.table) == len(Q_F)
+    assert 3 <= len(tuned.table) <= len(Q_F)  # the walk from the middle of the grid stops at the peak
     best = min(tuned.table, key=lambda r: r["nll"])
     assert (best["q_x"], best["q_F"], best["q_zF"]) == tuned.process
     e = innovations(tuned.observer, run.t, run.u, y)[run.t >= 15.0]  # skip: a tenth of 150 min
@@ -165,3 +165,20 @@ def test_a_designed_observer_is_retuned_with_its_own_options(case, tuned):
     assert again.process == (1e-8, 1e-3, 1e-8)
     assert again.observer.measured == sensors and again.observer.region == region
     np.testing.assert_array_equal(again.observer.d_bounds, tuned.observer.d_bounds)
+
+
+@pytest.mark.parametrize("search", ["coordinate", "sweep", "grid"])
+def test_every_search_finds_the_peak_of_a_one_peaked_likelihood(search):
+    from puio.online import tuning
+
+    grid = dict(q_x=(1e-8, 1e-6, 1e-4), q_F=(1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1), q_zF=(1e-8, 1e-6, 1e-4))
+    tried = []
+
+    def score(q):
+        tried.append(q)
+        lx, lf, lz = np.log10(q)
+        return (lx + 8) ** 2 + (lf + 2) ** 2 + 0.5 * (lz + 6) ** 2 + 0.3 * (lf + 2) * (lx + 8)
+
+    assert tuning._search(score, grid, search, None) == (1e-8, 1e-2, 1e-6)
+    if search == "coordinate":
+        assert len(set(tried)) < 3 * 7 * 3 // 4  # far fewer designs than the full grid

@@ -27,7 +27,7 @@ from ..observers.nonlinear import NonlinearObserver
 from ..observers.pi import PIObserver
 from . import plausibility
 
-__all__ = ["Flag", "Samples", "prepare", "resample", "GAP_FACTOR", "TIME_UNITS"]
+__all__ = ["Flag", "Samples", "prepare", "resample", "nominal_step", "GAP_FACTOR", "TIME_UNITS"]
 
 Array = NDArray[np.float64]
 
@@ -241,7 +241,8 @@ def resample(samples: Samples, dt: float | None = None) -> Samples:
     samples : Samples
         From :func:`prepare`.
     dt : float, optional
-        The grid step (min); default the median step.
+        The grid step (min); default the median step, rounded to a whole second when it is 10 s or more
+        (the nominal period of a historian's jittered stamps).
 
     Returns
     -------
@@ -257,7 +258,7 @@ def resample(samples: Samples, dt: float | None = None) -> Samples:
     """
     if not isinstance(samples, Samples):
         raise ArgumentError(f"`samples` must be puio.online.Samples (from prepare), got {type(samples).__name__}")
-    h = samples.info["median_step"] if dt is None else positive("dt", dt)
+    h = nominal_step(samples.info["median_step"]) if dt is None else positive("dt", dt)
     n = int(np.floor(samples.t[-1] / h + 0.5)) + 1
     grid = np.arange(n) * h
     j = np.clip(np.searchsorted(samples.t, grid), 1, samples.t.size - 1)
@@ -269,6 +270,23 @@ def resample(samples: Samples, dt: float | None = None) -> Samples:
     flags = np.where(found, samples.flags[nearest], int(Flag.Y_MISSING | Flag.GAP)).astype(np.int64)
     info = dict(samples.info, resampled=h, grid_without_sample=int((~found).sum()))
     return replace(samples, t=grid, u=u, y=y, flags=flags, info=info)
+
+
+def nominal_step(median: float) -> float:
+    """The nominal sampling period (min) behind a median step: rounded to a whole second when it is 10 s
+    or more (jitter of a few seconds moves the median off the period), else the median itself.
+
+    Parameters
+    ----------
+    median : float
+        The median step (min).
+
+    Returns
+    -------
+    float
+    """
+    seconds = round(median * 60.0)
+    return seconds / 60.0 if seconds >= 10 and abs(median * 60.0 - seconds) < 0.5 else median
 
 
 # --- the time axis -------------------------------------------------------------------------------

@@ -47,7 +47,15 @@ _SMALLER = {"h": "min", "min": "s"}
 
 
 def check_sizes(obs: Any, u: Array, y: Array) -> None:
-    """``u`` and ``y`` have the observer's widths."""
+    """``u`` and ``y`` have the observer's widths.
+
+    Parameters
+    ----------
+    obs : PIObserver or NonlinearObserver
+        The observer.
+    u, y : ndarray, shapes (K, nu), (K, p)
+        Known inputs and readings.
+    """
     if u.shape[1] != obs.n_inputs:
         raise DimensionError(f"`u` must have {obs.n_inputs} columns (the observer's known inputs), got {u.shape[1]}")
     if y.shape[1] != obs.n_outputs:
@@ -55,7 +63,16 @@ def check_sizes(obs: Any, u: Array, y: Array) -> None:
 
 
 def check_range(obs: Any, y: Array) -> None:
-    """Readings a nonlinear observer's sensors can give (NaN, a missing reading, passes)."""
+    """Readings a nonlinear observer's sensors can give (NaN, a missing reading, passes): the check
+    of :func:`puio.estimate`.
+
+    Parameters
+    ----------
+    obs : PIObserver or NonlinearObserver
+        The observer (only a nonlinear one's sensors are checked).
+    y : ndarray, shape (K, p)
+        Readings.
+    """
     if isinstance(obs, NonlinearObserver):
         check_sensor_range(obs, y)
 

@@ -61,7 +61,7 @@ class Tuning:
     process : tuple of float
         The chosen ``(q_x, q_F, q_zF)``.
     sample_time : float
-        The sampling period the design used (min; the data's median step unless given).
+        The sampling period the design used (min; the data's sampling period unless given).
     table : list of dict
         One row per design tried: ``q_x``, ``q_F``, ``q_zF``, ``nll`` (the negative log-likelihood per
         sample, concentrated) and ``innovation_std`` (per sensor).
@@ -131,7 +131,7 @@ def tune(
     t : array_like or Samples
         Sample times (min), or :class:`~puio.online.historian.Samples` from
         :func:`~puio.online.historian.prepare` (then no ``u``, ``y``). Unequally spaced samples are
-        put on the grid of their median step (:func:`~puio.online.historian.resample`).
+        put on the grid of their nominal step (:func:`~puio.online.historian.resample`).
     u, y : array_like, optional
         Known inputs and readings (NaN where missing).
     region : Region, optional
@@ -139,12 +139,15 @@ def tune(
     noise : float or array_like, optional
         The sensors' noise standard deviation (required with a model): checked against the data.
     sample_time : float, optional
-        The design's sampling period (min); default the data's median step.
+        The design's sampling period (min); default the data's step (the grid's, when resampled).
     grid : dict, optional
         Values to try for ``"q_x"``, ``"q_F"``, ``"q_zF"`` (default :data:`DEFAULT_GRID`).
-    search : {"coordinate", "grid"}
-        ``"coordinate"``: ``q_F`` over its grid, then ``q_zF``, then ``q_x``, then ``q_F`` again if
-        either moved (each at the best so far); ``"grid"``: every combination.
+    search : {"coordinate", "sweep", "grid"}
+        ``"coordinate"`` (the default): ``q_F``, then ``q_zF``, then ``q_x``, repeated until none moves,
+        each walking from its current value (``process`` of the observer, or the middle of its grid) to
+        the better neighbour on the grid while the likelihood improves (it assumes the likelihood has
+        one peak along each intensity, as it has on the records tried); ``"sweep"``: the same passes,
+        each over the whole grid of its intensity; ``"grid"``: every combination.
     skip : float, optional
         Minutes of start-up left out of the likelihood (default a tenth of the record).
     n_samples : int
@@ -169,10 +172,12 @@ def tune(
     if isinstance(t, Samples) and (u is not None or y is not None):
         raise ArgumentError("pass `u` and `y` inside the Samples, not beside them")
     steps = np.diff(samples.t)
-    if np.abs(steps - samples.info["median_step"]).max() > 1e-6 * samples.info["median_step"]:
+    step = samples.info["median_step"]
+    if np.abs(steps - step).max() > 1e-6 * step:
         samples = resample(samples)
-    h = samples.info["median_step"] if sample_time is None else positive("sample_time", sample_time)
-    search = choice("search", search, ("coordinate", "grid"))
+        step = samples.info["resampled"]
+    h = step if sample_time is None else positive("sample_time", sample_time)
+    search = choice("search", search, ("coordinate", "sweep", "grid"))
     values = _grid(grid)
     span = samples.t[-1] - samples.t[0]
     begin = samples.t[0] + (0.1 * span if skip is None else positive("skip", skip, allow_zero=True))
@@ -195,6 +200,7 @@ def tune(
         return float(cache[q]["nll"])
 
     best = _search(score, values, search, tuple(opts.pop("process", ())) or None)
+    score(best)  # designed even when the grid left nothing to compare it with
     tuning_time = time.perf_counter() - start
     t_design = time.perf_counter()
     final = design_observer(
@@ -363,25 +369,46 @@ def _grid(grid: dict[str, Sequence[float]] | None) -> dict[str, tuple[float, ...
 def _search(
     score: Any, values: dict[str, tuple[float, ...]], search: str, start: tuple | None
 ) -> tuple[float, float, float]:
-    """The best ``(q_x, q_F, q_zF)`` by ``score`` over the grid, coordinate by coordinate or in full."""
+    """The best ``(q_x, q_F, q_zF)`` by ``score`` over the grid: every combination (``"grid"``), or
+    coordinate by coordinate (``q_F``, ``q_zF``, ``q_x``, repeated until none moves), each over its whole
+    grid (``"sweep"``) or walking from the current value to the better neighbour while it improves
+    (``"coordinate"``)."""
     keys = ("q_x", "q_F", "q_zF")
     if search == "grid":
         return min(itertools.product(*(values[k] for k in keys)), key=score)
 
-    def nearest(vals: tuple[float, ...], v: float) -> float:
-        return min(vals, key=lambda a: abs(np.log10(max(a, 1e-300)) - np.log10(max(v, 1e-300))))
+    def nearest(vals: tuple[float, ...], v: float) -> int:
+        return min(range(len(vals)), key=lambda a: abs(np.log10(max(vals[a], 1e-300)) - np.log10(max(v, 1e-300))))
 
-    if start is None:
-        q = [values[k][len(values[k]) // 2] for k in keys]
-    else:
-        q = [nearest(values[k], v) for k, v in zip(keys, start, strict=True)]
-    for order in ((1, 2, 0), (1,)):
+    idx = (
+        [len(values[k]) // 2 for k in keys]
+        if start is None
+        else [nearest(values[k], v) for k, v in zip(keys, start, strict=True)]
+    )
+
+    def at(i: int, j: int) -> tuple[float, float, float]:
+        q = [values[k][m] for k, m in zip(keys, idx, strict=True)]
+        q[i] = values[keys[i]][j]
+        return (q[0], q[1], q[2])
+
+    def walk(i: int) -> int:
+        n, j = len(values[keys[i]]), idx[i]
+        if search == "sweep":
+            return min(range(n), key=lambda m: score(at(i, m)))
+        near = [m for m in (j - 1, j + 1) if 0 <= m < n]
+        if not near:
+            return j
+        step = min(near, key=lambda m: score(at(i, m))) - j
+        while 0 <= j + step < n and score(at(i, j + step)) < score(at(i, j)):
+            j += step
+        return j
+
+    for _ in range(4):
         moved = False
-        for i in order:
-            cands = [tuple(q[:i] + [v] + q[i + 1 :]) for v in values[keys[i]]]
-            best = min(cands, key=score)
-            moved |= best[i] != q[i] and i != 1
-            q = list(best)
+        for i in (1, 2, 0):
+            j = walk(i)
+            moved |= j != idx[i]
+            idx[i] = j
         if not moved:
             break
-    return (float(q[0]), float(q[1]), float(q[2]))
+    return at(1, idx[1])
