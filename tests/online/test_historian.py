@@ -65,6 +65,19 @@ def test_datetimes_numpy_and_pandas_keep_the_epoch():
         )
 
 
+def test_a_time_zone_aware_time_column_and_a_list_of_datetimes():
+    import datetime
+
+    stamps = pd.date_range("2026-03-29 00:59", periods=4, freq="30s", tz="Europe/Berlin")  # across the DST switch
+    frame = pd.DataFrame({"when": stamps, "y": 1.0, "L": 1.0})
+    s = prepare(frame, time_column="when", sensors=None, inputs=None, u=frame[["L"]], y=frame[["y"]])
+    np.testing.assert_allclose(s.t, [0.0, 0.5, 1.0, 1.5])
+    assert str(s.t0).startswith("2026-03-28T23:59")  # UTC
+    start = datetime.datetime(2026, 3, 1, 6, 0)
+    s = prepare([start + datetime.timedelta(seconds=30 * k) for k in range(3)], u=[1.0], y=np.zeros((3, 1)))
+    np.testing.assert_allclose(s.t, [0.0, 0.5, 1.0])
+
+
 def test_a_duplicated_timestamp_by_policy():
     t = [0.0, 0.5, 0.5, 1.0]
     u = [[1.0, 2.0], [1.0, 2.0], [3.0, 2.0], [1.0, 2.0]]
@@ -228,3 +241,13 @@ def test_wrong_widths_and_policies_are_refused(record, temp_obs):
         prepare(t, u, y, duplicates="first")
     with pytest.raises(puio.ArgumentError, match="`time_unit` must be one of"):
         prepare(t, u, y, time_unit="ms")
+
+
+def test_an_lpv_observer_gets_the_unit_check_too():
+    plant = puio.examples.paper()
+    obs = puio.design_observer(plant, decay=0.3, radius=30.0)
+    t = np.arange(0, 30.01, 0.5)
+    y = np.zeros((t.size, obs.n_outputs))
+    prepare(t, [0.0, 0.0], y, observer=obs)
+    with pytest.raises(puio.ArgumentError, match="slowest time constant"):
+        prepare(t * 60.0, [0.0, 0.0], y, observer=obs)

@@ -327,8 +327,8 @@ def _times(t: Any, unit: str) -> tuple[Array, np.datetime64 | None, float | None
 
 def _datetimes(t: Any) -> NDArray[Any] | None:
     """``t`` as numpy datetime64[ns] (UTC for time-zone aware pandas times), or None for numbers."""
-    if hasattr(t, "dtype") and getattr(t.dtype, "tz", None) is not None:  # pandas, time-zone aware
-        t = t.tz_convert("UTC").tz_localize(None) if hasattr(t, "tz_convert") else t.dt.tz_convert(None)
+    if hasattr(t, "dtype") and getattr(t.dtype, "tz", None) is not None:  # pandas, time-zone aware: in UTC
+        t = t.dt.tz_convert("UTC").dt.tz_localize(None) if hasattr(t, "dt") else t.tz_convert("UTC").tz_localize(None)
     a = np.asarray(t)
     if a.dtype.kind == "M":
         return a.astype("datetime64[ns]").ravel()
