@@ -17,10 +17,14 @@ import argparse
 import os
 import time
 
-import numpy as np
+# One BLAS thread: the designs' dense linear algebra is small (43 states), and OpenBLAS threads contending
+# for 2 shared cores made each design about 4x slower. An explicit setting of the caller's is kept.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import puio
-from puio.online import tune
+import numpy as np  # noqa: E402
+
+import puio  # noqa: E402
+from puio.online import tune  # noqa: E402
 
 U0, D0 = [2.7, 3.2], [1.0, 0.5]
 NOISE, DT, T_END, STEP_AT = 1e-3, 0.5, 200.0, 50.0
@@ -81,7 +85,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="the observer with every tray a state only")
     args = ap.parse_args()
-    print(f"machine: {os.cpu_count()} cores; puio {puio.__version__}")
+    blas = os.environ["OPENBLAS_NUM_THREADS"]
+    print(f"machine: {os.cpu_count()} cores; puio {puio.__version__}; OPENBLAS_NUM_THREADS={blas}")
     col = puio.Column(41, 21, 0.5, puio.ethanol_water())
     sensors = [int(s) for s in puio.sensor_layout(col, U0, D0, n_sensors=4, output="composition", noise=NOISE).trays]
     run, y = record(col, sensors)
