@@ -91,6 +91,11 @@ def test_a_duplicated_timestamp_by_policy():
     assert mean.flags.tolist() == [0, int(Flag.DUPLICATE), 0] and mean.info["duplicates"] == 1
 
 
+def test_one_time_written_twice_is_not_a_record():
+    with pytest.raises(puio.DimensionError, match="at least 2 distinct sample times"):
+        prepare([1.0, 1.0], u=[1.0], y=[[1.0], [2.0]], duplicates="last")
+
+
 def test_a_duplicated_datetime_names_the_time():
     times = np.datetime64("2026-03-01T06:00:00") + np.array([0, 30, 30, 60]) * np.timedelta64(1, "s")
     with pytest.raises(puio.ArgumentError, match=r"t\[2\] = t\[1\] \(2026-03-01T06:00:30"):

@@ -201,6 +201,8 @@ def prepare(
             i, j = (int(v) for v in np.argwhere(np.isinf(a))[0])
             raise ArgumentError(f"`{name}[{i}, {j}]` is infinite (t = {_when(minutes, t0, i)})")
     minutes, ua, ya, flags, n_dup = _merge_duplicates(minutes, ua, ya, t0, duplicates)
+    if minutes.size < 2:
+        raise DimensionError("`t` must hold at least 2 distinct sample times once duplicates are merged")
     ua, held = _hold_inputs(ua, minutes, t0, flags)
     missing = np.isnan(ya).any(axis=1)
     flags[missing] |= Flag.Y_MISSING
@@ -260,7 +262,7 @@ def resample(samples: Samples, dt: float | None = None) -> Samples:
         raise ArgumentError(f"`samples` must be puio.online.Samples (from prepare), got {type(samples).__name__}")
     h = nominal_step(samples.info["median_step"]) if dt is None else positive("dt", dt)
     n = int(np.floor(samples.t[-1] / h + 0.5)) + 1
-    grid = np.arange(n) * h
+    grid: Array = np.arange(n, dtype=np.float64) * h
     j = np.clip(np.searchsorted(samples.t, grid), 1, samples.t.size - 1)
     nearest = np.where(grid - samples.t[j - 1] <= samples.t[j] - grid, j - 1, j)
     found = np.abs(samples.t[nearest] - grid) <= 0.5 * h * (1 + 1e-9)

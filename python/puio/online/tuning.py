@@ -167,7 +167,7 @@ def tune(
         grid with a negative or unknown intensity, too few samples after ``skip``.
     """
     start = time.perf_counter()
-    model, region, opts = _design_arguments(model, region, noise, design)
+    base, region, opts = _design_arguments(model, region, noise, design)
     samples = t if isinstance(t, Samples) else prepare(t, u, y)
     if isinstance(t, Samples) and (u is not None or y is not None):
         raise ArgumentError("pass `u` and `y` inside the Samples, not beside them")
@@ -192,7 +192,7 @@ def tune(
     def score(q: tuple[float, float, float]) -> float:
         if q not in cache:
             obs = design_observer(
-                model, region=slice_, sample_time=h, process=q, dhat_bounds=bounds, n_samples=0, **opts
+                base, region=slice_, sample_time=h, process=q, dhat_bounds=bounds, n_samples=0, **opts
             )
             e = innovations(obs, samples.t, samples.u, samples.y)[use]
             e = e[~np.isnan(e).any(axis=1)]
@@ -204,7 +204,7 @@ def tune(
     tuning_time = time.perf_counter() - start
     t_design = time.perf_counter()
     final = design_observer(
-        model, region=region, sample_time=h, process=best, dhat_bounds=bounds, n_samples=n_samples, **opts
+        base, region=region, sample_time=h, process=best, dhat_bounds=bounds, n_samples=n_samples, **opts
     )
     e = cache[best]["e"]
     stated = np.broadcast_to(np.asarray(opts["noise"], dtype=float), (e.shape[1],))
@@ -241,6 +241,8 @@ def innovations(observer: NonlinearObserver, t: ArrayLike, u: ArrayLike, y: Arra
     ya = as_array("y", y, ndim=2, finite=False)
     est = estimate(observer, t, u, ya, missing="hold")
     held = est.y
+    if est.xhat is None:  # an observer's run always has estimates
+        raise ArgumentError("`observer` gave no estimates")
     x_prior = est.xhat.copy()
     if np.any(observer.M):  # the feedthrough of the reading: before y_k, y_{k-1} is the one held
         dy = np.vstack([np.zeros((1, held.shape[1])), np.diff(held, axis=0)])
@@ -323,7 +325,7 @@ def _nll(e: Array) -> float:
     return 0.5 * (logdet + e.shape[1] * (1.0 + np.log(2 * np.pi)))
 
 
-def _design_arguments(model: Any, region: Any, noise: Any, design: dict) -> tuple[Any, Region, dict]:
+def _design_arguments(model: Any, region: Any, noise: Any, design: dict) -> tuple[Column | ReducedColumn, Region, dict]:
     """``(model, region, design options)`` from a model and options, or from a designed observer."""
     if isinstance(model, NonlinearObserver):
         req = model.requested
@@ -375,7 +377,8 @@ def _search(
     (``"coordinate"``)."""
     keys = ("q_x", "q_F", "q_zF")
     if search == "grid":
-        return min(itertools.product(*(values[k] for k in keys)), key=score)
+        q_x, q_F, q_zF = min(itertools.product(*(values[k] for k in keys)), key=score)
+        return (q_x, q_F, q_zF)
 
     def nearest(vals: tuple[float, ...], v: float) -> int:
         return min(range(len(vals)), key=lambda a: abs(np.log10(max(vals[a], 1e-300)) - np.log10(max(v, 1e-300))))
