@@ -13,6 +13,7 @@ constants (seconds read as minutes).
 
 from __future__ import annotations
 
+import datetime
 import enum
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
@@ -340,8 +341,6 @@ def _datetimes(t: Any) -> NDArray[Any] | None:
 
 
 def _is_datetime_list(a: NDArray[Any]) -> bool:
-    import datetime
-
     return a.dtype.kind == "O" and a.size > 0 and isinstance(a.flat[0], datetime.datetime)
 
 
