@@ -187,7 +187,7 @@ def test_layouts_that_cannot_work_say_what_would(cv, ew):
         puio.design_observer(cv.reduce(measured=[3, 9]), region=region(), method="lmi", schedule=None, certify="region")
     with pytest.raises(ArgumentError, match="n_sensors"):
         puio.sensor_layout(cv, U0, D0, n_sensors=1)
-    with pytest.raises(DesignError, match="tell F from zF"):  # one sensor cannot see two unknown inputs
+    with pytest.raises(DesignError, match="refused before solving.*cannot be told apart"):  # one sensor, two unknowns
         puio.design_observer(ew.reduce(measured=[3]), region=region(), n_samples=0)
     with pytest.raises(ArgumentError, match="nonlinear observer"):  # the LPV model measures compositions
         ew.reduce(measured=[3, 8], output="temperature").linearize(U0, D0)
@@ -287,8 +287,8 @@ def test_what_a_new_user_gets_wrong_is_refused_with_the_reason():
         puio.design_observer(red, region=reg, measured=[10, 30], noise=0.05, n_samples=0)
     with pytest.raises(ArgumentError, match="built for"):
         puio.design_observer(red, region=reg, output="composition", n_samples=0)
-    # two sensors in the flat top section: refused by the Riccati equation or by the recomputed decay
-    with pytest.raises(DesignError, match="tell F from zF"):
+    # two sensors in the flat top section: F and zF nearly collinear there, refused before solving
+    with pytest.raises(DesignError, match="refused before solving.*nearly collinear.*measure F"):
         puio.design_observer(
             col.reduce([1, 21, 41], measured=[10, 30], output="temperature"),
             region=reg,

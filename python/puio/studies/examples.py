@@ -234,7 +234,7 @@ PAPER_PRESSURE = 1670.0
 
 
 def _decode_vertex(A: np.ndarray, B: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(x, u, d)`` of one printed vertex, read off its entries (design notes, section 1).
+    """``(x, u, d)`` of one printed vertex, read off its entries (docs/paper.md, "The paper decoded").
 
     ``A[0, 0] = -V``, ``A[1, 0] = L``, ``A[3, 2] = L + F``; ``K_p = A[p-1, p] / V``; the B column of
     V holds ``y_{p+1} - y_p`` and ``x5 - y5``, the column of L ``x_{p-1} - x_p``, and
@@ -437,7 +437,7 @@ def ethanol_water_column(
     >>> plant.u.round(4).tolist(), round(plant.point.xD, 4), plant.point.xB < 1e-12
     ([0.5137, 0.75], 0.8465, True)
     >>> at_spec = ethanol_water_column(V=None)
-    >>> round(at_spec.point.u[1], 4), round(at_spec.point.xD, 4), round(at_spec.point.xB, 4)
+    >>> round(float(at_spec.point.u[1]), 4), round(at_spec.point.xD, 4), round(at_spec.point.xB, 4)
     (0.6903, 0.84, 0.002)
     """
     col = Column(trays, trays // 2 + 1 if feed_tray is None else feed_tray, holdup, ethanol_water())
