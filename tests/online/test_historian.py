@@ -256,3 +256,27 @@ def test_an_lpv_observer_gets_the_unit_check_too():
     prepare(t, [0.0, 0.0], y, observer=obs)
     with pytest.raises(puio.ArgumentError, match="slowest time constant"):
         prepare(t * 60.0, [0.0, 0.0], y, observer=obs)
+
+
+def test_a_metered_feed_flow_is_mapped_held_and_passed_on(column, record):
+    """An observer given F (designed with unknown_inputs=("zF",)): its column maps to `d`."""
+    red = column.reduce(measured=[2, 4], output="temperature")
+    obs = puio.design_observer(
+        red, region=puio.Region(**REGION), noise=0.05, sample_time=0.5, n_samples=0, unknown_inputs=("zF",)
+    )
+    t, u, y = record
+    F = np.full(t.size, 1.0)
+    frame = pd.DataFrame({"TI-102": y[:, 0], "TI-104": y[:, 1], "L": u[:, 0], "V": u[:, 1], "FI-F": F}, index=t)
+    frame.iloc[7, 4] = np.nan
+    maps = dict(sensors={"TI-102": 2, "TI-104": 4}, observer=obs)
+    s = prepare(frame, inputs={"L": "L", "V": "V", "FI-F": "F"}, **maps)
+    assert s.d.shape == (t.size, 1) and np.array_equal(s.d[:, 0], F) and s.flags[7] & Flag.U_HELD
+    est = puio.estimate(obs, s.t, s.u, s.y, d=s.d)
+    assert np.array_equal(est.dhat, puio.estimate(obs, t, u, y, d=F[:, None]).dhat)
+    g = resample(s, 0.5)
+    assert np.array_equal(g.d, s.d)
+    with pytest.raises(puio.ArgumentError, match="maps no column to input 'F'"):
+        prepare(frame, inputs={"L": "L", "V": "V"}, **maps)
+    with pytest.raises(puio.ArgumentError, match=r"`d`: the observer is given the measured inputs \('F',\)"):
+        prepare(t, u, y, observer=obs)
+    assert np.array_equal(prepare(t, u, y, d=F, observer=obs).d[:, 0], F)

@@ -182,3 +182,14 @@ def test_every_search_finds_the_peak_of_a_one_peaked_likelihood(search):
     assert tuning._search(score, grid, search, None) == (1e-8, 1e-2, 1e-6)
     if search == "coordinate":
         assert len(set(tried)) < 3 * 7 * 3 // 4  # far fewer designs than the full grid
+
+
+def test_an_observer_given_the_feed_flow_is_tuned_on_its_recorded_flow(case):
+    col, sensors, run, y, region = case
+    obs = puio.design_observer(
+        col, region=region, measured=sensors, noise=NOISE, sample_time=0.5, n_samples=0, unknown_inputs=("zF",)
+    )
+    res = tune(obs, run.t, run.u, y, d=run.d[:, :1], grid=dict(FIXED, q_F=(1e-4,)), n_samples=0)
+    assert res.observer.unknown_inputs == ("zF",) and np.isfinite(res.table[0]["nll"])
+    e = innovations(res.observer, run.t, run.u, y, d=run.d[:, :1])
+    assert np.nanstd(e, axis=0).max() < 3 * NOISE  # the metered flow was used: the predictions follow the step

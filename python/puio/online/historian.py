@@ -74,6 +74,10 @@ class Samples:
         Counts of each defect found (``duplicates``, ``u_held``, ``y_missing``, ``rows_missing``,
         ``gaps``), ``median_step`` and ``max_gap`` (min), ``time_unit``, ``t_start`` (the first float time
         in minutes before the shift, or None for datetimes).
+    d : ndarray, shape (K, m), or None
+        The recorded measured disturbances of an observer that measures some of ``(F, zF)`` (its
+        ``measured_inputs``; ``d=`` of :func:`puio.estimate`), held and flagged as ``u`` is; None when
+        there are none.
     """
 
     t: Array
@@ -82,6 +86,7 @@ class Samples:
     flags: NDArray[np.int64]
     t0: np.datetime64 | None = None
     info: dict = field(default_factory=dict)
+    d: Array | None = None
 
     def __len__(self) -> int:
         return int(self.t.size)
@@ -118,6 +123,7 @@ def prepare(
     u: Any = None,
     y: Any = None,
     *,
+    d: Any = None,
     time_unit: str = "min",
     duplicates: str = "raise",
     sensors: Mapping[str, int] | None = None,
@@ -141,6 +147,10 @@ def prepare(
     y : array_like or DataFrame, shape (K, p)
         Sensor readings, NaN where missing (flagged ``Y_MISSING``; a row of NaN counts as a missing
         row).
+    d : array_like, shape (K, m) or (m,), optional
+        The recorded measured disturbances of an observer designed with some of ``(F, zF)`` measured
+        (its ``measured_inputs``, e.g. a flowmeter's ``F``), held and flagged as ``u`` is; or map their
+        DataFrame columns in ``inputs`` (``{"FI-F": "F"}``).
     time_unit : {"min", "s", "h"}
         The unit of float times (ignored for datetimes, which carry their own).
     duplicates : {"raise", "last", "mean"}
@@ -150,8 +160,8 @@ def prepare(
         DataFrame column name to the tray it measures (``{"TI-106": 6}``), matched against
         ``observer.measured``: ``y`` comes out in the observer's order whatever the column order.
     inputs : mapping of str to str or int, optional
-        DataFrame column name to the known input it holds: ``"L"``/``"V"`` for a column observer, or an
-        index into ``u``.
+        DataFrame column name to the known input it holds: ``"L"``/``"V"`` for a column observer (and
+        ``"F"``/``"zF"`` for the inputs it measures), or an index into ``u``.
     max_gap : float, optional
         A step longer than this (min) is a gap: the sample after it is flagged ``GAP``. Default
         :data:`GAP_FACTOR` (3) times the median step.
@@ -195,16 +205,19 @@ def prepare(
         raise ArgumentError("`u` and `y` are needed (or pass one DataFrame as `t` with `inputs=` and `sensors=`)")
     minutes, t0, t_start = _times(t, time_unit)
     k = minutes.size
-    ua = _inputs(u, inputs, observer, k, whole=frame is not None and u is frame)
+    ua, da = _inputs(u, inputs, observer, k, whole=frame is not None and u is frame, d=d)
     ya = _sensors(y, sensors, observer, k, whole=frame is not None and y is frame)
-    for name, a in (("u", ua), ("y", ya)):
-        if np.any(np.isinf(a)):
+    for name, a in (("u", ua), ("y", ya), ("d", da)):
+        if a is not None and np.any(np.isinf(a)):
             i, j = (int(v) for v in np.argwhere(np.isinf(a))[0])
             raise ArgumentError(f"`{name}[{i}, {j}]` is infinite (t = {_when(minutes, t0, i)})")
-    minutes, ua, ya, flags, n_dup = _merge_duplicates(minutes, ua, ya, t0, duplicates)
+    nu = ua.shape[1]
+    known = ua if da is None else np.hstack([ua, da])  # the inputs and the measured disturbances
+    minutes, known, ya, flags, n_dup = _merge_duplicates(minutes, known, ya, t0, duplicates)
     if minutes.size < 2:
         raise DimensionError("`t` must hold at least 2 distinct sample times once duplicates are merged")
-    ua, held = _hold_inputs(ua, minutes, t0, flags)
+    known, held = _hold_inputs(known, minutes, t0, flags, nu)
+    ua, da = known[:, :nu], (None if da is None else known[:, nu:])
     missing = np.isnan(ya).any(axis=1)
     flags[missing] |= Flag.Y_MISSING
     steps = np.diff(minutes)
@@ -230,7 +243,7 @@ def prepare(
         time_unit=time_unit if t0 is None else "datetime",
         t_start=t_start,
     )
-    return Samples(t=minutes, u=ua, y=ya, flags=flags, t0=t0, info=info)
+    return Samples(t=minutes, u=ua, y=ya, flags=flags, t0=t0, info=info, d=da)
 
 
 def resample(samples: Samples, dt: float | None = None) -> Samples:
@@ -269,10 +282,11 @@ def resample(samples: Samples, dt: float | None = None) -> Samples:
     found = np.abs(samples.t[nearest] - grid) <= 0.5 * h * (1 + 1e-9)
     last = np.maximum(np.searchsorted(samples.t, grid, side="right") - 1, 0)  # the sample in force
     u = np.where(found[:, None], samples.u[nearest], samples.u[last])
+    d = None if samples.d is None else np.where(found[:, None], samples.d[nearest], samples.d[last])
     y = np.where(found[:, None], samples.y[nearest], np.nan)
     flags = np.where(found, samples.flags[nearest], int(Flag.Y_MISSING | Flag.GAP)).astype(np.int64)
     info = dict(samples.info, resampled=h, grid_without_sample=int((~found).sum()))
-    return replace(samples, t=grid, u=u, y=y, flags=flags, info=info)
+    return replace(samples, t=grid, u=u, y=y, flags=flags, info=info, d=d)
 
 
 def nominal_step(median: float) -> float:
@@ -398,15 +412,17 @@ def _group_nanmean(a: Array, group: NDArray[np.intp], n: int) -> Array:
     return np.where(count > 0, total / np.maximum(count, 1), np.nan)
 
 
-def _hold_inputs(u: Array, t: Array, t0: np.datetime64 | None, flags: NDArray[np.int64]) -> tuple[Array, int]:
-    """``u`` with NaN held from the last valid value of its column (flagged); NaN at the start refused."""
+def _hold_inputs(u: Array, t: Array, t0: np.datetime64 | None, flags: NDArray[np.int64], nu: int) -> tuple[Array, int]:
+    """``u`` (the inputs, then the measured disturbances from column ``nu``) with NaN held from the
+    last valid value of its column (flagged); NaN at the start refused."""
     bad = np.isnan(u)
     if not bad.any():
         return u, 0
     if bad[0].any():
         j = int(np.argmax(bad[0]))
+        name = f"u[0, {j}]" if j < nu else f"d[0, {j - nu}]"
         raise ArgumentError(
-            f"`u[0, {j}]` is NaN at the first sample ({_when(t, t0, 0)}): there is no earlier value to hold; "
+            f"`{name}` is NaN at the first sample ({_when(t, t0, 0)}): there is no earlier value to hold; "
             "trim the data to start at a valid input"
         )
     idx = np.where(~bad, np.arange(u.shape[0])[:, None], 0)
@@ -427,18 +443,27 @@ def _columns(frame: Any, names: list[str], what: str) -> Array:
     return np.asarray(frame[names].to_numpy(dtype=float), dtype=float)
 
 
-def _inputs(u: Any, mapping: Mapping[str, Any] | None, obs: Any, k: int, whole: bool) -> Array:
-    """``u`` as (k, nu) floats in the order of the observer's inputs."""
+def _measured_names(obs: Any) -> tuple[str, ...]:
+    """The disturbances ``(F, zF)`` the observer measures (given as inputs), in the order of ``d``."""
+    return tuple(getattr(obs, "measured_inputs", ())) if isinstance(obs, NonlinearObserver) else ()
+
+
+def _inputs(
+    u: Any, mapping: Mapping[str, Any] | None, obs: Any, k: int, whole: bool, d: Any
+) -> tuple[Array, Array | None]:
+    """``(u as (k, nu), the measured disturbances as (k, m) or None)`` in the observer's order."""
+    measured = _measured_names(obs)
     if mapping is not None:
         if not _is_frame(u):
             raise ArgumentError("`inputs=` maps DataFrame columns: pass `u` (or `t`) as a pandas DataFrame")
-        names = COLUMN_INPUTS if isinstance(obs, NonlinearObserver) else None
+        names = COLUMN_INPUTS + measured if isinstance(obs, NonlinearObserver) else None
         nu = obs.n_inputs if obs is not None else len(mapping)
-        order: list[str | None] = [None] * nu
+        width = nu + len(measured)
+        order: list[str | None] = [None] * width
         for col, which in mapping.items():
             j = names.index(which) if names is not None and which in names else which
-            if isinstance(j, bool) or not isinstance(j, (int, np.integer)) or not 0 <= int(j) < nu:
-                want = f"one of {list(names)}" if names is not None else f"an index 0..{nu - 1}"
+            if isinstance(j, bool) or not isinstance(j, (int, np.integer)) or not 0 <= int(j) < width:
+                want = f"one of {list(names)}" if names is not None else f"an index 0..{width - 1}"
                 raise ArgumentError(f"`inputs[{col!r}]` must be {want}, got {which!r}")
             if order[int(j)] is not None:
                 raise ArgumentError(f"`inputs` maps both {order[int(j)]!r} and {col!r} to input {which!r}")
@@ -446,7 +471,10 @@ def _inputs(u: Any, mapping: Mapping[str, Any] | None, obs: Any, k: int, whole: 
         if None in order:
             gone = [names[i] if names else i for i, c in enumerate(order) if c is None]
             raise ArgumentError(f"`inputs` maps no column to input {gone[0]!r}")
-        return _columns(u, [str(c) for c in order], "inputs")
+        if measured and d is not None:
+            raise ArgumentError("give the measured disturbances as columns in `inputs=` or as `d=`, not both")
+        arr = _columns(u, [str(c) for c in order], "inputs")
+        return arr[:, :nu], (arr[:, nu:] if measured else None)
     if whole:
         raise ArgumentError("a DataFrame record needs `inputs=` (column name to 'L'/'V'), e.g. inputs={'FC-L': 'L'}")
     ua = np.asarray(u.to_numpy(dtype=float)) if _is_frame(u) else as_array("u", u, finite=False)
@@ -454,7 +482,29 @@ def _inputs(u: Any, mapping: Mapping[str, Any] | None, obs: Any, k: int, whole: 
         ua = np.tile(ua, (k, 1))
     if ua.ndim != 2 or ua.shape[0] != k:
         raise DimensionError(f"`u` must have shape ({k}, nu) or (nu,), got {ua.shape}")
-    return ua.astype(float)
+    return ua.astype(float), _disturbances(d, measured, obs, k)
+
+
+def _disturbances(d: Any, measured: tuple[str, ...], obs: Any, k: int) -> Array | None:
+    """The measured disturbances ``d`` as (k, m), required when the observer measures some."""
+    if d is None:
+        if measured:
+            raise ArgumentError(
+                f"`d`: the observer is given the measured inputs {measured}; pass their recorded values (d=, shape "
+                f"({k}, {len(measured)})) or map their columns in inputs=, e.g. {{'FI-F': 'F'}}"
+            )
+        return None
+    if obs is not None and not measured:
+        raise ArgumentError("`d`: this observer measures none of (F, zF); pass d=None")
+    a = np.asarray(d.to_numpy(dtype=float)) if _is_frame(d) else as_array("d", d, finite=False)
+    m = len(measured) if measured else (a.shape[1] if a.ndim == 2 else 1)
+    if a.ndim == 1 and a.size == m and a.size != k:
+        a = np.tile(a, (k, 1))
+    elif a.ndim == 1 and a.size == k and m == 1:
+        a = a[:, None]
+    if a.ndim != 2 or a.shape != (k, m):
+        raise DimensionError(f"`d` must have shape ({k}, {m}) or ({m},), got {a.shape}")
+    return a.astype(float)
 
 
 def _sensors(y: Any, mapping: Mapping[str, int] | None, obs: Any, k: int, whole: bool) -> Array:

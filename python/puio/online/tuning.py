@@ -47,7 +47,7 @@ DEFAULT_GRID = {
 }
 
 #: The design options of the observer a tuning passes on (taken from a designed observer).
-_PASSED = ("noise", "measured", "output", "schedule")
+_PASSED = ("noise", "measured", "output", "schedule", "unknown_inputs")
 
 
 @dataclass(frozen=True)
@@ -111,6 +111,7 @@ def tune(
     u: ArrayLike | None = None,
     y: ArrayLike | None = None,
     *,
+    d: ArrayLike | None = None,
     region: Region | None = None,
     noise: float | ArrayLike | None = None,
     sample_time: float | None = None,
@@ -134,6 +135,9 @@ def tune(
         put on the grid of their nominal step (:func:`~puio.online.historian.resample`).
     u, y : array_like, optional
         Known inputs and readings (NaN where missing).
+    d : array_like, optional
+        The recorded measured disturbances, for an observer designed with some of ``(F, zF)``
+        measured (``unknown_inputs=("zF",)``), as for :func:`puio.estimate`.
     region : Region, optional
         The design region (required with a model).
     noise : float or array_like, optional
@@ -168,9 +172,9 @@ def tune(
     """
     start = time.perf_counter()
     base, region, opts = _design_arguments(model, region, noise, design)
-    samples = t if isinstance(t, Samples) else prepare(t, u, y)
-    if isinstance(t, Samples) and (u is not None or y is not None):
-        raise ArgumentError("pass `u` and `y` inside the Samples, not beside them")
+    samples = t if isinstance(t, Samples) else prepare(t, u, y, d=d)
+    if isinstance(t, Samples) and (u is not None or y is not None or d is not None):
+        raise ArgumentError("pass `u`, `y` and `d` inside the Samples, not beside them")
     steps = np.diff(samples.t)
     step = samples.info["median_step"]
     if np.abs(steps - step).max() > 1e-6 * step:
@@ -194,7 +198,7 @@ def tune(
             obs = design_observer(
                 base, region=slice_, sample_time=h, process=q, dhat_bounds=bounds, n_samples=0, **opts
             )
-            e = innovations(obs, samples.t, samples.u, samples.y)[use]
+            e = innovations(obs, samples.t, samples.u, samples.y, d=samples.d)[use]
             e = e[~np.isnan(e).any(axis=1)]
             cache[q] = dict(q_x=q[0], q_F=q[1], q_zF=q[2], nll=_nll(e), innovation_std=e.std(axis=0), e=e)
         return float(cache[q]["nll"])
@@ -223,7 +227,9 @@ def tune(
     )
 
 
-def innovations(observer: NonlinearObserver, t: ArrayLike, u: ArrayLike, y: ArrayLike) -> Array:
+def innovations(
+    observer: NonlinearObserver, t: ArrayLike, u: ArrayLike, y: ArrayLike, d: ArrayLike | None = None
+) -> Array:
     """The innovations ``y_k - h(xhat_k^-)`` of an observer on equally spaced data (NaN where a
     reading is missing; the first row NaN: there is no prediction before the first sample).
 
@@ -233,13 +239,15 @@ def innovations(observer: NonlinearObserver, t: ArrayLike, u: ArrayLike, y: Arra
         The observer.
     t, u, y : array_like
         Equally spaced data, as for :func:`puio.estimate` (NaN in ``y`` held over the gap).
+    d : array_like, optional
+        The recorded measured disturbances of an observer that measures some of ``(F, zF)``.
 
     Returns
     -------
     ndarray, shape (K, p)
     """
     ya = as_array("y", y, ndim=2, finite=False)
-    est = estimate(observer, t, u, ya, missing="hold")
+    est = estimate(observer, t, u, ya, missing="hold", **({} if d is None else {"d": d}))
     held = est.y
     if est.xhat is None:  # an observer's run always has estimates
         raise ArgumentError("`observer` gave no estimates")
