@@ -247,7 +247,7 @@ def innovations(
     ndarray, shape (K, p)
     """
     ya = as_array("y", y, ndim=2, finite=False)
-    est = estimate(observer, t, u, ya, missing="hold", **({} if d is None else {"d": d}))
+    est = estimate(observer, t, u, ya, d=d, missing="hold")
     held = est.y
     if est.xhat is None:  # an observer's run always has estimates
         raise ArgumentError("`observer` gave no estimates")
