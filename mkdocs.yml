@@ -21,6 +21,7 @@ nav:
       - Running on recorded data: recorded-data.md
       - Running beside a plant: online.md
       - Uncertainty of the estimates: uncertainty.md
+      - Historian data, tuning and plots: historian.md
       - Scaling and batches: scaling.md
       - What stops a run: checks.md
       - The mathematics: mathematics.md
@@ -35,6 +36,7 @@ nav:
       - Descriptor and LPV systems: api/systems.md
       - Observer design: api/observer.md
       - Simulation and estimation: api/simulation.md
+      - Historian data, tuning and plots: api/historian.md
       - Saving and loading: api/io.md
       - Errors: api/errors.md
       - Examples and reference implementation: api/examples.md

@@ -22,6 +22,7 @@ from .errors import (
     DimensionError,
     InternalError,
     ModelError,
+    PlausibilityWarning,
     PuioError,
     SimulationError,
 )
@@ -31,7 +32,7 @@ from .observers.gain_matrices import observer_gain_matrices
 from .observers.nonlinear import NonlinearGuarantees, NonlinearObserver
 from .observers.pi import PIObserver
 from .observers.region import Region
-from .online import Estimate, OnlineEstimator
+from .online import Estimate, OnlineEstimator, Samples
 from .simulation.batch import ScenarioFailure, simulate_many
 from .simulation.loop import simulate
 from .simulation.recorded import estimate
@@ -59,6 +60,7 @@ __all__ = [
     "estimate",
     "OnlineEstimator",
     "Estimate",
+    "Samples",
     "SimulationResult",
     "rk4_max_step",
     "ModelComparison",
@@ -90,6 +92,7 @@ __all__ = [
     "ConvergenceError",
     "SimulationError",
     "InternalError",
+    "PlausibilityWarning",
     "OperatingPoint",
     "observability_report",
     "ObservabilityReport",

@@ -8,6 +8,7 @@ everything puio raises on purpose.
 from __future__ import annotations
 
 __all__ = [
+    "PlausibilityWarning",
     "PuioError",
     "ArgumentError",
     "DimensionError",
@@ -45,6 +46,12 @@ class ConvergenceError(PuioError, ArithmeticError):
 
 class SimulationError(PuioError, RuntimeError):
     """A simulation cannot run or went non-finite; the message gives the time and step."""
+
+
+class PlausibilityWarning(UserWarning):
+    """A run on recorded data had implausible samples (an estimate on a bound of its range, outside
+    the design region, an input outside it): warned once per run, with the counts; the samples are
+    flagged in ``info["flags"]`` (:class:`puio.online.Flag`)."""
 
 
 class InternalError(PuioError, RuntimeError):

@@ -3,6 +3,7 @@ bit, two threads on one estimator are refused, bad input is named, flags are set
 
 import dataclasses
 import threading
+import warnings
 
 import numpy as np
 import pytest
@@ -157,5 +158,25 @@ def test_plausibility_flags(ew, temp_obs, temp_record):
     assert clean.flags == 0
     held = est.update(t[-1] + 0.2, U0, y[-1], flags=Flag.U_HELD)  # a bit set by the caller's preprocessing
     assert held.flag & Flag.U_HELD
-    res = puio.estimate(narrow, t, U0, y, xhat0=x0, dhat0=D0)
+    with pytest.warns(puio.PlausibilityWarning, match="DHAT_AT_BOUND on [0-9]+ of") as caught:
+        res = puio.estimate(narrow, t, U0, y, xhat0=x0, dhat0=D0)
+    assert len(caught) == 1  # once per run, not per sample
     assert (res.info["flags"] & Flag.DHAT_AT_BOUND).any() and res.info["flags"][0] == 0  # started inside
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", puio.PlausibilityWarning)
+        quiet = puio.estimate(temp_obs, t[:5], U0, y[:5], xhat0=x0, dhat0=D0)  # nothing implausible: no warning
+    assert not quiet.info["flags"].any()
+
+
+def test_estimate_takes_prepared_historian_samples(temp_obs, temp_record):
+    t, y, x0 = temp_record
+    raw_t = np.r_[t[:10], t[9], t[10:30]]  # a duplicated row
+    raw_y = np.vstack([y[:10], y[9:10], y[10:30]])
+    raw_y[15, 1] = np.nan  # a missing reading
+    samples = puio.online.prepare(raw_t, np.tile(U0, (raw_t.size, 1)), raw_y, duplicates="last", observer=temp_obs)
+    res = puio.estimate(temp_obs, samples, xhat0=x0, dhat0=D0)
+    ref = puio.estimate(temp_obs, samples.t, samples.u, samples.y, missing="skip", xhat0=x0, dhat0=D0)
+    np.testing.assert_array_equal(res.dhat, ref.dhat)
+    assert res.info["flags"][9] & Flag.DUPLICATE and res.info["flags"][14] & Flag.Y_MISSING
+    with pytest.raises(puio.ArgumentError, match="inside it"):
+        puio.estimate(temp_obs, samples, U0, samples.y)

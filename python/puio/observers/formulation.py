@@ -53,7 +53,7 @@ def unknown_inputs(value: object) -> tuple[str, ...]:
     try:
         names = list(names)  # type: ignore[call-overload]
     except TypeError:
-        names = None  # type: ignore[assignment]
+        names = None
     if (
         not names
         or any(not isinstance(n, str) or n not in DISTURBANCES for n in names)

@@ -1,8 +1,24 @@
-"""Running beside a plant: :class:`OnlineEstimator` (one sample or a block at a time), its
-:class:`Estimate`, the per-sample :class:`~puio.online.flags.Flag` bits and the standard
-deviations of the estimates (:mod:`puio.online.uncertainty`)."""
+"""Running beside a plant: :class:`OnlineEstimator` (one sample or a block at a time) and its
+:class:`Estimate`, the per-sample :class:`Flag` bits, historian data as it comes (:func:`prepare`,
+:func:`resample`), process intensities tuned from a recorded run (:func:`tune`), plots of estimates
+with a reference and their band (:func:`plot_estimates`), and the standard deviations of the
+estimates (:mod:`puio.online.uncertainty`)."""
 
-from .estimator import Estimate, OnlineEstimator
+from .estimator import BusyError, Estimate, OnlineEstimator
 from .flags import Flag
+from .historian import Samples, prepare, resample
+from .plots import plot_estimates
+from .tuning import Tuning, tune
 
-__all__ = ["OnlineEstimator", "Estimate", "Flag"]
+__all__ = [
+    "OnlineEstimator",
+    "Estimate",
+    "BusyError",
+    "Flag",
+    "Samples",
+    "prepare",
+    "resample",
+    "plot_estimates",
+    "Tuning",
+    "tune",
+]

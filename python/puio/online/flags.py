@@ -22,10 +22,10 @@ __all__ = ["Flag"]
 class Flag(enum.IntFlag):
     """Per-sample flag bits of an estimate."""
 
-    U_HELD = 1
-    Y_MISSING = 2
-    GAP = 4
-    DUPLICATE = 8
-    DHAT_AT_BOUND = 16
-    OUTSIDE_REGION = 32
-    INPUT_OUTSIDE_REGION = 64
+    U_HELD = 1  #: a known input was NaN and holds its last valid value
+    Y_MISSING = 2  #: at least one sensor reading is NaN (its correction skipped or its last value held)
+    GAP = 4  #: the sample follows a gap longer than ``max_gap``
+    DUPLICATE = 8  #: several rows had this time stamp and were merged
+    DHAT_AT_BOUND = 16  #: an unknown-input estimate is on a bound of its range
+    OUTSIDE_REGION = 32  #: the estimate is outside the observer's design region
+    INPUT_OUTSIDE_REGION = 64  #: the known input is outside the design region

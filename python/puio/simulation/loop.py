@@ -175,6 +175,7 @@ def simulate(
             if obs_u is None:
                 xhat0, d_start = observer.start(g.u[0], y0)
             else:  # the measured inputs at the start, as the observer is given them
+                assert isinstance(observer, NonlinearObserver)
                 xhat0, d_start = observer.start(g.u[0], y0, d0=obs_u[0, g.u.shape[1] :])
             dhat0 = d_start if dhat0 is None else dhat0
         start = check_start(observer, z0, xhat0, dhat0)

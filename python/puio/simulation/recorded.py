@@ -12,6 +12,7 @@ held over its interval (a sampled-data observer) by the compiled core that
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable
 from typing import Any
 
@@ -20,10 +21,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._util.progress import step_progress
 from .._util.validate import as_array, integer
-from ..errors import ArgumentError, DimensionError
+from ..errors import ArgumentError, DimensionError, PlausibilityWarning
 from ..observers.nonlinear import NonlinearObserver
 from ..observers.pi import PIObserver
 from ..online import core as _online
+from ..online.flags import Flag
+from ..online.historian import Samples
 from ..online.uncertainty import error_variances
 from .measured import expand_dhat, recorded_inputs
 from .observer_checks import Observer
@@ -40,16 +43,16 @@ MAX_STEPS = 100_000_000
 
 def estimate(
     observer: PIObserver | NonlinearObserver,
-    t: ArrayLike,
-    u: ArrayLike,
-    y: ArrayLike,
+    t: ArrayLike | Samples,
+    u: ArrayLike | None = None,
+    y: ArrayLike | None = None,
     *,
     d: ArrayLike | None = None,
     z0: ArrayLike | None = None,
     xhat0: ArrayLike | None = None,
     dhat0: ArrayLike | None = None,
     record_every: int = 1,
-    missing: str = "raise",
+    missing: str | None = None,
     check_step: bool = True,
     substeps: int | None = None,
     noise: ArrayLike | None = None,
@@ -66,9 +69,12 @@ def estimate(
     ----------
     observer : PIObserver
         A designed observer (:func:`design_observer`).
-    t : array_like, shape (T,)
+    t : array_like, shape (T,), or Samples
         Sample times (min), strictly increasing, any spacing: the observer integrates over each
-        actual interval (a repeated or decreasing time is refused, its index named).
+        actual interval (a repeated or decreasing time is refused, its index named). Or historian
+        data prepared by :func:`puio.online.prepare` (datetimes, units, duplicates, held inputs,
+        missing readings, gaps, columns by name), with ``u``, ``y`` and ``d`` inside it; its flags
+        are added to the run's.
     u : array_like, shape (T, k) or (k,)
         Known inputs at the sample times (or a constant).
     y : array_like, shape (T, p)
@@ -81,8 +87,9 @@ def estimate(
         Observer start (as in :func:`simulate`); default the observer's ``start(u[0], y[0])``.
     record_every : int
         Keep every k-th estimate.
-    missing : {"raise", "hold", "skip"}
-        What to do with NaN in ``y`` (a gap in the data): ``"raise"`` (default) refuses the data
+    missing : {"raise", "hold", "skip"}, optional
+        What to do with NaN in ``y`` (a gap in the data): ``"raise"`` (the default for arrays;
+        ``"skip"`` for :class:`~puio.online.Samples`) refuses the data
         and names the first bad sample; ``"hold"`` holds each measurement's last finite value over
         the gap (as a data historian would; a gap at the very start is still refused); ``"skip"``
         skips the missing sensor's correction over the interval where the observer allows it (a
@@ -116,6 +123,12 @@ def estimate(
         With measured inputs, ``dhat`` (and ``info["dhat_std"]``) are in the full ``(F, zF)``
         layout, the measured ones equal to ``d`` (standard deviation 0).
 
+    Warns
+    -----
+    PlausibilityWarning
+        Once per run, with the counts, when any sample's estimate is on a bound of its range or
+        outside the design region, or its input is outside the region (``info["flags"]``).
+
     Raises
     ------
     ArgumentError
@@ -136,6 +149,16 @@ def estimate(
     t_start = time.perf_counter()
     if not isinstance(observer, (PIObserver, NonlinearObserver)):
         raise ArgumentError(f"`observer` must be a puio.PIObserver or NonlinearObserver, got {type(observer).__name__}")
+    extra_flags = None
+    if isinstance(t, Samples):  # historian data prepared by puio.online.prepare
+        if u is not None or y is not None or d is not None:
+            raise ArgumentError("`t` is a Samples: pass `u`, `y` and `d` inside it, not beside it")
+        s = t
+        t, u, y, d, extra_flags = s.t, s.u, s.y, s.d, s.flags
+        missing = "skip" if missing is None else missing
+    if u is None or y is None:
+        raise ArgumentError("`u` and `y` are required (or pass a puio.online.Samples as `t`)")
+    missing = "raise" if missing is None else missing
     ts = _sample_times(t)
     steps = _spacing(ts)
     ya = _measurements(observer, y, ts, missing)
@@ -171,6 +194,9 @@ def estimate(
     lay = _online.Layout.of(observer)
     xhat, dhat, weights, y_seen = lay.split(rec)
     flags = lay.flags(ua, ya, xhat, dhat)
+    if extra_flags is not None:
+        flags = flags | np.asarray(extra_flags, dtype=np.int64)
+    _warn_once(flags)
     stated = sample_time if sample_time is not None else observer.requested.get("sample_time")
     var = error_variances(observer, noise=noise, sample_time=float(np.median(steps)) if stated is None else stated)
     xstd, dstd = _online.stds(var, weights)
@@ -201,6 +227,25 @@ def estimate(
     )
     res.info["run_time"] = time.perf_counter() - t_start
     return res
+
+
+#: The flags that make a run on recorded data warn (once per run).
+IMPLAUSIBLE = Flag.DHAT_AT_BOUND | Flag.OUTSIDE_REGION | Flag.INPUT_OUTSIDE_REGION
+
+
+def _warn_once(flags: NDArray[np.int64]) -> None:
+    """One :class:`~puio.errors.PlausibilityWarning` for the run when any sample is implausible,
+    with the count of each flag (the samples themselves are in ``info["flags"]``)."""
+    if not np.any(flags & int(IMPLAUSIBLE)):
+        return
+    counts = {f.name: int(np.count_nonzero(flags & int(f))) for f in Flag if f & IMPLAUSIBLE}
+    said = ", ".join(f"{name} on {n} of {flags.size} samples" for name, n in counts.items() if n)
+    warnings.warn(
+        f"implausible estimates: {said}; see info['flags'] (an estimate pinned at a bound of its range or outside "
+        "the design region is not to be trusted: check the sensors, their order and unit, and the region)",
+        PlausibilityWarning,
+        stacklevel=3,
+    )
 
 
 def _inputs(obs: Observer, u: Any, ts: Array) -> Array:
