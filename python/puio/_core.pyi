@@ -98,8 +98,8 @@ class DescriptorPlant:
 class SampledObserver:
     """The sampled-data observer on its samples (behind ``estimate`` and ``OnlineEstimator``)."""
 
-    def __init__(
-        self,
+    def __new__(
+        cls,
         observer: Observer | NonlinearObserver,
         t0: float,
         u0: _F,
@@ -110,7 +110,7 @@ class SampledObserver:
         xhat0: _F | None = None,
         substeps: int | None = None,
         mask: tuple[_F, bool, Column] | None = None,
-    ) -> None: ...
+    ) -> Self: ...
     @property
     def time(self) -> float: ...
     @property
