@@ -17,7 +17,6 @@ __all__ = [
     "Scheduler",
     "Vle",
     "__version__",
-    "estimate",
     "simulate",
 ]
 
@@ -151,17 +150,4 @@ def simulate(
     progress: Callable[[int], object] | None = None,
     temperature: bool = False,
     observer_u: _F | None = None,
-) -> _F: ...
-def estimate(
-    observer: Observer | NonlinearObserver,
-    u: _F,
-    y: _F,
-    dt: float,
-    n_steps: int,
-    every: int,
-    z0: _F | None = None,
-    xhat0: _F | None = None,
-    dhat0: _F | None = None,
-    progress_every: int = 0,
-    progress: Callable[[int], object] | None = None,
 ) -> _F: ...

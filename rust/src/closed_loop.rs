@@ -3,7 +3,7 @@
 //! Per stage: the plant's derivative and full state (any [`Model`], algebraic parts solved), its
 //! measurement `y = C x` plus the noise of the step, the observer's derivative (any
 //! [`Observer`]). With `held = true` the observer sees the measurement taken at the start of each
-//! step and held over the step (a sampled-data observer; what recorded data give as well).
+//! step and held over the step (a sampled-data observer).
 //! A recorded sample is `[x (nx); y (p); xhat (n); dhat (l); weights (J)]` with an observer and
 //! `[x; y; weights]` (the plant's weights) without one.
 //!
@@ -14,7 +14,7 @@
 //! The loop is generic over the plant and the observer: every call below is static.
 
 use crate::error::{check_finite, check_len, Error, Result};
-use crate::model::{Model, NoPlant, Violation};
+use crate::model::{Model, Violation};
 use crate::observer::Observer;
 use crate::output::Output;
 use crate::rk4::Ode;
@@ -24,8 +24,6 @@ use crate::signal::Signal;
 enum Measurements {
     /// `y = C x` of the plant's full state.
     Plant(Output),
-    /// Recorded data, held per step.
-    Recorded(Signal),
 }
 
 /// How the observer starts: as `z` or as the estimate `xhat = z + M y(0)`, with `dhat`.
@@ -56,8 +54,8 @@ pub struct ClosedLoop<P: Model, O: Observer> {
     /// the held measurement, so holding costs no extra plant evaluation.
     take_held: bool,
     dx: Vec<f64>,
-    /// The run's scale (the largest of 1, `|x0|`, `|u|`, `|d|`, `|y|` of recorded data and the
-    /// observer start), set by [`ClosedLoop::initial_state`]: states without a physical range may
+    /// The run's scale (the largest of 1, `|x0|`, `|u|`, `|d|`, the observer's own inputs and
+    /// its start), set by [`ClosedLoop::initial_state`]: states without a physical range may
     /// not grow past [`crate::model::GROWTH`] times it.
     scale: f64,
     /// Start time of the step in progress (the step length is known at its end).
@@ -135,7 +133,6 @@ impl<P: Model, O: Observer> ClosedLoop<P, O> {
     ) -> Result<Self> {
         let p = match &meas {
             Measurements::Plant(c) => c.n_outputs(),
-            Measurements::Recorded(y) => y.width(),
         };
         if let Some(o) = &obs {
             let s = o.shape();
@@ -186,12 +183,8 @@ impl<P: Model, O: Observer> ClosedLoop<P, O> {
     /// as `xhat` is turned into `z` with the first measurement, exactly as the loop measures it.
     pub fn initial_state(&mut self, x0: &[f64], start: Option<&ObserverStart>) -> Result<Vec<f64>> {
         self.plant.check_state(x0)?;
-        let recorded = match &self.meas {
-            Measurements::Recorded(y) => y.max_abs(),
-            Measurements::Plant(_) => 0.0,
-        };
         let own = self.obs_u.as_ref().map_or(0.0, |v| v.max_abs());
-        let inputs = self.u.max_abs().max(self.d.max_abs()).max(recorded).max(own);
+        let inputs = self.u.max_abs().max(self.d.max_abs()).max(own);
         self.scale = x0.iter().fold(inputs.max(1.0), |m, v| m.max(v.abs()));
         let mut s = vec![0.0; self.np];
         self.plant.integrated_state(x0, &mut s);
@@ -251,7 +244,6 @@ impl<P: Model, O: Observer> ClosedLoop<P, O> {
         }
         self.plant.full_state_into(&s[..self.np], &mut self.x);
         match &mut self.meas {
-            Measurements::Recorded(y) => self.y.copy_from_slice(y.at(step)),
             Measurements::Plant(c) => c.apply(&self.x, &mut self.y)?,
         }
         if let Some(v) = &self.noise {
@@ -272,14 +264,6 @@ impl<P: Model, O: Observer> ClosedLoop<P, O> {
             }
             None => (self.nx, self.p, 0, 0, self.plant.n_weights()),
         }
-    }
-}
-
-impl<O: Observer> ClosedLoop<NoPlant, O> {
-    /// The observer alone on recorded measurements `y` and inputs `u`, both held per step.
-    pub fn recorded(obs: O, u: Signal, y: Signal) -> Result<Self> {
-        let signals = (u, Signal::constant(&[0.0]), None);
-        Self::assemble(NoPlant, Some(obs), Measurements::Recorded(y), signals, None, true)
     }
 }
 

@@ -32,7 +32,7 @@ pub use closed_loop::{ClosedLoop, ObserverStart};
 pub use column::{Column, ColumnModel, Tridiagonal, VleProfile};
 pub use descriptor::{DescriptorModel, DescriptorPlant, PlantShape};
 pub use error::{Error, Result};
-pub use model::{Model, NoPlant};
+pub use model::Model;
 pub use nonlinear::{Balances, NonlinearObserver};
 pub use observer::{Observer, ObserverShape, PiObserver, PolytopicObserver};
 pub use output::Output;

@@ -89,27 +89,3 @@ pub trait Model {
         None
     }
 }
-
-/// No plant: the measurements come from recorded data (see [`crate::ClosedLoop::recorded`]).
-#[derive(Debug, Clone, Default)]
-pub struct NoPlant;
-
-impl Model for NoPlant {
-    fn n_integrated(&self) -> usize {
-        0
-    }
-    fn n_states(&self) -> usize {
-        0
-    }
-    fn input_widths(&self) -> Option<(usize, usize)> {
-        None
-    }
-    fn check_state(&self, _x: &[f64]) -> Result<()> {
-        Ok(())
-    }
-    fn integrated_state(&mut self, _x: &[f64], _xs: &mut [f64]) {}
-    fn derivative(&mut self, _: &[f64], _: &[f64], _: &[f64], _: &mut [f64]) -> Result<()> {
-        Ok(())
-    }
-    fn full_state_into(&self, _xs: &[f64], _x: &mut [f64]) {}
-}

@@ -21,7 +21,7 @@ from ..errors import DimensionError
 from .result import SimulationResult
 from .signals import SignalLike, record_every_arg, sample, step_grid
 
-__all__ = ["Grid", "grid", "noise_samples", "run", "run_recorded"]
+__all__ = ["Grid", "grid", "noise_samples", "run"]
 
 Array = NDArray[np.float64]
 Progress = bool | Callable[[int], Any]
@@ -162,28 +162,3 @@ def _call_core(g: Grid, progress: Progress, call: Callable[[int, Any], Array]) -
         rec = call(every, callback)
     timing = dict(dt=g.dt, n_steps=g.n_steps, record_every=g.every, core_time=time.perf_counter() - t_start)
     return rec, timing
-
-
-def run_recorded(
-    observer: Any,
-    g: Grid,
-    t: Array,
-    y: Array,
-    *,
-    shape: tuple[int, int],
-    z0: ArrayLike | None = None,
-    xhat0: ArrayLike | None = None,
-    dhat0: ArrayLike | None = None,
-    progress: Progress = False,
-    info: dict | None = None,
-) -> SimulationResult:
-    """Runs the compiled ``observer`` alone on recorded ``y`` (and ``g.u``), held per step."""
-    starts = (_optional("z0", z0), _optional("xhat0", xhat0), _optional("dhat0", dhat0))
-    _check_record(g, y.shape[1] + sum(shape))
-    rec, timing = _call_core(
-        g,
-        progress,
-        lambda every, callback: _core.estimate(observer, g.u, y, g.dt, g.n_steps, g.every, *starts, every, callback),
-    )
-    idx = np.arange(rec.shape[0]) * g.every
-    return _result(rec, g, 0, y.shape[1], *shape, t=t[idx], info=dict(info or {}, **timing))

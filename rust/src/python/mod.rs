@@ -4,7 +4,7 @@
 //! - `models.rs`: the model classes (`Vle`, `Column`, `ReducedColumn`, `DescriptorPlant`) and
 //!   the `Scheduler` data;
 //! - `observer.rs`: the compiled observers (polytopic and nonlinear PI);
-//! - `run.rs`: the run driver (`simulate`, `estimate`) with the GIL released;
+//! - `run.rs`: the run driver (`simulate`) with the GIL released;
 //! - `sampled.rs`: the sampled-data observer on recorded or live samples (`SampledObserver`).
 
 mod convert;
@@ -27,7 +27,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<observer::PyNonlinearObserver>()?;
     m.add_class::<sampled::PySampled>()?;
     m.add_function(wrap_pyfunction!(run::simulate, m)?)?;
-    m.add_function(wrap_pyfunction!(run::estimate, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

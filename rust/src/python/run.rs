@@ -1,6 +1,6 @@
 //! The run driver: one compiled loop ([`ClosedLoop`] under RK4) for every run from Python —
 //! a plant alone (`Column.integrate`, `ReducedColumn.integrate`, `simulate` without an observer),
-//! plant + observer (`simulate`), the observer on recorded data (`estimate`). The loop runs with
+//! plant + observer (`simulate`); the observer on recorded data is `sampled.rs`. The loop runs with
 //! the GIL released; every `progress_every` steps it takes the GIL for a moment to let Python see
 //! Ctrl-C and to call the progress callback.
 
@@ -275,45 +275,6 @@ pub fn simulate<'py>(
             PlantArg::Descriptor(p) => {
                 let m = p.inner.clone();
                 run_plant(py, m, &c, obs.as_ref(), &start, &x0, signals, held, r)
-            }
-        }
-    })
-}
-
-/// The observer alone on recorded `(u, y)` held per step; records `[y; xhat; dhat; weights]`.
-#[pyfunction]
-#[allow(clippy::too_many_arguments)]
-#[pyo3(signature = (observer, u, y, dt, n_steps, every, z0=None, xhat0=None, dhat0=None,
-                    progress_every=0, progress=None))]
-pub fn estimate<'py>(
-    py: Python<'py>,
-    observer: &Bound<'py, PyAny>,
-    u: PyReadonlyArray2<'py, f64>,
-    y: PyReadonlyArray2<'py, f64>,
-    dt: f64,
-    n_steps: usize,
-    every: usize,
-    z0: Option<PyReadonlyArray1<'py, f64>>,
-    xhat0: Option<PyReadonlyArray1<'py, f64>>,
-    dhat0: Option<PyReadonlyArray1<'py, f64>>,
-    progress_every: usize,
-    progress: Option<Py<PyAny>>,
-) -> PyResult<Bound<'py, PyArray2<f64>>> {
-    guard(|| {
-        let obs: ObserverArg<'_> = observer.extract().map_err(|_| {
-            PyErr::from(Error::invalid("observer", "a compiled Observer or NonlinearObserver"))
-        })?;
-        let (u, y) = (signal("u", &u)?, signal("y", &y)?);
-        let r = Run { dt, n_steps, every, progress_every, progress };
-        let (z0, xhat0, dhat0) = (z0.as_ref().map(vec1), xhat0.as_ref().map(vec1), dhat0.as_ref().map(vec1));
-        match obs {
-            ObserverArg::Polytopic(o) => {
-                let start = observer_start(&o.inner, z0, xhat0, dhat0)?;
-                run(py, ClosedLoop::recorded(o.inner.clone(), u, y)?, &[], Some(&start), r)
-            }
-            ObserverArg::Nonlinear(o) => {
-                let start = observer_start(&o.inner, z0, xhat0, dhat0)?;
-                run(py, ClosedLoop::recorded(o.inner.clone(), u, y)?, &[], Some(&start), r)
             }
         }
     })
