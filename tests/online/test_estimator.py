@@ -180,3 +180,50 @@ def test_estimate_takes_prepared_historian_samples(temp_obs, temp_record):
     assert res.info["flags"][9] & Flag.DUPLICATE and res.info["flags"][14] & Flag.Y_MISSING
     with pytest.raises(puio.ArgumentError, match="inside it"):
         puio.estimate(temp_obs, samples, U0, samples.y)
+
+
+def test_update_refuses_infeasible_inputs_and_a_failed_update_keeps_the_state(temp_obs, temp_record):
+    t, y, x0 = temp_record
+    est = puio.OnlineEstimator(temp_obs, t[0], U0, y[0], xhat0=x0, dhat0=D0)
+    e = est.update(t[1:10], U0, y[1:10])
+    for bad, need in (([2.7, 5.0], "V < L \\+ F"), ([-2.7, 3.2], "L > 0"), ([2.7, 0.0], "V > L")):
+        with pytest.raises(puio.ModelError, match=f"`u`: infeasible operating point at sample 0.*{need}"):
+            est.update(t[10], bad, y[10])
+    with pytest.raises(puio.ModelError, match="`u0`"):
+        puio.OnlineEstimator(temp_obs, t[0], [2.7, 5.0], y[0], xhat0=x0, dhat0=D0)
+    with pytest.raises(puio.ModelError, match="sample 3"):  # estimate checks every sample as well
+        puio.estimate(temp_obs, t[:6], np.r_[np.tile(U0, (3, 1)), np.tile([2.7, 5.0], (3, 1))], y[:6])
+    # feasible but far outside the design: the observer diverges inside the compiled run, which fails
+    wild = np.r_[np.tile(U0, (4, 1)), np.tile([27.0, 27.5], (6, 1))]
+    with pytest.raises(puio.SimulationError, match="diverged"):
+        est.update(t[10:20], wild, y[10:20])
+    assert est.t == e.t and est.estimate.t == e.t  # the estimator stays at its last sample
+    again = est.update(t[10:20], U0, y[10:20])  # and continues as if the failed call had not happened
+    fresh = puio.OnlineEstimator(temp_obs, t[0], U0, y[0], xhat0=x0, dhat0=D0)
+    fresh.update(t[1:10], U0, y[1:10])
+    # to round-off: the compiled solvers' warm starts (bubble points) are where the failed run left them
+    np.testing.assert_allclose(again.dhat, fresh.update(t[10:20], U0, y[10:20]).dhat, rtol=0, atol=1e-12)
+
+
+def test_a_time_axis_in_seconds_is_refused(temp_obs, temp_record):
+    t, y, x0 = temp_record
+    with pytest.raises(puio.ArgumentError, match="time unit looks wrong.*t / 60"):
+        puio.estimate(temp_obs, t * 60, U0, y, xhat0=x0, dhat0=D0)
+    est = puio.OnlineEstimator(temp_obs, t[0] * 60, U0, y[0], xhat0=x0, dhat0=D0)
+    with pytest.raises(puio.ArgumentError, match="time unit looks wrong"):  # one sample at a time
+        for k in range(1, 10):
+            est.update(t[k] * 60, U0, y[k])
+    assert k <= 4  # caught within the first few samples
+    gap = puio.OnlineEstimator(temp_obs, t[0], U0, y[0], xhat0=x0, dhat0=D0)
+    gap.update(t[1:5], U0, y[1:5])
+    gap.update(t[5] + 30.0, U0, y[5])  # one long gap in minutes is a gap, not a unit error
+    gap.update(t[6:9] + 30.0, U0, y[6:9])
+
+
+def test_caller_flags_must_be_flag_bits(temp_obs, temp_record):
+    t, y, x0 = temp_record
+    est = puio.OnlineEstimator(temp_obs, t[0], U0, y[0], xhat0=x0, dhat0=D0)
+    for bad in ("x", 2.5, -1, 1 << 20, [1, 2, 3]):
+        with pytest.raises(puio.ArgumentError, match="`flags` must be puio.online.Flag bits"):
+            est.update(t[1], U0, y[1], flags=bad)
+    assert est.update(t[1], U0, y[1], flags=[Flag.GAP]).flag & Flag.GAP

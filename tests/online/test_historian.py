@@ -280,3 +280,17 @@ def test_a_metered_feed_flow_is_mapped_held_and_passed_on(column, record):
     with pytest.raises(puio.ArgumentError, match=r"`d`: the observer is given the measured inputs \('F',\)"):
         prepare(t, u, y, observer=obs)
     assert np.array_equal(prepare(t, u, y, d=F, observer=obs).d[:, 0], F)
+
+
+def test_a_measured_disturbance_for_an_observer_that_measures_none_is_refused():
+    col = puio.Column(11, 6, 0.5, puio.ethanol_water())
+    reg = puio.Region(u=[(2.67, 2.73), (3.17, 3.23)], d=[(0.95, 1.1), (0.45, 0.55)])
+    obs = puio.design_observer(col, region=reg, measured=[3, 8, 10], output="temperature", noise=0.05, n_samples=0)
+    T = col.vle.bubble_point(col.steady_state([2.7, 3.2], [1.0, 0.5])[[2, 7, 9]])
+    idx = pd.date_range("2026-01-01", periods=6, freq="30s")
+    df = pd.DataFrame({"TI-3": T[0], "TI-8": T[1], "TI-10": T[2], "FC-L": 2.7, "FC-V": 3.2, "FI-F": 1.0}, index=idx)
+    sensors, inputs = {"TI-3": 3, "TI-8": 8, "TI-10": 10}, {"FC-L": "L", "FC-V": "V"}
+    with pytest.raises(puio.ArgumentError, match="measures none of"):
+        puio.online.prepare(df, sensors=sensors, inputs=inputs, observer=obs, d=np.ones(6))
+    with pytest.raises(puio.ArgumentError, match="measures no disturbance"):
+        puio.online.prepare(df, sensors=sensors, inputs={**inputs, "FI-F": "F"}, observer=obs)

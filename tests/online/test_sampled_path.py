@@ -101,5 +101,5 @@ def test_times_must_increase_and_the_unit_must_be_plausible(paper_obs):
         puio.estimate(paper_obs, np.r_[t[:3], t[2:5]], [0, 0], y)
     with pytest.raises(puio.ArgumentError, match=r"t\[4\].*decreasing"):
         puio.estimate(paper_obs, np.r_[t[:4], 0.25, 0.5], [0, 0], y)
-    with pytest.raises(puio.ArgumentError, match="unit of `t`"):  # seconds mistaken for minutes, 1e8 steps
+    with pytest.raises(puio.ArgumentError, match="time unit looks wrong"):  # seconds mistaken for minutes, 1e8 steps
         puio.estimate(paper_obs, np.array([0.0, 1e7, 2e7, 3e7, 4e7, 5e7]), [0, 0], y)

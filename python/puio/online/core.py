@@ -19,14 +19,23 @@ from numpy.typing import ArrayLike, NDArray
 
 from .. import _core
 from .._util.validate import integer
-from ..errors import ArgumentError, SimulationError
+from ..errors import ArgumentError, ModelError, SimulationError
 from ..observers.nonlinear import NonlinearObserver
 from ..simulation.observer_checks import check_start, observer_eigenvalues
 from ..simulation.step_size import rk4_max_step
 from .flags import Flag
 from .uncertainty import ErrorVariances
 
-__all__ = ["Layout", "masks_missing", "step_bound", "compiled_core", "check_substeps", "check_sensor_range"]
+__all__ = [
+    "Layout",
+    "masks_missing",
+    "step_bound",
+    "compiled_core",
+    "check_substeps",
+    "check_sensor_range",
+    "check_feasible_inputs",
+    "StepWatch",
+]
 
 Array = NDArray[np.float64]
 
@@ -97,6 +106,73 @@ def compiled_core(
         substeps=k,
         mask=mask,
     )
+
+
+def check_feasible_inputs(obs: Any, u: Array, t: Array, name: str = "u") -> None:
+    """The known inputs of a column observer, sample by sample, must be a feasible operating point:
+    ``0 < L < V`` and ``V < L + F`` (``F`` measured, or the largest the observer can estimate),
+    a measured ``F > 0`` and ``zF`` in [0, 1]. ``u`` holds the observer's inputs (``(L, V)`` with
+    its measured disturbances after them); a PI observer's inputs are deviations and not checked."""
+    if not isinstance(obs, NonlinearObserver) or u.size == 0:
+        return
+    L, V = u[:, 0], u[:, 1]
+    d = np.broadcast_to(obs.d_bounds[:, 1], (u.shape[0], 2)).copy()
+    d[:, obs.measured_index] = u[:, obs.n_inputs :]
+    F, zF = d[:, 0], d[:, 1]
+    tests = [
+        (L > 0, "need L > 0"),
+        (F > 0, "need F > 0"),
+        (V > L, "need V > L (distillate D = V - L > 0)"),
+        (
+            V < L + F,
+            "need V < L + F (bottoms B = L + F - V > 0"
+            + ("" if 0 in obs.measured_index else ", F at most its largest estimate")
+            + ")",
+        ),
+        ((zF >= 0) & (zF <= 1), "need zF in [0, 1]"),
+    ]
+    for ok, need in tests:
+        if not ok.all():
+            i = int(np.argmin(ok))
+            raise ModelError(
+                f"`{name}`: infeasible operating point at sample {i} (t = {float(t[i])!r}): {need}, got L = "
+                f"{float(L[i])!r}, V = {float(V[i])!r}, F = {float(F[i])!r}, zF = {float(zF[i])!r}"
+            )
+
+
+#: What a refused time axis of :func:`puio.estimate` or the online estimator should become.
+MINUTES_ONLY = (
+    "times are in minutes: convert seconds (t / 60), or prepare the data with puio.online.prepare(..., "
+    "time_unit='s'); check_step=False accepts them as they are"
+)
+
+
+class StepWatch:
+    """Catches a time axis in the wrong unit on an observer running sample by sample: the median of
+    the last :data:`WINDOW` intervals (a single long gap does not count) must stay below the most
+    that :func:`puio.online.plausibility.check_time_unit` finds plausible (computed once)."""
+
+    WINDOW = 9
+
+    def __init__(self, obs: Any, check: bool) -> None:
+        from .plausibility import max_plausible_step
+
+        self._obs = obs
+        self._limit = max_plausible_step(obs) if check else float("inf")
+        self._recent: list[float] = []
+
+    def add(self, steps: Array) -> None:
+        """Takes the intervals of one update; refuses when their recent median is implausible."""
+        if not np.isfinite(self._limit):
+            return
+        self._recent = (self._recent + [float(s) for s in steps[-self.WINDOW :]])[-self.WINDOW :]
+        if len(self._recent) >= 3:
+            median = float(np.median(self._recent))
+            if median > self._limit:
+                from .plausibility import check_time_unit
+
+                self._recent = []
+                check_time_unit(self._obs, median, "min", fix=MINUTES_ONLY)
 
 
 def check_sensor_range(obs: NonlinearObserver, y: Array) -> None:

@@ -6,6 +6,8 @@ numbers of the batch run. Its state is saved and restored with ``save`` / :func:
 
 from __future__ import annotations
 
+import functools
+import operator
 import threading
 from dataclasses import dataclass
 from typing import Any
@@ -148,6 +150,7 @@ class OnlineEstimator(io.Saveable):
         ts = as_array("t0", t0, ndim=0)
         ua = _with_measured(observer, _row("u0", u0, observer.n_inputs, 1, True), d0, "d0")
         ya = _row("y0", y0, observer.n_outputs, 1, False)
+        _c.check_feasible_inputs(observer, ua, np.array([float(ts)]), "u0")
         self._setup(observer, check_step, substeps, error_variances(observer, noise, sample_time, process))
         _check_range(observer, ya, self._range)
         self._core = _c.compiled_core(
@@ -164,6 +167,7 @@ class OnlineEstimator(io.Saveable):
         self._var = var
         self._lock = threading.Lock()
         self._range = _sensor_range(observer)
+        self._watch = _c.StepWatch(observer, check_step)
 
     @property
     def observer(self) -> PIObserver | NonlinearObserver:
@@ -229,9 +233,14 @@ class OnlineEstimator(io.Saveable):
         Raises
         ------
         ArgumentError
-            Times not after the last sample or not increasing, bad shapes, non-finite inputs. If the
-            compiled run stops at a sample (an error of the observer), the estimator stays at the
-            last sample it reached.
+            Times not after the last sample or not increasing, bad shapes, non-finite inputs, caller
+            flags that are not :class:`Flag` bits, a time axis whose recent median step is implausible
+            for the observer (seconds given as minutes).
+        ModelError
+            Inputs that are not a feasible operating point of the column (``0 < L < V < L + F``).
+        SimulationError
+            The compiled run stopped at a sample (the observer diverged); the estimator stays at the
+            sample before the call (its solvers' warm starts aside), so it can go on from there.
         BusyError
             Another thread is updating this estimator.
         """
@@ -242,6 +251,8 @@ class OnlineEstimator(io.Saveable):
         ua = _with_measured(self._observer, _row("u", u, self._observer.n_inputs, ts.size, True), d, "d")
         ya = _row("y", y, self._observer.n_outputs, ts.size, False)
         _check_range(self._observer, ya, self._range)
+        _c.check_feasible_inputs(self._observer, ua, ts)
+        extra = _flag_bits(flags, ts.size)
         if not self._lock.acquire(blocking=False):
             raise BusyError("another thread is updating this OnlineEstimator; use one estimator per thread")
         try:
@@ -256,10 +267,14 @@ class OnlineEstimator(io.Saveable):
                 )
             if self._check_step:
                 _c.check_substeps(steps, self._fixed_substeps, self._h)
-            rec = self._core.run(ts, ua, ya)
-            self._last = self._estimate(
-                ts, ua, ya, rec, 0 if flags is None else int(np.bitwise_or.reduce(np.ravel(flags)))
-            )
+            self._watch.add(steps)
+            before = self._core.state()
+            try:
+                rec = self._core.run(ts, ua, ya)
+            except Exception:
+                self._core.restore(*before)  # a failed update leaves the estimator at its last sample
+                raise
+            self._last = self._estimate(ts, ua, ya, rec, extra)
             return self._last
         finally:
             self._lock.release()
@@ -302,6 +317,21 @@ class OnlineEstimator(io.Saveable):
         with self._lock:
             self._fresh_core(self._state())
         io.save(self, path)
+
+
+def _flag_bits(flags: Any, rows: int) -> int:
+    """The caller's flags of a block as one int of known :class:`Flag` bits."""
+    if flags is None:
+        return 0
+    a = np.ravel(np.asarray(flags, dtype=object))
+    known = int(functools.reduce(operator.or_, Flag))
+    ok = a.size in (1, rows) and all(isinstance(v, (int, np.integer)) and 0 <= int(v) <= known for v in a)
+    if not ok:
+        raise ArgumentError(
+            f"`flags` must be puio.online.Flag bits (integers from 0 to {known}), one or one per sample ({rows}), "
+            f"got {flags!r}"
+        )
+    return int(functools.reduce(operator.or_, (int(v) for v in a), 0))
 
 
 def _with_measured(obs: Any, ua: Array, d: Any, name: str) -> Array:

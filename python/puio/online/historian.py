@@ -452,7 +452,12 @@ def _inputs(
             j = names.index(which) if names is not None and which in names else which
             if isinstance(j, bool) or not isinstance(j, (int, np.integer)) or not 0 <= int(j) < width:
                 want = f"one of {list(names)}" if names is not None else f"an index 0..{width - 1}"
-                raise ArgumentError(f"`inputs[{col!r}]` must be {want}, got {which!r}")
+                why = (
+                    " (this observer measures no disturbance: design it with unknown_inputs=('zF',) to give it F)"
+                    if which in ("F", "zF") and names is not None and which not in names
+                    else ""
+                )
+                raise ArgumentError(f"`inputs[{col!r}]` must be {want}, got {which!r}{why}")
             if order[int(j)] is not None:
                 raise ArgumentError(f"`inputs` maps both {order[int(j)]!r} and {col!r} to input {which!r}")
             order[int(j)] = col
@@ -461,6 +466,8 @@ def _inputs(
             raise ArgumentError(f"`inputs` maps no column to input {gone[0]!r}")
         if measured and d is not None:
             raise ArgumentError("give the measured disturbances as columns in `inputs=` or as `d=`, not both")
+        if d is not None and obs is not None and not measured:
+            raise ArgumentError("`d`: this observer measures none of (F, zF); pass d=None")
         arr = _columns(u, [str(c) for c in order], "inputs")
         return arr[:, :nu], (arr[:, nu:] if measured else None)
     if whole:

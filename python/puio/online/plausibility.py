@@ -26,6 +26,7 @@ __all__ = [
     "check_time_unit",
     "check_order",
     "MAX_SUBSTEPS",
+    "max_plausible_step",
     "MAX_SLOW_STEPS",
     "MAX_SAMPLE_TIMES",
 ]
@@ -77,7 +78,19 @@ def check_range(obs: Any, y: Array) -> None:
         check_sensor_range(obs, y)
 
 
-def check_time_unit(obs: Any, step: float, unit: str) -> None:
+def max_plausible_step(obs: Any) -> float:
+    """The largest median sample step (min) :func:`check_time_unit` accepts for ``obs``."""
+    eigs = np.asarray(observer_eigenvalues(obs))
+    decaying = -eigs.real[eigs.real < 0]
+    slowest = 1.0 / float(decaying.min()) if decaying.size else np.inf
+    designed = getattr(obs, "requested", {}).get("sample_time")
+    limits = [MAX_SUBSTEPS * rk4_max_step(eigs), MAX_SLOW_STEPS * slowest]
+    if designed is not None:
+        limits.append(MAX_SAMPLE_TIMES * float(designed))
+    return float(min(limits))
+
+
+def check_time_unit(obs: Any, step: float, unit: str, *, fix: str | None = None) -> None:
     """Refuses a median ``step`` (min) that is implausible for the observer: more than
     :data:`MAX_SUBSTEPS` RK4 steps per sample on it, more than :data:`MAX_SLOW_STEPS` times its
     slowest time constant (the frozen error dynamics at the region's centre), or more than
@@ -91,6 +104,9 @@ def check_time_unit(obs: Any, step: float, unit: str) -> None:
         The median sample step (min).
     unit : str
         The unit the times were given in (for the suggestion).
+    fix : str, optional
+        What the message suggests instead of ``time_unit`` and ``check=False`` (for callers that
+        take minutes only).
     """
     eigs = np.asarray(observer_eigenvalues(obs))
     h = rk4_max_step(eigs)
@@ -110,10 +126,9 @@ def check_time_unit(obs: Any, step: float, unit: str) -> None:
     if not why:
         return
     hint = f"; if the times are in {_SMALLER[unit]!r}, pass time_unit={_SMALLER[unit]!r}" if unit in _SMALLER else ""
+    advice = f"{hint} (pass check=False to accept the times as they are)" if fix is None else f"; {fix}"
     raise ArgumentError(
-        f"`t`: the median sample step, {step:.4g} min, "
-        + " and ".join(why)
-        + f": the time unit looks wrong{hint} (pass check=False to accept the times as they are)"
+        f"`t`: the median sample step, {step:.4g} min, " + " and ".join(why) + f": the time unit looks wrong{advice}"
     )
 
 

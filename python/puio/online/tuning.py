@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import itertools
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -28,7 +29,7 @@ from scipy import stats
 from .._util.validate import as_array, choice, integer, positive
 from ..column.model import Column
 from ..column.reduced import ReducedColumn
-from ..errors import ArgumentError
+from ..errors import ArgumentError, PlausibilityWarning
 from ..observers.design import design_observer
 from ..observers.nonlinear import NonlinearObserver
 from ..observers.region import Region, estimate_bounds
@@ -247,7 +248,9 @@ def innovations(
     ndarray, shape (K, p)
     """
     ya = as_array("y", y, ndim=2, finite=False)
-    est = recorded.estimate(observer, t, u, ya, d=d, missing="hold")
+    with warnings.catch_warnings():  # candidates designed on a slice of the region sit outside it by design
+        warnings.simplefilter("ignore", PlausibilityWarning)
+        est = recorded.estimate(observer, t, u, ya, d=d, missing="hold")
     held = est.y
     if est.xhat is None:  # an observer's run always has estimates
         raise ArgumentError("`observer` gave no estimates")

@@ -27,6 +27,7 @@ from ..observers.pi import PIObserver
 from ..online import core as _online
 from ..online.flags import Flag
 from ..online.historian import Samples
+from ..online.plausibility import check_time_unit
 from ..online.uncertainty import error_variances
 from .measured import expand_dhat, recorded_inputs
 from .observer_checks import Observer
@@ -99,6 +100,8 @@ def estimate(
     check_step : bool
         Check that RK4 is stable on the observer (vertex error matrices, or the nonlinear observer's
         frozen error matrix) at its step; with ``substeps`` given, refuse a step at which it is not.
+        Also refuse a median sample step implausible for the observer (a time axis in seconds
+        given as minutes; :func:`puio.online.plausibility.check_time_unit`).
     substeps : int, optional
         RK4 steps per sample interval, each sample held over them. Default: as few as make RK4
         stable on the observer, interval by interval (1 when the interval is within the observer's
@@ -171,6 +174,9 @@ def estimate(
             i = int(np.argwhere(~np.isfinite(dm))[0][0])
             raise ArgumentError(f"`d` must be finite; sample {i} (t = {ts[i]}) is not")
         ua = np.ascontiguousarray(np.hstack([ua, dm]))
+    _online.check_feasible_inputs(observer, ua, ts)
+    if check_step:  # a time axis in the wrong unit (seconds given as minutes) is refused, not integrated
+        check_time_unit(observer, float(np.median(steps)), "min", fix=_online.MINUTES_ONLY)
     every = record_every_arg(record_every, ts.size - 1)
     h = _online.step_bound(observer, check_step)
     counts = _substeps(steps, substeps, check_step, h)
