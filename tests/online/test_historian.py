@@ -197,6 +197,10 @@ def test_dataframe_columns_mapped_by_name_in_any_order(record, temp_obs):
     np.testing.assert_allclose(s.t, t, atol=1e-9)
     est = puio.estimate(temp_obs, s.t, s.u, s.y)
     assert np.array_equal(est.dhat, puio.estimate(temp_obs, t, u, y).dhat)
+    with pytest.raises(
+        puio.ArgumentError, match="trays 2 and 4, 'TI-104' and 'TI-102'.*which tray each tag"
+    ):  # tags swapped
+        prepare(frame, sensors={"TI-104": 2, "TI-102": 4}, inputs={"FC-V": "V", "FC-L": "L"}, observer=temp_obs)
 
 
 def test_dataframe_time_column(record, temp_obs):

@@ -218,7 +218,7 @@ def prepare(
         plausibility.check_range(observer, ya)
         if check:
             plausibility.check_time_unit(observer, median, time_unit)
-            plausibility.check_order(observer, ya)
+            plausibility.check_order(observer, ya, _sensor_names(sensors, observer))
     info = dict(
         duplicates=n_dup,
         u_held=held,
@@ -500,6 +500,14 @@ def _disturbances(d: Any, measured: tuple[str, ...], obs: Any, k: int) -> Array 
     if a.ndim != 2 or a.shape != (k, m):
         raise DimensionError(f"`d` must have shape ({k}, {m}) or ({m},), got {a.shape}")
     return a.astype(float)
+
+
+def _sensor_names(mapping: Mapping[str, int] | None, obs: Any) -> list[str] | None:
+    """The DataFrame column names in the observer's sensor order (None without a mapping)."""
+    if mapping is None or not isinstance(obs, NonlinearObserver):
+        return None
+    by_tray = {int(tray): str(col) for col, tray in mapping.items()}
+    return [by_tray.get(int(tr), "?") for tr in obs.measured]
 
 
 def _sensors(y: Any, mapping: Mapping[str, int] | None, obs: Any, k: int, whole: bool) -> Array:

@@ -9,6 +9,7 @@ tray down, whatever the operating point).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -132,7 +133,7 @@ def check_time_unit(obs: Any, step: float, unit: str, *, fix: str | None = None)
     )
 
 
-def check_order(obs: Any, y: Array) -> None:
+def check_order(obs: Any, y: Array, names: Sequence[str] | None = None) -> None:
     """Refuses sensor columns whose median readings are out of the order of the observer's trays.
 
     Along a binary column the light component's mole fraction falls and the temperature rises from
@@ -146,6 +147,8 @@ def check_order(obs: Any, y: Array) -> None:
         The observer (other observers are not checked).
     y : ndarray, shape (K, p)
         The readings in the observer's order (NaN where missing).
+    names : sequence of str, optional
+        The data's names of those columns (a DataFrame's, mapped by ``sensors=``), for the message.
     """
     if not isinstance(obs, NonlinearObserver) or obs.n_outputs < 2:
         return
@@ -166,6 +169,13 @@ def check_order(obs: Any, y: Array) -> None:
             tol = max(3.0 * float(np.hypot(noise[i], noise[j])), 0.01 * spread)
             sign = np.sign(expected[j] - expected[i])
             if abs(expected[j] - expected[i]) > 2 * tol and sign * (med[j] - med[i]) < -tol:
+                if names is not None:
+                    raise ArgumentError(
+                        f"`sensors`: the columns mapped to trays {trays[i]} and {trays[j]}, {names[i]!r} and "
+                        f"{names[j]!r}, read {med[i]:.6g} and {med[j]:.6g} (medians), the wrong way round for a column "
+                        f"(its steady state reads {expected[i]:.6g} and {expected[j]:.6g}): check which tray each tag "
+                        "measures (pass check=False to accept it)"
+                    )
                 raise ArgumentError(
                     f"`y`: the sensors are out of the order of the observer's trays {trays}: column {i} (tray "
                     f"{trays[i]}) reads {med[i]:.6g} and column {j} (tray {trays[j]}) {med[j]:.6g} (medians), the "
