@@ -34,7 +34,6 @@ __all__ = [
     "check_substeps",
     "check_sensor_range",
     "check_feasible_inputs",
-    "StepWatch",
 ]
 
 Array = NDArray[np.float64]
@@ -138,41 +137,6 @@ def check_feasible_inputs(obs: Any, u: Array, t: Array, name: str = "u") -> None
                 f"`{name}`: infeasible operating point at sample {i} (t = {float(t[i])!r}): {need}, got L = "
                 f"{float(L[i])!r}, V = {float(V[i])!r}, F = {float(F[i])!r}, zF = {float(zF[i])!r}"
             )
-
-
-#: What a refused time axis of :func:`puio.estimate` or the online estimator should become.
-MINUTES_ONLY = (
-    "times are in minutes: convert seconds (t / 60), or prepare the data with puio.online.prepare(..., "
-    "time_unit='s'); check_step=False accepts them as they are"
-)
-
-
-class StepWatch:
-    """Catches a time axis in the wrong unit on an observer running sample by sample: the median of
-    the last :data:`WINDOW` intervals (a single long gap does not count) must stay below the most
-    that :func:`puio.online.plausibility.check_time_unit` finds plausible (computed once)."""
-
-    WINDOW = 9
-
-    def __init__(self, obs: Any, check: bool) -> None:
-        from .plausibility import max_plausible_step
-
-        self._obs = obs
-        self._limit = max_plausible_step(obs) if check else float("inf")
-        self._recent: list[float] = []
-
-    def add(self, steps: Array) -> None:
-        """Takes the intervals of one update; refuses when their recent median is implausible."""
-        if not np.isfinite(self._limit):
-            return
-        self._recent = (self._recent + [float(s) for s in steps[-self.WINDOW :]])[-self.WINDOW :]
-        if len(self._recent) >= 3:
-            median = float(np.median(self._recent))
-            if median > self._limit:
-                from .plausibility import check_time_unit
-
-                self._recent = []
-                check_time_unit(self._obs, median, "min", fix=MINUTES_ONLY)
 
 
 def check_sensor_range(obs: NonlinearObserver, y: Array) -> None:

@@ -23,6 +23,7 @@ from ..observers.pi import PIObserver
 from ..simulation.measured import expand_dhat, measured_columns
 from . import core as _c
 from .flags import Flag
+from .plausibility import StepWatch
 from .uncertainty import ErrorVariances, error_variances
 
 __all__ = ["OnlineEstimator", "Estimate", "BusyError"]
@@ -167,7 +168,7 @@ class OnlineEstimator(io.Saveable):
         self._var = var
         self._lock = threading.Lock()
         self._range = _sensor_range(observer)
-        self._watch = _c.StepWatch(observer, check_step)
+        self._watch = StepWatch(observer, check_step)
 
     @property
     def observer(self) -> PIObserver | NonlinearObserver:

@@ -27,6 +27,8 @@ __all__ = [
     "check_time_unit",
     "check_order",
     "MAX_SUBSTEPS",
+    "MINUTES_ONLY",
+    "StepWatch",
     "max_plausible_step",
     "MAX_SLOW_STEPS",
     "MAX_SAMPLE_TIMES",
@@ -183,3 +185,34 @@ def check_order(obs: Any, y: Array, names: Sequence[str] | None = None) -> None:
                     "check the column order, or map DataFrame columns by name with sensors={'name': tray} "
                     "(pass check=False to accept it)"
                 )
+
+
+#: What a refused time axis of :func:`puio.estimate` or the online estimator should become.
+MINUTES_ONLY = (
+    "times are in minutes: convert seconds (t / 60), or prepare the data with puio.online.prepare(..., "
+    "time_unit='s'); check_step=False accepts them as they are"
+)
+
+
+class StepWatch:
+    """Catches a time axis in the wrong unit on an observer running sample by sample: the median of
+    the last :data:`WINDOW` intervals (a single long gap does not count) must stay below the most
+    that :func:`puio.online.plausibility.check_time_unit` finds plausible (computed once)."""
+
+    WINDOW = 9
+
+    def __init__(self, obs: Any, check: bool) -> None:
+        self._obs = obs
+        self._limit = max_plausible_step(obs) if check else float("inf")
+        self._recent: list[float] = []
+
+    def add(self, steps: Array) -> None:
+        """Takes the intervals of one update; refuses when their recent median is implausible."""
+        if not np.isfinite(self._limit):
+            return
+        self._recent = (self._recent + [float(s) for s in steps[-self.WINDOW :]])[-self.WINDOW :]
+        if len(self._recent) >= 3:
+            median = float(np.median(self._recent))
+            if median > self._limit:
+                self._recent = []
+                check_time_unit(self._obs, median, "min", fix=MINUTES_ONLY)

@@ -27,7 +27,7 @@ from ..observers.pi import PIObserver
 from ..online import core as _online
 from ..online.flags import Flag
 from ..online.historian import Samples
-from ..online.plausibility import check_time_unit
+from ..online.plausibility import MINUTES_ONLY, check_time_unit
 from ..online.uncertainty import error_variances
 from .measured import expand_dhat, recorded_inputs
 from .observer_checks import Observer
@@ -176,7 +176,7 @@ def estimate(
         ua = np.ascontiguousarray(np.hstack([ua, dm]))
     _online.check_feasible_inputs(observer, ua, ts)
     if check_step:  # a time axis in the wrong unit (seconds given as minutes) is refused, not integrated
-        check_time_unit(observer, float(np.median(steps)), "min", fix=_online.MINUTES_ONLY)
+        check_time_unit(observer, float(np.median(steps)), "min", fix=MINUTES_ONLY)
     every = record_every_arg(record_every, ts.size - 1)
     h = _online.step_bound(observer, check_step)
     counts = _substeps(steps, substeps, check_step, h)
