@@ -29,7 +29,7 @@ import argparse
 import os
 import time
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 # one BLAS thread (unless set): the designs' matrices are small, and on a shared machine more threads
 # only wait for each other (docs/historian.md); OPENBLAS_NUM_THREADS=2 to measure without it
@@ -160,6 +160,7 @@ def accuracy(case: Case, run, samples, est) -> dict:
     sd = est.info["dhat_std"]
     return dict(
         at60=abs(e[at60, q]) / (case.size if q == 0 else 1.0),
+        mean60=abs(e[(t >= T_STEP + 55.0) & (t <= T_STEP + 65.0), q].mean()) / (case.size if q == 0 else 1.0),
         bias=abs(e[before, q].mean()) / (d[0, 0] if q == 0 else 1.0),
         zmax=float(np.abs(e[late, 1]).max()),
         cover=float(np.mean(np.abs(e[late, q]) <= 2 * sd[late, q])),
@@ -195,20 +196,42 @@ def online(case: Case, samples, repeats: int = 3) -> dict:
     return dict(diff=diff, batch_ms=1e3 * batch_s, online_ms=1e3 * online_s, ratio=online_s / batch_s)
 
 
-def run_case(case: Case, seeds: int, flowmeter: bool) -> tuple[dict, dict, list]:
+def predict_through_gaps(s: puio.online.Samples) -> puio.online.Samples:
+    """The samples with a row of NaN readings one nominal step after the last sample before each gap
+    (inputs held): the observer's correction stops there and the model predicts through the gap,
+    instead of holding the last reading (and its noise) over the whole gap."""
+    k = np.flatnonzero(s.flags & Flag.GAP)
+    step = s.info["median_step"]
+    nan = np.full((k.size, s.y.shape[1]), np.nan)
+
+    def insert(a: np.ndarray | None, rows: np.ndarray) -> np.ndarray | None:
+        return None if a is None else np.insert(a, k, rows, axis=0)
+
+    return replace(
+        s, t=np.insert(s.t, k, s.t[k - 1] + step), u=insert(s.u, s.u[k - 1]), y=insert(s.y, nan),
+        d=insert(s.d, None if s.d is None else s.d[k - 1]),
+        flags=np.insert(s.flags, k, int(Flag.Y_MISSING | Flag.GAP)),
+    )  # fmt: skip
+
+
+def run_case(
+    case: Case, seeds: int, flowmeter: bool, through_gaps: bool = False, timing: bool = True
+) -> tuple[dict, dict | None, list]:
     run = plant(case)
     rows, first = [], None
     for seed in range(1, seeds + 1):
         samples = prepare(case, export(case, run, seed, flowmeter), flowmeter)
+        if through_gaps:
+            samples = predict_through_gaps(samples)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", puio.PlausibilityWarning)  # counted per seed instead
             est = puio.estimate(case.observer, samples)
         rows.append(accuracy(case, run, samples, est))
         if first is None:
             first = samples
-    worst = {k: max(r[k] for r in rows) for k in ("at60", "bias", "zmax")}
+    worst = {k: max(r[k] for r in rows) for k in ("at60", "mean60", "bias", "zmax")}
     worst["cover"] = float(np.mean([r["cover"] for r in rows]))
-    return worst, online(case, first), [run, first, rows]
+    return worst, online(case, first) if timing else None, [run, first, rows]
 
 
 def pinched_rows(name: str, acc: dict, seeds: list[dict]) -> list[tuple]:
@@ -217,9 +240,22 @@ def pinched_rows(name: str, acc: dict, seeds: list[dict]) -> list[tuple]:
         (name, "abs(F_hat - F) at +60 min / step, worst seed", "<= 10 %", f"{100 * acc['at60']:.1f} %",
          acc["at60"] <= 0.10),
         (name, "... seeds within 10 %", "all", f"{ok60}/{len(seeds)}", ok60 == len(seeds)),
+        (name, "... its 10-min mean (+55 to +65 min) / step, worst seed", "<= 10 %", f"{100 * acc['mean60']:.1f} %",
+         acc["mean60"] <= 0.10),
         (name, "bias of F_hat before the step / F", "< 0.5 %", f"{100 * acc['bias']:.3f} %", acc["bias"] < 0.005),
         (name, f"max abs(zF_hat - zF) after {STARTUP:.0f} min", "<= 0.005", f"{acc['zmax']:.4f}",
          acc["zmax"] <= 0.005),
+    ]  # fmt: skip
+
+
+def separated_rows(name: str, acc: dict, seeds: list[dict]) -> list[tuple]:
+    ok60 = sum(r["at60"] <= 0.002 for r in seeds)
+    return [
+        (name, "abs(zF_hat - zF) at +60 min, worst seed", "<= 0.002", f"{acc['at60']:.4f}", acc["at60"] <= 0.002),
+        (name, "... seeds within 0.002", "all", f"{ok60}/{len(seeds)}", ok60 == len(seeds)),
+        (name, "... its 10-min mean (+55 to +65 min), worst seed", "<= 0.002", f"{acc['mean60']:.4f}",
+         acc["mean60"] <= 0.002),
+        (name, "bias of zF_hat before the step", "< 0.001", f"{acc['bias']:.5f}", acc["bias"] < 0.001),
     ]  # fmt: skip
 
 
@@ -255,7 +291,9 @@ def main() -> None:
             grid=TUNE_GRID, skip=STARTUP,
         )  # fmt: skip
     pin_tuned = Case(**{**pin.__dict__, "observer": tuned.observer})
-    acc1t, _, (_, _, seeds1t) = run_case(pin_tuned, args.seeds, False)
+    acc1t, _, (_, _, seeds1t) = run_case(pin_tuned, args.seeds, False, timing=False)
+    acc1g, on1g, (_, _, seeds1g) = run_case(pin, args.seeds, False, through_gaps=True)
+    acc2g, _, (_, _, seeds2g) = run_case(sep, args.seeds, True, through_gaps=True, timing=False)
     load1 = os.getloadavg()[0]
     s = args.seeds
     print(
@@ -276,12 +314,12 @@ def main() -> None:
              f"{100 * acc1['cover']:.1f} %", None),
             ("1 pinched", "2-sigma coverage of F, 200 seeds (bench_online.py, quoted)", "90-98 %", "93.5 %", True),
         ]
-        + pinched_rows("1 pinched, tuned", acc1t, seeds1t)
-        + [
-            ("2 separated", "abs(zF_hat - zF) at +60 min", "<= 0.002", f"{acc2['at60']:.4f}", acc2["at60"] <= 0.002),
-            ("2 separated", "bias of zF_hat before the step", "< 0.001", f"{acc2['bias']:.5f}", acc2["bias"] < 0.001),
-        ]
+        + pinched_rows("1 pinched, tuned from data", acc1t, seeds1t)
+        + pinched_rows("1 pinched, gaps predicted through", acc1g, seeds1g)
+        + online_rows("1 pinched, gaps predicted through", on1g)
+        + separated_rows("2 separated", acc2, seeds2)
         + online_rows("2 separated", on2)
+        + separated_rows("2 separated, gaps predicted through", acc2g, seeds2g)
         + [
             ("3 times", "design, pinched (F, zF unknown)", "<= 10 s", f"{pin.design_s:.1f} s", pin.design_s <= 10),
             ("3 times", "design, separated (F measured)", "<= 10 s", f"{sep.design_s:.1f} s", sep.design_s <= 10),
@@ -295,18 +333,16 @@ def main() -> None:
     for name, what, target, value, ok in rows:
         print(f"| {name} | {what} | {target} | {value} | {mark(ok)} |")
     print(
-        "\nPer seed: pinched F at +60 min / step, bias / F, max zF error, coverage, samples flagged outside the "
+        "\nPer seed: pinched F at +60 min / step, bias / F, max zF error, coverage of F, samples flagged outside the "
         "region or at a bound; separated zF at +60, bias; where the gap ends (min after the step):\n"
     )
-    print("| seed | pinched | pinched, tuned | separated | gap ends (pinched / separated) |")
-    print("|---:|---|---|---|---|")
-    for k, (a, b, c) in enumerate(zip(seeds1, seeds1t, seeds2, strict=True)):
+    print("| seed | pinched | tuned | gaps predicted through | separated | gaps predicted through | gap ends |")
+    print("|---:|---|---|---|---|---|---|")
+    for k, (a, b, g, c, cg) in enumerate(zip(seeds1, seeds1t, seeds1g, seeds2, seeds2g, strict=True)):
         pin_row = [f"{100 * r['at60']:.1f} %, {100 * r['bias']:.2f} %, {r['zmax']:.4f}, {100 * r['cover']:.0f} %, "
-                   f"{r['flagged']}" for r in (a, b)]  # fmt: skip
-        print(
-            f"| {k + 1} | {pin_row[0]} | {pin_row[1]} | {c['at60']:.4f}, {c['bias']:.5f} | "
-            f"{a['gap']:+.1f} / {c['gap']:+.1f} |"
-        )
+                   f"{r['flagged']}" for r in (a, b, g)]  # fmt: skip
+        sep_row = [f"{r['at60']:.4f}, {r['bias']:.5f}" for r in (c, cg)]
+        print(f"| {k + 1} | {' | '.join(pin_row)} | {' | '.join(sep_row)} | {a['gap']:+.1f} / {c['gap']:+.1f} |")
     sigma = float(np.median([r["sigma"] for r in seeds1]))
     print(
         f"\nprepare on seed 1: {len(rec1)} samples, {rec1.info['gaps']} gap, {rec1.info['duplicates']} duplicate, "
