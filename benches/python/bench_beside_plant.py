@@ -16,11 +16,15 @@ of ``puio.estimate(observer, samples)`` and of one-sample ``OnlineEstimator.upda
    sampled with the temperatures, 0.002 kmol/min of noise), +0.01 step of zF at ``T_STEP``.
 3. Design and tuning times (``puio.online.tune`` on the pinched record, a small grid).
 
-The accuracy figures are the worst over ``--seeds`` noise seeds (defects and noise drawn per seed);
-online against batch and the cost are measured on the first seed (best of 3). Prints one table with
-each target, the measured value and PASS/MISS.
+The accuracy figures are the worst over ``--seeds`` noise seeds (defects, where they fall, and noise
+drawn per seed); online against batch and the cost are measured on the first seed (best of 3). Two
+remedies are run beside the plain estimates: the pinched observer's ``process`` tuned from the first
+record by ``puio.online.tune``, and the gaps predicted through (a row of NaN readings one nominal step
+after the last sample before each gap, so the observer stops correcting with the last reading there;
+without it the last reading, its noise included, is held over the whole gap). Prints one table with
+each target, the measured value and PASS/MISS, then the figures of each seed. About a minute.
 
-    python benches/python/bench_beside_plant.py [--seeds 5]
+    python benches/python/bench_beside_plant.py [--seeds 10]
 """
 
 from __future__ import annotations
@@ -273,7 +277,7 @@ def mark(ok: bool | None) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--seeds", type=int, default=10)
     args = ap.parse_args()
     start = time.perf_counter()
     load0 = os.getloadavg()[0]
