@@ -286,14 +286,10 @@ def main() -> None:
     design(sep, SEPARATED_Q, 0)
     acc1, on1, (_, rec1, seeds1) = run_case(pin, args.seeds, False)
     acc2, on2, (_, _, seeds2) = run_case(sep, args.seeds, True)
-    with warnings.catch_warnings():
-        # the candidates are designed on the slice of the region at the middle of (F, zF), so their
-        # estimates are flagged outside it; the tuned observer is designed over the whole region
-        warnings.simplefilter("ignore", puio.PlausibilityWarning)
-        tuned = puio.online.tune(
-            pin.column, rec1, region=pin.region, noise=SD, measured=pin.trays, output="temperature", n_samples=0,
-            grid=TUNE_GRID, skip=STARTUP,
-        )  # fmt: skip
+    tuned = puio.online.tune(
+        pin.column, rec1, region=pin.region, noise=SD, measured=pin.trays, output="temperature", n_samples=0,
+        grid=TUNE_GRID, skip=STARTUP,
+    )  # fmt: skip
     pin_tuned = Case(**{**pin.__dict__, "observer": tuned.observer})
     acc1t, _, (_, _, seeds1t) = run_case(pin_tuned, args.seeds, False, timing=False)
     acc1g, on1g, (_, _, seeds1g) = run_case(pin, args.seeds, False, through_gaps=True)
