@@ -227,3 +227,27 @@ def test_caller_flags_must_be_flag_bits(temp_obs, temp_record):
         with pytest.raises(puio.ArgumentError, match="`flags` must be puio.online.Flag bits"):
             est.update(t[1], U0, y[1], flags=bad)
     assert est.update(t[1], U0, y[1], flags=[Flag.GAP]).flag & Flag.GAP
+
+
+def test_a_gap_is_predicted_through_after_one_sampling_period(temp_obs, temp_record):
+    t, y, x0 = temp_record
+    keep = np.r_[np.arange(10), np.arange(25, t.size)]  # a gap of 15 samples (about 3 min)
+    tg, yg = t[keep], y[keep]
+    h = temp_obs.requested["sample_time"]
+    res = puio.estimate(temp_obs, tg, U0, yg, xhat0=x0, dhat0=D0)
+    assert res.info["flags"][10] & Flag.GAP and not (res.info["flags"][:10] & Flag.GAP).any()
+    # the same as a record with a sample of no readings one period into the gap, and no bridging
+    tb = np.r_[tg[:10], tg[9] + h, tg[10:]]
+    yb = np.vstack([yg[:10], np.full((1, 3), np.nan), yg[10:]])
+    by_hand = puio.estimate(temp_obs, tb, np.r_[np.tile(U0, (10, 1)), np.tile(U0, (tg.size - 9, 1))], yb,
+                            xhat0=x0, dhat0=D0, missing="skip", max_gap=np.inf)  # fmt: skip
+    np.testing.assert_array_equal(res.dhat, np.delete(by_hand.dhat, 10, axis=0))
+    held = puio.estimate(temp_obs, tg, U0, yg, xhat0=x0, dhat0=D0, max_gap=np.inf)  # the old behaviour
+    assert np.abs(held.dhat[10] - res.dhat[10]).max() > 1e-6  # bridging changes the estimate after the gap
+    est = puio.OnlineEstimator(temp_obs, tg[0], U0, yg[0], xhat0=x0, dhat0=D0)
+    for k in range(1, tg.size):
+        e = est.update(tg[k], U0, yg[k])
+        assert bool(e.flags & Flag.GAP) == (k == 10)
+        np.testing.assert_array_equal(e.dhat, res.dhat[k])  # online and batch bridge alike
+    with pytest.raises(puio.ArgumentError, match="`max_gap`"):
+        puio.estimate(temp_obs, tg, U0, yg, max_gap=0.0)

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _core
-from .._util.validate import integer
+from .._util.validate import integer, real
 from ..errors import ArgumentError, ModelError, SimulationError
 from ..observers.nonlinear import NonlinearObserver
 from ..simulation.observer_checks import check_start, observer_eigenvalues
@@ -34,7 +34,14 @@ __all__ = [
     "check_substeps",
     "check_sensor_range",
     "check_feasible_inputs",
+    "bridge_gaps",
+    "GAP_FACTOR",
 ]
+
+#: A gap: an interval longer than this many sampling periods (the design's ``sample_time``, or the
+#: median spacing of the data). The observer corrects with the last reading for one period, then
+#: predicts through the rest of the gap (:func:`bridge_gaps`).
+GAP_FACTOR = 3.0
 
 Array = NDArray[np.float64]
 
@@ -137,6 +144,54 @@ def check_feasible_inputs(obs: Any, u: Array, t: Array, name: str = "u") -> None
                 f"`{name}`: infeasible operating point at sample {i} (t = {float(t[i])!r}): {need}, got L = "
                 f"{float(L[i])!r}, V = {float(V[i])!r}, F = {float(F[i])!r}, zF = {float(zF[i])!r}"
             )
+
+
+def max_gap_arg(value: Any) -> float | None:
+    """``max_gap`` as None (the default rule) or a number > 0 (``inf``: no gap is bridged)."""
+    if value is None:
+        return None
+    v = real("max_gap", value, finite=False)
+    if not v > 0:
+        raise ArgumentError(f"`max_gap` must be a number > 0 (inf: never bridge a gap), got {value!r}")
+    return v
+
+
+def gap_step(obs: Any, steps: Array) -> float | None:
+    """The sampling period gaps are measured in: the design's ``sample_time``, else the median of
+    ``steps`` (None when there are none)."""
+    stated = getattr(obs, "requested", {}).get("sample_time")
+    if stated is not None:
+        return float(stated)
+    return float(np.median(steps)) if steps.size else None
+
+
+def bridge_gaps(
+    t_prev: float, t: Array, u: Array, y: Array, step: float | None, max_gap: float | None
+) -> tuple[Array, Array, Array, NDArray[np.bool_]]:
+    """Samples with each gap predicted through: an interval longer than ``max_gap`` (default
+    :data:`GAP_FACTOR` ``* step``) gets a sample with no readings (NaN) one ``step`` after its
+    start, carrying the input of the sample after the gap. The observer then corrects with the last
+    reading for one period only and predicts the rest of the gap from its model (a nonlinear
+    observer with ``M = 0``; others hold their last readings over it, as before).
+
+    Returns ``(t, u, y, real)``, ``real`` marking the given samples among them.
+    """
+    limit = max_gap if max_gap is not None else (None if step is None else GAP_FACTOR * step)
+    real = np.ones(t.size, dtype=bool)
+    if limit is None or step is None or t.size == 0:
+        return t, u, y, real
+    prev = np.r_[t_prev, t[:-1]]
+    long = np.flatnonzero(t - prev > limit)
+    if long.size == 0:
+        return t, u, y, real
+    at = np.repeat(np.arange(t.size), np.where(t - prev > limit, 2, 1))  # each long interval's sample twice
+    first = np.r_[True, at[1:] != at[:-1]]
+    bridge = np.zeros(at.size, dtype=bool)
+    bridge[np.flatnonzero(first)[long]] = True  # the first copy of a sample after a gap is the bridge
+    t2, u2, y2 = t[at].copy(), np.ascontiguousarray(u[at]), np.ascontiguousarray(y[at], dtype=float)
+    t2[bridge] = prev[long] + step
+    y2[bridge] = np.nan
+    return t2, u2, y2, ~bridge
 
 
 def check_sensor_range(obs: NonlinearObserver, y: Array) -> None:

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _core, io
-from .._util.validate import as_array
+from .._util.validate import as_array, positive
 from ..errors import ArgumentError, DimensionError, PuioError
 from ..observers.nonlinear import NonlinearObserver
 from ..observers.pi import PIObserver
@@ -117,6 +117,10 @@ class OnlineEstimator(io.Saveable):
         As in :func:`puio.estimate`.
     substeps : int, optional
         RK4 steps per interval (default: as few as make RK4 stable on the observer).
+    max_gap : float, optional
+        As in :func:`puio.estimate`: a longer interval is predicted through after one sampling
+        period and flagged ``GAP`` (default 3 times the design's ``sample_time``, or the recent
+        median spacing).
 
     Examples
     --------
@@ -143,6 +147,7 @@ class OnlineEstimator(io.Saveable):
         process: ArrayLike | None = None,
         check_step: bool = True,
         substeps: int | None = None,
+        max_gap: float | None = None,
     ) -> None:
         if not isinstance(observer, (PIObserver, NonlinearObserver)):
             raise ArgumentError(
@@ -153,6 +158,7 @@ class OnlineEstimator(io.Saveable):
         ya = _row("y0", y0, observer.n_outputs, 1, False)
         _c.check_feasible_inputs(observer, ua, np.array([float(ts)]), "u0")
         self._setup(observer, check_step, substeps, error_variances(observer, noise, sample_time, process))
+        self._max_gap = _c.max_gap_arg(max_gap)
         _check_range(observer, ya, self._range)
         self._core = _c.compiled_core(
             observer, float(ts), ua[0], ya[0], xhat0=xhat0, dhat0=dhat0, h=self._h, substeps=self._fixed_substeps
@@ -269,12 +275,16 @@ class OnlineEstimator(io.Saveable):
             if self._check_step:
                 _c.check_substeps(steps, self._fixed_substeps, self._h)
             self._watch.add(steps)
+            step = _c.gap_step(self._observer, np.asarray(self._watch.recent))
+            tb, ub, yb, real = _c.bridge_gaps(float(last), ts, ua, ya, step, self._max_gap)
             before = self._core.state()
             try:
-                rec = self._core.run(ts, ua, ya)
+                rec = self._core.run(tb, ub, yb)[real]
             except Exception:
                 self._core.restore(*before)  # a failed update leaves the estimator at its last sample
                 raise
+            if not real.all():
+                extra |= int(Flag.GAP)
             self._last = self._estimate(ts, ua, ya, rec, extra)
             return self._last
         finally:
@@ -388,7 +398,13 @@ def _to_arrays(est: OnlineEstimator) -> dict[str, np.ndarray]:
         y_last=np.asarray(y_last),
         masked=np.asarray(masked),
         settings=io.encode_json(
-            dict(check_step=est._check_step, substeps=est._fixed_substeps, has_var=var is not None)
+            dict(
+                check_step=est._check_step,
+                substeps=est._fixed_substeps,
+                has_var=var is not None,
+                max_gap=est._max_gap,
+                recent=est._watch.recent,
+            )
         ),
         last_t=np.array(last.t),
         last_xhat=last.xhat,
@@ -423,6 +439,12 @@ def _from_arrays(data: io.Stored) -> OnlineEstimator:
     est = OnlineEstimator.__new__(OnlineEstimator)
     sub = settings.get("substeps")
     est._setup(obs, bool(settings.get("check_step", True)), None if sub is None else int(sub), var)
+    gap = settings.get("max_gap")
+    est._max_gap = _c.max_gap_arg(gap)
+    recent = settings.get("recent", [])
+    if not isinstance(recent, list) or len(recent) > StepWatch.WINDOW:
+        raise ArgumentError(f"the stored 'recent' intervals must be a list of at most {StepWatch.WINDOW} numbers")
+    est._watch.add(np.array([positive("recent", v) for v in recent], dtype=float))
     st = data.real("state", shape=(3,))
     state = (
         float(st[0]),

@@ -26,6 +26,7 @@ from ..errors import ArgumentError, DimensionError
 from ..observers.nonlinear import NonlinearObserver
 from ..observers.pi import PIObserver
 from . import plausibility
+from .core import GAP_FACTOR
 from .flags import Flag
 
 __all__ = ["Flag", "Samples", "prepare", "resample", "nominal_step", "GAP_FACTOR", "TIME_UNITS"]
@@ -35,8 +36,6 @@ Array = NDArray[np.float64]
 #: Minutes per unit of a float time axis.
 TIME_UNITS = {"s": 1.0 / 60.0, "min": 1.0, "h": 60.0}
 
-#: The default ``max_gap`` of :func:`prepare`: this many times the median sample spacing.
-GAP_FACTOR = 3.0
 
 #: The names of the known inputs of a column observer, in the order of ``u``.
 COLUMN_INPUTS = ("L", "V")

@@ -206,11 +206,16 @@ class StepWatch:
         self._limit = max_plausible_step(obs) if check else float("inf")
         self._recent: list[float] = []
 
+    @property
+    def recent(self) -> list[float]:
+        """The last intervals seen (min)."""
+        return self._recent
+
     def add(self, steps: Array) -> None:
         """Takes the intervals of one update; refuses when their recent median is implausible."""
+        self._recent = (self._recent + [float(s) for s in steps[-self.WINDOW :]])[-self.WINDOW :]
         if not np.isfinite(self._limit):
             return
-        self._recent = (self._recent + [float(s) for s in steps[-self.WINDOW :]])[-self.WINDOW :]
         if len(self._recent) >= 3:
             median = float(np.median(self._recent))
             if median > self._limit:

@@ -58,6 +58,7 @@ def estimate(
     substeps: int | None = None,
     noise: ArrayLike | None = None,
     sample_time: float | None = None,
+    max_gap: float | None = None,
     progress: bool | Callable[[int], Any] = False,
 ) -> SimulationResult:
     """Runs a designed observer alone over recorded data (e.g. loaded from a CSV file).
@@ -112,6 +113,12 @@ def estimate(
         covariance) and the sampling period the standard deviations of the estimates assume
         (default: what the design stated, else the median interval of ``t``); see
         :mod:`puio.online.uncertainty`.
+    max_gap : float, optional
+        An interval longer than this (min) is a gap: the observer corrects with the last reading for
+        one sampling period, then predicts through the rest from its model (a nonlinear observer
+        with ``M = 0``; other observers hold their last readings), and the sample after it is
+        flagged ``GAP``. Default: ``GAP_FACTOR`` (3) times the design's ``sample_time``, or the
+        median spacing; ``numpy.inf`` turns it off.
     progress : bool or callable
         As in :func:`simulate`.
 
@@ -193,13 +200,16 @@ def estimate(
     )
     t_core = time.perf_counter()
     first = core.record()[None, :]
-    with step_progress(progress, ts.size - 1) as (p_every, callback):
-        rest = core.run(ts[1:], ua[1:], ya[1:], p_every, callback)
-    rec = np.vstack([first, rest])
+    gap = _online.max_gap_arg(max_gap)
+    tb, ub, yb, real = _online.bridge_gaps(ts[0], ts[1:], ua[1:], ya[1:], _online.gap_step(observer, steps), gap)
+    with step_progress(progress, tb.size) as (p_every, callback):
+        rest = core.run(tb, ub, yb, p_every, callback)
+    rec = np.vstack([first, rest[real]])
     core_time = time.perf_counter() - t_core
     lay = _online.Layout.of(observer)
     xhat, dhat, weights, y_seen = lay.split(rec)
     flags = lay.flags(ua, ya, xhat, dhat)
+    flags[1:][_after_bridge(real)] |= int(Flag.GAP)
     if extra_flags is not None:
         flags = flags | np.asarray(extra_flags, dtype=np.int64)
     _warn_once(flags)
@@ -252,6 +262,14 @@ def _warn_once(flags: NDArray[np.int64]) -> None:
         PlausibilityWarning,
         stacklevel=3,
     )
+
+
+def _after_bridge(real: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """Which given samples follow a gap (a bridging sample just before them)."""
+    after = np.zeros(int(real.sum()), dtype=bool)
+    idx = np.flatnonzero(~real)  # a bridge at position i precedes the given sample at i + 1
+    after[idx - np.arange(idx.size)] = True
+    return after
 
 
 def _inputs(obs: Observer, u: Any, ts: Array) -> Array:
