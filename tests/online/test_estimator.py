@@ -161,6 +161,9 @@ def test_plausibility_flags(ew, temp_obs, temp_record):
     with pytest.warns(puio.PlausibilityWarning, match="DHAT_AT_BOUND on [0-9]+ of") as caught:
         res = puio.estimate(narrow, t, U0, y, xhat0=x0, dhat0=D0)
     assert len(caught) == 1  # once per run, not per sample
+    counts = res.info["flag_counts"]
+    assert counts["DHAT_AT_BOUND"] == int(np.count_nonzero(res.info["flags"] & Flag.DHAT_AT_BOUND)) > 0
+    assert f"DHAT_AT_BOUND on {counts['DHAT_AT_BOUND']} of" in str(caught[0].message)
     assert (res.info["flags"] & Flag.DHAT_AT_BOUND).any() and res.info["flags"][0] == 0  # started inside
     with warnings.catch_warnings():
         warnings.simplefilter("error", puio.PlausibilityWarning)

@@ -128,7 +128,8 @@ def estimate(
         With ``x = d = None``; ``xhat``, ``dhat``, ``weights`` and the data ``y``, ``u`` (``y`` as
         the observer saw it: held values with ``missing="hold"``, and for a masked sensor the
         observer's own prediction). ``info["flags"]``: per-sample :class:`puio.online.flags.Flag`
-        bits; ``info["xhat_std"]``, ``info["dhat_std"]``: standard deviations of the estimates
+        bits, ``info["flag_counts"]`` how many samples carry each over the whole record;
+        ``info["xhat_std"]``, ``info["dhat_std"]``: standard deviations of the estimates
         (None when no measurement noise is stated).
         With measured inputs, ``dhat`` (and ``info["dhat_std"]``) are in the full ``(F, zF)``
         layout, the measured ones equal to ``d`` (standard deviation 0).
@@ -227,6 +228,7 @@ def estimate(
         substeps=int(counts.max()),
         rk4_steps=int(counts.sum()),
         flags=flags[idx],
+        flag_counts={f.name: int(np.count_nonzero(flags & int(f))) for f in Flag if flags.size and f.name},
         xhat_std=None if xstd is None else xstd[idx],
         dhat_std=None if dstd is None else expand_dhat(observer, dstd[idx], np.zeros((idx.size, ua.shape[1] - nu))),
     )
