@@ -20,7 +20,7 @@ from .._util.validate import as_array, positive
 from ..errors import ArgumentError, DimensionError, PuioError
 from ..observers.nonlinear import NonlinearObserver
 from ..observers.pi import PIObserver
-from ..simulation.measured import expand_dhat, measured_columns
+from ..simulation.measured import expand_dhat, with_recorded_inputs
 from . import core as _c
 from .flags import Flag
 from .plausibility import StepWatch
@@ -154,7 +154,7 @@ class OnlineEstimator(io.Saveable):
                 f"`observer` must be a puio.PIObserver or NonlinearObserver, got {type(observer).__name__}"
             )
         ts = as_array("t0", t0, ndim=0)
-        ua = _with_measured(observer, _row("u0", u0, observer.n_inputs, 1, True), d0, "d0")
+        ua = with_recorded_inputs(observer, _row("u0", u0, observer.n_inputs, 1, True), d0, "d0")
         ya = _row("y0", y0, observer.n_outputs, 1, False)
         _c.check_feasible_inputs(observer, ua, np.array([float(ts)]), "u0")
         self._setup(observer, check_step, substeps, error_variances(observer, noise, sample_time, process))
@@ -255,7 +255,7 @@ class OnlineEstimator(io.Saveable):
         ts = ta.reshape(1) if ta.ndim == 0 else ta
         if ts.ndim != 1 or ts.size == 0:
             raise DimensionError(f"`t` must be a time or a 1-D array of times, got shape {ta.shape}")
-        ua = _with_measured(self._observer, _row("u", u, self._observer.n_inputs, ts.size, True), d, "d")
+        ua = with_recorded_inputs(self._observer, _row("u", u, self._observer.n_inputs, ts.size, True), d, "d")
         ya = _row("y", y, self._observer.n_outputs, ts.size, False)
         _check_range(self._observer, ya, self._range)
         _c.check_feasible_inputs(self._observer, ua, ts)
@@ -343,25 +343,6 @@ def _flag_bits(flags: Any, rows: int) -> int:
             f"got {flags!r}"
         )
     return int(functools.reduce(operator.or_, (int(v) for v in a), 0))
-
-
-def _with_measured(obs: Any, ua: Array, d: Any, name: str) -> Array:
-    """The observer's inputs: ``ua`` with the measured inputs ``d`` after it (``ua`` when the
-    observer measures none, and then ``d`` must be None)."""
-    m = len(measured_columns(obs))
-    if m == 0:
-        if d is not None:
-            raise ArgumentError(
-                f"`{name}`: this observer measures no input (all of (F, zF) are unknown to it); pass {name}=None, "
-                "or design it with unknown_inputs=('zF',) to give it the feed flow"
-            )
-        return ua
-    if d is None:
-        raise ArgumentError(
-            f"`{name}` is required: the observer is given the measured inputs {obs.measured_inputs}; pass their "
-            f"values, {m} per sample"
-        )
-    return np.ascontiguousarray(np.hstack([ua, _row(name, d, m, ua.shape[0], True)]))
 
 
 def _sensor_range(obs: Any) -> tuple[float, float] | None:

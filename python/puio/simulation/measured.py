@@ -19,7 +19,7 @@ from ..errors import ArgumentError, DimensionError
 from ..observers.nonlinear import NonlinearObserver
 from .result import SimulationResult
 
-__all__ = ["measured_columns", "input_noise_std", "observer_inputs", "recorded_inputs", "expand_dhat", "full_dhat"]
+__all__ = ["measured_columns", "input_noise_std", "observer_inputs", "with_recorded_inputs", "expand_dhat", "full_dhat"]
 
 Array = NDArray[np.float64]
 
@@ -82,34 +82,37 @@ def observer_inputs(
     return np.hstack([spread(u), dm]), seed
 
 
-def recorded_inputs(observer: Any, d: Any, n_samples: int) -> Array | None:
-    """The measured inputs recorded for :func:`puio.estimate`: ``d`` of shape ``(T, m)`` or ``(m,)``
-    (``m`` the observer's measured inputs); None when it measures none (then ``d`` must be None)."""
+def with_recorded_inputs(observer: Any, ua: Array, d: Any, name: str = "d") -> Array:
+    """The observer's inputs at ``T`` samples: the known inputs ``ua`` (T, nu) with the recorded
+    measured inputs ``d`` after them, for :func:`puio.estimate` and the online estimator. ``d`` is
+    ``(T, m)``, ``(m,)`` for constant values, or ``(T,)`` when ``m == 1`` (``m`` the observer's
+    measured inputs); it must be None for an observer that measures none (then ``ua`` is returned)."""
     names = observer.measured_inputs if isinstance(observer, NonlinearObserver) else ()
+    rows = ua.shape[0]
     if not names:
         if d is not None:
             raise ArgumentError(
-                "`d`: this observer measures no input (all of (F, zF) are unknown to it); pass d=None, or design it "
-                "with unknown_inputs=('zF',) to give it the feed flow"
+                f"`{name}`: this observer measures no input (all of (F, zF) are unknown to it); pass {name}=None, or "
+                "design it with unknown_inputs=('zF',) to give it the feed flow"
             )
-        return None
+        return ua
     m = len(names)
     if d is None:
         raise ArgumentError(
-            f"`d` is required: the observer is given the measured inputs {names} (designed with unknown_inputs="
-            f"{observer.unknown_inputs!r}); pass their recorded values, shape ({n_samples}, {m})"
+            f"`{name}` is required: the observer is given the measured inputs {names} (designed with unknown_inputs="
+            f"{observer.unknown_inputs!r}); pass their recorded values, shape ({rows}, {m})"
         )
-    a = as_array("d", d)
+    a = as_array(name, d)
     if a.ndim == 1 and a.size == m:
-        return a.reshape(1, m)
-    if a.ndim == 1 and m == 1 and a.size == n_samples:
-        return a.reshape(n_samples, 1)
-    if a.ndim == 2 and a.shape == (n_samples, m):
-        return a
-    raise DimensionError(
-        f"`d` must hold the observer's measured inputs {names}: shape ({n_samples}, {m}) (one row per sample time) "
-        f"or ({m},) for constant values; got shape {a.shape}"
-    )
+        a = np.broadcast_to(a, (rows, m))
+    elif a.ndim == 1 and m == 1 and a.size == rows:
+        a = a.reshape(rows, 1)
+    if a.shape != (rows, m):
+        raise DimensionError(
+            f"`{name}` must hold the observer's measured inputs {names}: shape ({rows}, {m}) (one row per sample "
+            f"time) or ({m},) for constant values; got shape {np.shape(d)}"
+        )
+    return np.ascontiguousarray(np.hstack([ua, a]), dtype=np.float64)
 
 
 def expand_dhat(observer: Any, dhat: Array, given: Array) -> Array:

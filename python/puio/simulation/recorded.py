@@ -29,7 +29,7 @@ from ..online.flags import Flag
 from ..online.historian import Samples
 from ..online.plausibility import MINUTES_ONLY, check_time_unit
 from ..online.uncertainty import error_variances
-from .measured import expand_dhat, recorded_inputs
+from .measured import expand_dhat, with_recorded_inputs
 from .observer_checks import Observer
 from .result import SimulationResult
 from .signals import record_every_arg
@@ -175,13 +175,7 @@ def estimate(
     ya = _measurements(observer, y, ts, missing)
     ua = _inputs(observer, u, ts)
     nu = ua.shape[1]
-    dm = recorded_inputs(observer, d, ts.size)
-    if dm is not None:  # the observer's inputs: u with the measured inputs after it
-        dm = np.broadcast_to(dm, (ts.size, dm.shape[1]))
-        if not np.all(np.isfinite(dm)):
-            i = int(np.argwhere(~np.isfinite(dm))[0][0])
-            raise ArgumentError(f"`d` must be finite; sample {i} (t = {ts[i]}) is not")
-        ua = np.ascontiguousarray(np.hstack([ua, dm]))
+    ua = with_recorded_inputs(observer, ua, d)  # the observer's inputs: u with the measured inputs after it
     _online.check_feasible_inputs(observer, ua, ts)
     if check_step:  # a time axis in the wrong unit (seconds given as minutes) is refused, not integrated
         check_time_unit(observer, float(np.median(steps)), "min", fix=MINUTES_ONLY)
