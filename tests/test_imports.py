@@ -23,10 +23,26 @@ PACKAGE = Path(__file__).resolve().parent.parent / "python" / "puio"
 
 #: Function-level imports that keep start-up fast, as ``(importer, imported)``: ``puio --help`` must
 #: not load the reproduce and scale stacks (matplotlib, the designs), nor the version lookup.
-LAZY_FOR_SPEED = {("cli", "__init__"), ("cli", "studies.scale"), ("cli", "studies.reproduce")}
+LAZY_FOR_SPEED = {
+    ("cli", "__init__"),
+    ("cli", "studies.scale"),
+    ("cli", "studies.reproduce"),
+    ("cli", "online.serve_cli"),  # asyncua, only for puio serve and puio plant
+}
 
 #: Third-party packages that may be imported inside functions: optional extras, or slow to import.
-OPTIONAL = {"matplotlib", "pandas", "xarray", "control", "scipy.signal", "tqdm", "dask", "cvxpy"}  # cvxpy: 1.2 s
+OPTIONAL = {
+    "matplotlib",
+    "pandas",
+    "xarray",
+    "control",
+    "scipy.signal",
+    "tqdm",
+    "dask",
+    "cvxpy",
+    "asyncua",  # the opcua extra: puio serve and puio plant only
+    "cryptography",  # a dependency of asyncua: the certificates of puio serve
+}  # cvxpy: 1.2 s
 
 #: puio modules that may be imported inside functions, as ``(importer, imported)``.
 LAZY_INTERNAL = {("simulation.result", "studies.plots")}

@@ -7,6 +7,7 @@ import json
 import sys
 from collections.abc import Sequence
 from dataclasses import asdict
+from typing import Any
 
 from ._util.files import atomic_write_text, output_folder
 from ._util.validate import positive
@@ -72,7 +73,39 @@ def _parser() -> argparse.ArgumentParser:
         help="with a sensor count: every tray an observer state, or the compartment model",
     )
     s.add_argument("--out", default="puio-scale", help="output directory")
+    _serve_parsers(sub, defaults)
     return p
+
+
+def _serve_parsers(sub: Any, defaults: Any) -> None:
+    v = sub.add_parser(
+        "serve",
+        help="run the online estimator on an OPC UA server (pip install 'puio[opcua]')",
+        description="Connects to the OPC UA server of CONFIG (a TOML file: server, security, observer file, "
+        "input, sensor and output nodes; see the user guide, 'Serving estimates over OPC UA'), reads the tags by "
+        "subscription, runs the online estimator on every sample and writes the estimates back. Ctrl-C stops it "
+        "after a checkpoint; a restart resumes where it stopped.",
+    )
+    v.add_argument("config", metavar="CONFIG", help="the configuration file (TOML)")
+    v.add_argument(
+        "--check", action="store_true", help="validate CONFIG against the server and the observer, write nothing"
+    )
+    v.add_argument("--quiet", action="store_true", help="log warnings and errors only")
+    pl = sub.add_parser(
+        "plant",
+        formatter_class=defaults,
+        help="serve a simulated column over OPC UA in accelerated real time (to try puio serve)",
+        description="An OPC UA server (asyncua) with the 41-tray ethanol-water column simulated in accelerated "
+        "time: L and V moving, F stepping, four temperature sensors with noise; faults are injected by writing "
+        "the nodes TI-1xx.offset and TI-1xx.bad. With --write-config DIR, first designs the observer of the plant "
+        "and writes DIR/observer.npz and DIR/serve.toml for puio serve.",
+    )
+    pl.add_argument("--host", default="127.0.0.1", help="address to listen on")
+    pl.add_argument("--port", type=int, default=4840, help="TCP port")
+    pl.add_argument("--speed", type=float, default=60.0, help="plant minutes per wall minute")
+    pl.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+    pl.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds")
+    pl.add_argument("--write-config", metavar="DIR", default=None, help="write observer.npz and serve.toml here")
 
 
 def _sensors(value: str) -> int | None:
@@ -118,6 +151,25 @@ def _reproduce(args: argparse.Namespace) -> None:
     reproduce(out, dt=dt, verbose=not args.quiet)
 
 
+def _serve(args: argparse.Namespace) -> None:
+    from .online.serve_cli import run_serve
+
+    run_serve(args.config, check=args.check, quiet=args.quiet)
+
+
+def _plant(args: argparse.Namespace) -> None:
+    from .online.serve_cli import run_plant
+
+    run_plant(
+        host=args.host,
+        port=args.port,
+        speed=positive("--speed", args.speed),
+        seed=args.seed,
+        duration=None if args.duration is None else positive("--duration", args.duration),
+        write_config=args.write_config,
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``puio`` console script."""
     parser = _parser()
@@ -130,6 +182,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             _reproduce(args)
         elif args.command == "scale":
             _scale(args)
+        elif args.command == "serve":
+            _serve(args)
+        elif args.command == "plant":
+            _plant(args)
     except PuioError as exc:
         print(f"puio {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -1,0 +1,152 @@
+"""The configuration of ``puio serve`` without a server: each wrong key refused with its name and what
+was expected; the configuration checked against the observer; the sample assembler; the store."""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+
+import numpy as np
+import pytest
+from serve_setup import SPEC, write_config
+
+import puio
+from puio.online.serve import Assembler
+from puio.online.serve_config import ConfigError, load_config
+from puio.online.serve_engine import Engine, output_names, output_value, plan
+from puio.online.serve_store import Store
+
+URL = "opc.tcp://127.0.0.1:4840/puio/plant/"
+
+
+@pytest.fixture(scope="module")
+def observer_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("cfg") / "observer.npz"
+    SPEC.design_observer().save(path)
+    return path
+
+
+def _edit(path, old, new):
+    text = path.read_text()
+    assert old in text
+    path.write_text(text.replace(old, new, 1))
+    return path
+
+
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        ('url = "opc', 'url = "http', r"\[server\] url must be an opc.tcp:// address"),
+        ("[server]\n", '[server]\nsecurity = "Basic128"\n', r"\[server\] security must be one of None, Basic256Sha256"),
+        ("[server]\n", '[server]\nsecurity = "Basic256Sha256"\n', r"\[server\] certificate is required"),
+        ("[server]\n", '[server]\nmode = "Encrypt"\n', r"\[server\] mode must be one of Sign, SignAndEncrypt"),
+        ("[server]\n", "[server]\nport = 4840\n", r"unknown key 'port' in \[server\]"),
+        ("[server]\n", '[server]\nuser_env = "PUIO_TEST_NO_SUCH_VAR"\n', "'PUIO_TEST_NO_SUCH_VAR' is not set"),
+        ("[server]\n", '[server]\npassword_file = "nope.txt"\n', r"password_file: cannot read"),
+        ('observer = "', 'observer = "missing-', r"\[estimator\] observer: no file"),
+        ('checkpoint = "state/estimator.npz"', 'checkpoint = "state/estimator.pkl"', "checkpoint must end in .npz"),
+        ("sample_time = 0.5", "sample_time = -1", r"\[estimator\] sample_time must be a positive number"),
+        ("sample_time = 0.5", "sample_time = 0.5\ncheckpoint_every = 0", "checkpoint_every must be an integer >= 1"),
+        ('3 = "ns=2;s=TI-103"', 'three = "ns=2;s=TI-103"', r"\[sensors\] keys must be tray numbers"),
+        ('3 = "ns=2;s=TI-103"', '3 = "TI-103"', r"\[sensors\] 3 must be an OPC UA node id"),
+        ('zF = "ns=2;s=puio.zF"', 'zF = "ns=2;s=puio.F"', "F and zF are both mapped to the node 'ns=2;s=puio.F'"),
+        ('zF = "ns=2;s=puio.zF"', 'zF = "ns=2;s=TI-103"', r"\[outputs\] zF is mapped to the node 'ns=2;s=TI-103' that"),
+        ("[inputs]", "[input]", "unknown key 'input' in top level"),
+    ],
+)
+def test_wrong_key_refused_with_its_name(tmp_path, observer_file, old, new, message):
+    path = _edit(write_config(tmp_path, URL, observer_file), old, new)
+    with pytest.raises(ConfigError, match=message):
+        load_config(path)
+
+
+def test_not_toml_and_missing_file(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[server\nurl = 1")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_config(bad)
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_config(tmp_path / "none.toml")
+    assert issubclass(ConfigError, ValueError)
+
+
+def test_password_from_a_file_never_from_the_config(tmp_path, observer_file, monkeypatch):
+    (tmp_path / "pw.txt").write_text("hunter2\n")
+    monkeypatch.setenv("PUIO_TEST_USER", "op")
+    path = write_config(tmp_path, URL, observer_file, server='user_env = "PUIO_TEST_USER"\npassword_file = "pw.txt"\n')
+    cfg = load_config(path)
+    assert (cfg.user, cfg.password) == ("op", "hunter2")
+    with pytest.raises(ConfigError, match="unknown key 'password'"):
+        load_config(_edit(path, "[server]\n", '[server]\npassword = "hunter2"\n'))
+
+
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        ('3 = "ns=2;s=TI-103"', '4 = "ns=2;s=TI-103"', r"\[sensors\] must name exactly the observer's measured trays"),
+        ('V = "ns=2;s=FC-V"', 'V = "ns=2;s=FC-V"\nF = "ns=2;s=FI-F"', r"\[inputs\] must name exactly"),
+        ('flags = "ns=2;s=puio.flags"', 'flags = "ns=2;s=puio.flags"\nx12 = "ns=2;s=puio.x12"', "'x12' is not an"),
+    ],
+)
+def test_config_checked_against_the_observer(tmp_path, observer_file, old, new, message):
+    cfg = load_config(_edit(write_config(tmp_path, URL, observer_file), old, new))
+    with pytest.raises(ConfigError, match=message):
+        plan(cfg, puio.load(observer_file))
+
+
+def test_output_names_and_values(observer_file):
+    obs = puio.load(observer_file)
+    names = output_names(obs)
+    assert names[:5] == ["F", "zF", "F_std", "zF_std", "flags"] and names[-1] == f"x{SPEC.trays}_std"
+    est = puio.OnlineEstimator(obs, 0.0, SPEC.u0, [80.0, 85.0, 90.0]).estimate
+    assert output_value("zF", est) == est.dhat[1] and output_value("x4_std", est) == est.xhat_std[3]
+    assert output_value("flags", est) == est.flags
+
+
+def test_assembler_one_sample_per_time_stamp():
+    a = Assembler(["u", "y1", "y2"])
+    assert a.add("u", 1, 1.0) == [] and a.add("y1", 1, 2.0) == []
+    assert a.add("y2", 1, 3.0) == [(1, {"u": 1.0, "y1": 2.0, "y2": 3.0})]
+    assert a.add("y1", 1, 9.0) == []  # late: at or before the last sample
+    # y2 never arrives at stamp 2: it is missing once stamp 3 is complete
+    a.add("u", 2, 1.0), a.add("y1", 2, 2.0)
+    out = [s for tag in ("u", "y1", "y2") for s in a.add(tag, 3, 5.0)]
+    assert [s for s, _ in out] == [2, 3] and math.isnan(out[0][1]["y2"]) and out[1][1]["y2"] == 5.0
+
+
+def test_engine_resumes_from_checkpoint_and_store(tmp_path, observer_file):
+    """A killed service (no checkpoint of its last samples) resumes by replaying them from the store."""
+    obs = puio.load(observer_file)
+    cfg = load_config(write_config(tmp_path, URL, observer_file, extra="checkpoint_every = 4\n"))
+    rng = np.random.default_rng(1)
+    origin = dt.datetime(2026, 1, 1, tzinfo=dt.timezone.utc)
+    y0 = np.array([80.3, 84.9, 88.6])
+    eng = Engine(cfg, obs)
+    tags = eng.plan.tags
+    for k in range(10):
+        values = dict(zip(tags, [*SPEC.u0, *(y0 + 0.05 * rng.standard_normal(3))], strict=True))
+        eng.take(origin + dt.timedelta(minutes=0.5 * k), values)
+    last = eng.estimator.estimate
+    eng.close()  # 10 samples, checkpoint at 8: samples 9 and 10 are in the store only
+    again = Engine(cfg)
+    assert again.replayed == 2 and again.estimator.t == last.t
+    assert np.abs(again.estimator.estimate.dhat - last.dhat).max() < 1e-9
+    assert again.take(origin, dict(zip(tags, [*SPEC.u0, *y0], strict=True))) is None  # not after the last sample
+    # an input read Bad: the last one held and the sample flagged U_HELD
+    t, e = again.take(origin + dt.timedelta(minutes=5.0), dict(zip(tags, [math.nan, SPEC.u0[1], *y0], strict=True)))
+    assert e.flags & puio.online.Flag.U_HELD and t == 5.0
+    again.close()
+
+
+def test_store_keeps_missing_readings_as_nan(tmp_path):
+    s = Store(tmp_path / "x.sqlite")
+
+    class E:
+        dhat, dhat_std, xhat, xhat_std, flags = np.ones(2), None, np.zeros(3), None, 2
+
+    stamp = dt.datetime(2026, 1, 1, tzinfo=dt.timezone.utc)
+    s.add(0.0, stamp, [1.0, 2.0], [np.nan, 3.0], 2, E())
+    (row,) = s.samples()
+    assert np.isnan(row.y[0]) and row.y[1] == 3.0 and row.stamp == stamp
+    assert np.isnan(s.estimates()["dhat_std"]).all()
+    s.close()
