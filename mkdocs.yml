@@ -22,6 +22,7 @@ nav:
       - Running beside a plant: online.md
       - Uncertainty of the estimates: uncertainty.md
       - Historian data, tuning and plots: historian.md
+      - Serving estimates over OPC UA: serving.md
       - Scaling and batches: scaling.md
       - What stops a run: checks.md
       - The mathematics: mathematics.md
@@ -37,6 +38,7 @@ nav:
       - Observer design: api/observer.md
       - Simulation and estimation: api/simulation.md
       - Historian data, tuning and plots: api/historian.md
+      - Serving over OPC UA: api/serving.md
       - Saving and loading: api/io.md
       - Errors: api/errors.md
       - Examples and reference implementation: api/examples.md

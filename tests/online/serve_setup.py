@@ -3,9 +3,7 @@ its observer, configurations for it, and the offline estimate of what a service 
 
 from __future__ import annotations
 
-import asyncio
 import socket
-import threading
 from pathlib import Path
 
 import numpy as np
@@ -43,35 +41,3 @@ def offline(observer, store):
     y = np.array([s.y for s in samples])
     batch = puio.estimate(observer, t, u[:, :2], y, missing="skip")
     return t, y, batch, store.estimates()
-
-
-class PlantThread:
-    """A :class:`PlantServer` running in its own thread and event loop, so that one server (whose
-    start-up takes seconds) serves several tests, each with its own loop for the service."""
-
-    def __init__(self, server) -> None:
-        self.server = server
-        self.loop = asyncio.new_event_loop()
-        self.thread = threading.Thread(target=self.loop.run_forever, daemon=True)
-        self.thread.start()
-
-    def call(self, coro, timeout=60.0):
-        return asyncio.run_coroutine_threadsafe(coro, self.loop).result(timeout)
-
-    async def acall(self, coro):
-        """``call`` from inside another event loop, without blocking it."""
-        return await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(coro, self.loop))
-
-    def close(self) -> None:
-        self.call(self.server.stop())
-
-        async def drain():
-            tasks = [t for t in asyncio.all_tasks() if t is not asyncio.current_task()]
-            for t in tasks:
-                t.cancel()
-            await asyncio.gather(*tasks, return_exceptions=True)
-
-        self.call(drain())
-        self.loop.call_soon_threadsafe(self.loop.stop)
-        self.thread.join(10)
-        self.loop.close()

@@ -16,12 +16,12 @@ import sys
 
 import numpy as np
 import pytest
-from serve_setup import SPEC, PlantThread, free_port, offline, write_config
+from serve_setup import SPEC, free_port, offline, write_config
 
 import puio
 from puio.cli import main
 from puio.online import Flag
-from puio.online.plant_server import PlantServer
+from puio.online.plant_server import PlantServer, PlantThread
 from puio.online.serve import check, serve
 from puio.online.serve_config import ConfigError, load_config
 from puio.online.serve_store import Store
@@ -35,7 +35,6 @@ SPEED = 600.0  # a 0.5-min sample every 0.05 s
 def served():
     """The plant's server at a free port of 127.0.0.1, in a thread of its own."""
     p = PlantThread(PlantServer(SPEC, port=free_port(), speed=SPEED))
-    p.call(p.server.start())
     yield p
     p.close()
 
@@ -71,7 +70,7 @@ def test_served_estimates_equal_offline_through_faults(tmp_path, observer_file, 
 
     async def scenario():
         stop = asyncio.Event()
-        task = asyncio.create_task(serve(config, stop=stop, on_estimate=lambda t, s, e: seen.append(t)))
+        task = asyncio.create_task(serve(config, stop=stop, on_estimate=lambda t, *_: seen.append(t)))
         await _until(lambda: len(seen) >= 15)
         plant.set_fault(1, bad=True)  # sensor on tray 8 reads Bad
         n_bad = len(seen)
@@ -109,7 +108,7 @@ def test_served_estimates_equal_offline_through_faults(tmp_path, observer_file, 
         assert "Traceback" not in err, err
         stop = asyncio.Event()
         seen.clear()
-        task = asyncio.create_task(serve(config, stop=stop, on_estimate=lambda t, s, e: seen.append(t)))
+        task = asyncio.create_task(serve(config, stop=stop, on_estimate=lambda t, *_: seen.append(t)))
         await _until(lambda: len(seen) >= 10)
         stop.set()
         engine = await task
@@ -226,7 +225,7 @@ def test_basic256sha256_with_user_and_password(tmp_path, observer_file, monkeypa
             with pytest.raises(ConfigError, match="refused"):
                 await check(no_security)
             stop = asyncio.Event()
-            task = asyncio.create_task(serve(config, stop=stop, on_estimate=lambda t, s, e: seen.append(t)))
+            task = asyncio.create_task(serve(config, stop=stop, on_estimate=lambda t, *_: seen.append(t)))
             await _until(lambda: len(seen) >= 5)
             stop.set()
             return await task

@@ -150,3 +150,14 @@ def test_store_keeps_missing_readings_as_nan(tmp_path):
     assert np.isnan(row.y[0]) and row.y[1] == 3.0 and row.stamp == stamp
     assert np.isnan(s.estimates()["dhat_std"]).all()
     s.close()
+
+
+def test_cli_errors_name_the_argument(tmp_path, capsys):
+    from puio.cli import main
+
+    assert main(["serve", str(tmp_path / "none.toml")]) == 2
+    assert "cannot read" in capsys.readouterr().err
+    assert main(["plant", "--port", "70000"]) == 2
+    assert "`--port` must be a TCP port" in capsys.readouterr().err
+    assert main(["plant", "--speed", "0"]) == 2
+    assert "--speed" in capsys.readouterr().err

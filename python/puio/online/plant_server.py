@@ -19,9 +19,11 @@ under ``puio.``: ``puio.F``, ``puio.zF``, ``puio.F_std``, ``puio.zF_std``, ``pui
 from __future__ import annotations
 
 import asyncio
+import collections
 import datetime as _dt
 import logging
 import math
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,7 +39,7 @@ from ..observers.region import Region
 from ..simulation.loop import simulate
 from .serve import asyncua_module, ua_types
 
-__all__ = ["PlantSpec", "Plant", "PlantServer", "Sample", "NAMESPACE"]
+__all__ = ["PlantSpec", "Plant", "PlantServer", "PlantThread", "Sample", "NAMESPACE"]
 
 log = logging.getLogger("puio.plant")
 
@@ -250,9 +252,7 @@ class PlantServer:
     users: dict[str, str] | None = None
     secure_only: bool = False
     chunk: int = 20
-    published: list[tuple[float, float]] = field(default_factory=list)  # (plant t, wall time.time())
-    samples: list[Sample] = field(default_factory=list)
-    keep: int = 100_000
+    keep: int = 1000
 
     def __post_init__(self) -> None:
         if not self.speed > 0:
@@ -262,6 +262,10 @@ class PlantServer:
         self.bad = np.zeros(len(self.spec.sensors), dtype=bool)
         self.origin = _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0)
         self._server: Any = None
+        #: (plant time, wall time.time()) of the last 100 000 samples published
+        self.published: collections.deque[tuple[float, float]] = collections.deque(maxlen=100_000)
+        #: the last ``keep`` samples published, with the plant's true state and inputs
+        self.samples: collections.deque[Sample] = collections.deque(maxlen=self.keep)
         self._task: asyncio.Task | None = None
         self._wall0: float | None = None
         self._queue: list[Sample] = []
@@ -368,8 +372,6 @@ class PlantServer:
             await self._server.write_attribute_value(self._nodes[tag].nodeid, dv)
         self.published.append((s.t, time.time()))
         self.samples.append(s)
-        if len(self.samples) > self.keep:
-            del self.samples[: -self.keep], self.published[: -self.keep]
 
     async def _run(self) -> None:
         """Publishes each sample at its wall time; the samples due while the server was stopped are
@@ -397,3 +399,36 @@ class PlantServer:
 
     async def __aexit__(self, *exc: object) -> None:
         await self.stop()
+
+
+class PlantThread:
+    """A :class:`PlantServer` running in a thread and event loop of its own (started at once), beside
+    a service in another loop: one server (whose start-up takes seconds) for several runs."""
+
+    def __init__(self, server: PlantServer) -> None:
+        self.server = server
+        self.loop = asyncio.new_event_loop()
+        self.thread = threading.Thread(target=self.loop.run_forever, daemon=True)
+        self.thread.start()
+        self.call(server.start())
+
+    def call(self, coro: Any, timeout: float = 60.0) -> Any:
+        return asyncio.run_coroutine_threadsafe(coro, self.loop).result(timeout)
+
+    async def acall(self, coro: Any) -> Any:
+        """``call`` from inside another event loop, without blocking it."""
+        return await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(coro, self.loop))
+
+    def close(self) -> None:
+        self.call(self.server.stop())
+
+        async def drain() -> None:
+            tasks = [t for t in asyncio.all_tasks() if t is not asyncio.current_task()]
+            for t in tasks:
+                t.cancel()
+            await asyncio.gather(*tasks, return_exceptions=True)
+
+        self.call(drain())
+        self.loop.call_soon_threadsafe(self.loop.stop)
+        self.thread.join(10)
+        self.loop.close()

@@ -116,6 +116,7 @@ async def _client(config: ServeConfig) -> Any:
     from cryptography import x509
 
     client = asyncua.Client(url=config.url, timeout=config.timeout)
+    client.session_timeout = 600_000  # ms: what asyncua servers grant (the default asks for more, and warns)
     if config.security != "None":
         cert = await uacrypto.load_certificate(str(config.certificate))
         with contextlib.suppress(x509.ExtensionNotFound):  # the application URI is the certificate's
@@ -253,7 +254,7 @@ async def _session(client: Any, engine: Engine, stop: asyncio.Event, on_estimate
     ids = {client.get_node(tag).nodeid.to_string(): tag for tag in engine.plan.tags}
     sub = await client.create_subscription(
         ua.CreateSubscriptionParameters(
-            RequestedPublishingInterval=10,
+            RequestedPublishingInterval=engine.config.publishing_interval,
             RequestedMaxKeepAliveCount=100,
             RequestedLifetimeCount=1000,
             MaxNotificationsPerPublish=0,
@@ -265,6 +266,7 @@ async def _session(client: Any, engine: Engine, stop: asyncio.Event, on_estimate
         if isinstance(r, ua.StatusCode):
             raise ConfigError(f"{engine.config.source}: cannot subscribe to {tag!r} ({r})")
     assembler = Assembler(engine.plan.tags)  # readings at or before the last sample are dropped by the engine
+    arrived: dict[Any, Any] = {}  # source timestamp -> the latest server timestamp of its readings
     state = client.get_node(ua.ObjectIds.Server_ServerStatus_State)
     while not stop.is_set():
         try:
@@ -278,16 +280,22 @@ async def _session(client: Any, engine: Engine, stop: asyncio.Event, on_estimate
         if stamp is None:
             log.warning("a reading of %s has no source timestamp; dropped", tag)
             continue
+        if dv.ServerTimestamp is not None:
+            arrived[stamp] = max(arrived.get(stamp, dv.ServerTimestamp), dv.ServerTimestamp)
         written = []
         for s, values in assembler.add(tag, stamp, _reading(dv)):
-            got = engine.take(s, values)
+            # in a worker thread (the compiled update releases the GIL): the connection stays served
+            got = await asyncio.to_thread(engine.take, s, values)
             if got is not None:
                 written.append((got[0], s, got[1]))
         if written:
             await _write(client, engine, types, written)
-            if on_estimate is not None:
-                for item in written:
-                    on_estimate(*item)
+            for t, s, est in written:
+                served = arrived.pop(s, None)
+                if on_estimate is not None:
+                    on_estimate(t, s, est, served)
+            for s in [s for s in arrived if s <= written[-1][1]]:
+                del arrived[s]
 
 
 async def serve(
@@ -295,7 +303,7 @@ async def serve(
     *,
     stop: asyncio.Event | None = None,
     engine: Engine | None = None,
-    on_estimate: Callable[[float, Any, Any], Any] | None = None,
+    on_estimate: Callable[[float, Any, Any, Any], Any] | None = None,
 ) -> Engine:
     """Runs the service until ``stop`` is set (or the task is cancelled); returns its engine.
 
@@ -308,7 +316,10 @@ async def serve(
     engine : Engine, optional
         Default: a new one on ``config`` (resumed from its checkpoint and store).
     on_estimate : callable, optional
-        Called with ``(t, stamp, estimate)`` after each estimate is written.
+        Called with ``(t, stamp, estimate, received)`` after each estimate is written: the sample's
+        time (minutes) and source timestamp, the :class:`~puio.online.estimator.Estimate`, and the
+        latest server timestamp of the sample's readings (when the server had the sample; None when
+        the server gives none).
 
     Raises
     ------
@@ -319,7 +330,14 @@ async def serve(
 
     stop = stop or asyncio.Event()
     engine = engine or Engine(config)
-    backoff = 0.1
+    backoff, connected = 0.1, False
+
+    async def wait() -> None:
+        nonlocal backoff
+        with contextlib.suppress(asyncio.TimeoutError):
+            await asyncio.wait_for(stop.wait(), timeout=backoff)
+        backoff = min(2 * backoff, config.reconnect_max)
+
     try:
         while not stop.is_set():
             client = await _client(config)
@@ -327,20 +345,25 @@ async def serve(
                 await client.connect()
             except (OSError, asyncio.TimeoutError) as exc:
                 log.warning("cannot connect to %s (%s); next try in %.1f s", config.url, exc, backoff)
-                with contextlib.suppress(asyncio.TimeoutError):
-                    await asyncio.wait_for(stop.wait(), timeout=backoff)
-                backoff = min(2 * backoff, config.reconnect_max)
+                await wait()
                 continue
             except ua.UaError as exc:
-                raise ConfigError(f"{config.source}: [server]: the server refused the session ({exc})") from None
+                if not connected:  # a session refused at the start is the configuration's
+                    raise ConfigError(f"{config.source}: [server]: the server refused the session ({exc})") from None
+                log.warning("the server refused the session (%s); next try in %.1f s", exc, backoff)
+                await wait()
+                continue
             try:
                 log.info("connected to %s", config.url)
-                backoff = 0.1
+                connected, backoff = True, 0.1
                 await _session(client, engine, stop, on_estimate)
             except ConfigError:
                 raise
             except (OSError, asyncio.TimeoutError, ConnectionError, ua.UaError) as exc:
                 log.warning("connection to %s lost (%s); reconnecting", config.url, exc or type(exc).__name__)
+            except Exception:  # anything else asyncua raises: logged in full, then a new connection
+                log.exception("unexpected error in the session with %s; reconnecting in %.1f s", config.url, backoff)
+                await wait()
             finally:
                 engine.checkpoint()
                 with contextlib.suppress(Exception):

@@ -13,6 +13,8 @@ library's :mod:`tomllib` (``tomli`` on Python 3.10), checked key by key with err
     user_env = "PUIO_OPCUA_USER"       # user name and password: from the environment ...
     password_env = "PUIO_OPCUA_PASSWORD"
     # password_file = "secret.txt"     # ... or from a file (never in this file)
+    timeout = 4.0                      # seconds per request
+    publishing_interval = 10.0         # ms between the subscription's notifications
 
     [estimator]
     observer = "observer.npz"          # a designed observer (puio.save)
@@ -20,6 +22,7 @@ library's :mod:`tomllib` (``tomli`` on Python 3.10), checked key by key with err
     store = "state/estimates.sqlite"   # every sample and estimate (SQLite)
     checkpoint_every = 20              # samples between checkpoints
     sample_time = 0.5                  # minutes between samples
+    reconnect_max = 10.0               # the longest wait between reconnections (s)
 
     [inputs]                           # the known inputs (and the feed flow, when measured)
     L = "ns=2;s=FC-L"
@@ -71,6 +74,7 @@ _SERVER_KEYS = {
     "password_env",
     "password_file",
     "timeout",
+    "publishing_interval",
 }
 _ESTIMATOR_KEYS = {"observer", "checkpoint", "store", "checkpoint_every", "sample_time", "reconnect_max"}
 
@@ -98,7 +102,8 @@ class ServeConfig:
     checkpoint_every : int
         Samples between checkpoints.
     sample_time : float
-        Minutes between samples.
+        Minutes between samples: an interval longer than 3 of them is a gap, predicted through and
+        flagged ``GAP`` (the estimator's ``max_gap``).
     inputs : dict
         Input name (``L``, ``V``, and ``F`` or ``zF`` when measured) to node id.
     sensors : dict
@@ -107,6 +112,9 @@ class ServeConfig:
         Output name to node id.
     timeout : float
         Seconds an OPC UA request may take.
+    publishing_interval : float
+        Milliseconds between the server's notifications of the subscription (the tags are sampled
+        as they are written, and queued).
     reconnect_max : float
         The longest wait between reconnection attempts (seconds; the waits double from 0.1 s).
     """
@@ -129,6 +137,7 @@ class ServeConfig:
     outputs: dict[str, str]
     timeout: float = 4.0
     reconnect_max: float = 10.0
+    publishing_interval: float = 10.0
     source: str = field(default="<config>", compare=False)
 
     def tags(self) -> list[str]:
@@ -287,6 +296,7 @@ def parse_config(data: dict, *, base: str | Path = ".", source: str = "<config>"
         sensors=sensors,
         outputs=outputs,
         timeout=_number(server, "timeout", "server", where, 4.0),
+        publishing_interval=_number(server, "publishing_interval", "server", where, 10.0),
         reconnect_max=_number(est, "reconnect_max", "estimator", where, 10.0),
         source=where,
     )

@@ -199,7 +199,8 @@ class Engine:
         k = self.observer.n_inputs
         d = u[k:] if u.size > k else None
         if self.estimator is None:
-            self.estimator = OnlineEstimator(self.observer, t, u[:k], y, d0=d)
+            gap = 3 * self.config.sample_time
+            self.estimator = OnlineEstimator(self.observer, t, u[:k], y, d0=d, max_gap=gap)
             e = self.estimator.estimate
         else:
             e = self.estimator.update(t, u[:k], y, d=d, flags=flags)

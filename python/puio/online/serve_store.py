@@ -70,7 +70,7 @@ class Store:
         if not p.parent.is_dir():
             raise ArgumentError(f"[estimator] store: folder {str(p.parent)!r} does not exist")
         try:
-            self._db = sqlite3.connect(str(p), isolation_level=None)
+            self._db = sqlite3.connect(str(p), isolation_level=None, check_same_thread=False)  # one caller at a time
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.execute("PRAGMA synchronous=NORMAL")
             self._db.executescript(_SCHEMA)
