@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import asyncio
 import collections
+import contextlib
 import datetime as _dt
 import logging
 import math
@@ -222,6 +223,12 @@ class _Users:
         return None
 
 
+def _log_failure(task: asyncio.Task) -> None:
+    """Logs the error that stopped the plant's loop (a task's exception is silent otherwise)."""
+    if not task.cancelled() and task.exception() is not None:
+        log.error("the plant stopped publishing", exc_info=task.exception())
+
+
 @dataclass
 class PlantServer:
     """An asyncua server serving a :class:`Plant` in accelerated real time.
@@ -241,6 +248,12 @@ class PlantServer:
         SignAndEncrypt) besides no security (unless ``secure_only``).
     users : dict, optional
         User name to password: sessions must log in as one of them.
+    secure_only : bool
+        Offer only Basic256Sha256 (needs ``certificate`` and ``private_key``).
+    chunk : int
+        Samples simulated per :func:`puio.simulate` call.
+    keep : int
+        Published samples kept in :attr:`samples` (with the true state, for comparisons).
     """
 
     spec: PlantSpec = field(default_factory=PlantSpec)
@@ -333,17 +346,16 @@ class PlantServer:
             self._server = await self._build()
         await self._server.start()
         self._task = asyncio.create_task(self._run())
+        self._task.add_done_callback(_log_failure)
 
     async def stop(self) -> None:
         """Stops the server; the plant keeps its clock: :meth:`start` again serves it where it is due
         then (the samples in between are not published)."""
         if self._task is not None:
-            self._task.cancel()
-            try:
-                await self._task
-            except asyncio.CancelledError:
-                pass
-            self._task = None
+            task, self._task = self._task, None
+            task.cancel()
+            with contextlib.suppress(asyncio.CancelledError, Exception):  # a failure was logged already
+                await task
             await self._server.stop()
 
     async def _publish(self, s: Sample) -> None:

@@ -215,7 +215,8 @@ class Engine:
         """
         t = self.time_of(stamp)
         if t <= self.t:
-            log.debug("sample at %s is not after the last one; dropped", stamp)
+            if t < self.t:  # (a reading of the last sample again, after a reconnection, is no news)
+                log.warning("sample at %s is before the last sample (minute %.2f); dropped", stamp, self.t)
             return None
         u = np.array([values.get(tag, math.nan) for tag in self.plan.input_tags], dtype=float)
         y = np.array([values.get(tag, math.nan) for tag in self.plan.sensor_tags], dtype=float)
