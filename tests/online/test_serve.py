@@ -119,6 +119,8 @@ def test_served_estimates_equal_offline_through_faults(tmp_path, observer_file, 
         async with Client(plant.url) as client:
             dv = await client.get_node("ns=2;s=puio.F").read_data_value()
             flags = await client.get_node("ns=2;s=puio.flags").read_value()
+            untouched = await client.get_node("ns=2;s=puio.x5").read_value()  # not in [outputs]
+        assert np.isnan(untouched)
         return engine, last, dv, flags
 
     engine, last, dv, flags = asyncio.run(scenario())
@@ -165,6 +167,26 @@ def test_check_validates_against_the_server_and_writes_nothing(tmp_path, observe
     summary = asyncio.run(run())
     assert "OK" in summary and "3 sensors" in summary
     assert not good.store.exists() and not good.checkpoint.exists()  # nothing written
+
+
+def test_fault_offset_added_to_the_sensor(served):
+    """A fault written to the plant's node TI-103.offset shifts that sensor's readings by it."""
+    from asyncua import Client
+
+    plant = served.server
+
+    async def run():
+        async with Client(plant.url) as client:
+            await client.get_node("ns=2;s=TI-103.offset").write_value(5.0)
+            await asyncio.sleep(0.3)
+            dv = await client.get_node("ns=2;s=TI-103").read_data_value()
+            await client.get_node("ns=2;s=TI-103.offset").write_value(0.0)
+        return dv
+
+    dv = asyncio.run(run())
+    stamp = dv.SourceTimestamp.replace(tzinfo=None)
+    (sample,) = [s for s in list(plant.samples) if plant.stamp(s.t).replace(tzinfo=None) == stamp]
+    assert dv.Value.Value == sample.y[0] + 5.0
 
 
 def test_check_cannot_connect_names_the_url(tmp_path, observer_file):
