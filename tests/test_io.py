@@ -61,11 +61,11 @@ def test_a_stored_radius_that_lies_is_refused(stored, tmp_path):
     _refused(_write(tmp_path / "t.npz", {**stored, "g_radius": np.array(1.0)}), "stored guarantee radius")
 
 
-def test_the_loaded_guarantees_are_recomputed(observer, stored, tmp_path):
-    # a file that lies only about the per-vertex details loads with the recomputed ones
+def test_per_vertex_guarantees_that_lie_are_refused(observer, stored, tmp_path):
+    # the per-vertex details are recomputed from the matrices too: a file that lies about them is refused
     path = _write(tmp_path / "t.npz", {**stored, "g_spectral_abscissa": stored["g_spectral_abscissa"] + 5})
-    back = puio.load(path)
-    np.testing.assert_allclose(back.guarantees.spectral_abscissa, observer.guarantees.spectral_abscissa, rtol=1e-12)
+    _refused(path, "stored guarantee spectral_abscissa")
+    back = puio.load(_write(tmp_path / "ok.npz", stored))
     Lam = back.error_matrices()
     assert np.allclose(back.guarantees.spectral_abscissa, [np.linalg.eigvals(A).real.max() for A in Lam])
 
@@ -110,14 +110,14 @@ def test_float32_files_load_converted(observer, stored, tmp_path):
         scheduler=observer.scheduler,
         guarantees=observer.guarantees,
     )
-    from puio.observers.pi import _recomputed
+    from puio.observers.pi_file import _recomputed
 
     g = _recomputed(back)
     arrays.update(g_decay=np.array(g.decay), g_radius=np.array(g.radius))
     try:
         loaded = puio.load(_write(tmp_path / "f32.npz", arrays))
-    except puio.ArgumentError as exc:  # float32 may break U E + M C = I at 1e-8: then refused, clearly
-        assert "U E + M C = I" in str(exc)
+    except puio.ArgumentError as exc:  # float32 rounding breaks what the file derives: then refused, clearly
+        assert "U E + M C = I" in str(exc) or "altered or damaged" in str(exc)
         return
     assert loaded.N.dtype == np.float64
     np.testing.assert_allclose(loaded.N, observer.N, rtol=1e-6, atol=1e-6 * np.abs(observer.N).max())

@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from ._util import signing
 from ._util.files import atomic_open
 from ._util.validate import as_array, integer, real
 from .errors import ArgumentError, PuioError
@@ -62,28 +63,36 @@ class _Codec:
     cls: type
     to_arrays: Callable[[Any], Arrays]
     from_arrays: Callable[[Stored], Any]
+    verify: Callable[[Any], None] | None = None
 
 
 _BY_KIND: dict[str, _Codec] = {}
 _BY_CLASS: dict[type, _Codec] = {}
 
 
-def register(kind: str, cls: type, to_arrays: Callable[[Any], Arrays], from_arrays: Callable[[Stored], Any]) -> None:
+def register(
+    kind: str,
+    cls: type,
+    to_arrays: Callable[[Any], Arrays],
+    from_arrays: Callable[[Stored], Any],
+    verify: Callable[[Any], None] | None = None,
+) -> None:
     """Makes ``cls`` savable with :func:`save` and loadable with :func:`load` under the name ``kind``.
 
     ``to_arrays(obj)`` returns the arrays to store (names must not start with ``__``, which the file
     header uses); ``from_arrays(arrays)`` rebuilds the object from them, in the current format
-    (older files are upgraded before it is called).
+    (older files are upgraded before it is called). ``verify(obj)``, optional, re-runs what the
+    object was made by and raises when the result differs (``load(..., verify=True)``).
     """
     if not isinstance(kind, str) or not kind:
         raise ArgumentError(f"`kind` must be a non-empty string, got {kind!r}")
     if not isinstance(cls, type):
         raise ArgumentError(f"`cls` must be a class, got {cls!r}")
-    if not (callable(to_arrays) and callable(from_arrays)):
-        raise ArgumentError("`to_arrays` and `from_arrays` must be callables")
+    if not (callable(to_arrays) and callable(from_arrays)) or (verify is not None and not callable(verify)):
+        raise ArgumentError("`to_arrays`, `from_arrays` (and `verify`, when given) must be callables")
     if kind in _BY_KIND and _BY_KIND[kind].cls is not cls:
         raise ArgumentError(f"`kind`: {kind!r} is already registered for {_BY_KIND[kind].cls.__name__}")
-    codec = _Codec(kind, cls, to_arrays, from_arrays)
+    codec = _Codec(kind, cls, to_arrays, from_arrays, verify)
     _BY_KIND[kind] = codec
     _BY_CLASS[cls] = codec
 
@@ -174,7 +183,7 @@ def _v1_to_v2(kind: str, arrays: Arrays) -> Arrays:
 _UPGRADES: dict[int, Callable[[str, Arrays], Arrays]] = {1: _v1_to_v2}
 
 
-def save(obj: Any, path: str | Path) -> None:
+def save(obj: Any, path: str | Path, *, key: bytes | str | None = None) -> None:
     """Saves ``obj`` (any registered class: an observer, a system or a SimulationResult) to
     ``path`` (``.npz``), atomically.
 
@@ -184,6 +193,9 @@ def save(obj: Any, path: str | Path) -> None:
         What to save.
     path : str or Path
         File to write (written to a temporary file first, then renamed).
+    key : bytes or str, optional
+        Sign the file with HMAC-SHA256 under this key (at least 16 bytes; a str is taken as UTF-8):
+        ``load(path, key=key)`` then refuses any change to it. The key is not stored.
 
     Examples
     --------
@@ -197,27 +209,33 @@ def save(obj: Any, path: str | Path) -> None:
     """
     codec = _codec_of(obj)
     path = _path_arg(path)
+    secret = None if key is None else signing.check_key(key)
     payload = codec.to_arrays(obj)
     bad = [name for name in payload if name.startswith("__")]
     if bad:
         raise ArgumentError(f"`obj`: the {codec.kind} codec stores reserved names {bad} (names starting with __)")
-    _atomic_write(Path(path), {**_header(codec.kind), **payload})
+    arrays = {**_header(codec.kind), **payload}
+    if secret is not None:
+        arrays[signing.TAG] = signing.sign(secret, {k: np.asarray(v) for k, v in arrays.items()})
+    _atomic_write(Path(path), arrays)
 
 
 class Saveable:
     """The ``save`` method of every savable class (each also registers itself with :func:`register`)."""
 
-    def save(self, path: str | Path) -> None:
+    def save(self, path: str | Path, *, key: bytes | str | None = None) -> None:
         """Saves this object to ``path`` (``.npz``, atomic); load it with :func:`puio.load`.
 
-        The same as :func:`puio.save` ``(self, path)``.
+        The same as :func:`puio.save` ``(self, path, key=key)``.
 
         Parameters
         ----------
         path : str or Path
             File to write (must end in ``.npz``; written to a temporary file first, then renamed).
+        key : bytes or str, optional
+            Sign the file with HMAC-SHA256 under this key (not stored in the file).
         """
-        save(self, path)
+        save(self, path, key=key)
 
 
 #: Largest total size, in bytes, of the arrays of one file that :func:`load` inflates (1 GiB);
@@ -342,7 +360,7 @@ def _read_members(p: Path, max_bytes: int) -> dict[str, np.ndarray]:
     return arrays
 
 
-def _read(path: str | Path, max_bytes: int = MAX_BYTES) -> tuple[str, Arrays]:
+def _read(path: str | Path, max_bytes: int = MAX_BYTES, key: bytes | None = None) -> tuple[str, Arrays]:
     p = _path_arg(path)
     if not p.is_file():
         raise ArgumentError(f"`path`: no file {str(p)!r}")
@@ -354,6 +372,8 @@ def _read(path: str | Path, max_bytes: int = MAX_BYTES) -> tuple[str, Arrays]:
         raise
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, NotImplementedError, zlib.error, MemoryError) as exc:
         raise ArgumentError(f"{_where(p)} is damaged or not a {FORMAT} file ({type(exc).__name__}: {exc})") from None
+    if key is not None:  # before anything in the file is interpreted
+        signing.verify(key, data, _where(p))
     head = Stored(data)
     try:
         if head.text("__format__") != FORMAT:
@@ -377,12 +397,18 @@ def _read(path: str | Path, max_bytes: int = MAX_BYTES) -> tuple[str, Arrays]:
     return kind, arrays
 
 
-def _decode(kind: str, arrays: Arrays, path: str | Path) -> Any:
+def _decode(kind: str, arrays: Arrays, path: str | Path, verify: bool = False) -> Any:
     where = _where(Path(path))
     if kind not in _BY_KIND:
         raise ArgumentError(f"{where} holds an unknown kind {kind!r:.60} (known: {', '.join(sorted(_BY_KIND))})")
+    codec = _BY_KIND[kind]
+    if verify and codec.verify is None:
+        raise ArgumentError(f"`verify`: a {kind} file holds no design to re-run; sign it (`key`) instead")
     try:
-        return _BY_KIND[kind].from_arrays(Stored(arrays))
+        obj = codec.from_arrays(Stored(arrays))
+        if verify:
+            codec.verify(obj)  # type: ignore[misc]
+        return obj
     except MissingArrayError as exc:
         raise ArgumentError(f"{where} (a {kind} file): {exc}") from None
     except PuioError as exc:  # keep the class (DimensionError, DesignError, ...), add the file
@@ -395,16 +421,24 @@ def _max_bytes(max_bytes: Any) -> int:
     return integer("max_bytes", max_bytes, minimum=0)
 
 
-def load(path: str | Path, *, max_bytes: int = MAX_BYTES) -> Any:
+def _flag(name: str, value: Any) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise ArgumentError(f"`{name}` must be True or False, got {value!r:.60}")
+    return bool(value)
+
+
+def load(path: str | Path, *, max_bytes: int = MAX_BYTES, key: bytes | str | None = None, verify: bool = False) -> Any:
     """Loads what :func:`save` wrote: a PIObserver, NonlinearObserver, DescriptorSystem,
     PolytopicSystem or SimulationResult (checks the format name and version; older versions are
     upgraded).
 
-    Nothing in the file is trusted: the sizes in the zip directory and in every array header are
-    checked against ``max_bytes`` before anything is inflated, every array against the dtype, shape
-    and finiteness its class needs, and an observer's guarantees are recomputed from its matrices
-    (a file whose stored guarantees differ is refused). Every failure is an
-    :class:`~puio.ArgumentError` (or :class:`~puio.DimensionError`) naming the file and the array.
+    Nothing in the file is trusted (what a loaded file guarantees, and what only ``verify`` or
+    ``key`` do, is in the docs, "What a saved file guarantees"): the sizes in the zip directory and
+    in every array header are checked against ``max_bytes`` before anything is inflated, every
+    array against the dtype, shape and finiteness its class needs, and every stored quantity of an
+    observer that follows from others is derived again and compared (a file that differs is
+    refused). Every failure is an :class:`~puio.ArgumentError` (or :class:`~puio.DimensionError`)
+    naming the file and the array.
 
     Parameters
     ----------
@@ -412,11 +446,21 @@ def load(path: str | Path, *, max_bytes: int = MAX_BYTES) -> Any:
         File written by :func:`save`.
     max_bytes : int
         Largest total size of the arrays, inflated, in bytes (default :data:`MAX_BYTES`, 1 GiB).
+    key : bytes or str, optional
+        The key the file was signed with (``save(..., key=...)``): a file without a signature, or
+        with one that does not match, is refused before anything in it is read.
+    verify : bool
+        Also re-run the observer's stored design recipe and refuse the file unless it gives the
+        stored gains (bounded: a design estimated to cost more than the stated limit is refused
+        before it starts).
     """
-    return _decode(*_read(path, _max_bytes(max_bytes)), path)
+    secret = None if key is None else signing.check_key(key)
+    return _decode(*_read(path, _max_bytes(max_bytes), secret), path, _flag("verify", verify))
 
 
-def load_observer(path: str | Path, *, max_bytes: int = MAX_BYTES) -> Any:
+def load_observer(
+    path: str | Path, *, max_bytes: int = MAX_BYTES, key: bytes | str | None = None, verify: bool = False
+) -> Any:
     """Loads a :class:`PIObserver` saved with :func:`save` or :meth:`PIObserver.save` (checked as
     :func:`load` does).
 
@@ -426,8 +470,13 @@ def load_observer(path: str | Path, *, max_bytes: int = MAX_BYTES) -> Any:
         File written by :func:`save`.
     max_bytes : int
         Largest total size of the arrays, inflated, in bytes (default :data:`MAX_BYTES`, 1 GiB).
+    key : bytes or str, optional
+        The key the file was signed with, as for :func:`load`.
+    verify : bool
+        Re-run the stored design recipe, as for :func:`load`.
     """
-    kind, arrays = _read(path, _max_bytes(max_bytes))
+    secret = None if key is None else signing.check_key(key)
+    kind, arrays = _read(path, _max_bytes(max_bytes), secret)
     if kind != "PIObserver":
         raise ArgumentError(f"`path` holds a {kind}, not a PIObserver")
-    return _decode(kind, arrays, path)
+    return _decode(kind, arrays, path, _flag("verify", verify))

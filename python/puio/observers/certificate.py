@@ -100,6 +100,7 @@ def points_observer(
         K=Kbar[:, :n],
         Phi=Kbar[:, n:],
         P=Ps[len(Ps) // 2],
+        P_nodes=np.array(Ps),
         scheduler=sched,
         region=region,
         d_bounds=d_bounds,

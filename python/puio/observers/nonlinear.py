@@ -37,7 +37,6 @@ from .._util.validate import as_array
 from ..column.model import Column
 from ..column.profile import check_disturbances, check_inputs, check_profile
 from ..column.reduced import ReducedColumn
-from ..column.vle import Antoine, ConstantVolatility, ModifiedRaoult, VanLaar
 from ..errors import ArgumentError, ConvergenceError
 from ..systems.polytopic import MultilinearScheduler, compiled_scheduler
 from .formulation import DISTURBANCES, Formulation
@@ -147,6 +146,10 @@ class NonlinearObserver(io.Saveable):
     output: str = "composition"
     formulation: str = "descriptor"
     unknown_inputs: tuple[str, ...] = DISTURBANCES
+    P_nodes: Array | None = field(default=None, repr=False, compare=False)
+    """``certify="points"``: the Lyapunov matrix of every node of the schedule, shape ``(J, n + l,
+    n + l)`` (``P`` is the middle one), from which loading recomputes the certified decay and radius
+    (None for files of earlier versions)."""
 
     @property
     def column(self) -> Column:
@@ -348,169 +351,7 @@ class NonlinearObserver(io.Saveable):
         )
 
 
-def _vle_spec(vle: Any) -> dict:
-    if isinstance(vle, ConstantVolatility):
-        return {"kind": "constant_volatility", "alpha": vle.alpha}
-    return {
-        "kind": "modified_raoult",
-        "light": [vle.light.a, vle.light.b, vle.light.c, vle.light.units],
-        "heavy": [vle.heavy.a, vle.heavy.b, vle.heavy.c, vle.heavy.units],
-        "van_laar": [vle.activity.a12, vle.activity.a21],
-        "pressure": vle.pressure,
-    }
+# the file format (what is stored, and what is derived again and checked on loading)
+from . import nonlinear_file as _file  # noqa: E402  (needs NonlinearObserver defined above)
 
-
-def _vle_from_spec(spec: dict) -> Any:
-    if spec["kind"] == "constant_volatility":
-        return ConstantVolatility(spec["alpha"])
-    return ModifiedRaoult(
-        Antoine(float(spec["light"][0]), float(spec["light"][1]), float(spec["light"][2]), str(spec["light"][3])),
-        Antoine(float(spec["heavy"][0]), float(spec["heavy"][1]), float(spec["heavy"][2]), str(spec["heavy"][3])),
-        VanLaar(*spec["van_laar"]),
-        spec["pressure"],
-    )
-
-
-_MATRICES = ("E", "C", "U", "M", "K", "Phi", "P", "d_bounds")
-
-
-def _to_arrays(obs: NonlinearObserver) -> dict[str, np.ndarray]:
-    col, g, reg = obs.column, obs.guarantees, obs.region
-    spec = dict(
-        column=dict(trays=col.trays, feed_tray=col.feed_tray, holdup=col.holdup, vle=_vle_spec(col.vle)),
-        dynamic_trays=None if isinstance(obs.model, Column) else list(obs.model.dynamic_trays),
-        region=dict(u=reg.u, d=reg.d, x=reg.x, margin=reg.margin, grid=reg.grid),
-        scheduler=None if obs.scheduler is None else dict(points=obs.scheduler.points, signals=obs.scheduler.signals),
-        guarantees=dict(
-            certified=g.certified,
-            decay=g.decay,
-            radius=g.radius,
-            n_design_points=g.n_design_points,
-            gain_norm=g.gain_norm,
-        ),
-        requested=obs.requested,
-        design_time=obs.design_time,
-        output=obs.output,
-        formulation=obs.formulation,
-        unknown_inputs=list(obs.unknown_inputs),
-        reduced=None if isinstance(obs.model, Column) else dict(measured=obs.model.measured, output=obs.model.output),
-    )
-    return {
-        **{name: np.asarray(getattr(obs, name)) for name in _MATRICES},
-        "sampled_decay": g.sampled_decay,
-        "spec": io.encode_json(spec),
-    }
-
-
-def _from_arrays(data: io.Stored) -> NonlinearObserver:
-    spec = data.json("spec")
-    if not isinstance(spec, dict):
-        raise ArgumentError(f"the array 'spec' must hold a JSON object, got {type(spec).__name__}")
-    c = spec["column"]
-    col = Column(int(c["trays"]), int(c["feed_tray"]), c["holdup"], _vle_from_spec(c["vle"]))
-    red = spec.get("reduced") or {}
-    model: Column | ReducedColumn = (
-        col
-        if spec["dynamic_trays"] is None
-        else col.reduce(spec["dynamic_trays"], measured=red.get("measured"), output=red.get("output", "composition"))
-    )
-    r = spec["region"]
-    region = Region(u=r["u"], d=r["d"], x=r["x"], margin=r["margin"], grid=int(r["grid"]))
-    s = spec["scheduler"]
-    sched = None if s is None else MultilinearScheduler(s["points"], signals=[tuple(v) for v in s["signals"]])
-    g = spec["guarantees"]
-    guar = NonlinearGuarantees(
-        certified=str(g["certified"]),
-        decay=float(g["decay"]),
-        radius=float(g["radius"]),
-        n_design_points=int(g["n_design_points"]),
-        sampled_decay=data.real("sampled_decay", ndim=1, allow_empty=True),
-        gain_norm=float(g["gain_norm"]),
-    )
-    if guar.certified not in ("points", "region"):
-        raise ArgumentError(f"the stored certificate kind {guar.certified!r:.40} is not 'points' or 'region'")
-    arrays = {name: data.real(name, allow_empty=True) for name in _MATRICES}
-    unknown = spec.get("unknown_inputs", list(DISTURBANCES))  # files written before measured inputs: both unknown
-    if not isinstance(unknown, list) or not unknown or any(n not in DISTURBANCES for n in unknown):
-        raise ArgumentError(f"the stored unknown inputs {unknown!r:.60} are not names among 'F' and 'zF'")
-    if len(set(unknown)) != len(unknown):
-        raise ArgumentError(f"the stored unknown inputs {unknown!r:.60} repeat a name")
-    obs = NonlinearObserver(
-        model=model,
-        region=region,
-        scheduler=sched,
-        guarantees=guar,
-        requested=spec["requested"],
-        design_time=float(spec["design_time"]),
-        output=str(spec.get("output", "composition")),
-        formulation=str(spec.get("formulation", "descriptor")),
-        unknown_inputs=tuple(n for n in DISTURBANCES if n in unknown),
-        **arrays,
-    )
-    _check_loaded(obs)
-    return obs
-
-
-def _check_loaded(obs: NonlinearObserver) -> None:
-    """A loaded observer must be consistent: shapes, U E + M C = I, gains finite."""
-    if obs.output not in ("composition", "temperature") or obs.formulation not in (
-        "descriptor",
-        "dynamic",
-        "compartment",
-    ):
-        raise ArgumentError(f"`path`: unknown output {obs.output!r} or formulation {obs.formulation!r}")
-    if obs.formulation == "compartment" and not isinstance(obs.model, ReducedColumn):
-        raise ArgumentError("`path`: a compartment observer needs its reduced column (dynamic_trays)")
-    n, p, N = obs.n_observer_states, obs.C.shape[0], obs.column.trays
-    if obs.formulation == "compartment" and n != len(obs.model.dynamic_trays):  # type: ignore[union-attr]
-        raise ArgumentError("`path`: the stored U does not fit the dynamic trays of the stored reduced column")
-    l_ = len(obs.unknown_inputs)
-    shapes = {"E": (n, n), "U": (n, n), "M": (n, p), "C": (p, N), "P": (n + l_, n + l_), "d_bounds": (2, 2)}
-    for name, shape in shapes.items():
-        if getattr(obs, name).shape != shape:
-            raise ArgumentError(f"the stored {name} has shape {getattr(obs, name).shape}, expected {shape}")
-    J = obs.K.shape[0]
-    if (
-        obs.K.shape != (J, n, p)
-        or obs.Phi.shape != (J, l_, p)
-        or (obs.scheduler is not None and obs.scheduler.n_vertices != J)
-    ):
-        raise ArgumentError("the stored gains do not fit the stored schedule and sizes")
-    for name in _MATRICES:
-        if not np.all(np.isfinite(getattr(obs, name))):
-            raise ArgumentError(f"the stored {name} is not finite")
-    if not np.allclose(obs.U @ obs.E + obs.M @ obs.C[:, obs.form.states], np.eye(n), atol=1e-8):
-        raise ArgumentError("the stored U, M do not satisfy U E + M C = I")
-    try:
-        np.linalg.cholesky(0.5 * (obs.P + obs.P.T))
-    except np.linalg.LinAlgError:
-        raise ArgumentError("the stored P is not positive definite") from None
-    g = obs.guarantees
-    if not (np.isfinite(g.decay) and np.isfinite(g.radius) and g.radius >= 0):
-        raise ArgumentError(f"the stored guarantees are not finite (decay {g.decay}, radius {g.radius})")
-    # the gain norm is recomputed from the stored gains, and the stored decay is checked against the
-    # stored gains at the design points every method certifies (each gain node at the middle of the
-    # region's d): a necessary condition of the certificate, every frozen error matrix there has its
-    # eigenvalues left of -decay
-    Kbar = np.concatenate([obs.K, obs.Phi], axis=1)
-    true_norm = float(max(np.linalg.norm(k, 2) for k in Kbar))
-    if abs(true_norm - g.gain_norm) > 1e-6 * max(1.0, true_norm):
-        raise ArgumentError(
-            f"the stored gain norm {g.gain_norm:.6g} is not that of the stored gains ({true_norm:.6g}): "
-            "the file was altered or damaged after it was written"
-        )
-    u_mid, d_mid = obs.region.centre
-    nodes = [u_mid] if obs.scheduler is None else [np.asarray(v, float) for v in obs.scheduler.points]
-    for u in nodes:
-        x = obs.column.steady_state(u, d_mid)
-        abscissa = float(np.linalg.eigvals(obs.error_matrix(x, u, d_mid)).real.max())
-        if abscissa > -g.decay + 1e-6 * max(1.0, abs(abscissa), g.radius):
-            raise ArgumentError(
-                f"the stored decay {g.decay:.6g} is not what the stored gains give: at the steady state of "
-                f"u = {np.round(u, 6).tolist()}, d = {np.round(d_mid, 6).tolist()} the error matrix has an "
-                f"eigenvalue with real part {abscissa:.6g} > -{g.decay:.6g}; the file was altered or damaged after "
-                "it was written"
-            )
-
-
-io.register("NonlinearObserver", NonlinearObserver, _to_arrays, _from_arrays)
+io.register("NonlinearObserver", NonlinearObserver, _file.to_arrays, _file.from_arrays, _file.verify)

@@ -249,6 +249,11 @@ def design_nonlinear_riccati(
         sample_time=h,
         process=q,
         unknown_inputs=form_unknown(form),
+        dhat_bounds=None if dhat_bounds is None else d_bounds.tolist(),
+        search_p=bool(search_p),
+        solver=solver,
+        n_samples=n_samples,
+        seed=int(seed),
     )
     return points_observer(
         form,
@@ -392,6 +397,11 @@ def design_nonlinear_lmi(
         measured=form.C.argmax(1) + 1,
         output=form.output,
         unknown_inputs=form_unknown(form),
+        dhat_bounds=None if dhat_bounds is None else d_bounds.tolist(),
+        margin=margin,
+        solver=solver,
+        n_samples=n_samples,
+        seed=int(seed),
     )
     if cov is not None:
         requested.update(objective=objective, noise=cov)
@@ -501,7 +511,16 @@ def design_nonlinear_region(
     d_bounds = estimate_bounds(region, dhat_bounds)
     pts, xs = region.steady_states(form.column)
     xb = region.composition_bounds(form.column, xs)
-    return design_over_region(form, region, xb, d_bounds, sigma, r, margin, solver, solver_options, n_samples, seed, t0)
+    obs = design_over_region(form, region, xb, d_bounds, sigma, r, margin, solver, solver_options, n_samples, seed, t0)
+    obs.requested.update(
+        dhat_bounds=None if dhat_bounds is None else d_bounds.tolist(),
+        schedule=None,
+        margin=margin,
+        solver=solver,
+        n_samples=n_samples,
+        seed=int(seed),
+    )
+    return obs
 
 
 #: The design of each ``method`` with ``certify="points"`` (the default).

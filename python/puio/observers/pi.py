@@ -15,7 +15,6 @@ with ``U E + M C = I``, ``G_i = U B_i``, ``H_i = U R_i``, ``N_i = U A_i - K_i C`
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -25,14 +24,8 @@ from numpy.typing import ArrayLike, NDArray
 from .. import _core, io
 from .._util.validate import as_array, positive
 from ..errors import ArgumentError, DesignError, DimensionError
-from ..systems.polytopic import (
-    MultilinearScheduler,
-    check_weights,
-    compiled_scheduler,
-    scheduler_from_arrays,
-    scheduler_to_arrays,
-)
-from .guarantees import Guarantees, lyapunov_guarantees
+from ..systems.polytopic import MultilinearScheduler, PolytopicSystem, check_weights, compiled_scheduler
+from .guarantees import Guarantees
 from .lmi import noise_covariance, noise_gains
 
 __all__ = ["PIObserver", "Guarantees"]
@@ -82,6 +75,9 @@ class PIObserver(io.Saveable):
     guarantees: Guarantees
     requested: dict = field(default_factory=dict)
     design_time: float = 0.0
+    design_model: PolytopicSystem | None = field(default=None, repr=False, compare=False)
+    """The polytopic model the observer was designed on (stored in its file, so that loading derives
+    ``G``, ``H``, ``N``, ``L``, ``offset``, ``E`` and ``C`` from it; None for files of earlier versions)."""
 
     def __post_init__(self) -> None:
         _check_observer(self)
@@ -309,81 +305,14 @@ def _check_observer(obs: PIObserver) -> None:
         raise DimensionError(f"`scheduler` has {obs.scheduler.n_vertices} vertices, the gains {J}")
     if not isinstance(obs.guarantees, Guarantees):
         raise ArgumentError(f"`guarantees` must be a Guarantees, got {type(obs.guarantees).__name__}")
+    if obs.design_model is not None and not isinstance(obs.design_model, PolytopicSystem):
+        raise ArgumentError(f"`design_model` must be a PolytopicSystem or None, got {type(obs.design_model).__name__}")
     if not isinstance(obs.requested, dict):
         raise ArgumentError(f"`requested` must be a dict, got {type(obs.requested).__name__}")
     object.__setattr__(obs, "design_time", positive("design_time", obs.design_time, allow_zero=True))
 
 
-def _recomputed(obs: PIObserver) -> Guarantees:
-    """The guarantees of ``obs`` computed from its matrices (error matrices, P, gains)."""
-    Kbar = np.concatenate([obs.K, obs.Phi], axis=1)
-    return lyapunov_guarantees(obs.error_matrices(), 0.5 * (obs.P + obs.P.T), Kbar)
+# the file format (what is stored, and what is derived again and checked on loading)
+from . import pi_file as _file  # noqa: E402  (needs PIObserver defined above)
 
-
-def _to_arrays(obs: PIObserver) -> dict[str, np.ndarray]:
-    g = obs.guarantees
-    return {
-        **{name: getattr(obs, name) for name in _GAINS},
-        "g_decay": np.array(g.decay),
-        "g_radius": np.array(g.radius),
-        "g_spectral_abscissa": g.spectral_abscissa,
-        "g_max_modulus": g.max_modulus,
-        "g_gain_norm": g.gain_norm,
-        **({} if g.noise_gain is None else {"g_noise_gain": g.noise_gain}),
-        **({} if g.noise_bound is None else {"g_noise_bound": np.array(g.noise_bound)}),
-        "requested": io.encode_json(obs.requested),
-        "design_time": np.array(obs.design_time),
-        **(scheduler_to_arrays(obs.scheduler, "sched_") if obs.scheduler is not None else {}),
-    }
-
-
-def _from_arrays(data: io.Stored) -> PIObserver:
-    provisional = Guarantees(0.0, 0.0, np.zeros(0), np.zeros(0), np.zeros(0))
-    requested = data.json("requested")
-    obs = PIObserver(
-        **{name: data.real(name, allow_empty=True) for name in _GAINS},
-        scheduler=scheduler_from_arrays(data, "sched_"),
-        guarantees=provisional,
-        requested=requested if isinstance(requested, dict) else {},
-        design_time=data.number("design_time"),
-    )
-    if not isinstance(requested, dict):
-        raise ArgumentError(f"the array 'requested' must hold a JSON object, got {type(requested).__name__}")
-    # The guarantees are recomputed from the matrices, never taken from the file; stored ones that
-    # differ mean the file was altered (or damaged) after it was written.
-    g = _recomputed(obs)
-    stored = {"decay": data.number("g_decay"), "radius": data.number("g_radius")}
-    tol = 1e-6 * max(1.0, g.radius)
-    for name, value in stored.items():
-        true = getattr(g, name)
-        if abs(value - true) > tol:
-            raise ArgumentError(
-                f"the stored guarantee {name} = {value:.6g} is not what the stored matrices give ({true:.6g}): "
-                "the file was altered or damaged after it was written"
-            )
-    if "g_noise_gain" in data:  # a design that reported its noise gain: recomputed as well
-        cov = requested.get("noise")
-        noise = 1.0 if cov is None else data_matrix("requested noise", cov, (obs.n_outputs, obs.n_outputs))
-        gain = obs.noise_gain(noise)
-        g = dataclasses.replace(g, noise_gain=gain)
-        if "g_noise_bound" in data:
-            bound = data.number("g_noise_bound")
-            if not bound >= float(gain.max()) * (1 - 1e-6):
-                raise ArgumentError(
-                    f"the stored noise bound {bound:.6g} is below the noise gain the stored matrices give "
-                    f"({float(gain.max()):.6g}): the file was altered or damaged after it was written"
-                )
-            g = dataclasses.replace(g, noise_bound=bound)
-    object.__setattr__(obs, "guarantees", g)
-    return obs
-
-
-def data_matrix(name: str, value: Any, shape: tuple[int, int]) -> Array:
-    """A stored matrix of a given shape (a puio error otherwise)."""
-    a = as_array(name, value)
-    if a.shape != shape:
-        raise ArgumentError(f"the {name} must have shape {shape}, got {a.shape}")
-    return a
-
-
-io.register("PIObserver", PIObserver, _to_arrays, _from_arrays)
+io.register("PIObserver", PIObserver, _file.to_arrays, _file.from_arrays, _file.verify)

@@ -269,6 +269,9 @@ def design_lpv_lmi(
         method="lmi",
         objective=objective,
         noise=None if noise is None else cov,
+        Z=None if Z is None else np.asarray(Z, dtype=float),
+        algebraic_weight=float(algebraic_weight),
+        margin=float(margin),
     )
     obs = _observer_from_gains(poly, U, M, Abar, Cbar, res.Kbar, res.P, req, t0, cov)
     if objective != "trace" and res.bound is not None:
@@ -360,7 +363,16 @@ def design_lpv_riccati(
     U, M, Abar, Cbar = _augmented(poly, variant, Z, algebraic_weight, sigma)
     J = Abar.shape[0]
     mean = Abar.mean(axis=0)
-    req = dict(decay=sigma, radius=r, gain_bound=kappa, variant=variant, method="riccati")
+    req = dict(
+        decay=sigma,
+        radius=r,
+        gain_bound=kappa,
+        variant=variant,
+        method="riccati",
+        Z=None if Z is None else np.asarray(Z, dtype=float),
+        algebraic_weight=float(algebraic_weight),
+        noise=None if noise is None else cov,
+    )
     best: PIObserver | None = None
     last_exc: Exception | None = None
     for shift in sorted({sigma, 2 * sigma + 1e-3, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0}):
@@ -418,6 +430,7 @@ def _observer_from_gains(poly, U, M, Abar, Cbar, Kbar, P, requested, t0, cov=Non
         ),
         requested=requested,
         design_time=time.perf_counter() - t0,
+        design_model=poly,
     )
 
 

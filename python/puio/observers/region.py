@@ -161,9 +161,18 @@ def estimate_bounds(region: Region, given: Any) -> Array:
     """The range the unknown-input estimate is held in: ``given`` (two pairs ``(lo, hi)``), or the
     region's ``d`` widened by its width (at least 25 % of its centre) on each side, ``F >= 0`` and
     ``zF`` within [0, 1]."""
-    if given is not None:
-        return check_bounds("dhat_bounds", given, 2)
     d = np.asarray(region.d, dtype=float)
+    if given is not None:
+        b = check_bounds("dhat_bounds", given, 2)
+        out = (b[:, 0] > d[:, 0]) | (b[:, 1] < d[:, 1])
+        if np.any(out):
+            i = int(np.argmax(out))
+            raise ArgumentError(
+                f"`dhat_bounds` must contain the region's d: its {('F', 'zF')[i]} range {b[i].tolist()} does not "
+                f"hold the region's {d[i].tolist()} (the estimate would be held away from the values it is "
+                "designed for)"
+            )
+        return b
     widen = np.maximum(d[:, 1] - d[:, 0], 0.25 * np.abs(d.mean(axis=1)))
     lo, hi = d[:, 0] - widen, d[:, 1] + widen
     lo[0], (lo[1], hi[1]) = max(lo[0], 0.0), (max(lo[1], 0.0), min(hi[1], 1.0))

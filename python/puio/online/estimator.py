@@ -315,7 +315,7 @@ class OnlineEstimator(io.Saveable):
         core.restore(*state)
         self._core = core
 
-    def save(self, path: Any) -> None:
+    def save(self, path: Any, *, key: bytes | str | None = None) -> None:
         """Saves the estimator (its observer, state and settings) to ``path`` (``.npz``, atomic);
         :func:`puio.load` gives it back, and both continue with the same numbers bit for bit (the
         warm starts of the compiled solvers are reset here and on loading).
@@ -324,10 +324,12 @@ class OnlineEstimator(io.Saveable):
         ----------
         path : str or Path
             File to write (must end in ``.npz``; written to a temporary file first, then renamed).
+        key : bytes or str, optional
+            Sign the file with HMAC-SHA256 under this key (not stored), as :func:`puio.save` does.
         """
         with self._lock:
             self._fresh_core(self._state())
-        io.save(self, path)
+        io.save(self, path, key=key)
 
 
 def _flag_bits(flags: Any, rows: int) -> int:
