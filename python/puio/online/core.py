@@ -247,9 +247,14 @@ class Layout:
         return cls(n, l_, obs.n_vertices, p, None, None, None, None, None)
 
     def split(self, rec: Array) -> tuple[Array, Array, Array, Array]:
-        """``(xhat, dhat, weights, y_seen)`` of records ``(T, width)``."""
+        """``(xhat, dhat, weights, y_seen)`` of records ``(T, width)``; ``dhat`` as the observer uses
+        it, within its range (the integrated state may overshoot a bound within a step; the model
+        is always evaluated at the clipped value)."""
         n, l_, j = self.n, self.l, self.j
-        return rec[:, :n], rec[:, n : n + l_], rec[:, n + l_ : n + l_ + j], rec[:, n + l_ + j :]
+        dhat = rec[:, n : n + l_]
+        if self.d_lo is not None and self.d_hi is not None:
+            dhat = np.clip(dhat, self.d_lo, self.d_hi)
+        return rec[:, :n], dhat, rec[:, n + l_ : n + l_ + j], rec[:, n + l_ + j :]
 
     def __post_init__(self) -> None:
         # every plausibility test is one comparison of [dhat; dhat; u; xhat] with a lower and an upper

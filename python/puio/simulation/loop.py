@@ -8,6 +8,7 @@ Running an observer on recorded data instead is :func:`puio.estimate` (:mod:`.re
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from typing import Any
@@ -20,12 +21,15 @@ from ..column.reduced import ReducedColumn
 from ..errors import ArgumentError, DimensionError
 from ..observers.nonlinear import NonlinearObserver
 from ..observers.pi import PIObserver
+from ..online import core as _online
+from ..online.flags import Flag
 from ..systems.descriptor import DescriptorSystem
 from ..systems.polytopic import PolytopicSystem
 from . import driver as _run
 from .lowering import input_widths, lower_plant
 from .measured import full_dhat, input_noise_std, observer_inputs
 from .observer_checks import check_observer_step, check_start
+from .recorded import warn_once
 from .result import SimulationResult
 from .signals import SignalLike
 from .step_size import check_step as _check_dt
@@ -83,8 +87,9 @@ def simulate(
         (:meth:`PIObserver.start`, :meth:`NonlinearObserver.start`); ``z0 = 0`` is the paper's start.
     dhat0 : array_like, optional
         Start of the unknown-input estimate (default: from ``start`` when neither ``z0`` nor
-        ``xhat0`` is given, else 0): the observer's unknown inputs only (``zF`` alone for an
-        observer given ``F``).
+        ``xhat0`` is given, else 0 for a PI observer and the middle of the region's ``d`` for a
+        nonlinear one, always inside its ``d_bounds``): the observer's unknown inputs only (``zF``
+        alone for an observer given ``F``).
     record_every : int
         Record every k-th step (and the start).
     noise : float or array_like, optional
@@ -115,7 +120,16 @@ def simulate(
     SimulationResult
         With a nonlinear observer given measured inputs, ``dhat`` is in the full ``(F, zF)``
         layout: the unknown ones as estimated, the measured ones as the observer was given them
-        (noise included).
+        (noise included). A nonlinear observer's ``dhat`` is recorded within its range
+        ``d_bounds``, and ``info["flags"]`` holds the per-sample flags :func:`estimate` sets
+        (:class:`puio.online.flags.Flag`: ``DHAT_AT_BOUND``, ``OUTSIDE_REGION``, ...), with
+        ``info["flag_counts"]``.
+
+    Warns
+    -----
+    PlausibilityWarning
+        Once per run, as :func:`estimate` does, when a nonlinear observer's estimate sits on a
+        bound of its range or outside its design region, or its input is outside the region.
 
     Raises
     ------
@@ -205,7 +219,23 @@ def simulate(
         info=info,
         observer_u=obs_u,
     )
+    if isinstance(observer, NonlinearObserver):
+        res = _flagged(observer, res, g.at_records(g.u if obs_u is None else obs_u, res.n_samples))
     if obs_u is not None:
         res = full_dhat(observer, res, g.at_records(obs_u, res.n_samples)[:, g.u.shape[1] :])
     res.info["run_time"] = time.perf_counter() - t_start
     return res
+
+
+def _flagged(observer: NonlinearObserver, res: SimulationResult, u_obs: Any) -> SimulationResult:
+    """``res`` with ``dhat`` as the observer uses it (within its range), the per-sample flags of
+    :func:`puio.estimate` in ``info["flags"]`` (and their counts) and, as there, one
+    :class:`~puio.errors.PlausibilityWarning` for the run when any is implausible."""
+    lay = _online.Layout.of(observer)
+    assert res.xhat is not None and res.dhat is not None
+    dhat = np.clip(res.dhat, lay.d_lo, lay.d_hi)
+    flags = lay.flags(u_obs, res.y, res.xhat, dhat)
+    res.info["flags"] = flags
+    res.info["flag_counts"] = {f.name: int(np.count_nonzero(flags & int(f))) for f in Flag if f.name}
+    warn_once(flags)
+    return dataclasses.replace(res, dhat=dhat)

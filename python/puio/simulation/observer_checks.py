@@ -38,7 +38,9 @@ def check_observer_step(dt: float, obs: Observer, x: Any = None, u: Any = None) 
 
 
 def check_start(obs: Observer, z0: Any, xhat0: Any, dhat0: Any) -> tuple[Any, Any, Any]:
-    """The observer start as arrays of the observer's sizes (``z0`` or ``xhat0``, not both)."""
+    """The observer start as arrays of the observer's sizes (``z0`` or ``xhat0``, not both); a
+    nonlinear observer's ``dhat0``, when not given, the middle of its region's ``d`` (always inside
+    its range ``d_bounds``)."""
     if z0 is not None and xhat0 is not None:
         raise ArgumentError("give the observer start as `z0` or as `xhat0`, not both")
     n, l_ = obs.n_states, obs.n_unknown_inputs
@@ -54,7 +56,9 @@ def check_start(obs: Observer, z0: Any, xhat0: Any, dhat0: Any) -> tuple[Any, An
         if xh is not None:
             check_profile("xhat0", xh, obs.column.trays, physical=True)
         lo, hi = obs.d_bounds[obs.unknown_index, 0], obs.d_bounds[obs.unknown_index, 1]
-        if dh is not None and np.any((dh < lo) | (dh > hi)):
+        if dh is None:  # a start given as z0 or xhat0 alone: dhat from the middle of the region's d
+            dh = np.clip(obs.region.centre[1][obs.unknown_index], lo, hi)
+        if np.any((dh < lo) | (dh > hi)):
             i = int(np.argmax((dh < lo) | (dh > hi)))
             raise ArgumentError(
                 f"`dhat0` must lie in the observer's range `d_bounds` ([{lo[i]}, {hi[i]}] for entry {i}), got {dh[i]}"

@@ -207,7 +207,7 @@ def estimate(
     flags[1:][_after_bridge(real)] |= int(Flag.GAP)
     if extra_flags is not None:
         flags = flags | np.asarray(extra_flags, dtype=np.int64)
-    _warn_once(flags)
+    warn_once(flags)
     stated = sample_time if sample_time is not None else observer.requested.get("sample_time")
     var = error_variances(observer, noise=noise, sample_time=float(np.median(steps)) if stated is None else stated)
     xstd, dstd = _online.stds(var, weights)
@@ -245,7 +245,7 @@ def estimate(
 IMPLAUSIBLE = Flag.DHAT_AT_BOUND | Flag.OUTSIDE_REGION | Flag.INPUT_OUTSIDE_REGION
 
 
-def _warn_once(flags: NDArray[np.int64]) -> None:
+def warn_once(flags: NDArray[np.int64]) -> None:
     """One :class:`~puio.errors.PlausibilityWarning` for the run when any sample is implausible,
     with the count of each flag (the samples themselves are in ``info["flags"]``)."""
     if not np.any(flags & int(IMPLAUSIBLE)):
