@@ -90,6 +90,12 @@ def _sensors(value: str) -> int | None:
 def _scale(args: argparse.Namespace) -> None:
     out = output_folder("--out", args.out)  # before any work: a bad --out fails at once
     t_end, dt, _ = step_grid(positive("--t-end", args.t_end), positive("--dt", args.dt))
+    k = _sensors(args.sensors)
+    if k is not None and any(n < k for n in args.trays):
+        raise ArgumentError(
+            f"`--sensors` {k} is more than the trays of a column of `--trays` {min(args.trays)}: give at most "
+            "as many sensors as the smallest column has trays"
+        )
     import matplotlib
 
     matplotlib.use("Agg")
@@ -100,7 +106,7 @@ def _scale(args: argparse.Namespace) -> None:
         t_end=t_end,
         dt=dt,
         method=args.method,
-        sensors=_sensors(args.sensors),
+        sensors=k,
         formulation=args.formulation,
     )
     print(study.table())
@@ -131,7 +137,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         elif args.command == "scale":
             _scale(args)
     except PuioError as exc:
-        print(f"puio {args.command}: error: {exc}", file=sys.stderr)
+        # the command line has no check_step: its way out of a step RK4 cannot take is a smaller --dt
+        msg = (
+            str(exc).replace("`dt`", "`--dt`").replace(", or check_step=False to run anyway", " (give a smaller --dt)")
+        )
+        print(f"puio {args.command}: error: {msg}", file=sys.stderr)
         return 2
     return 0
 

@@ -156,6 +156,8 @@ def save_figure(fig: Any, path: str | Path, *, name: str = "path", dpi: int = 12
 def output_folder(name: str, path: str | Path) -> Path:
     """``path`` as a folder that exists (created with its parents) and can be written to; checked
     before any work so that a bad ``--out`` fails in a second, not after the computation."""
+    if not isinstance(path, (str, os.PathLike)) or not str(os.fspath(path)).strip():
+        raise ArgumentError(f"`{name}` must name a folder, got {path!r:.60} (use '.' for the current folder)")
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise ArgumentError(f"`{name}`: {str(p)!r} is a file, not a folder")

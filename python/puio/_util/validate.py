@@ -106,7 +106,12 @@ def as_array(
 ) -> NDArray[np.float64]:
     """``value`` as a finite (unless ``finite=False``) float64 array of the given number of
     dimensions / shape (real numbers only: bool, string, complex and object arrays of non-numbers
-    are refused; float32 and integer arrays are converted)."""
+    are refused; float32 and integer arrays are converted; a pandas Series or DataFrame, or an
+    xarray DataArray, is taken by its values)."""
+    if not isinstance(value, np.ndarray) and type(value).__module__.split(".")[0] in ("pandas", "xarray"):
+        to_numpy = getattr(value, "to_numpy", None)
+        if callable(to_numpy):
+            value = to_numpy()
     if isinstance(value, np.ndarray):
         if value.dtype.kind == "O":
             _scan(name, value.tolist())

@@ -73,7 +73,13 @@ def measured_trays(model: Column | ReducedColumn, measured: Sequence[int] | None
     """The measured trays (from 1): ``measured``, or the reduced column's own."""
     if measured is None:
         if isinstance(model, ReducedColumn):
-            return model.default_measured()
+            trays = model.default_measured()
+            if not trays:
+                raise ArgumentError(
+                    f"`measured`: this reduced column has no measured tray and no algebraic tray to measure by default "
+                    f"(every tray of {model.trays} is dynamic): name the measured trays, e.g. measured=[2]"
+                )
+            return trays
         raise ArgumentError("`measured` must name the measured trays (from 1) for a full Column")
     return tray_list("measured", measured, model.trays)
 

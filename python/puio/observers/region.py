@@ -67,12 +67,26 @@ class Region:
     grid: int = 3
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "u", check_bounds("u", self.u, 2))
-        object.__setattr__(self, "d", check_bounds("d", self.d, 2))
+        u, d = check_bounds("u", self.u, 2), check_bounds("d", self.d, 2)
+        for name, row, what in (("u", u[0], "L"), ("u", u[1], "V"), ("d", d[0], "F")):
+            if row[0] <= 0:
+                raise ArgumentError(
+                    f"`{name}`: the range of {what} must be flows > 0 (kmol/min), got {row.tolist()}; no operating "
+                    "point of a column has a flow <= 0"
+                )
+        if d[1, 0] < 0 or d[1, 1] > 1:
+            raise ArgumentError(f"`d`: the range of zF must lie within [0, 1] (a mole fraction), got {d[1].tolist()}")
+        object.__setattr__(self, "u", u)
+        object.__setattr__(self, "d", d)
         if self.x is not None:
             x = as_array("x", self.x)
             if x.ndim != 2 or x.shape[1] != 2 or np.any(x[:, 0] > x[:, 1]):
                 raise ArgumentError(f"`x` must be pairs (lo, hi) with lo <= hi, one per tray; got shape {x.shape}")
+            if np.any(x < 0) or np.any(x > 1):
+                raise ArgumentError(
+                    f"`x`: tray compositions are mole fractions within [0, 1], got bounds from {x.min():g} "
+                    f"to {x.max():g}"
+                )
             object.__setattr__(self, "x", x)
         positive("margin", self.margin, allow_zero=True)
         if not isinstance(self.grid, int) or self.grid < 2:
