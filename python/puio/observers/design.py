@@ -17,11 +17,13 @@ from typing import Any, overload
 
 from numpy.typing import ArrayLike
 
+from .._util.interrupt import interruptible
 from ..column.model import Column
 from ..column.reduced import ReducedColumn
 from ..errors import ArgumentError
 from ..systems.descriptor import DescriptorSystem
 from ..systems.polytopic import PolytopicSystem
+from .design_cost import check_design_cost
 from .nonlinear import NonlinearObserver
 from .nonlinear_design import METHODS as NONLINEAR_METHODS
 from .nonlinear_design import REGION_METHODS
@@ -111,6 +113,11 @@ def design_nonlinear_observer(
     ArgumentError
         An unknown method or certificate, or an option the chosen design does not take (naming the
         designs that take it).
+    DesignError
+        Before starting, a design estimated above ``MAX_DESIGN_SECONDS`` (600 s; module
+        ``puio.observers.design_cost``), with the ways out. The design runs in a worker thread
+        while the caller waits, so Ctrl-C returns at once (the worker finishes its solve in the
+        background).
 
     Examples
     --------
@@ -127,7 +134,8 @@ def design_nonlinear_observer(
     if certify == "region" and method not in REGION_METHODS:
         raise ArgumentError("certify='region' designs one gain by LMI: pass method='lmi' and schedule=None")
     label = f"certify='region', method={method!r}" if certify == "region" else f"method={method!r}"
-    return route(_NONLINEAR_DESIGNS, label, model, options)
+    check_design_cost(model, options, method, certify)  # a design of hours is refused before it starts
+    return interruptible(route, _NONLINEAR_DESIGNS, label, model, options)  # Ctrl-C stops the wait at once
 
 
 @overload
