@@ -54,5 +54,10 @@ class PlausibilityWarning(UserWarning):
     flagged in ``info["flags"]`` (:class:`puio.online.Flag`)."""
 
 
+class GuaranteeWarning(UserWarning):
+    """A design's requested decay holds for the frozen error dynamics at its design points but is
+    not reached by the nonlinear loop measured along trajectories (:mod:`puio.observers.loop_decay`)."""
+
+
 class InternalError(PuioError, RuntimeError):
     """A bug inside puio (a caught Rust panic); please report it."""

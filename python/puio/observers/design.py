@@ -12,6 +12,7 @@ A linear descriptor or polytopic LPV model gets the paper's polytopic PI observe
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 from typing import Any, overload
 
@@ -24,6 +25,7 @@ from ..errors import ArgumentError
 from ..systems.descriptor import DescriptorSystem
 from ..systems.polytopic import PolytopicSystem
 from .design_cost import check_design_cost
+from .loop_decay import warn_if_slower
 from .nonlinear import NonlinearObserver
 from .nonlinear_design import METHODS as NONLINEAR_METHODS
 from .nonlinear_design import REGION_METHODS
@@ -135,7 +137,12 @@ def design_nonlinear_observer(
         raise ArgumentError("certify='region' designs one gain by LMI: pass method='lmi' and schedule=None")
     label = f"certify='region', method={method!r}" if certify == "region" else f"method={method!r}"
     check_design_cost(model, options, method, certify)  # a design of hours is refused before it starts
-    return interruptible(route, _NONLINEAR_DESIGNS, label, model, options)  # Ctrl-C stops the wait at once
+    obs = interruptible(route, _NONLINEAR_DESIGNS, label, model, options)  # Ctrl-C stops the wait at once
+    asked = float(obs.requested.get("decay") or 0.0)
+    if asked > 0:  # what the loop does, beside what the frozen dynamics are certified for
+        measured = interruptible(warn_if_slower, obs, asked)
+        obs = dataclasses.replace(obs, guarantees=dataclasses.replace(obs.guarantees, loop_decay=measured))
+    return obs
 
 
 @overload

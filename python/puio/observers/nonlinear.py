@@ -74,6 +74,9 @@ class NonlinearGuarantees:
     n_design_points: int
     sampled_decay: Array
     gain_norm: float
+    loop_decay: float | None = None
+    """The decay of the nonlinear loop measured along trajectories at the design when a decay was
+    requested (:func:`puio.observers.loop_decay.loop_decay`; None otherwise and on loading: call it)."""
 
     @property
     def sampled_fraction(self) -> float:
