@@ -66,6 +66,9 @@ class NonlinearGuarantees:
         box of states, inputs and unknown inputs (not steady states), with the gain scheduled there.
     gain_norm : float
         ``||Kbar||_2`` (largest over the gain schedule).
+    loop_decay : float or None
+        The decay of the nonlinear loop measured along trajectories at the design when a decay was
+        requested (:func:`puio.observers.loop_decay.loop_decay`); None otherwise and on loading.
     """
 
     certified: str
@@ -130,6 +133,9 @@ class NonlinearObserver(io.Saveable):
         observer's state (``dhat0`` of :func:`puio.simulate`) holds the unknown ones only; the
         results of :func:`puio.simulate` and :func:`puio.estimate` give ``dhat`` in the full
         ``(F, zF)`` layout, a measured input equal to what the observer was given.
+    P_nodes : ndarray or None
+        ``certify="points"``: the Lyapunov matrix of every node of the schedule (``P`` the middle
+        one), from which loading recomputes the certified decay and radius.
     """
 
     model: Column | ReducedColumn

@@ -57,6 +57,9 @@ class PIObserver(io.Saveable):
         The design arguments (decay, radius, gain bound, method, ...).
     design_time : float
         Wall time of the design (s).
+    design_model : PolytopicSystem or None
+        The model the observer was designed on (stored in its file: loading derives ``G``, ``H``,
+        ``N``, ``L`` and checks ``offset``, ``E``, ``C`` against it; None for older files).
     """
 
     U: Array
