@@ -182,7 +182,7 @@ def test_no_import_cycles_among_puio_modules():
 
 def test_io_knows_no_puio_class():  # the classes register themselves with puio.io
     internal = {i.imported for i in import_graph() if i.importer == "io" and i.internal}
-    assert internal <= {"errors", "_util.validate", "_util.files"}, internal  # helpers, no class
+    assert internal <= {"errors", "_util.validate", "_util.files", "_util.signing"}, internal  # helpers, no class
 
 
 def test_function_level_imports_are_only_of_optional_packages():

@@ -28,6 +28,9 @@ from .errors import (
     SimulationError,
 )
 from .io import load, load_observer, save
+from .observers import loop_decay as _loop_decay  # noqa: F401  (registers the loop's measurement)
+from .observers import nonlinear_file as _nonlinear_file  # noqa: F401  (registers the file format)
+from .observers import pi_file as _pi_file  # noqa: F401  (registers the file format)
 from .observers.design import design_observer
 from .observers.gain_matrices import observer_gain_matrices
 from .observers.nonlinear import NonlinearGuarantees, NonlinearObserver

@@ -5,9 +5,11 @@ flushed to disk, then renamed over the target: an interruption never leaves a ha
 Arrays round-trip bit for bit. Load with :func:`load` (any kind) or :func:`load_observer`.
 
 This module knows no puio class: each savable class registers itself with :func:`register` at the
-bottom of its own module (``kind`` is the name stored in the file, ``to_arrays`` gives the arrays to
-store, ``from_arrays`` rebuilds the object from them), so that ``save`` and ``load`` find it, and
-inherits its ``save`` method from :class:`Saveable`.
+bottom of its own module, or of its file-format module (the observers: ``puio.observers.pi_file``,
+``puio.observers.nonlinear_file``); ``kind`` is the name stored in the file, ``to_arrays`` gives the
+arrays to store, ``from_arrays`` rebuilds the object from them and ``verify`` re-runs what made it,
+so that ``save`` and ``load`` find it; it inherits its ``save`` method from :class:`Saveable`.
+Files may be signed (``key``: HMAC-SHA256, :mod:`puio._util.signing`).
 
 Format history
 --------------

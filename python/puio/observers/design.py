@@ -12,7 +12,6 @@ A linear descriptor or polytopic LPV model gets the paper's polytopic PI observe
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable, Sequence
 from typing import Any, overload
 
@@ -25,7 +24,6 @@ from ..errors import ArgumentError
 from ..systems.descriptor import DescriptorSystem
 from ..systems.polytopic import PolytopicSystem
 from .design_cost import check_design_cost
-from .loop_decay import warn_if_slower
 from .nonlinear import NonlinearObserver
 from .nonlinear_design import METHODS as NONLINEAR_METHODS
 from .nonlinear_design import REGION_METHODS
@@ -36,6 +34,11 @@ from .routing import chosen, route
 
 __all__ = ["design_observer", "design_lpv_observer", "design_nonlinear_observer"]
 
+
+#: What runs on a nonlinear observer after its design, in order, each returning the observer (with
+#: what it measured): registered by the modules that need more than this one may import (the
+#: nonlinear loop's decay, :mod:`puio.observers.loop_decay`, runs the simulation).
+AFTER_DESIGN: list[Callable[[NonlinearObserver], NonlinearObserver]] = []
 
 #: Every design of a column model, by what selects it (as the errors that refuse an option name it).
 _NONLINEAR_DESIGNS: dict[str, Callable[..., NonlinearObserver]] = {
@@ -138,10 +141,8 @@ def design_nonlinear_observer(
     label = f"certify='region', method={method!r}" if certify == "region" else f"method={method!r}"
     check_design_cost(model, options, method, certify)  # a design of hours is refused before it starts
     obs = interruptible(route, _NONLINEAR_DESIGNS, label, model, options)  # Ctrl-C stops the wait at once
-    asked = float(obs.requested.get("decay") or 0.0)
-    if asked > 0:  # what the loop does, beside what the frozen dynamics are certified for
-        measured = interruptible(warn_if_slower, obs, asked)
-        obs = dataclasses.replace(obs, guarantees=dataclasses.replace(obs.guarantees, loop_decay=measured))
+    for check in AFTER_DESIGN:
+        obs = interruptible(check, obs)
     return obs
 
 

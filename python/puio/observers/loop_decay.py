@@ -13,6 +13,7 @@ half the step to a twentieth of it is the measured decay (the smallest over the 
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import warnings
 from typing import Any
@@ -20,6 +21,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import GuaranteeWarning, PuioError
+from ..simulation.loop import simulate
+from .design import AFTER_DESIGN
 
 __all__ = ["loop_decay", "warn_if_slower"]
 
@@ -42,8 +45,6 @@ def loop_decay(obs: Any, *, dt: float = 0.01, t_end: float | None = None) -> flo
     t_end : float, optional
         Length of each run; default ``15 / decay`` (at least 20 min, at most 600).
     """
-    from ..simulation.loop import simulate
-
     g = obs.guarantees
     horizon = t_end if t_end is not None else float(np.ceil(np.clip(15.0 / max(g.decay, 1e-9), 20.0, 600.0)))
     j = obs.unknown_index[0]
@@ -109,3 +110,16 @@ def warn_if_slower(obs: Any, requested: float) -> float:
             stacklevel=4,
         )
     return measured
+
+
+def _after_design(obs: Any) -> Any:
+    """A design that asked for a decay: its loop measured (:func:`warn_if_slower`) and reported
+    in ``guarantees.loop_decay``."""
+    asked = float(obs.requested.get("decay") or 0.0)
+    if asked <= 0:
+        return obs
+    measured = warn_if_slower(obs, asked)
+    return dataclasses.replace(obs, guarantees=dataclasses.replace(obs.guarantees, loop_decay=measured))
+
+
+AFTER_DESIGN.append(_after_design)

@@ -360,7 +360,5 @@ class NonlinearObserver(io.Saveable):
         )
 
 
-# the file format (what is stored, and what is derived again and checked on loading)
-from . import nonlinear_file as _file  # noqa: E402  (needs NonlinearObserver defined above)
-
-io.register("NonlinearObserver", NonlinearObserver, _file.to_arrays, _file.from_arrays, _file.verify)
+# the file format (what is stored, and what is derived again and checked on loading) is registered
+# by puio.observers.nonlinear_file

@@ -34,6 +34,8 @@ from ..column.reduced import ReducedColumn
 from ..column.vle import Antoine, ConstantVolatility, ModifiedRaoult, VanLaar
 from ..errors import ArgumentError, PuioError
 from ..systems.polytopic import MultilinearScheduler
+from .certificate import sampled_decay, sampled_lyapunov_decay
+from .design import design_observer
 from .formulation import DISTURBANCES, formulation
 from .guarantees import lyapunov_guarantees
 from .nonlinear import NonlinearGuarantees, NonlinearObserver
@@ -329,8 +331,6 @@ def _check_guarantees(obs: NonlinearObserver, nodes: list[np.ndarray]) -> None:
     """The gain norm recomputed; the decay and radius recomputed from each node's ``P`` at its
     design Jacobians (files of earlier versions: checked against the frozen error matrices at the
     nodes); the sampled decay computed again at the design's sampled points."""
-    from .certificate import sampled_decay, sampled_lyapunov_decay  # imports this module's class
-
     g = obs.guarantees
     Kbar = np.concatenate([obs.K, obs.Phi], axis=1)
     true_norm = float(max(np.linalg.norm(k, 2) for k in Kbar))
@@ -390,8 +390,6 @@ def verify(obs: NonlinearObserver) -> None:
     """Re-runs the design the file records (its model, region and design arguments) and refuses
     the file unless it gives the stored gains, ``P`` and range of ``dhat``; a design larger than
     :data:`VERIFY_LIMIT` is refused before it starts."""
-    from .design import design_observer
-
     req = dict(obs.requested)
     n, l_ = obs.n_observer_states, obs.n_unknown_inputs
     cost = float(n + l_) ** 3 * max(obs.K.shape[0], 1) * max(obs.guarantees.n_design_points // obs.K.shape[0], 1)
@@ -444,3 +442,6 @@ def verify(obs: NonlinearObserver) -> None:
                 f"`verify`: the stored {name} is not what the stored design recipe gives again "
                 "(the gains come from another design, or the file was altered)"
             )
+
+
+io.register("NonlinearObserver", NonlinearObserver, to_arrays, from_arrays, verify)

@@ -315,7 +315,5 @@ def _check_observer(obs: PIObserver) -> None:
     object.__setattr__(obs, "design_time", positive("design_time", obs.design_time, allow_zero=True))
 
 
-# the file format (what is stored, and what is derived again and checked on loading)
-from . import pi_file as _file  # noqa: E402  (needs PIObserver defined above)
-
-io.register("PIObserver", PIObserver, _file.to_arrays, _file.from_arrays, _file.verify)
+# the file format (what is stored, and what is derived again and checked on loading) is registered
+# by puio.observers.pi_file

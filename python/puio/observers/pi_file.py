@@ -23,6 +23,7 @@ from .. import io
 from .._util.validate import as_array
 from ..errors import ArgumentError
 from ..systems.polytopic import PolytopicSystem, scheduler_from_arrays, scheduler_to_arrays
+from .design import design_observer
 from .guarantees import Guarantees, lyapunov_guarantees
 from .pi import PIObserver
 
@@ -151,8 +152,6 @@ def verify(obs: PIObserver) -> None:
     """Re-runs the design the file records on its stored model and refuses the file unless it
     gives the stored ``U``, ``M``, ``K`` and ``Phi``; a design larger than :data:`VERIFY_LIMIT` is
     refused before it starts, as is a file without its model (written by an earlier version)."""
-    from .design import design_observer
-
     if obs.design_model is None:
         raise ArgumentError("`verify`: this file was written before observers stored their design model; sign it")
     cost = float(obs.n_states + obs.n_unknown_inputs) ** 3 * obs.n_vertices
@@ -175,3 +174,6 @@ def verify(obs: PIObserver) -> None:
                 f"`verify`: the stored {name} is not what the stored design recipe gives again "
                 "(the gains come from another design, or the file was altered)"
             )
+
+
+io.register("PIObserver", PIObserver, to_arrays, from_arrays, verify)
