@@ -147,7 +147,8 @@ def test_served_estimates_equal_offline_through_faults(tmp_path, observer_file, 
     starts = _runs(t, SPEC.sample_time)
     assert len(starts) == 3, np.diff(t)[np.diff(t) > 0.6]
     assert all(stored["flags"][i] & Flag.GAP for i in starts)
-    published = np.array([engine.time_of(plant.stamp(p)) for p, _ in plant.published])
+    # a copy: the plant thread still appends
+    published = np.array([engine.time_of(plant.stamp(p)) for p, _ in tuple(plant.published)])
     for a, b in zip(np.r_[0, starts], np.r_[starts, t.size], strict=True):
         inside = published[(published >= t[a] - 1e-9) & (published <= t[b - 1] + 1e-9)]
         assert inside.size == b - a and np.allclose(inside, t[a:b])
