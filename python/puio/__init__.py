@@ -34,6 +34,7 @@ from .observers.pi import PIObserver
 from .observers.region import Region
 from .online import Estimate, OnlineEstimator, Samples
 from .simulation.batch import ScenarioFailure, simulate_many
+from .simulation.faults import ActuatorFault, SensorFault
 from .simulation.loop import simulate
 from .simulation.recorded import estimate
 from .simulation.result import SimulationResult
@@ -52,6 +53,8 @@ __all__ = [
     "ReducedColumn",
     "compare_models",
     "simulate",
+    "SensorFault",
+    "ActuatorFault",
     "simulate_many",
     "save",
     "load",

@@ -8,8 +8,9 @@ Running an observer on recorded data instead is :func:`puio.estimate` (:mod:`.re
 
 from __future__ import annotations
 
+import dataclasses
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -23,6 +24,7 @@ from ..observers.pi import PIObserver
 from ..systems.descriptor import DescriptorSystem
 from ..systems.polytopic import PolytopicSystem
 from . import driver as _run
+from .faults import Fault, applied_inputs, check_faults, sensor_offsets
 from .lowering import input_widths, lower_plant
 from .measured import full_dhat, input_noise_std, observer_inputs
 from .observer_checks import check_observer_step, check_start
@@ -54,6 +56,7 @@ def simulate(
     measurement: str = "continuous",
     check_step: bool = True,
     progress: bool | Callable[[int], Any] = False,
+    faults: Sequence[Fault] | None = None,
 ) -> SimulationResult:
     """Simulates a plant, and a PI observer on its measurements, in the compiled core.
 
@@ -109,6 +112,13 @@ def simulate(
         ``True``: a tqdm progress bar (when tqdm is installed); a callable is called with the number
         of steps done, about 200 times over the run (raise from it to stop the run). Either way a
         long run can be stopped with Ctrl-C: the loop looks for it every 1 % of the steps.
+    faults : sequence of SensorFault or ActuatorFault, optional
+        Faults injected into the run (:mod:`puio.simulation.faults`): a sensor's bias, drift or
+        stuck reading is added to the measurements the observer sees (and ``y`` records); an
+        actuator fault makes the plant run on ``(1 + size)`` times the commanded input while the
+        observer (and ``u``) keep the commanded one. Applied on the step grid before the loop;
+        ``info["faults"]`` lists them. A stuck sensor runs the plant twice (once alone, for its
+        true readings).
 
     Returns
     -------
@@ -155,10 +165,19 @@ def simulate(
     cobs, shape, start = None, (0, 0), (None, None, None)
     p = low.C.shape[0]
     vs, used_seed = _run.noise_samples(noise, p, g.n_steps, seed)
+    sensor_faults, actuator_faults = check_faults(faults, p, g.u.shape[1])
+    commanded = g
+    if actuator_faults:
+        steps_t = np.arange(g.n_steps + 1) * g.dt
+        g = dataclasses.replace(g, u=applied_inputs(actuator_faults, g.u, steps_t))
+    if sensor_faults:
+        vs = _with_sensor_faults(sensor_faults, vs, g, low, p, observer)
     in_std = input_noise_std(observer, input_noise)
     obs_u, in_seed = observer_inputs(
-        observer, g.u, g.d, g.n_steps, in_std, used_seed if used_seed is not None else seed
+        observer, commanded.u, g.d, g.n_steps, in_std, used_seed if used_seed is not None else seed
     )
+    if obs_u is None and actuator_faults and observer is not None:
+        obs_u = commanded.u  # the observer is given the commanded input, the plant the applied one
     used_seed = used_seed if used_seed is not None else (in_seed if in_std is not None else None)
     if observer is not None:
         if observer.n_states != low.x0.size:
@@ -188,6 +207,8 @@ def simulate(
         input_noise=None if in_std is None else dict(zip(observer.measured_inputs, in_std.tolist(), strict=True)),  # type: ignore[union-attr]
         seed=used_seed,
     )
+    if sensor_faults or actuator_faults:
+        info["faults"] = [f.as_dict() for f in (*sensor_faults, *actuator_faults)]
     res = _run.run(
         low.core,
         g,
@@ -205,7 +226,22 @@ def simulate(
         info=info,
         observer_u=obs_u,
     )
+    if actuator_faults:  # the record keeps the commanded input (what a historian records)
+        res = dataclasses.replace(res, u=commanded.at_records(commanded.u, res.n_samples))
     if obs_u is not None:
         res = full_dhat(observer, res, g.at_records(obs_u, res.n_samples)[:, g.u.shape[1] :])
     res.info["run_time"] = time.perf_counter() - t_start
     return res
+
+
+def _with_sensor_faults(faults: Sequence[Any], vs: Any, g: Any, low: Any, p: int, observer: Any) -> Any:
+    """The noise of each step with the sensor faults added (``vs`` None: no noise). A stuck sensor
+    needs the true readings at the step starts: a first run of the plant alone gives them."""
+    steps_t = np.arange(g.n_steps + 1) * g.dt
+    noise = np.zeros((g.n_steps + 1, p)) if vs is None else vs
+    seen = None
+    if any(f.kind == "stuck" for f in faults):
+        temperature = isinstance(observer, NonlinearObserver) and observer.output == "temperature"
+        alone = _run.run(low.core, dataclasses.replace(g, every=1), low.x0, C=low.C, temperature=temperature)
+        seen = alone.y[: g.n_steps + 1] + noise
+    return noise + sensor_offsets(faults, steps_t, p, seen)
