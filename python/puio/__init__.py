@@ -33,6 +33,7 @@ from .observers.nonlinear import NonlinearGuarantees, NonlinearObserver
 from .observers.pi import PIObserver
 from .observers.region import Region
 from .online import Estimate, OnlineEstimator, Samples
+from .online.diagnosis import Diagnosis, ObserverBank, diagnose
 from .simulation.batch import ScenarioFailure, simulate_many
 from .simulation.faults import ActuatorFault, SensorFault
 from .simulation.loop import simulate
@@ -54,6 +55,9 @@ __all__ = [
     "compare_models",
     "simulate",
     "SensorFault",
+    "ObserverBank",
+    "Diagnosis",
+    "diagnose",
     "ActuatorFault",
     "simulate_many",
     "save",

@@ -168,7 +168,7 @@ def simulate(
     sensor_faults, actuator_faults = check_faults(faults, p, g.u.shape[1])
     commanded = g
     if actuator_faults:
-        steps_t = np.arange(g.n_steps + 1) * g.dt
+        steps_t = np.arange(g.n_steps + 1, dtype=np.float64) * g.dt
         g = dataclasses.replace(g, u=applied_inputs(actuator_faults, g.u, steps_t))
     if sensor_faults:
         vs = _with_sensor_faults(sensor_faults, vs, g, low, p, observer)
@@ -208,7 +208,7 @@ def simulate(
         seed=used_seed,
     )
     if sensor_faults or actuator_faults:
-        info["faults"] = [f.as_dict() for f in (*sensor_faults, *actuator_faults)]
+        info["faults"] = [f.as_dict() for f in sensor_faults] + [f.as_dict() for f in actuator_faults]
     res = _run.run(
         low.core,
         g,
@@ -237,7 +237,7 @@ def simulate(
 def _with_sensor_faults(faults: Sequence[Any], vs: Any, g: Any, low: Any, p: int, observer: Any) -> Any:
     """The noise of each step with the sensor faults added (``vs`` None: no noise). A stuck sensor
     needs the true readings at the step starts: a first run of the plant alone gives them."""
-    steps_t = np.arange(g.n_steps + 1) * g.dt
+    steps_t = np.arange(g.n_steps + 1, dtype=np.float64) * g.dt
     noise = np.zeros((g.n_steps + 1, p)) if vs is None else vs
     seen = None
     if any(f.kind == "stuck" for f in faults):

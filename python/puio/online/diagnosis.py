@@ -1,0 +1,323 @@
+"""Diagnosis of sensor and actuator faults from an observer's innovations (the docs page "When a
+sensor lies"): :class:`ObserverBank` (the main observer with every sensor, and one member without
+each sensor: the generalised observer scheme), :func:`diagnose` on a recorded run, and its
+:class:`Diagnosis` (the alarms, the isolated sensor, and the estimates reconfigured after isolation,
+with the sensors each sample used).
+
+Each observer of the bank runs over the whole record in the compiled sampled-data core of
+:func:`puio.estimate` (no Python per sample); the innovations ``y - h(xhat)`` and the windowed test
+are a few numpy operations per window (:mod:`.diagnosis_logic`, :mod:`.diagnosis_model`).
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import stats
+
+from .._util.validate import as_array, integer, real
+from ..errors import ArgumentError, DesignError, DimensionError, PlausibilityWarning
+from ..observers.nonlinear import NonlinearObserver
+from .diagnosis_logic import Alarm, Decider
+from .diagnosis_model import InnovationModel, innovation_model, input_gain
+
+__all__ = ["ObserverBank", "Diagnosis", "diagnose", "innovations"]
+
+Array = NDArray[np.float64]
+
+
+def innovations(obs: NonlinearObserver, xhat: Array, y: Array) -> Array:
+    """``y - h(xhat)`` of each sample (``xhat`` the full tray estimate before the sample is used)."""
+    xm = np.clip(np.asarray(xhat) @ obs.C.T, 0.0, 1.0)
+    if obs.output == "temperature":
+        xm = obs.column.vle.bubble_point(xm.ravel()).reshape(xm.shape)  # type: ignore[union-attr]
+    return np.asarray(y, dtype=float) - xm
+
+
+@dataclass(frozen=True)
+class ObserverBank:
+    """A main observer and, for each of its sensors ``i``, a member observer designed without it
+    (None where the unknown inputs are not estimable without sensor ``i``: a fault there can be
+    detected but not isolated by the bank; ``reasons[i]`` says why).
+
+    Build it with :meth:`design` (the same design arguments for every observer).
+    """
+
+    main: NonlinearObserver
+    members: tuple[NonlinearObserver | None, ...]
+    reasons: tuple[str | None, ...]
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.main, NonlinearObserver):
+            raise ArgumentError(f"`main` must be a puio.NonlinearObserver, got {type(self.main).__name__}")
+        p = self.main.n_outputs
+        if len(self.members) != p or len(self.reasons) != p:
+            raise DimensionError(f"the bank needs one member (or None) per sensor of the main observer ({p})")
+        for i, m in enumerate(self.members):
+            if m is None:
+                continue
+            want = [s for k, s in enumerate(self.main.measured) if k != i]
+            if not isinstance(m, NonlinearObserver) or m.measured != want:
+                raise ArgumentError(f"`members[{i}]` must be an observer of the trays {want} (all but sensor {i})")
+            if m.unknown_inputs != self.main.unknown_inputs or m.output != self.main.output:
+                raise ArgumentError(f"`members[{i}]` must estimate the main observer's unknown inputs from its output")
+
+    @classmethod
+    def design(cls, model: Any, *, measured: list[int], **design: Any) -> ObserverBank:
+        """The main observer on ``measured`` and one member per sensor on the others, each by
+        :func:`puio.design_observer` with the same arguments. A member whose design is refused (its
+        sensors cannot estimate the unknown inputs) is None, with the refusal as its reason.
+
+        Examples
+        --------
+        >>> import puio
+        >>> col = puio.Column(11, 6, 0.5, puio.ethanol_water())
+        >>> region = puio.Region(u=[(2.7, 2.7), (3.2, 3.2)], d=[(0.95, 1.1), (0.45, 0.55)])
+        >>> bank = puio.ObserverBank.design(col, region=region, measured=[3, 8, 10], output="temperature",
+        ...                                 noise=0.05, sample_time=0.5, process=(1e-8, 1e-5, 1e-7), n_samples=0)
+        >>> [m.measured if m is not None else None for m in bank.members]
+        [[8, 10], [3, 10], [3, 8]]
+        """
+        from ..observers.design import design_observer
+
+        trays = [int(s) for s in measured]
+        main = design_observer(model, measured=trays, **design)
+        members: list[NonlinearObserver | None] = []
+        reasons: list[str | None] = []
+        for i in range(len(trays)):
+            try:
+                members.append(design_observer(model, measured=trays[:i] + trays[i + 1 :], **design))
+                reasons.append(None)
+            except DesignError as exc:
+                members.append(None)
+                reasons.append(str(exc))
+        return cls(main, tuple(members), tuple(reasons))
+
+    @property
+    def observers(self) -> list[NonlinearObserver | None]:
+        """The main observer, then the members."""
+        return [self.main, *self.members]
+
+    def models(self, window: int) -> list[InnovationModel | None]:
+        """The innovation model of each observer (:meth:`observers`) for ``window``-sample means
+        (computed once per window length)."""
+        cache = self.__dict__.setdefault("_models", {})
+        if window not in cache:
+            cache[window] = [None if o is None else innovation_model(o, window) for o in self.observers]
+        return list(cache[window])
+
+
+@dataclass(frozen=True)
+class Diagnosis:
+    """What :func:`diagnose` found on a record.
+
+    Attributes
+    ----------
+    t : ndarray, shape (T,)
+        Sample times.
+    alarms : list of Alarm
+        Every fault raised, in order (see :class:`~puio.online.diagnosis_logic.Alarm`).
+    isolated : int or None
+        The sensor isolated last (None: no sensor fault isolated).
+    xhat, dhat : ndarray
+        The estimates, reconfigured: from the main observer, and from the member without the
+        isolated sensor while a sensor fault is isolated (``dhat`` in the full ``(F, zF)`` layout).
+    dhat_std : ndarray or None
+        Their standard deviations (of the observer each sample's estimate came from).
+    used : ndarray of bool, shape (T, p)
+        The sensors each sample's estimate used.
+    statistics : ndarray, shape (W, 1 + p)
+        Per window, the test statistic of the main observer and of each member (NaN: no member).
+    thresholds : ndarray, shape (1 + p,)
+        Their chi-square thresholds.
+    windows : ndarray, shape (W, 2)
+        Start and end time of each window.
+    false_alarm : float
+        The design false-alarm probability of one window's test of the main observer.
+    """
+
+    t: Array
+    alarms: list[Alarm]
+    isolated: int | None
+    xhat: Array
+    dhat: Array
+    dhat_std: Array | None
+    used: NDArray[np.bool_]
+    statistics: Array
+    thresholds: Array
+    windows: Array
+    false_alarm: float
+
+    def __repr__(self) -> str:
+        body = ", ".join(repr(a) for a in self.alarms) or "none"
+        return f"Diagnosis({self.t.size} samples, {self.windows.shape[0]} windows, alarms: {body})"
+
+
+def _window_means(e: Array, starts: NDArray[np.intp], w: int) -> Array:
+    """Mean of ``e`` over each window ``[s, s + w)`` (NaN samples left out)."""
+    idx = starts[:, None] + np.arange(w)[None, :]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmean(e[idx], axis=1)
+
+
+def _statistics(model: InnovationModel, weights: Array, means: Array, starts: NDArray[np.intp], w: int) -> Array:
+    idx = starts[:, None] + np.arange(w)[None, :]
+    V, _ = model.at(weights[idx].mean(axis=1))
+    ok = np.all(np.isfinite(means), axis=1)
+    out = np.full(means.shape[0], np.nan)
+    if ok.any():
+        sol = np.linalg.solve(V[ok], means[ok][:, :, None])[:, :, 0]
+        out[ok] = np.einsum("ka,ka->k", means[ok], sol)
+    return out
+
+
+def _left(G: Array, V: Array, m: Array) -> tuple[float, Array]:
+    """What of ``m^T V^-1 m`` the columns of ``G`` (p, r) leave unexplained, and their fit."""
+    Vi_m, Vi_G = np.linalg.solve(V, m), np.linalg.solve(V, G)
+    A, b = G.T @ Vi_G, G.T @ Vi_m
+    c = np.linalg.lstsq(A, b, rcond=None)[0]
+    return float(m @ Vi_m - b @ c), c
+
+
+def _explain(S0: Array, Gu: Array, V: Array, m: Array, limit: float) -> tuple[str, float, bool, bool] | None:
+    """The actuator whose steady-state signature (``S0 Gu``, per unit relative error) best explains
+    the window mean ``m`` of the main observer: its name, its least-squares size, whether what is left
+    is within the chi-square ``limit``, and whether it explains ``m`` better than any one sensor's
+    offset (the span of ``e_i`` and ``S0 e_i``: the offset at its start and once the observer has
+    settled)."""
+    if not np.all(np.isfinite(m)):
+        return None
+    p = m.size
+    acts = [(name, *_left(S0 @ Gu[:, [j]], V, m)) for j, name in enumerate(("L", "V"))]
+    name, left, c = min(acts, key=lambda a: a[1])
+    sensors = min(_left(np.column_stack([np.eye(p)[:, i], S0[:, i]]), V, m)[0] for i in range(p))
+    return name, float(c[0]), bool(left < limit), bool(left < sensors)
+
+
+def diagnose(
+    bank: ObserverBank,
+    t: ArrayLike,
+    u: ArrayLike,
+    y: ArrayLike,
+    *,
+    d: ArrayLike | None = None,
+    window: int = 10,
+    false_alarm: float = 1e-3,
+    confirm: int = 2,
+    clear: int = 3,
+) -> Diagnosis:
+    """Detects, isolates and reconfigures around sensor and actuator faults in a recorded run.
+
+    Parameters
+    ----------
+    bank : ObserverBank
+        The main observer and its members (:meth:`ObserverBank.design`).
+    t, u, y, d : array_like
+        The record, as :func:`puio.estimate` takes it (``d``: the measured inputs of an observer
+        given them). NaN readings are left out of the window means.
+    window : int
+        Samples per window of the test (10: 5 min at 0.5-min samples).
+    false_alarm : float
+        Probability that one window's test of a fault-free observer alarms (the threshold is the
+        chi-square quantile ``1 - false_alarm``); about ``false_alarm * T / window`` false alarms
+        are expected over ``T`` fault-free samples.
+    confirm, clear : int
+        Windows in a row that isolate a fault, and quiet windows that clear it.
+
+    Returns
+    -------
+    Diagnosis
+
+    Examples
+    --------
+    See the docs page "When a sensor lies".
+    """
+    from ..simulation.recorded import estimate
+
+    if not isinstance(bank, ObserverBank):
+        raise ArgumentError(f"`bank` must be a puio.ObserverBank, got {type(bank).__name__}")
+    w = integer("window", window, minimum=2)
+    alpha = real("false_alarm", false_alarm)
+    if not 0 < alpha < 1:
+        raise ArgumentError(f"`false_alarm` must be a probability in (0, 1), got {false_alarm!r}")
+    ya = as_array("y", y, ndim=2, finite=False)
+    p = bank.main.n_outputs
+    if ya.shape[1] != p:
+        raise DimensionError(f"`y` must have one column per sensor of the main observer ({p}), got {ya.shape[1]}")
+    runs: list[Any] = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PlausibilityWarning)  # a faulty sensor makes implausible estimates
+        main = estimate(bank.main, t, u, ya, d=d, missing="skip")
+        assert main.xhat is not None and main.dhat is not None
+        runs.append(main)
+        # every member starts where the main observer started (one steady-state solve, not p + 1)
+        start = dict(xhat0=main.xhat[0], dhat0=main.dhat[0, bank.main.unknown_index])
+        for i, obs in enumerate(bank.members):
+            keep = [k for k in range(p) if k != i]
+            runs.append(None if obs is None else estimate(obs, t, u, ya[:, keep], d=d, missing="skip", **start))
+    tt = main.t
+    T = tt.size
+    n_win = (T - 1) // w
+    starts = 1 + np.arange(n_win) * w
+    models = bank.models(w)
+    dec = Decider(p, [m is not None for m in bank.members], alpha, confirm=confirm, clear=clear)
+    thresholds = np.array([np.nan if o is None else dec.threshold(o.n_outputs) for o in bank.observers])
+    statistics = np.full((n_win, 1 + p), np.nan)
+    means: list[Array | None] = []
+    for i, (obs, res, model) in enumerate(zip(bank.observers, runs, models, strict=True)):
+        if obs is None or res is None or model is None:
+            means.append(None)
+            continue
+        m = _window_means(innovations(obs, res.xhat, res.y), starts, w)
+        means.append(m)
+        statistics[:, i] = _statistics(model, res.weights, m, starts, w)
+    # each sensor's offset as the member without it predicts it (None where no member)
+    offsets = np.full((n_win, p), np.nan)
+    for i, (obs, res) in enumerate(zip(bank.members, runs[1:], strict=True)):
+        if obs is not None and res is not None:
+            full = innovations(bank.main, res.xhat, ya)
+            offsets[:, i] = _window_means(full[:, [i]], starts, w)[:, 0]
+    idx = starts[:, None] + np.arange(w)[None, :]
+    yw = ya[idx]  # (W, w, p)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        flat = (np.nanmax(yw, axis=1) == np.nanmin(yw, axis=1)) & (np.isfinite(yw).sum(axis=1) >= max(2, w // 2))
+    m0 = models[0]
+    assert m0 is not None and means[0] is not None
+    ua = np.broadcast_to(np.asarray(main.u, float), (T, main.u.shape[1]))
+    d_mid = np.asarray(bank.main.region.centre[1], float)
+    Gu = input_gain(bank.main, ua[0, :2], d_mid)
+    Vm, S0 = m0.at(main.weights[idx].mean(axis=1))
+    limit = float(stats.chi2.ppf(1.0 - alpha, max(p - 1, 1)))
+    for k in range(n_win):
+        t0, t1 = float(tt[starts[k]]), float(tt[starts[k] + w - 1])
+        member = [None if bank.members[j] is None else bool(statistics[k, 1 + j] > thresholds[1 + j]) for j in range(p)]
+        main_alarm = bool(statistics[k, 0] > thresholds[0])
+        fit = _explain(S0[k], Gu * ua[starts[k], :2], Vm[k], means[0][k], limit) if main_alarm else None
+        size = [None if not np.isfinite(v) else float(v) for v in offsets[k]]
+        dec.window(t0, t1, main_alarm, member, flat[k], fit, size)
+    xhat, dhat = np.array(main.xhat), np.array(main.dhat)
+    std = main.info.get("dhat_std")
+    dstd = None if std is None else np.array(std, dtype=float)
+    used = np.ones((T, p), dtype=bool)
+    isolated = None
+    for a in dec.alarms:
+        if a.kind != "sensor" or a.isolated is None or a.sensor is None:
+            continue
+        isolated = a.sensor
+        member_run = runs[1 + a.sensor]
+        if member_run is None:
+            continue
+        on = (tt >= a.isolated) & (tt < (np.inf if a.cleared is None else a.cleared))
+        xhat[on], dhat[on] = member_run.xhat[on], member_run.dhat[on]
+        mstd = member_run.info.get("dhat_std")
+        if dstd is not None and mstd is not None:
+            dstd[on] = np.asarray(mstd, dtype=float)[on]
+        used[on, a.sensor] = False
+    windows = np.column_stack([tt[starts], tt[starts + w - 1]]) if n_win else np.zeros((0, 2))
+    return Diagnosis(tt, dec.alarms, isolated, xhat, dhat, dstd, used, statistics, thresholds, windows, alpha)

@@ -1,0 +1,171 @@
+"""The windowed chi-square test and the decisions of the generalised observer scheme, shared by
+:func:`puio.diagnose` (a whole record) and the online estimator (samples as they come).
+
+Every ``window`` complete samples, each observer of the bank (the main one, with every sensor, and
+member ``i``, without sensor ``i``) gives the mean ``m`` of its innovations over the window and the
+statistic ``m^T V^-1 m`` (``V``: the model covariance of that mean, :mod:`.diagnosis_model`), which
+is chi-square with ``p`` degrees of freedom (``p`` the observer's sensors) when nothing is wrong;
+it alarms above the ``1 - false_alarm`` quantile (``scipy.stats.chi2``). The main observer's alarm
+raises a fault; the members then say which sensor it is: the one member that stays quiet while
+every other member alarms (it is the only one that does not read the faulty sensor), for
+``confirm`` windows in a row. Every member alarming means no single sensor explains it: an actuator
+or process fault, told apart by the steady-state signatures of the actuators. A sensor that reads
+exactly the same value over a whole window (with noise stated) is stuck. The fault clears after
+``clear`` quiet windows of the main observer (of the isolating member's residual of the sensor,
+once a sensor is isolated: the main observer keeps reading the faulty sensor).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import stats
+
+__all__ = ["Alarm", "Decider"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass
+class Alarm:
+    """A fault the diagnosis found.
+
+    Attributes
+    ----------
+    kind : str
+        ``"sensor"`` (isolated to ``sensor``), ``"actuator"`` (``input``: ``"L"`` or ``"V"``),
+        ``"unexplained"`` (every bank member alarms and no actuator signature fits: a process or
+        model fault), or ``"detected"`` (raised, not yet isolated).
+    start : float
+        Estimated start of the fault (min): the start of the first window in alarm.
+    detected : float
+        When the main observer's test first alarmed (the end of that window).
+    isolated : float or None
+        When the fault was isolated (to a sensor or an actuator).
+    cleared : float or None
+        When the fault cleared (None: still active at the end).
+    sensor : int or None
+        The faulty sensor (index into ``y``).
+    input : str or None
+        The faulty actuator.
+    mode : str or None
+        For a sensor: ``"stuck"`` when its readings stopped moving, else ``"offset"`` (a bias or a
+        drift).
+    size : float or None
+        Estimated size: a sensor's offset (its unit) over the last window, from the member that does
+        not read it; an actuator's relative error (steady-state fit).
+    """
+
+    kind: str
+    start: float
+    detected: float
+    isolated: float | None = None
+    cleared: float | None = None
+    sensor: int | None = None
+    input: str | None = None
+    mode: str | None = None
+    size: float | None = None
+
+    def __repr__(self) -> str:
+        what = {"sensor": f"sensor {self.sensor}", "actuator": f"actuator {self.input}"}.get(self.kind, self.kind)
+        parts = [f"{what}", f"start={self.start:g}", f"detected={self.detected:g}"]
+        if self.isolated is not None:
+            parts.append(f"isolated={self.isolated:g}")
+        if self.mode is not None:
+            parts.append(f"mode={self.mode!r}")
+        if self.size is not None:
+            parts.append(f"size={self.size:.4g}")
+        if self.cleared is not None:
+            parts.append(f"cleared={self.cleared:g}")
+        return f"Alarm({', '.join(parts)})"
+
+
+@dataclass
+class Decider:
+    """The state of the decisions, one window at a time (:meth:`window`)."""
+
+    p: int
+    members: list[bool]  # which sensors have a bank member (an observer without them)
+    false_alarm: float
+    confirm: int = 2
+    clear: int = 3
+    actuators: Array | None = None  # (2, p) whitening-ready signatures of L and V in the main observer
+    alarms: list[Alarm] = field(default_factory=list)
+    active: Alarm | None = None
+    run: dict[Any, int] = field(default_factory=dict)
+    quiet: int = 0
+
+    def threshold(self, dof: int) -> float:
+        """The chi-square threshold of one window's test with ``dof`` degrees of freedom."""
+        return float(stats.chi2.ppf(1.0 - self.false_alarm, dof))
+
+    def _count(self, key: Any, hit: bool) -> int:
+        self.run[key] = self.run.get(key, 0) + 1 if hit else 0
+        return self.run[key]
+
+    def window(
+        self,
+        t0: float,
+        t1: float,
+        main: bool,
+        member: list[bool | None],
+        stuck: NDArray[np.bool_],
+        fit: tuple[str, float, bool, bool] | None,
+        size: list[float | None],
+    ) -> None:
+        """One window ``[t0, t1]``: the main test's alarm, each member's (None: no member), the
+        stuck sensors, the best actuator fit ``(input, size, consistent, better than any sensor's)``,
+        and each sensor's offset over the window as its member (the observer without it) predicts it."""
+        a = self.active
+        if a is None:
+            if main or stuck.any():
+                self.active = a = Alarm(kind="detected", start=t0, detected=t1)
+                self.alarms.append(a)
+                self.run.clear()
+                self.quiet = 0
+            else:
+                return
+        if a.kind == "sensor":
+            assert a.sensor is not None
+            if a.mode == "offset" and size[a.sensor] is not None:
+                a.size = size[a.sensor]
+            quiet = not main
+            if a.mode == "stuck":
+                quiet = not stuck[a.sensor]
+            self.quiet = self.quiet + 1 if quiet else 0
+            if self.quiet >= self.clear:
+                a.cleared = t1
+                self.active = None
+            return
+        for i in [int(v) for v in np.flatnonzero(stuck)]:
+            if self._count(("stuck", i), True) >= 1:
+                a.kind, a.sensor, a.mode, a.isolated, a.size = "sensor", i, "stuck", t1, None
+                self.quiet = 0
+                return
+        avail = [j for j in range(self.p) if member[j] is not None]
+        cands = [i for i in avail if not member[i] and all(member[j] for j in avail if j != i)]
+        if (fit is not None and fit[3]) or a.kind != "detected":
+            # an actuator explains the main observer's innovations better, or every member has alarmed
+            # already (a single sensor's fault leaves its member quiet): no sensor to isolate
+            cands = []
+        for i in range(self.p):
+            if self._count(("sensor", i), cands == [i]) >= self.confirm:
+                a.kind, a.sensor, a.mode, a.isolated = "sensor", i, "offset", t1
+                a.size = size[i]
+                self.quiet = 0
+                return
+        every = bool(avail) and all(member[j] for j in avail)
+        every = every or bool(fit is not None and fit[3] and main)
+        if self._count("every", every and main) >= self.confirm and a.kind in ("detected", "unexplained"):
+            if fit is not None and fit[2]:  # an unexplained fault becomes an actuator's once its signature fits
+                a.kind, a.input, a.size, a.isolated = "actuator", fit[0], fit[1], t1
+            elif a.kind == "detected":
+                a.kind, a.isolated = "unexplained", t1
+                a.input = None if fit is None else fit[0]  # the closer of the two actuators' signatures
+        self.quiet = self.quiet + 1 if not main and not any(member[j] for j in avail) else 0
+        if self.quiet >= self.clear:
+            a.cleared = t1
+            self.active = None

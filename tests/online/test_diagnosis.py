@@ -1,0 +1,124 @@
+"""Diagnosis by the observer bank: each fault kind raises one alarm, for the right sensor, in time;
+the estimates after isolation are those of the observer without the faulty sensor; an actuator
+fault is not reported as a sensor's; and the false-alarm rate of the windowed test is its design
+value on a long fault-free run."""
+
+import numpy as np
+import pytest
+from scipy import stats
+
+import puio
+from puio.errors import ArgumentError, DimensionError
+from puio.online import diagnosis as D
+
+COL = puio.Column(11, 6, 0.5, puio.ethanol_water())
+U0, D0 = [2.7, 3.2], [1.0, 0.5]
+SD, H = 0.05, 0.5
+KW = dict(t_end=200.0, dt=0.05, u=U0, d=D0, noise=SD, seed=4, measurement="held", record_every=10)
+
+
+@pytest.fixture(scope="module")
+def bank():
+    layout = puio.sensor_layout(
+        COL, U0, D0, n_sensors=4, output="temperature", noise=SD, criterion="information", unknown=("zF",),
+        tolerate_loss=True,
+    )  # fmt: skip
+    region = puio.Region(u=[(2.7, 2.7), (3.2, 3.2)], d=[(0.95, 1.05), (0.45, 0.55)])
+    return puio.ObserverBank.design(
+        COL, region=region, measured=layout.trays, output="temperature", noise=SD, sample_time=H,
+        process=(1e-8, 1e-5, 1e-7), n_samples=0, unknown_inputs=("zF",),
+    )  # fmt: skip
+
+
+def run(bank, faults, **kw):
+    res = puio.simulate(COL, bank.main, faults=faults, **dict(KW, **kw))
+    return res, puio.diagnose(bank, res.t, res.u, res.y, d=res.d[:, [0]])
+
+
+@pytest.mark.parametrize(
+    "fault, detect, isolate",
+    [
+        (puio.SensorFault(1, "bias", 0.5, 60.0), 10.0, 30.0),
+        (puio.SensorFault(2, "drift", 0.02, 60.0), 30.0, 30.0),
+        (puio.SensorFault(0, "stuck", 0.0, 60.0), 30.0, 30.0),
+        (puio.SensorFault(3, "bias", -0.5, 60.0), 10.0, 30.0),
+    ],
+)
+def test_a_sensor_fault_is_detected_and_isolated_to_its_sensor(bank, fault, detect, isolate):
+    res, dg = run(bank, [fault])
+    assert len(dg.alarms) == 1, dg
+    a = dg.alarms[0]
+    assert a.kind == "sensor" and a.sensor == fault.sensor, dg
+    assert a.detected - fault.start <= detect and a.isolated - fault.start <= isolate, dg
+    assert a.mode == ("stuck" if fault.kind == "stuck" else "offset")
+    assert dg.isolated == fault.sensor
+    if fault.kind == "bias":
+        assert abs(a.size - fault.size) < 0.1
+    if fault.kind == "drift":  # the offset of the last window, as the observer without the sensor sees it
+        assert abs(a.size - fault.size * (dg.windows[-1].mean() - fault.start)) < 0.15
+    # reconfigured: from the isolation on, the estimates of the observer run without the sensor
+    keep = [k for k in range(4) if k != fault.sensor]
+    alone = puio.estimate(
+        bank.members[fault.sensor], res.t, res.u, res.y[:, keep], d=res.d[:, [0]], xhat0=dg.xhat[0],
+        dhat0=dg.dhat[0, [1]],
+    )  # fmt: skip
+    after = res.t >= a.isolated
+    np.testing.assert_allclose(dg.dhat[after], alone.dhat[after], atol=1e-12)
+    assert not dg.used[after, fault.sensor].any() and dg.used[~after].all()
+    assert abs(dg.dhat[-1, 1] - D0[1]) < 0.01  # zF-hat stays right without the faulty sensor
+
+
+def test_no_fault_no_alarm(bank):
+    _, dg = run(bank, [])
+    assert dg.alarms == [] and dg.isolated is None and dg.used.all()
+
+
+def test_an_actuator_fault_is_detected_and_not_blamed_on_a_sensor(bank):
+    _, dg = run(bank, [puio.ActuatorFault("L", -0.03, 60.0)])
+    assert dg.alarms and dg.alarms[0].detected - 60.0 <= 20.0, dg
+    assert all(a.kind != "sensor" for a in dg.alarms), dg
+    assert dg.isolated is None and dg.used.all()
+
+
+def test_the_false_alarm_rate_is_the_design_value_on_a_long_fault_free_run(bank):
+    """Per window, each observer's statistic exceeds its threshold with probability ``false_alarm``
+    when the truth is what the design assumed (the sensors' noise, and zF a random walk of the
+    design's intensity): on 3000 fault-free windows the count is within 4 binomial standard
+    deviations of it (the quantile of one degree of freedom fewer would not be)."""
+    alpha, w, t_end, dt = 0.03, 10, 10000.0, 0.1
+    rng = np.random.default_rng(5)
+    n_steps = int(round(t_end / dt))
+    zf = D0[1] + np.cumsum(np.sqrt(1e-7 * dt) * rng.standard_normal(n_steps + 1))
+    d = np.column_stack([np.full(n_steps + 1, D0[0]), zf])
+    res = puio.simulate(COL, bank.main, **dict(KW, t_end=t_end, dt=dt, d=d, seed=11, record_every=5))
+    dg = puio.diagnose(bank, res.t, res.u, res.y, d=res.d[:, [0]], window=w, false_alarm=alpha)
+    n = dg.statistics.shape[0]
+    sd = np.sqrt(n * alpha * (1 - alpha))
+    for j in range(5):  # the main observer and every member
+        hits = int((dg.statistics[:, j] > dg.thresholds[j]).sum())
+        assert abs(hits - n * alpha) < 4 * sd, (j, hits, n * alpha)
+    # the statistic is the window mean whitened by the model covariance V; the quantile of fewer
+    # degrees of freedom (a wrong threshold) would not give the design rate
+    model = bank.models(w)[0]
+    e = D.innovations(bank.main, puio.estimate(bank.main, res.t, res.u, res.y, d=res.d[:, [0]]).xhat, res.y)
+    m = D._window_means(e, 1 + np.arange(n) * w, w)
+    np.testing.assert_allclose(np.einsum("ka,ab,kb->k", m, np.linalg.inv(model.V[0]), m), dg.statistics[:, 0])
+    assert (dg.statistics[:, 0] > stats.chi2.ppf(1 - alpha, 3)).sum() - n * alpha > 4 * sd
+
+
+def test_bad_arguments_are_refused(bank):
+    res = puio.simulate(COL, bank.main, **dict(KW, t_end=20.0))
+    args = (res.t, res.u, res.y)
+    with pytest.raises(ArgumentError, match="window"):
+        puio.diagnose(bank, *args, d=res.d[:, [0]], window=1)
+    with pytest.raises(ArgumentError, match="false_alarm"):
+        puio.diagnose(bank, *args, d=res.d[:, [0]], false_alarm=0.0)
+    with pytest.raises(DimensionError, match="one column per sensor"):
+        puio.diagnose(bank, res.t, res.u, res.y[:, :3], d=res.d[:, [0]])
+    with pytest.raises(ArgumentError, match="ObserverBank"):
+        puio.diagnose(bank.main, *args)
+    with pytest.raises(ArgumentError, match="members"):
+        puio.ObserverBank(bank.main, bank.members[::-1], bank.reasons)
+    pi = puio.design_observer(puio.examples.paper(), decay=0.3, radius=30.0)
+    with pytest.raises(ArgumentError, match="NonlinearObserver"):
+        puio.ObserverBank(pi, (None, None), (None, None))
