@@ -6,10 +6,11 @@ numbers of the batch run. Its state is saved and restored with ``save`` / :func:
 
 from __future__ import annotations
 
+import copy
 import functools
 import operator
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -22,6 +23,8 @@ from ..observers.nonlinear import NonlinearObserver
 from ..observers.pi import PIObserver
 from ..simulation.measured import expand_dhat, with_recorded_inputs
 from . import core as _c
+from .diagnosis import ObserverBank
+from .diagnosis_online import Monitor
 from .flags import Flag
 from .plausibility import StepWatch
 from .uncertainty import ErrorVariances, error_variances
@@ -50,6 +53,10 @@ class Estimate:
         is stated.
     flags : int
         :class:`~puio.online.flags.Flag` bits of the sample (for a block, of any of its samples).
+    alarms : tuple of Alarm
+        With diagnosis: the fault raised at this sample, if any (see ``OnlineEstimator.alarms``).
+    used : tuple of int or None
+        With diagnosis: the sensors the estimate used (all but an isolated faulty one).
     """
 
     t: float
@@ -58,6 +65,8 @@ class Estimate:
     xhat_std: Array | None
     dhat_std: Array | None
     flags: int
+    alarms: tuple[Any, ...] = ()
+    used: tuple[int, ...] | None = None
 
     @property
     def flag(self) -> Flag:
@@ -121,6 +130,11 @@ class OnlineEstimator(io.Saveable):
         As in :func:`puio.estimate`: a longer interval is predicted through after one sampling
         period and flagged ``GAP`` (default 3 times the design's ``sample_time``, or the recent
         median spacing).
+    diagnosis : ObserverBank or Monitor, optional
+        Diagnose sensor and actuator faults as the samples come (:mod:`puio.online.diagnosis_online`):
+        the bank's members run beside the observer (which must be ``bank.main``), alarms are raised
+        and cleared window by window (``alarms``), and while a sensor fault is isolated the
+        estimates come from the member without that sensor. Such an estimator is not saved.
 
     Examples
     --------
@@ -148,6 +162,7 @@ class OnlineEstimator(io.Saveable):
         check_step: bool = True,
         substeps: int | None = None,
         max_gap: float | None = None,
+        diagnosis: ObserverBank | Monitor | None = None,
     ) -> None:
         if not isinstance(observer, (PIObserver, NonlinearObserver)):
             raise ArgumentError(
@@ -164,6 +179,13 @@ class OnlineEstimator(io.Saveable):
             observer, float(ts), ua[0], ya[0], xhat0=xhat0, dhat0=dhat0, h=self._h, substeps=self._fixed_substeps
         )
         self._last = self._estimate(np.array([float(ts)]), ua, ya, self._core.record()[None, :])
+        self._monitor = None
+        if diagnosis is not None:
+            mon = diagnosis if isinstance(diagnosis, Monitor) else Monitor(diagnosis)
+            if mon.bank.main is not observer:
+                raise ArgumentError("`diagnosis`: the bank's main observer must be the estimator's `observer`")
+            rec0 = self._core.record()
+            self._monitor = mon.start(float(ts), ua[0], ya[0], rec0, self._h, self._fixed_substeps)
 
     def _setup(self, observer: Any, check_step: bool, substeps: int | None, var: ErrorVariances | None) -> None:
         self._observer = observer
@@ -184,6 +206,11 @@ class OnlineEstimator(io.Saveable):
     def t(self) -> float:
         """Time of the last sample (min)."""
         return float(self._core.time)
+
+    @property
+    def alarms(self) -> list[Any]:
+        """With diagnosis: every alarm raised so far, cleared ones included (else empty)."""
+        return [] if self._monitor is None else self._monitor.alarms
 
     @property
     def estimate(self) -> Estimate:
@@ -286,6 +313,9 @@ class OnlineEstimator(io.Saveable):
             if not real.all():
                 extra |= int(Flag.GAP)
             self._last = self._estimate(ts, ua, ya, rec, extra)
+            if self._monitor is not None:
+                self._monitor.feed(tb, ub, yb, real, rec)
+                self._last = _diagnosed(self._monitor, self._last, ua[-1, self._observer.n_inputs :])
             return self._last
         finally:
             self._lock.release()
@@ -325,9 +355,23 @@ class OnlineEstimator(io.Saveable):
         path : str or Path
             File to write (must end in ``.npz``; written to a temporary file first, then renamed).
         """
+        if getattr(self, "_monitor", None) is not None:
+            raise ArgumentError("an OnlineEstimator with diagnosis is not saved (its bank's state is not stored)")
         with self._lock:
             self._fresh_core(self._state())
         io.save(self, path)
+
+
+def _diagnosed(mon: Monitor, est: Estimate, given: Array) -> Estimate:
+    """``est`` with the monitor's alarm, reconfigured while a sensor fault is isolated."""
+    p = mon.bank.main.n_outputs
+    active = () if mon.active is None else (copy.copy(mon.active),)
+    out = mon.reconfigured(given)
+    if out is None:
+        return replace(est, alarms=active, used=tuple(range(p)))
+    xhat, dhat, xs, ds, i = out
+    used = tuple(k for k in range(p) if k != i)
+    return replace(est, xhat=xhat, dhat=dhat, xhat_std=xs, dhat_std=ds, alarms=active, used=used)
 
 
 def _flag_bits(flags: Any, rows: int) -> int:
@@ -418,6 +462,7 @@ def _from_arrays(data: io.Stored) -> OnlineEstimator:
             process=data.real("var_q", ndim=1, allow_empty=True),
         )
     est = OnlineEstimator.__new__(OnlineEstimator)
+    est._monitor = None
     sub = settings.get("substeps")
     est._setup(obs, bool(settings.get("check_step", True)), None if sub is None else int(sub), var)
     gap = settings.get("max_gap")

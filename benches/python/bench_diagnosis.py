@@ -1,0 +1,177 @@
+"""Diagnosis of sensor and actuator faults (docs/diagnosis.md, "When a sensor lies"): detection
+delays, isolation results, false alarms, F-hat after isolation, and the cost of the bank.
+
+Two setups of the 41-tray ethanol-water column, 0.5-min samples with 0.05 degC noise, five
+temperature sensors, a bank of the main observer and one member without each sensor:
+
+A. The docs point (``puio.examples.pinched_ethanol_water_column()``), F and zF unknown, five sensors
+   from ``puio.sensor_layout(..., tolerate_loss=True)`` (for the plain five-sensor layout, the
+   condition number of the steady-state (F, zF) gain without each sensor is printed: where it is huge
+   the member cannot be designed, and a fault of that sensor is detected but not isolated).
+B. The well-separated preset (``puio.examples.ethanol_water_column()``), F measured (0.002 kmol/min
+   flowmeter noise), five sensors from ``sensor_layout(criterion="information", unknown=("zF",),
+   tolerate_loss=True)``.
+
+Per setup: a fault-free run of ``--free`` min (2000) with F, zF (and L, V where the region lets them
+move) moving slowly inside the design region: the number of alarms. Then, per sensor, a +0.5 degC
+bias, a 0.02 degC/min drift and a stuck reading from ``T_FAULT``; and the reflux 3 % below its
+setpoint: detection and isolation delays, what was isolated, and |F_hat - F| (A) or |zF_hat - zF|
+(B) over the last 10 min of the run (after isolation). Prints the tables. A few minutes.
+
+    python benches/python/bench_diagnosis.py [--free 2000] [--seed 1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+import puio  # noqa: E402
+
+SD, H = 0.05, 0.5
+T_FAULT, T_END = 100.0, 200.0
+PINCHED_Q = (1e-8, 1e-5, 1e-7)
+SEPARATED_Q = (1e-8, 1e-2, 1e-7)
+
+
+def setups() -> list[dict]:
+    p = puio.examples.pinched_ethanol_water_column()
+    u, d = np.asarray(p.u), np.asarray(p.d)
+    plain = puio.sensor_layout(p.column, u, d, n_sensors=5, output="temperature", noise=SD)
+    lay = puio.sensor_layout(p.column, u, d, n_sensors=5, output="temperature", noise=SD, tolerate_loss=True)
+    region = puio.Region(u=[(u[0] - 0.05, u[0] + 0.05), (u[1] - 0.05, u[1] + 0.05)], d=[(0.9, 1.15), (0.45, 0.55)])
+    a = dict(name="A docs point", col=p.column, u=u, d=d, trays=[int(s) for s in lay.trays], plain=plain.trays,
+             region=region, unknown=("F", "zF"), q=PINCHED_Q, dt=0.01, moves=(0.04, 0.02, 0.02, 0.02))  # fmt: skip
+    s = puio.examples.ethanol_water_column()
+    u, d = np.asarray(s.u), np.asarray(s.d)
+    lay = puio.sensor_layout(
+        s.column, u, d, n_sensors=5, output="temperature", noise=SD, criterion="information",
+        unknown=s.unknown_inputs, tolerate_loss=True,
+    )  # fmt: skip
+    region = puio.Region(u=[(u[0], u[0]), (u[1], u[1])], d=[(d[0] - 0.02, d[0] + 0.02), (d[1] - 0.02, d[1] + 0.02)])
+    b = dict(name="B separated, F measured", col=s.column, u=u, d=d, trays=[int(t) for t in lay.trays], plain=None,
+             region=region, unknown=s.unknown_inputs, q=SEPARATED_Q, dt=0.05,
+             moves=(0.008, 0.008, 0.0, 0.0))  # fmt: skip
+    return [a, b]
+
+
+def design(case: dict, trays: list[int]) -> puio.ObserverBank:
+    return puio.ObserverBank.design(
+        case["col"], region=case["region"], measured=trays, output="temperature", noise=SD, sample_time=H,
+        process=case["q"], unknown_inputs=case["unknown"], n_samples=0,
+    )  # fmt: skip
+
+
+def run(case: dict, bank: puio.ObserverBank, t_end: float, faults: list, seed: int, moving: bool = False) -> tuple:
+    u0, d0, dt = case["u"], case["d"], case["dt"]
+    n = int(round(t_end / dt))
+    t = np.arange(n + 1) * dt
+    if moving:  # slow moves inside the region: F, zF, L, V by (amplitudes), periods 470, 610, 530, 390 min
+        aF, az, aL, aV = case["moves"]
+        d = np.column_stack([d0[0] + aF * np.sin(2 * np.pi * t / 470), d0[1] + az * np.sin(2 * np.pi * t / 610)])
+        u = np.column_stack([u0[0] + aL * np.sin(2 * np.pi * t / 530), u0[1] + aV * np.sin(2 * np.pi * t / 390)])
+    else:
+        d, u = np.broadcast_to(d0, (n + 1, 2)).copy(), np.broadcast_to(u0, (n + 1, 2)).copy()
+    measured_f = "F" not in case["unknown"]
+    res = puio.simulate(
+        case["col"], bank.main, t_end=t_end, dt=dt, u=u, d=d, noise=SD, seed=seed, measurement="held",
+        record_every=int(round(H / dt)), faults=faults, input_noise={"F": 0.002} if measured_f else None,
+    )  # fmt: skip
+    given = res.dhat[:, [0]] if measured_f else None  # the flowmeter's readings, as the observer was given them
+    t0 = time.perf_counter()
+    dg = puio.diagnose(bank, res.t, res.u, res.y, d=given)
+    return res, dg, time.perf_counter() - t0
+
+
+def cost(case: dict, bank: puio.ObserverBank, res: puio.SimulationResult) -> tuple[float, float]:
+    """Best of 3: the main observer's estimate alone, and diagnose (the whole bank)."""
+    given = res.dhat[:, [0]] if "F" not in case["unknown"] else None
+    one, all_ = [], []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        puio.estimate(bank.main, res.t, res.u, res.y, d=given, missing="skip")
+        one.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        puio.diagnose(bank, res.t, res.u, res.y, d=given)
+        all_.append(time.perf_counter() - t0)
+    return min(one), min(all_)
+
+
+def describe(dg: puio.Diagnosis) -> str:
+    return "; ".join(repr(a) for a in dg.alarms) or "no alarm"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--free", type=float, default=2000.0)
+    ap.add_argument("--seed", type=int, default=1)
+    args = ap.parse_args()
+    rows = []
+    for case in setups():
+        t0 = time.perf_counter()
+        bank = design(case, case["trays"])
+        print(f"{case['name']}: sensors on trays {case['trays']}, bank designed in {time.perf_counter() - t0:.1f} s")
+        if case["plain"] is not None:
+            plain = [int(s) for s in case["plain"]]
+            gain = puio.steady_state_gain(case["col"], case["u"], case["d"], output="temperature")
+            conds = [np.linalg.cond(gain[[s - 1 for s in plain if s != tr]] / SD) for tr in plain]
+            print(f"  the plain five-sensor layout {plain}: condition of the (F, zF) gain without each sensor "
+                  + ", ".join(f"tray {tr}: {c:.3g}" for tr, c in zip(plain, conds, strict=True)))  # fmt: skip
+        res, dg, _ = run(case, bank, args.free, [], args.seed, moving=True)
+        n_win = dg.windows.shape[0]
+        rows.append((case["name"], f"fault-free {args.free:g} min, F zF L V moving", "<= 1 alarm",
+                     f"{len(dg.alarms)} alarm(s) in {n_win} windows (design {dg.false_alarm * n_win:.2f})",
+                     len(dg.alarms) <= 1))  # fmt: skip
+        one, full = cost(case, bank, res)
+        rows.append(
+            (
+                case["name"],
+                "cost of diagnose / main observer's estimate",
+                "bank only",
+                f"{full / one:.1f}x ({full:.2f} / {one:.2f} s, {res.t.size} samples, 6 observers)",
+                None,
+            )
+        )
+        kinds = (("bias", 0.5, 10.0, 30.0), ("drift", 0.02, 30.0, 30.0), ("stuck", 0.0, 30.0, 30.0))
+        for kind, size, det, iso in kinds:
+            for i, tray in enumerate(case["trays"]):
+                res, dg, _ = run(case, bank, T_END, [puio.SensorFault(i, kind, size, T_FAULT)], args.seed + 1 + i)
+                a = dg.alarms[0] if dg.alarms else None
+                ok_det = a is not None and a.detected - T_FAULT <= det
+                ok_iso = a is not None and a.kind == "sensor" and a.sensor == i and a.isolated - T_FAULT <= iso
+                last = res.t >= T_END - 10.0
+                j = 0 if "F" in case["unknown"] else 1
+                err = float(np.abs(dg.dhat[last, j] - res.d[last, j]).mean())
+                what = "F" if j == 0 else "zF"
+                tgt = f"det <= {det:g}, iso <= {iso:g} min"
+                tgt += ", |F err| <= 0.005" if j == 0 and kind == "bias" else ""
+                ok = ok_det and ok_iso and (err <= 0.005 if j == 0 and kind == "bias" else True)
+                got = (
+                    (f"det {a.detected - T_FAULT:+.1f}, " if a else "no alarm")
+                    + (
+                        f"{a.kind} {a.sensor if a.kind == 'sensor' else a.input} at {a.isolated - T_FAULT:+.1f} min, "
+                        if a and a.isolated is not None
+                        else "not isolated, "
+                    )
+                    + f"|{what} err| {err:.4f}"
+                )
+                rows.append((case["name"], f"{kind} on sensor {i} (tray {tray})", tgt, got, ok))
+        res, dg, _ = run(case, bank, T_END, [puio.ActuatorFault("L", -0.03, T_FAULT)], args.seed + 20)
+        a = dg.alarms[0] if dg.alarms else None
+        ok = a is not None and a.detected - T_FAULT <= 20.0 and all(x.kind != "sensor" for x in dg.alarms)
+        rows.append((case["name"], "reflux 3 % below setpoint", "det <= 20 min, no sensor blamed",
+                     describe(dg), ok))  # fmt: skip
+    print()
+    print("| setup | case | target | measured | |")
+    print("|---|---|---|---|---|")
+    for name, case, tgt, got, ok in rows:
+        print(f"| {name} | {case} | {tgt} | {got} | {'' if ok is None else ('PASS' if ok else 'MISS')} |")
+
+
+if __name__ == "__main__":
+    main()
