@@ -33,6 +33,7 @@ from .observers.nonlinear import NonlinearGuarantees, NonlinearObserver
 from .observers.pi import PIObserver
 from .observers.region import Region
 from .online import Estimate, OnlineEstimator, Samples
+from .online.diagnosability import Diagnosability, diagnosability
 from .online.diagnosis import Diagnosis, ObserverBank, diagnose
 from .simulation.batch import ScenarioFailure, simulate_many
 from .simulation.faults import ActuatorFault, SensorFault
@@ -58,6 +59,8 @@ __all__ = [
     "ObserverBank",
     "Diagnosis",
     "diagnose",
+    "diagnosability",
+    "Diagnosability",
     "ActuatorFault",
     "simulate_many",
     "save",

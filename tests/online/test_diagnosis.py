@@ -143,3 +143,20 @@ def test_online_diagnosis_raises_the_alarms_of_the_batch_and_reconfigures(bank, 
         est.save(tmp_path / "e.npz")
     with pytest.raises(ArgumentError, match="main observer"):
         puio.OnlineEstimator(bank.members[0], res.t[0], res.u[0], res.y[0, 1:], d0=res.d[0, [0]], diagnosis=bank)
+
+
+def test_the_diagnosability_table_predicts_the_detection_rate_of_a_settled_bias(bank):
+    """The predicted probability that a window detects a settled bias (noncentral chi-square of
+    its steady-state signature) is the fraction of windows that do, on a long run with the bias."""
+    small = puio.diagnosability(bank, bias=0.05)
+    i = int(np.argmin(np.abs(small.detect[:4, 0] - 0.5)))  # a sensor whose small bias is sometimes detected
+    assert 0.1 < small.detect[i, 0] < 0.9
+    assert np.all(np.abs(small.detect[np.arange(4), 1 + np.arange(4)] - 1e-3) < 1e-12)  # a member misses its sensor
+    res = puio.simulate(COL, bank.main, faults=[puio.SensorFault(i, "bias", 0.05, 0.0)], **dict(KW, t_end=4000.0))
+    dg = puio.diagnose(bank, res.t, res.u, res.y, d=res.d[:, [0]])
+    settled = dg.windows[:, 0] > 100.0
+    seen = float((dg.statistics[settled, 0] > dg.thresholds[0]).mean())
+    assert abs(seen - small.detect[i, 0]) < 0.08, (seen, small.detect[i, 0])
+    table = puio.diagnosability(bank)
+    assert table.isolable[0] and table.not_sensor[4:].all()
+    assert str(table).count("\n") == 7
