@@ -21,6 +21,7 @@ nav:
       - Running on recorded data: recorded-data.md
       - Running beside a plant: online.md
       - Uncertainty of the estimates: uncertainty.md
+      - When a sensor lies: diagnosis.md
       - Historian data, tuning and plots: historian.md
       - Scaling and batches: scaling.md
       - What stops a run: checks.md
@@ -37,6 +38,7 @@ nav:
       - Observer design: api/observer.md
       - Simulation and estimation: api/simulation.md
       - Historian data, tuning and plots: api/historian.md
+      - Diagnosis: api/diagnosis.md
       - Saving and loading: api/io.md
       - Errors: api/errors.md
       - Examples and reference implementation: api/examples.md

@@ -74,6 +74,8 @@ class Alarm:
         parts = [f"{what}", f"start={self.start:g}", f"detected={self.detected:g}"]
         if self.isolated is not None:
             parts.append(f"isolated={self.isolated:g}")
+        if self.kind == "unexplained" and self.input is not None:
+            parts.append(f"closer to actuator {self.input}")
         if self.mode is not None:
             parts.append(f"mode={self.mode!r}")
         if self.size is not None:
