@@ -46,7 +46,8 @@ def setups() -> list[dict]:
     lay = puio.sensor_layout(p.column, u, d, n_sensors=5, output="temperature", noise=SD, tolerate_loss=True)
     region = puio.Region(u=[(u[0] - 0.05, u[0] + 0.05), (u[1] - 0.05, u[1] + 0.05)], d=[(0.9, 1.15), (0.45, 0.55)])
     a = dict(name="A docs point", col=p.column, u=u, d=d, trays=[int(s) for s in lay.trays], plain=plain.trays,
-             region=region, unknown=("F", "zF"), q=PINCHED_Q, dt=0.01, moves=(0.04, 0.02, 0.02, 0.02))  # fmt: skip
+             region=region, unknown=("F", "zF"), q=PINCHED_Q, dt=0.01,
+             free=[("F zF L V moving", (0.04, 0.02, 0.02, 0.02))])  # fmt: skip
     s = puio.examples.ethanol_water_column()
     u, d = np.asarray(s.u), np.asarray(s.d)
     lay = puio.sensor_layout(
@@ -56,7 +57,8 @@ def setups() -> list[dict]:
     region = puio.Region(u=[(u[0], u[0]), (u[1], u[1])], d=[(d[0] - 0.02, d[0] + 0.02), (d[1] - 0.02, d[1] + 0.02)])
     b = dict(name="B separated, F measured", col=s.column, u=u, d=d, trays=[int(t) for t in lay.trays], plain=None,
              region=region, unknown=s.unknown_inputs, q=SEPARATED_Q, dt=0.05,
-             moves=(0.008, 0.008, 0.0, 0.0))  # fmt: skip
+             free=[("F moving (metered), zF constant", (0.008, 0.0, 0.0, 0.0)),
+                   ("F and zF moving", (0.008, 0.008, 0.0, 0.0))])  # fmt: skip
     return [a, b]
 
 
@@ -67,12 +69,12 @@ def design(case: dict, trays: list[int]) -> puio.ObserverBank:
     )  # fmt: skip
 
 
-def run(case: dict, bank: puio.ObserverBank, t_end: float, faults: list, seed: int, moving: bool = False) -> tuple:
+def run(case: dict, bank: puio.ObserverBank, t_end: float, faults: list, seed: int, moves: tuple | None = None):
     u0, d0, dt = case["u"], case["d"], case["dt"]
     n = int(round(t_end / dt))
     t = np.arange(n + 1) * dt
-    if moving:  # slow moves inside the region: F, zF, L, V by (amplitudes), periods 470, 610, 530, 390 min
-        aF, az, aL, aV = case["moves"]
+    if moves is not None:  # slow moves inside the region: F, zF, L, V by (amplitudes), periods 470, 610, 530, 390 min
+        aF, az, aL, aV = moves
         d = np.column_stack([d0[0] + aF * np.sin(2 * np.pi * t / 470), d0[1] + az * np.sin(2 * np.pi * t / 610)])
         u = np.column_stack([u0[0] + aL * np.sin(2 * np.pi * t / 530), u0[1] + aV * np.sin(2 * np.pi * t / 390)])
     else:
@@ -116,17 +118,22 @@ def main() -> None:
         t0 = time.perf_counter()
         bank = design(case, case["trays"])
         print(f"{case['name']}: sensors on trays {case['trays']}, bank designed in {time.perf_counter() - t0:.1f} s")
+        print("  diagnosability (detection probability per window once settled, and isolability):")
+        print("  " + str(puio.diagnosability(bank)).replace("\n", "\n  "))
         if case["plain"] is not None:
             plain = [int(s) for s in case["plain"]]
             gain = puio.steady_state_gain(case["col"], case["u"], case["d"], output="temperature")
             conds = [np.linalg.cond(gain[[s - 1 for s in plain if s != tr]] / SD) for tr in plain]
             print(f"  the plain five-sensor layout {plain}: condition of the (F, zF) gain without each sensor "
                   + ", ".join(f"tray {tr}: {c:.3g}" for tr, c in zip(plain, conds, strict=True)))  # fmt: skip
-        res, dg, _ = run(case, bank, args.free, [], args.seed, moving=True)
-        n_win = dg.windows.shape[0]
-        rows.append((case["name"], f"fault-free {args.free:g} min, F zF L V moving", "<= 1 alarm",
-                     f"{len(dg.alarms)} alarm(s) in {n_win} windows (design {dg.false_alarm * n_win:.2f})",
-                     len(dg.alarms) <= 1))  # fmt: skip
+        for label, moves in case["free"]:
+            res, dg, _ = run(case, bank, args.free, [], args.seed, moves=moves)
+            n_win = dg.windows.shape[0]
+            j = 0 if "F" in case["unknown"] else 1
+            err = float(np.abs(dg.dhat[:, j] - res.d[:, j])[res.t > 60.0].max())
+            rows.append((case["name"], f"fault-free {args.free:g} min, {label}", "<= 1 alarm",
+                         f"{len(dg.alarms)} alarm(s) in {n_win} windows (design {dg.false_alarm * n_win:.2f}); "
+                         f"max |{'F' if j == 0 else 'zF'} err| {err:.4f}", len(dg.alarms) <= 1))  # fmt: skip
         one, full = cost(case, bank, res)
         rows.append(
             (

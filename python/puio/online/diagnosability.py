@@ -33,11 +33,22 @@ Array = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class Diagnosability:
-    """Per fault (``faults``: names), the probability that one window detects it once settled, in
-    the main observer and in each member (``detect``, shape (F, 1 + p); NaN: no member), and what
-    the bank can say: ``isolable[f]`` (a sensor fault isolated to its sensor; an actuator fault
-    named as an actuator's) and ``not_sensor[f]`` (an actuator fault every member detects, so not
-    blamed on a sensor)."""
+    """Which faults a bank detects and isolates (:func:`diagnosability`).
+
+    Parameters
+    ----------
+    faults : list of str
+        The faults: one offset per sensor, then the reflux and the boilup errors.
+    detect : ndarray, shape (F, 1 + p)
+        The probability that one window detects each fault once settled, in the main observer and
+        in each member (NaN: no member).
+    isolable : ndarray of bool, shape (F,)
+        A sensor fault isolated to its sensor; an actuator fault named as an actuator's.
+    not_sensor : ndarray of bool, shape (F,)
+        An actuator fault that every member detects (so not blamed on a sensor).
+    trays : list of int
+        The sensors' trays.
+    """
 
     faults: list[str]
     detect: Array

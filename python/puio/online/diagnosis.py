@@ -45,6 +45,15 @@ class ObserverBank:
     detected but not isolated by the bank; ``reasons[i]`` says why).
 
     Build it with :meth:`design` (the same design arguments for every observer).
+
+    Parameters
+    ----------
+    main : NonlinearObserver
+        The observer with every sensor (``M = 0``, designed with ``noise`` and ``sample_time``).
+    members : tuple of NonlinearObserver or None
+        Member ``i``: an observer of the same unknown inputs on every sensor of ``main`` but ``i``.
+    reasons : tuple of str or None
+        Why a member is None (its design's refusal).
     """
 
     main: NonlinearObserver
@@ -71,6 +80,16 @@ class ObserverBank:
         """The main observer on ``measured`` and one member per sensor on the others, each by
         :func:`puio.design_observer` with the same arguments. A member whose design is refused (its
         sensors cannot estimate the unknown inputs) is None, with the refusal as its reason.
+
+        Parameters
+        ----------
+        model : Column or ReducedColumn
+            The column model, as :func:`puio.design_observer` takes it.
+        measured : list of int
+            The sensor trays (from 1) of the main observer.
+        **design
+            The other arguments of :func:`puio.design_observer` (``region``, ``output``, ``noise``,
+            ``sample_time``, ``process``, ``unknown_inputs``, ...), the same for every observer.
 
         Examples
         --------
@@ -104,7 +123,13 @@ class ObserverBank:
 
     def models(self, window: int) -> list[InnovationModel | None]:
         """The innovation model of each observer (:meth:`observers`) for ``window``-sample means
-        (computed once per window length)."""
+        (computed once per window length).
+
+        Parameters
+        ----------
+        window : int
+            Samples per window.
+        """
         cache = self.__dict__.setdefault("_models", {})
         if window not in cache:
             cache[window] = [None if o is None else innovation_model(o, window) for o in self.observers]
@@ -210,6 +235,7 @@ def diagnose(
     false_alarm: float = 1e-3,
     confirm: int = 2,
     clear: int = 3,
+    startup: float = 30.0,
 ) -> Diagnosis:
     """Detects, isolates and reconfigures around sensor and actuator faults in a recorded run.
 
@@ -228,6 +254,9 @@ def diagnose(
         are expected over ``T`` fault-free samples.
     confirm, clear : int
         Windows in a row that isolate a fault, and quiet windows that clear it.
+    startup : float
+        Minutes after the first sample in which no window is tested (the observers' start
+        transient: they start at the steady state closest to the first readings).
 
     Returns
     -------
@@ -242,6 +271,9 @@ def diagnose(
     if not isinstance(bank, ObserverBank):
         raise ArgumentError(f"`bank` must be a puio.ObserverBank, got {type(bank).__name__}")
     w = integer("window", window, minimum=2)
+    t_skip = real("startup", startup)
+    if t_skip < 0:
+        raise ArgumentError(f"`startup` must be >= 0 (min), got {startup!r}")
     alpha = real("false_alarm", false_alarm)
     if not 0 < alpha < 1:
         raise ArgumentError(f"`false_alarm` must be a probability in (0, 1), got {false_alarm!r}")
@@ -262,8 +294,9 @@ def diagnose(
             runs.append(None if obs is None else estimate(obs, t, u, ya[:, keep], d=d, missing="skip", **start))
     tt = main.t
     T = tt.size
-    n_win = (T - 1) // w
-    starts = 1 + np.arange(n_win) * w
+    first = max(1, int(np.searchsorted(tt, tt[0] + t_skip - 1e-9)))  # the start transient is not tested
+    n_win = max(0, (T - first) // w)
+    starts = first + np.arange(n_win) * w
     models = bank.models(w)
     dec = Decider(p, [m is not None for m in bank.members], alpha, confirm=confirm, clear=clear)
     thresholds = np.array([np.nan if o is None else dec.threshold(o.n_outputs) for o in bank.observers])

@@ -36,12 +36,19 @@ class Monitor:
     ----------
     bank : ObserverBank
         The bank whose main observer the estimator runs (``bank.main``).
-    window, false_alarm, confirm, clear
+    window, false_alarm, confirm, clear, startup
         As in :func:`puio.diagnose`.
     """
 
     def __init__(
-        self, bank: ObserverBank, *, window: int = 10, false_alarm: float = 1e-3, confirm: int = 2, clear: int = 3
+        self,
+        bank: ObserverBank,
+        *,
+        window: int = 10,
+        false_alarm: float = 1e-3,
+        confirm: int = 2,
+        clear: int = 3,
+        startup: float = 30.0,
     ) -> None:
         if not isinstance(bank, ObserverBank):
             raise ArgumentError(f"`diagnosis` must be a puio.ObserverBank or a Monitor, got {type(bank).__name__}")
@@ -51,6 +58,10 @@ class Monitor:
         if not 0 < self.false_alarm < 1:
             raise ArgumentError(f"`false_alarm` must be a probability in (0, 1), got {false_alarm!r}")
         self.confirm, self.clear = integer("confirm", confirm, minimum=1), integer("clear", clear, minimum=1)
+        self.startup = real("startup", startup)
+        if self.startup < 0:
+            raise ArgumentError(f"`startup` must be >= 0 (min), got {startup!r}")
+        self._skip = 0.0
         self._cores: list[Any] = []
         self._layouts: list[Any] = []
         self._vars: list[Any] = []
@@ -90,6 +101,7 @@ class Monitor:
         m._gain = input_gain(bank.main, u0[:2], np.asarray(bank.main.region.centre[1], float))
         m._buf = [[] for _ in range(4 + p)]  # t, u, y, main records, member records
         m._last = [None] * p
+        m._skip = float(t0) + self.startup
         return m
 
     @property
@@ -116,6 +128,14 @@ class Monitor:
             r = core.run(t, u, np.ascontiguousarray(y[:, keep]))[real_]
             member_recs.append(r)
             self._last[i] = r[-1]
+        keep_t = t[real_] >= self._skip - 1e-9  # the start transient is not tested
+        if not keep_t.any():
+            return
+        if not keep_t.all():
+            first = int(np.argmax(keep_t))
+            # the first tested window starts at a whole number of windows after the first sample
+            rec, member_recs = rec[first:], [None if r is None else r[first:] for r in member_recs]
+            t, u, y, real_ = t[real_][first:], u[real_][first:], y[real_][first:], np.ones(keep_t.size - first, bool)
         parts = [t[real_], u[real_], y[real_], rec, *member_recs]
         for buf, part in zip(self._buf, parts, strict=True):
             if part is not None:
