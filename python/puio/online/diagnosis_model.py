@@ -8,9 +8,9 @@ to first order, the discrete-time model
 
 ``Ad = exp(A_e h)``, ``Bd = int_0^h exp(A_e s) ds B`` (``A_e = Abar - Kbar Cbar``, ``B`` the noise input
 of the uncertainty page), ``v_k`` the measurement noise (covariance ``Sigma``) and ``w_k`` the process
-noise over one period (the Van Loan integral of ``Q``). ``xi_k`` does not depend on ``v_k`` (the
-innovation of a sample is taken before the sample is used), so with ``P`` the stationary covariance
-of ``xi`` the innovations have the autocovariances
+noise over one period (covariance ``X - Ad X Ad^T``, ``X`` the stationary covariance under ``Q``).
+``xi_k`` does not depend on ``v_k`` (the innovation of a sample is taken before the sample is used),
+so with ``P`` the stationary covariance of ``xi`` the innovations have the autocovariances
 
     gamma_0 = Cbar P Cbar^T + Sigma,    gamma_j = Cbar Ad^j P Cbar^T + Cbar Ad^(j-1) Bd Sigma  (j >= 1):
 
@@ -67,16 +67,16 @@ class InnovationModel:
 
 
 def _discrete(A: Array, B: Array, Q: Array, h: float) -> tuple[Array, Array, Array]:
-    """``(Ad, Bd, Qd)`` of ``xi' = A xi + B v + w`` with ``v`` held over ``h`` (Van Loan for ``Qd``)."""
+    """``(Ad, Bd, Qd)`` of ``xi' = A xi + B v + w`` with ``v`` held over ``h``; ``Qd`` from the
+    stationary covariance ``X`` of the process noise alone (``A X + X A^T + Q = 0``,
+    ``Qd = X - Ad X Ad^T``: no exponential of ``-A``, which overflows for fast modes)."""
     n, p = B.shape
     M = np.zeros((n + p, n + p))
     M[:n, :n], M[:n, n:] = A, B
     E = sla.expm(M * h)
     Ad, Bd = E[:n, :n], E[:n, n:]
-    V = np.zeros((2 * n, 2 * n))
-    V[:n, :n], V[:n, n:], V[n:, n:] = -A, Q, A.T
-    F = sla.expm(V * h)
-    Qd = Ad @ F[:n, n:]
+    X = sla.solve_continuous_lyapunov(A, -Q) if np.any(Q) else np.zeros((n, n))
+    Qd = X - Ad @ X @ Ad.T
     return Ad, Bd, 0.5 * (Qd + Qd.T)
 
 
