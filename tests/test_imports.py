@@ -29,7 +29,11 @@ LAZY_FOR_SPEED = {("cli", "__init__"), ("cli", "studies.scale"), ("cli", "studie
 OPTIONAL = {"matplotlib", "pandas", "xarray", "control", "scipy.signal", "tqdm", "dask", "cvxpy"}  # cvxpy: 1.2 s
 
 #: puio modules that may be imported inside functions, as ``(importer, imported)``.
-LAZY_INTERNAL = {("simulation.result", "studies.plots")}
+LAZY_INTERNAL = {
+    ("simulation.result", "studies.plots"),
+    # diagnose runs estimate; recorded imports puio.online, whose estimator imports the diagnosis
+    ("online.diagnosis", "simulation.recorded"),
+}
 
 
 @dataclass(frozen=True)

@@ -101,7 +101,7 @@ def test_the_false_alarm_rate_is_the_design_value_on_a_long_fault_free_run(bank)
     # degrees of freedom (a wrong threshold) would not give the design rate
     model = bank.models(w)[0]
     e = D.innovations(bank.main, puio.estimate(bank.main, res.t, res.u, res.y, d=res.d[:, [0]]).xhat, res.y)
-    m = D._window_means(e, np.searchsorted(res.t, dg.windows[:, 0]), w)
+    m = D.window_means(e, np.searchsorted(res.t, dg.windows[:, 0]), w)
     np.testing.assert_allclose(np.einsum("ka,ab,kb->k", m, np.linalg.inv(model.V[0]), m), dg.statistics[:, 0])
     assert (dg.statistics[:, 0] > stats.chi2.ppf(1 - alpha, 3)).sum() - n * alpha > 4 * sd
 

@@ -23,7 +23,7 @@ from scipy import stats
 
 from .._util.validate import integer, real
 from ..errors import ArgumentError
-from .diagnosis import ObserverBank, _left
+from .diagnosis import ObserverBank, unexplained
 from .diagnosis_model import input_gain
 
 __all__ = ["Diagnosability", "diagnosability"]
@@ -138,6 +138,6 @@ def diagnosability(
         else:
             not_sensor[f] = seen[f, 0] and all(seen[f, 1 + j] for j in range(p) if members[j])
             g = S00 @ offsets[f][1]
-            left = min(_left(np.column_stack([np.eye(p)[:, i], S00[:, i]]), V0, g)[0] for i in range(p))
+            left = min(unexplained(np.column_stack([np.eye(p)[:, i], S00[:, i]]), V0, g)[0] for i in range(p))
             isolable[f] = bool(not_sensor[f] and stats.ncx2.sf(thr0, p, max(left, 0.0)) > power)
     return Diagnosability([n for n, _ in offsets], detect, isolable, not_sensor, list(main.measured))

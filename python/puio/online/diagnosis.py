@@ -21,11 +21,21 @@ from scipy import stats
 
 from .._util.validate import as_array, integer, real
 from ..errors import ArgumentError, DesignError, DimensionError, PlausibilityWarning
+from ..observers.design import design_observer
 from ..observers.nonlinear import NonlinearObserver
 from .diagnosis_logic import Alarm, Decider
 from .diagnosis_model import InnovationModel, innovation_model, input_gain
 
-__all__ = ["ObserverBank", "Diagnosis", "diagnose", "innovations"]
+__all__ = [
+    "ObserverBank",
+    "Diagnosis",
+    "diagnose",
+    "innovations",
+    "window_means",
+    "window_statistics",
+    "explain_by_actuator",
+    "unexplained",
+]
 
 Array = NDArray[np.float64]
 
@@ -101,8 +111,6 @@ class ObserverBank:
         >>> [m.measured if m is not None else None for m in bank.members]
         [[8, 10], [3, 10], [3, 8]]
         """
-        from ..observers.design import design_observer
-
         trays = [int(s) for s in measured]
         main = design_observer(model, measured=trays, **design)
         members: list[NonlinearObserver | None] = []
@@ -182,7 +190,7 @@ class Diagnosis:
         return f"Diagnosis({self.t.size} samples, {self.windows.shape[0]} windows, alarms: {body})"
 
 
-def _window_means(e: Array, starts: NDArray[np.intp], w: int) -> Array:
+def window_means(e: Array, starts: NDArray[np.intp], w: int) -> Array:
     """Mean of ``e`` over each window ``[s, s + w)`` (NaN samples left out)."""
     idx = starts[:, None] + np.arange(w)[None, :]
     with warnings.catch_warnings():
@@ -190,7 +198,7 @@ def _window_means(e: Array, starts: NDArray[np.intp], w: int) -> Array:
         return np.nanmean(e[idx], axis=1)
 
 
-def _statistics(model: InnovationModel, weights: Array, means: Array, starts: NDArray[np.intp], w: int) -> Array:
+def window_statistics(model: InnovationModel, weights: Array, means: Array, starts: NDArray[np.intp], w: int) -> Array:
     idx = starts[:, None] + np.arange(w)[None, :]
     V, _ = model.at(weights[idx].mean(axis=1))
     ok = np.all(np.isfinite(means), axis=1)
@@ -201,7 +209,7 @@ def _statistics(model: InnovationModel, weights: Array, means: Array, starts: ND
     return out
 
 
-def _left(G: Array, V: Array, m: Array) -> tuple[float, Array]:
+def unexplained(G: Array, V: Array, m: Array) -> tuple[float, Array]:
     """What of ``m^T V^-1 m`` the columns of ``G`` (p, r) leave unexplained, and their fit."""
     Vi_m, Vi_G = np.linalg.solve(V, m), np.linalg.solve(V, G)
     A, b = G.T @ Vi_G, G.T @ Vi_m
@@ -209,7 +217,7 @@ def _left(G: Array, V: Array, m: Array) -> tuple[float, Array]:
     return float(m @ Vi_m - b @ c), c
 
 
-def _explain(S0: Array, Gu: Array, V: Array, m: Array, limit: float) -> tuple[str, float, bool, bool] | None:
+def explain_by_actuator(S0: Array, Gu: Array, V: Array, m: Array, limit: float) -> tuple[str, float, bool, bool] | None:
     """The actuator whose steady-state signature (``S0 Gu``, per unit relative error) best explains
     the window mean ``m`` of the main observer: its name, its least-squares size, whether what is left
     is within the chi-square ``limit``, and whether it explains ``m`` better than any one sensor's
@@ -218,9 +226,9 @@ def _explain(S0: Array, Gu: Array, V: Array, m: Array, limit: float) -> tuple[st
     if not np.all(np.isfinite(m)):
         return None
     p = m.size
-    acts = [(name, *_left(S0 @ Gu[:, [j]], V, m)) for j, name in enumerate(("L", "V"))]
+    acts = [(name, *unexplained(S0 @ Gu[:, [j]], V, m)) for j, name in enumerate(("L", "V"))]
     name, left, c = min(acts, key=lambda a: a[1])
-    sensors = min(_left(np.column_stack([np.eye(p)[:, i], S0[:, i]]), V, m)[0] for i in range(p))
+    sensors = min(unexplained(np.column_stack([np.eye(p)[:, i], S0[:, i]]), V, m)[0] for i in range(p))
     return name, float(c[0]), bool(left < limit), bool(left < sensors)
 
 
@@ -266,7 +274,7 @@ def diagnose(
     --------
     See the docs page "When a sensor lies".
     """
-    from ..simulation.recorded import estimate
+    from ..simulation.recorded import estimate  # recorded imports puio.online, whose estimator imports this
 
     if not isinstance(bank, ObserverBank):
         raise ArgumentError(f"`bank` must be a puio.ObserverBank, got {type(bank).__name__}")
@@ -306,15 +314,15 @@ def diagnose(
         if obs is None or res is None or model is None:
             means.append(None)
             continue
-        m = _window_means(innovations(obs, res.xhat, res.y), starts, w)
+        m = window_means(innovations(obs, res.xhat, res.y), starts, w)
         means.append(m)
-        statistics[:, i] = _statistics(model, res.weights, m, starts, w)
+        statistics[:, i] = window_statistics(model, res.weights, m, starts, w)
     # each sensor's offset as the member without it predicts it (None where no member)
     offsets = np.full((n_win, p), np.nan)
     for i, (obs, res) in enumerate(zip(bank.members, runs[1:], strict=True)):
         if obs is not None and res is not None:
             full = innovations(bank.main, res.xhat, ya)
-            offsets[:, i] = _window_means(full[:, [i]], starts, w)[:, 0]
+            offsets[:, i] = window_means(full[:, [i]], starts, w)[:, 0]
     idx = starts[:, None] + np.arange(w)[None, :]
     yw = ya[idx]  # (W, w, p)
     with warnings.catch_warnings():
@@ -331,7 +339,7 @@ def diagnose(
         t0, t1 = float(tt[starts[k]]), float(tt[starts[k] + w - 1])
         member = [None if bank.members[j] is None else bool(statistics[k, 1 + j] > thresholds[1 + j]) for j in range(p)]
         main_alarm = bool(statistics[k, 0] > thresholds[0])
-        fit = _explain(S0[k], Gu * ua[starts[k], :2], Vm[k], means[0][k], limit) if main_alarm else None
+        fit = explain_by_actuator(S0[k], Gu * ua[starts[k], :2], Vm[k], means[0][k], limit) if main_alarm else None
         size = [None if not np.isfinite(v) else float(v) for v in offsets[k]]
         dec.window(t0, t1, main_alarm, member, flat[k], fit, size)
     xhat, dhat = np.array(main.xhat), np.array(main.dhat)

@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 from ..errors import ArgumentError
 from ..observers.lmi import noise_input
 from ..observers.nonlinear import NonlinearObserver
-from .uncertainty import _nodes, _process, stated_noise
+from .uncertainty import process_matrix, schedule_nodes, stated_noise
 
 __all__ = ["InnovationModel", "innovation_model", "input_gain"]
 
@@ -120,11 +120,11 @@ def innovation_model(
             "`sample_time=`, or pass them"
         )
     Vs, Ss, Gs = [], [], []
-    for i, (Abar, Cbar, _x, _u) in enumerate(_nodes(obs)):
+    for i, (Abar, Cbar, _x, _u) in enumerate(schedule_nodes(obs)):
         k = min(i, obs.K.shape[0] - 1)
         Kbar = np.concatenate([obs.K[k], obs.Phi[k]], axis=0)
         B = noise_input(Abar[None], Kbar[None], Cbar, obs.M)[0]
-        Q = _process(obs, q, Abar.shape[0])
+        Q = process_matrix(obs, q, Abar.shape[0])
         V, S0, g0 = _node_model(Abar - Kbar @ Cbar, B, Cbar, Q * 1.0, cov, float(h), window)
         Vs.append(V)
         Ss.append(S0)

@@ -19,7 +19,7 @@ from .._util.validate import integer, real
 from ..errors import ArgumentError
 from ..simulation.measured import expand_dhat
 from . import core as _c
-from .diagnosis import ObserverBank, _explain, _statistics, _window_means, innovations
+from .diagnosis import ObserverBank, explain_by_actuator, innovations, window_means, window_statistics
 from .diagnosis_logic import Alarm, Decider
 from .diagnosis_model import input_gain
 from .uncertainty import error_variances
@@ -68,10 +68,10 @@ class Monitor:
         self._models: list[Any] = []
         self._decider: Any = None
         self._thresholds: Array = np.zeros(0)
-        self._limit = 0.0
+        self._fit_limit = 0.0
         self._gain: Array = np.zeros((0, 2))
         self._buf: list[list[Array]] = []
-        self._last: list[Any] = []
+        self._member_last: list[Any] = []
 
     def start(self, t0: float, u0: Array, y0: Array, rec0: Array, h: float, substeps: int | None) -> Monitor:
         """A started copy: every member at the main observer's start (its record ``rec0``)."""
@@ -97,10 +97,10 @@ class Monitor:
         m._models = bank.models(self.window)
         m._decider = Decider(p, [o is not None for o in bank.members], self.false_alarm, self.confirm, self.clear)
         m._thresholds = np.array([np.nan if o is None else m._decider.threshold(o.n_outputs) for o in bank.observers])
-        m._limit = float(stats.chi2.ppf(1.0 - self.false_alarm, max(p - 1, 1)))
+        m._fit_limit = float(stats.chi2.ppf(1.0 - self.false_alarm, max(p - 1, 1)))
         m._gain = input_gain(bank.main, u0[:2], np.asarray(bank.main.region.centre[1], float))
         m._buf = [[] for _ in range(4 + p)]  # t, u, y, main records, member records
-        m._last = [None] * p
+        m._member_last = [None] * p
         m._skip = float(t0) + self.startup
         return m
 
@@ -127,7 +127,7 @@ class Monitor:
             keep = [k for k in range(p) if k != i]
             r = core.run(t, u, np.ascontiguousarray(y[:, keep]))[real_]
             member_recs.append(r)
-            self._last[i] = r[-1]
+            self._member_last[i] = r[-1]
         keep_t = t[real_] >= self._skip - 1e-9  # the start transient is not tested
         if not keep_t.any():
             return
@@ -166,15 +166,15 @@ class Monitor:
             L = lay if j == 0 else self._layouts[j - 1]
             xhat, _, weights, _ = L.split(rec)
             ycols = yy if j == 0 else np.delete(yy, j - 1, axis=1)
-            m = _window_means(innovations(obs, xhat, ycols), starts, w)
+            m = window_means(innovations(obs, xhat, ycols), starts, w)
             means.append(m)
-            stat[:, j] = _statistics(model, weights, m, starts, w)
+            stat[:, j] = window_statistics(model, weights, m, starts, w)
         offsets = np.full((k, p), np.nan)
         for i in range(p):
             rec = cat[4 + i]
             if rec is not None:
                 xhat = self._layouts[i].split(rec)[0]
-                offsets[:, i] = _window_means(innovations(bank.main, xhat, yy)[:, [i]], starts, w)[:, 0]
+                offsets[:, i] = window_means(innovations(bank.main, xhat, yy)[:, [i]], starts, w)[:, 0]
         idx = starts[:, None] + np.arange(w)[None, :]
         yw = yy[idx]
         with np.errstate(invalid="ignore"):
@@ -186,7 +186,9 @@ class Monitor:
             member = [
                 None if bank.members[j] is None else bool(stat[q, 1 + j] > self._thresholds[1 + j]) for j in range(p)
             ]
-            fit = _explain(S0[q], self._gain * uu[s, :2], Vm[q], means[0][q], self._limit) if main_alarm else None
+            fit = None
+            if main_alarm:
+                fit = explain_by_actuator(S0[q], self._gain * uu[s, :2], Vm[q], means[0][q], self._fit_limit)
             size = [None if not np.isfinite(v) else float(v) for v in offsets[q]]
             self._decider.window(float(tt[s]), float(tt[e]), main_alarm, member, flat[q], fit, size)
 
@@ -194,11 +196,11 @@ class Monitor:
         """``(xhat, dhat, xhat_std, dhat_std, sensor)`` of the member without the isolated sensor at
         the last sample (None when no sensor fault is isolated)."""
         a = self._decider.active
-        if a is None or a.kind != "sensor" or a.sensor is None or self._last[a.sensor] is None:
+        if a is None or a.kind != "sensor" or a.sensor is None or self._member_last[a.sensor] is None:
             return None
         i = a.sensor
         obs = self.bank.members[i]
-        xhat, dhat, weights, _ = self._layouts[i].split(self._last[i][None, :])
+        xhat, dhat, weights, _ = self._layouts[i].split(self._member_last[i][None, :])
         xs, ds = _c.stds(self._vars[i], weights)
         dh = expand_dhat(obs, dhat[0], given)
         dstd = None if ds is None else expand_dhat(obs, ds[0], np.zeros(given.size))

@@ -67,7 +67,7 @@ def stated_noise(obs: Any, noise: ArrayLike | None, sample_time: float | None, p
     return cov, h, process
 
 
-def _process(obs: Any, process: ArrayLike | None, na: int) -> Array:
+def process_matrix(obs: Any, process: ArrayLike | None, na: int) -> Array:
     """The process intensity ``Q`` (na x na) of the augmented error."""
     if process is None:
         return np.zeros((na, na))
@@ -90,7 +90,7 @@ def _lyapunov(A: Array, W: Array) -> Array:
     return 0.5 * (X + X.T)
 
 
-def _nodes(obs: NonlinearObserver) -> list[tuple[Array, Array, Array, Array]]:
+def schedule_nodes(obs: NonlinearObserver) -> list[tuple[Array, Array, Array, Array]]:
     """Per node of the schedule: the Jacobians ``(Abar, Cbar)`` at the steady state of the node's
     inputs (middle of the region's ``d``), the full state there and the node's inputs."""
     u_mid, d_mid = obs.region.centre
@@ -142,11 +142,11 @@ def error_variances(
     xs, ds = [], []
     if isinstance(obs, NonlinearObserver):
         n = obs.n_observer_states
-        for i, (Abar, Cbar, x, u) in enumerate(_nodes(obs)):
+        for i, (Abar, Cbar, x, u) in enumerate(schedule_nodes(obs)):
             k = min(i, obs.K.shape[0] - 1)
             Kbar = np.concatenate([obs.K[k], obs.Phi[k]], axis=0)
             B = noise_input(Abar[None], Kbar[None], Cbar, obs.M)[0]
-            Q = _process(obs, q, Abar.shape[0])
+            Q = process_matrix(obs, q, Abar.shape[0])
             X = _lyapunov(Abar - Kbar @ Cbar, B @ R @ B.T + Q)
             G = _full_map(obs, x, u, np.asarray(obs.region.centre[1], float))
             Mfull = np.zeros((obs.column.trays, obs.n_outputs))
@@ -162,7 +162,7 @@ def error_variances(
         Kbar = np.concatenate([obs.K, obs.Phi], axis=1)
         Cbar = np.hstack([obs.C, np.zeros((obs.n_outputs, l_))])
         B = noise_input(Abar, Kbar, Cbar, obs.M)
-        Q = _process(obs, q, Abar.shape[1])
+        Q = process_matrix(obs, q, Abar.shape[1])
         for i in range(Abar.shape[0]):
             X = _lyapunov(Abar[i] - Kbar[i] @ Cbar, B[i] @ R @ B[i].T + Q)
             xs.append(np.diag(X)[:n] + np.einsum("ij,jk,ik->i", obs.M, cov, obs.M))
