@@ -21,6 +21,7 @@ nav:
       - Running on recorded data: recorded-data.md
       - Running beside a plant: online.md
       - Uncertainty of the estimates: uncertainty.md
+      - When a sensor lies: diagnosis.md
       - Historian data, tuning and plots: historian.md
       - Serving estimates over OPC UA: serving.md
       - Scaling and batches: scaling.md
@@ -39,6 +40,7 @@ nav:
       - Simulation and estimation: api/simulation.md
       - Historian data, tuning and plots: api/historian.md
       - Serving over OPC UA: api/serving.md
+      - Diagnosis: api/diagnosis.md
       - Saving and loading: api/io.md
       - Errors: api/errors.md
       - Examples and reference implementation: api/examples.md

@@ -45,7 +45,11 @@ OPTIONAL = {
 }  # cvxpy: 1.2 s
 
 #: puio modules that may be imported inside functions, as ``(importer, imported)``.
-LAZY_INTERNAL = {("simulation.result", "studies.plots")}
+LAZY_INTERNAL = {
+    ("simulation.result", "studies.plots"),
+    # diagnose runs estimate; recorded imports puio.online, whose estimator imports the diagnosis
+    ("online.diagnosis", "simulation.recorded"),
+}
 
 
 @dataclass(frozen=True)

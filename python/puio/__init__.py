@@ -37,7 +37,10 @@ from .observers.nonlinear import NonlinearGuarantees, NonlinearObserver
 from .observers.pi import PIObserver
 from .observers.region import Region
 from .online import Estimate, OnlineEstimator, Samples
+from .online.diagnosability import Diagnosability, diagnosability
+from .online.diagnosis import Diagnosis, ObserverBank, diagnose
 from .simulation.batch import ScenarioFailure, simulate_many
+from .simulation.faults import ActuatorFault, SensorFault
 from .simulation.loop import simulate
 from .simulation.recorded import estimate
 from .simulation.result import SimulationResult
@@ -56,6 +59,13 @@ __all__ = [
     "ReducedColumn",
     "compare_models",
     "simulate",
+    "SensorFault",
+    "ObserverBank",
+    "Diagnosis",
+    "diagnose",
+    "diagnosability",
+    "Diagnosability",
+    "ActuatorFault",
     "simulate_many",
     "save",
     "load",
