@@ -92,21 +92,24 @@ def test_two_threads_on_one_estimator_are_refused_one_per_thread_works(paper_obs
 
     def long_block():
         started.set()
-        est.update(t[1:], [0.0, 0.0], y[1:])
+        while True:  # the other thread's refused calls hold the estimator for an instant: retry then
+            try:
+                est.update(t[1:], [0.0, 0.0], y[1:])
+                return
+            except puio.online.estimator.BusyError:
+                pass
 
     th = threading.Thread(target=long_block)
     th.start()
     started.wait()
     refused = 0
-    while th.is_alive():
-        try:
-            est.update(1e9, [0, 0], [0, 0])
+    while th.is_alive() and not refused:
+        try:  # a time before the start: refused as busy while the block runs, as too early otherwise,
+            est.update(-1.0, [0, 0], [0, 0])  # so this thread never changes the estimator
         except puio.online.estimator.BusyError:
             refused += 1
-            break
-        except puio.ArgumentError:  # not yet inside, or already done: the time is then not after the last
+        except puio.ArgumentError:  # not yet inside, or already done
             errors.append(1)
-            break
     th.join()
     assert est.t == t[-1] and (refused == 1 or errors)
     # one estimator per thread: each gets the numbers it gets alone
