@@ -262,6 +262,24 @@ impl Column {
         Ok(())
     }
 
+    /// `prof.y` and `prof.dydx` at `x` (what the balances and their Jacobian need): with constant
+    /// volatility in one branch-free pass (no temperatures), otherwise [`Column::vle_profile`].
+    #[inline]
+    pub fn vle_slopes(&self, x: &[f64], prof: &mut VleProfile) -> Result<()> {
+        if let Vle::ConstantVolatility { alpha } = self.vle {
+            let am1 = alpha - 1.0;
+            for ((yp, kp), xp) in prof.y.iter_mut().zip(prof.dydx.iter_mut()).zip(&x[..self.n]) {
+                let xc = xp.clamp(0.0, 1.0);
+                let r = 1.0 / (1.0 + am1 * xc);
+                *yp = alpha * xc * r;
+                *kp = alpha * r * r;
+            }
+            Ok(())
+        } else {
+            self.vle_profile(x, prof)
+        }
+    }
+
     #[inline]
     fn liquid(&self, p: usize, l: f64, f: f64) -> (f64, f64) {
         // (Lin_p, Lout_p)
@@ -273,15 +291,7 @@ impl Column {
     /// Tray balances `g_p = M_p x_p'` given the equilibrium vapour `y`.
     #[inline]
     pub fn balances(&self, x: &[f64], y: &[f64], u: &[f64], d: &[f64], out: &mut [f64]) {
-        let n = self.n;
-        let (l, v, f, zf) = (u[0], u[1], d[0], d[1]);
-        out[0] = v * (y[1] - x[0]);
-        for p in 1..n - 1 {
-            let (lin, lout) = self.liquid(p, l, f);
-            out[p] = v * (y[p + 1] - y[p]) + lin * x[p - 1] - lout * x[p];
-        }
-        out[self.feed] += f * zf;
-        out[n - 1] = (l + f) * x[n - 2] - (l + f - v) * x[n - 1] - v * y[n - 1];
+        self.sections::<false>(x, y, u, d, out);
     }
 
     /// `x' = f(x, u, d)`, i.e. the balances divided by the holdups.

@@ -36,7 +36,7 @@ use crate::model::{Model, Violation};
 use crate::observer::{Observer, ObserverShape};
 use crate::output::Output;
 use crate::reduced::{ReducedColumn, ReducedModel};
-use crate::scheduler::{blend, BlendKey, Scheduler};
+use crate::scheduler::{blend, BlendKey, Scheduler, Source};
 
 /// What a nonlinear observer predicts with: the tray balances `g(x, u, d)` of a column model (the
 /// state derivative before division by the holdups), evaluated at the observer's estimate.
@@ -137,19 +137,37 @@ impl Balances {
     }
 }
 
-/// A matrix applied as `y = beta y + alpha A x`: sparse (CSR, nalgebra-sparse) when at most a
-/// quarter of its entries are nonzero, as `U` (diagonal for a column) and `M` (one entry per
-/// measured tray) are; dense otherwise.
+/// A matrix applied as `y = beta y + alpha A x`, stored by its structure: diagonal (`U` of a
+/// column: `U E + M C = I` with `M` selecting the measured trays), a few entries (`M`: one per
+/// measured tray; fewer nonzeros than rows), sparse (CSR, nalgebra-sparse) when at most a quarter
+/// of its entries are nonzero, dense otherwise. The first two take one pass without indices per
+/// row (callgrind: the CSR walk over a 41 x 41 diagonal `U` and a 41 x 4 `M` was a third of the
+/// observer's instructions per stage).
 #[derive(Debug, Clone)]
 enum Map {
+    Diagonal(Vec<f64>),
+    /// `(row, column, value)` of each nonzero, and the matrix's columns.
+    Entries(Vec<(usize, usize, f64)>, usize),
     Sparse(CsrMatrix<f64>),
     Dense(DMatrix<f64>),
 }
 
 impl Map {
     fn new(rows: usize, cols: usize, row_major: &[f64]) -> Self {
-        let dense = DMatrix::from_row_slice(rows, cols, row_major);
         let nnz = row_major.iter().filter(|v| **v != 0.0).count();
+        let off_diagonal = (0..rows).any(|i| (0..cols).any(|j| i != j && row_major[i * cols + j] != 0.0));
+        if rows == cols && !off_diagonal {
+            return Map::Diagonal((0..rows).map(|i| row_major[i * cols + i]).collect());
+        }
+        if nnz < rows {
+            let entries = (0..rows)
+                .flat_map(|i| (0..cols).map(move |j| (i, j)))
+                .filter(|&(i, j)| row_major[i * cols + j] != 0.0)
+                .map(|(i, j)| (i, j, row_major[i * cols + j]))
+                .collect();
+            return Map::Entries(entries, cols);
+        }
+        let dense = DMatrix::from_row_slice(rows, cols, row_major);
         if 4 * nnz <= rows * cols {
             Map::Sparse(CsrMatrix::from(&dense))
         } else {
@@ -158,6 +176,8 @@ impl Map {
     }
     fn ncols(&self) -> usize {
         match self {
+            Map::Diagonal(d) => d.len(),
+            Map::Entries(_, cols) => *cols,
             Map::Sparse(a) => a.ncols(),
             Map::Dense(a) => a.ncols(),
         }
@@ -165,6 +185,27 @@ impl Map {
     #[inline]
     fn apply(&self, beta: f64, y: &mut [f64], alpha: f64, x: &[f64]) {
         match self {
+            Map::Diagonal(d) => {
+                if beta == 0.0 {
+                    for ((yi, di), xi) in y.iter_mut().zip(d).zip(x) {
+                        *yi = alpha * di * xi;
+                    }
+                } else {
+                    for ((yi, di), xi) in y.iter_mut().zip(d).zip(x) {
+                        *yi = beta * *yi + alpha * di * xi;
+                    }
+                }
+            }
+            Map::Entries(entries, _) => {
+                if beta == 0.0 {
+                    y.fill(0.0);
+                } else if beta != 1.0 {
+                    y.iter_mut().for_each(|v| *v *= beta);
+                }
+                for &(i, j, v) in entries {
+                    y[i] += alpha * v * x[j];
+                }
+            }
             Map::Sparse(a) => {
                 // the CSR arrays of nalgebra-sparse walked row by row: with its generic
                 // `spmm_csr_dense` the 41-tray fused step took 2.15 instead of 1.84 us (bench `observer`)
@@ -203,6 +244,12 @@ pub struct NonlinearObserver {
     /// inputs, in this order) and of the unknown ones (the entries of `dhat`, in this order).
     measured_d: Vec<usize>,
     unknown_d: Vec<usize>,
+    /// The scheduler reads `u` only (a schedule on `y` changes at every stage): the weights are
+    /// recomputed only when `u` changes (it is held over a step).
+    sched_on_u: bool,
+    /// The inputs the weights in `wt` are for (valid when `wt_valid`).
+    wt_u: Vec<f64>,
+    wt_valid: bool,
     // scratch
     wt: Vec<f64>,
     k_blend: DMatrix<f64>,
@@ -292,6 +339,7 @@ impl NonlinearObserver {
             return Err(Error::invalid("dhat bounds", "lower <= upper (not NaN) for every unknown input"));
         }
         sched.check_signals(nu, p)?;
+        let sched_on_u = sched.signals().iter().all(|(src, _)| *src == Source::U);
         Ok(NonlinearObserver {
             model,
             n,
@@ -305,6 +353,9 @@ impl NonlinearObserver {
             d_hi: d_hi.to_vec(),
             measured_d: measured.to_vec(),
             unknown_d,
+            sched_on_u,
+            wt_u: vec![0.0; nu],
+            wt_valid: false,
             wt: vec![0.0; j],
             k_blend: DMatrix::zeros(n, p),
             phi_blend: DMatrix::zeros(l, p),
@@ -336,7 +387,11 @@ impl NonlinearObserver {
         for (&i, v) in self.unknown_d.iter().zip(&self.dclip) {
             self.dfull[i] = *v;
         }
-        self.sched.weights(u, y, &mut self.wt);
+        if !(self.sched_on_u && self.wt_valid && self.wt_u == u) {
+            self.sched.weights(u, y, &mut self.wt);
+            self.wt_u.copy_from_slice(u);
+            self.wt_valid = true;
+        }
     }
 
     /// Indices into the model's `d` of the measured disturbances (the observer's inputs past the

@@ -140,3 +140,85 @@ fn a_measured_disturbance_is_an_input_and_dhat_holds_only_the_unknown_ones() {
         assert!(r.is_err(), "{bad:?}");
     }
 }
+
+#[test]
+fn every_storage_of_a_map_applies_as_the_dense_product() {
+    // diagonal, a few entries, sparse and dense matrices, each against the dense product
+    let mut seed = 3u64;
+    let mut next = || {
+        seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+    };
+    let (n, p) = (9, 4);
+    let diag: Vec<f64> = (0..n * n).map(|k| if k % (n + 1) == 0 { 1.0 + next() } else { 0.0 }).collect();
+    let mut few = vec![0.0; n * p];
+    for (k, &t) in [1usize, 4, 5, 8].iter().enumerate() {
+        few[t * p + k] = next();
+    }
+    let sparse: Vec<f64> = (0..n * n).map(|k| if k % 5 == 0 { next() } else { 0.0 }).collect();
+    let dense: Vec<f64> = (0..n * p).map(|_| next()).collect();
+    let cases: [(&[f64], usize, &str); 4] =
+        [(&diag, n, "diagonal"), (&few, p, "entries"), (&sparse, n, "sparse"), (&dense, p, "dense")];
+    for (a, cols, kind) in cases {
+        let map = Map::new(n, cols, a);
+        let stored = match map {
+            Map::Diagonal(_) => "diagonal",
+            Map::Entries(..) => "entries",
+            Map::Sparse(_) => "sparse",
+            Map::Dense(_) => "dense",
+        };
+        assert_eq!(stored, kind);
+        assert_eq!(map.ncols(), cols);
+        let x: Vec<f64> = (0..cols).map(|_| next()).collect();
+        for (beta, alpha) in [(0.0, 1.0), (1.0, -1.0), (0.5, 2.0)] {
+            let y0: Vec<f64> = (0..n).map(|_| next()).collect();
+            let mut y = y0.clone();
+            map.apply(beta, &mut y, alpha, &x);
+            for i in 0..n {
+                let ax: f64 = (0..cols).map(|j| a[i * cols + j] * x[j]).sum();
+                let want = if beta == 0.0 { alpha * ax } else { beta * y0[i] + alpha * ax };
+                assert!((y[i] - want).abs() < 1e-14, "{kind}, beta {beta}, row {i}: {} vs {want}", y[i]);
+            }
+        }
+    }
+}
+
+#[test]
+fn weights_held_for_a_held_input_follow_a_new_one() {
+    // a scheduler on u: the observer keeps its weights while u is the same and recomputes them
+    // when u changes; its derivative equals that of a fresh observer at every input
+    let col = Column::new(5, 2, &[0.5], Vle::ConstantVolatility { alpha: 1.5 }).unwrap();
+    let sched = Scheduler::new(
+        vec![vec![2.6, 2.8], vec![3.1, 3.3]],
+        vec![0, 1, 3, 2],
+        vec![(Source::U, 0), (Source::U, 1)],
+        vec![0.0, 0.0],
+    )
+    .unwrap();
+    let eye: Vec<f64> = (0..25).map(|k| if k % 6 == 0 { 2.0 } else { 0.0 }).collect();
+    let k: Vec<f64> = (0..4 * 5).map(|i| 0.1 * i as f64).collect();
+    let phi: Vec<f64> = (0..4 * 2).map(|i| 0.05 * i as f64 - 0.2).collect();
+    let make = || {
+        NonlinearObserver::new(
+            Balances::full(col.clone()),
+            &eye,
+            &[0.0; 5],
+            &k,
+            &phi,
+            Output::new(&[0.0, 1.0, 0.0, 0.0, 0.0], 5).unwrap(),
+            sched.clone(),
+            &[0.5, 0.0],
+            &[1.5, 1.0],
+        )
+        .unwrap()
+    };
+    let mut held = make();
+    let s = [0.9, 0.7, 0.5, 0.3, 0.1, 1.0, 0.5];
+    let y = [0.72];
+    for u in [[2.65, 3.15], [2.65, 3.15], [2.75, 3.25], [2.75, 3.25], [2.62, 3.28]] {
+        let (mut a, mut b) = ([0.0; 7], [0.0; 7]);
+        held.derivative(&s, &u, &y, &mut a).unwrap();
+        make().derivative(&s, &u, &y, &mut b).unwrap();
+        assert_eq!(a, b, "u = {u:?}");
+    }
+}

@@ -7,6 +7,18 @@ use crate::column::{Column, Tridiagonal, VleProfile};
 use crate::error::{Error, Result};
 use crate::model::{Model, Violation};
 
+/// Residual of the algebraic balances (kmol/min) at which the Newton solve stops.
+pub const NEWTON_TOL: f64 = 1e-13;
+
+/// A Newton step no larger than this (in mole fraction) ends the solve without another
+/// evaluation: a balance depends on two equilibria `V y(x)`, so the residual left is at most
+/// `V max|y''| step^2`, i.e. below [`NEWTON_TOL`] for `V max|y''|` up to 1000 (constant
+/// volatility: `max|y''| = 2 alpha (alpha - 1)`, 4.8 V at alpha 1.5; ethanol-water below 200 V).
+pub const NEWTON_LAST_STEP: f64 = 1e-8;
+
+/// Most Newton iterations of one algebraic solve.
+pub const NEWTON_MAX_ITER: usize = 60;
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReducedColumn {
     col: Column,
@@ -71,12 +83,19 @@ impl ReducedColumn {
     }
 
     /// Solves `g_p(x) = 0` on the algebraic trays for the dynamic trays held in `w.x`; the
-    /// algebraic entries of `w.x` are the starting point and hold the solution on return.
+    /// algebraic entries of `w.x` are the starting point and hold the solution on return, and
+    /// `w.g` the balances of every tray there.
+    ///
+    /// Newton on the tridiagonal Jacobian, stopped at a residual below [`NEWTON_TOL`] (or below
+    /// 1e-10 when it no longer halves), or right after a step no larger than [`NEWTON_LAST_STEP`]:
+    /// the residual it leaves is second order in the step (below the tolerance, see the
+    /// constant), so the balances there are updated to first order from the Jacobian instead of
+    /// evaluated once more. At most [`NEWTON_MAX_ITER`] iterations.
     pub fn solve_algebraic(&self, u: &[f64], d: &[f64], w: &mut ReducedWork) -> Result<()> {
         let n = self.col.trays();
         let mut last = f64::INFINITY;
-        for _ in 0..60 {
-            self.col.vle_profile(&w.x, &mut w.prof)?;
+        for _ in 0..NEWTON_MAX_ITER {
+            self.col.vle_slopes(&w.x, &mut w.prof)?;
             self.col.balances(&w.x, &w.prof.y, u, d, &mut w.g);
             let mut res: f64 = 0.0;
             for p in 0..n {
@@ -84,7 +103,7 @@ impl ReducedColumn {
                     res = res.max(w.g[p].abs());
                 }
             }
-            if res < 1e-13 || (res < 1e-10 && res >= 0.5 * last) {
+            if res < NEWTON_TOL || (res < 1e-10 && res >= 0.5 * last) {
                 return Ok(());
             }
             last = res;
@@ -114,16 +133,40 @@ impl ReducedColumn {
                 let next = if p + 1 < n { w.cp[p] * w.dp[p + 1] } else { 0.0 };
                 w.dp[p] -= next;
             }
+            let mut step: f64 = 0.0;
             for p in 0..n {
-                if !self.dynamic[p] {
-                    // Newton step, kept inside [0, 1] (the trays' physical range).
-                    w.x[p] = (w.x[p] + w.dp[p]).clamp(0.0, 1.0);
+                if self.dynamic[p] {
+                    w.dp[p] = 0.0;
+                } else {
+                    // Newton step, kept inside [0, 1] (the trays' physical range); `dp` becomes
+                    // the step taken
+                    let x = (w.x[p] + w.dp[p]).clamp(0.0, 1.0);
+                    w.dp[p] = x - w.x[p];
+                    w.x[p] = x;
+                    step = step.max(w.dp[p].abs());
                 }
+            }
+            if step <= NEWTON_LAST_STEP {
+                // g(x + dx) = g(x) + J dx + O(dx^2): the balances at the solution
+                let dx = &w.dp;
+                for p in 0..n {
+                    let mut dg = b[p] * dx[p];
+                    if p > 0 {
+                        dg += a[p] * dx[p - 1];
+                    }
+                    if p + 1 < n {
+                        dg += c[p] * dx[p + 1];
+                    }
+                    w.g[p] += dg;
+                }
+                return Ok(());
             }
         }
         Err(Error::NoConvergence {
             what: "algebraic tray solve".into(),
-            detail: format!("Newton did not reach the tolerance in 60 iterations (residual {last:.3e})"),
+            detail: format!(
+                "Newton did not reach the tolerance in {NEWTON_MAX_ITER} iterations (residual {last:.3e})"
+            ),
         })
     }
 
@@ -257,5 +300,42 @@ mod tests {
         }
         assert!(ReducedColumn::new(col.clone(), &[0.0; 11]).is_err());
         assert!(ReducedColumn::new(col, &[1.0; 3]).is_err());
+    }
+
+    #[test]
+    fn warm_started_solve_leaves_the_balances_of_its_solution() {
+        // the solve that ends right after a small Newton step updates the balances to first order:
+        // they must equal a fresh evaluation at the state it returns, for both VLE models
+        for vle in [Vle::ConstantVolatility { alpha: 1.5 }, Vle::ethanol_water()] {
+            let col = Column::new(21, 10, &[0.5], vle).unwrap();
+            let mut e = vec![0.0; 21];
+            for p in [0, 5, 10, 15, 20] {
+                e[p] = 1.0;
+            }
+            let red = ReducedColumn::new(col.clone(), &e).unwrap();
+            let mut w = ReducedWork::new(21);
+            for p in 0..21 {
+                w.x[p] = 0.9 - 0.8 * p as f64 / 20.0;
+            }
+            let (u, d) = ([2.7, 3.2], [1.0, 0.5]);
+            red.solve_algebraic(&u, &d, &mut w).unwrap();
+            for k in 0..200 {
+                // the dynamic trays move as over the stages of an RK4 step
+                for p in [0, 5, 10, 15, 20] {
+                    w.x[p] = (w.x[p] + 2e-5 * ((k + p) as f64).sin()).clamp(0.0, 1.0);
+                }
+                red.solve_algebraic(&u, &d, &mut w).unwrap();
+                let mut prof = VleProfile::new(21);
+                col.vle_profile(&w.x, &mut prof).unwrap();
+                let mut g = vec![0.0; 21];
+                col.balances(&w.x, &prof.y, &u, &d, &mut g);
+                for p in 0..21 {
+                    assert!((g[p] - w.g[p]).abs() < 1e-13, "step {k}, tray {p}: {} vs {}", g[p], w.g[p]);
+                    if e[p] == 0.0 {
+                        assert!(g[p].abs() < 1e-12, "step {k}, tray {p}: residual {}", g[p]);
+                    }
+                }
+            }
+        }
     }
 }
