@@ -145,7 +145,9 @@ def observer_cost(trays: int, alpha: float) -> dict:
         obs = puio.design_observer(model, region=REGION, noise=NOISE, sample_time=DT, process=PROCESS, n_samples=0)
         times = []
         for _ in range(3):
-            r = puio.simulate(col, obs, t_end=n * DT, dt=DT, u=U0, d=D0, x0=x0, record_every=n, check_step=False)
+            # the job's noise and feed step: the eliminated trays move at every stage
+            kw = dict(t_end=n * DT, dt=DT, u=U0, d=feed, x0=x0, noise=NOISE, seed=1, record_every=n, check_step=False)
+            r = puio.simulate(col, obs, **kw)
             times.append(r.info["core_time"] / n)
         both = min(times)
         rows.append(dict(formulation=name, plant_us=1e6 * plant, both_us=1e6 * both, ratio=(both - plant) / plant))
@@ -205,7 +207,10 @@ def main() -> None:
             f"| {r['us_per_step'] / job['plant_us']:.1f}x | {vs} |"
         )
     costs = [observer_cost(41, 1.5), observer_cost(161, 1.1)]
-    print("\nObserver update per RK4 step (simulate: plant + observer minus the plant alone), four sensors:\n")
+    print(
+        "\nObserver update per RK4 step (simulate with the job's noise and F step: plant + observer minus the plant"
+        " alone), four sensors:\n"
+    )
     print("| trays | alpha | sensors | formulation | plant µs | plant + observer µs | observer / plant |")
     print("|---:|---:|---|---|---:|---:|---:|")
     for c in costs:

@@ -7,7 +7,7 @@
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use puio::{
-    Balances, ClosedLoop, Column, ColumnModel, DescriptorModel, DescriptorPlant, NonlinearObserver,
+    Balances, ClosedLoop, Column, ColumnModel, DescriptorModel, DescriptorPlant, NonlinearObserver, Observer,
     ObserverShape, Ode, Output, PiObserver, PlantShape, PolytopicObserver, Rk4, Scheduler, Signal, Source,
     Vle,
 };
@@ -151,7 +151,8 @@ fn bench(c: &mut Criterion) {
 }
 
 /// The nonlinear observer's fused step on the column: plant + observer per RK4 step, with five
-/// sensors (diagonal `U`, one entry per column of `M`, dense `K`), against the plant alone.
+/// sensors (diagonal `U`, one entry per column of `M`, dense `K`), against the plant alone; and
+/// the observer's update alone with four sensors.
 fn nonlinear(c: &mut Criterion) {
     let mut g = c.benchmark_group("column_with_nonlinear_observer");
     for n in [41usize, 161] {
@@ -200,6 +201,41 @@ fn nonlinear(c: &mut Criterion) {
             let mut x: Vec<f64> = (0..n).map(|i| 0.95 - 0.9 * i as f64 / n as f64).collect();
             x.extend(x.clone());
             x.extend([1.0, 0.5]);
+            // the observer's update alone with four sensors (diagonal `U`, `M` selecting them),
+            // as `reduce(dynamic_trays="all", measured=...)` designs it
+            let four = [n / 4 - 2, n / 4 + 2, 3 * n / 4 - 2, 3 * n / 4 + 2];
+            let mut c4 = vec![0.0; 4 * n];
+            let mut m4 = vec![0.0; n * 4];
+            let mut u4 = vec![0.0; n * n];
+            for (k, &t) in four.iter().enumerate() {
+                c4[k * n + t] = 1.0;
+                m4[t * 4 + k] = 1.0;
+            }
+            for i in 0..n {
+                u4[i * n + i] = if four.contains(&i) { 0.0 } else { 2.0 };
+            }
+            let mut obs4 = NonlinearObserver::new(
+                Balances::full(col.clone()),
+                &u4,
+                &m4,
+                &filled(n * 4, &mut seed, 1.0),
+                &filled(2 * 4, &mut seed, 0.1),
+                Output::new(&c4, n).unwrap(),
+                Scheduler::single(),
+                &[0.0, 0.0],
+                &[2.0, 1.0],
+            )
+            .unwrap();
+            let s4: Vec<f64> = x[n..].to_vec();
+            let y4: Vec<f64> = four.iter().map(|&t| x[t]).collect();
+            let mut ds4 = vec![0.0; n + 2];
+            g.bench_with_input(
+                BenchmarkId::new(format!("{name}/observer_update_4_sensors"), n),
+                &n,
+                |b, _| {
+                    b.iter(|| obs4.derivative(black_box(&s4), &[2.70629, 3.20629], &y4, &mut ds4).unwrap())
+                },
+            );
             let mut rk = Rk4::new(lp.dim());
             g.bench_with_input(BenchmarkId::new(format!("{name}/plant_observer_rk4_step"), n), &n, |b, _| {
                 b.iter(|| rk.step(&mut lp, 0.0, 0, black_box(1e-3), &mut x).unwrap())

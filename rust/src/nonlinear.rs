@@ -67,7 +67,7 @@ impl Balances {
 
     /// The balances of the dynamic trays of `red`, its algebraic trays eliminated.
     pub fn eliminating(red: ReducedColumn) -> Self {
-        Balances::Eliminating(ReducedModel::new(red))
+        Balances::Eliminating(ReducedModel::for_observer(red))
     }
 
     /// Length of the full tray state.

@@ -16,6 +16,12 @@ pub const NEWTON_TOL: f64 = 1e-13;
 /// volatility: `max|y''| = 2 alpha (alpha - 1)`, 4.8 V at alpha 1.5; ethanol-water below 200 V).
 pub const NEWTON_LAST_STEP: f64 = 1e-8;
 
+/// The observer's tolerance (its eliminated trays, [`ReducedModel::for_observer`]): a residual of
+/// 1e-10 kmol/min moves an eliminated tray by about 1e-10 / |dg/dx| (below 1e-10 in mole fraction),
+/// far below an RK4 step's own error at the observer's steps and below any sensor's noise, and it
+/// ends most stages' solves after one Newton step from the last stage's solution.
+pub const OBSERVER_NEWTON_TOL: f64 = 1e-10;
+
 /// Most Newton iterations of one algebraic solve.
 pub const NEWTON_MAX_ITER: usize = 60;
 
@@ -92,6 +98,14 @@ impl ReducedColumn {
     /// constant), so the balances there are updated to first order from the Jacobian instead of
     /// evaluated once more. At most [`NEWTON_MAX_ITER`] iterations.
     pub fn solve_algebraic(&self, u: &[f64], d: &[f64], w: &mut ReducedWork) -> Result<()> {
+        self.solve_algebraic_to(u, d, w, NEWTON_TOL)
+    }
+
+    /// [`ReducedColumn::solve_algebraic`] to the residual `tol` (at most 1e-10): the last step
+    /// allowed without another evaluation scales as `sqrt(tol)` (its residual is second order).
+    pub fn solve_algebraic_to(&self, u: &[f64], d: &[f64], w: &mut ReducedWork, tol: f64) -> Result<()> {
+        let tol = tol.clamp(NEWTON_TOL, 1e-10);
+        let last_step = NEWTON_LAST_STEP * (tol / NEWTON_TOL).sqrt();
         let n = self.col.trays();
         let mut last = f64::INFINITY;
         for _ in 0..NEWTON_MAX_ITER {
@@ -103,7 +117,7 @@ impl ReducedColumn {
                     res = res.max(w.g[p].abs());
                 }
             }
-            if res < NEWTON_TOL || (res < 1e-10 && res >= 0.5 * last) {
+            if res < tol || (res < 1e-10 && res >= 0.5 * last) {
                 return Ok(());
             }
             last = res;
@@ -146,7 +160,7 @@ impl ReducedColumn {
                     step = step.max(w.dp[p].abs());
                 }
             }
-            if step <= NEWTON_LAST_STEP {
+            if step <= last_step {
                 // g(x + dx) = g(x) + J dx + O(dx^2): the balances at the solution
                 let dx = &w.dp;
                 for p in 0..n {
@@ -191,12 +205,19 @@ impl ReducedColumn {
 pub struct ReducedModel {
     red: ReducedColumn,
     work: ReducedWork,
+    /// Residual of the algebraic solve: [`NEWTON_TOL`] (a plant), [`OBSERVER_NEWTON_TOL`] (an
+    /// observer's predictor).
+    tol: f64,
 }
 
 impl ReducedModel {
     pub fn new(red: ReducedColumn) -> Self {
         let work = ReducedWork::new(red.col.trays());
-        ReducedModel { red, work }
+        ReducedModel { red, work, tol: NEWTON_TOL }
+    }
+    /// The model an observer predicts with: its algebraic trays solved to [`OBSERVER_NEWTON_TOL`].
+    pub fn for_observer(red: ReducedColumn) -> Self {
+        ReducedModel { tol: OBSERVER_NEWTON_TOL, ..Self::new(red) }
     }
     pub fn reduced(&self) -> &ReducedColumn {
         &self.red
@@ -207,7 +228,7 @@ impl ReducedModel {
         for (&p, v) in self.red.dyn_idx.iter().zip(xs) {
             self.work.x[p] = *v;
         }
-        self.red.solve_algebraic(u, d, &mut self.work)
+        self.red.solve_algebraic_to(u, d, &mut self.work, self.tol)
     }
     /// The balances `g` of the dynamic trays at `xs` into `out` (`n_dynamic` long), the algebraic
     /// trays solved first ([`ReducedModel::complete`]): what a nonlinear observer predicts with.
@@ -300,6 +321,38 @@ mod tests {
         }
         assert!(ReducedColumn::new(col.clone(), &[0.0; 11]).is_err());
         assert!(ReducedColumn::new(col, &[1.0; 3]).is_err());
+    }
+
+    #[test]
+    fn the_observers_tolerance_stays_within_1e_9_of_the_tight_solve() {
+        // the same warm-started sequence solved to NEWTON_TOL and to OBSERVER_NEWTON_TOL
+        let col = Column::new(41, 21, &[0.5], Vle::ConstantVolatility { alpha: 1.5 }).unwrap();
+        let dynamic = [0, 14, 15, 20, 29, 30, 40];
+        let mut e = vec![0.0; 41];
+        for p in dynamic {
+            e[p] = 1.0;
+        }
+        let red = ReducedColumn::new(col, &e).unwrap();
+        let (mut tight, mut loose) = (ReducedWork::new(41), ReducedWork::new(41));
+        for p in 0..41 {
+            tight.x[p] = 0.95 - 0.9 * p as f64 / 40.0;
+        }
+        let (u, d) = ([2.70629, 3.20629], [1.0, 0.5]);
+        red.solve_algebraic(&u, &d, &mut tight).unwrap();
+        loose.x.copy_from_slice(&tight.x);
+        for k in 0..400 {
+            for p in dynamic {
+                let v = (tight.x[p] + 1e-3 * ((3 * k + p) as f64).sin()).clamp(0.0, 1.0);
+                tight.x[p] = v;
+                loose.x[p] = v;
+            }
+            red.solve_algebraic(&u, &d, &mut tight).unwrap();
+            red.solve_algebraic_to(&u, &d, &mut loose, OBSERVER_NEWTON_TOL).unwrap();
+            for p in 0..41 {
+                assert!((tight.x[p] - loose.x[p]).abs() < 1e-9, "step {k}, tray {p}");
+                assert!((tight.g[p] - loose.g[p]).abs() < 1e-9, "step {k}, tray {p}");
+            }
+        }
     }
 
     #[test]
