@@ -11,7 +11,7 @@ use nalgebra::{DMatrix, DVector, DVectorView, DVectorViewMut, Dyn, LU};
 use crate::check::{check_args, Arg};
 use crate::error::{num, Error, Result};
 use crate::model::{Model, Violation, GROWTH};
-use crate::scheduler::{blend, Scheduler, Source};
+use crate::scheduler::{blend, HeldWeights, Scheduler, Source};
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct DescriptorPlant {
@@ -218,6 +218,8 @@ pub struct DescriptorModel {
     sched: Scheduler,
     work: DescriptorWork,
     wt: Vec<f64>,
+    /// `wt` kept while `u` is the same (the plant's schedule is on `u`).
+    held: HeldWeights,
     /// The largest `|offset|` entry of the vertices: part of the run's scale (the growth bound).
     offset_scale: f64,
 }
@@ -237,7 +239,8 @@ impl DescriptorModel {
         sched.check_signals(plant.nu, 0)?;
         let work = plant.work();
         let offset_scale = plant.offset_t.iter().flat_map(|o| o.iter()).fold(0.0, |m: f64, v| m.max(v.abs()));
-        Ok(DescriptorModel { plant, sched, work, wt: vec![0.0; j], offset_scale })
+        let held = HeldWeights::new(&sched);
+        Ok(DescriptorModel { plant, sched, work, wt: vec![0.0; j], held, offset_scale })
     }
     pub fn plant(&self) -> &DescriptorPlant {
         &self.plant
@@ -266,7 +269,7 @@ impl Model for DescriptorModel {
     }
     #[inline]
     fn derivative(&mut self, xs: &[f64], u: &[f64], d: &[f64], dxs: &mut [f64]) -> Result<()> {
-        self.sched.weights(u, &[], &mut self.wt);
+        self.held.weights(&self.sched, u, &[], &mut self.wt);
         self.plant.rhs(xs, u, d, &self.wt, &mut self.work, dxs)
     }
     fn full_state_into(&self, _xs: &[f64], x: &mut [f64]) {

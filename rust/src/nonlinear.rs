@@ -36,7 +36,7 @@ use crate::model::{Model, Violation};
 use crate::observer::{Observer, ObserverShape};
 use crate::output::Output;
 use crate::reduced::{ReducedColumn, ReducedModel};
-use crate::scheduler::{blend, BlendKey, Scheduler, Source};
+use crate::scheduler::{blend, BlendKey, HeldWeights, Scheduler};
 
 /// What a nonlinear observer predicts with: the tray balances `g(x, u, d)` of a column model (the
 /// state derivative before division by the holdups), evaluated at the observer's estimate.
@@ -244,12 +244,8 @@ pub struct NonlinearObserver {
     /// inputs, in this order) and of the unknown ones (the entries of `dhat`, in this order).
     measured_d: Vec<usize>,
     unknown_d: Vec<usize>,
-    /// The scheduler reads `u` only (a schedule on `y` changes at every stage): the weights are
-    /// recomputed only when `u` changes (it is held over a step).
-    sched_on_u: bool,
-    /// The inputs the weights in `wt` are for (valid when `wt_valid`).
-    wt_u: Vec<f64>,
-    wt_valid: bool,
+    /// The weights in `wt`, recomputed only when `u` changes for a schedule on `u`.
+    held: HeldWeights,
     // scratch
     wt: Vec<f64>,
     k_blend: DMatrix<f64>,
@@ -339,7 +335,7 @@ impl NonlinearObserver {
             return Err(Error::invalid("dhat bounds", "lower <= upper (not NaN) for every unknown input"));
         }
         sched.check_signals(nu, p)?;
-        let sched_on_u = sched.signals().iter().all(|(src, _)| *src == Source::U);
+        let held = HeldWeights::new(&sched);
         Ok(NonlinearObserver {
             model,
             n,
@@ -353,9 +349,7 @@ impl NonlinearObserver {
             d_hi: d_hi.to_vec(),
             measured_d: measured.to_vec(),
             unknown_d,
-            sched_on_u,
-            wt_u: vec![0.0; nu],
-            wt_valid: false,
+            held,
             wt: vec![0.0; j],
             k_blend: DMatrix::zeros(n, p),
             phi_blend: DMatrix::zeros(l, p),
@@ -387,11 +381,7 @@ impl NonlinearObserver {
         for (&i, v) in self.unknown_d.iter().zip(&self.dclip) {
             self.dfull[i] = *v;
         }
-        if !(self.sched_on_u && self.wt_valid && self.wt_u == u) {
-            self.sched.weights(u, y, &mut self.wt);
-            self.wt_u.copy_from_slice(u);
-            self.wt_valid = true;
-        }
+        self.held.weights(&self.sched, u, y, &mut self.wt);
     }
 
     /// Indices into the model's `d` of the measured disturbances (the observer's inputs past the

@@ -2,6 +2,7 @@
 
 use super::*;
 use crate::column::VleProfile;
+use crate::scheduler::Source;
 use crate::vle::Vle;
 
 #[test]

@@ -20,7 +20,7 @@ use nalgebra::{DMatrix, DVector, DVectorView, DVectorViewMut};
 use crate::check::{check_args, Arg};
 use crate::error::{num, Error, Result};
 use crate::model::{Violation, GROWTH};
-use crate::scheduler::{blend, BlendKey, Scheduler};
+use crate::scheduler::{blend, BlendKey, HeldWeights, Scheduler};
 
 /// What the closed loop needs of an observer with state `s = [z; dhat]`.
 pub trait Observer {
@@ -254,6 +254,8 @@ pub struct PolytopicObserver {
     sched: Scheduler,
     work: ObserverWork,
     wt: Vec<f64>,
+    /// `wt` kept while `u` is the same, for a schedule on `u`.
+    held: HeldWeights,
 }
 
 impl PolytopicObserver {
@@ -267,7 +269,8 @@ impl PolytopicObserver {
         }
         sched.check_signals(s.nu, s.p)?;
         let work = obs.work();
-        Ok(PolytopicObserver { obs, sched, work, wt: vec![0.0; s.j] })
+        let held = HeldWeights::new(&sched);
+        Ok(PolytopicObserver { obs, sched, work, wt: vec![0.0; s.j], held })
     }
     pub fn pi(&self) -> &PiObserver {
         &self.obs
@@ -283,12 +286,12 @@ impl Observer for PolytopicObserver {
     }
     #[inline]
     fn derivative(&mut self, s: &[f64], u: &[f64], y: &[f64], ds: &mut [f64]) -> Result<()> {
-        self.sched.weights(u, y, &mut self.wt);
+        self.held.weights(&self.sched, u, y, &mut self.wt);
         self.obs.derivative_at_weights(&self.wt, s, u, y, &mut self.work, ds);
         Ok(())
     }
     fn estimate(&mut self, s: &[f64], u: &[f64], y: &[f64]) -> Result<(&[f64], &[f64])> {
-        self.sched.weights(u, y, &mut self.wt);
+        self.held.weights(&self.sched, u, y, &mut self.wt);
         self.obs.state_estimate(&s[..self.obs.n], y, &mut self.work);
         Ok((self.work.xhat.as_slice(), &self.wt))
     }

@@ -133,6 +133,39 @@ impl Scheduler {
     }
 }
 
+/// The weights of a scheduler kept while its inputs are the same: a schedule on `u` only is
+/// recomputed when `u` changes (it is held over a step, so the four RK4 stages share one
+/// computation: callgrind had the weights at a quarter of the paper's plant + observer step); a
+/// schedule on `y` at every call.
+#[derive(Debug, Clone)]
+pub struct HeldWeights {
+    on_u: bool,
+    u: Vec<f64>,
+    valid: bool,
+}
+
+impl HeldWeights {
+    pub fn new(sched: &Scheduler) -> Self {
+        HeldWeights {
+            on_u: sched.signals().iter().all(|(src, _)| *src == Source::U),
+            u: Vec::new(),
+            valid: false,
+        }
+    }
+    /// The weights of `sched` at `u`, `y` into `w` (left as they are when `u` is the last call's and
+    /// the schedule is on `u` only).
+    #[inline]
+    pub fn weights(&mut self, sched: &Scheduler, u: &[f64], y: &[f64], w: &mut [f64]) {
+        if self.on_u && self.valid && self.u == u {
+            return;
+        }
+        sched.weights(u, y, w);
+        self.u.clear();
+        self.u.extend_from_slice(u);
+        self.valid = true;
+    }
+}
+
 /// `out = sum_i w_i stack_i`, skipping zero weights: the blend of per-vertex matrices.
 #[inline]
 pub fn blend(out: &mut DMatrix<f64>, stack: &[DMatrix<f64>], w: &[f64]) {
@@ -171,6 +204,29 @@ impl BlendKey {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn held_weights_equal_fresh_ones_for_schedules_on_u_and_on_y() {
+        let on_u = Scheduler::new(
+            vec![vec![0.0, 1.0], vec![0.0, 1.0]],
+            vec![0, 3, 1, 2],
+            vec![(Source::U, 0), (Source::U, 1)],
+            vec![0.0, 0.0],
+        )
+        .unwrap();
+        let on_y = Scheduler::new(vec![vec![0.0, 1.0]], vec![0, 1], vec![(Source::Y, 0)], vec![0.0]).unwrap();
+        let inputs = [([0.25, 0.5], [0.1]), ([0.25, 0.5], [0.9]), ([0.7, 0.2], [0.9]), ([0.7, 0.2], [0.3])];
+        for sched in [on_u, on_y] {
+            let mut held = HeldWeights::new(&sched);
+            let mut w = vec![0.0; sched.n_vertices()];
+            for (u, y) in inputs {
+                held.weights(&sched, &u, &y, &mut w);
+                let mut fresh = vec![0.0; sched.n_vertices()];
+                sched.weights(&u, &y, &mut fresh);
+                assert_eq!(w, fresh, "u {u:?}, y {y:?}");
+            }
+        }
+    }
 
     #[test]
     fn bilinear_weights_interpolate_the_corners() {
