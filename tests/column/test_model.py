@@ -183,3 +183,12 @@ def test_steady_states_of_a_long_pure_column_at_perturbed_flows():
             x = col.steady_state([L, V], [1.0, 0.5])
             assert np.all((x > 0) & (x < 1)) and np.all(np.diff(x) < 0)  # Theorem 1: a monotone profile
             assert np.abs(col.balances(x, [L, V], [1.0, 0.5])).max() < 1e-8
+
+
+def test_a_1000_tray_steady_state_warns_nothing():
+    # the fraction-to-the-boundary of a very long column divides by steps of 1e-300 and below: the
+    # overflow there is expected (the room is then infinite) and must not surface as a RuntimeWarning,
+    # which a user running with -W error (as pytest here does) would get as an exception
+    col = puio.Column(1000, 500, holdup=0.5, vle=puio.ConstantVolatility(1.5))
+    x = col.steady_state([2.7, 3.2], [1.0, 0.5])
+    assert np.all((x > 0) & (x < 1)) and np.abs(col.rhs(x, [2.7, 3.2], [1.0, 0.5])).max() < 1e-8

@@ -67,7 +67,7 @@ def pseudo_transient(
         dx = _implicit_euler_step(bands, tau, f)
         # fraction to the boundary: at most 90 % of the way to 0 or 1 (mole fractions of very
         # pure trays are tiny; clipping them to 0 would stall the iteration)
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # tiny dx: room inf
             room = np.where(dx < 0, -x / dx, np.where(dx > 0, (1 - x) / dx, np.inf))
         frac = min(1.0, 0.9 * float(np.min(room)))
         if not (np.all(np.isfinite(dx)) and frac >= 0.0):  # a singular step: shorten tau and retry
