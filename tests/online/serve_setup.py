@@ -22,11 +22,19 @@ def free_port() -> int:
 
 
 def write_config(
-    folder: Path, url: str, observer: Path, *, server: str = "", outputs: tuple = ("x3", "x3_std"), extra: str = ""
+    folder: Path,
+    url: str,
+    observer: Path,
+    *,
+    server: str = "",
+    outputs: tuple = ("x3", "x3_std"),
+    extra: str = "",
+    speed: float = 600.0,
 ) -> Path:
-    """A configuration for SPEC's plant at ``url`` in ``folder`` (``server``: more [server] lines)."""
+    """A configuration for SPEC's plant at ``url`` in ``folder`` (``server``: more [server] lines;
+    ``speed``: the plant's clock speed, the tests' 600x by default)."""
     (folder / "state").mkdir(exist_ok=True)
-    text = SPEC.config_text(url, observer=str(observer), outputs=outputs)
+    text = SPEC.config_text(url, observer=str(observer), outputs=outputs, speed=speed)
     text = text.replace("[server]\n", "[server]\n" + server, 1).replace("[estimator]\n", "[estimator]\n" + extra, 1)
     path = folder / "serve.toml"
     path.write_text(text)

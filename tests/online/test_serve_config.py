@@ -36,7 +36,16 @@ def _edit(path, old, new):
 @pytest.mark.parametrize(
     "old, new, message",
     [
-        ('url = "opc', 'url = "http', r"\[server\] url must be an opc.tcp:// address"),
+        ('url = "opc', 'url = "http', r"\[server\] url must be an opc.tcp://host:port address"),
+        ('url = "opc.tcp://127.0.0.1:4840/puio/plant/"', 'url = "opc.tcp://"', r"url must be an opc.tcp://host"),
+        ("[server]\n", "[server]\ntimeout = 1e-9\n", r"\[server\] timeout must be at least 0.01"),
+        ('V = "ns=2;s=FC-V"', 'V = "ns=2;i=abc"', r"\[inputs\] V must be an OPC UA node id"),
+        ('V = "ns=2;s=FC-V"', 'V = "ns=2;g=notaguid"', r"\[inputs\] V must be an OPC UA node id"),
+        ('zF = "ns=2;s=puio.zF"', 'zF = "ns=02;s=puio.F"', "F and zF are both mapped to the node 'ns=2;s=puio.F'"),
+        ('F = "ns=2;s=puio.F"', 'F = "ns=02;s=FC-L"', r"\[outputs\] F is mapped to the node 'ns=2;s=FC-L' that \[inputs\] L"),
+        ('8 = "ns=2;s=TI-108"', '8 = "ns=02;s=TI-103"', r"\[sensors\] 3 and \[sensors\] 8 both read the node"),
+        ("sample_time = 0.5", "sample_time = 0.5\ngroup_tolerance = 20", r"group_tolerance must be shorter than"),
+        ("sample_time = 0.5", "sample_time = 0.5\nstore_retry = 0", r"store_retry must be a positive number"),
         ("[server]\n", '[server]\nsecurity = "Basic128"\n', r"\[server\] security must be one of None, Basic256Sha256"),
         ("[server]\n", '[server]\nsecurity = "Basic256Sha256"\n', r"\[server\] certificate is required"),
         ("[server]\n", '[server]\nmode = "Encrypt"\n', r"\[server\] mode must be one of Sign, SignAndEncrypt"),
@@ -103,15 +112,75 @@ def test_output_names_and_values(observer_file):
     assert output_value("flags", est) == est.flags
 
 
+def _taken(a, out):
+    """The samples ``out`` given to the estimator (committed), as they would be by the service."""
+    for s, v in out:
+        a.commit(s, v)
+    return out
+
+
 def test_assembler_one_sample_per_time_stamp():
     a = Assembler(["u", "y1", "y2"])
     assert a.add("u", 1, 1.0) == [] and a.add("y1", 1, 2.0) == []
-    assert a.add("y2", 1, 3.0) == [(1, {"u": 1.0, "y1": 2.0, "y2": 3.0})]
-    assert a.add("y1", 1, 9.0) == []  # late: at or before the last sample
+    assert _taken(a, a.add("y2", 1, 3.0)) == [(1, {"u": 1.0, "y1": 2.0, "y2": 3.0})]
+    assert a.add("y1", 1, 9.0) == [] and a.dropped == 1  # late: at or before the last sample, counted
     # y2 never arrives at stamp 2: it is missing once stamp 3 is complete
     a.add("u", 2, 1.0), a.add("y1", 2, 2.0)
-    out = [s for tag in ("u", "y1", "y2") for s in a.add(tag, 3, 5.0)]
+    out = [s for tag in ("u", "y1", "y2") for s in _taken(a, a.add(tag, 3, 5.0))]
     assert [s for s, _ in out] == [2, 3] and math.isnan(out[0][1]["y2"]) and out[1][1]["y2"] == 5.0
+
+
+def test_assembler_refused_sample_does_not_make_later_ones_late():
+    """The last time is the caller's to commit: a sample the estimator refused poisons nothing."""
+    a = Assembler(["u", "y"])
+    a.add("u", 100, 1.0)
+    assert len(a.add("y", 100, 2.0)) == 1  # not committed (refused)
+    a.add("u", 2, 1.0)
+    assert _taken(a, a.add("y", 2, 3.0)) == [(2, {"u": 1.0, "y": 3.0})]
+
+
+def test_assembler_burst_by_tag_gives_every_sample_complete():
+    """2000 samples read tag by tag (as a notification batch may hold them): 2000 complete samples."""
+    tags = ["u", "y1", "y2", "y3"]
+    a = Assembler(tags, tolerance=0.0)
+    out = []
+    for k, tag in enumerate(tags):
+        for i in range(2000):
+            out += _taken(a, a.add(tag, 30.0 * i, 10.0 * k + i))
+    assert len(out) == 2000 and [s for s, _ in out] == [30.0 * i for i in range(2000)]
+    assert all(v == {t: 10.0 * k + i for k, t in enumerate(tags)} for i, (_, v) in enumerate(out))
+
+
+def test_assembler_groups_stamps_within_tolerance_and_waits_by_time():
+    clock = [0.0]
+    a = Assembler(["u", "y1", "y2"], tolerance=1.0, wait=2.0, clock=lambda: clock[0])
+    a.add("u", 30.000, 1.0), a.add("y1", 30.004, 2.0)
+    (out,) = _taken(a, a.add("y2", 29.997, 3.0))  # a few ms apart: one sample
+    assert out == (30.000, {"u": 1.0, "y1": 2.0, "y2": 3.0}) and a.grouped == 2
+    a.add("u", 60.0, 1.0), a.add("y1", 60.0, 2.0)
+    assert a.expire() == []  # y2 may still come
+    clock[0] = 2.5
+    (late,) = _taken(a, a.expire())  # the window closed: given out without y2
+    assert late[0] == 60.0 and math.isnan(late[1]["y2"])
+    # y2 did not report at 60: not waited for at 90 (released when u and y1 have reported)
+    a.add("u", 90.0, 1.0)
+    assert len(a.add("y1", 90.0, 2.0)) == 1
+
+
+def test_assembler_holds_an_input_not_rewritten():
+    """A report-by-exception input keeps its last Good value for ``hold`` seconds of plant time."""
+    clock = [0.0]
+    a = Assembler(["u", "y"], tolerance=0.5, wait=1.0, held=["u"], hold=60.0, clock=lambda: clock[0])
+    a.add("u", 0.0, 4.0)
+    _taken(a, a.add("y", 0.0, 1.0))
+    got = []
+    for k in range(1, 5):  # y every 30 s, u never again
+        got += _taken(a, a.add("y", 30.0 * k, 1.0 + k))
+        clock[0] += 5.0
+        got += _taken(a, a.expire())
+    assert len(got) == 4
+    assert [v["u"] for _, v in got[:2]] == [4.0, 4.0]  # held (30 s and 60 s after its reading)
+    assert all(math.isnan(v["u"]) for _, v in got[2:])  # past the hold: missing
 
 
 def test_engine_resumes_from_checkpoint_and_store(tmp_path, observer_file):

@@ -117,9 +117,12 @@ class PlantSpec:
             n_samples=0,
         )
 
-    def config_text(self, url: str, observer: str = "observer.npz", outputs: tuple[str, ...] = ()) -> str:
+    def config_text(
+        self, url: str, observer: str = "observer.npz", outputs: tuple[str, ...] = (), speed: float = 1.0
+    ) -> str:
         """A ``puio serve`` configuration (TOML) for this plant at ``url``: the inputs, the sensors,
-        and as outputs F, zF, their standard deviations, the flags and ``outputs`` (more names)."""
+        and as outputs F, zF, their standard deviations, the flags and ``outputs`` (more names);
+        ``speed``: the server's plant minutes per wall minute (``clock_speed``)."""
         lines = [
             "[server]",
             f'url = "{url}"',
@@ -129,6 +132,7 @@ class PlantSpec:
             'checkpoint = "state/estimator.npz"',
             'store = "state/estimates.sqlite"',
             f"sample_time = {self.sample_time}",
+            f"clock_speed = {float(speed)}",
             "",
             "[inputs]",
             'L = "ns=2;s=FC-L"',

@@ -25,15 +25,14 @@ from typing import Any
 
 from .. import io
 from ..errors import PuioError
+from .serve_assembler import Assembler
 from .serve_config import ConfigError, ServeConfig
-from .serve_engine import Engine, plan
+from .serve_engine import Engine, agree, fingerprint, plan
+from .serve_store import Store, StoreError
 
 __all__ = ["serve", "check", "Assembler", "asyncua_module", "ua_types"]
 
 log = logging.getLogger("puio.serve")
-
-#: Readings of one time stamp wait at most this many later time stamps for their missing tags.
-_MAX_PENDING = 8
 
 
 def asyncua_module() -> Any:
@@ -53,47 +52,15 @@ def ua_types() -> Any:
     return ua
 
 
-class Assembler:
-    """Readings of several tags into samples, one per source timestamp, in time order.
-
-    A time stamp is complete when every tag has a reading at it; it is given out then, or, with a
-    tag missing, once a later time stamp is complete (or more than a few are waiting): the tag is
-    missing at that sample (NaN). Readings at or before the last time stamp given out are dropped.
-    """
-
-    def __init__(self, tags: list[str]) -> None:
-        self.tags = list(tags)
-        self._pending: dict[Any, dict[str, float]] = {}
-        self.last: Any = None
-
-    def add(self, tag: str, stamp: Any, value: float) -> list[tuple[Any, dict[str, float]]]:
-        """Adds one reading; returns the samples now ready, oldest first."""
-        if self.last is not None and stamp <= self.last:
-            return []
-        self._pending.setdefault(stamp, {})[tag] = value
-        stamps = sorted(self._pending)
-        complete = [s for s in stamps if len(self._pending[s]) == len(self.tags)]
-        upto = complete[-1] if complete else None
-        if len(stamps) > _MAX_PENDING:
-            upto = stamps[-_MAX_PENDING - 1] if upto is None else max(upto, stamps[-_MAX_PENDING - 1])
-        out = []
-        for s in stamps:
-            if upto is None or s > upto:
-                break
-            got = self._pending.pop(s)
-            out.append((s, {tag: got.get(tag, math.nan) for tag in self.tags}))
-            self.last = s
-        return out
-
-
 def _reading(dv: Any) -> float:
-    """A DataValue as a float: NaN for a Bad or Uncertain status or a value that is not a number."""
+    """A DataValue as a float: NaN for a Bad or Uncertain status or a value that is not a number
+    (a Boolean or a string is not read as one)."""
     if dv.StatusCode is not None and not dv.StatusCode.is_good():
         return math.nan
-    try:
-        v = float(dv.Value.Value)
-    except (TypeError, ValueError, AttributeError):
+    v = getattr(dv.Value, "Value", None)
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
         return math.nan
+    v = float(v)
     return v if math.isfinite(v) else math.nan
 
 
@@ -141,49 +108,109 @@ async def _client(config: ServeConfig) -> Any:
 _TYPES = ("Double", "Float", "Int16", "Int32", "Int64", "UInt16", "UInt32", "UInt64")
 
 
-async def _check_nodes(client: Any, engine: Engine) -> dict[str, Any]:
+async def _check_nodes(client: Any, engine: Engine, strict: bool = True) -> dict[str, Any]:
     """Reads every configured node; returns the variant type of each output node.
 
-    Raises ConfigError naming the first node the server does not have or that cannot take a number."""
+    Raises ConfigError naming the first node the server does not have, an input or sensor that
+    does not hold a number, or an output that cannot take one; with ``strict`` False (a service
+    already running), an output node that fails is logged and left out (retried later)."""
     ua = ua_types()
 
     where = engine.config.source
     types: dict[str, Any] = {}
     for tag in engine.plan.tags:
+        n = client.get_node(tag)
         try:
-            await client.get_node(tag).read_data_value()
+            await n.read_data_value()
+            vt = await n.read_data_type_as_variant_type()
         except ua.UaStatusCodeError as exc:
             raise ConfigError(f"{where}: the node {tag!r} cannot be read on {engine.config.url} ({exc})") from None
+        if vt.name not in _TYPES:
+            raise ConfigError(
+                f"{where}: the input or sensor node {tag!r} holds {vt.name}, not a number (one of {', '.join(_TYPES)})"
+            )
     for name, node in engine.plan.outputs:
         n = client.get_node(node)
         try:
             vt = await n.read_data_type_as_variant_type()
             level = await n.read_attribute(ua.AttributeIds.UserAccessLevel)
+            if vt.name not in _TYPES:
+                raise ConfigError(f"{where}: [outputs] {name}: the node {node!r} holds {vt.name}, not a number")
+            if not int(level.Value.Value) & int(ua.AccessLevel.CurrentWrite.mask):
+                raise ConfigError(f"{where}: [outputs] {name}: the node {node!r} is not writable by this user")
         except ua.UaStatusCodeError as exc:
+            if not strict:
+                log.error("[outputs] %s: the node %r cannot be read (%s); retried later", name, node, exc)
+                continue
             raise ConfigError(f"{where}: [outputs] {name}: the node {node!r} cannot be read ({exc})") from None
-        if vt.name not in _TYPES:
-            raise ConfigError(f"{where}: [outputs] {name}: the node {node!r} holds {vt.name}, not a number")
-        if not int(level.Value.Value) & int(ua.AccessLevel.CurrentWrite.mask):
-            raise ConfigError(f"{where}: [outputs] {name}: the node {node!r} is not writable by this user")
+        except ConfigError as exc:
+            if not strict:
+                log.error("%s; its writes are retried later", exc)
+                continue
+            raise
         types[node] = vt
     return types
 
 
-async def _write(client: Any, engine: Engine, types: dict[str, Any], items: list[tuple[float, Any, Any]]) -> None:
-    """Writes the estimates ``(t, stamp, estimate)`` in one request per estimate, marks them written."""
-    ua = ua_types()
+class _Writer:
+    """Writes estimates; a node whose write fails is logged, left out and retried with a backoff
+    (doubling from 1 s up to 60 s), while the other nodes are written."""
 
-    for t, stamp, est in items:
-        nodes, dvs = [], []
-        for node, value in engine.values(est):
-            vt = types[node]
-            v: Any = value if vt.name in ("Double", "Float") else int(value)
-            dvs.append(
-                ua.DataValue(ua.Variant(v, vt), StatusCode=ua.StatusCode(ua.StatusCodes.Good), SourceTimestamp=stamp)
-            )
-            nodes.append(client.get_node(node))
-        await client.write_values(nodes, dvs)
-        engine.store.mark_written([t])
+    def __init__(self, client: Any, engine: Engine, types: dict[str, Any], clock: Callable[[], float]) -> None:
+        self.client, self.engine, self.types, self.clock = client, engine, types, clock
+        self.failing: dict[str, tuple[float, float]] = {}  # node -> (next try, backoff)
+        for _, node in engine.plan.outputs:
+            if node not in types:
+                self.failing[node] = (clock() + 1.0, 1.0)
+
+    def _fail(self, node: str, exc: Exception) -> None:
+        _, backoff = self.failing.get(node, (0.0, 0.5))
+        backoff = min(2 * backoff, 60.0)
+        if node not in self.failing:
+            log.error("writing the node %r failed (%s); estimating goes on, the write is retried", node, exc)
+        self.failing[node] = (self.clock() + backoff, backoff)
+
+    async def _retry_type(self, node: str) -> bool:
+        ua = ua_types()
+        try:
+            self.types[node] = await self.client.get_node(node).read_data_type_as_variant_type()
+            return True
+        except ua.UaStatusCodeError as exc:
+            self._fail(node, exc)
+            return False
+
+    async def write(self, items: list[tuple[float, Any, Any]]) -> None:
+        """Writes the estimates ``(t, stamp, estimate)`` in one request per estimate, marks them written."""
+        ua = ua_types()
+        now = self.clock()
+        for node, (when, _) in list(self.failing.items()):
+            if when <= now and (node in self.types or await self._retry_type(node)):
+                self.failing[node] = (-1.0, self.failing[node][1])  # tried below
+        for t, stamp, est in items:
+            nodes, dvs = [], []
+            for node, value in self.engine.values(est):
+                if node not in self.types or self.failing.get(node, (-1.0, 0.0))[0] > now:
+                    continue
+                vt = self.types[node]
+                v: Any = value if vt.name in ("Double", "Float") else int(value)
+                dvs.append(
+                    ua.DataValue(
+                        ua.Variant(v, vt), StatusCode=ua.StatusCode(ua.StatusCodes.Good), SourceTimestamp=stamp
+                    )
+                )
+                nodes.append(node)
+            if nodes:
+                results = await self.client.write_values(
+                    [self.client.get_node(n) for n in nodes], dvs, raise_on_partial_error=False
+                )
+                for node, r in zip(nodes, results, strict=True):
+                    if r.is_good():
+                        if node in self.failing:
+                            log.info("writing the node %r works again", node)
+                            del self.failing[node]
+                    else:
+                        self._fail(node, ua.UaStatusCodeError(r.value))
+            await asyncio.to_thread(self.engine.store.mark_written, [t])
 
 
 async def check(config: ServeConfig) -> str:
@@ -201,6 +228,7 @@ async def check(config: ServeConfig) -> str:
     except PuioError as exc:
         raise ConfigError(f"{config.source}: [estimator] observer: {exc}") from None
     p = plan(config, obs)
+    _check_state(config, obs)
 
     class _Probe:  # the nodes only: no store, no checkpoint touched
         def __init__(self) -> None:
@@ -224,6 +252,41 @@ async def check(config: ServeConfig) -> str:
     )
 
 
+def _check_state(config: ServeConfig, obs: Any) -> None:
+    """What the service would refuse at its start, without changing anything: the store's folder, a
+    store that is not SQLite or of another observer, a checkpoint that cannot be loaded or is not
+    the store's."""
+    where = config.source
+    if not config.store.parent.is_dir():
+        raise ConfigError(f"{where}: [estimator] store: folder {str(config.store.parent)!r} does not exist")
+    if config.store.exists():
+        try:
+            store = Store(config.store, create=False)
+        except PuioError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
+        try:
+            agree(config, store, fingerprint(config), write=False)
+        finally:
+            store.close()
+    elif config.checkpoint.exists():
+        raise ConfigError(
+            f"{where}: [estimator] the checkpoint {str(config.checkpoint)!r} exists but the store "
+            f"{str(config.store)!r} does not: the two must agree; restore the store, or delete the checkpoint"
+        )
+    if config.checkpoint.exists():
+        from .estimator import OnlineEstimator
+
+        try:
+            est = io.load(config.checkpoint)
+        except PuioError as exc:
+            raise ConfigError(f"{where}: [estimator] checkpoint {str(config.checkpoint)!r}: {exc}") from None
+        if not isinstance(est, OnlineEstimator) or getattr(est.observer, "measured", None) != obs.measured:
+            raise ConfigError(
+                f"{where}: [estimator] checkpoint {str(config.checkpoint)!r} is not an estimator of the "
+                "configured observer (remove it to start afresh)"
+            )
+
+
 def _requests(ua: Any, client: Any, tags: list[str]) -> list[Any]:
     """Monitored items of the tags' values: every change of value, status or source timestamp (a
     reading equal to the last one is a sample too), sampled as written, queued (no reading dropped)."""
@@ -242,13 +305,14 @@ def _requests(ua: Any, client: Any, tags: list[str]) -> list[Any]:
     return out
 
 
-async def _session(client: Any, engine: Engine, stop: asyncio.Event, on_estimate: Callable | None) -> None:
+async def _session(client: Any, engine: Engine, stop: asyncio.Event, on_estimate: Callable | None, first: bool) -> None:
     ua = ua_types()
 
-    types = await _check_nodes(client, engine)
+    types = await _check_nodes(client, engine, strict=first)
+    writer = _Writer(client, engine, types, asyncio.get_running_loop().time)
     pending = engine.store.unwritten()
     if pending:
-        await _write(client, engine, types, [(t, s, f) for t, s, f in pending])
+        await writer.write([(t, s, f) for t, s, f in pending])
         log.info("wrote %d estimates kept while the server was away", len(pending))
     queue: asyncio.Queue = asyncio.Queue()
     ids = {client.get_node(tag).nodeid.to_string(): tag for tag in engine.plan.tags}
@@ -265,31 +329,65 @@ async def _session(client: Any, engine: Engine, stop: asyncio.Event, on_estimate
     for tag, r in zip(engine.plan.tags, results, strict=True):
         if isinstance(r, ua.StatusCode):
             raise ConfigError(f"{engine.config.source}: cannot subscribe to {tag!r} ({r})")
-    assembler = Assembler(engine.plan.tags)  # readings at or before the last sample are dropped by the engine
+    cfg = engine.config
+    assembler = Assembler(
+        engine.plan.tags,
+        tolerance=cfg.group_tolerance,
+        wait=cfg.group_wait,
+        held=engine.plan.input_tags,
+        hold=cfg.hold,
+        clock=asyncio.get_running_loop().time,
+    )
+    if engine.estimator is not None and engine.store.origin() is not None:
+        last = engine.store.samples(engine.t - 1e-9)
+        if last:
+            vals = [*last[-1].u, *last[-1].y]
+            assembler.commit(last[-1].stamp, dict(zip(engine.plan.tags, vals, strict=False)))
     arrived: dict[Any, Any] = {}  # source timestamp -> the latest server timestamp of its readings
     state = client.get_node(ua.ObjectIds.Server_ServerStatus_State)
+    loop = asyncio.get_running_loop()
+    polled, grouped_warned = loop.time(), 0
+    wait_step = min(1.0, cfg.group_wait)
     while not stop.is_set():
+        ready = []
+        tag: str | None
+        dv: Any
         try:
-            tag, dv = await asyncio.wait_for(queue.get(), timeout=1.0)
+            tag, dv = await asyncio.wait_for(queue.get(), timeout=wait_step)
         except asyncio.TimeoutError:
-            await asyncio.wait_for(state.read_value(), timeout=engine.config.timeout)  # raises when gone
-            continue
-        if tag is None:
+            tag, dv = None, None
+        if dv is not None and tag is None:
             raise ConnectionError(f"subscription status changed: {dv}")
-        stamp = dv.SourceTimestamp
-        if stamp is None:
-            log.warning("a reading of %s has no source timestamp; dropped", tag)
-            continue
-        if dv.ServerTimestamp is not None:
-            arrived[stamp] = max(arrived.get(stamp, dv.ServerTimestamp), dv.ServerTimestamp)
+        if dv is not None:
+            stamp = dv.SourceTimestamp
+            if stamp is None:
+                log.warning("a reading of %s has no source timestamp; dropped", tag)
+                continue
+            if dv.ServerTimestamp is not None:
+                arrived[stamp] = max(arrived.get(stamp, dv.ServerTimestamp), dv.ServerTimestamp)
+            ready = assembler.add(str(tag), stamp, _reading(dv))
+        if queue.empty():  # no reading waiting: a sample that waited long enough goes out partial
+            ready += assembler.expire()
+            if loop.time() - polled >= 1.0:
+                await asyncio.wait_for(state.read_value(), timeout=cfg.timeout)  # raises when gone
+                polled = loop.time()
+        if assembler.grouped >= grouped_warned + 100:
+            log.warning(
+                "%d readings grouped with others stamped up to %g s apart (group_tolerance): the tags' "
+                "source timestamps of one sample differ",
+                assembler.grouped,
+                cfg.group_tolerance,
+            )
+            grouped_warned = assembler.grouped
         written = []
-        for s, values in assembler.add(tag, stamp, _reading(dv)):
+        for s, values in ready:
             # in a worker thread (the compiled update releases the GIL): the connection stays served
             got = await asyncio.to_thread(engine.take, s, values)
             if got is not None:
+                assembler.commit(s, values)
                 written.append((got[0], s, got[1]))
         if written:
-            await _write(client, engine, types, written)
+            await writer.write(written)
             for t, s, est in written:
                 served = arrived.pop(s, None)
                 if on_estimate is not None:
@@ -330,7 +428,7 @@ async def serve(
 
     stop = stop or asyncio.Event()
     engine = engine or Engine(config)
-    backoff, connected = 0.1, False
+    backoff, connected, first = 0.1, False, True
 
     async def wait() -> None:
         nonlocal backoff
@@ -355,9 +453,9 @@ async def serve(
                 continue
             try:
                 log.info("connected to %s", config.url)
-                connected, backoff = True, 0.1
-                await _session(client, engine, stop, on_estimate)
-            except ConfigError:
+                first, connected, backoff = not connected, True, 0.1
+                await _session(client, engine, stop, on_estimate, first)
+            except (ConfigError, StoreError):
                 raise
             except (OSError, asyncio.TimeoutError, ConnectionError, ua.UaError) as exc:
                 log.warning("connection to %s lost (%s); reconnecting", config.url, exc or type(exc).__name__)
@@ -368,6 +466,14 @@ async def serve(
                 engine.checkpoint()
                 with contextlib.suppress(Exception):
                     await asyncio.wait_for(client.disconnect(), timeout=1.0)
+    except StoreError as exc:
+        log.error(
+            "%s: %s; the service stops (the store and checkpoint agree up to the last stored sample)",
+            config.source,
+            exc,
+        )
+        raise
     finally:
         engine.checkpoint()
+        log.info("checkpoint written, stopped" if not engine.store_failed else "stopped")
     return engine

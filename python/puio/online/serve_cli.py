@@ -71,7 +71,7 @@ def run_plant(
         obs = spec.design_observer()
         obs.save(folder / "observer.npz")
         (folder / "state").mkdir(exist_ok=True)
-        atomic_write_text(folder / "serve.toml", spec.config_text(plant.url), name="--write-config")
+        atomic_write_text(folder / "serve.toml", spec.config_text(plant.url, speed=speed), name="--write-config")
         print(f"wrote {folder / 'observer.npz'} and {folder / 'serve.toml'}", flush=True)
 
     async def main() -> None:

@@ -23,6 +23,13 @@ library's :mod:`tomllib` (``tomli`` on Python 3.10), checked key by key with err
     checkpoint_every = 20              # samples between checkpoints
     sample_time = 0.5                  # minutes between samples
     reconnect_max = 10.0               # the longest wait between reconnections (s)
+    group_tolerance = 1.0              # s: readings stamped this close are one sample (default:
+                                       #    10 % of sample_time, at most 1 s)
+    group_wait = 2.0                   # s of wall time a sample waits for its missing tags
+    hold = 90.0                        # s (plant time) an input not rewritten keeps its last value
+    clock_speed = 1.0                  # plant minutes per wall minute (1: a real plant)
+    future_tolerance = 300.0           # s of wall time a stamp may be ahead of this computer's clock
+    store_retry = 60.0                 # s a locked or failing store is retried before the service stops
 
     [inputs]                           # the known inputs (and the feed flow, when measured)
     L = "ns=2;s=FC-L"
@@ -46,6 +53,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlsplit
 
 from ..errors import ArgumentError
 
@@ -54,7 +62,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-__all__ = ["ServeConfig", "ConfigError", "load_config", "parse_config", "POLICIES", "MODES"]
+__all__ = ["ServeConfig", "ConfigError", "load_config", "parse_config", "canonical_node", "POLICIES", "MODES"]
 
 #: The security policies ``[server] security`` accepts (those of asyncua).
 POLICIES = ("None", "Basic256Sha256", "Aes128Sha256RsaOaep", "Aes256Sha256RsaPss")
@@ -76,7 +84,20 @@ _SERVER_KEYS = {
     "timeout",
     "publishing_interval",
 }
-_ESTIMATOR_KEYS = {"observer", "checkpoint", "store", "checkpoint_every", "sample_time", "reconnect_max"}
+_ESTIMATOR_KEYS = {
+    "observer",
+    "checkpoint",
+    "store",
+    "checkpoint_every",
+    "sample_time",
+    "reconnect_max",
+    "group_tolerance",
+    "group_wait",
+    "hold",
+    "clock_speed",
+    "future_tolerance",
+    "store_retry",
+}
 
 
 class ConfigError(ArgumentError):
@@ -117,6 +138,20 @@ class ServeConfig:
         as they are written, and queued).
     reconnect_max : float
         The longest wait between reconnection attempts (seconds; the waits double from 0.1 s).
+    group_tolerance : float
+        Seconds: readings whose source timestamps lie this close are one sample.
+    group_wait : float
+        Seconds of wall time a sample waits for its missing tags before it is given out partial.
+    hold : float
+        Seconds of plant time an input that is not rewritten (report by exception) keeps its last
+        Good value without the sample counting as partial.
+    clock_speed : float
+        Plant minutes per wall minute (1 for a real plant; a simulated plant may run faster).
+    future_tolerance : float
+        Seconds of wall time a source timestamp may lie ahead of this computer's clock (mapped to
+        the plant's clock by ``clock_speed``); a sample further ahead is refused with a warning.
+    store_retry : float
+        Seconds a locked or failing store is retried (with a backoff) before the service stops.
     """
 
     url: str
@@ -138,6 +173,12 @@ class ServeConfig:
     timeout: float = 4.0
     reconnect_max: float = 10.0
     publishing_interval: float = 10.0
+    group_tolerance: float = 1.0
+    group_wait: float = 2.0
+    hold: float = 90.0
+    clock_speed: float = 1.0
+    future_tolerance: float = 300.0
+    store_retry: float = 60.0
     source: str = field(default="<config>", compare=False)
 
     def tags(self) -> list[str]:
@@ -175,17 +216,59 @@ def _path(table: dict, key: str, section: str, where: str, base: Path, required:
     return p if p.is_absolute() else base / p
 
 
-def _number(table: dict, key: str, section: str, where: str, default: float) -> float:
+def _number(table: dict, key: str, section: str, where: str, default: float, least: float = 0.0) -> float:
     v = table.get(key, default)
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0 or v == float("inf"):
         raise ConfigError(f"{where}: [{section}] {key} must be a positive number, got {v!r}")
+    if v < least:
+        raise ConfigError(f"{where}: [{section}] {key} must be at least {least:g}, got {v!r}")
     return float(v)
 
 
+def canonical_node(value: str) -> str:
+    """The canonical form of a node id (asyncua's parser: ``ns=02;s=A`` is ``ns=2;s=A``).
+
+    Raises ValueError when ``value`` is not a node id."""
+    try:
+        from asyncua import ua
+    except ImportError:  # pragma: no cover - the opcua extra is what serve needs anyway
+        if not _NODE.match(value):
+            raise ValueError(value) from None
+        return value
+    try:
+        return str(ua.NodeId.from_string(value).to_string())
+    except Exception as exc:  # asyncua's UaStringParsingError and what its parser raises
+        raise ValueError(str(exc)) from None
+
+
 def _node(value: Any, key: str, where: str) -> str:
-    if not isinstance(value, str) or not _NODE.match(value.strip()):
-        raise ConfigError(f"{where}: {key} must be an OPC UA node id such as 'ns=2;s=TI-103', got {value!r}")
-    return value.strip()
+    if isinstance(value, str) and _NODE.match(value.strip()):
+        try:
+            canonical_node(value.strip())
+            return value.strip()
+        except ValueError:
+            pass
+    raise ConfigError(f"{where}: {key} must be an OPC UA node id such as 'ns=2;s=TI-103', got {value!r}")
+
+
+def check_aliases(inputs: dict, sensors: dict, outputs: dict, where: str) -> None:
+    """Refuses two outputs on one node, an output on a node read, and a node read twice (node ids
+    compared in their canonical form)."""
+    read: dict[str, str] = {}
+    for section, table in (("inputs", inputs), ("sensors", sensors)):
+        for k, v in table.items():
+            c = canonical_node(v)
+            if c in read:
+                raise ConfigError(f"{where}: {read[c]} and [{section}] {k} both read the node {c!r}")
+            read[c] = f"[{section}] {k}"
+    seen: dict[str, str] = {}
+    for k, v in outputs.items():
+        c = canonical_node(v)
+        if c in seen:
+            raise ConfigError(f"{where}: [outputs] {seen[c]} and {k} are both mapped to the node {c!r}")
+        if c in read:
+            raise ConfigError(f"{where}: [outputs] {k} is mapped to the node {c!r} that {read[c]} reads")
+        seen[c] = k
 
 
 def _secret(server: dict, where: str, base: Path) -> tuple[str | None, str | None]:
@@ -228,8 +311,8 @@ def parse_config(data: dict, *, base: str | Path = ".", source: str = "<config>"
     server = _table(data, "server", where)
     _unknown(server, _SERVER_KEYS, "[server]", where)
     url = _text(server, "url", "server", where)
-    if url is None or not url.startswith("opc.tcp://"):
-        raise ConfigError(f"{where}: [server] url must be an opc.tcp:// address, got {url!r}")
+    if url is None or not url.startswith("opc.tcp://") or not urlsplit(url).hostname:
+        raise ConfigError(f"{where}: [server] url must be an opc.tcp://host:port address, got {url!r}")
     security = _text(server, "security", "server", where, "None")
     if security not in POLICIES:
         raise ConfigError(f"{where}: [server] security must be one of {', '.join(POLICIES)}, got {security!r}")
@@ -267,17 +350,14 @@ def parse_config(data: dict, *, base: str | Path = ".", source: str = "<config>"
     outputs = {str(k): _node(v, f"[outputs] {k}", where) for k, v in _table(data, "outputs", where).items()}
     if not outputs:
         raise ConfigError(f"{where}: [outputs] names no node to write")
-    seen: dict[str, str] = {}
-    for k, v in outputs.items():
-        if v in seen:
-            raise ConfigError(f"{where}: [outputs] {seen[v]} and {k} are both mapped to the node {v!r}")
-        seen[v] = k
-    read = {v: f"[inputs] {k}" for k, v in inputs.items()} | {v: f"[sensors] {k}" for k, v in sensors.items()}
-    if len(read) != len(inputs) + len(sensors):
-        raise ConfigError(f"{where}: [inputs] and [sensors] name a node twice")
-    for k, v in outputs.items():
-        if v in read:
-            raise ConfigError(f"{where}: [outputs] {k} is mapped to the node {v!r} that {read[v]} reads")
+    check_aliases(inputs, sensors, outputs, where)
+    sample_time = _number(est, "sample_time", "estimator", where, 0.5)
+    tolerance = _number(est, "group_tolerance", "estimator", where, min(6.0 * sample_time, 1.0))
+    if tolerance >= 30.0 * sample_time:
+        raise ConfigError(
+            f"{where}: [estimator] group_tolerance must be shorter than half a sample_time "
+            f"({30.0 * sample_time:g} s), got {tolerance!r}"
+        )
     return ServeConfig(
         url=url,
         security=security,
@@ -291,13 +371,19 @@ def parse_config(data: dict, *, base: str | Path = ".", source: str = "<config>"
         checkpoint=checkpoint,
         store=store,
         checkpoint_every=every,
-        sample_time=_number(est, "sample_time", "estimator", where, 0.5),
+        sample_time=sample_time,
         inputs=inputs,
         sensors=sensors,
         outputs=outputs,
-        timeout=_number(server, "timeout", "server", where, 4.0),
+        timeout=_number(server, "timeout", "server", where, 4.0, least=0.01),
         publishing_interval=_number(server, "publishing_interval", "server", where, 10.0),
-        reconnect_max=_number(est, "reconnect_max", "estimator", where, 10.0),
+        reconnect_max=_number(est, "reconnect_max", "estimator", where, 10.0, least=0.01),
+        group_tolerance=tolerance,
+        group_wait=_number(est, "group_wait", "estimator", where, 2.0, least=0.01),
+        hold=_number(est, "hold", "estimator", where, 180.0 * sample_time),
+        clock_speed=_number(est, "clock_speed", "estimator", where, 1.0),
+        future_tolerance=_number(est, "future_tolerance", "estimator", where, 300.0),
+        store_retry=_number(est, "store_retry", "estimator", where, 60.0, least=0.01),
         source=where,
     )
 

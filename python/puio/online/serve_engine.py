@@ -12,6 +12,7 @@ skipped, a known input holds its last value and the sample is flagged ``U_HELD``
 from __future__ import annotations
 
 import datetime as _dt
+import hashlib
 import logging
 import math
 from dataclasses import dataclass
@@ -20,12 +21,12 @@ from typing import Any
 import numpy as np
 
 from .. import io
-from ..errors import PuioError
+from ..errors import ArgumentError, PuioError
 from ..observers.nonlinear import NonlinearObserver
 from .estimator import Estimate, OnlineEstimator
 from .flags import Flag
 from .serve_config import ConfigError, ServeConfig
-from .serve_store import Store
+from .serve_store import Store, StoreError
 from .uncertainty import error_variances
 
 __all__ = ["Engine", "Plan", "plan", "output_names"]
@@ -124,6 +125,46 @@ def output_value(name: str, est: Estimate | dict) -> float:
     return math.nan if a is None else float(a[i])
 
 
+def sensor_range(observer: NonlinearObserver) -> tuple[float, float]:
+    """The plausible range of the observer's sensors: its VLE's bubble points widened by half their
+    span on each side (temperatures), or -0.5 to 1.5 (mole fractions)."""
+    if observer.output == "temperature":
+        pts = [float(v) for v in observer.column.vle.bubble_point([1.0, 0.0])]  # type: ignore[union-attr]
+        lo, hi = min(pts), max(pts)
+        return lo - 0.5 * (hi - lo), hi + 0.5 * (hi - lo)
+    return -0.5, 1.5
+
+
+def fingerprint(config: ServeConfig) -> str:
+    """The sha256 of the observer file's bytes: a store or checkpoint belongs to one observer."""
+    return hashlib.sha256(config.observer.read_bytes()).hexdigest()
+
+
+def agree(config: ServeConfig, store: Store, digest: str, write: bool = True) -> None:
+    """Refuses a store of another observer, and a checkpoint without the store it was saved with.
+
+    Raises
+    ------
+    ConfigError
+        With what to delete or which observer to configure.
+    """
+    where, ck = config.source, config.checkpoint
+    stored = store.get_meta("observer_sha256")
+    if stored is not None and stored != digest:
+        raise ConfigError(
+            f"{where}: [estimator] the store {str(config.store)!r} and checkpoint {str(ck)!r} were made with "
+            f"another observer than {str(config.observer)!r} (sha256 {stored[:12]} ..., not {digest[:12]} ...): "
+            "point [estimator] observer to that observer, or delete the checkpoint and the store to start afresh"
+        )
+    if ck.exists() and store.origin() is None:
+        raise ConfigError(
+            f"{where}: [estimator] the checkpoint {str(ck)!r} exists but the store {str(config.store)!r} is "
+            "new or empty: the two must agree; restore the store, or delete the checkpoint to start afresh"
+        )
+    if stored is None and write:
+        store.set_meta("observer_sha256", digest)
+
+
 def _utc(stamp: _dt.datetime) -> _dt.datetime:
     return stamp.replace(tzinfo=_dt.timezone.utc) if stamp.tzinfo is None else stamp.astimezone(_dt.timezone.utc)
 
@@ -148,16 +189,30 @@ class Engine:
                 raise ConfigError(f"{config.source}: [estimator] observer: {exc}") from None
         self.observer = observer
         self.plan = plan(config, observer)
-        self.store = Store(config.store)
+        self.fingerprint = fingerprint(config)
+        try:
+            self.store = Store(config.store, retry=config.store_retry)
+        except ArgumentError as exc:
+            raise ConfigError(f"{config.source}: {exc}") from None
         self.estimator: OnlineEstimator | None = None
         self._since_checkpoint = 0
         self._last_u: np.ndarray | None = None
-        self.replayed = self._resume()
+        self._range = sensor_range(observer)
+        self._out_of_range: set[int] = set()
+        self._anchor: tuple[_dt.datetime, _dt.datetime] | None = None  # (stamp, wall clock) of the last sample
+        self._waiting_logged = False
+        self.store_failed = False
+        try:
+            self.replayed = self._resume()
+        except BaseException:
+            self.store.close()
+            raise
 
     # --- resuming ----------------------------------------------------------------------------
     def _resume(self) -> int:
         """Loads the checkpoint and replays the stored samples after it; returns how many."""
         path = self.config.checkpoint
+        agree(self.config, self.store, self.fingerprint)
         if path.exists():
             try:
                 est = io.load(path)
@@ -207,43 +262,103 @@ class Engine:
         self._last_u = u
         return e
 
-    def take(self, stamp: _dt.datetime, values: dict[str, float]) -> tuple[float, Estimate] | None:
+    def _ahead(self, stamp: _dt.datetime, now: _dt.datetime | None) -> float:
+        """Seconds of wall time ``stamp`` lies ahead of where the plant's clock should be now."""
+        now = _utc(now or _dt.datetime.now(_dt.timezone.utc))
+        speed = self.config.clock_speed
+        if self._anchor is not None:
+            s0, w0 = self._anchor
+            expected = s0 + (now - w0) * speed
+        elif speed == 1.0:
+            expected = now
+        else:  # a clock of another speed, no sample yet: nothing to compare with
+            return 0.0
+        return (stamp - expected).total_seconds() / speed
+
+    def _in_range(self, stamp: _dt.datetime, y: np.ndarray) -> np.ndarray:
+        """``y`` with the readings out of the sensors' plausible range missing (logged once per episode)."""
+        lo, hi = self._range
+        out = (y < lo) | (y > hi)
+        for i in range(y.size):
+            if out[i] and i not in self._out_of_range:
+                log.warning(
+                    "sample at %s: %s reads %.6g, outside the plausible %.4g to %.4g; missing until it is back",
+                    stamp,
+                    self.plan.sensor_tags[i],
+                    y[i],
+                    lo,
+                    hi,
+                )
+                self._out_of_range.add(i)
+            elif not out[i] and np.isfinite(y[i]) and i in self._out_of_range:
+                log.info("sample at %s: %s is back in its plausible range", stamp, self.plan.sensor_tags[i])
+                self._out_of_range.discard(i)
+        return np.where(out, math.nan, y)
+
+    def take(
+        self, stamp: _dt.datetime, values: dict[str, float], now: _dt.datetime | None = None
+    ) -> tuple[float, Estimate] | None:
         """Runs the estimator on one sample (``values``: tag to reading, NaN or absent = missing).
 
         Returns ``(t, estimate)``, or None for a sample that is not used: one at or before the last
-        sample, a first sample with a reading missing, or one the estimator refused (logged).
+        sample, one stamped more than ``future_tolerance`` ahead of the clock (``now``: this
+        computer's, by default), a first sample with a reading missing, or one the estimator
+        refused (each logged).
         """
+        stamp = _utc(stamp)
+        ahead = self._ahead(stamp, now)
+        if ahead > self.config.future_tolerance:
+            log.warning(
+                "sample at %s is %.0f s of wall time ahead of this computer's clock (more than "
+                "future_tolerance = %g s); refused",
+                stamp,
+                ahead,
+                self.config.future_tolerance,
+            )
+            return None
         t = self.time_of(stamp)
         if t <= self.t:
             if t < self.t:  # (a reading of the last sample again, after a reconnection, is no news)
                 log.warning("sample at %s is before the last sample (minute %.2f); dropped", stamp, self.t)
             return None
         u = np.array([values.get(tag, math.nan) for tag in self.plan.input_tags], dtype=float)
-        y = np.array([values.get(tag, math.nan) for tag in self.plan.sensor_tags], dtype=float)
+        y = self._in_range(stamp, np.array([values.get(tag, math.nan) for tag in self.plan.sensor_tags], dtype=float))
         flags = 0
         if not np.all(np.isfinite(u)):
             if self._last_u is None:
-                log.warning("sample at %s: an input is missing and none is known yet; dropped", stamp)
+                self._waiting(stamp, "an input is missing and none is known yet")
                 return None
             u = np.where(np.isfinite(u), u, self._last_u)
             flags |= int(Flag.U_HELD)
         if self.estimator is None and not np.all(np.isfinite(y)):
-            log.warning("sample at %s: a sensor is missing at the first sample; waiting for a complete one", stamp)
+            self._waiting(stamp, "a sensor is missing at the first sample")
             return None
         try:
             e = self._apply(t, u, y, flags)
         except PuioError as exc:
             log.error("sample at %s refused by the estimator: %s", stamp, exc)
             return None
-        self.store.add(t, _utc(stamp), u, y, flags, e)
+        try:
+            self.store.add(t, stamp, u, y, flags, e)
+        except StoreError:
+            self.store_failed = True
+            raise
+        self._anchor = (stamp, _utc(now or _dt.datetime.now(_dt.timezone.utc)))
         self._since_checkpoint += 1
         if self._since_checkpoint >= self.config.checkpoint_every:
             self.checkpoint()
         return t, e
 
+    def _waiting(self, stamp: _dt.datetime, why: str) -> None:
+        """Logs (once, not per sample) that the first sample waits for a complete one."""
+        if not self._waiting_logged:
+            log.warning("sample at %s: %s; waiting for a complete sample (not logged again)", stamp, why)
+            self._waiting_logged = True
+
     def checkpoint(self) -> None:
-        """Saves the estimator to ``[estimator] checkpoint`` (atomically)."""
-        if self.estimator is not None:
+        """Saves the estimator to ``[estimator] checkpoint`` (atomically; not after the store failed:
+        the checkpoint is never ahead of the store)."""
+        if self.estimator is not None and not self.store_failed:
             self.estimator.save(self.config.checkpoint)
             self._since_checkpoint = 0
 

@@ -13,16 +13,27 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import logging
 import math
 import sqlite3
+import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, TypeVar
 
 import numpy as np
 
-from ..errors import ArgumentError
+from ..errors import ArgumentError, PuioError
 
-__all__ = ["Store", "StoredSample"]
+__all__ = ["Store", "StoredSample", "StoreError"]
+
+log = logging.getLogger("puio.serve")
+_T = TypeVar("_T")
+
+
+class StoreError(PuioError):
+    """The store failed (locked, full, unreadable) for longer than the service retries it."""
+
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -63,20 +74,49 @@ class Store:
     ----------
     path : str or Path
         The SQLite file (created with its tables when missing; its folder must exist).
+    retry : float
+        Seconds a write is retried while the file is locked or failing (waits doubling from
+        0.05 s up to 2 s); then :class:`StoreError`.
+    create : bool
+        False: refuse a file that does not exist (for checking only).
     """
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, *, retry: float = 60.0, create: bool = True) -> None:
         p = Path(path)
         if not p.parent.is_dir():
             raise ArgumentError(f"[estimator] store: folder {str(p.parent)!r} does not exist")
+        self.retry = float(retry)
         try:
-            self._db = sqlite3.connect(str(p), isolation_level=None, check_same_thread=False)  # one caller at a time
+            if not create and not p.is_file():
+                raise sqlite3.OperationalError("no such file")
+            self._db = sqlite3.connect(str(p), isolation_level=None, check_same_thread=False, timeout=1.0)
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.execute("PRAGMA synchronous=NORMAL")
             self._db.executescript(_SCHEMA)
+            row = self._db.execute("PRAGMA quick_check").fetchone()
+            if row is None or row[0] != "ok":
+                raise sqlite3.DatabaseError(f"quick_check: {row}")
         except sqlite3.Error as exc:
             raise ArgumentError(f"[estimator] store: {str(p)!r} is not a usable SQLite file ({exc})") from None
         self.path = p
+
+    def _retried(self, what: str, job: Callable[[], _T]) -> _T:
+        """Runs ``job``, again with a backoff while SQLite fails, for ``retry`` seconds at most."""
+        start, wait, warned = time.monotonic(), 0.05, False
+        while True:
+            try:
+                return job()
+            except sqlite3.Error as exc:
+                spent = time.monotonic() - start
+                if spent >= self.retry:
+                    raise StoreError(
+                        f"[estimator] store: {str(self.path)!r}: {what} failed for {spent:.0f} s ({exc})"
+                    ) from None
+                if not warned:
+                    log.warning("store %s: %s failed (%s); retrying for up to %g s", self.path, what, exc, self.retry)
+                    warned = True
+                time.sleep(min(wait, max(self.retry - spent, 0.0)))
+                wait = min(2 * wait, 2.0)
 
     def close(self) -> None:
         self._db.close()
@@ -88,27 +128,44 @@ class Store:
         return None if row is None else _dt.datetime.fromisoformat(row[0])
 
     def set_origin(self, stamp: _dt.datetime) -> None:
-        self._db.execute("INSERT OR REPLACE INTO meta VALUES ('origin', ?)", (stamp.isoformat(),))
+        self.set_meta("origin", stamp.isoformat())
+
+    def get_meta(self, key: str) -> str | None:
+        """A value of the ``meta`` table (None when absent)."""
+        row = self._db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+        return None if row is None else str(row[0])
+
+    def set_meta(self, key: str, value: str) -> None:
+        """Sets a value of the ``meta`` table (retried while the file is locked)."""
+        self._retried(
+            f"setting {key}", lambda: self._db.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (key, value))
+        )
 
     # --- samples and estimates ---------------------------------------------------------------
     def add(self, t: float, stamp: _dt.datetime, u: Any, y: Any, flags: int, est: Any) -> None:
         """Stores a sample and its estimate (one transaction)."""
         s = stamp.isoformat()
-        with self._db:
-            self._db.execute("BEGIN")
-            self._db.execute(
-                "INSERT OR REPLACE INTO samples VALUES (?, ?, ?, ?, ?)", (t, s, _dump(u), _dump(y), int(flags))
-            )
-            self._db.execute(
-                "INSERT OR REPLACE INTO estimates VALUES (?, ?, ?, ?, ?, ?, ?, 0)",
-                (t, s, _dump(est.dhat), _dump(est.dhat_std), _dump(est.xhat), _dump(est.xhat_std), int(est.flags)),
-            )
+        row = (t, s, _dump(est.dhat), _dump(est.dhat_std), _dump(est.xhat), _dump(est.xhat_std), int(est.flags))
+
+        def job() -> None:
+            with self._db:
+                self._db.execute("BEGIN")
+                self._db.execute(
+                    "INSERT OR REPLACE INTO samples VALUES (?, ?, ?, ?, ?)", (t, s, _dump(u), _dump(y), int(flags))
+                )
+                self._db.execute("INSERT OR REPLACE INTO estimates VALUES (?, ?, ?, ?, ?, ?, ?, 0)", row)
+
+        self._retried("storing a sample", job)
 
     def mark_written(self, ts: list[float]) -> None:
         """Marks the estimates at the times ``ts`` as written to the server."""
-        with self._db:
-            self._db.execute("BEGIN")
-            self._db.executemany("UPDATE estimates SET written = 1 WHERE t = ?", [(t,) for t in ts])
+
+        def job() -> None:
+            with self._db:
+                self._db.execute("BEGIN")
+                self._db.executemany("UPDATE estimates SET written = 1 WHERE t = ?", [(t,) for t in ts])
+
+        self._retried("marking estimates written", job)
 
     def samples(self, after: float = -math.inf) -> list[StoredSample]:
         """The stored samples after the time ``after`` (minutes), in time order."""
