@@ -42,7 +42,11 @@ def _edit(path, old, new):
         ('V = "ns=2;s=FC-V"', 'V = "ns=2;i=abc"', r"\[inputs\] V must be an OPC UA node id"),
         ('V = "ns=2;s=FC-V"', 'V = "ns=2;g=notaguid"', r"\[inputs\] V must be an OPC UA node id"),
         ('zF = "ns=2;s=puio.zF"', 'zF = "ns=02;s=puio.F"', "F and zF are both mapped to the node 'ns=2;s=puio.F'"),
-        ('F = "ns=2;s=puio.F"', 'F = "ns=02;s=FC-L"', r"\[outputs\] F is mapped to the node 'ns=2;s=FC-L' that \[inputs\] L"),
+        (
+            'F = "ns=2;s=puio.F"',
+            'F = "ns=02;s=FC-L"',
+            r"\[outputs\] F is mapped to the node 'ns=2;s=FC-L' that \[inputs\] L",
+        ),
         ('8 = "ns=2;s=TI-108"', '8 = "ns=02;s=TI-103"', r"\[sensors\] 3 and \[sensors\] 8 both read the node"),
         ("sample_time = 0.5", "sample_time = 0.5\ngroup_tolerance = 20", r"group_tolerance must be shorter than"),
         ("sample_time = 0.5", "sample_time = 0.5\nstore_retry = 0", r"store_retry must be a positive number"),
@@ -120,13 +124,16 @@ def _taken(a, out):
 
 
 def test_assembler_one_sample_per_time_stamp():
-    a = Assembler(["u", "y1", "y2"])
+    clock = [0.0]
+    a = Assembler(["u", "y1", "y2"], wait=2.0, clock=lambda: clock[0])
     assert a.add("u", 1, 1.0) == [] and a.add("y1", 1, 2.0) == []
     assert _taken(a, a.add("y2", 1, 3.0)) == [(1, {"u": 1.0, "y1": 2.0, "y2": 3.0})]
     assert a.add("y1", 1, 9.0) == [] and a.dropped == 1  # late: at or before the last sample, counted
-    # y2 never arrives at stamp 2: it is missing once stamp 3 is complete
+    # y2 never arrives at stamp 2: stamp 3, complete, waits for it; both go once stamp 2 has waited
     a.add("u", 2, 1.0), a.add("y1", 2, 2.0)
-    out = [s for tag in ("u", "y1", "y2") for s in _taken(a, a.add(tag, 3, 5.0))]
+    assert [s for tag in ("u", "y1", "y2") for s in a.add(tag, 3, 5.0)] == [] and a.expire() == []
+    clock[0] = 2.0
+    out = _taken(a, a.expire())
     assert [s for s, _ in out] == [2, 3] and math.isnan(out[0][1]["y2"]) and out[1][1]["y2"] == 5.0
 
 

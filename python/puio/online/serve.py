@@ -52,13 +52,19 @@ def ua_types() -> Any:
     return ua
 
 
-def _reading(dv: Any) -> float:
+_NOT_NUMBERS: set[str] = set()  # the tags already logged for a value that is not a number
+
+
+def _reading(dv: Any, tag: str = "") -> float:
     """A DataValue as a float: NaN for a Bad or Uncertain status or a value that is not a number
-    (a Boolean or a string is not read as one)."""
+    (a Boolean or a string is not read as one: logged once per tag)."""
     if dv.StatusCode is not None and not dv.StatusCode.is_good():
         return math.nan
     v = getattr(dv.Value, "Value", None)
     if isinstance(v, bool) or not isinstance(v, (int, float)):
+        if tag not in _NOT_NUMBERS:
+            _NOT_NUMBERS.add(tag)
+            log.error("the node %r holds %s %r, not a number: read as missing", tag, type(v).__name__, v)
         return math.nan
     v = float(v)
     return v if math.isfinite(v) else math.nan
@@ -326,9 +332,9 @@ async def _session(client: Any, engine: Engine, stop: asyncio.Event, on_estimate
         _Handler(queue, ids),
     )
     results = await sub.create_monitored_items(_requests(ua, client, engine.plan.tags))
-    for tag, r in zip(engine.plan.tags, results, strict=True):
+    for name, r in zip(engine.plan.tags, results, strict=True):
         if isinstance(r, ua.StatusCode):
-            raise ConfigError(f"{engine.config.source}: cannot subscribe to {tag!r} ({r})")
+            raise ConfigError(f"{engine.config.source}: cannot subscribe to {name!r} ({r})")
     cfg = engine.config
     assembler = Assembler(
         engine.plan.tags,
@@ -350,7 +356,7 @@ async def _session(client: Any, engine: Engine, stop: asyncio.Event, on_estimate
     wait_step = min(1.0, cfg.group_wait)
     while not stop.is_set():
         ready = []
-        tag: str | None
+        tag: Any
         dv: Any
         try:
             tag, dv = await asyncio.wait_for(queue.get(), timeout=wait_step)
@@ -365,7 +371,7 @@ async def _session(client: Any, engine: Engine, stop: asyncio.Event, on_estimate
                 continue
             if dv.ServerTimestamp is not None:
                 arrived[stamp] = max(arrived.get(stamp, dv.ServerTimestamp), dv.ServerTimestamp)
-            ready = assembler.add(str(tag), stamp, _reading(dv))
+            ready = assembler.add(str(tag), stamp, _reading(dv, str(tag)))
         if queue.empty():  # no reading waiting: a sample that waited long enough goes out partial
             ready += assembler.expire()
             if loop.time() - polled >= 1.0:

@@ -3,9 +3,9 @@ by count.
 
 Readings whose source timestamps lie within ``tolerance`` seconds of a sample's first stamp are
 that sample (one reading per tag; a tag read again in it keeps its latest value). A sample is given
-out, in time order, once every tag expected at it has a reading, once a later sample is given out,
-or once it has waited ``wait`` seconds of wall time (:meth:`Assembler.expire`). A tag is expected
-when it was read at the last sample given out (a report-by-exception tag that was not rewritten is
+out, in time order, once every tag expected at it has a reading and the samples before it are given
+out, or once it has waited ``wait`` seconds of wall time (:meth:`Assembler.expire`). A tag is expected
+when it was read at the last sample taken (a report-by-exception tag that was not rewritten is
 not waited for). An input that has no reading at a sample keeps its last Good value for ``hold``
 seconds of plant time (a report-by-exception tag); past that, and for a sensor, it is missing (NaN).
 
@@ -81,7 +81,8 @@ class Assembler:
         self.clock = clock
         self._groups: list[_Group] = []
         self._stamps: list[Any] = []  # the groups' stamps, sorted (for bisect)
-        self._expected = set(self.tags)
+        self._expected = set(self.tags)  # the tags read at the last sample taken
+        self._fresh: dict[Any, set[str]] = {}  # stamp of a sample given out -> the tags read at it
         self._good: dict[str, tuple[Any, float]] = {}  # tag -> (stamp, value) of its last Good reading
         self.last: Any = None
         self._last_values: dict[str, float] = {}
@@ -95,6 +96,8 @@ class Assembler:
         if self.last is None or stamp > self.last:
             self.last = stamp
             self._last_values = dict(values)
+            self._expected = self._fresh.get(stamp) or set(self.tags)
+        self._fresh = {s: f for s, f in self._fresh.items() if s > stamp}
 
     def _late(self, tag: str, stamp: Any, value: float) -> None:
         if stamp == self.last and (
@@ -141,9 +144,9 @@ class Assembler:
         elif stamp != group.stamp:
             self.grouped += 1
         group.values[tag] = value
-        if not self._complete(group):
+        if at != 0 or not self._complete(group):
             return []
-        return self._release(at)
+        return self._ready(expire=False)
 
     def expire(self) -> list[tuple[Any, dict[str, float]]]:
         """The samples that have waited ``wait`` seconds (and those before them), oldest first: to
@@ -160,11 +163,14 @@ class Assembler:
         return self._expected <= set(g.values)
 
     def _ready(self, expire: bool) -> list[tuple[Any, dict[str, float]]]:
+        """The first samples, in order, that are complete or (``expire``) have waited long enough;
+        a later sample complete waits for an earlier one (a batch may hold the readings tag by tag)."""
         now = self.clock()
         upto = -1
         for i, g in enumerate(self._groups):
-            if self._complete(g) or (expire and now - g.opened >= self.wait):
-                upto = i
+            if not (self._complete(g) or (expire and now - g.opened >= self.wait)):
+                break
+            upto = i
         return self._release(upto)
 
     def _release(self, upto: int) -> list[tuple[Any, dict[str, float]]]:
@@ -184,5 +190,5 @@ class Assembler:
         for tag, v in g.values.items():
             if not math.isnan(v):
                 self._good[tag] = (g.stamp, v)
-        self._expected = set(g.values) or set(self.tags)
+        self._fresh[g.stamp] = set(g.values)
         return g.stamp, values

@@ -48,7 +48,10 @@ def run_serve(path: str, *, check: bool = False, quiet: bool = False) -> None:
         _stop_on_signals(stop)
         await _serve.serve(config, stop=stop)
 
-    asyncio.run(main())
+    try:
+        asyncio.run(main())
+    except KeyboardInterrupt:  # Ctrl-C before the handlers were installed: nothing started yet
+        logging.getLogger("puio.serve").info("interrupted at the start; stopped")
 
 
 def run_plant(

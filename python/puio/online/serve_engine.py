@@ -266,11 +266,11 @@ class Engine:
         """Seconds of wall time ``stamp`` lies ahead of where the plant's clock should be now."""
         now = _utc(now or _dt.datetime.now(_dt.timezone.utc))
         speed = self.config.clock_speed
-        if self._anchor is not None:
+        if speed == 1.0:  # a real plant: its clock is this computer's
+            expected = now
+        elif self._anchor is not None:  # a faster (simulated) clock: from the last sample taken
             s0, w0 = self._anchor
             expected = s0 + (now - w0) * speed
-        elif speed == 1.0:
-            expected = now
         else:  # a clock of another speed, no sample yet: nothing to compare with
             return 0.0
         return (stamp - expected).total_seconds() / speed
@@ -279,20 +279,21 @@ class Engine:
         """``y`` with the readings out of the sensors' plausible range missing (logged once per episode)."""
         lo, hi = self._range
         out = (y < lo) | (y > hi)
-        for i in range(y.size):
-            if out[i] and i not in self._out_of_range:
-                log.warning(
-                    "sample at %s: %s reads %.6g, outside the plausible %.4g to %.4g; missing until it is back",
-                    stamp,
-                    self.plan.sensor_tags[i],
-                    y[i],
-                    lo,
-                    hi,
-                )
-                self._out_of_range.add(i)
-            elif not out[i] and np.isfinite(y[i]) and i in self._out_of_range:
-                log.info("sample at %s: %s is back in its plausible range", stamp, self.plan.sensor_tags[i])
-                self._out_of_range.discard(i)
+        new = [i for i in range(y.size) if out[i] and i not in self._out_of_range]
+        back = [i for i in self._out_of_range if not out[i] and np.isfinite(y[i])]
+        if new:  # one line for all the sensors newly out of range
+            log.warning(
+                "sample at %s: %s outside the plausible %.4g to %.4g; missing until back in range",
+                stamp,
+                ", ".join(f"{self.plan.sensor_tags[i]} reads {y[i]:.6g}" for i in new),
+                lo,
+                hi,
+            )
+        if back:
+            log.info(
+                "sample at %s: %s back in the plausible range", stamp, ", ".join(self.plan.sensor_tags[i] for i in back)
+            )
+        self._out_of_range = (self._out_of_range | set(new)) - set(back)
         return np.where(out, math.nan, y)
 
     def take(

@@ -1,0 +1,186 @@
+"""``puio serve`` against a real asyncua server on 127.0.0.1 whose tags the test writes itself (value,
+status and source timestamp): a sample stamped in the future is refused without poisoning the
+samples after it, a sensor out of its plausible range is missing, tags stamped a few ms apart are
+one sample, an input not rewritten is held, a late reading is logged, an output node deleted while
+running leaves the service estimating, a burst of samples gives as many complete estimates, and
+``--check`` refuses a Boolean node as a sensor."""
+
+from __future__ import annotations
+
+import asyncio
+import datetime as dt
+import logging
+
+import numpy as np
+import pytest
+from serve_setup import SPEC, free_port, write_config
+
+from puio.online import Flag
+from puio.online.plant_server import Plant, PlantServer
+from puio.online.serve import check, serve
+from puio.online.serve_config import ConfigError, load_config
+
+ua = pytest.importorskip("asyncua").ua
+
+TAGS = SPEC.tags()
+INPUTS = TAGS["inputs"][:2]
+SENSORS = TAGS["sensors"]
+
+
+@pytest.fixture(scope="module")
+def observer_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("faults") / "observer.npz"
+    SPEC.design_observer().save(path)
+    return path
+
+
+class Tags:
+    """An asyncua server with the plant's nodes, written by the test (no plant loop)."""
+
+    def __init__(self) -> None:
+        self.ps = PlantServer(SPEC, port=free_port(), speed=1.0)
+        self.samples = Plant(SPEC).advance(3000)
+        self.k = 0
+        self.t0 = dt.datetime.now(dt.timezone.utc).replace(microsecond=0) - dt.timedelta(hours=20)
+
+    async def __aenter__(self) -> Tags:
+        self.server = await self.ps._build()
+        await self.server.start()
+        return self
+
+    async def __aexit__(self, *exc) -> None:
+        await self.server.stop()
+
+    async def write(self, tag, value, stamp, status=ua.StatusCodes.Good):
+        dv = ua.DataValue(ua.Variant(float(value), ua.VariantType.Double), StatusCode=ua.StatusCode(status))
+        dv.SourceTimestamp = stamp
+        await self.server.write_attribute_value(self.ps._nodes[tag].nodeid, dv)
+
+    def values(self):
+        s = self.samples[self.k]
+        self.k += 1
+        return dict(zip(INPUTS, s.u[:2], strict=True)) | dict(zip(SENSORS, s.y, strict=True))
+
+    async def publish(self, minute, override=None, skip=(), jitter_ms=0.0):
+        stamp = self.t0 + dt.timedelta(minutes=minute)
+        for i, (tag, v) in enumerate(self.values().items()):
+            if tag not in skip:
+                v = (override or {}).get(tag, v)
+                await self.write(tag, v, stamp + dt.timedelta(milliseconds=jitter_ms * i))
+        return stamp
+
+
+async def _until(cond, timeout=10.0):
+    loop = asyncio.get_running_loop()
+    end = loop.time() + timeout
+    while not cond():
+        if loop.time() > end:
+            raise AssertionError("timed out waiting")
+        await asyncio.sleep(0.02)
+
+
+def _config(tmp_path, url, observer_file):
+    extra = "group_wait = 1.0\n"
+    return load_config(write_config(tmp_path, url, observer_file, outputs=("x3",), speed=1.0, extra=extra))
+
+
+def test_faults_of_tags_and_outputs_leave_the_service_estimating(tmp_path, observer_file, caplog):
+    caplog.set_level(logging.INFO, logger="puio.serve")
+    seen: list[tuple[float, dt.datetime, int]] = []
+
+    async def scenario():
+        async with Tags() as tags:
+            config = _config(tmp_path, tags.ps.url, observer_file)
+            stop = asyncio.Event()
+            task = asyncio.create_task(
+                serve(config, stop=stop, on_estimate=lambda t, s, e, r: seen.append((t, s, e.flags)))
+            )
+            m = 0.0
+
+            async def step(n_more, **kw):
+                nonlocal m
+                m += 0.5
+                n = len(seen)
+                stamp = await tags.publish(m, **kw)
+                await _until(lambda: len(seen) >= n + n_more)
+                return stamp
+
+            await asyncio.sleep(1.5)  # connected and subscribed
+            for _ in range(3):
+                await step(1)
+            # a complete sample a day ahead: refused, and the samples after it are taken
+            await tags.publish(m + 1440.0)
+            await step(1)
+            await step(1)
+            assert "ahead of this computer's clock" in caplog.text
+            # a sensor reading -999 with a Good status: missing, not a refused sample
+            bad = await step(1, override={SENSORS[0]: -999.0})
+            assert seen[-1][1] == bad and seen[-1][2] & Flag.Y_MISSING
+            await step(1)
+            # tags stamped 3 ms apart: one sample
+            n = len(seen)
+            await step(1, jitter_ms=3.0)
+            await asyncio.sleep(0.5)
+            assert len(seen) == n + 1
+            # L not rewritten (report by exception): held, not flagged
+            for _ in range(2):
+                await step(1, skip=(INPUTS[0],))
+                assert not seen[-1][2] & Flag.U_HELD
+            # a reading older than the last sample: dropped, and said so
+            await tags.write(SENSORS[1], 85.0, tags.t0 + dt.timedelta(minutes=1.0))
+            await step(1)
+            assert "reading(s) dropped" in caplog.text and "clock stepped back" in caplog.text
+            # an output node deleted while running: logged, estimating and storing go on
+            await tags.server.delete_nodes([tags.ps._nodes["ns=2;s=puio.x3"]])
+            for _ in range(3):
+                await step(1)
+            stop.set()
+            return await asyncio.wait_for(task, 15)
+
+    engine = asyncio.run(scenario())
+    assert "writing the node 'ns=2;s=puio.x3' failed" in caplog.text
+    assert "checkpoint written, stopped" in caplog.text
+    samples = engine.store.samples()
+    held = [s for s in samples if s.stamp in {x[1] for x in seen[-6:-4]}]
+    assert len(held) == 2 and all(s.u[0] == samples[samples.index(held[0]) - 1].u[0] for s in held)
+    bad = [s for s in samples if not np.isfinite(s.y[0])]
+    assert len(bad) == 1 and np.isfinite(bad[0].y[1:]).all()
+    assert len(samples) == len(seen) == 14
+    engine.close()
+
+
+def test_burst_gives_every_sample_complete(tmp_path, observer_file):
+    """600 samples written at once, far more than a notification batch held before."""
+    seen: list[int] = []
+    n_burst = 600
+
+    async def scenario():
+        async with Tags() as tags:
+            config = _config(tmp_path, tags.ps.url, observer_file)
+            stop = asyncio.Event()
+            task = asyncio.create_task(serve(config, stop=stop, on_estimate=lambda t, s, e, r: seen.append(e.flags)))
+            await asyncio.sleep(1.5)
+            await tags.publish(0.5)
+            await _until(lambda: len(seen) == 1)
+            for k in range(n_burst):
+                await tags.publish(1.0 + 0.5 * k)
+            await _until(lambda: len(seen) == 1 + n_burst, timeout=60)
+            stop.set()
+            return await asyncio.wait_for(task, 15)
+
+    engine = asyncio.run(scenario())
+    samples = engine.store.samples()
+    assert len(samples) == 1 + n_burst and all(np.isfinite(s.y).all() and np.isfinite(s.u).all() for s in samples)
+    assert not any(f & (Flag.Y_MISSING | Flag.U_HELD) for f in seen)
+    engine.close()
+
+
+def test_check_refuses_a_boolean_sensor(tmp_path, observer_file):
+    async def scenario():
+        async with Tags() as tags:
+            path = write_config(tmp_path, tags.ps.url, observer_file, speed=1.0)
+            path.write_text(path.read_text().replace('3 = "ns=2;s=TI-103"', '3 = "ns=2;s=TI-103.bad"'))
+            with pytest.raises(ConfigError, match=r"'ns=2;s=TI-103.bad' holds Boolean, not a number"):
+                await check(load_config(path))
+
+    asyncio.run(scenario())
