@@ -27,6 +27,7 @@ library's :mod:`tomllib` (``tomli`` on Python 3.10), checked key by key with err
                                        #    10 % of sample_time, at most 1 s)
     group_wait = 2.0                   # s of wall time a sample waits for its missing tags
     hold = 90.0                        # s (plant time) an input not rewritten keeps its last value
+                                       #    (default: 3 sample times)
     clock_speed = 1.0                  # plant minutes per wall minute (1: a real plant)
     future_tolerance = 300.0           # s of wall time a stamp may be ahead of this computer's clock
     store_retry = 60.0                 # s a locked or failing store is retried before the service stops
