@@ -9,16 +9,20 @@ from __future__ import annotations
 
 import asyncio
 import datetime as dt
+import json
 import logging
+import sqlite3
 
 import numpy as np
 import pytest
 from serve_setup import SPEC, free_port, write_config
 
+import puio
 from puio.online import Flag
 from puio.online.plant_server import Plant, PlantServer
 from puio.online.serve import check, serve
 from puio.online.serve_config import ConfigError, load_config
+from puio.online.serve_store import Store, StoreError
 
 ua = pytest.importorskip("asyncua").ua
 
@@ -173,6 +177,54 @@ def test_burst_gives_every_sample_complete(tmp_path, observer_file):
     assert len(samples) == 1 + n_burst and all(np.isfinite(s.y).all() and np.isfinite(s.u).all() for s in samples)
     assert not any(f & (Flag.Y_MISSING | Flag.U_HELD) for f in seen)
     engine.close()
+
+
+def test_locked_store_loses_nothing_and_a_failing_one_stops_keeping_the_samples(tmp_path, observer_file):
+    """A backup holding the store for 1.5 s: every sample stored after it; held past ``store_retry``:
+    the service stops with StoreError, the samples not stored kept in a file, no checkpoint ahead."""
+    seen: list[float] = []
+
+    async def scenario():
+        async with Tags() as tags:
+            path = write_config(
+                tmp_path,
+                tags.ps.url,
+                observer_file,
+                outputs=("x3",),
+                speed=1.0,
+                extra="store_retry = 3.0\ncheckpoint_every = 1\n",
+            )
+            config = load_config(path)
+            stop = asyncio.Event()
+            task = asyncio.create_task(serve(config, stop=stop, on_estimate=lambda t, *_: seen.append(t)))
+            await asyncio.sleep(1.5)
+            for k in range(2):
+                await tags.publish(0.5 * (k + 1))
+            await _until(lambda: len(seen) == 2)
+            backup = sqlite3.connect(str(config.store), isolation_level=None, check_same_thread=False)
+            backup.execute("BEGIN EXCLUSIVE")
+            for k in range(2, 5):
+                await tags.publish(0.5 * (k + 1))
+            await asyncio.sleep(1.5)
+            backup.execute("COMMIT")
+            await _until(lambda: len(seen) == 5)
+            backup.execute("BEGIN EXCLUSIVE")  # now held for good
+            await tags.publish(3.0)
+            with pytest.raises(StoreError, match=r"serve.toml: \[estimator\] store: .* failed for"):
+                await asyncio.wait_for(task, 15)
+            backup.execute("COMMIT")
+            backup.close()
+            return config
+
+    config = asyncio.run(scenario())
+    store = Store(config.store)
+    assert [s.t for s in store.samples()] == seen == [0.0, 0.5, 1.0, 1.5, 2.0]
+    kept = [
+        json.loads(line) for line in config.store.with_name("estimates.sqlite.unstored.jsonl").read_text().splitlines()
+    ]
+    assert len(kept) >= 1 and all(v is not None for v in kept[0]["values"].values())
+    assert puio.load(config.checkpoint).t == 2.0  # not the sample the store did not take
+    store.close()
 
 
 def test_check_refuses_a_boolean_sensor(tmp_path, observer_file):

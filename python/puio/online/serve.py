@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
 import logging
 import math
 from collections.abc import Callable
@@ -386,9 +387,13 @@ async def _session(client: Any, engine: Engine, stop: asyncio.Event, on_estimate
             )
             grouped_warned = assembler.grouped
         written = []
-        for s, values in ready:
+        for k, (s, values) in enumerate(ready):
             # in a worker thread (the compiled update releases the GIL): the connection stays served
-            got = await asyncio.to_thread(engine.take, s, values)
+            try:
+                got = await asyncio.to_thread(engine.take, s, values)
+            except StoreError:
+                _keep_unstored(engine, ready[k:] + assembler.flush(), queue)
+                raise
             if got is not None:
                 assembler.commit(s, values)
                 written.append((got[0], s, got[1]))
@@ -400,6 +405,29 @@ async def _session(client: Any, engine: Engine, stop: asyncio.Event, on_estimate
                     on_estimate(t, s, est, served)
             for s in [s for s in arrived if s <= written[-1][1]]:
                 del arrived[s]
+
+
+def _keep_unstored(engine: Engine, samples: list[tuple[Any, dict[str, float]]], queue: asyncio.Queue) -> None:
+    """Writes the samples not stored and the readings still queued to ``<store>.unstored.jsonl``
+    (one JSON object a line: source timestamp, tag to reading, null = missing), for a store that failed."""
+    path = engine.config.store.with_name(engine.config.store.name + ".unstored.jsonl")
+    lines = []
+    for stamp, values in samples:
+        vals = {t: (None if not math.isfinite(v) else v) for t, v in values.items()}
+        lines.append(json.dumps({"stamp": stamp.isoformat(), "values": vals}))
+    while not queue.empty():
+        tag, dv = queue.get_nowait()
+        if tag is not None and dv.SourceTimestamp is not None:
+            v = _reading(dv, tag)
+            lines.append(
+                json.dumps({"stamp": dv.SourceTimestamp.isoformat(), "values": {tag: v if math.isfinite(v) else None}})
+            )
+    try:
+        with open(path, "a", encoding="utf-8") as f:
+            f.write("".join(line + "\n" for line in lines))
+        log.error("%d samples and readings not stored are kept in %s", len(lines), path)
+    except OSError as exc:
+        log.error("%d samples and readings not stored could not be kept in %s (%s)", len(lines), path, exc)
 
 
 async def serve(
@@ -478,7 +506,7 @@ async def serve(
             config.source,
             exc,
         )
-        raise
+        raise StoreError(f"{config.source}: {exc}") from None
     finally:
         engine.checkpoint()
         log.info("checkpoint written, stopped" if not engine.store_failed else "stopped")

@@ -237,13 +237,11 @@ class Engine:
 
     # --- one sample --------------------------------------------------------------------------
     def time_of(self, stamp: _dt.datetime) -> float:
-        """Minutes of ``stamp`` from the first sample's (which becomes the origin when there is none)."""
+        """Minutes of ``stamp`` from the first sample's (0 when there is none yet: the first sample
+        taken becomes the origin)."""
         stamp = _utc(stamp)
         origin = self.store.origin()
-        if origin is None:
-            self.store.set_origin(stamp)
-            origin = stamp
-        return (stamp - _utc(origin)).total_seconds() / 60.0
+        return 0.0 if origin is None else (stamp - _utc(origin)).total_seconds() / 60.0
 
     @property
     def t(self) -> float:
@@ -340,6 +338,8 @@ class Engine:
             log.error("sample at %s refused by the estimator: %s", stamp, exc)
             return None
         try:
+            if self.store.origin() is None:  # the first sample taken (not one refused) is minute 0
+                self.store.set_origin(stamp)
             self.store.add(t, stamp, u, y, flags, e)
         except StoreError:
             self.store_failed = True
