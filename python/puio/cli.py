@@ -189,6 +189,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except PuioError as exc:
         print(f"puio {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # Ctrl-C before a command installed its own handling: no traceback
+        print(f"puio {args.command}: interrupted", file=sys.stderr)
+        return 130
     return 0
 
 

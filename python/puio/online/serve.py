@@ -26,6 +26,7 @@ from typing import Any
 
 from .. import io
 from ..errors import PuioError
+from .estimator import OnlineEstimator
 from .serve_assembler import Assembler
 from .serve_config import ConfigError, ServeConfig
 from .serve_engine import Engine, agree, fingerprint, plan
@@ -281,8 +282,6 @@ def _check_state(config: ServeConfig, obs: Any) -> None:
             f"{str(config.store)!r} does not: the two must agree; restore the store, or delete the checkpoint"
         )
     if config.checkpoint.exists():
-        from .estimator import OnlineEstimator
-
         try:
             est = io.load(config.checkpoint)
         except PuioError as exc:

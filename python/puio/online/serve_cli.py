@@ -48,10 +48,7 @@ def run_serve(path: str, *, check: bool = False, quiet: bool = False) -> None:
         _stop_on_signals(stop)
         await _serve.serve(config, stop=stop)
 
-    try:
-        asyncio.run(main())
-    except KeyboardInterrupt:  # Ctrl-C before the handlers were installed: nothing started yet
-        logging.getLogger("puio.serve").info("interrupted at the start; stopped")
+    asyncio.run(main())  # (a Ctrl-C before the handlers are installed: puio.cli.main, exit 130)
 
 
 def run_plant(
