@@ -77,9 +77,9 @@ def rss_mb() -> float:
     return float("nan")
 
 
-def configure(folder: Path, url: str, observer: Path) -> puio.online.serve_config.ServeConfig:
+def configure(folder: Path, url: str, observer: Path, speed: float) -> puio.online.serve_config.ServeConfig:
     (folder / "state").mkdir(parents=True, exist_ok=True)
-    text = SPEC.config_text(url, observer=str(observer), outputs=OUTPUTS)
+    text = SPEC.config_text(url, observer=str(observer), outputs=OUTPUTS, speed=speed)
     (folder / "serve.toml").write_text(text)
     return load_config(folder / "serve.toml")
 
@@ -99,7 +99,7 @@ def run(speed: float, n: int, folder: Path, observer: Path, soak: bool) -> dict:
     port = free_port()
     folder.mkdir(parents=True, exist_ok=True)
     plant = start_plant(speed, port, folder / "plant.log")
-    config = configure(folder, f"opc.tcp://127.0.0.1:{port}/puio/plant/", observer)
+    config = configure(folder, f"opc.tcp://127.0.0.1:{port}/puio/plant/", observer, speed)
     lat: list[tuple[float, float]] = []  # (received, acknowledged), wall seconds
     memory: list[tuple[int, float]] = []
     count = [0]
