@@ -26,11 +26,10 @@ from typing import Any
 
 from .. import io
 from ..errors import PuioError
-from .estimator import OnlineEstimator
 from .serve_assembler import Assembler
 from .serve_config import ConfigError, ServeConfig
-from .serve_engine import Engine, agree, fingerprint, plan
-from .serve_store import Store, StoreError
+from .serve_engine import Engine, check_state, plan
+from .serve_store import StoreError
 
 __all__ = ["serve", "check", "Assembler", "asyncua_module", "ua_types"]
 
@@ -236,7 +235,7 @@ async def check(config: ServeConfig) -> str:
     except PuioError as exc:
         raise ConfigError(f"{config.source}: [estimator] observer: {exc}") from None
     p = plan(config, obs)
-    _check_state(config, obs)
+    check_state(config, obs)
 
     class _Probe:  # the nodes only: no store, no checkpoint touched
         def __init__(self) -> None:
@@ -258,39 +257,6 @@ async def check(config: ServeConfig) -> str:
         f"{config.source}: OK: {config.url} ({config.security}), observer {config.observer.name} "
         f"({len(p.input_tags)} inputs, {len(p.sensor_tags)} sensors), {len(p.outputs)} outputs writable"
     )
-
-
-def _check_state(config: ServeConfig, obs: Any) -> None:
-    """What the service would refuse at its start, without changing anything: the store's folder, a
-    store that is not SQLite or of another observer, a checkpoint that cannot be loaded or is not
-    the store's."""
-    where = config.source
-    if not config.store.parent.is_dir():
-        raise ConfigError(f"{where}: [estimator] store: folder {str(config.store.parent)!r} does not exist")
-    if config.store.exists():
-        try:
-            store = Store(config.store, create=False)
-        except PuioError as exc:
-            raise ConfigError(f"{where}: {exc}") from None
-        try:
-            agree(config, store, fingerprint(config), write=False)
-        finally:
-            store.close()
-    elif config.checkpoint.exists():
-        raise ConfigError(
-            f"{where}: [estimator] the checkpoint {str(config.checkpoint)!r} exists but the store "
-            f"{str(config.store)!r} does not: the two must agree; restore the store, or delete the checkpoint"
-        )
-    if config.checkpoint.exists():
-        try:
-            est = io.load(config.checkpoint)
-        except PuioError as exc:
-            raise ConfigError(f"{where}: [estimator] checkpoint {str(config.checkpoint)!r}: {exc}") from None
-        if not isinstance(est, OnlineEstimator) or getattr(est.observer, "measured", None) != obs.measured:
-            raise ConfigError(
-                f"{where}: [estimator] checkpoint {str(config.checkpoint)!r} is not an estimator of the "
-                "configured observer (remove it to start afresh)"
-            )
 
 
 def _requests(ua: Any, client: Any, tags: list[str]) -> list[Any]:

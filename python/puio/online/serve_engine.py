@@ -29,7 +29,7 @@ from .serve_config import ConfigError, ServeConfig
 from .serve_store import Store, StoreError
 from .uncertainty import error_variances
 
-__all__ = ["Engine", "Plan", "plan", "output_names"]
+__all__ = ["Engine", "Plan", "plan", "output_names", "check_state"]
 
 log = logging.getLogger("puio.serve")
 
@@ -163,6 +163,39 @@ def agree(config: ServeConfig, store: Store, digest: str, write: bool = True) ->
         )
     if stored is None and write:
         store.set_meta("observer_sha256", digest)
+
+
+def check_state(config: ServeConfig, obs: Any) -> None:
+    """What the service would refuse at its start, without changing anything: the store's folder, a
+    store that is not SQLite or of another observer, a checkpoint that cannot be loaded or is not
+    the store's."""
+    where = config.source
+    if not config.store.parent.is_dir():
+        raise ConfigError(f"{where}: [estimator] store: folder {str(config.store.parent)!r} does not exist")
+    if config.store.exists():
+        try:
+            store = Store(config.store, create=False)
+        except PuioError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
+        try:
+            agree(config, store, fingerprint(config), write=False)
+        finally:
+            store.close()
+    elif config.checkpoint.exists():
+        raise ConfigError(
+            f"{where}: [estimator] the checkpoint {str(config.checkpoint)!r} exists but the store "
+            f"{str(config.store)!r} does not: the two must agree; restore the store, or delete the checkpoint"
+        )
+    if config.checkpoint.exists():
+        try:
+            est = io.load(config.checkpoint)
+        except PuioError as exc:
+            raise ConfigError(f"{where}: [estimator] checkpoint {str(config.checkpoint)!r}: {exc}") from None
+        if not isinstance(est, OnlineEstimator) or getattr(est.observer, "measured", None) != obs.measured:
+            raise ConfigError(
+                f"{where}: [estimator] checkpoint {str(config.checkpoint)!r} is not an estimator of the "
+                "configured observer (remove it to start afresh)"
+            )
 
 
 def _utc(stamp: _dt.datetime) -> _dt.datetime:
