@@ -48,7 +48,7 @@ def run_serve(path: str, *, check: bool = False, quiet: bool = False) -> None:
         _stop_on_signals(stop)
         await _serve.serve(config, stop=stop)
 
-    asyncio.run(main())
+    asyncio.run(main())  # (a Ctrl-C before the handlers are installed: puio.cli.main, exit 130)
 
 
 def run_plant(
@@ -71,7 +71,7 @@ def run_plant(
         obs = spec.design_observer()
         obs.save(folder / "observer.npz")
         (folder / "state").mkdir(exist_ok=True)
-        atomic_write_text(folder / "serve.toml", spec.config_text(plant.url), name="--write-config")
+        atomic_write_text(folder / "serve.toml", spec.config_text(plant.url, speed=speed), name="--write-config")
         print(f"wrote {folder / 'observer.npz'} and {folder / 'serve.toml'}", flush=True)
 
     async def main() -> None:
