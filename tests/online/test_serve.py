@@ -106,6 +106,9 @@ def test_served_estimates_equal_offline_through_faults(tmp_path, observer_file, 
             err = (await proc.communicate())[1].decode()
             store.close()
         assert "Traceback" not in err, err
+        # the plant goes on while the service is down: at least 10 samples (0.05 s each at 600x), a gap
+        # longer than the 3 sample times the service flags, however fast the restart below is
+        await asyncio.sleep(0.5)
         stop = asyncio.Event()
         seen.clear()
         task = asyncio.create_task(serve(config, stop=stop, on_estimate=lambda t, *_: seen.append(t)))
