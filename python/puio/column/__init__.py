@@ -16,4 +16,6 @@
     What a sensor reads (compositions or temperatures) and which trays carry one.
 :mod:`.sensors`
     Where to put the sensors (:func:`~puio.sensor_layout`).
+:mod:`.isolability`
+    Whether a layout lets a bank of observers isolate every sensor fault.
 """

@@ -18,7 +18,9 @@ improved by single swaps:
 
 Either can be over a chosen subset of the unknowns (``unknown=("zF",)`` when the feed flow is
 measured), and can ask that every unknown stays observable when any one sensor is lost
-(``tolerate_loss=True``: the worst case of the criterion over the layouts with one sensor removed).
+(``tolerate_loss=True``: the worst case of the criterion over the layouts with one sensor removed),
+and that a bank of observers can isolate every single sensor fault (``isolable=True``: the test of
+:func:`puio.diagnosability` on the steady-state signatures, :mod:`.isolability`).
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._util.validate import integer, positive, real
 from ..errors import ArgumentError, DesignError
+from .isolability import isolation_table
 from .measurements import check_output, tray_list
 from .model import Column
 
@@ -47,6 +50,11 @@ DISTURBANCES = ("F", "zF")
 MODEL_ERROR, CORRELATION_LENGTH = 1e-3, 3.0
 #: Up to this many layouts, :func:`sensor_layout` scores every one (exact); above, greedy and swaps.
 EXHAUSTIVE = 5000
+#: ``isolable``: the detection probability per window above which an observer detects a fault (that of
+#: :func:`puio.diagnosability`).
+POWER = 0.5
+#: ``isolable``, when the greedy layout is not isolable: single swaps from up to this many other starts.
+RESTARTS = 8
 
 Array = NDArray[np.float64]
 
@@ -195,6 +203,12 @@ class SensorLayout:
         The unknown inputs the sensors tell apart.
     tolerate_loss : bool
         Whether the layout was chosen to keep every unknown observable when any one sensor is lost.
+    isolable : bool
+        Whether the layout was chosen so that every single sensor fault is isolable.
+    isolation : float
+        The smallest steady-state detection probability of a sensor's bias in the observer with every
+        sensor and in each member that keeps that sensor (:mod:`puio.column.isolability`; NaN when not
+        asked for).
     """
 
     trays: list[int]
@@ -207,6 +221,8 @@ class SensorLayout:
     score: float = float("nan")
     unknown: tuple[str, ...] = DISTURBANCES
     tolerate_loss: bool = False
+    isolable: bool = False
+    isolation: float = float("nan")
 
     def __repr__(self) -> str:
         extra = "" if self.criterion == "sigma_min" else f", criterion={self.criterion!r}, score={self.score:.4g}"
@@ -214,10 +230,29 @@ class SensorLayout:
             extra += f", unknown={self.unknown!r}"
         if self.tolerate_loss:
             extra += ", tolerate_loss=True"
+        if self.isolable:
+            extra += f", isolable=True, isolation={self.isolation:.3g}"
         return (
             f"SensorLayout(trays={self.trays}, output={self.output!r}, sigma_min={self.sigma_min:.4g}, "
             f"feed_error={self.feed_error:.4g}{extra})"
         )
+
+
+def _swaps(cand: list[int], chosen: list[int], score: Callable[[Sequence[int]], float]) -> list[int]:
+    """``chosen`` improved by single swaps with the other candidates until none helps."""
+    k = len(chosen)
+    improved = True
+    while improved:
+        improved = False
+        base = score(chosen)
+        for i in range(k):
+            for c in cand:
+                if c in chosen:
+                    continue
+                trial = [*chosen[:i], c, *chosen[i + 1 :]]
+                if score(trial) > base + 1e-9 * abs(base):
+                    chosen, base, improved = trial, score(trial), True
+    return chosen
 
 
 def _greedy_then_swaps(cand: list[int], k: int, score: Callable[[Sequence[int]], float]) -> list[int]:
@@ -226,18 +261,19 @@ def _greedy_then_swaps(cand: list[int], k: int, score: Callable[[Sequence[int]],
     for _ in range(k):  # greedy
         best = max((c for c in cand if c not in chosen), key=lambda c: score([*chosen, c]))
         chosen.append(best)
-    improved = True
-    while improved:  # single swaps
-        improved = False
-        base = score(chosen)
-        for i in range(k):
-            for c in cand:
-                if c in chosen:
-                    continue
-                trial = [*chosen[:i], c, *chosen[i + 1 :]]
-                if score(trial) > base * (1 + 1e-9):
-                    chosen, base, improved = trial, score(trial), True
-    return chosen
+    return _swaps(cand, chosen, score)
+
+
+def _restarts(cand: list[int], k: int, score: Callable[[Sequence[int]], float], best: list[int]) -> list[int]:
+    """``best`` unless single swaps from a block of ``k`` neighbouring candidates (up to ``RESTARTS``
+    blocks spread over the candidates) reach a better layout: the isolable layouts may all lie in a
+    part of the column that single swaps from the greedy layout do not reach."""
+    starts = sorted({round(s) for s in np.linspace(0, len(cand) - k, min(RESTARTS, len(cand) - k + 1))})
+    for s in starts:
+        trial = _swaps(cand, cand[s : s + k], score)
+        if score(trial) > score(best):
+            best = trial
+    return best
 
 
 def sensor_layout(
@@ -252,6 +288,10 @@ def sensor_layout(
     criterion: str = "sigma_min",
     unknown: Sequence[str] | str = ("F", "zF"),
     tolerate_loss: bool = False,
+    isolable: bool = False,
+    bias: float = 0.5,
+    window: int = 10,
+    false_alarm: float = 1e-3,
     model_error: float = MODEL_ERROR,
     correlation_length: float = CORRELATION_LENGTH,
 ) -> SensorLayout:
@@ -267,7 +307,8 @@ def sensor_layout(
     u, d : array_like, shape (2,)
         The operating point ``(L, V)``, ``(F, zF)``.
     n_sensors : int
-        Sensors to place (at least one per unknown, and one more with ``tolerate_loss``).
+        Sensors to place (at least one per unknown, one more with ``tolerate_loss``, two more with
+        ``isolable``).
     output : {"composition", "temperature"}
         What a sensor reads.
     noise : float
@@ -285,6 +326,17 @@ def sensor_layout(
     tolerate_loss : bool
         Maximise the worst case of the criterion over losing any one sensor: every unknown stays
         observable with one sensor lost.
+    isolable : bool
+        Only layouts on which a bank of observers (:class:`puio.ObserverBank`) isolates every single
+        sensor fault: at the steady state, a bias ``bias`` of any sensor ``i`` is detected with
+        probability above 0.5 per window of ``window`` samples (false-alarm probability
+        ``false_alarm``, noise ``noise``) by the observer with every sensor and by every member
+        without one sensor ``j != i`` (the test of :func:`puio.diagnosability`, on the steady-state
+        signatures: :mod:`puio.column.isolability`), and the unknowns stay estimable without any one
+        sensor (implies ``tolerate_loss``). Among those, the best by ``criterion``.
+    bias, window, false_alarm : float, int, float
+        ``isolable``: the bias to isolate (the sensors' unit), the window and its false-alarm
+        probability (as :func:`puio.diagnosability` and :func:`puio.diagnose` take them).
     model_error : float
         ``"information"``: a sensor's model error is the reading change that this relative change of
         the feed causes there (``model_error * ||G_p * d||``).
@@ -300,7 +352,8 @@ def sensor_layout(
     ------
     DesignError
         No ``n_sensors`` of the candidates can tell the unknowns apart there (a gain of rank less
-        than the number of unknowns; with ``tolerate_loss``, after losing any one sensor).
+        than the number of unknowns; with ``tolerate_loss``, after losing any one sensor; with
+        ``isolable``, no layout of that size found on which every sensor fault is isolable).
 
     Examples
     --------
@@ -312,8 +365,9 @@ def sensor_layout(
     """
     cols = check_unknown(unknown)
     n_u = len(cols)
-    spare = bool(tolerate_loss)
-    least = n_u + spare
+    iso = bool(isolable)
+    spare = bool(tolerate_loss) or iso
+    least = n_u + (2 if iso else int(spare))
     k = integer("n_sensors", n_sensors, minimum=least, maximum=column.trays if isinstance(column, Column) else None)
     sd = positive("noise", noise)
     if criterion not in CRITERIA:
@@ -322,6 +376,9 @@ def sensor_layout(
     ell = real("correlation_length", correlation_length)
     if me < 0 or ell < 0:
         raise ArgumentError(f"`model_error` and `correlation_length` must be >= 0, got {me} and {ell}")
+    b_iso, w_iso, a_iso = real("bias", bias), integer("window", window, minimum=2), real("false_alarm", false_alarm)
+    if iso and (b_iso == 0 or not 0 < a_iso < 1):
+        raise ArgumentError(f"`bias` must be nonzero and `false_alarm` in (0, 1), got {bias!r} and {false_alarm!r}")
     G = steady_state_gain(column, u, d, output=output)
     _, da = column.check_operating_point(u, d)
     cand = list(range(1, column.trays + 1)) if candidates is None else tray_list("candidates", candidates, column.trays)
@@ -333,17 +390,49 @@ def sensor_layout(
     def plain(trays: Sequence[int]) -> float:
         return layout_score(G, da, trays, **opts)  # type: ignore[arg-type]
 
-    def score(trays: Sequence[int]) -> float:
+    tiny = 1e-12 * max(1.0, float(np.abs(G[:, cols] / sd).max()))
+
+    def isolation(trays: Sequence[int]) -> tuple[float, float]:
+        """The smallest detection probability of the table, and its entries' mean shortfall below POWER."""
+        if len(trays) < n_u + 2:
+            return 0.0, 1.0
+        tab = isolation_table(G, trays, cols, noise=sd, bias=abs(b_iso), window=w_iso, false_alarm=a_iso)
+        v = tab[np.isfinite(tab)]
+        return float(v.min()), float(np.mean(1.0 - np.minimum(v, POWER) / POWER))
+
+    def robust(trays: Sequence[int]) -> float:
         if not spare or len(trays) <= n_u:
             return plain(trays)
         return min(plain([*trays[:i], *trays[i + 1 :]]) for i in range(len(trays)))
+
+    def score(trays: Sequence[int]) -> float:
+        # isolable: a layout that isolates every fault scores its criterion (> 0), any other minus the
+        # mean shortfall of its detection probabilities below POWER (< 0), so that the search climbs
+        # towards isolability first
+        if not iso or len(trays) < k:  # greedy's partial layouts: by the criterion
+            return robust(trays)
+        m, short = isolation(trays)
+        r = robust(trays)
+        if m > POWER and r > tiny:
+            return r
+        return -max(short, 1e-6) - (r <= tiny)  # the unknowns lost with a sensor: worse still
 
     if math.comb(len(cand), k) <= EXHAUSTIVE:  # few layouts: every one
         chosen = list(max(itertools.combinations(cand, k), key=lambda c: score(list(c))))
     else:
         chosen = _greedy_then_swaps(cand, k, score)
+        if iso and score(chosen) <= 0:
+            chosen = _restarts(cand, k, score, chosen)
     value = score(chosen)
     Gs = G[:, cols] / sd
+    if iso and value <= 0:
+        raise DesignError(
+            f"no layout of {k} of the candidate trays found on which every single sensor fault is isolable "
+            f"(a {b_iso:g} bias detected with probability > {POWER} per window of {w_iso} samples by the observer "
+            f"with every sensor and by every member that keeps the sensor): the best found, {sorted(chosen)}, "
+            f"detects some of them with probability {isolation(chosen)[0]:.3g} only; try more sensors, other "
+            "candidates or a larger `bias`"
+        )
     if not (np.isfinite(value) and value > 1e-12 * max(1.0, float(np.abs(Gs).max()))):
         what = "tell F from zF" if n_u == 2 else f"see {names[0]}"
         raise DesignError(
@@ -364,4 +453,6 @@ def sensor_layout(
         score=value,
         unknown=names,
         tolerate_loss=spare,
+        isolable=iso,
+        isolation=isolation(chosen)[0] if iso else float("nan"),
     )
