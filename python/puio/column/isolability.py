@@ -12,6 +12,11 @@ with ``q`` degrees of freedom (the member's sensors) and noncentrality ``lambda 
 window detects the fault with the probability ``ncx2.sf(chi2.ppf(1 - false_alarm, q), q, lambda)``
 (``scipy.stats``), the computation :func:`puio.diagnosability` makes with the designed observers'
 signatures and innovation covariances.
+
+The members must exist as well: with both ``F`` and ``zF`` unknown, a design refuses sensors whose
+gains of the two are nearly collinear (a joint error ``COLLINEAR_INFLATION`` times either alone's, as
+:func:`puio.observability_report` and the designs judge it); :func:`members_estimable` applies the
+same rule to every layout without one sensor.
 """
 
 from __future__ import annotations
@@ -22,9 +27,13 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import stats
 
-__all__ = ["isolation_table", "isolation_margin"]
+__all__ = ["COLLINEAR_INFLATION", "isolation_table", "isolation_margin", "members_estimable"]
 
 Array = NDArray[np.float64]
+
+#: ``1 / sqrt(1 - cos^2)`` above which two unknowns are called nearly collinear: their joint error is
+#: this many times the error of each alone (cosine 0.99995).
+COLLINEAR_INFLATION = 100.0
 
 
 def _detect(Gs: Array, bias: Array, window: int, false_alarm: float) -> Array:
@@ -84,3 +93,25 @@ def isolation_margin(G: Array, trays: Sequence[int], cols: Sequence[int], **kwar
         return 0.0
     table = isolation_table(G, trays, cols, **kwargs)  # type: ignore[arg-type]
     return float(np.nanmin(table))
+
+
+def members_estimable(G: Array, trays: Sequence[int], cols: Sequence[int], *, collinear: bool = True) -> bool:
+    """Whether the unknowns stay estimable without any one of the sensors on ``trays``: a gain of full
+    rank (else the observer's integrators of the unknowns are undetectable and no gain stabilises
+    them), and with two unknowns (``collinear``) a joint steady-state error below
+    ``COLLINEAR_INFLATION`` times what either alone would have (``sqrt((G^T G)^-1_nn) ||G_n||``), the
+    rule by which a design refuses nearly collinear gains at its region's centre."""
+    t = list(trays)
+    for j in range(len(t)):
+        g = G[[s - 1 for i, s in enumerate(t) if i != j]][:, list(cols)]
+        if g.shape[0] < g.shape[1] or not np.all(np.isfinite(g)):
+            return False
+        g = g / max(float(np.abs(g).max()), 1e-300)
+        _, sv, vt = np.linalg.svd(g, full_matrices=False)
+        if sv[-1] <= 1e-8 * max(sv[0], 1e-300):
+            return False
+        if collinear and g.shape[1] == 2:  # sqrt(diag((G^T G)^-1)) from the singular values
+            inflation = np.sqrt(np.sum((vt / sv[:, None]) ** 2, axis=0)) * np.linalg.norm(g, axis=0)
+            if float(inflation.max()) >= COLLINEAR_INFLATION:
+                return False
+    return True

@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._util.validate import positive, real
 from ..errors import ArgumentError
+from .isolability import COLLINEAR_INFLATION
 from .measurements import check_output, tray_list
 from .model import Column
 from .sensors import DISTURBANCES, check_unknown, steady_state_gain
@@ -27,10 +28,6 @@ from .sensors import DISTURBANCES, check_unknown, steady_state_gain
 __all__ = ["FrequencyGain", "ObservabilityReport", "observability_report"]
 
 Array = NDArray[np.float64]
-
-#: ``1 / sqrt(1 - cos^2)`` above which two unknowns are called nearly collinear: their joint error is
-#: this many times the error of each alone (cosine 0.99995).
-COLLINEAR_INFLATION = 100.0
 
 
 @dataclass(frozen=True)

@@ -34,8 +34,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._util.validate import integer, positive, real
-from ..errors import ArgumentError, DesignError
-from .isolability import isolation_table
+from ..errors import ArgumentError, DesignError, PuioError
+from .isolability import isolation_table, members_estimable
 from .measurements import check_output, tray_list
 from .model import Column
 
@@ -289,6 +289,7 @@ def sensor_layout(
     unknown: Sequence[str] | str = ("F", "zF"),
     tolerate_loss: bool = False,
     isolable: bool = False,
+    points: Sequence[tuple[ArrayLike, ArrayLike]] | None = None,
     bias: float = 0.5,
     window: int = 10,
     false_alarm: float = 1e-3,
@@ -333,7 +334,13 @@ def sensor_layout(
         ``false_alarm``, noise ``noise``) by the observer with every sensor and by every member
         without one sensor ``j != i`` (the test of :func:`puio.diagnosability`, on the steady-state
         signatures: :mod:`puio.column.isolability`), and the unknowns stay estimable without any one
-        sensor (implies ``tolerate_loss``). Among those, the best by ``criterion``.
+        sensor (implies ``tolerate_loss``; with both unknowns, gains not so nearly collinear that a
+        member's design would refuse them). Among those, the best by ``criterion``.
+    points : sequence of (u, d), optional
+        ``isolable``: operating points at each of which the steady-state gain of the unknowns must
+        keep full rank without any one sensor: the points where the observers' gains are designed
+        (each ``(L, V)`` node of the design region's grid, with the middle of its ``d``), where a
+        member whose sensors are blind to an unknown is refused. An infeasible point is skipped.
     bias, window, false_alarm : float, int, float
         ``isolable``: the bias to isolate (the sensors' unit), the window and its false-alarm
         probability (as :func:`puio.diagnosability` and :func:`puio.diagnose` take them).
@@ -391,6 +398,12 @@ def sensor_layout(
         return layout_score(G, da, trays, **opts)  # type: ignore[arg-type]
 
     tiny = 1e-12 * max(1.0, float(np.abs(G[:, cols] / sd).max()))
+    others: list[Array] = []
+    for up, dp in points if (iso and points is not None) else ():
+        try:
+            others.append(steady_state_gain(column, up, dp, output=output))
+        except PuioError:  # an infeasible point (e.g. V >= L + F): not one the column runs at
+            continue
 
     def isolation(trays: Sequence[int]) -> tuple[float, float]:
         """The smallest detection probability of the table, and its entries' mean shortfall below POWER."""
@@ -413,9 +426,11 @@ def sensor_layout(
             return robust(trays)
         m, short = isolation(trays)
         r = robust(trays)
-        if m > POWER and r > tiny:
+        ok = r > tiny and members_estimable(G, trays, cols)
+        ok = ok and all(members_estimable(g, trays, cols, collinear=False) for g in others)
+        if m > POWER and ok:
             return r
-        return -max(short, 1e-6) - (r <= tiny)  # the unknowns lost with a sensor: worse still
+        return -max(short, 1e-6) - (not ok)  # a member that cannot be designed: worse still
 
     if math.comb(len(cand), k) <= EXHAUSTIVE:  # few layouts: every one
         chosen = list(max(itertools.combinations(cand, k), key=lambda c: score(list(c))))
@@ -427,10 +442,12 @@ def sensor_layout(
     Gs = G[:, cols] / sd
     if iso and value <= 0:
         raise DesignError(
-            f"no layout of {k} of the candidate trays found on which every single sensor fault is isolable "
-            f"(a {b_iso:g} bias detected with probability > {POWER} per window of {w_iso} samples by the observer "
-            f"with every sensor and by every member that keeps the sensor): the best found, {sorted(chosen)}, "
-            f"detects some of them with probability {isolation(chosen)[0]:.3g} only; try more sensors, other "
+            f"no layout of {k} of the candidate trays found on which every single sensor fault is isolable and "
+            f"the unknowns stay estimable without any one sensor (a {b_iso:g} bias detected with probability > "
+            f"{POWER} per window of {w_iso} samples by the observer with every sensor and by every member that "
+            f"keeps the sensor): the best found, {sorted(chosen)}, "
+            f"detects some of them with probability {isolation(chosen)[0]:.3g}"
+            f"{'' if score(chosen) > -1 else ' and loses the unknowns without some sensor'}; try more sensors, other "
             "candidates or a larger `bias`"
         )
     if not (np.isfinite(value) and value > 1e-12 * max(1.0, float(np.abs(Gs).max()))):
