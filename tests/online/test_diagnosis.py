@@ -160,3 +160,23 @@ def test_the_diagnosability_table_predicts_the_detection_rate_of_a_settled_bias(
     table = puio.diagnosability(bank)
     assert table.isolable[0] and table.not_sensor[4:].all()
     assert str(table).count("\n") == 7
+
+
+def test_the_flowmeter_noise_is_in_the_innovations_model(bank):
+    """The observers are given a metered F with noise; a bank that states that noise whitens the
+    window means with their true covariance (the statistic's mean is its degrees of freedom, the
+    sensors each observer reads), a bank that leaves it out does not (and raises false alarms)."""
+    sf = 0.01
+    res = puio.simulate(COL, bank.main, **dict(KW, t_end=2000.0, dt=0.1, seed=3, record_every=5), input_noise={"F": sf})
+    stated = puio.ObserverBank(bank.main, bank.members, bank.reasons, {"F": sf})
+    dof = np.array([o.n_outputs for o in bank.observers], dtype=float)
+    means = {}
+    for name, b in (("left out", bank), ("stated", stated)):
+        dg = puio.diagnose(b, res.t, res.u, res.y, d=res.dhat[:, [0]], window=10)
+        means[name] = np.nanmean(dg.statistics, axis=0)
+        if name == "stated":
+            assert len(dg.alarms) <= 1, dg
+    np.testing.assert_allclose(means["stated"], dof, rtol=0.2)
+    assert means["left out"][0] > 1.4 * dof[0], means
+    with pytest.raises(ArgumentError, match="input_noise"):
+        puio.ObserverBank(bank.main, bank.members, bank.reasons, {"zF": sf})

@@ -23,6 +23,7 @@ from .._util.validate import as_array, integer, real
 from ..errors import ArgumentError, DesignError, DimensionError, PlausibilityWarning
 from ..observers.design import design_observer
 from ..observers.nonlinear import NonlinearObserver
+from ..simulation.measured import input_noise_std
 from .diagnosis_logic import Alarm, Decider
 from .diagnosis_model import InnovationModel, innovation_model, input_gain
 
@@ -64,11 +65,15 @@ class ObserverBank:
         Member ``i``: an observer of the same unknown inputs on every sensor of ``main`` but ``i``.
     reasons : tuple of str or None
         Why a member is None (its design's refusal).
+    input_noise : float or dict, optional
+        The noise of the measured inputs the observers are given (a flowmeter's ``{"F": 0.002}``, as
+        :func:`puio.simulate` takes it): part of the innovations' covariance the test whitens with.
     """
 
     main: NonlinearObserver
     members: tuple[NonlinearObserver | None, ...]
     reasons: tuple[str | None, ...]
+    input_noise: Any = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.main, NonlinearObserver):
@@ -84,9 +89,10 @@ class ObserverBank:
                 raise ArgumentError(f"`members[{i}]` must be an observer of the trays {want} (all but sensor {i})")
             if m.unknown_inputs != self.main.unknown_inputs or m.output != self.main.output:
                 raise ArgumentError(f"`members[{i}]` must estimate the main observer's unknown inputs from its output")
+        input_noise_std(self.main, self.input_noise)  # refuses a noise of inputs the observers do not measure
 
     @classmethod
-    def design(cls, model: Any, *, measured: list[int], **design: Any) -> ObserverBank:
+    def design(cls, model: Any, *, measured: list[int], input_noise: Any = None, **design: Any) -> ObserverBank:
         """The main observer on ``measured`` and one member per sensor on the others, each by
         :func:`puio.design_observer` with the same arguments. A member whose design is refused (its
         sensors cannot estimate the unknown inputs) is None, with the refusal as its reason.
@@ -97,6 +103,8 @@ class ObserverBank:
             The column model, as :func:`puio.design_observer` takes it.
         measured : list of int
             The sensor trays (from 1) of the main observer.
+        input_noise : float or dict, optional
+            The noise of the measured inputs (see the class).
         **design
             The other arguments of :func:`puio.design_observer` (``region``, ``output``, ``noise``,
             ``sample_time``, ``process``, ``unknown_inputs``, ...), the same for every observer.
@@ -122,7 +130,7 @@ class ObserverBank:
             except DesignError as exc:
                 members.append(None)
                 reasons.append(str(exc))
-        return cls(main, tuple(members), tuple(reasons))
+        return cls(main, tuple(members), tuple(reasons), input_noise)
 
     @property
     def observers(self) -> list[NonlinearObserver | None]:
@@ -140,7 +148,10 @@ class ObserverBank:
         """
         cache = self.__dict__.setdefault("_models", {})
         if window not in cache:
-            cache[window] = [None if o is None else innovation_model(o, window) for o in self.observers]
+            cache[window] = [
+                None if o is None else innovation_model(o, window, input_noise=self.input_noise)
+                for o in self.observers
+            ]
         return list(cache[window])
 
 

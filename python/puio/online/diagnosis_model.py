@@ -9,6 +9,10 @@ to first order, the discrete-time model
 ``Ad = exp(A_e h)``, ``Bd = int_0^h exp(A_e s) ds B`` (``A_e = Abar - Kbar Cbar``, ``B`` the noise input
 of the uncertainty page), ``v_k`` the measurement noise (covariance ``Sigma``) and ``w_k`` the process
 noise over one period (covariance ``X - Ad X Ad^T``, ``X`` the stationary covariance under ``Q``).
+A measured input the observer is given with noise (a flowmeter's reading of ``F``, held over the
+period) adds ``Bdi n_k`` to the error and ``Di n_k`` to the innovation (``Di`` nonzero when eliminated
+trays depend on it): with ``Sigma_i`` its covariance, ``Bdi Sigma_i Bdi^T`` joins the driving term of
+``P``, ``Di Sigma_i Di^T`` joins ``gamma_0`` and ``Cbar Ad^(j-1) Bdi Sigma_i Di^T`` joins ``gamma_j``.
 ``xi_k`` does not depend on ``v_k`` (the innovation of a sample is taken before the sample is used),
 so with ``P`` the stationary covariance of ``xi`` the innovations have the autocovariances
 
@@ -31,6 +35,7 @@ unknown inputs; an offset it can explain, like a change of ``F``, gives ``S0 b =
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -41,6 +46,7 @@ from numpy.typing import NDArray
 from ..errors import ArgumentError
 from ..observers.lmi import noise_input
 from ..observers.nonlinear import NonlinearObserver
+from ..simulation.measured import input_noise_std
 from .uncertainty import process_matrix, schedule_nodes, stated_noise
 
 __all__ = ["InnovationModel", "innovation_model", "input_gain"]
@@ -66,7 +72,7 @@ class InnovationModel:
         return np.einsum("tj,jab->tab", w, self.V), np.einsum("tj,jab->tab", w, self.S0)
 
 
-def _discrete(A: Array, B: Array, Q: Array, h: float) -> tuple[Array, Array, Array]:
+def _discrete(A: Array, B: Array, Q: Array, h: float) -> tuple[Array, Array, Array]:  # B: every held input
     """``(Ad, Bd, Qd)`` of ``xi' = A xi + B v + w`` with ``v`` held over ``h``; ``Qd`` from the
     stationary covariance ``X`` of the process noise alone (``A X + X A^T + Q = 0``,
     ``Qd = X - Ad X Ad^T``: no exponential of ``-A``, which overflows for fast modes)."""
@@ -80,25 +86,47 @@ def _discrete(A: Array, B: Array, Q: Array, h: float) -> tuple[Array, Array, Arr
     return Ad, Bd, 0.5 * (Qd + Qd.T)
 
 
-def _node_model(A: Array, B: Array, C: Array, Q: Array, cov: Array, h: float, window: int) -> tuple:
+def _node_model(
+    A: Array, B: Array, C: Array, Q: Array, cov: Array, h: float, window: int, inputs: tuple | None = None
+) -> tuple:
+    """``(V, S0, gamma0)`` at one node; ``inputs = (Bi, Di, cov_i)``: the noise of the measured inputs
+    (held over a period like the readings), entering the error through ``Bi`` and the innovation
+    directly through ``Di`` (the eliminated trays' dependence on them)."""
     p = C.shape[0]
     if np.linalg.eigvals(A).real.max() >= 0:
         raise ArgumentError(
             "the observer's frozen error matrix is not Hurwitz at a node: its innovations have no model"
         )
-    Ad, Bd, Qd = _discrete(A, B, Q, h)
-    P = sla.solve_discrete_lyapunov(Ad, Bd @ cov @ Bd.T + Qd)
+    Bi, Di, ci = inputs if inputs is not None else (np.zeros((A.shape[0], 0)), np.zeros((p, 0)), np.zeros((0, 0)))
+    Ad, Bd_all, Qd = _discrete(A, np.hstack([B, Bi]), Q, h)
+    Bd, Bdi = Bd_all[:, :p], Bd_all[:, p:]
+    P = sla.solve_discrete_lyapunov(Ad, Bd @ cov @ Bd.T + Bdi @ ci @ Bdi.T + Qd)
     P = 0.5 * (P + P.T)
-    g0 = C @ P @ C.T + cov
+    g0 = C @ P @ C.T + cov + Di @ ci @ Di.T
     V = window * g0
     Aj = np.eye(A.shape[0])  # Ad^(j-1)
     for j in range(1, window):
-        gj = C @ (Aj @ Ad) @ P @ C.T + C @ Aj @ Bd @ cov
+        gj = C @ (Aj @ Ad) @ P @ C.T + C @ Aj @ Bd @ cov + C @ Aj @ Bdi @ ci @ Di.T
         V += (window - j) * (gj + gj.T)
         Aj = Aj @ Ad
     V /= window**2
     S0 = np.eye(p) + C @ np.linalg.solve(np.eye(A.shape[0]) - Ad, Bd)
     return 0.5 * (V + V.T), S0, g0
+
+
+def _input_noise(obs: NonlinearObserver, x: Array, u: Array, d: Array, na: int) -> tuple[Array, Array] | None:
+    """``(Bi, Di)``: how an error of the measured inputs the observer is given enters its augmented
+    error (the Jacobian's columns of those inputs) and its innovation (minus ``Cbar``'s); None when
+    it measures none."""
+    idx = obs.measured_index
+    if not idx:
+        return None
+    full = dataclasses.replace(obs.form, unknown=(0, 1))  # the Jacobians of every input of d
+    Ab, Cb = full.jacobians(x, u, d)
+    n = Ab.shape[0] - 2
+    Bi = np.zeros((na, len(idx)))
+    Bi[:n] = -Ab[:n, [n + i for i in idx]]
+    return Bi, -Cb[:, [n + i for i in idx]]
 
 
 def innovation_model(
@@ -108,9 +136,12 @@ def innovation_model(
     noise: Any = None,
     sample_time: float | None = None,
     process: Any = None,
+    input_noise: Any = None,
 ) -> InnovationModel:
     """The :class:`InnovationModel` of a nonlinear observer (``M = 0``, the innovation ``y - h(xhat)``)
-    for windows of ``window`` samples, under the noise the design stated (or the arguments)."""
+    for windows of ``window`` samples, under the noise the design stated (or the arguments), and the
+    noise of the measured inputs it is given (``input_noise``, as :func:`puio.simulate` takes it: a
+    flowmeter's ``{"F": 0.002}``, each reading held over a period)."""
     if not isinstance(obs, NonlinearObserver) or np.any(obs.M):
         raise ArgumentError("diagnosis needs a puio.NonlinearObserver with M = 0 (every temperature observer)")
     cov, h, q = stated_noise(obs, noise, sample_time, process)
@@ -119,13 +150,20 @@ def innovation_model(
             "diagnosis needs the sensors' noise and sampling period: design the observer with `noise=` and "
             "`sample_time=`, or pass them"
         )
+    std = input_noise_std(obs, input_noise)
+    ci = None if std is None else np.diag(std**2)
+    d_mid = np.asarray(obs.region.centre[1], dtype=float)
     Vs, Ss, Gs = [], [], []
-    for i, (Abar, Cbar, _x, _u) in enumerate(schedule_nodes(obs)):
+    for i, (Abar, Cbar, x, u) in enumerate(schedule_nodes(obs)):
         k = min(i, obs.K.shape[0] - 1)
         Kbar = np.concatenate([obs.K[k], obs.Phi[k]], axis=0)
         B = noise_input(Abar[None], Kbar[None], Cbar, obs.M)[0]
         Q = process_matrix(obs, q, Abar.shape[0])
-        V, S0, g0 = _node_model(Abar - Kbar @ Cbar, B, Cbar, Q * 1.0, cov, float(h), window)
+        inputs = None
+        if ci is not None:
+            bd = _input_noise(obs, x, u, d_mid, Abar.shape[0])
+            inputs = None if bd is None else (*bd, ci)
+        V, S0, g0 = _node_model(Abar - Kbar @ Cbar, B, Cbar, Q * 1.0, cov, float(h), window, inputs)
         Vs.append(V)
         Ss.append(S0)
         Gs.append(g0)
