@@ -4,13 +4,16 @@ delays, isolation results, false alarms, F-hat after isolation, and the cost of 
 Two setups of the 41-tray ethanol-water column, 0.5-min samples with 0.05 degC noise, five
 temperature sensors, a bank of the main observer and one member without each sensor:
 
-A. The docs point (``puio.examples.pinched_ethanol_water_column()``), F and zF unknown, five sensors
-   from ``puio.sensor_layout(..., tolerate_loss=True)`` (for the plain five-sensor layout, the
-   condition number of the steady-state (F, zF) gain without each sensor is printed: where it is huge
-   the member cannot be designed, and a fault of that sensor is detected but not isolated).
+A. The docs point (``puio.examples.pinched_ethanol_water_column()``), F and zF unknown, six sensors
+   from ``puio.sensor_layout(..., isolable=True, points=...)`` (the design's schedule nodes; the
+   five-sensor isolable layout passes the steady-state checks but its main observer's Riccati design
+   fails, see docs/diagnosis.md).
 B. The well-separated preset (``puio.examples.ethanol_water_column()``), F measured (0.002 kmol/min
-   flowmeter noise), five sensors from ``sensor_layout(criterion="information", unknown=("zF",),
-   tolerate_loss=True)``.
+   flowmeter noise, stated to the bank), five sensors from ``sensor_layout(criterion="information",
+   unknown=("zF",), isolable=True)``.
+
+The layouts of the earlier run (``tolerate_loss=True`` alone: A [21, 22, 23, 40, 41], B [15, 17, 21,
+24, 26]) are printed beside them with ``--old`` (their rows double the run).
 
 Per setup: a fault-free run of ``--free`` min (2000) with F, zF (and L, V where the region lets them
 move) moving slowly inside the design region: the number of alarms. Then, per sensor, a +0.5 degC
@@ -37,25 +40,38 @@ SD, H = 0.05, 0.5
 T_FAULT, T_END = 100.0, 200.0
 PINCHED_Q = (1e-8, 1e-5, 1e-7)
 SEPARATED_Q = (1e-8, 1e-2, 1e-7)
+FLOWMETER = 0.002  # kmol/min, the metered F's noise
 
 
-def setups() -> list[dict]:
+def nodes(region: puio.Region) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The design's schedule nodes: each (L, V) of the region's grid, with the middle of d."""
+    d_mid = np.asarray(region.d).mean(axis=1)
+    return [(u, d_mid) for u in {tuple(u): u for u, _ in region.operating_points()}.values()]
+
+
+def setups(old: bool = False) -> list[dict]:
     p = puio.examples.pinched_ethanol_water_column()
     u, d = np.asarray(p.u), np.asarray(p.d)
-    plain = puio.sensor_layout(p.column, u, d, n_sensors=5, output="temperature", noise=SD)
-    lay = puio.sensor_layout(p.column, u, d, n_sensors=5, output="temperature", noise=SD, tolerate_loss=True)
     region = puio.Region(u=[(u[0] - 0.05, u[0] + 0.05), (u[1] - 0.05, u[1] + 0.05)], d=[(0.9, 1.15), (0.45, 0.55)])
-    a = dict(name="A docs point", col=p.column, u=u, d=d, trays=[int(s) for s in lay.trays], plain=plain.trays,
+    if old:
+        lay = puio.sensor_layout(p.column, u, d, n_sensors=5, output="temperature", noise=SD, tolerate_loss=True)
+    else:
+        lay = puio.sensor_layout(
+            p.column, u, d, n_sensors=6, output="temperature", noise=SD, isolable=True, points=nodes(region)
+        )
+    a = dict(name="A docs point" + (" (old layout)" if old else ""), col=p.column, u=u, d=d,
+             trays=[int(s) for s in lay.trays], plain=None,
              region=region, unknown=("F", "zF"), q=PINCHED_Q, dt=0.01,
              free=[("F zF L V moving", (0.04, 0.02, 0.02, 0.02))])  # fmt: skip
     s = puio.examples.ethanol_water_column()
     u, d = np.asarray(s.u), np.asarray(s.d)
+    region = puio.Region(u=[(u[0], u[0]), (u[1], u[1])], d=[(d[0] - 0.02, d[0] + 0.02), (d[1] - 0.02, d[1] + 0.02)])
     lay = puio.sensor_layout(
         s.column, u, d, n_sensors=5, output="temperature", noise=SD, criterion="information",
-        unknown=s.unknown_inputs, tolerate_loss=True,
+        unknown=s.unknown_inputs, tolerate_loss=True, isolable=not old, points=nodes(region),
     )  # fmt: skip
-    region = puio.Region(u=[(u[0], u[0]), (u[1], u[1])], d=[(d[0] - 0.02, d[0] + 0.02), (d[1] - 0.02, d[1] + 0.02)])
-    b = dict(name="B separated, F measured", col=s.column, u=u, d=d, trays=[int(t) for t in lay.trays], plain=None,
+    b = dict(name="B separated, F measured" + (" (old layout)" if old else ""), col=s.column, u=u, d=d,
+             trays=[int(t) for t in lay.trays], plain=None,
              region=region, unknown=s.unknown_inputs, q=SEPARATED_Q, dt=0.05,
              free=[("F moving (metered), zF constant", (0.008, 0.0, 0.0, 0.0)),
                    ("F and zF moving", (0.008, 0.008, 0.0, 0.0))])  # fmt: skip
@@ -66,6 +82,7 @@ def design(case: dict, trays: list[int]) -> puio.ObserverBank:
     return puio.ObserverBank.design(
         case["col"], region=case["region"], measured=trays, output="temperature", noise=SD, sample_time=H,
         process=case["q"], unknown_inputs=case["unknown"], n_samples=0,
+        input_noise=None if "F" in case["unknown"] else {"F": FLOWMETER},
     )  # fmt: skip
 
 
@@ -82,7 +99,7 @@ def run(case: dict, bank: puio.ObserverBank, t_end: float, faults: list, seed: i
     measured_f = "F" not in case["unknown"]
     res = puio.simulate(
         case["col"], bank.main, t_end=t_end, dt=dt, u=u, d=d, noise=SD, seed=seed, measurement="held",
-        record_every=int(round(H / dt)), faults=faults, input_noise={"F": 0.002} if measured_f else None,
+        record_every=int(round(H / dt)), faults=faults, input_noise={"F": FLOWMETER} if measured_f else None,
     )  # fmt: skip
     given = res.dhat[:, [0]] if measured_f else None  # the flowmeter's readings, as the observer was given them
     t0 = time.perf_counter()
@@ -112,20 +129,15 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--free", type=float, default=2000.0)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--old", action="store_true", help="also the earlier layouts (tolerate_loss=True alone)")
     args = ap.parse_args()
     rows = []
-    for case in setups():
+    for case in setups() + (setups(old=True) if args.old else []):
         t0 = time.perf_counter()
         bank = design(case, case["trays"])
         print(f"{case['name']}: sensors on trays {case['trays']}, bank designed in {time.perf_counter() - t0:.1f} s")
         print("  diagnosability (detection probability per window once settled, and isolability):")
         print("  " + str(puio.diagnosability(bank)).replace("\n", "\n  "))
-        if case["plain"] is not None:
-            plain = [int(s) for s in case["plain"]]
-            gain = puio.steady_state_gain(case["col"], case["u"], case["d"], output="temperature")
-            conds = [np.linalg.cond(gain[[s - 1 for s in plain if s != tr]] / SD) for tr in plain]
-            print(f"  the plain five-sensor layout {plain}: condition of the (F, zF) gain without each sensor "
-                  + ", ".join(f"tray {tr}: {c:.3g}" for tr, c in zip(plain, conds, strict=True)))  # fmt: skip
         for label, moves in case["free"]:
             res, dg, _ = run(case, bank, args.free, [], args.seed, moves=moves)
             n_win = dg.windows.shape[0]
@@ -140,7 +152,7 @@ def main() -> None:
                 case["name"],
                 "cost of diagnose / main observer's estimate",
                 "bank only",
-                f"{full / one:.1f}x ({full:.2f} / {one:.2f} s, {res.t.size} samples, 6 observers)",
+                f"{full / one:.1f}x ({full:.2f} / {one:.2f} s, {res.t.size} samples, {len(bank.observers)} observers)",
                 None,
             )
         )

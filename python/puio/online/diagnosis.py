@@ -149,8 +149,7 @@ class ObserverBank:
         cache = self.__dict__.setdefault("_models", {})
         if window not in cache:
             cache[window] = [
-                None if o is None else innovation_model(o, window, input_noise=self.input_noise)
-                for o in self.observers
+                None if o is None else innovation_model(o, window, input_noise=self.input_noise) for o in self.observers
             ]
         return list(cache[window])
 
