@@ -144,13 +144,25 @@ def observer_cost(trays: int, alpha: float) -> dict:
     ):
         obs = puio.design_observer(model, region=REGION, noise=NOISE, sample_time=DT, process=PROCESS, n_samples=0)
         times = []
+        puio._core.solve_totals(reset=True)
         for _ in range(3):
             # the job's noise and feed step: the eliminated trays move at every stage
             kw = dict(t_end=n * DT, dt=DT, u=U0, d=feed, x0=x0, noise=NOISE, seed=1, record_every=n, check_step=False)
             r = puio.simulate(col, obs, **kw)
             times.append(r.info["core_time"] / n)
         both = min(times)
-        rows.append(dict(formulation=name, plant_us=1e6 * plant, both_us=1e6 * both, ratio=(both - plant) / plant))
+        # the compartment observer's algebraic solves (a debug counter in the compiled core)
+        solves, evals, _ = puio._core.solve_totals(reset=True)
+        rows.append(
+            dict(
+                formulation=name,
+                plant_us=1e6 * plant,
+                both_us=1e6 * both,
+                ratio=(both - plant) / plant,
+                solves_per_step=solves / (3 * n),
+                evaluations_per_solve=evals / solves if solves else 0.0,
+            )
+        )
     return dict(trays=trays, alpha=alpha, sensors=meas, rows=rows)
 
 
@@ -211,13 +223,19 @@ def main() -> None:
         "\nObserver update per RK4 step (simulate with the job's noise and F step: plant + observer minus the plant"
         " alone), four sensors:\n"
     )
-    print("| trays | alpha | sensors | formulation | plant µs | plant + observer µs | observer / plant |")
-    print("|---:|---:|---|---|---:|---:|---:|")
+    print(
+        "| trays | alpha | sensors | formulation | plant µs | plant + observer µs | observer / plant "
+        "| tray solves per step | evaluations per solve |"
+    )
+    print("|---:|---:|---|---|---:|---:|---:|---:|---:|")
     for c in costs:
         for r in c["rows"]:
+            counts = ("–", "–")
+            if r["solves_per_step"]:
+                counts = (f"{r['solves_per_step']:.2f}", f"{r['evaluations_per_solve']:.2f}")
             print(
                 f"| {c['trays']} | {c['alpha']} | {c['sensors']} | {r['formulation']} | {r['plant_us']:.2f} "
-                f"| {r['both_us']:.2f} | {r['ratio']:.2f}x |"
+                f"| {r['both_us']:.2f} | {r['ratio']:.2f}x | {counts[0]} | {counts[1]} |"
             )
     pi = pi_observer(args.quick)
     print("\nThe paper's LPV plant + PI observer (5 states), per RK4 step:")

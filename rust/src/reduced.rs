@@ -3,9 +3,36 @@
 //! diagonal of aggregated holdups (zero on algebraic trays). The algebraic trays are solved by
 //! Newton's method on their tridiagonal Jacobian (Thomas algorithm), warm-started.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
 use crate::column::{Column, Tridiagonal, VleProfile};
 use crate::error::{Error, Result};
 use crate::model::{Model, Violation};
+
+/// Process-wide totals of the algebraic solves (a debug counter for benchmarks): solves,
+/// evaluations of the balances (the bulk of a solve's cost), solves skipped because a model's
+/// inputs equal those of its last solve.
+static TOTALS: [AtomicU64; 3] = [AtomicU64::new(0), AtomicU64::new(0), AtomicU64::new(0)];
+
+/// The totals of every algebraic solve in this process since the last reset: `[solves,
+/// evaluations, reused]` (reused: [`ReducedModel::complete`] calls answered by the last solve,
+/// not counted as solves); with `reset`, they start again from zero.
+pub fn solve_totals(reset: bool) -> [u64; 3] {
+    let mut out = [0; 3];
+    for (o, t) in out.iter_mut().zip(&TOTALS) {
+        *o = if reset { t.swap(0, Ordering::Relaxed) } else { t.load(Ordering::Relaxed) };
+    }
+    out
+}
+
+/// Counts of the algebraic solves of one [`ReducedWork`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SolveCounts {
+    /// Solves (calls).
+    pub solves: u64,
+    /// Evaluations of the equilibria and balances (one per Newton iteration).
+    pub evaluations: u64,
+}
 
 /// Residual of the algebraic balances (kmol/min) at which the Newton solve stops.
 pub const NEWTON_TOL: f64 = 1e-13;
@@ -45,6 +72,13 @@ pub struct ReducedWork {
     dp: Vec<f64>,
     /// Full tray state (dynamic trays from the integrator, algebraic trays warm starts).
     pub x: Vec<f64>,
+    /// Inverse pivots of the last factorisation of the Jacobian (Thomas algorithm; `cp` holds its
+    /// normalised upper diagonal).
+    inv_den: Vec<f64>,
+    /// The masked lower diagonal times the inverse pivots.
+    lf: Vec<f64>,
+    /// Counts of this work's solves.
+    pub counts: SolveCounts,
 }
 
 impl ReducedWork {
@@ -56,6 +90,9 @@ impl ReducedWork {
             cp: vec![0.0; n],
             dp: vec![0.0; n],
             x: vec![0.5; n],
+            inv_den: vec![1.0; n],
+            lf: vec![0.0; n],
+            counts: SolveCounts::default(),
         }
     }
 }
@@ -104,64 +141,118 @@ impl ReducedColumn {
     /// [`ReducedColumn::solve_algebraic`] to the residual `tol` (at most 1e-10): the last step
     /// allowed without another evaluation scales as `sqrt(tol)` (its residual is second order).
     pub fn solve_algebraic_to(&self, u: &[f64], d: &[f64], w: &mut ReducedWork, tol: f64) -> Result<()> {
+        w.counts.solves += 1;
+        TOTALS[0].fetch_add(1, Ordering::Relaxed);
+        self.newton(u, d, w, tol, NEWTON_MAX_ITER)
+    }
+
+    /// The equilibria, their slopes and the balances at `w.x` (one evaluation, counted).
+    fn evaluate(&self, u: &[f64], d: &[f64], w: &mut ReducedWork) -> Result<()> {
+        w.counts.evaluations += 1;
+        TOTALS[1].fetch_add(1, Ordering::Relaxed);
+        self.col.vle_slopes(&w.x, &mut w.prof)?;
+        self.col.balances(&w.x, &w.prof.y, u, d, &mut w.g);
+        Ok(())
+    }
+
+    /// The largest balance of an algebraic tray in `w.g`.
+    fn residual(&self, w: &ReducedWork) -> f64 {
+        let mut res: f64 = 0.0;
+        for (g, dynamic) in w.g.iter().zip(&self.dynamic) {
+            if !dynamic {
+                res = res.max(g.abs());
+            }
+        }
+        res
+    }
+
+    /// Factorises the Jacobian `w.jac` restricted to the algebraic trays (Thomas algorithm; the
+    /// dynamic rows are identity): `w.cp`, `w.inv_den` and `w.lf` then hold it.
+    fn factor(&self, w: &mut ReducedWork) -> Result<()> {
+        let n = self.col.trays();
+        let (a, b, c) = (&w.jac.lower, &w.jac.diag, &w.jac.upper);
+        let mut cprev = 0.0;
+        for p in 0..n {
+            let (ap, bp, cp_) = if self.dynamic[p] {
+                (0.0, 1.0, 0.0)
+            } else {
+                let ap = if p > 0 && !self.dynamic[p - 1] { a[p] } else { 0.0 };
+                let cp_ = if p + 1 < n && !self.dynamic[p + 1] { c[p] } else { 0.0 };
+                (ap, b[p], cp_)
+            };
+            let den = bp - ap * cprev;
+            if den == 0.0 || !den.is_finite() {
+                return Err(Error::NoConvergence {
+                    what: "algebraic tray solve".into(),
+                    detail: format!("singular tridiagonal Jacobian at tray {}", p + 1),
+                });
+            }
+            let inv = 1.0 / den;
+            w.inv_den[p] = inv;
+            w.lf[p] = ap * inv;
+            w.cp[p] = cp_ * inv;
+            cprev = w.cp[p];
+        }
+        Ok(())
+    }
+
+    /// Solves the factorised system for the right-hand side in `w.dp` (zero on dynamic rows), in
+    /// place: one multiply-add per tray each way (the sweeps are serial, so their latency is the
+    /// cost: the masked lower diagonal is kept scaled by the pivots, `w.lf`).
+    fn back_solve(&self, w: &mut ReducedWork) {
+        let mut prev = 0.0;
+        for ((v, inv), lf) in w.dp.iter_mut().zip(&w.inv_den).zip(&w.lf) {
+            prev = *v * inv - lf * prev;
+            *v = prev;
+        }
+        let mut next = 0.0;
+        for (v, cp) in w.dp.iter_mut().zip(&w.cp).rev() {
+            next = *v - cp * next;
+            *v = next;
+        }
+    }
+
+    /// Adds the step `w.dp` to the algebraic trays, kept inside [0, 1] (their physical range);
+    /// `w.dp` becomes the step taken, zero on dynamic trays. Returns its largest entry.
+    fn apply_step(&self, w: &mut ReducedWork) -> f64 {
+        let mut step: f64 = 0.0;
+        for p in 0..self.col.trays() {
+            if self.dynamic[p] {
+                w.dp[p] = 0.0;
+            } else {
+                let x = (w.x[p] + w.dp[p]).clamp(0.0, 1.0);
+                w.dp[p] = x - w.x[p];
+                w.x[p] = x;
+                step = step.max(w.dp[p].abs());
+            }
+        }
+        step
+    }
+
+    /// Newton from the algebraic entries of `w.x`, at most `max_iter` iterations (see
+    /// [`ReducedColumn::solve_algebraic`]).
+    fn newton(&self, u: &[f64], d: &[f64], w: &mut ReducedWork, tol: f64, max_iter: usize) -> Result<()> {
         let tol = tol.clamp(NEWTON_TOL, 1e-10);
         let last_step = NEWTON_LAST_STEP * (tol / NEWTON_TOL).sqrt();
         let n = self.col.trays();
         let mut last = f64::INFINITY;
-        for _ in 0..NEWTON_MAX_ITER {
-            self.col.vle_slopes(&w.x, &mut w.prof)?;
-            self.col.balances(&w.x, &w.prof.y, u, d, &mut w.g);
-            let mut res: f64 = 0.0;
-            for p in 0..n {
-                if !self.dynamic[p] {
-                    res = res.max(w.g[p].abs());
-                }
-            }
+        for _ in 0..max_iter {
+            self.evaluate(u, d, w)?;
+            let res = self.residual(w);
             if res < tol || (res < 1e-10 && res >= 0.5 * last) {
                 return Ok(());
             }
             last = res;
             self.col.balance_jacobian(&w.prof, u, d, &mut w.jac);
-            // Thomas algorithm on rows of algebraic trays; dynamic rows are identity with rhs 0.
-            let (a, b, c) = (&w.jac.lower, &w.jac.diag, &w.jac.upper);
+            self.factor(w)?;
             for p in 0..n {
-                let (ap, bp, cp_, rhs) = if self.dynamic[p] {
-                    (0.0, 1.0, 0.0, 0.0)
-                } else {
-                    let ap = if p > 0 && !self.dynamic[p - 1] { a[p] } else { 0.0 };
-                    let cp_ = if p + 1 < n && !self.dynamic[p + 1] { c[p] } else { 0.0 };
-                    (ap, b[p], cp_, -w.g[p])
-                };
-                let (cprev, dprev) = if p > 0 { (w.cp[p - 1], w.dp[p - 1]) } else { (0.0, 0.0) };
-                let den = bp - ap * cprev;
-                if den == 0.0 || !den.is_finite() {
-                    return Err(Error::NoConvergence {
-                        what: "algebraic tray solve".into(),
-                        detail: format!("singular tridiagonal Jacobian at tray {}", p + 1),
-                    });
-                }
-                w.cp[p] = cp_ / den;
-                w.dp[p] = (rhs - ap * dprev) / den;
+                w.dp[p] = if self.dynamic[p] { 0.0 } else { -w.g[p] };
             }
-            for p in (0..n).rev() {
-                let next = if p + 1 < n { w.cp[p] * w.dp[p + 1] } else { 0.0 };
-                w.dp[p] -= next;
-            }
-            let mut step: f64 = 0.0;
-            for p in 0..n {
-                if self.dynamic[p] {
-                    w.dp[p] = 0.0;
-                } else {
-                    // Newton step, kept inside [0, 1] (the trays' physical range); `dp` becomes
-                    // the step taken
-                    let x = (w.x[p] + w.dp[p]).clamp(0.0, 1.0);
-                    w.dp[p] = x - w.x[p];
-                    w.x[p] = x;
-                    step = step.max(w.dp[p].abs());
-                }
-            }
+            self.back_solve(w);
+            let step = self.apply_step(w);
             if step <= last_step {
                 // g(x + dx) = g(x) + J dx + O(dx^2): the balances at the solution
+                let (a, b, c) = (&w.jac.lower, &w.jac.diag, &w.jac.upper);
                 let dx = &w.dp;
                 for p in 0..n {
                     let mut dg = b[p] * dx[p];
@@ -179,7 +270,7 @@ impl ReducedColumn {
         Err(Error::NoConvergence {
             what: "algebraic tray solve".into(),
             detail: format!(
-                "Newton did not reach the tolerance in {NEWTON_MAX_ITER} iterations (residual {last:.3e})"
+                "Newton did not reach the tolerance in {max_iter} iterations (residual {last:.3e})"
             ),
         })
     }
@@ -208,27 +299,57 @@ pub struct ReducedModel {
     /// Residual of the algebraic solve: [`NEWTON_TOL`] (a plant), [`OBSERVER_NEWTON_TOL`] (an
     /// observer's predictor).
     tol: f64,
+    /// The dynamic trays and inputs of the last successful solve (`n_dynamic + 4` values), when
+    /// `w.x` and `w.g` still hold its solution: a call with the same values is answered by it.
+    last_in: Vec<f64>,
+    solved: bool,
 }
 
 impl ReducedModel {
     pub fn new(red: ReducedColumn) -> Self {
         let work = ReducedWork::new(red.col.trays());
-        ReducedModel { red, work, tol: NEWTON_TOL }
+        let last_in = vec![0.0; red.n_dynamic() + 4];
+        ReducedModel { red, work, tol: NEWTON_TOL, last_in, solved: false }
     }
     /// The model an observer predicts with: its algebraic trays solved to [`OBSERVER_NEWTON_TOL`].
     pub fn for_observer(red: ReducedColumn) -> Self {
         ReducedModel { tol: OBSERVER_NEWTON_TOL, ..Self::new(red) }
+    }
+    /// Counts of this model's algebraic solves.
+    pub fn counts(&self) -> SolveCounts {
+        self.work.counts
     }
     pub fn reduced(&self) -> &ReducedColumn {
         &self.red
     }
     /// Solves the algebraic trays for the dynamic trays `xs`, `u`, `d`, warm-started from the last
     /// solution: the full state is then [`ReducedModel::full_state`].
+    ///
+    /// A call with the same `xs`, `u`, `d` as the last successful solve (as the first stage of an
+    /// RK4 step after the estimate at the end of the last one) is answered by that solve, which
+    /// is what a new one would return.
     pub fn complete(&mut self, xs: &[f64], u: &[f64], d: &[f64]) -> Result<()> {
+        let (nd, nu) = (xs.len(), u.len());
+        if self.solved
+            && self.last_in.len() == nd + nu + d.len()
+            && self.last_in[..nd] == *xs
+            && self.last_in[nd..nd + nu] == *u
+            && self.last_in[nd + nu..] == *d
+        {
+            TOTALS[2].fetch_add(1, Ordering::Relaxed);
+            return Ok(());
+        }
+        self.solved = false;
         for (&p, v) in self.red.dyn_idx.iter().zip(xs) {
             self.work.x[p] = *v;
         }
-        self.red.solve_algebraic_to(u, d, &mut self.work, self.tol)
+        self.red.solve_algebraic_to(u, d, &mut self.work, self.tol)?;
+        self.last_in.clear();
+        self.last_in.extend_from_slice(xs);
+        self.last_in.extend_from_slice(u);
+        self.last_in.extend_from_slice(d);
+        self.solved = true;
+        Ok(())
     }
     /// The balances `g` of the dynamic trays at `xs` into `out` (`n_dynamic` long), the algebraic
     /// trays solved first ([`ReducedModel::complete`]): what a nonlinear observer predicts with.
@@ -263,12 +384,14 @@ impl Model for ReducedModel {
     }
     fn integrated_state(&mut self, x: &[f64], xs: &mut [f64]) {
         self.work.x.copy_from_slice(x);
+        self.solved = false;
         for (k, &p) in self.red.dyn_idx.iter().enumerate() {
             xs[k] = x[p];
         }
     }
     #[inline]
     fn derivative(&mut self, xs: &[f64], u: &[f64], d: &[f64], dxs: &mut [f64]) -> Result<()> {
+        self.solved = false;
         self.red.rhs(xs, u, d, &mut self.work, dxs)
     }
     fn full_state_into(&self, _xs: &[f64], x: &mut [f64]) {
@@ -292,103 +415,5 @@ impl Model for ReducedModel {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::vle::Vle;
-
-    #[test]
-    fn algebraic_solve_zeroes_the_quasi_static_balances() {
-        let col = Column::new(11, 5, &[0.5], Vle::ConstantVolatility { alpha: 2.0 }).unwrap();
-        let mut e = vec![0.0; 11];
-        e[0] = 1.0;
-        e[5] = 3.0;
-        e[10] = 1.5;
-        let red = ReducedColumn::new(col.clone(), &e).unwrap();
-        let mut w = ReducedWork::new(11);
-        w.x[0] = 0.9;
-        w.x[5] = 0.5;
-        w.x[10] = 0.1;
-        let (u, d) = ([2.0, 2.5], [1.0, 0.5]);
-        red.solve_algebraic(&u, &d, &mut w).unwrap();
-        let mut prof = VleProfile::new(11);
-        col.vle_profile(&w.x, &mut prof).unwrap();
-        let mut g = vec![0.0; 11];
-        col.balances(&w.x, &prof.y, &u, &d, &mut g);
-        for p in 0..11 {
-            if e[p] == 0.0 {
-                assert!(g[p].abs() < 1e-12, "tray {p}: {}", g[p]);
-            }
-        }
-        assert!(ReducedColumn::new(col.clone(), &[0.0; 11]).is_err());
-        assert!(ReducedColumn::new(col, &[1.0; 3]).is_err());
-    }
-
-    #[test]
-    fn the_observers_tolerance_stays_within_1e_9_of_the_tight_solve() {
-        // the same warm-started sequence solved to NEWTON_TOL and to OBSERVER_NEWTON_TOL
-        let col = Column::new(41, 21, &[0.5], Vle::ConstantVolatility { alpha: 1.5 }).unwrap();
-        let dynamic = [0, 14, 15, 20, 29, 30, 40];
-        let mut e = vec![0.0; 41];
-        for p in dynamic {
-            e[p] = 1.0;
-        }
-        let red = ReducedColumn::new(col, &e).unwrap();
-        let (mut tight, mut loose) = (ReducedWork::new(41), ReducedWork::new(41));
-        for p in 0..41 {
-            tight.x[p] = 0.95 - 0.9 * p as f64 / 40.0;
-        }
-        let (u, d) = ([2.70629, 3.20629], [1.0, 0.5]);
-        red.solve_algebraic(&u, &d, &mut tight).unwrap();
-        loose.x.copy_from_slice(&tight.x);
-        for k in 0..400 {
-            for p in dynamic {
-                let v = (tight.x[p] + 1e-3 * ((3 * k + p) as f64).sin()).clamp(0.0, 1.0);
-                tight.x[p] = v;
-                loose.x[p] = v;
-            }
-            red.solve_algebraic(&u, &d, &mut tight).unwrap();
-            red.solve_algebraic_to(&u, &d, &mut loose, OBSERVER_NEWTON_TOL).unwrap();
-            for p in 0..41 {
-                assert!((tight.x[p] - loose.x[p]).abs() < 1e-9, "step {k}, tray {p}");
-                assert!((tight.g[p] - loose.g[p]).abs() < 1e-9, "step {k}, tray {p}");
-            }
-        }
-    }
-
-    #[test]
-    fn warm_started_solve_leaves_the_balances_of_its_solution() {
-        // the solve that ends right after a small Newton step updates the balances to first order:
-        // they must equal a fresh evaluation at the state it returns, for both VLE models
-        for vle in [Vle::ConstantVolatility { alpha: 1.5 }, Vle::ethanol_water()] {
-            let col = Column::new(21, 10, &[0.5], vle).unwrap();
-            let mut e = vec![0.0; 21];
-            for p in [0, 5, 10, 15, 20] {
-                e[p] = 1.0;
-            }
-            let red = ReducedColumn::new(col.clone(), &e).unwrap();
-            let mut w = ReducedWork::new(21);
-            for p in 0..21 {
-                w.x[p] = 0.9 - 0.8 * p as f64 / 20.0;
-            }
-            let (u, d) = ([2.7, 3.2], [1.0, 0.5]);
-            red.solve_algebraic(&u, &d, &mut w).unwrap();
-            for k in 0..200 {
-                // the dynamic trays move as over the stages of an RK4 step
-                for p in [0, 5, 10, 15, 20] {
-                    w.x[p] = (w.x[p] + 2e-5 * ((k + p) as f64).sin()).clamp(0.0, 1.0);
-                }
-                red.solve_algebraic(&u, &d, &mut w).unwrap();
-                let mut prof = VleProfile::new(21);
-                col.vle_profile(&w.x, &mut prof).unwrap();
-                let mut g = vec![0.0; 21];
-                col.balances(&w.x, &prof.y, &u, &d, &mut g);
-                for p in 0..21 {
-                    assert!((g[p] - w.g[p]).abs() < 1e-13, "step {k}, tray {p}: {} vs {}", g[p], w.g[p]);
-                    if e[p] == 0.0 {
-                        assert!(g[p].abs() < 1e-12, "step {k}, tray {p}: residual {}", g[p]);
-                    }
-                }
-            }
-        }
-    }
-}
+#[path = "reduced_tests.rs"]
+mod tests;

@@ -16,6 +16,16 @@ mod sampled;
 
 use pyo3::prelude::*;
 
+/// The totals of the algebraic tray solves of reduced models in this process (a debug counter for
+/// benchmarks): `(solves, evaluations, reused)`, reused being the solves answered by the last one
+/// (same inputs); `reset` starts them again from zero.
+#[pyfunction]
+#[pyo3(signature = (reset=false))]
+fn solve_totals(reset: bool) -> (u64, u64, u64) {
+    let [a, b, c] = crate::reduced::solve_totals(reset);
+    (a, b, c)
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<models::PyVle>()?;
@@ -27,6 +37,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<observer::PyNonlinearObserver>()?;
     m.add_class::<sampled::PySampled>()?;
     m.add_function(wrap_pyfunction!(run::simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(solve_totals, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }
