@@ -72,3 +72,28 @@ def test_a_two_sigma_band_covers_the_truth(ew):
     # 95 % and 68 % for Gaussian errors of the stated variance; 6 seeds of 120 correlated samples each
     assert 0.85 <= np.mean(inside2) <= 0.995, np.mean(inside2)
     assert 0.50 <= np.mean(inside1) <= 0.85, np.mean(inside1)
+
+
+def test_the_variances_are_computed_once_per_observer_and_noise(ew, monkeypatch):
+    import puio.online.uncertainty as unc
+
+    obs = puio.design_observer(
+        ew, region=region(), measured=[3, 8, 10], output="temperature", noise=SD, sample_time=H, process=Q, n_samples=0
+    )
+    calls = []
+    compute = unc._compute
+    monkeypatch.setattr(unc, "_compute", lambda *a: calls.append(1) or compute(*a))
+    first = error_variances(obs)
+    assert error_variances(obs) is first and len(calls) == 1
+    # a fresh computation (the module's cache emptied) gives the same variances, so the same stds
+    unc._CACHE.clear()
+    fresh = error_variances(obs)
+    assert len(calls) == 2 and fresh is not first
+    for a, b in ((first.x, fresh.x), (first.d, fresh.d)):
+        np.testing.assert_array_equal(a, b)
+    w = np.full(first.x.shape[0], 1.0 / first.x.shape[0])
+    np.testing.assert_array_equal(first.std(w)[1], fresh.std(w)[1])
+    # another stated noise is another entry, and the cached arrays cannot be changed by a caller
+    other = error_variances(obs, noise=2 * SD)
+    assert len(calls) == 3 and np.all(other.d > first.d)
+    assert not first.x.flags.writeable

@@ -18,6 +18,7 @@ the scheduling weights of the sample, as the gains are, and their square roots r
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 from typing import Any
 
@@ -130,14 +131,40 @@ def _full_map(obs: NonlinearObserver, x: Array, u: Array, d: Array) -> Array:
     return G
 
 
+# The variances of each observer, by its stated noise (computed once per observer: a Lyapunov
+# equation and the full state's map at every node of the schedule, the steady states of the
+# region among them). The observers are immutable; an entry goes with its observer.
+_CACHE: dict[int, dict[tuple, ErrorVariances]] = {}
+
+
 def error_variances(
     obs: Any, noise: ArrayLike | None = None, sample_time: float | None = None, process: ArrayLike | None = None
 ) -> ErrorVariances | None:
     """The per-node variances of the estimates (see the module docstring), or None when no
-    measurement noise or sample time is stated (by the arguments or by the design)."""
+    measurement noise or sample time is stated (by the arguments or by the design).
+
+    Computed once per observer and stated noise, then reused (by ``estimate``, the
+    ``OnlineEstimator`` and the service alike); the arrays returned are read-only."""
     cov, h, q = stated_noise(obs, noise, sample_time, process)
     if cov is None or h is None:
         return None
+    try:
+        qa = None if q is None else np.asarray(q, float)
+        key = (cov.shape, cov.tobytes(), float(h), None if qa is None else (qa.shape, qa.tobytes()))
+        entry = _CACHE.get(id(obs))
+        if entry is None:
+            weakref.finalize(obs, _CACHE.pop, id(obs), None)
+            entry = _CACHE[id(obs)] = {}
+    except (TypeError, ValueError):  # intensities checked (and refused) where they are used; no weak reference
+        return _compute(obs, cov, h, q)
+    var = entry.get(key)
+    if var is None:
+        var = entry[key] = _compute(obs, cov, h, q)
+    return var
+
+
+def _compute(obs: Any, cov: Array, h: float, q: Any) -> ErrorVariances:
+    """:func:`error_variances` for the stated noise ``cov``, sample time ``h``, intensities ``q``."""
     R = cov * h
     xs, ds = [], []
     if isinstance(obs, NonlinearObserver):
@@ -168,10 +195,13 @@ def error_variances(
             xs.append(np.diag(X)[:n] + np.einsum("ij,jk,ik->i", obs.M, cov, obs.M))
             ds.append(np.diag(X)[n:])
         qa = np.diag(Q).copy()
-    return ErrorVariances(
+    var = ErrorVariances(
         x=np.maximum(np.array(xs), 0.0),
         d=np.maximum(np.array(ds), 0.0),
         noise=np.sqrt(np.diag(cov)),
         sample_time=float(h),
         process=qa,
     )
+    for a in (var.x, var.d, var.noise, var.process):
+        a.flags.writeable = False
+    return var
