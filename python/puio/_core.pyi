@@ -18,6 +18,7 @@ __all__ = [
     "Vle",
     "__version__",
     "simulate",
+    "solve_totals",
 ]
 
 __version__: str
