@@ -18,6 +18,7 @@ __all__ = [
     "Vle",
     "__version__",
     "simulate",
+    "solve_totals",
 ]
 
 __version__: str
@@ -151,3 +152,4 @@ def simulate(
     temperature: bool = False,
     observer_u: _F | None = None,
 ) -> _F: ...
+def solve_totals(reset: bool = False) -> tuple[int, int, int]: ...
