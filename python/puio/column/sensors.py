@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .._util.validate import integer, positive, real
-from ..errors import ArgumentError, DesignError, PuioError
+from ..errors import ArgumentError, DesignError, ModelError, PuioError
 from .isolability import isolation_table, members_estimable
 from .measurements import check_output, tray_list
 from .model import Column
@@ -87,7 +87,14 @@ def steady_state_gain(column: Column, u: ArrayLike, d: ArrayLike, *, output: str
     ua, da = column.check_operating_point(u, d)
     x = column.steady_state(ua, da)
     Jx, _, Jd = column.balance_jacobians(x, ua, da)
-    G = -np.linalg.solve(Jx, Jd)
+    try:
+        G = -np.linalg.solve(Jx, Jd)
+    except np.linalg.LinAlgError:
+        raise ModelError(
+            f"the column's Jacobian at u = {ua.tolist()}, d = {da.tolist()} is singular to working precision "
+            "(its ends are so pure that a change of the feed moves no tray measurably): its steady-state "
+            "gains are not defined there; take a less pure operating point or fewer trays"
+        ) from None
     if output == "temperature":
         G = column.vle.bubble_point_slope(np.clip(x, 0.0, 1.0))[:, None] * G  # type: ignore[union-attr]
     return G

@@ -10,6 +10,8 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
+from ..errors import DesignError
+
 __all__ = ["Guarantees", "lyapunov_guarantees"]
 
 Array = NDArray[np.float64]
@@ -62,7 +64,16 @@ def lyapunov_guarantees(Lam: Array, P: Array, Kbar: Array, noise_gain: Array | N
         The decay rate (the smallest over the stack) and radius (the largest) that ``P`` proves,
         the eigenvalues' real parts and moduli, and the gain norms.
     """
-    Lc = np.linalg.cholesky(P)  # P = Lc Lc^T
+    try:
+        Lc = np.linalg.cholesky(P)  # P = Lc Lc^T
+    except np.linalg.LinAlgError:
+        w = np.linalg.eigvalsh(0.5 * (P + P.T))
+        raise DesignError(
+            f"the Lyapunov matrix P is not positive definite to working precision (eigenvalues from {w[0]:.3g} "
+            f"to {w[-1]:.3g}): the design is too ill-conditioned to certify; for a column, larger process "
+            "intensities (`process=`, q_x above 1e-10) or fewer states (the compartment formulation) give a "
+            "better-conditioned one"
+        ) from None
     decays, radii = [], []
     for A in Lam:
         X = sla.solve_triangular(Lc, (A.T @ P + P @ A), lower=True)
