@@ -21,7 +21,9 @@ bias, a 0.02 degC/min drift and a stuck reading from ``T_FAULT``; and the reflux
 setpoint: detection and isolation delays, what was isolated, and |F_hat - F| (A) or |zF_hat - zF|
 (B) over the last 10 min of the run (after isolation). Prints the tables. A few minutes.
 
-    python benches/python/bench_diagnosis.py [--free 2000] [--seed 1]
+    python benches/python/bench_diagnosis.py [--free 2000] [--seed 1] [--separated-free]
+
+``--separated-free``: only B's fault-free rows (no diagnosability table, cost or fault rows).
 """
 
 from __future__ import annotations
@@ -130,14 +132,19 @@ def main() -> None:
     ap.add_argument("--free", type=float, default=2000.0)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--old", action="store_true", help="also the earlier layouts (tolerate_loss=True alone)")
+    ap.add_argument("--separated-free", action="store_true", help="only the separated preset's fault-free rows")
     args = ap.parse_args()
     rows = []
-    for case in setups() + (setups(old=True) if args.old else []):
+    cases = setups() + (setups(old=True) if args.old else [])
+    if args.separated_free:
+        cases = [c for c in cases if c["name"].startswith("B")]
+    for case in cases:
         t0 = time.perf_counter()
         bank = design(case, case["trays"])
         print(f"{case['name']}: sensors on trays {case['trays']}, bank designed in {time.perf_counter() - t0:.1f} s")
-        print("  diagnosability (detection probability per window once settled, and isolability):")
-        print("  " + str(puio.diagnosability(bank)).replace("\n", "\n  "))
+        if not args.separated_free:
+            print("  diagnosability (detection probability per window once settled, and isolability):")
+            print("  " + str(puio.diagnosability(bank)).replace("\n", "\n  "))
         for label, moves in case["free"]:
             res, dg, _ = run(case, bank, args.free, [], args.seed, moves=moves)
             n_win = dg.windows.shape[0]
@@ -146,6 +153,8 @@ def main() -> None:
             rows.append((case["name"], f"fault-free {args.free:g} min, {label}", "<= 1 alarm",
                          f"{len(dg.alarms)} alarm(s) in {n_win} windows (design {dg.false_alarm * n_win:.2f}); "
                          f"max |{'F' if j == 0 else 'zF'} err| {err:.4f}", len(dg.alarms) <= 1))  # fmt: skip
+        if args.separated_free:
+            continue
         one, full = cost(case, bank, res)
         rows.append(
             (

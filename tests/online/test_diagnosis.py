@@ -99,10 +99,12 @@ def test_the_false_alarm_rate_is_the_design_value_on_a_long_fault_free_run(bank)
         assert abs(hits - n * alpha) < 4 * sd, (j, hits, n * alpha)
     # the statistic is the window mean whitened by the model covariance V; the quantile of fewer
     # degrees of freedom (a wrong threshold) would not give the design rate
+    # (V blended over the region's d grid by the window's mean d-hat: here, where d stays near the
+    # middle, within a few per cent of the middle's model)
     model = bank.models(w)[0]
     e = D.innovations(bank.main, puio.estimate(bank.main, res.t, res.u, res.y, d=res.d[:, [0]]).xhat, res.y)
     m = D.window_means(e, np.searchsorted(res.t, dg.windows[:, 0]), w)
-    np.testing.assert_allclose(np.einsum("ka,ab,kb->k", m, np.linalg.inv(model.V[0]), m), dg.statistics[:, 0])
+    np.testing.assert_allclose(np.einsum("ka,ab,kb->k", m, np.linalg.inv(model.V[0]), m), dg.statistics[:, 0], rtol=0.1)
     assert (dg.statistics[:, 0] > stats.chi2.ppf(1 - alpha, 3)).sum() - n * alpha > 4 * sd
 
 

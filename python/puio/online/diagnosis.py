@@ -208,9 +208,24 @@ def window_means(e: Array, starts: NDArray[np.intp], w: int) -> Array:
         return np.nanmean(e[idx], axis=1)
 
 
-def window_statistics(model: InnovationModel, weights: Array, means: Array, starts: NDArray[np.intp], w: int) -> Array:
+def full_d(obs: NonlinearObserver, dhat: Array) -> Array:
+    """``(T, 2)`` ``(F, zF)``: ``dhat`` as is when it has both, else its columns at the observer's
+    unknown inputs and the middle of the region's ``d`` for the others."""
+    dh = np.asarray(dhat, dtype=float)
+    if dh.shape[1] == 2:
+        return dh
+    out = np.tile(np.asarray(obs.region.centre[1], dtype=float), (dh.shape[0], 1))
+    out[:, obs.unknown_index] = dh
+    return out
+
+
+def window_statistics(
+    model: InnovationModel, weights: Array, means: Array, starts: NDArray[np.intp], w: int, d: Array | None = None
+) -> Array:
+    """``m^T V^-1 m`` per window, ``V`` blended at the window's mean weights and mean ``d`` (the
+    estimate of ``(F, zF)``, ``(T, 2)``; None: the model at the middle of the region's ``d``)."""
     idx = starts[:, None] + np.arange(w)[None, :]
-    V, _ = model.at(weights[idx].mean(axis=1))
+    V, _ = model.at(weights[idx].mean(axis=1), None if d is None else d[idx].mean(axis=1))
     ok = np.all(np.isfinite(means), axis=1)
     out = np.full(means.shape[0], np.nan)
     if ok.any():
@@ -326,7 +341,7 @@ def diagnose(
             continue
         m = window_means(innovations(obs, res.xhat, res.y), starts, w)
         means.append(m)
-        statistics[:, i] = window_statistics(model, res.weights, m, starts, w)
+        statistics[:, i] = window_statistics(model, res.weights, m, starts, w, full_d(obs, res.dhat))
     # each sensor's offset as the member without it predicts it (None where no member)
     offsets = np.full((n_win, p), np.nan)
     for i, (obs, res) in enumerate(zip(bank.members, runs[1:], strict=True)):
@@ -343,7 +358,7 @@ def diagnose(
     ua = np.broadcast_to(np.asarray(main.u, float), (T, main.u.shape[1]))
     d_mid = np.asarray(bank.main.region.centre[1], float)
     Gu = input_gain(bank.main, ua[0, :2], d_mid)
-    Vm, S0 = m0.at(main.weights[idx].mean(axis=1))
+    Vm, S0 = m0.at(main.weights[idx].mean(axis=1), full_d(bank.main, main.dhat)[idx].mean(axis=1))
     limit = float(stats.chi2.ppf(1.0 - alpha, max(p - 1, 1)))
     for k in range(n_win):
         t0, t1 = float(tt[starts[k]]), float(tt[starts[k] + w - 1])

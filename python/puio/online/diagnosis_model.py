@@ -31,12 +31,20 @@ that does not apply its command) leaves the stationary innovation
 
 (``S0``, the signature matrix: the part of the offset the observer cannot explain by its states and
 unknown inputs; an offset it can explain, like a change of ``F``, gives ``S0 b = 0``).
+
+The Jacobians, and with them ``V_W`` and ``S0``, move with ``d``: a change of ``zF`` of 1e-4 can
+move the readings by many noise standard deviations, so one model at the middle of the region's
+``d`` does not hold across it. The model is computed at every node of the region's grid in ``d``
+(``Region.grid`` points per axis of ``F`` and ``zF`` that is not a point) times every node of the
+gain schedule, and blended per window multilinearly in the estimate ``d-hat`` (clipped to the
+region), times the schedule's weights in ``u``, as the gains are blended.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+import itertools
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -56,20 +64,57 @@ Array = NDArray[np.float64]
 
 @dataclass(frozen=True)
 class InnovationModel:
-    """Per node of the schedule: ``V`` (J, p, p), the covariance of the mean of ``window``
-    innovations; ``S0`` (J, p, p), the stationary innovation per constant offset of the readings;
-    ``gamma0`` (J, p, p), the innovations' covariance."""
+    """Per node of the schedule, at the middle of the region's ``d``: ``V`` (J, p, p), the
+    covariance of the mean of ``window`` innovations; ``S0`` (J, p, p), the stationary innovation
+    per constant offset of the readings; ``gamma0`` (J, p, p), the innovations' covariance.
+    ``d_axes``: the grid nodes of each input of ``d`` (one node, the middle, for an input the region
+    fixes); ``grid_V``, ``grid_S0`` (G, J, p, p): the model at each node of their tensor grid
+    (``itertools.product`` order) and of the schedule."""
 
     V: Array
     S0: Array
     gamma0: Array
     window: int
     sample_time: float
+    d_axes: tuple[Array, ...] = ()
+    grid_V: Array | None = field(default=None, repr=False)
+    grid_S0: Array | None = field(default=None, repr=False)
 
-    def at(self, weights: Array) -> tuple[Array, Array]:
-        """``(V, S0)`` blended with scheduling ``weights`` (``(T, J)`` -> ``(T, p, p)``)."""
+    def d_weights(self, d: Array) -> Array:
+        """``(T, G)`` multilinear weights of the ``d`` grid's nodes at ``d`` (``(T, 2)``, clipped to
+        the grid)."""
+        da = np.atleast_2d(np.asarray(d, dtype=float))
+        per_axis = []
+        for a, nodes in enumerate(self.d_axes):
+            if nodes.size == 1:
+                per_axis.append(np.ones((da.shape[0], 1)))
+                continue
+            x = np.clip(da[:, a], nodes[0], nodes[-1])
+            per_axis.append(np.column_stack([np.interp(x, nodes, np.eye(nodes.size)[i]) for i in range(nodes.size)]))
+        w = per_axis[0]
+        for more in per_axis[1:]:
+            w = (w[:, :, None] * more[:, None, :]).reshape(da.shape[0], -1)
+        return w
+
+    def at(self, weights: Array, d: Array | None = None) -> tuple[Array, Array]:
+        """``(V, S0)`` blended with scheduling ``weights`` (``(T, J)`` -> ``(T, p, p)``) and, when
+        ``d`` (``(T, 2)``, the estimate of ``(F, zF)``) is given, multilinearly over the ``d`` grid.
+
+        Parameters
+        ----------
+        weights : ndarray, shape (T, J)
+            The schedule's weights.
+        d : ndarray, shape (T, 2), optional
+            ``(F, zF)`` per row; None: the model at the middle of the region's ``d``.
+        """
         w = np.atleast_2d(weights)
-        return np.einsum("tj,jab->tab", w, self.V), np.einsum("tj,jab->tab", w, self.S0)
+        if d is None or self.grid_V is None or self.grid_S0 is None:
+            return np.einsum("tj,jab->tab", w, self.V), np.einsum("tj,jab->tab", w, self.S0)
+        wd = self.d_weights(d)
+        return (
+            np.einsum("tg,tj,gjab->tab", wd, w, self.grid_V),
+            np.einsum("tg,tj,gjab->tab", wd, w, self.grid_S0),
+        )
 
 
 def _discrete(A: Array, B: Array, Q: Array, h: float) -> tuple[Array, Array, Array]:  # B: every held input
@@ -152,22 +197,41 @@ def innovation_model(
         )
     std = input_noise_std(obs, input_noise)
     ci = None if std is None else np.diag(std**2)
-    d_mid = np.asarray(obs.region.centre[1], dtype=float)
-    Vs, Ss, Gs = [], [], []
-    for i, (Abar, Cbar, x, u) in enumerate(schedule_nodes(obs)):
-        k = min(i, obs.K.shape[0] - 1)
-        Kbar = np.concatenate([obs.K[k], obs.Phi[k]], axis=0)
-        B = noise_input(Abar[None], Kbar[None], Cbar, obs.M)[0]
-        Q = process_matrix(obs, q, Abar.shape[0])
-        inputs = None
-        if ci is not None:
-            bd = _input_noise(obs, x, u, d_mid, Abar.shape[0])
-            inputs = None if bd is None else (*bd, ci)
-        V, S0, g0 = _node_model(Abar - Kbar @ Cbar, B, Cbar, Q * 1.0, cov, float(h), window, inputs)
-        Vs.append(V)
-        Ss.append(S0)
-        Gs.append(g0)
-    return InnovationModel(np.array(Vs), np.array(Ss), np.array(Gs), int(window), float(h))
+    nodes = schedule_nodes(obs)
+    Q = process_matrix(obs, q, nodes[0][0].shape[0])
+
+    def at_d(d: Array, steady: list[tuple[Array, Array, Array, Array]]) -> tuple[Array, Array, Array]:
+        Vs, Ss, Gs = [], [], []
+        for i, (Abar, Cbar, x, u) in enumerate(steady):
+            k = min(i, obs.K.shape[0] - 1)
+            Kbar = np.concatenate([obs.K[k], obs.Phi[k]], axis=0)
+            B = noise_input(Abar[None], Kbar[None], Cbar, obs.M)[0]
+            inputs = None
+            if ci is not None:
+                bd = _input_noise(obs, x, u, d, Abar.shape[0])
+                inputs = None if bd is None else (*bd, ci)
+            V, S0, g0 = _node_model(Abar - Kbar @ Cbar, B, Cbar, Q * 1.0, cov, float(h), window, inputs)
+            Vs.append(V)
+            Ss.append(S0)
+            Gs.append(g0)
+        return np.array(Vs), np.array(Ss), np.array(Gs)
+
+    V0, S00, G0 = at_d(np.asarray(obs.region.centre[1], dtype=float), nodes)
+    bounds = np.asarray(obs.region.d, dtype=float)
+    axes = tuple(np.linspace(lo, hi, obs.region.grid) if hi > lo else np.array([lo]) for lo, hi in bounds)
+    gV, gS = [], []
+    for dn in itertools.product(*axes):
+        d = np.array(dn, dtype=float)
+        try:
+            steady = schedule_nodes(obs, d)
+        except Exception:  # an infeasible corner of the box (V >= L + F): the middle's model there
+            gV.append(V0)
+            gS.append(S00)
+            continue
+        Vd, Sd, _ = at_d(d, steady)
+        gV.append(Vd)
+        gS.append(Sd)
+    return InnovationModel(V0, S00, G0, int(window), float(h), axes, np.array(gV), np.array(gS))
 
 
 def input_gain(obs: NonlinearObserver, u: Any, d: Any) -> Array:

@@ -19,7 +19,7 @@ from .._util.validate import integer, real
 from ..errors import ArgumentError
 from ..simulation.measured import expand_dhat
 from . import core as _c
-from .diagnosis import ObserverBank, explain_by_actuator, innovations, window_means, window_statistics
+from .diagnosis import ObserverBank, explain_by_actuator, full_d, innovations, window_means, window_statistics
 from .diagnosis_logic import Alarm, Decider
 from .diagnosis_model import input_gain
 from .uncertainty import error_variances
@@ -164,11 +164,12 @@ class Monitor:
                 means.append(None)
                 continue
             L = lay if j == 0 else self._layouts[j - 1]
-            xhat, _, weights, _ = L.split(rec)
+            xhat, dh, weights, _ = L.split(rec)
+            dfull = full_d(obs, expand_dhat(obs, dh, uu[:, 2:]))
             ycols = yy if j == 0 else np.delete(yy, j - 1, axis=1)
             m = window_means(innovations(obs, xhat, ycols), starts, w)
             means.append(m)
-            stat[:, j] = window_statistics(model, weights, m, starts, w)
+            stat[:, j] = window_statistics(model, weights, m, starts, w, dfull)
         offsets = np.full((k, p), np.nan)
         for i in range(p):
             rec = cat[4 + i]
@@ -179,7 +180,9 @@ class Monitor:
         yw = yy[idx]
         with np.errstate(invalid="ignore"):
             flat = (np.nanmax(yw, axis=1) == np.nanmin(yw, axis=1)) & (np.isfinite(yw).sum(axis=1) >= max(2, w // 2))
-        Vm, S0 = self._models[0].at(lay.split(main_rec)[2][idx].mean(axis=1))
+        _, dh0, wts0, _ = lay.split(main_rec)
+        d0 = full_d(bank.main, expand_dhat(bank.main, dh0, uu[:, 2:]))
+        Vm, S0 = self._models[0].at(wts0[idx].mean(axis=1), d0[idx].mean(axis=1))
         for q in range(k):
             s, e = int(starts[q]), int(starts[q] + w - 1)
             main_alarm = bool(stat[q, 0] > self._thresholds[0])

@@ -90,11 +90,12 @@ def _lyapunov(A: Array, W: Array) -> Array:
     return 0.5 * (X + X.T)
 
 
-def schedule_nodes(obs: NonlinearObserver) -> list[tuple[Array, Array, Array, Array]]:
+def schedule_nodes(obs: NonlinearObserver, d: Array | None = None) -> list[tuple[Array, Array, Array, Array]]:
     """Per node of the schedule: the Jacobians ``(Abar, Cbar)`` at the steady state of the node's
-    inputs (middle of the region's ``d``), the full state there and the node's inputs."""
+    inputs (and ``d``, default the middle of the region's), the full state there and the node's
+    inputs."""
     u_mid, d_mid = obs.region.centre
-    d_mid = np.asarray(d_mid, dtype=float)
+    d_mid = np.asarray(d_mid if d is None else d, dtype=float)
     nodes = (
         [np.asarray(u_mid, float)] if obs.scheduler is None else [np.asarray(v, float) for v in obs.scheduler.points]
     )
