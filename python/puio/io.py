@@ -135,6 +135,20 @@ def from_arrays(kind: str, arrays: Stored) -> Any:
     return _BY_KIND[kind].from_arrays(arrays)
 
 
+def check_redesign(stored: Any, again: Any, names: tuple[str, ...]) -> None:
+    """The ``verify`` step of a codec: ``stored``'s arrays ``names`` equal (to 1e-6 relative) those of
+    ``again``, the design its recipe gives again; an :class:`~puio.errors.ArgumentError` names the first
+    that differs."""
+    for name in names:
+        a, b = getattr(stored, name), getattr(again, name)
+        scale = max(float(np.abs(b).max(initial=0.0)), 1e-300)
+        if a.shape != b.shape or float(np.abs(a - b).max(initial=0.0)) > 1e-6 * scale:
+            raise ArgumentError(
+                f"`verify`: the stored {name} is not what the stored design recipe gives again "
+                "(the gains come from another design, or the file was altered)"
+            )
+
+
 def _path_arg(path: Any) -> Path:
     if not isinstance(path, (str, os.PathLike)) or isinstance(os.fspath(path), bytes):
         raise ArgumentError(f"`path` must be a str or Path, got {type(path).__name__}")

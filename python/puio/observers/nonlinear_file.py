@@ -434,14 +434,7 @@ def verify(obs: NonlinearObserver) -> None:
         unknown_inputs=obs.unknown_inputs,
         **kw,
     )
-    for name in ("K", "Phi", "P", "d_bounds"):
-        a, b = getattr(obs, name), getattr(again, name)
-        scale = max(float(np.abs(b).max(initial=0.0)), 1e-300)
-        if a.shape != b.shape or float(np.abs(a - b).max(initial=0.0)) > 1e-6 * scale:
-            raise ArgumentError(
-                f"`verify`: the stored {name} is not what the stored design recipe gives again "
-                "(the gains come from another design, or the file was altered)"
-            )
+    io.check_redesign(obs, again, ("K", "Phi", "P", "d_bounds"))
 
 
 io.register("NonlinearObserver", NonlinearObserver, to_arrays, from_arrays, verify)

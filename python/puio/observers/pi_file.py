@@ -166,14 +166,7 @@ def verify(obs: PIObserver) -> None:
     if req.get("method", "lmi") == "lmi":
         kw.update({k: req[k] for k in ("solver", "objective", "margin") if req.get(k) is not None})
     again = design_observer(obs.design_model, **kw)
-    for name in ("U", "M", "K", "Phi"):
-        a, b = getattr(obs, name), getattr(again, name)
-        scale = max(float(np.abs(b).max(initial=0.0)), 1e-300)
-        if a.shape != b.shape or float(np.abs(a - b).max(initial=0.0)) > 1e-6 * scale:
-            raise ArgumentError(
-                f"`verify`: the stored {name} is not what the stored design recipe gives again "
-                "(the gains come from another design, or the file was altered)"
-            )
+    io.check_redesign(obs, again, ("U", "M", "K", "Phi"))
 
 
 io.register("PIObserver", PIObserver, to_arrays, from_arrays, verify)
