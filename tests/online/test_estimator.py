@@ -3,6 +3,7 @@ bit, two threads on one estimator are refused, bad input is named, flags are set
 
 import dataclasses
 import threading
+import time
 import warnings
 
 import numpy as np
@@ -108,8 +109,9 @@ def test_two_threads_on_one_estimator_are_refused_one_per_thread_works(paper_obs
             est.update(-1.0, [0, 0], [0, 0])  # so this thread never changes the estimator
         except puio.online.estimator.BusyError:
             refused += 1
-        except puio.ArgumentError:  # not yet inside, or already done
-            errors.append(1)
+        except puio.ArgumentError:  # not yet inside, or already done: let the block in (without the
+            errors.append(1)  # pause this loop can hold the lock whenever the block asks: a livelock)
+            time.sleep(0.001)
     th.join()
     assert est.t == t[-1] and (refused == 1 or errors)
     # one estimator per thread: each gets the numbers it gets alone
