@@ -28,6 +28,7 @@ from ..observers.pi import PIObserver
 from . import plausibility
 from .core import GAP_FACTOR
 from .flags import Flag
+from .historian_columns import is_frame, read_inputs, read_sensors, sensor_column_names
 
 __all__ = ["Flag", "Samples", "prepare", "resample", "nominal_step", "GAP_FACTOR", "TIME_UNITS"]
 
@@ -35,10 +36,6 @@ Array = NDArray[np.float64]
 
 #: Minutes per unit of a float time axis.
 TIME_UNITS = {"s": 1.0 / 60.0, "min": 1.0, "h": 60.0}
-
-
-#: The names of the known inputs of a column observer, in the order of ``u``.
-COLUMN_INPUTS = ("L", "V")
 
 
 @dataclass(frozen=True)
@@ -183,7 +180,7 @@ def prepare(
     """
     duplicates = choice("duplicates", duplicates, ("raise", "last", "mean"))
     time_unit = choice("time_unit", time_unit, tuple(TIME_UNITS))
-    frame = t if _is_frame(t) else None
+    frame = t if is_frame(t) else None
     if frame is not None:
         t = _frame_times(frame, time_column)
         u = frame if u is None else u
@@ -192,8 +189,8 @@ def prepare(
         raise ArgumentError("`u` and `y` are needed (or pass one DataFrame as `t` with `inputs=` and `sensors=`)")
     minutes, t0, t_start = _times(t, time_unit)
     k = minutes.size
-    ua, da = _inputs(u, inputs, observer, k, whole=frame is not None and u is frame, d=d)
-    ya = _sensors(y, sensors, observer, k, whole=frame is not None and y is frame)
+    ua, da = read_inputs(u, inputs, observer, k, whole=frame is not None and u is frame, d=d)
+    ya = read_sensors(y, sensors, observer, k, whole=frame is not None and y is frame)
     for name, a in (("u", ua), ("y", ya), ("d", da)):
         if a is not None and np.any(np.isinf(a)):
             i, j = (int(v) for v in np.argwhere(np.isinf(a))[0])
@@ -217,7 +214,7 @@ def prepare(
         plausibility.check_range(observer, ya)
         if check:
             plausibility.check_time_unit(observer, median, time_unit)
-            plausibility.check_order(observer, ya, _sensor_names(sensors, observer))
+            plausibility.check_order(observer, ya, sensor_column_names(sensors, observer))
     info = dict(
         duplicates=n_dup,
         u_held=held,
@@ -294,10 +291,6 @@ def nominal_step(median: float) -> float:
 
 
 # --- the time axis -------------------------------------------------------------------------------
-def _is_frame(obj: Any) -> bool:
-    return type(obj).__name__ == "DataFrame" and hasattr(obj, "columns")
-
-
 def _frame_times(frame: Any, column: str | None) -> Any:
     if column is None:
         return frame.index
@@ -418,123 +411,3 @@ def _hold_inputs(u: Array, t: Array, t0: np.datetime64 | None, flags: NDArray[np
     rows = bad.any(axis=1)
     flags[rows] |= Flag.U_HELD
     return held, int(rows.sum())
-
-
-# --- the columns ---------------------------------------------------------------------------------
-def _columns(frame: Any, names: list[str], what: str) -> Array:
-    missing = [c for c in names if c not in frame.columns]
-    if missing:
-        raise ArgumentError(
-            f"`{what}` names column {missing[0]!r}, which the DataFrame does not have ({list(frame.columns)})"
-        )
-    return np.asarray(frame[names].to_numpy(dtype=float), dtype=float)
-
-
-def _measured_names(obs: Any) -> tuple[str, ...]:
-    """The disturbances ``(F, zF)`` the observer measures (given as inputs), in the order of ``d``."""
-    return tuple(getattr(obs, "measured_inputs", ())) if isinstance(obs, NonlinearObserver) else ()
-
-
-def _inputs(
-    u: Any, mapping: Mapping[str, Any] | None, obs: Any, k: int, whole: bool, d: Any
-) -> tuple[Array, Array | None]:
-    """``(u as (k, nu), the measured disturbances as (k, m) or None)`` in the observer's order."""
-    measured = _measured_names(obs)
-    if mapping is not None:
-        if not _is_frame(u):
-            raise ArgumentError("`inputs=` maps DataFrame columns: pass `u` (or `t`) as a pandas DataFrame")
-        names = COLUMN_INPUTS + measured if isinstance(obs, NonlinearObserver) else None
-        nu = obs.n_inputs if obs is not None else len(mapping)
-        width = nu + len(measured)
-        order: list[str | None] = [None] * width
-        for col, which in mapping.items():
-            j = names.index(which) if names is not None and which in names else which
-            if isinstance(j, bool) or not isinstance(j, (int, np.integer)) or not 0 <= int(j) < width:
-                want = f"one of {list(names)}" if names is not None else f"an index 0..{width - 1}"
-                why = (
-                    " (this observer measures no disturbance: design it with unknown_inputs=('zF',) to give it F)"
-                    if which in ("F", "zF") and names is not None and which not in names
-                    else ""
-                )
-                raise ArgumentError(f"`inputs[{col!r}]` must be {want}, got {which!r}{why}")
-            if order[int(j)] is not None:
-                raise ArgumentError(f"`inputs` maps both {order[int(j)]!r} and {col!r} to input {which!r}")
-            order[int(j)] = col
-        if None in order:
-            gone = [names[i] if names else i for i, c in enumerate(order) if c is None]
-            raise ArgumentError(f"`inputs` maps no column to input {gone[0]!r}")
-        if measured and d is not None:
-            raise ArgumentError("give the measured disturbances as columns in `inputs=` or as `d=`, not both")
-        if d is not None and obs is not None and not measured:
-            raise ArgumentError("`d`: this observer measures none of (F, zF); pass d=None")
-        arr = _columns(u, [str(c) for c in order], "inputs")
-        return arr[:, :nu], (arr[:, nu:] if measured else None)
-    if whole:
-        raise ArgumentError("a DataFrame record needs `inputs=` (column name to 'L'/'V'), e.g. inputs={'FC-L': 'L'}")
-    ua = np.asarray(u.to_numpy(dtype=float)) if _is_frame(u) else as_array("u", u, finite=False)
-    if ua.ndim == 1:
-        ua = np.tile(ua, (k, 1))
-    if ua.ndim != 2 or ua.shape[0] != k:
-        raise DimensionError(f"`u` must have shape ({k}, nu) or (nu,), got {ua.shape}")
-    return ua.astype(float), _disturbances(d, measured, obs, k)
-
-
-def _disturbances(d: Any, measured: tuple[str, ...], obs: Any, k: int) -> Array | None:
-    """The measured disturbances ``d`` as (k, m), required when the observer measures some."""
-    if d is None:
-        if measured:
-            raise ArgumentError(
-                f"`d`: the observer is given the measured inputs {measured}; pass their recorded values (d=, shape "
-                f"({k}, {len(measured)})) or map their columns in inputs=, e.g. {{'FI-F': 'F'}}"
-            )
-        return None
-    if obs is not None and not measured:
-        raise ArgumentError("`d`: this observer measures none of (F, zF); pass d=None")
-    a = np.asarray(d.to_numpy(dtype=float)) if _is_frame(d) else as_array("d", d, finite=False)
-    m = len(measured) if measured else (a.shape[1] if a.ndim == 2 else 1)
-    if a.ndim == 1 and a.size == m and a.size != k:
-        a = np.tile(a, (k, 1))
-    elif a.ndim == 1 and a.size == k and m == 1:
-        a = a[:, None]
-    if a.ndim != 2 or a.shape != (k, m):
-        raise DimensionError(f"`d` must have shape ({k}, {m}) or ({m},), got {a.shape}")
-    return a.astype(float)
-
-
-def _sensor_names(mapping: Mapping[str, int] | None, obs: Any) -> list[str] | None:
-    """The DataFrame column names in the observer's sensor order (None without a mapping)."""
-    if mapping is None or not isinstance(obs, NonlinearObserver):
-        return None
-    by_tray = {int(tray): str(col) for col, tray in mapping.items()}
-    return [by_tray.get(int(tr), "?") for tr in obs.measured]
-
-
-def _sensors(y: Any, mapping: Mapping[str, int] | None, obs: Any, k: int, whole: bool) -> Array:
-    """``y`` as (k, p) floats in the order of ``observer.measured``."""
-    if mapping is not None:
-        if not _is_frame(y):
-            raise ArgumentError("`sensors=` maps DataFrame columns: pass `y` (or `t`) as a pandas DataFrame")
-        if not isinstance(obs, NonlinearObserver):
-            raise ArgumentError("`sensors=` matches trays against an observer: pass observer= (a column's observer)")
-        trays = list(obs.measured)
-        by_tray: dict[int, str] = {}
-        for col, tray in mapping.items():
-            if isinstance(tray, bool) or not isinstance(tray, (int, np.integer)) or int(tray) not in trays:
-                raise ArgumentError(
-                    f"`sensors[{col!r}]` = {tray!r} is not a tray the observer measures (its trays: {trays})"
-                )
-            if int(tray) in by_tray:
-                raise ArgumentError(f"`sensors` maps both {by_tray[int(tray)]!r} and {col!r} to tray {tray}")
-            by_tray[int(tray)] = col
-        absent = [tr for tr in trays if tr not in by_tray]
-        if absent:
-            raise ArgumentError(f"`sensors` maps no column to tray {absent[0]}, which the observer measures ({trays})")
-        return _columns(y, [str(by_tray[tr]) for tr in trays], "sensors")
-    if whole:
-        raise ArgumentError("a DataFrame record needs `sensors=` (column name to tray), e.g. sensors={'TI-106': 6}")
-    ya = np.asarray(y.to_numpy(dtype=float)) if _is_frame(y) else as_array("y", y, allow_empty=True, finite=False)
-    if ya.ndim == 1 and obs is not None and obs.n_outputs == 1:
-        ya = ya[:, None]
-    if ya.ndim != 2 or ya.shape[0] != k:
-        raise DimensionError(f"`y` must have shape ({k}, p), got {ya.shape}")
-    return ya.astype(float)
