@@ -4,9 +4,9 @@ import threading
 
 import numpy as np
 import pytest
+from column_setup import VLES, feasible_inputs, monotone_profile
 
 import puio
-from conftest import VLES, feasible_inputs, monotone_profile
 from puio import reference
 
 

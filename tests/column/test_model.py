@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
+from column_setup import feasible_inputs
 
 import puio
-from conftest import feasible_inputs
 
 
 @pytest.mark.parametrize("n", [5, 11, 41])

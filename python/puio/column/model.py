@@ -28,6 +28,7 @@ from ..simulation import driver as _run
 from ..simulation.result import SimulationResult
 from ..simulation.signals import SignalLike
 from ..simulation.step_size import check_step as _check_dt
+from .feasibility import first_infeasible
 from .operating_point import OperatingPoint, operating_point
 from .profile import MAX_FLOW, check_disturbances, check_inputs, check_profile
 from .reduced import ReducedColumn
@@ -226,21 +227,14 @@ class Column:
         """
         ua, da = check_inputs(u), check_disturbances(d)
         (L, V), (F, zF) = ua, da
-        if L <= 0 or F <= 0:
-            raise ModelError(f"infeasible operating point: need L > 0 and F > 0, got L = {L}, F = {F}")
         if max(L, V, F) > MAX_FLOW:
             raise ModelError(
                 f"flows above {MAX_FLOW:g} kmol/min are outside any column (and overflow the arithmetic): "
                 f"got L = {L}, V = {V}, F = {F}; rescale the units"
             )
-        if not V > L:
-            raise ModelError(f"infeasible operating point: need V > L (distillate D = V - L > 0), got L = {L}, V = {V}")
-        if not V < L + F:
-            raise ModelError(
-                f"infeasible operating point: need V < L + F (bottoms B = L + F - V > 0), got L + F = {L + F}, V = {V}"
-            )
-        if not 0 <= zF <= 1:
-            raise ModelError(f"infeasible operating point: need zF in [0, 1], got {zF}")
+        bad = first_infeasible(L, V, F, zF)
+        if bad is not None:
+            raise ModelError(f"infeasible operating point: {bad[1]}, got L = {L}, V = {V}, F = {F}, zF = {zF}")
         return ua, da
 
     def jacobian(self, x: ArrayLike, u: ArrayLike, d: ArrayLike) -> NDArray[np.float64]:

@@ -19,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .. import _core
 from .._util.validate import integer, real
+from ..column.feasibility import first_infeasible
 from ..errors import ArgumentError, ModelError, SimulationError
 from ..observers.nonlinear import NonlinearObserver
 from ..simulation.observer_checks import check_start, observer_eigenvalues
@@ -125,25 +126,13 @@ def check_feasible_inputs(obs: Any, u: Array, t: Array, name: str = "u") -> None
     d = np.broadcast_to(obs.d_bounds[:, 1], (u.shape[0], 2)).copy()
     d[:, obs.measured_index] = u[:, obs.n_inputs :]
     F, zF = d[:, 0], d[:, 1]
-    tests = [
-        (L > 0, "need L > 0"),
-        (F > 0, "need F > 0"),
-        (V > L, "need V > L (distillate D = V - L > 0)"),
-        (
-            V < L + F,
-            "need V < L + F (bottoms B = L + F - V > 0"
-            + ("" if 0 in obs.measured_index else ", F at most its largest estimate")
-            + ")",
-        ),
-        ((zF >= 0) & (zF <= 1), "need zF in [0, 1]"),
-    ]
-    for ok, need in tests:
-        if not ok.all():
-            i = int(np.argmin(ok))
-            raise ModelError(
-                f"`{name}`: infeasible operating point at sample {i} (t = {float(t[i])!r}): {need}, got L = "
-                f"{float(L[i])!r}, V = {float(V[i])!r}, F = {float(F[i])!r}, zF = {float(zF[i])!r}"
-            )
+    bad = first_infeasible(L, V, F, zF, f_estimated=0 not in obs.measured_index)
+    if bad is not None:
+        i, need = bad
+        raise ModelError(
+            f"`{name}`: infeasible operating point at sample {i} (t = {float(t[i])!r}): {need}, got L = "
+            f"{float(L[i])!r}, V = {float(V[i])!r}, F = {float(F[i])!r}, zF = {float(zF[i])!r}"
+        )
 
 
 def max_gap_arg(value: Any) -> float | None:
