@@ -36,3 +36,11 @@ def temp_record(ew, temp_obs):
     x = np.array([np.interp(t, plant.t, plant.x[:, i]) for i in range(ew.trays)]).T
     T = ew.vle.bubble_point(x[:, [2, 7, 9]].ravel()).reshape(-1, 3) + 0.05 * rng.standard_normal((t.size, 3))
     return t, T, x[0]
+
+
+@pytest.fixture(scope="session")
+def plant_bank():
+    """The observer bank of the diagnosis plant (``diagnosis_setup.SPEC``)."""
+    from diagnosis_setup import design_bank
+
+    return design_bank()

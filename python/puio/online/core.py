@@ -31,6 +31,7 @@ __all__ = [
     "masks_missing",
     "step_bound",
     "compiled_core",
+    "fresh_core",
     "check_substeps",
     "check_sensor_range",
     "check_feasible_inputs",
@@ -55,6 +56,30 @@ def masks_missing(obs: Any) -> bool:
 def step_bound(obs: Any, check_step: bool) -> float:
     """The largest stable RK4 step on the observer (``inf`` without ``check_step``)."""
     return float(rk4_max_step(observer_eigenvalues(obs))) if check_step else float("inf")
+
+
+def fresh_core(obs: Any, state: tuple, h: float, substeps: int | None) -> Any:
+    """A fresh compiled core of ``obs`` at ``state`` (a ``SampledObserver.state()``: its solvers'
+    warm starts reset, as after loading); a state that does not fit the observer is refused."""
+    t, s, u, y, _y_last, _masked, _scale, _steps = state
+    s = np.asarray(s, dtype=float)
+    l_ = obs.n_unknown_inputs
+    if s.size < l_:
+        raise ArgumentError(f"the stored observer state has {s.size} values, fewer than the {l_} unknown inputs")
+    yfin = np.where(np.isfinite(y), y, 0.0)
+    core = _core.SampledObserver(
+        obs.compiled(),
+        float(t),
+        np.asarray(u, float),
+        yfin,
+        s[s.size - l_ :].copy(),
+        h,
+        z0=s[: s.size - l_].copy(),
+        substeps=substeps,
+        mask=(obs.C, obs.output == "temperature", obs.column.core) if masks_missing(obs) else None,
+    )
+    core.restore(*state)
+    return core
 
 
 def check_substeps(intervals: Array, substeps: int | None, h: float) -> None:

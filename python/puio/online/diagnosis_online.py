@@ -72,33 +72,37 @@ class Monitor:
         self._gain: Array = np.zeros((0, 2))
         self._buf: list[list[Array]] = []
         self._member_last: list[Any] = []
+        self.origin: tuple[float, Array] = (0.0, np.zeros(2))  # the start's time and (L, V), once started
 
     def start(self, t0: float, u0: Array, y0: Array, rec0: Array, h: float, substeps: int | None) -> Monitor:
         """A started copy: every member at the main observer's start (its record ``rec0``)."""
-        m = copy.copy(self)
+        m = self.derived(t0, u0)
         bank, p = self.bank, self.bank.main.n_outputs
-        lay = _c.Layout.of(bank.main)
-        xhat0, dhat0, _, _ = lay.split(rec0[None, :])
-        m._cores = []
-        m._layouts = []
-        m._vars = []
+        xhat0, dhat0, _, _ = _c.Layout.of(bank.main).split(rec0[None, :])
         for i, obs in enumerate(bank.members):
-            if obs is None:
-                m._cores.append(None)
-                m._layouts.append(None)
-                m._vars.append(None)
-                continue
             keep = [k for k in range(p) if k != i]
             m._cores.append(
-                _c.compiled_core(obs, t0, u0, y0[keep], xhat0=xhat0[0], dhat0=dhat0[0], h=h, substeps=substeps)
+                None
+                if obs is None
+                else _c.compiled_core(obs, t0, u0, y0[keep], xhat0=xhat0[0], dhat0=dhat0[0], h=h, substeps=substeps)
             )
-            m._layouts.append(_c.Layout.of(obs))
-            m._vars.append(error_variances(obs))
+        return m
+
+    def derived(self, t0: float, u0: Array) -> Monitor:
+        """A copy with what the bank and the settings give for a start at ``t0`` with the inputs
+        ``u0`` (the decisions' state empty, no member cores yet: :meth:`start` adds them, and so
+        does loading a saved estimator)."""
+        m = copy.copy(self)
+        bank, p = self.bank, self.bank.main.n_outputs
+        m._cores = []
+        m._layouts = [None if o is None else _c.Layout.of(o) for o in bank.members]
+        m._vars = [None if o is None else error_variances(o) for o in bank.members]
         m._models = bank.models(self.window)
         m._decider = Decider(p, [o is not None for o in bank.members], self.false_alarm, self.confirm, self.clear)
         m._thresholds = np.array([np.nan if o is None else m._decider.threshold(o.n_outputs) for o in bank.observers])
         m._fit_limit = float(stats.chi2.ppf(1.0 - self.false_alarm, max(p - 1, 1)))
-        m._gain = input_gain(bank.main, u0[:2], np.asarray(bank.main.region.centre[1], float))
+        m.origin = (float(t0), np.array(u0[:2], dtype=float))
+        m._gain = input_gain(bank.main, m.origin[1], np.asarray(bank.main.region.centre[1], float))
         m._buf = [[] for _ in range(4 + p)]  # t, u, y, main records, member records
         m._member_last = [None] * p
         m._skip = float(t0) + self.startup

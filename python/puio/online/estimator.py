@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .. import _core, io
-from .._util.validate import as_array, positive
+from .. import io
+from .._util.validate import as_array
 from ..errors import ArgumentError, DimensionError, PuioError
 from ..observers.nonlinear import NonlinearObserver
 from ..observers.pi import PIObserver
@@ -134,7 +134,7 @@ class OnlineEstimator(io.Saveable):
         Diagnose sensor and actuator faults as the samples come (:mod:`puio.online.diagnosis_online`):
         the bank's members run beside the observer (which must be ``bank.main``), alarms are raised
         and cleared window by window (``alarms``), and while a sensor fault is isolated the
-        estimates come from the member without that sensor. Such an estimator is not saved.
+        estimates come from the member without that sensor. ``save`` stores the bank and its state.
 
     Examples
     --------
@@ -326,27 +326,11 @@ class OnlineEstimator(io.Saveable):
 
     def _fresh_core(self, state: tuple) -> None:
         """A fresh compiled core at ``state`` (its solvers' warm starts reset, as after loading)."""
-        t, s, u, y, _y_last, _masked, _scale, _steps = state
-        s = np.asarray(s, dtype=float)
-        l_ = self._observer.n_unknown_inputs
-        obs = self._observer
-        yfin = np.where(np.isfinite(y), y, 0.0)
-        core = _core.SampledObserver(
-            obs.compiled(),
-            float(t),
-            np.asarray(u, float),
-            yfin,
-            s[len(s) - l_ :].copy(),
-            self._h,
-            z0=s[: len(s) - l_].copy(),
-            substeps=self._fixed_substeps,
-            mask=(obs.C, obs.output == "temperature", obs.column.core) if _c.masks_missing(obs) else None,
-        )
-        core.restore(*state)
-        self._core = core
+        self._core = _c.fresh_core(self._observer, state, self._h, self._fixed_substeps)
 
     def save(self, path: Any, *, key: bytes | str | None = None) -> None:
-        """Saves the estimator (its observer, state and settings) to ``path`` (``.npz``, atomic);
+        """Saves the estimator (its observer, state and settings; with diagnosis, the bank, every
+        member's state and the alarms) to ``path`` (``.npz``, atomic);
         :func:`puio.load` gives it back, and both continue with the same numbers bit for bit (the
         warm starts of the compiled solvers are reset here and on loading).
 
@@ -357,10 +341,14 @@ class OnlineEstimator(io.Saveable):
         key : bytes or str, optional
             Sign the file with HMAC-SHA256 under this key (not stored), as :func:`puio.save` does.
         """
-        if getattr(self, "_monitor", None) is not None:
-            raise ArgumentError("an OnlineEstimator with diagnosis is not saved (its bank's state is not stored)")
         with self._lock:
             self._fresh_core(self._state())
+            mon = self._monitor
+            if mon is not None:
+                banked = zip(mon.bank.members, mon._cores, strict=True)
+                mon._cores = [
+                    None if c is None else _c.fresh_core(o, c.state(), self._h, self._fixed_substeps) for o, c in banked
+                ]
         io.save(self, path, key=key)
 
 
@@ -409,92 +397,4 @@ def _check_range(obs: Any, y: Array, bounds: tuple[float, float] | None) -> None
         _c.check_sensor_range(obs, y)
 
 
-def _to_arrays(est: OnlineEstimator) -> dict[str, np.ndarray]:
-    obs = est._observer
-    kind, arrays = io.arrays_of(obs)
-    t, s, u, y, y_last, masked, scale, steps = est._state()
-    out: dict[str, np.ndarray] = {f"observer.{k}": v for k, v in arrays.items()}
-    var = est._var
-    last = est._last
-    out.update(
-        observer_kind=np.array(kind),
-        state=np.r_[t, scale, steps],
-        s=np.asarray(s),
-        u=np.asarray(u),
-        y=np.asarray(y),
-        y_last=np.asarray(y_last),
-        masked=np.asarray(masked),
-        settings=io.encode_json(
-            dict(
-                check_step=est._check_step,
-                substeps=est._fixed_substeps,
-                has_var=var is not None,
-                max_gap=est._max_gap,
-                recent=est._watch.recent,
-            )
-        ),
-        last_t=np.array(last.t),
-        last_xhat=last.xhat,
-        last_dhat=last.dhat,
-        last_flags=np.array(last.flags),
-    )
-    if var is not None and last.xhat_std is not None and last.dhat_std is not None:
-        out.update(last_xhat_std=last.xhat_std, last_dhat_std=last.dhat_std)
-    if var is not None:
-        out.update(var_x=var.x, var_d=var.d, var_noise=var.noise, var_h=np.array(var.sample_time), var_q=var.process)
-    return out
-
-
-def _from_arrays(data: io.Stored) -> OnlineEstimator:
-    kind = data.text("observer_kind")
-    if kind not in ("PIObserver", "NonlinearObserver"):
-        raise ArgumentError(f"the stored observer kind {kind!r:.40} is not an observer")
-    inner = io.Stored({k[len("observer.") :]: v for k, v in data.items() if k.startswith("observer.")})
-    obs = io.from_arrays(kind, inner)
-    settings = data.json("settings")
-    if not isinstance(settings, dict):
-        raise ArgumentError("the array 'settings' must hold a JSON object")
-    var = None
-    if settings.get("has_var"):
-        var = ErrorVariances(
-            x=data.real("var_x", ndim=2),
-            d=data.real("var_d", ndim=2),
-            noise=data.real("var_noise", ndim=1),
-            sample_time=data.number("var_h"),
-            process=data.real("var_q", ndim=1, allow_empty=True),
-        )
-    est = OnlineEstimator.__new__(OnlineEstimator)
-    est._monitor = None
-    sub = settings.get("substeps")
-    est._setup(obs, bool(settings.get("check_step", True)), None if sub is None else int(sub), var)
-    gap = settings.get("max_gap")
-    est._max_gap = _c.max_gap_arg(gap)
-    recent = settings.get("recent", [])
-    if not isinstance(recent, list) or len(recent) > StepWatch.WINDOW:
-        raise ArgumentError(f"the stored 'recent' intervals must be a list of at most {StepWatch.WINDOW} numbers")
-    est._watch.add(np.array([positive("recent", v) for v in recent], dtype=float))
-    st = data.real("state", shape=(3,))
-    state = (
-        float(st[0]),
-        data.real("s", ndim=1).tolist(),
-        data.real("u", ndim=1).tolist(),
-        data.real("y", ndim=1).tolist(),
-        as_array("y_last", data["y_last"], ndim=1, finite=False, allow_empty=True).tolist(),
-        data.real("masked", ndim=1, allow_empty=True).tolist(),
-        float(st[1]),
-        int(st[2]),
-    )
-    est._fresh_core(state)
-    has_std = var is not None and "last_xhat_std" in data
-    est._last = Estimate(
-        t=data.number("last_t"),
-        xhat=data.real("last_xhat", ndim=1),
-        dhat=data.real("last_dhat", ndim=1, allow_empty=True),
-        xhat_std=data.real("last_xhat_std", ndim=1) if has_std else None,
-        dhat_std=data.real("last_dhat_std", ndim=1, allow_empty=True) if has_std else None,
-        flags=int(data.number("last_flags")),
-    )
-    return est
-
-
-io.register("OnlineEstimator", OnlineEstimator, _to_arrays, _from_arrays)
+from . import estimator_file as _estimator_file  # noqa: E402, F401  (registers the file format)

@@ -1,0 +1,101 @@
+"""An online estimator with diagnosis saved and loaded: the bank, every member's state, the alarms
+and the samples of the window not yet complete come back, and the run goes on with the numbers of
+an uninterrupted one, through a sensor fault; a file whose diagnosis state does not fit its bank is
+refused."""
+
+import numpy as np
+import pytest
+from diagnosis_setup import SETTINGS, record
+
+import puio
+from puio.errors import ArgumentError
+from puio.online.diagnosis_online import Monitor
+
+
+@pytest.fixture(scope="module")
+def faulty():
+    return record(220, sensor=1, offset=0.5, start=50.0)
+
+
+def start(bank, t, u, f, y):
+    return puio.OnlineEstimator(bank.main, t[0], u[0], y[0], d0=f[0], diagnosis=Monitor(bank, **SETTINGS))
+
+
+def test_a_saved_estimator_with_diagnosis_goes_on_as_an_uninterrupted_one(plant_bank, faulty, tmp_path):
+    t, u, f, y = faulty
+    whole = start(plant_bank, t, u, f, y)
+    ref = [whole.update(t[k], u[k], y[k], d=f[k]) for k in range(1, t.size)]
+    (a,) = whole.alarms
+    assert a.kind == "sensor" and a.sensor == 1 and 50.0 <= a.detected < a.isolated < 80.0, whole.alarms
+    # saved while the fault is detected, not yet isolated, half a window in; again once isolated.
+    # Saving resets the compiled solvers' warm starts (of the saved estimator too): the saved and the
+    # loaded one go on bit for bit; the uninterrupted run differs from them by round-off only
+    cut = [int(np.searchsorted(t, (a.detected + a.isolated) / 2)) + 3, int(np.searchsorted(t, a.isolated)) + 5]
+    est = start(plant_bank, t, u, f, y)
+    loaded = est
+    for k in range(1, t.size):
+        if k in cut:
+            path = tmp_path / f"est{k}.npz"
+            loaded.save(path)
+            est, loaded = loaded, puio.load(path)
+            assert loaded.t == t[k - 1] and loaded.estimate.used == ref[k - 2].used
+            assert np.array_equal(loaded.estimate.dhat, est.estimate.dhat)
+            assert [vars(x) for x in loaded.estimate.alarms] == [vars(x) for x in est.estimate.alarms]
+        e, r = est.update(t[k], u[k], y[k], d=f[k]), ref[k - 1]
+        b = e if loaded is est else loaded.update(t[k], u[k], y[k], d=f[k])
+        assert np.array_equal(e.xhat, b.xhat) and np.array_equal(e.dhat, b.dhat), k
+        assert np.array_equal(e.dhat_std, b.dhat_std) and e.flags == b.flags and e.used == b.used == r.used, k
+        assert [vars(x) for x in e.alarms] == [vars(x) for x in b.alarms], k
+        assert [(x.kind, x.start, x.detected, x.isolated) for x in b.alarms] == [
+            (x.kind, x.start, x.detected, x.isolated) for x in r.alarms
+        ], k
+        np.testing.assert_allclose(b.dhat, r.dhat, rtol=0, atol=1e-10)
+    assert [vars(x) for x in loaded.alarms] == [vars(x) for x in est.alarms]
+    assert [(x.kind, x.sensor, x.isolated) for x in loaded.alarms] == [(a.kind, a.sensor, a.isolated)]
+    assert b.used == (0, 2, 3)
+    # and it is the offline diagnosis of the record
+    dg = puio.diagnose(plant_bank, t, u, y, d=f, **SETTINGS)
+    assert [(x.kind, x.sensor, x.detected, x.isolated) for x in dg.alarms] == [
+        (a.kind, a.sensor, a.detected, a.isolated)
+    ]
+    np.testing.assert_allclose(b.dhat, dg.dhat[-1], atol=1e-10)
+
+
+def _altered(src, dst, **arrays):
+    data = dict(np.load(src))
+    data.update({k: np.asarray(v) for k, v in arrays.items()})
+    for k in [k for k, v in arrays.items() if v is None]:
+        del data[k]
+    np.savez(dst, **data)
+    return dst
+
+
+def test_a_diagnosis_state_that_does_not_fit_its_bank_is_refused(plant_bank, faulty, tmp_path):
+    t, u, f, y = faulty
+    est = start(plant_bank, t, u, f, y)
+    est.update(t[1:117], u[1:117], y[1:117], d=f[1:117])
+    assert est.alarms  # the fault is active
+    src = tmp_path / "est.npz"
+    est.save(src)
+    data = np.load(src)
+    bad = {
+        "a member at another time": ({"diag.core0.state": data["diag.core0.state"] + [0.5, 0, 0]}, "member 0"),
+        "an unknown alarm kind": (
+            {"diag.decisions": str(data["diag.decisions"]).replace('"detected", "start"', '"odd", "start"')},
+            "kind",
+        ),
+        "a window longer than the window": ({"diag.buf0": np.arange(12.0)}, "fewer than the window"),
+        "a diagnosis without its bank": ({"bank.bank": None}, "without its bank"),
+    }
+    for what, (change, match) in bad.items():
+        with pytest.raises(ArgumentError, match=match):
+            puio.load(_altered(src, tmp_path / "bad.npz", **change))
+        assert what
+
+
+def test_a_bank_is_saved_and_loaded(plant_bank, tmp_path):
+    puio.save(plant_bank, tmp_path / "bank.npz")
+    back = puio.load(tmp_path / "bank.npz")
+    assert isinstance(back, puio.ObserverBank) and back.reasons == plant_bank.reasons
+    for a, b in zip(back.observers, plant_bank.observers, strict=True):
+        assert a.measured == b.measured and np.array_equal(a.K, b.K) and np.array_equal(a.P, b.P)
