@@ -126,7 +126,7 @@ def test_bad_arguments_are_refused(bank):
         puio.ObserverBank(pi, (None, None), (None, None))
 
 
-def test_online_diagnosis_raises_the_alarms_of_the_batch_and_reconfigures(bank, tmp_path):
+def test_online_diagnosis_raises_the_alarms_of_the_batch_and_reconfigures(bank):
     res = puio.simulate(COL, bank.main, faults=[puio.SensorFault(2, "bias", 0.5, 60.0)], **KW)
     dg = puio.diagnose(bank, res.t, res.u, res.y, d=res.d[:, [0]])
     est = puio.OnlineEstimator(bank.main, res.t[0], res.u[0], res.y[0], d0=res.d[0, [0]], diagnosis=bank)
@@ -141,8 +141,6 @@ def test_online_diagnosis_raises_the_alarms_of_the_batch_and_reconfigures(bank, 
     assert (a.kind, a.sensor, a.detected, a.isolated) == (b.kind, b.sensor, b.detected, b.isolated)
     assert e.used == (0, 1, 3)
     np.testing.assert_allclose(e.dhat, dg.dhat[-1], atol=1e-12)  # from the member without sensor 2
-    with pytest.raises(ArgumentError, match="diagnosis"):
-        est.save(tmp_path / "e.npz")
     with pytest.raises(ArgumentError, match="main observer"):
         puio.OnlineEstimator(bank.members[0], res.t[0], res.u[0], res.y[0, 1:], d0=res.d[0, [0]], diagnosis=bank)
 

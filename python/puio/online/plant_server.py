@@ -13,7 +13,9 @@ status, by :meth:`PlantServer.set_fault` or by writing the nodes ``<tag>.offset`
 Nodes (namespace ``urn:puio:plant``, index 2): ``FC-L``, ``FC-V``, ``FI-F`` (the true feed flow, for
 observers given it), ``TI-1xx`` (the sensor on tray xx), and the writable outputs of ``puio serve``
 under ``puio.``: ``puio.F``, ``puio.zF``, ``puio.F_std``, ``puio.zF_std``, ``puio.flags`` and
-``puio.x<k>``, ``puio.x<k>_std`` for every tray. The server listens on 127.0.0.1 unless told otherwise.
+``puio.x<k>``, ``puio.x<k>_std`` for every tray, and the diagnosis' ``puio.status<k>`` for every
+sensor, ``puio.alarm_kind``, ``puio.alarm_start``, ``puio.alarm_size`` and ``puio.used``. The server
+listens on 127.0.0.1 unless told otherwise.
 """
 
 from __future__ import annotations
@@ -149,6 +151,7 @@ class PlantSpec:
         """The node ids (``ns=2;s=...``) the server serves: inputs, sensors, outputs."""
         outputs = ["F", "zF", "F_std", "zF_std", "flags"]
         outputs += [f"x{k}{s}" for k in range(1, self.trays + 1) for s in ("", "_std")]
+        outputs += [f"status{k}" for k in self.sensors] + ["alarm_kind", "alarm_start", "alarm_size", "used"]
         return {
             "inputs": ["ns=2;s=FC-L", "ns=2;s=FC-V", "ns=2;s=FI-F"],
             "sensors": [f"ns=2;s=TI-{100 + k}" for k in self.sensors],
@@ -334,7 +337,8 @@ class PlantServer:
         out = await plant.add_folder(idx, "puio")
         for tag in tags["outputs"]:
             name = tag.split(";s=", 1)[1]
-            vt = ua.VariantType.UInt32 if name == "puio.flags" else ua.VariantType.Double
+            whole = name in ("puio.flags", "puio.alarm_kind", "puio.used") or name.startswith("puio.status")
+            vt = ua.VariantType.UInt32 if whole else ua.VariantType.Double
             first = ua.Variant(0 if vt == ua.VariantType.UInt32 else math.nan, vt)
             node = await out.add_variable(ua.NodeId(name, idx), name, first)
             await node.set_writable()

@@ -28,7 +28,7 @@ from .. import io
 from ..errors import PuioError
 from .serve_assembler import Assembler
 from .serve_config import ConfigError, ServeConfig
-from .serve_engine import Engine, check_state, plan
+from .serve_engine import Engine, check_state, load_monitor, plan
 from .serve_store import StoreError
 
 __all__ = ["serve", "check", "Assembler", "asyncua_module", "ua_types"]
@@ -199,6 +199,8 @@ class _Writer:
                 if node not in self.types or self.failing.get(node, (-1.0, 0.0))[0] > now:
                     continue
                 vt = self.types[node]
+                if vt.name not in ("Double", "Float") and not math.isfinite(value):
+                    continue  # (no alarm: no start or size to write to an integer node)
                 v: Any = value if vt.name in ("Double", "Float") else int(value)
                 dvs.append(
                     ua.DataValue(
@@ -234,6 +236,8 @@ async def check(config: ServeConfig) -> str:
         obs = io.load(config.observer)
     except PuioError as exc:
         raise ConfigError(f"{config.source}: [estimator] observer: {exc}") from None
+    if config.diagnosis is not None:
+        obs = load_monitor(config, obs).bank.main
     p = plan(config, obs)
     check_state(config, obs)
 

@@ -41,6 +41,13 @@ library's :mod:`tomllib` (``tomli`` on Python 3.10), checked key by key with err
 
     [outputs]                          # estimate = node: F, zF, F_std, zF_std, flags, x<tray>, x<tray>_std
     F = "ns=2;s=puio.F"
+    status3 = "ns=2;s=puio.status3"    # with [diagnosis]: status<tray>, alarm_kind, alarm_start,
+                                       #    alarm_size, used
+
+    [diagnosis]                        # optional: diagnose sensor faults with a bank of observers
+    bank = "bank.npz"                  # a saved puio.ObserverBank whose main observer is the observer
+    window = 10                        # the test's settings, as OnlineEstimator(diagnosis=Monitor(...))
+    false_alarm = 1e-3
 
 Relative paths are relative to the configuration file's folder. User names and passwords are read
 from the environment or a file named here, never from the configuration itself.
@@ -71,7 +78,9 @@ POLICIES = ("None", "Basic256Sha256", "Aes128Sha256RsaOaep", "Aes256Sha256RsaPss
 MODES = ("Sign", "SignAndEncrypt")
 
 _NODE = re.compile(r"^(ns=\d+;)?[isgb]=.+$")
-_SECTIONS = {"server", "estimator", "inputs", "sensors", "outputs"}
+_SECTIONS = {"server", "estimator", "inputs", "sensors", "outputs", "diagnosis"}
+#: The keys of ``[diagnosis]``: a saved :class:`~puio.ObserverBank` and the settings of its test.
+_DIAGNOSIS_KEYS = {"bank", "window", "false_alarm", "confirm", "clear", "startup"}
 _SERVER_KEYS = {
     "url",
     "security",
@@ -153,6 +162,10 @@ class ServeConfig:
         the plant's clock by ``clock_speed``); a sample further ahead is refused with a warning.
     store_retry : float
         Seconds a locked or failing store is retried (with a backoff) before the service stops.
+    diagnosis : dict or None
+        ``[diagnosis]``: ``bank`` (the Path of a saved ObserverBank whose main observer is the
+        observer) and the settings of ``OnlineEstimator(diagnosis=...)`` given (``window``,
+        ``false_alarm``, ``confirm``, ``clear``, ``startup``); None: no diagnosis.
     """
 
     url: str
@@ -180,6 +193,7 @@ class ServeConfig:
     clock_speed: float = 1.0
     future_tolerance: float = 300.0
     store_retry: float = 60.0
+    diagnosis: dict[str, Any] | None = None
     source: str = field(default="<config>", compare=False)
 
     def tags(self) -> list[str]:
@@ -360,6 +374,7 @@ def parse_config(data: dict, *, base: str | Path = ".", source: str = "<config>"
             f"({30.0 * sample_time:g} s), got {tolerance!r}"
         )
     return ServeConfig(
+        diagnosis=_diagnosis(data, where, base),
         url=url,
         security=security,
         mode=mode,
@@ -387,6 +402,35 @@ def parse_config(data: dict, *, base: str | Path = ".", source: str = "<config>"
         store_retry=_number(est, "store_retry", "estimator", where, 60.0, least=0.01),
         source=where,
     )
+
+
+def _diagnosis(data: dict, where: str, base: Path) -> dict[str, Any] | None:
+    """``[diagnosis]``: the bank file and the test's settings (checked again by the Monitor)."""
+    if "diagnosis" not in data:
+        return None
+    diag = _table(data, "diagnosis", where)
+    _unknown(diag, _DIAGNOSIS_KEYS, "[diagnosis]", where)
+    bank = _path(diag, "bank", "diagnosis", where, base, True)
+    assert bank is not None
+    if not bank.is_file():
+        raise ConfigError(f"{where}: [diagnosis] bank: no file {str(bank)!r}")
+    out: dict[str, Any] = {"bank": bank}
+    for key in ("window", "confirm", "clear"):
+        if key in diag:
+            v = diag[key]
+            if isinstance(v, bool) or not isinstance(v, int) or v < (2 if key == "window" else 1):
+                raise ConfigError(
+                    f"{where}: [diagnosis] {key} must be an integer >= {2 if key == 'window' else 1}, got {v!r}"
+                )
+            out[key] = v
+    if "false_alarm" in diag:
+        v = diag["false_alarm"]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0 < v < 1:
+            raise ConfigError(f"{where}: [diagnosis] false_alarm must be a probability in (0, 1), got {v!r}")
+        out["false_alarm"] = float(v)
+    if "startup" in diag:
+        out["startup"] = _number(diag, "startup", "diagnosis", where, 30.0)
+    return out
 
 
 def load_config(path: str | Path) -> ServeConfig:

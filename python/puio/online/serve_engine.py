@@ -23,19 +23,51 @@ import numpy as np
 from .. import io
 from ..errors import ArgumentError, PuioError
 from ..observers.nonlinear import NonlinearObserver
+from .diagnosis import ObserverBank
+from .diagnosis_online import Monitor
 from .estimator import Estimate, OnlineEstimator
 from .flags import Flag
 from .serve_config import ConfigError, ServeConfig
 from .serve_store import Store, StoreError
 from .uncertainty import error_variances
 
-__all__ = ["Engine", "Plan", "plan", "output_names", "check_state"]
+__all__ = ["Engine", "Plan", "plan", "output_names", "diagnosis_names", "check_state", "load_monitor", "ALARM_KINDS"]
 
 log = logging.getLogger("puio.serve")
 
 
-def output_names(observer: NonlinearObserver) -> list[str]:
-    """The estimates an observer gives, by the names ``[outputs]`` maps to nodes."""
+#: ``alarm_kind``: the active alarm's kind as a number (0: no alarm).
+ALARM_KINDS = {"detected": 1, "sensor": 2, "actuator": 3, "unexplained": 4}
+
+
+def diagnosis_names(observer: NonlinearObserver) -> list[str]:
+    """The outputs of the diagnosis: ``status<tray>`` of each sensor (0 ok, 1 an alarm not yet
+    isolated, 2 isolated to this sensor), the active alarm's ``alarm_kind`` (:data:`ALARM_KINDS`),
+    ``alarm_start`` (minutes, the service's time axis) and ``alarm_size``, and ``used`` (the sensors
+    the estimate uses, bit ``i`` for the observer's sensor ``i``)."""
+    return [*(f"status{k}" for k in observer.measured), "alarm_kind", "alarm_start", "alarm_size", "used"]
+
+
+def diagnosis_value(name: str, observer: NonlinearObserver, est: Estimate) -> float:
+    """The value of the diagnosis output ``name`` (:func:`diagnosis_names`) in ``est``."""
+    a = est.alarms[0] if est.alarms else None
+    if name.startswith("status"):
+        i = observer.measured.index(int(name[len("status") :]))
+        if a is None or a.kind in ("actuator", "unexplained"):
+            return 0.0
+        return 1.0 if a.kind == "detected" else 2.0 if a.sensor == i else 0.0
+    if name == "used":
+        used = range(observer.n_outputs) if est.used is None else est.used
+        return float(sum(1 << i for i in used))
+    if name == "alarm_kind":
+        return 0.0 if a is None else float(ALARM_KINDS[a.kind])
+    value = None if a is None else a.start if name == "alarm_start" else a.size
+    return math.nan if value is None else float(value)
+
+
+def output_names(observer: NonlinearObserver, diagnosis: bool = False) -> list[str]:
+    """The estimates an observer gives, by the names ``[outputs]`` maps to nodes (with
+    ``diagnosis``, also :func:`diagnosis_names`)."""
     has_std = error_variances(observer) is not None
     names = ["F", "zF", "flags"]
     if has_std:
@@ -44,7 +76,7 @@ def output_names(observer: NonlinearObserver) -> list[str]:
         names.append(f"x{k}")
         if has_std:
             names.append(f"x{k}_std")
-    return names
+    return names + (diagnosis_names(observer) if diagnosis else [])
 
 
 @dataclass(frozen=True)
@@ -96,13 +128,16 @@ def plan(config: ServeConfig, observer: Any) -> Plan:
             f"{where}: [sensors] must name exactly the observer's measured trays {sorted(trays)}, "
             f"got {sorted(config.sensors)}"
         )
-    names = output_names(observer)
+    names = output_names(observer, config.diagnosis is not None)
     for name in config.outputs:
         if name not in names:
             hint = " (the observer states no measurement noise: no standard deviations)" if "std" in name else ""
+            if name in output_names(observer, True) and name not in names:
+                hint = " (an output of the diagnosis: configure [diagnosis])"
             raise ConfigError(
                 f"{where}: [outputs] {name!r} is not an estimate of this observer{hint}; known: F, zF, "
                 f"F_std, zF_std, flags, x1 .. x{observer.column.trays}, x1_std .. x{observer.column.trays}_std"
+                + (", " + ", ".join(diagnosis_names(observer)) if config.diagnosis is not None else "")
             )
     return Plan(
         input_tags=[config.inputs[n] for n in want],
@@ -198,6 +233,27 @@ def check_state(config: ServeConfig, obs: Any) -> None:
             )
 
 
+def load_monitor(config: ServeConfig, observer: Any) -> Monitor:
+    """The diagnosis of ``[diagnosis]``: its bank (whose main observer must be ``observer``) and settings."""
+    assert config.diagnosis is not None
+    where = f"{config.source}: [diagnosis] bank"
+    settings = {k: v for k, v in config.diagnosis.items() if k != "bank"}
+    try:
+        bank = io.load(config.diagnosis["bank"])
+        if not isinstance(bank, ObserverBank):
+            raise ConfigError(
+                f"{where}: {str(config.diagnosis['bank'])!r} holds a {type(bank).__name__}, not an ObserverBank"
+            )
+        mine, theirs = io.arrays_of(observer)[1], io.arrays_of(bank.main)[1]
+        if set(mine) != set(theirs) or any(not np.array_equal(mine[k], theirs[k]) for k in mine):
+            raise ConfigError(f"{where}: the bank's main observer is not [estimator] observer {str(config.observer)!r}")
+        return Monitor(bank, **settings)
+    except ConfigError:
+        raise
+    except PuioError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+
+
 def _utc(stamp: _dt.datetime) -> _dt.datetime:
     return stamp.replace(tzinfo=_dt.timezone.utc) if stamp.tzinfo is None else stamp.astimezone(_dt.timezone.utc)
 
@@ -220,6 +276,9 @@ class Engine:
                 observer = io.load(config.observer)
             except PuioError as exc:
                 raise ConfigError(f"{config.source}: [estimator] observer: {exc}") from None
+        self.monitor = None if config.diagnosis is None else load_monitor(config, observer)
+        if self.monitor is not None:
+            observer = self.monitor.bank.main  # the same observer (checked): the estimator runs the bank's
         self.observer = observer
         self.plan = plan(config, observer)
         self.fingerprint = fingerprint(config)
@@ -259,6 +318,12 @@ class Engine:
                     f"{self.config.source}: [estimator] checkpoint {str(path)!r} is not an estimator of the "
                     "configured observer (remove it to start afresh)"
                 )
+            if (est._monitor is None) != (self.monitor is None):
+                with_ = "without" if est._monitor is None else "with"
+                raise ConfigError(
+                    f"{self.config.source}: [estimator] checkpoint {str(path)!r} was saved {with_} diagnosis, "
+                    "unlike this configuration's [diagnosis] (remove it to start afresh)"
+                )
             self.estimator = est
         after = -math.inf if self.estimator is None else self.estimator.t
         samples = self.store.samples(after)
@@ -286,7 +351,7 @@ class Engine:
         d = u[k:] if u.size > k else None
         if self.estimator is None:
             gap = 3 * self.config.sample_time
-            self.estimator = OnlineEstimator(self.observer, t, u[:k], y, d0=d, max_gap=gap)
+            self.estimator = OnlineEstimator(self.observer, t, u[:k], y, d0=d, max_gap=gap, diagnosis=self.monitor)
             e = self.estimator.estimate
         else:
             e = self.estimator.update(t, u[:k], y, d=d, flags=flags)
@@ -397,8 +462,16 @@ class Engine:
             self._since_checkpoint = 0
 
     def values(self, est: Estimate | dict) -> list[tuple[str, float]]:
-        """``(node, value)`` of every configured output of ``est``."""
-        return [(node, output_value(name, est)) for name, node in self.plan.outputs]
+        """``(node, value)`` of every configured output of ``est`` (the diagnosis outputs of an
+        estimate: a stored one, kept while the server was away, leaves them out)."""
+        diag = set(diagnosis_names(self.observer)) if self.monitor is not None else set()
+        out = []
+        for name, node in self.plan.outputs:
+            if name not in diag:
+                out.append((node, output_value(name, est)))
+            elif isinstance(est, Estimate):
+                out.append((node, diagnosis_value(name, self.observer, est)))
+        return out
 
     def close(self) -> None:
         self.store.close()

@@ -1,0 +1,106 @@
+"""``puio serve`` with diagnosis, against a real asyncua server on 127.0.0.1 (``puio plant``'s, at
+600x real time): a +0.5 degC offset written to a sensor's ``.offset`` node mid-run raises the alarm
+for that sensor's node, and the served F-hat and zF-hat come from the bank member without it, as the
+offline ``OnlineEstimator(diagnosis=...)`` on the stored samples gives them; ``--check`` validates
+the diagnosis' nodes; the checkpoint holds the bank."""
+
+from __future__ import annotations
+
+import asyncio
+import dataclasses
+
+import numpy as np
+import pytest
+from diagnosis_setup import SETTINGS, SPEC
+from serve_setup import free_port
+
+import puio
+from puio.online.diagnosis_online import Monitor
+from puio.online.plant_server import PlantServer, PlantThread
+from puio.online.serve import check, serve
+from puio.online.serve_config import ConfigError, load_config
+from puio.online.serve_engine import ALARM_KINDS
+
+pytest.importorskip("asyncua")
+
+SPEED = 600.0  # a 0.5-min sample every 0.05 s
+OUTPUTS = (*(f"status{k}" for k in SPEC.sensors), "alarm_kind", "alarm_start", "alarm_size", "used")
+
+
+def _config(folder, url, plant_bank):
+    plant_bank.main.save(folder / "observer.npz")
+    puio.save(plant_bank, folder / "bank.npz")
+    (folder / "state").mkdir()
+    text = SPEC.config_text(url, outputs=OUTPUTS, speed=SPEED).replace("[inputs]\n", '[inputs]\nF = "ns=2;s=FI-F"\n')
+    text += "\n[diagnosis]\nbank = \"bank.npz\"\n" + "".join(f"{k} = {v}\n" for k, v in SETTINGS.items())
+    (folder / "serve.toml").write_text(text)
+    return load_config(folder / "serve.toml")
+
+
+async def _until(cond, timeout=30.0):
+    loop = asyncio.get_running_loop()
+    end = loop.time() + timeout
+    while not cond():
+        if loop.time() > end:
+            raise AssertionError("timed out waiting")
+        await asyncio.sleep(0.02)
+
+
+def test_a_sensor_offset_raises_its_alarm_and_the_served_estimate_leaves_it_out(tmp_path, plant_bank):
+    from asyncua import Client
+
+    served = PlantThread(PlantServer(SPEC, port=free_port(), speed=SPEED))
+    config = _config(tmp_path, served.server.url, plant_bank)
+    seen: list[float] = []
+
+    async def scenario():
+        assert "OK" in await check(config)
+        wrong = dataclasses.replace(config, outputs={**config.outputs, "status9": "ns=2;s=puio.nothing"})
+        with pytest.raises(ConfigError, match="puio.nothing"):
+            await check(wrong)
+        stop = asyncio.Event()
+        task = asyncio.create_task(serve(config, stop=stop, on_estimate=lambda t, *_: seen.append(t)))
+        await _until(lambda: seen and seen[-1] >= 45.0)
+        async with Client(served.server.url) as client:
+            await client.get_node("ns=2;s=TI-109.offset").write_value(0.5)  # sensor 1, tray 9
+            await _until(lambda: seen[-1] >= 100.0)
+            stop.set()
+            engine = await task
+            values = {n: await client.get_node(f"ns=2;s=puio.{n}").read_value() for n in ("zF", *OUTPUTS)}
+        return engine, values
+
+    try:
+        engine, values = asyncio.run(scenario())
+    finally:
+        served.close()
+    samples = engine.store.samples()
+    t = np.array([s.t for s in samples])
+    u = np.array([s.u for s in samples])
+    y = np.array([s.y for s in samples])
+    stored = engine.store.estimates()
+    engine.close()
+    # the offline estimator with the same bank on the stored samples, one at a time
+    est = puio.OnlineEstimator(
+        plant_bank.main, t[0], u[0, :2], y[0], d0=u[0, 2:], max_gap=3 * SPEC.sample_time,
+        diagnosis=Monitor(plant_bank, **SETTINGS),
+    )  # fmt: skip
+    ref = [est.estimate] + [est.update(t[k], u[k, :2], y[k], d=u[k, 2:]) for k in range(1, t.size)]
+    (a,) = est.alarms
+    assert a.kind == "sensor" and a.sensor == 1 and abs(a.size - 0.5) < 0.1, est.alarms
+    served_alarms = engine.estimator.alarms
+    assert [(x.kind, x.sensor, x.start, x.detected, x.isolated) for x in served_alarms] == [
+        (a.kind, a.sensor, a.start, a.detected, a.isolated)
+    ]
+    # the served estimates are the offline ones: from the member without tray 9 after the isolation
+    dhat = np.array([r.dhat for r in ref])
+    assert np.abs(stored["dhat"] - dhat).max() < 1e-9
+    after = t > a.isolated
+    assert after.sum() > 10 and all(ref[k].used == (0, 2, 3) for k in np.flatnonzero(after))
+    assert values["zF"] == stored["dhat"][-1, 1]
+    # the alarm's nodes: tray 9 isolated, the others ok, the kind, start and size, the sensors used
+    assert [values[f"status{k}"] for k in SPEC.sensors] == [0, 2, 0, 0]
+    assert values["alarm_kind"] == ALARM_KINDS["sensor"] and values["alarm_start"] == a.start
+    assert values["alarm_size"] == engine.estimator.alarms[0].size and values["used"] == 0b1101
+    # the checkpoint holds the bank and its alarms
+    back = puio.load(config.checkpoint)
+    assert [(x.kind, x.sensor, x.isolated) for x in back.alarms] == [(a.kind, a.sensor, a.isolated)]
