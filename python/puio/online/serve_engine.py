@@ -226,11 +226,25 @@ def check_state(config: ServeConfig, obs: Any) -> None:
             est = io.load(config.checkpoint)
         except PuioError as exc:
             raise ConfigError(f"{where}: [estimator] checkpoint {str(config.checkpoint)!r}: {exc}") from None
-        if not isinstance(est, OnlineEstimator) or getattr(est.observer, "measured", None) != obs.measured:
-            raise ConfigError(
-                f"{where}: [estimator] checkpoint {str(config.checkpoint)!r} is not an estimator of the "
-                "configured observer (remove it to start afresh)"
-            )
+        checkpoint_of(config, est, obs)
+
+
+def checkpoint_of(config: ServeConfig, est: Any, obs: Any) -> OnlineEstimator:
+    """``est``, loaded from the checkpoint, if it is an estimator of ``obs`` with diagnosis exactly
+    when the configuration has ``[diagnosis]``."""
+    where, path = config.source, str(config.checkpoint)
+    if not isinstance(est, OnlineEstimator) or getattr(est.observer, "measured", None) != obs.measured:
+        raise ConfigError(
+            f"{where}: [estimator] checkpoint {path!r} is not an estimator of the configured observer "
+            "(remove it to start afresh)"
+        )
+    if (est._monitor is None) != (config.diagnosis is None):
+        with_ = "without" if est._monitor is None else "with"
+        raise ConfigError(
+            f"{where}: [estimator] checkpoint {path!r} was saved {with_} diagnosis, unlike this configuration "
+            "(its [diagnosis]); remove it to start afresh"
+        )
+    return est
 
 
 def load_monitor(config: ServeConfig, observer: Any) -> Monitor:
@@ -310,21 +324,7 @@ class Engine:
                 est = io.load(path)
             except PuioError as exc:
                 raise ConfigError(f"{self.config.source}: [estimator] checkpoint {str(path)!r}: {exc}") from None
-            if (
-                not isinstance(est, OnlineEstimator)
-                or getattr(est.observer, "measured", None) != self.observer.measured
-            ):
-                raise ConfigError(
-                    f"{self.config.source}: [estimator] checkpoint {str(path)!r} is not an estimator of the "
-                    "configured observer (remove it to start afresh)"
-                )
-            if (est._monitor is None) != (self.monitor is None):
-                with_ = "without" if est._monitor is None else "with"
-                raise ConfigError(
-                    f"{self.config.source}: [estimator] checkpoint {str(path)!r} was saved {with_} diagnosis, "
-                    "unlike this configuration's [diagnosis] (remove it to start afresh)"
-                )
-            self.estimator = est
+            self.estimator = checkpoint_of(self.config, est, self.observer)
         after = -math.inf if self.estimator is None else self.estimator.t
         samples = self.store.samples(after)
         for s in samples:
