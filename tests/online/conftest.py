@@ -44,3 +44,13 @@ def plant_bank():
     from diagnosis_setup import design_bank
 
     return design_bank()
+
+
+@pytest.fixture(scope="session")
+def observer_file(tmp_path_factory):
+    """The observer of the ``puio serve`` tests' plant (``serve_setup.SPEC``), saved (read only)."""
+    from serve_setup import SPEC
+
+    path = tmp_path_factory.mktemp("serve") / "observer.npz"
+    SPEC.design_observer().save(path)
+    return path

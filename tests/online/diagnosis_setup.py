@@ -19,7 +19,7 @@ SETTINGS = dict(window=10, false_alarm=1e-3, confirm=2, clear=3, startup=30.0)
 def design_bank() -> puio.ObserverBank:
     """The bank of SPEC's sensors, zF unknown and F given, on a region around the plant's inputs
     (2 grid points per axis: a few seconds)."""
-    u0, d0 = SPEC.u0, SPEC.d0
+    u0 = SPEC.u0
     region = puio.Region(
         u=[(u0[0] - 0.03, u0[0] + 0.03), (u0[1] - 0.03, u0[1] + 0.03)], d=[(0.95, 1.05), (0.45, 0.55)], grid=2
     )

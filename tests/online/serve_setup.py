@@ -1,8 +1,10 @@
 """Helpers of the ``puio serve`` tests: a small simulated column served on 127.0.0.1 at a free port,
-its observer, configurations for it, and the offline estimate of what a service stored."""
+configurations for it, waiting for a condition, and the offline estimate of what a service stored
+(its observer file: the ``observer_file`` fixture of ``conftest.py``)."""
 
 from __future__ import annotations
 
+import asyncio
 import socket
 from pathlib import Path
 
@@ -19,6 +21,16 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
+
+
+async def until(cond, timeout: float = 10.0) -> None:
+    """Waits until ``cond()`` holds, failing the test after ``timeout`` seconds."""
+    loop = asyncio.get_running_loop()
+    end = loop.time() + timeout
+    while not cond():
+        if loop.time() > end:
+            raise AssertionError("timed out waiting")
+        await asyncio.sleep(0.02)
 
 
 def write_config(

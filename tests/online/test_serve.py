@@ -16,7 +16,7 @@ import sys
 
 import numpy as np
 import pytest
-from serve_setup import SPEC, free_port, offline, write_config
+from serve_setup import SPEC, free_port, offline, until, write_config
 
 import puio
 from puio.cli import main
@@ -39,22 +39,6 @@ def served():
     p.close()
 
 
-@pytest.fixture(scope="module")
-def observer_file(tmp_path_factory):
-    path = tmp_path_factory.mktemp("serve") / "observer.npz"
-    SPEC.design_observer().save(path)
-    return path
-
-
-async def _until(cond, timeout=10.0):
-    loop = asyncio.get_running_loop()
-    end = loop.time() + timeout
-    while not cond():
-        if loop.time() > end:
-            raise AssertionError("timed out waiting")
-        await asyncio.sleep(0.02)
-
-
 def _runs(t, step):
     """Indices where a new run of consecutive samples starts (a gap before them)."""
     return np.flatnonzero(np.diff(t) > 1.5 * step) + 1
@@ -71,17 +55,17 @@ def test_served_estimates_equal_offline_through_faults(tmp_path, observer_file, 
     async def scenario():
         stop = asyncio.Event()
         task = asyncio.create_task(serve(config, stop=stop, on_estimate=lambda t, *_: seen.append(t)))
-        await _until(lambda: len(seen) >= 15)
+        await until(lambda: len(seen) >= 15)
         plant.set_fault(1, bad=True)  # sensor on tray 8 reads Bad
         n_bad = len(seen)
-        await _until(lambda: len(seen) >= n_bad + 5)
+        await until(lambda: len(seen) >= n_bad + 5)
         plant.set_fault(1, bad=False)
-        await _until(lambda: len(seen) >= n_bad + 15)
+        await until(lambda: len(seen) >= n_bad + 15)
         await served.acall(plant.stop())  # the server goes away ...
         await asyncio.sleep(0.5)
         await served.acall(plant.start())  # ... and comes back; the service reconnects
         n_back = len(seen)
-        await _until(lambda: len(seen) >= n_back + 15)
+        await until(lambda: len(seen) >= n_back + 15)
         stop.set()
         await task
         # the service as a process, killed with SIGKILL (no final checkpoint), then restarted in-process
@@ -100,7 +84,7 @@ def test_served_estimates_equal_offline_through_faults(tmp_path, observer_file, 
         store = Store(config.store)
         before = store.last_time()
         try:
-            await _until(lambda: (store.last_time() or 0) >= before + 10 * SPEC.sample_time, timeout=30)
+            await until(lambda: (store.last_time() or 0) >= before + 10 * SPEC.sample_time, timeout=30)
         finally:
             proc.send_signal(signal.SIGKILL)
             err = (await proc.communicate())[1].decode()
@@ -112,7 +96,7 @@ def test_served_estimates_equal_offline_through_faults(tmp_path, observer_file, 
         stop = asyncio.Event()
         seen.clear()
         task = asyncio.create_task(serve(config, stop=stop, on_estimate=lambda t, *_: seen.append(t)))
-        await _until(lambda: len(seen) >= 10)
+        await until(lambda: len(seen) >= 10)
         stop.set()
         engine = await task
         last = engine.estimator.estimate
@@ -252,7 +236,7 @@ def test_basic256sha256_with_user_and_password(tmp_path, observer_file, monkeypa
                 await check(no_security)
             stop = asyncio.Event()
             task = asyncio.create_task(serve(config, stop=stop, on_estimate=lambda t, *_: seen.append(t)))
-            await _until(lambda: len(seen) >= 5)
+            await until(lambda: len(seen) >= 5)
             stop.set()
             return await task
 

@@ -19,13 +19,6 @@ from puio.online.serve_store import Store
 URL = "opc.tcp://127.0.0.1:4840/puio/plant/"
 
 
-@pytest.fixture(scope="module")
-def observer_file(tmp_path_factory):
-    path = tmp_path_factory.mktemp("cfg") / "observer.npz"
-    SPEC.design_observer().save(path)
-    return path
-
-
 def _edit(path, old, new):
     text = path.read_text()
     assert old in text

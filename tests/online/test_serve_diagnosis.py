@@ -12,7 +12,7 @@ import dataclasses
 import numpy as np
 import pytest
 from diagnosis_setup import SETTINGS, SPEC
-from serve_setup import free_port
+from serve_setup import free_port, until
 
 import puio
 from puio.online.diagnosis_online import Monitor
@@ -32,18 +32,9 @@ def _config(folder, url, plant_bank):
     puio.save(plant_bank, folder / "bank.npz")
     (folder / "state").mkdir()
     text = SPEC.config_text(url, outputs=OUTPUTS, speed=SPEED).replace("[inputs]\n", '[inputs]\nF = "ns=2;s=FI-F"\n')
-    text += "\n[diagnosis]\nbank = \"bank.npz\"\n" + "".join(f"{k} = {v}\n" for k, v in SETTINGS.items())
+    text += '\n[diagnosis]\nbank = "bank.npz"\n' + "".join(f"{k} = {v}\n" for k, v in SETTINGS.items())
     (folder / "serve.toml").write_text(text)
     return load_config(folder / "serve.toml")
-
-
-async def _until(cond, timeout=30.0):
-    loop = asyncio.get_running_loop()
-    end = loop.time() + timeout
-    while not cond():
-        if loop.time() > end:
-            raise AssertionError("timed out waiting")
-        await asyncio.sleep(0.02)
 
 
 def test_a_sensor_offset_raises_its_alarm_and_the_served_estimate_leaves_it_out(tmp_path, plant_bank):
@@ -60,10 +51,10 @@ def test_a_sensor_offset_raises_its_alarm_and_the_served_estimate_leaves_it_out(
             await check(wrong)
         stop = asyncio.Event()
         task = asyncio.create_task(serve(config, stop=stop, on_estimate=lambda t, *_: seen.append(t)))
-        await _until(lambda: seen and seen[-1] >= 45.0)
+        await until(lambda: seen and seen[-1] >= 45.0, timeout=30.0)
         async with Client(served.server.url) as client:
             await client.get_node("ns=2;s=TI-109.offset").write_value(0.5)  # sensor 1, tray 9
-            await _until(lambda: seen[-1] >= 100.0)
+            await until(lambda: seen[-1] >= 100.0, timeout=30.0)
             stop.set()
             engine = await task
             values = {n: await client.get_node(f"ns=2;s=puio.{n}").read_value() for n in ("zF", *OUTPUTS)}

@@ -15,7 +15,7 @@ import sqlite3
 
 import numpy as np
 import pytest
-from serve_setup import SPEC, free_port, write_config
+from serve_setup import SPEC, free_port, until, write_config
 
 import puio
 from puio.online import Flag
@@ -29,13 +29,6 @@ ua = pytest.importorskip("asyncua").ua
 TAGS = SPEC.tags()
 INPUTS = TAGS["inputs"][:2]
 SENSORS = TAGS["sensors"]
-
-
-@pytest.fixture(scope="module")
-def observer_file(tmp_path_factory):
-    path = tmp_path_factory.mktemp("faults") / "observer.npz"
-    SPEC.design_observer().save(path)
-    return path
 
 
 class Tags:
@@ -74,15 +67,6 @@ class Tags:
         return stamp
 
 
-async def _until(cond, timeout=10.0):
-    loop = asyncio.get_running_loop()
-    end = loop.time() + timeout
-    while not cond():
-        if loop.time() > end:
-            raise AssertionError("timed out waiting")
-        await asyncio.sleep(0.02)
-
-
 def _config(tmp_path, url, observer_file):
     extra = "group_wait = 1.0\n"
     return load_config(write_config(tmp_path, url, observer_file, outputs=("x3",), speed=1.0, extra=extra))
@@ -106,7 +90,7 @@ def test_faults_of_tags_and_outputs_leave_the_service_estimating(tmp_path, obser
                 m += 0.5
                 n = len(seen)
                 stamp = await tags.publish(m, **kw)
-                await _until(lambda: len(seen) >= n + n_more)
+                await until(lambda: len(seen) >= n + n_more)
                 return stamp
 
             await asyncio.sleep(1.5)  # connected and subscribed
@@ -165,10 +149,10 @@ def test_burst_gives_every_sample_complete(tmp_path, observer_file):
             task = asyncio.create_task(serve(config, stop=stop, on_estimate=lambda t, s, e, r: seen.append(e.flags)))
             await asyncio.sleep(1.5)
             await tags.publish(0.5)
-            await _until(lambda: len(seen) == 1)
+            await until(lambda: len(seen) == 1)
             for k in range(n_burst):
                 await tags.publish(1.0 + 0.5 * k)
-            await _until(lambda: len(seen) == 1 + n_burst, timeout=60)
+            await until(lambda: len(seen) == 1 + n_burst, timeout=60)
             stop.set()
             return await asyncio.wait_for(task, 15)
 
@@ -200,14 +184,14 @@ def test_locked_store_loses_nothing_and_a_failing_one_stops_keeping_the_samples(
             await asyncio.sleep(1.5)
             for k in range(2):
                 await tags.publish(0.5 * (k + 1))
-            await _until(lambda: len(seen) == 2)
+            await until(lambda: len(seen) == 2)
             backup = sqlite3.connect(str(config.store), isolation_level=None, check_same_thread=False)
             backup.execute("BEGIN EXCLUSIVE")
             for k in range(2, 5):
                 await tags.publish(0.5 * (k + 1))
             await asyncio.sleep(1.5)
             backup.execute("COMMIT")
-            await _until(lambda: len(seen) == 5)
+            await until(lambda: len(seen) == 5)
             backup.execute("BEGIN EXCLUSIVE")  # now held for good
             await tags.publish(3.0)
             with pytest.raises(StoreError, match=r"serve.toml: \[estimator\] store: .* failed for"):
@@ -236,3 +220,43 @@ def test_check_refuses_a_boolean_sensor(tmp_path, observer_file):
                 await check(load_config(path))
 
     asyncio.run(scenario())
+
+
+@pytest.mark.filterwarnings("ignore:coroutine 'MonitoredItemService.datachange_callback' was never awaited")
+def test_an_input_node_deleted_while_running_leaves_the_service_estimating(tmp_path, observer_file, caplog):
+    """As for an output node: logged, its readings missing (L held at its last value), estimating goes
+    on, across a reconnection (the node still missing) too. (asyncua's server, deleting a monitored node,
+    leaves a coroutine of its own not awaited: that warning is the test server's.)"""
+    caplog.set_level(logging.INFO, logger="puio.serve")
+    seen: list[tuple[float, dt.datetime, int]] = []
+
+    async def scenario():
+        async with Tags() as tags:
+            config = _config(tmp_path, tags.ps.url, observer_file)
+            stop = asyncio.Event()
+            task = asyncio.create_task(
+                serve(config, stop=stop, on_estimate=lambda t, s, e, r: seen.append((t, s, e.flags)))
+            )
+            await asyncio.sleep(1.5)  # connected and subscribed
+            for k in range(9):
+                if k == 3:
+                    await tags.server.delete_nodes([tags.ps._nodes[INPUTS[0]]])
+                if k == 6:  # the server restarts without the node: the service reconnects
+                    await tags.server.stop()
+                    await tags.server.start()
+                    await until(lambda: "connected to" in caplog.text.split("connection to")[-1], timeout=15.0)
+                n = len(seen)
+                await tags.publish(0.5 * (k + 1), skip=(INPUTS[0],) if k >= 3 else ())
+                await until(lambda: len(seen) >= n + 1 or task.done(), timeout=15.0)
+                assert not task.done(), task.exception()
+            stop.set()
+            return await asyncio.wait_for(task, 15)
+
+    engine = asyncio.run(scenario())
+    samples = engine.store.samples()
+    assert len(samples) == len(seen) == 9
+    plant = Plant(SPEC).advance(9)
+    assert [s.u[1] for s in samples] == [x.u[1] for x in plant]  # V read throughout
+    assert all(s.u[0] == plant[2].u[0] for s in samples[3:])  # L held at its last reading
+    assert f"the input or sensor node {INPUTS[0]!r} cannot be read" in caplog.text
+    engine.close()

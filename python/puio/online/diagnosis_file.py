@@ -29,7 +29,7 @@ from ..errors import ArgumentError
 from ..observers import nonlinear_file
 from . import core as _c
 from .diagnosis import ObserverBank
-from .diagnosis_logic import Alarm
+from .diagnosis_logic import Alarm, Decider
 from .diagnosis_online import Monitor
 
 __all__ = ["bank_arrays", "bank_from_arrays", "monitor_arrays", "monitor_from_arrays"]
@@ -181,8 +181,17 @@ def monitor_from_arrays(
     origin = data.real("diag.origin", shape=(3,))
     if origin[0] > t:
         raise ArgumentError(f"the stored diagnosis started at {origin[0]!r}, after the estimator's last sample {t!r}")
-    mon = Monitor(bank, **settings).derived(float(origin[0]), origin[1:])
     p = bank.main.n_outputs
+    unstarted = Monitor(bank, **settings)
+    for i, obs in enumerate(bank.members):  # the cheap checks first: deriving the models takes seconds
+        if obs is not None and data.real(f"diag.core{i}.state", shape=(3,))[0] != t:
+            raise ArgumentError(f"the stored member {i} is at time {data[f'diag.core{i}.state'][0]!r}, not at {t!r}")
+    decider = Decider(
+        p, [o is not None for o in bank.members], *(settings[k] for k in ("false_alarm", "confirm", "clear"))
+    )
+    _restore_decisions(decider, data.json("diag.decisions"), p)
+    mon = unstarted.derived(float(origin[0]), origin[1:])
+    mon._decider = decider
     for i, obs in enumerate(bank.members):
         if obs is None:
             if any(k.startswith((f"diag.core{i}.", f"diag.last{i}")) for k in data):
@@ -190,8 +199,6 @@ def monitor_from_arrays(
             mon._cores.append(None)
             continue
         st = data.real(f"diag.core{i}.state", shape=(3,))
-        if st[0] != t:
-            raise ArgumentError(f"the stored member {i} is at time {st[0]!r}, not at the estimator's {t!r}")
         steps = st[2]
         if steps < 0 or steps != int(steps):
             raise ArgumentError(f"the stored member {i}'s step count must be a whole number, got {steps!r}")
@@ -211,7 +218,6 @@ def monitor_from_arrays(
         if f"diag.last{i}" in data:
             mon._member_last[i] = data.real(f"diag.last{i}", shape=(_width(mon._layouts[i]),))
     _restore_buffers(mon, data, nu)
-    _restore_decisions(mon, data.json("diag.decisions"), p)
     return mon
 
 
@@ -263,14 +269,13 @@ def _readings(data: io.Stored, name: str) -> Array:
     return np.asarray(a, dtype=np.float64)
 
 
-def _restore_decisions(mon: Monitor, dec: Any, p: int) -> None:
+def _restore_decisions(d: Decider, dec: Any, p: int) -> None:
     if (
         not isinstance(dec, dict)
         or set(dec) != {"alarms", "active", "run", "quiet"}
         or not isinstance(dec["alarms"], list)
     ):
         raise ArgumentError("the array 'diag.decisions' must hold alarms, active, run and quiet")
-    d = mon._decider
     d.alarms = [_alarm(a, p) for a in dec["alarms"]]
     if dec["active"] is not None:
         k = integer("active alarm", dec["active"], minimum=0)

@@ -29,46 +29,12 @@ from ..errors import PuioError
 from .serve_assembler import Assembler
 from .serve_config import ConfigError, ServeConfig
 from .serve_engine import Engine, check_state, load_monitor, plan
+from .serve_nodes import asyncua_module, check_nodes, reading, ua_types, unreadable, watch_tags
 from .serve_store import StoreError
 
 __all__ = ["serve", "check", "Assembler", "asyncua_module", "ua_types"]
 
 log = logging.getLogger("puio.serve")
-
-
-def asyncua_module() -> Any:
-    """The asyncua package, or a clear error when the ``opcua`` extra is not installed."""
-    try:
-        import asyncua
-    except ImportError:  # pragma: no cover - the dev extra has it
-        raise PuioError("puio serve needs asyncua: pip install 'puio[opcua]'") from None
-    return asyncua
-
-
-def ua_types() -> Any:
-    """asyncua's ``ua`` module (its types, status codes and ids), untyped for the checker."""
-    asyncua_module()
-    from asyncua import ua
-
-    return ua
-
-
-_NOT_NUMBERS: set[str] = set()  # the tags already logged for a value that is not a number
-
-
-def _reading(dv: Any, tag: str = "") -> float:
-    """A DataValue as a float: NaN for a Bad or Uncertain status or a value that is not a number
-    (a Boolean or a string is not read as one: logged once per tag)."""
-    if dv.StatusCode is not None and not dv.StatusCode.is_good():
-        return math.nan
-    v = getattr(dv.Value, "Value", None)
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        if tag not in _NOT_NUMBERS:
-            _NOT_NUMBERS.add(tag)
-            log.error("the node %r holds %s %r, not a number: read as missing", tag, type(v).__name__, v)
-        return math.nan
-    v = float(v)
-    return v if math.isfinite(v) else math.nan
 
 
 class _Handler:
@@ -110,53 +76,6 @@ async def _client(config: ServeConfig) -> Any:
         client.set_user(config.user)
         client.set_password(config.password or "")
     return client
-
-
-_TYPES = ("Double", "Float", "Int16", "Int32", "Int64", "UInt16", "UInt32", "UInt64")
-
-
-async def _check_nodes(client: Any, engine: Engine, strict: bool = True) -> dict[str, Any]:
-    """Reads every configured node; returns the variant type of each output node.
-
-    Raises ConfigError naming the first node the server does not have, an input or sensor that
-    does not hold a number, or an output that cannot take one; with ``strict`` False (a service
-    already running), an output node that fails is logged and left out (retried later)."""
-    ua = ua_types()
-
-    where = engine.config.source
-    types: dict[str, Any] = {}
-    for tag in engine.plan.tags:
-        n = client.get_node(tag)
-        try:
-            await n.read_data_value()
-            vt = await n.read_data_type_as_variant_type()
-        except ua.UaStatusCodeError as exc:
-            raise ConfigError(f"{where}: the node {tag!r} cannot be read on {engine.config.url} ({exc})") from None
-        if vt.name not in _TYPES:
-            raise ConfigError(
-                f"{where}: the input or sensor node {tag!r} holds {vt.name}, not a number (one of {', '.join(_TYPES)})"
-            )
-    for name, node in engine.plan.outputs:
-        n = client.get_node(node)
-        try:
-            vt = await n.read_data_type_as_variant_type()
-            level = await n.read_attribute(ua.AttributeIds.UserAccessLevel)
-            if vt.name not in _TYPES:
-                raise ConfigError(f"{where}: [outputs] {name}: the node {node!r} holds {vt.name}, not a number")
-            if not int(level.Value.Value) & int(ua.AccessLevel.CurrentWrite.mask):
-                raise ConfigError(f"{where}: [outputs] {name}: the node {node!r} is not writable by this user")
-        except ua.UaStatusCodeError as exc:
-            if not strict:
-                log.error("[outputs] %s: the node %r cannot be read (%s); retried later", name, node, exc)
-                continue
-            raise ConfigError(f"{where}: [outputs] {name}: the node {node!r} cannot be read ({exc})") from None
-        except ConfigError as exc:
-            if not strict:
-                log.error("%s; its writes are retried later", exc)
-                continue
-            raise
-        types[node] = vt
-    return types
 
 
 class _Writer:
@@ -253,7 +172,7 @@ async def check(config: ServeConfig) -> str:
     except Exception as exc:
         raise ConfigError(f"{config.source}: [server]: the server refused the session ({exc})") from None
     try:
-        await _check_nodes(client, _Probe())  # type: ignore[arg-type]
+        await check_nodes(client, _Probe())  # type: ignore[arg-type]
     finally:
         with contextlib.suppress(Exception):
             await client.disconnect()
@@ -284,7 +203,7 @@ def _requests(ua: Any, client: Any, tags: list[str]) -> list[Any]:
 async def _session(client: Any, engine: Engine, stop: asyncio.Event, on_estimate: Callable | None, first: bool) -> None:
     ua = ua_types()
 
-    types = await _check_nodes(client, engine, strict=first)
+    types = await check_nodes(client, engine, strict=first)
     writer = _Writer(client, engine, types, asyncio.get_running_loop().time)
     pending = engine.store.unwritten()
     if pending:
@@ -302,8 +221,13 @@ async def _session(client: Any, engine: Engine, stop: asyncio.Event, on_estimate
         _Handler(queue, ids),
     )
     results = await sub.create_monitored_items(_requests(ua, client, engine.plan.tags))
+    gone: set[str] = set()  # read nodes the server no longer has
     for name, r in zip(engine.plan.tags, results, strict=True):
         if isinstance(r, ua.StatusCode):
+            if not first:  # a node deleted while the service ran: as a node that sends nothing
+                unreadable(name, r)
+                gone.add(name)
+                continue
             raise ConfigError(f"{engine.config.source}: cannot subscribe to {name!r} ({r})")
     cfg = engine.config
     assembler = Assembler(
@@ -319,6 +243,7 @@ async def _session(client: Any, engine: Engine, stop: asyncio.Event, on_estimate
         if last:
             vals = [*last[-1].u, *last[-1].y]
             assembler.commit(last[-1].stamp, dict(zip(engine.plan.tags, vals, strict=False)))
+    read_nodes = [(tag, client.get_node(tag)) for tag in engine.plan.tags]
     arrived: dict[Any, Any] = {}  # source timestamp -> the latest server timestamp of its readings
     state = client.get_node(ua.ObjectIds.Server_ServerStatus_State)
     loop = asyncio.get_running_loop()
@@ -341,11 +266,12 @@ async def _session(client: Any, engine: Engine, stop: asyncio.Event, on_estimate
                 continue
             if dv.ServerTimestamp is not None:
                 arrived[stamp] = max(arrived.get(stamp, dv.ServerTimestamp), dv.ServerTimestamp)
-            ready = assembler.add(str(tag), stamp, _reading(dv, str(tag)))
+            ready = assembler.add(str(tag), stamp, reading(dv, str(tag)))
         if queue.empty():  # no reading waiting: a sample that waited long enough goes out partial
             ready += assembler.expire()
             if loop.time() - polled >= 1.0:
                 await asyncio.wait_for(state.read_value(), timeout=cfg.timeout)  # raises when gone
+                await watch_tags(client, read_nodes, gone, cfg.timeout)
                 polled = loop.time()
         if assembler.grouped >= grouped_warned + 100:
             log.warning(
@@ -387,7 +313,7 @@ def _keep_unstored(engine: Engine, samples: list[tuple[Any, dict[str, float]]], 
     while not queue.empty():
         tag, dv = queue.get_nowait()
         if tag is not None and dv.SourceTimestamp is not None:
-            v = _reading(dv, tag)
+            v = reading(dv, tag)
             lines.append(
                 json.dumps({"stamp": dv.SourceTimestamp.isoformat(), "values": {tag: v if math.isfinite(v) else None}})
             )
