@@ -247,7 +247,7 @@ def test_an_input_node_deleted_while_running_leaves_the_service_estimating(tmp_p
                     await until(lambda: "connected to" in caplog.text.split("connection to")[-1], timeout=15.0)
                 n = len(seen)
                 await tags.publish(0.5 * (k + 1), skip=(INPUTS[0],) if k >= 3 else ())
-                await until(lambda: len(seen) >= n + 1 or task.done(), timeout=15.0)
+                await until(lambda n=n: len(seen) >= n + 1 or task.done(), timeout=15.0)
                 assert not task.done(), task.exception()
             stop.set()
             return await asyncio.wait_for(task, 15)

@@ -186,9 +186,8 @@ def monitor_from_arrays(
     for i, obs in enumerate(bank.members):  # the cheap checks first: deriving the models takes seconds
         if obs is not None and data.real(f"diag.core{i}.state", shape=(3,))[0] != t:
             raise ArgumentError(f"the stored member {i} is at time {data[f'diag.core{i}.state'][0]!r}, not at {t!r}")
-    decider = Decider(
-        p, [o is not None for o in bank.members], *(settings[k] for k in ("false_alarm", "confirm", "clear"))
-    )
+    members = [o is not None for o in bank.members]
+    decider = Decider(p, members, unstarted.false_alarm, unstarted.confirm, unstarted.clear)
     _restore_decisions(decider, data.json("diag.decisions"), p)
     mon = unstarted.derived(float(origin[0]), origin[1:])
     mon._decider = decider
