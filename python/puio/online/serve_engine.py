@@ -248,7 +248,25 @@ def checkpoint_of(config: ServeConfig, est: Any, obs: Any) -> OnlineEstimator:
 
 
 def load_monitor(config: ServeConfig, observer: Any) -> Monitor:
-    """The diagnosis of ``[diagnosis]``: its bank (whose main observer must be ``observer``) and settings."""
+    """The diagnosis of ``[diagnosis]``: its bank (whose main observer must be ``observer``) and settings.
+
+    Parameters
+    ----------
+    config : ServeConfig
+        A configuration with ``[diagnosis]``.
+    observer : NonlinearObserver
+        The observer of ``[estimator] observer``.
+
+    Returns
+    -------
+    Monitor
+        Not started (the estimator starts it at its first sample).
+
+    Raises
+    ------
+    ConfigError
+        The bank file cannot be loaded, is not an ObserverBank, or its main observer is not ``observer``.
+    """
     assert config.diagnosis is not None
     where = f"{config.source}: [diagnosis] bank"
     settings = {k: v for k, v in config.diagnosis.items() if k != "bank"}
