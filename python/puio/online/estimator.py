@@ -7,8 +7,6 @@ numbers of the batch run. Its state is saved and restored with ``save`` / :func:
 from __future__ import annotations
 
 import copy
-import functools
-import operator
 import threading
 from dataclasses import dataclass, replace
 from typing import Any
@@ -17,14 +15,16 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import io
-from .._util.validate import as_array
+from .._util.validate import as_array, positive
 from ..errors import ArgumentError, DimensionError, PuioError
 from ..observers.nonlinear import NonlinearObserver
 from ..observers.pi import PIObserver
 from ..simulation.measured import expand_dhat, with_recorded_inputs
 from . import core as _c
 from .diagnosis import ObserverBank
-from .diagnosis_online import Monitor
+from .diagnosis_file import bank_arrays, bank_from_arrays
+from .diagnosis_online import Monitor, monitor_arrays, monitor_from_arrays
+from .estimator_input import check_range, flag_bits, row, sensor_range
 from .flags import Flag
 from .plausibility import StepWatch
 from .uncertainty import ErrorVariances, error_variances
@@ -72,24 +72,6 @@ class Estimate:
     def flag(self) -> Flag:
         """``flags`` as a :class:`~puio.online.flags.Flag`."""
         return Flag(self.flags)
-
-
-def _row(name: str, value: ArrayLike, width: int, rows: int, finite: bool) -> Array:
-    try:
-        a = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        a = as_array(name, value, finite=False)  # its error names the argument
-    if a.ndim == 1 and a.size == width:
-        a = a.reshape(1, width) if rows == 1 else np.broadcast_to(a, (rows, width))
-    if a.shape != (rows, width):
-        raise DimensionError(f"`{name}` must be {width} values or {rows} rows of {width}, got shape {a.shape}")
-    if finite and not np.all(np.isfinite(a)):
-        i = int(np.argwhere(~np.isfinite(a))[0][0])
-        raise ArgumentError(f"`{name}` must be finite; row {i} is {a[i].tolist()}")
-    if np.any(np.isinf(a)):
-        i = int(np.argwhere(np.isinf(a))[0][0])
-        raise ArgumentError(f"`{name}` must be finite or NaN (a missing sensor); row {i} is {a[i].tolist()}")
-    return np.ascontiguousarray(a, dtype=np.float64)
 
 
 class OnlineEstimator(io.Saveable):
@@ -169,12 +151,12 @@ class OnlineEstimator(io.Saveable):
                 f"`observer` must be a puio.PIObserver or NonlinearObserver, got {type(observer).__name__}"
             )
         ts = as_array("t0", t0, ndim=0)
-        ua = with_recorded_inputs(observer, _row("u0", u0, observer.n_inputs, 1, True), d0, "d0")
-        ya = _row("y0", y0, observer.n_outputs, 1, False)
+        ua = with_recorded_inputs(observer, row("u0", u0, observer.n_inputs, 1, True), d0, "d0")
+        ya = row("y0", y0, observer.n_outputs, 1, False)
         _c.check_feasible_inputs(observer, ua, np.array([float(ts)]), "u0")
         self._setup(observer, check_step, substeps, error_variances(observer, noise, sample_time, process))
         self._max_gap = _c.max_gap_arg(max_gap)
-        _check_range(observer, ya, self._range)
+        check_range(observer, ya, self._range)
         self._core = _c.compiled_core(
             observer, float(ts), ua[0], ya[0], xhat0=xhat0, dhat0=dhat0, h=self._h, substeps=self._fixed_substeps
         )
@@ -195,7 +177,7 @@ class OnlineEstimator(io.Saveable):
         self._layout = _c.Layout.of(observer)
         self._var = var
         self._lock = threading.Lock()
-        self._range = _sensor_range(observer)
+        self._range = sensor_range(observer)
         self._watch = StepWatch(observer, check_step)
 
     @property
@@ -206,6 +188,11 @@ class OnlineEstimator(io.Saveable):
     def t(self) -> float:
         """Time of the last sample (min)."""
         return float(self._core.time)
+
+    @property
+    def diagnosis(self) -> Monitor | None:
+        """The diagnosis (its bank, settings and state), or None."""
+        return self._monitor
 
     @property
     def alarms(self) -> list[Any]:
@@ -282,11 +269,11 @@ class OnlineEstimator(io.Saveable):
         ts = ta.reshape(1) if ta.ndim == 0 else ta
         if ts.ndim != 1 or ts.size == 0:
             raise DimensionError(f"`t` must be a time or a 1-D array of times, got shape {ta.shape}")
-        ua = with_recorded_inputs(self._observer, _row("u", u, self._observer.n_inputs, ts.size, True), d, "d")
-        ya = _row("y", y, self._observer.n_outputs, ts.size, False)
-        _check_range(self._observer, ya, self._range)
+        ua = with_recorded_inputs(self._observer, row("u", u, self._observer.n_inputs, ts.size, True), d, "d")
+        ya = row("y", y, self._observer.n_outputs, ts.size, False)
+        check_range(self._observer, ya, self._range)
         _c.check_feasible_inputs(self._observer, ua, ts)
-        extra = _flag_bits(flags, ts.size)
+        extra = flag_bits(flags, ts.size)
         if not self._lock.acquire(blocking=False):
             raise BusyError("another thread is updating this OnlineEstimator; use one estimator per thread")
         try:
@@ -343,12 +330,8 @@ class OnlineEstimator(io.Saveable):
         """
         with self._lock:
             self._fresh_core(self._state())
-            mon = self._monitor
-            if mon is not None:
-                banked = zip(mon.bank.members, mon._cores, strict=True)
-                mon._cores = [
-                    None if c is None else _c.fresh_core(o, c.state(), self._h, self._fixed_substeps) for o, c in banked
-                ]
+            if self._monitor is not None:
+                self._monitor.refresh(self._h, self._fixed_substeps)
         io.save(self, path, key=key)
 
 
@@ -364,37 +347,107 @@ def _diagnosed(mon: Monitor, est: Estimate, given: Array) -> Estimate:
     return replace(est, xhat=xhat, dhat=dhat, xhat_std=xs, dhat_std=ds, alarms=active, used=used)
 
 
-def _flag_bits(flags: Any, rows: int) -> int:
-    """The caller's flags of a block as one int of known :class:`Flag` bits."""
-    if flags is None:
-        return 0
-    a = np.ravel(np.asarray(flags, dtype=object))
-    known = int(functools.reduce(operator.or_, Flag))
-    ok = a.size in (1, rows) and all(isinstance(v, (int, np.integer)) and 0 <= int(v) <= known for v in a)
-    if not ok:
-        raise ArgumentError(
-            f"`flags` must be puio.online.Flag bits (integers from 0 to {known}), one or one per sample ({rows}), "
-            f"got {flags!r}"
+def _to_arrays(est: OnlineEstimator) -> dict[str, np.ndarray]:
+    obs = est._observer
+    kind, arrays = io.arrays_of(obs)
+    t, s, u, y, y_last, masked, scale, steps = est._state()
+    out: dict[str, np.ndarray] = {f"observer.{k}": v for k, v in arrays.items()}
+    var = est._var
+    last = est._last
+    out.update(
+        observer_kind=np.array(kind),
+        state=np.r_[t, scale, steps],
+        s=np.asarray(s),
+        u=np.asarray(u),
+        y=np.asarray(y),
+        y_last=np.asarray(y_last),
+        masked=np.asarray(masked),
+        settings=io.encode_json(
+            dict(
+                check_step=est._check_step,
+                substeps=est._fixed_substeps,
+                has_var=var is not None,
+                max_gap=est._max_gap,
+                recent=est._watch.recent,
+            )
+        ),
+        last_t=np.array(last.t),
+        last_xhat=last.xhat,
+        last_dhat=last.dhat,
+        last_flags=np.array(last.flags),
+    )
+    if var is not None and last.xhat_std is not None and last.dhat_std is not None:
+        out.update(last_xhat_std=last.xhat_std, last_dhat_std=last.dhat_std)
+    if var is not None:
+        out.update(var_x=var.x, var_d=var.d, var_noise=var.noise, var_h=np.array(var.sample_time), var_q=var.process)
+    mon = est._monitor
+    if mon is not None:
+        out.update({f"bank.{k}": v for k, v in bank_arrays(mon.bank, main=False).items()})
+        out.update(monitor_arrays(mon))
+    return out
+
+
+def _from_arrays(data: io.Stored) -> OnlineEstimator:
+    kind = data.text("observer_kind")
+    if kind not in ("PIObserver", "NonlinearObserver"):
+        raise ArgumentError(f"the stored observer kind {kind!r:.40} is not an observer")
+    inner = io.Stored({k[len("observer.") :]: v for k, v in data.items() if k.startswith("observer.")})
+    obs = io.from_arrays(kind, inner)
+    settings = data.json("settings")
+    if not isinstance(settings, dict):
+        raise ArgumentError("the array 'settings' must hold a JSON object")
+    var = None
+    if settings.get("has_var"):
+        var = ErrorVariances(
+            x=data.real("var_x", ndim=2),
+            d=data.real("var_d", ndim=2),
+            noise=data.real("var_noise", ndim=1),
+            sample_time=data.number("var_h"),
+            process=data.real("var_q", ndim=1, allow_empty=True),
         )
-    return int(functools.reduce(operator.or_, (int(v) for v in a), 0))
+    est = OnlineEstimator.__new__(OnlineEstimator)
+    est._monitor = None
+    sub = settings.get("substeps")
+    est._setup(obs, bool(settings.get("check_step", True)), None if sub is None else int(sub), var)
+    gap = settings.get("max_gap")
+    est._max_gap = _c.max_gap_arg(gap)
+    recent = settings.get("recent", [])
+    if not isinstance(recent, list) or len(recent) > StepWatch.WINDOW:
+        raise ArgumentError(f"the stored 'recent' intervals must be a list of at most {StepWatch.WINDOW} numbers")
+    est._watch.add(np.array([positive("recent", v) for v in recent], dtype=float))
+    st = data.real("state", shape=(3,))
+    state = (
+        float(st[0]),
+        data.real("s", ndim=1).tolist(),
+        data.real("u", ndim=1).tolist(),
+        data.real("y", ndim=1).tolist(),
+        as_array("y_last", data["y_last"], ndim=1, finite=False, allow_empty=True).tolist(),
+        data.real("masked", ndim=1, allow_empty=True).tolist(),
+        float(st[1]),
+        int(st[2]),
+    )
+    est._fresh_core(state)
+    has_std = var is not None and "last_xhat_std" in data
+    est._last = Estimate(
+        t=data.number("last_t"),
+        xhat=data.real("last_xhat", ndim=1),
+        dhat=data.real("last_dhat", ndim=1, allow_empty=True),
+        xhat_std=data.real("last_xhat_std", ndim=1) if has_std else None,
+        dhat_std=data.real("last_dhat_std", ndim=1, allow_empty=True) if has_std else None,
+        flags=int(data.number("last_flags")),
+    )
+    if "bank.bank" in data:
+        if kind != "NonlinearObserver":
+            raise ArgumentError("the file stores a diagnosis bank for an observer that is not a NonlinearObserver")
+        bank = bank_from_arrays(
+            io.Stored({k[len("bank.") :]: v for k, v in data.items() if k.startswith("bank.")}), obs
+        )
+        mon = monitor_from_arrays(data, bank, est._h, est._fixed_substeps, state[0], len(state[2]))
+        est._monitor = mon
+        est._last = _diagnosed(mon, est._last, np.asarray(state[2])[obs.n_inputs :])
+    elif any(k.startswith("diag.") for k in data):
+        raise ArgumentError("the file stores a diagnosis state without its bank ('bank.bank')")
+    return est
 
 
-def _sensor_range(obs: Any) -> tuple[float, float] | None:
-    """The range of values a nonlinear observer's sensors can read (as ``estimate`` checks it)."""
-    if not isinstance(obs, NonlinearObserver):
-        return None
-    if obs.output == "temperature":
-        a, b = (float(v) for v in obs.column.vle.bubble_point([1.0, 0.0]))  # type: ignore[union-attr]
-        lo, hi = min(a, b), max(a, b)
-        return lo - 0.5 * (hi - lo), hi + 0.5 * (hi - lo)
-    return -0.5, 1.5
-
-
-def _check_range(obs: Any, y: Array, bounds: tuple[float, float] | None) -> None:
-    """Refuses measurements a nonlinear observer's sensors cannot read (NaN, a missing sensor,
-    compares False: never out of range), with the message of ``estimate``."""
-    if bounds is not None and ((y < bounds[0]) | (y > bounds[1])).any():
-        _c.check_sensor_range(obs, y)
-
-
-from . import estimator_file as _estimator_file  # noqa: E402, F401  (registers the file format)
+io.register("OnlineEstimator", OnlineEstimator, _to_arrays, _from_arrays)

@@ -238,8 +238,8 @@ def checkpoint_of(config: ServeConfig, est: Any, obs: Any) -> OnlineEstimator:
             f"{where}: [estimator] checkpoint {path!r} is not an estimator of the configured observer "
             "(remove it to start afresh)"
         )
-    if (est._monitor is None) != (config.diagnosis is None):
-        with_ = "without" if est._monitor is None else "with"
+    if (est.diagnosis is None) != (config.diagnosis is None):
+        with_ = "without" if est.diagnosis is None else "with"
         raise ConfigError(
             f"{where}: [estimator] checkpoint {path!r} was saved {with_} diagnosis, unlike this configuration "
             "(its [diagnosis]); remove it to start afresh"
