@@ -280,14 +280,6 @@ impl Column {
         }
     }
 
-    #[inline]
-    fn liquid(&self, p: usize, l: f64, f: f64) -> (f64, f64) {
-        // (Lin_p, Lout_p)
-        let lin = if p <= self.feed { l } else { l + f };
-        let lout = if p < self.feed { l } else { l + f };
-        (lin, lout)
-    }
-
     /// Tray balances `g_p = M_p x_p'` given the equilibrium vapour `y`.
     #[inline]
     pub fn balances(&self, x: &[f64], y: &[f64], u: &[f64], d: &[f64], out: &mut [f64]) {
@@ -359,23 +351,33 @@ impl Column {
         out[n - 1] = scale(n - 1, lf * x[n - 2] - (lf - v) * x[n - 1] - v * y[n - 1]);
     }
 
-    /// Jacobian of the balances `d g / d x` (tridiagonal) from a filled VLE profile.
+    /// Jacobian of the balances `d g / d x` (tridiagonal) from a filled VLE profile, section by
+    /// section as [`Column::balances`] (loop bodies without branches).
+    #[inline]
     pub fn balance_jacobian(&self, prof: &VleProfile, u: &[f64], d: &[f64], jac: &mut Tridiagonal) {
         let n = self.n;
         let (l, v, f) = (u[0], u[1], d[0]);
-        let k = &prof.dydx;
-        jac.lower[0] = 0.0;
-        jac.diag[0] = -v;
-        jac.upper[0] = v * k[1];
-        for p in 1..n - 1 {
-            let (lin, lout) = self.liquid(p, l, f);
-            jac.lower[p] = lin;
-            jac.diag[p] = -v * k[p] - lout;
-            jac.upper[p] = v * k[p + 1];
-        }
-        jac.lower[n - 1] = l + f;
-        jac.diag[n - 1] = -(l + f - v) - v * k[n - 1];
-        jac.upper[n - 1] = 0.0;
+        let lf = l + f;
+        let fd = self.feed;
+        let (k, lower, diag, upper) =
+            (&prof.dydx[..n], &mut jac.lower[..n], &mut jac.diag[..n], &mut jac.upper[..n]);
+        lower[0] = 0.0;
+        diag[0] = -v;
+        upper[0] = v * k[1];
+        // (Lin_p, Lout_p): (L, L) above the feed, (L, L + F) on it, (L + F, L + F) below
+        let mut rows = |range: std::ops::Range<usize>, lin: f64, lout: f64| {
+            for p in range {
+                lower[p] = lin;
+                diag[p] = -v * k[p] - lout;
+                upper[p] = v * k[p + 1];
+            }
+        };
+        rows(1..fd, l, l);
+        rows(fd..fd + 1, l, lf);
+        rows(fd + 1..n - 1, lf, lf);
+        lower[n - 1] = lf;
+        diag[n - 1] = -(lf - v) - v * k[n - 1];
+        upper[n - 1] = 0.0;
     }
 
     /// Sensitivities of the balances to `u = (L, V)` and `d = (F, zF)`: `n x 2` row-major each.

@@ -8,6 +8,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use crate::column::{Column, Tridiagonal, VleProfile};
 use crate::error::{Error, Result};
 use crate::model::{Model, Violation};
+use crate::thomas;
 
 /// Process-wide totals of the algebraic solves (a debug counter for benchmarks): solves,
 /// evaluations of the balances (the bulk of a solve's cost), solves skipped because a model's
@@ -37,12 +38,6 @@ pub struct SolveCounts {
 /// Residual of the algebraic balances (kmol/min) at which the Newton solve stops.
 pub const NEWTON_TOL: f64 = 1e-13;
 
-/// A Newton step no larger than this (in mole fraction) ends the solve without another
-/// evaluation: a balance depends on two equilibria `V y(x)`, so the residual left is at most
-/// `V max|y''| step^2`, i.e. below [`NEWTON_TOL`] for `V max|y''|` up to 1000 (constant
-/// volatility: `max|y''| = 2 alpha (alpha - 1)`, 4.8 V at alpha 1.5; ethanol-water below 200 V).
-pub const NEWTON_LAST_STEP: f64 = 1e-8;
-
 /// The observer's tolerance (its eliminated trays, [`ReducedModel::for_observer`]): a residual of
 /// 1e-10 kmol/min moves an eliminated tray by about 1e-10 / |dg/dx| (below 1e-10 in mole fraction),
 /// far below an RK4 step's own error at the observer's steps and below any sensor's noise, and it
@@ -55,11 +50,18 @@ pub const NEWTON_MAX_ITER: usize = 60;
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReducedColumn {
     col: Column,
-    dynamic: Vec<bool>,
+    /// 1 on the algebraic trays, 0 on the dynamic ones (masks for loops over every tray: at a
+    /// few hundred trays a branch-free pass over all of them is cheaper than one per block).
+    algebraic: Vec<f64>,
     /// Aggregated holdup of each tray (zero on algebraic trays).
     e: Vec<f64>,
     /// Indices of the dynamic trays.
     dyn_idx: Vec<usize>,
+    /// The runs of consecutive algebraic trays, `start..end`: each is bounded by dynamic trays (or
+    /// the column's ends), so its Jacobian is a tridiagonal block of its own.
+    blocks: Vec<(usize, usize)>,
+    /// [`crate::vle::Vle::curvature_bound`] of the column's equilibrium (the balances' only nonlinearity).
+    curvature: f64,
 }
 
 /// Scratch space of the algebraic solve.
@@ -68,15 +70,12 @@ pub struct ReducedWork {
     pub prof: VleProfile,
     jac: Tridiagonal,
     pub(crate) g: Vec<f64>,
+    /// Scratch of the tridiagonal solves.
     cp: Vec<f64>,
+    /// The last Newton step taken by each algebraic tray (zero on the dynamic trays).
     dp: Vec<f64>,
     /// Full tray state (dynamic trays from the integrator, algebraic trays warm starts).
     pub x: Vec<f64>,
-    /// Inverse pivots of the last factorisation of the Jacobian (Thomas algorithm; `cp` holds its
-    /// normalised upper diagonal).
-    inv_den: Vec<f64>,
-    /// The masked lower diagonal times the inverse pivots.
-    lf: Vec<f64>,
     /// Counts of this work's solves.
     pub counts: SolveCounts,
 }
@@ -90,8 +89,6 @@ impl ReducedWork {
             cp: vec![0.0; n],
             dp: vec![0.0; n],
             x: vec![0.5; n],
-            inv_den: vec![1.0; n],
-            lf: vec![0.0; n],
             counts: SolveCounts::default(),
         }
     }
@@ -112,7 +109,25 @@ impl ReducedColumn {
         if dyn_idx.is_empty() {
             return Err(Error::invalid("dynamic_trays", "at least one dynamic tray"));
         }
-        Ok(ReducedColumn { col, dynamic, e: e.to_vec(), dyn_idx })
+        let mut blocks = Vec::new();
+        let mut p = 0;
+        while p < n {
+            if dynamic[p] {
+                p += 1;
+                continue;
+            }
+            let start = p;
+            while p < n && !dynamic[p] {
+                p += 1;
+            }
+            blocks.push((start, p));
+        }
+        let algebraic = dynamic.iter().map(|&d| if d { 0.0 } else { 1.0 }).collect();
+        let curvature = col.vle().curvature_bound();
+        if !curvature.is_finite() {
+            return Err(Error::invalid("vle", "an equilibrium curve defined over [0, 1]"));
+        }
+        Ok(ReducedColumn { col, algebraic, e: e.to_vec(), dyn_idx, blocks, curvature })
     }
 
     pub fn column(&self) -> &Column {
@@ -129,17 +144,20 @@ impl ReducedColumn {
     /// algebraic entries of `w.x` are the starting point and hold the solution on return, and
     /// `w.g` the balances of every tray there.
     ///
-    /// Newton on the tridiagonal Jacobian, stopped at a residual below [`NEWTON_TOL`] (or below
-    /// 1e-10 when it no longer halves), or right after a step no larger than [`NEWTON_LAST_STEP`]:
-    /// the residual it leaves is second order in the step (below the tolerance, see the
-    /// constant), so the balances there are updated to first order from the Jacobian instead of
-    /// evaluated once more. At most [`NEWTON_MAX_ITER`] iterations.
+    /// Newton on the tridiagonal Jacobian, one block of consecutive algebraic trays at a time
+    /// (their coupling to the dynamic trays around them is part of the balances, not of the
+    /// unknowns), stopped at a residual below [`NEWTON_TOL`] (or below 1e-10 when it no longer
+    /// halves), or right after a step small enough that the residual it leaves is below the
+    /// tolerance: a balance is linear in `x` but for the two equilibria `V y(x)` in it, so after
+    /// a step `dx` its residual is `g + J dx` plus at most `V max|y''| max|dx|^2`
+    /// ([`crate::vle::Vle::curvature_bound`]), and the balances there are updated to first order from the
+    /// Jacobian instead of evaluated once more. At most [`NEWTON_MAX_ITER`] iterations.
     pub fn solve_algebraic(&self, u: &[f64], d: &[f64], w: &mut ReducedWork) -> Result<()> {
         self.solve_algebraic_to(u, d, w, NEWTON_TOL)
     }
 
-    /// [`ReducedColumn::solve_algebraic`] to the residual `tol` (at most 1e-10): the last step
-    /// allowed without another evaluation scales as `sqrt(tol)` (its residual is second order).
+    /// [`ReducedColumn::solve_algebraic`] to the residual `tol` (between [`NEWTON_TOL`] and
+    /// 1e-10): the last step allowed without another evaluation is `sqrt(tol / (2 V max|y''|))`.
     pub fn solve_algebraic_to(&self, u: &[f64], d: &[f64], w: &mut ReducedWork, tol: f64) -> Result<()> {
         w.counts.solves += 1;
         TOTALS[0].fetch_add(1, Ordering::Relaxed);
@@ -147,6 +165,7 @@ impl ReducedColumn {
     }
 
     /// The equilibria, their slopes and the balances at `w.x` (one evaluation, counted).
+    #[inline]
     fn evaluate(&self, u: &[f64], d: &[f64], w: &mut ReducedWork) -> Result<()> {
         w.counts.evaluations += 1;
         TOTALS[1].fetch_add(1, Ordering::Relaxed);
@@ -156,85 +175,80 @@ impl ReducedColumn {
     }
 
     /// The largest balance of an algebraic tray in `w.g`.
+    #[inline]
     fn residual(&self, w: &ReducedWork) -> f64 {
-        let mut res: f64 = 0.0;
-        for (g, dynamic) in w.g.iter().zip(&self.dynamic) {
-            if !dynamic {
-                res = res.max(g.abs());
-            }
+        // the comparison written out (`f64::max` adds the handling of NaN, which a sum catches)
+        let (mut res, mut sum) = (0.0f64, 0.0f64);
+        for (g, a) in w.g.iter().zip(&self.algebraic) {
+            let v = a * g.abs();
+            sum += v;
+            res = if v > res { v } else { res };
         }
-        res
+        if sum.is_finite() {
+            res
+        } else {
+            f64::NAN
+        }
     }
 
-    /// Factorises the Jacobian `w.jac` restricted to the algebraic trays (Thomas algorithm; the
-    /// dynamic rows are identity): `w.cp`, `w.inv_den` and `w.lf` then hold it.
-    fn factor(&self, w: &mut ReducedWork) -> Result<()> {
-        let n = self.col.trays();
-        let (a, b, c) = (&w.jac.lower, &w.jac.diag, &w.jac.upper);
-        let mut cprev = 0.0;
-        for p in 0..n {
-            let (ap, bp, cp_) = if self.dynamic[p] {
-                (0.0, 1.0, 0.0)
-            } else {
-                let ap = if p > 0 && !self.dynamic[p - 1] { a[p] } else { 0.0 };
-                let cp_ = if p + 1 < n && !self.dynamic[p + 1] { c[p] } else { 0.0 };
-                (ap, b[p], cp_)
-            };
-            let den = bp - ap * cprev;
-            if den == 0.0 || !den.is_finite() {
+    /// One Newton step on every block of algebraic trays from the Jacobian in `w.jac` and the
+    /// balances in `w.g`: the trays move by `-J^-1 g`, kept inside [0, 1] (their physical range),
+    /// and `w.dp` holds the step taken (zero on the dynamic trays). Returns the largest move and
+    /// whether a bound clipped it.
+    #[inline]
+    fn step(&self, w: &mut ReducedWork) -> Result<(f64, bool)> {
+        let ReducedWork { jac, g, cp, dp, x, .. } = w;
+        let (mut largest, mut clipped) = (0.0f64, false);
+        for &(s, e) in &self.blocks {
+            let r = s..e;
+            let jac = (&jac.lower[r.clone()], &jac.diag[r.clone()], &jac.upper[r.clone()]);
+            let moved = thomas::newton_step(
+                jac,
+                &g[r.clone()],
+                (0.0, 1.0),
+                &mut x[r.clone()],
+                &mut dp[r.clone()],
+                &mut cp[r],
+            );
+            let Some((moved, clip)) = moved else {
                 return Err(Error::NoConvergence {
                     what: "algebraic tray solve".into(),
-                    detail: format!("singular tridiagonal Jacobian at tray {}", p + 1),
+                    detail: format!("singular tridiagonal Jacobian on trays {}..={}", s + 1, e),
                 });
-            }
-            let inv = 1.0 / den;
-            w.inv_den[p] = inv;
-            w.lf[p] = ap * inv;
-            w.cp[p] = cp_ * inv;
-            cprev = w.cp[p];
+            };
+            largest = largest.max(moved);
+            clipped |= clip;
         }
-        Ok(())
+        Ok((largest, clipped))
     }
 
-    /// Solves the factorised system for the right-hand side in `w.dp` (zero on dynamic rows), in
-    /// place: one multiply-add per tray each way (the sweeps are serial, so their latency is the
-    /// cost: the masked lower diagonal is kept scaled by the pivots, `w.lf`).
-    fn back_solve(&self, w: &mut ReducedWork) {
-        let mut prev = 0.0;
-        for ((v, inv), lf) in w.dp.iter_mut().zip(&w.inv_den).zip(&w.lf) {
-            prev = *v * inv - lf * prev;
-            *v = prev;
+    /// The balances updated to first order by the last step `w.dp` (zero on the dynamic trays):
+    /// `g(x + dx) = g(x) + J dx + O(dx^2)`.
+    #[inline]
+    fn update_balances(&self, w: &mut ReducedWork) {
+        let ReducedWork { jac, g, dp, .. } = w;
+        for ((g, b), dx) in g.iter_mut().zip(&jac.diag).zip(dp.iter()) {
+            *g += b * dx;
         }
-        let mut next = 0.0;
-        for (v, cp) in w.dp.iter_mut().zip(&w.cp).rev() {
-            next = *v - cp * next;
-            *v = next;
+        for ((g, a), dx) in g[1..].iter_mut().zip(&jac.lower[1..]).zip(dp.iter()) {
+            *g += a * dx;
         }
-    }
-
-    /// Adds the step `w.dp` to the algebraic trays, kept inside [0, 1] (their physical range);
-    /// `w.dp` becomes the step taken, zero on dynamic trays. Returns its largest entry.
-    fn apply_step(&self, w: &mut ReducedWork) -> f64 {
-        let mut step: f64 = 0.0;
-        for p in 0..self.col.trays() {
-            if self.dynamic[p] {
-                w.dp[p] = 0.0;
-            } else {
-                let x = (w.x[p] + w.dp[p]).clamp(0.0, 1.0);
-                w.dp[p] = x - w.x[p];
-                w.x[p] = x;
-                step = step.max(w.dp[p].abs());
-            }
+        for ((g, c), dx) in g.iter_mut().zip(&jac.upper).zip(&dp[1..]) {
+            *g += c * dx;
         }
-        step
     }
 
     /// Newton from the algebraic entries of `w.x`, at most `max_iter` iterations (see
     /// [`ReducedColumn::solve_algebraic`]).
     fn newton(&self, u: &[f64], d: &[f64], w: &mut ReducedWork, tol: f64, max_iter: usize) -> Result<()> {
         let tol = tol.clamp(NEWTON_TOL, 1e-10);
-        let last_step = NEWTON_LAST_STEP * (tol / NEWTON_TOL).sqrt();
-        let n = self.col.trays();
+        // the residual a step leaves beyond its linear part is below `V max|y''| step^2`: half the
+        // tolerance for it, half for the linear part (infinite for a linear equilibrium)
+        let last_step = (0.5 * tol / (u[1].abs() * self.curvature)).sqrt();
+        // the balances' update reads the step of every tray: none on the dynamic ones
+        for &p in &self.dyn_idx {
+            w.dp[p] = 0.0;
+        }
         let mut last = f64::INFINITY;
         for _ in 0..max_iter {
             self.evaluate(u, d, w)?;
@@ -244,27 +258,14 @@ impl ReducedColumn {
             }
             last = res;
             self.col.balance_jacobian(&w.prof, u, d, &mut w.jac);
-            self.factor(w)?;
-            for p in 0..n {
-                w.dp[p] = if self.dynamic[p] { 0.0 } else { -w.g[p] };
-            }
-            self.back_solve(w);
-            let step = self.apply_step(w);
-            if step <= last_step {
-                // g(x + dx) = g(x) + J dx + O(dx^2): the balances at the solution
-                let (a, b, c) = (&w.jac.lower, &w.jac.diag, &w.jac.upper);
-                let dx = &w.dp;
-                for p in 0..n {
-                    let mut dg = b[p] * dx[p];
-                    if p > 0 {
-                        dg += a[p] * dx[p - 1];
-                    }
-                    if p + 1 < n {
-                        dg += c[p] * dx[p + 1];
-                    }
-                    w.g[p] += dg;
+            let (moved, clipped) = self.step(w)?;
+            if moved <= last_step {
+                self.update_balances(w);
+                // what is left is the linear part, nonzero only where the step was clipped at 0
+                // or 1: evaluated again when it is not below the tolerance
+                if !clipped || self.residual(w) < 0.5 * tol {
+                    return Ok(());
                 }
-                return Ok(());
             }
         }
         Err(Error::NoConvergence {

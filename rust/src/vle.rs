@@ -137,6 +137,31 @@ impl Vle {
         matches!(self, Vle::ModifiedRaoult { .. })
     }
 
+    /// An upper bound of the equilibrium curve's curvature `|d2y/dx2|` over [0, 1]: with constant
+    /// volatility exactly `2 alpha (alpha - 1)` (at `x = 0`); otherwise twice the largest
+    /// difference quotient of `dy/dx` on a grid of 2000 intervals (the curve is smooth, so its
+    /// largest curvature is within a few per cent of the grid's). `NaN` when a bubble point of
+    /// the grid does not converge.
+    pub fn curvature_bound(&self) -> f64 {
+        match *self {
+            Vle::ConstantVolatility { alpha } => 2.0 * alpha * (alpha - 1.0),
+            Vle::ModifiedRaoult { .. } => {
+                let m = 2000;
+                let (mut t, mut prev, mut bound) = (f64::NAN, f64::NAN, 0.0f64);
+                for i in 0..=m {
+                    let Ok(pt) = self.eval(i as f64 / m as f64, t) else {
+                        return f64::NAN;
+                    };
+                    if i > 0 {
+                        bound = bound.max((pt.dydx - prev).abs() * m as f64);
+                    }
+                    (t, prev) = (pt.temperature, pt.dydx);
+                }
+                2.0 * bound
+            }
+        }
+    }
+
     /// Evaluates the VLE at `x` in [0, 1]. `t_guess` (a previous bubble point, or NaN) warm-starts
     /// the bubble-point iteration.
     #[inline]
@@ -283,6 +308,31 @@ mod tests {
         // Pure components boil at their Antoine boiling points.
         assert!((v.eval(0.0, f64::NAN).unwrap().temperature - heavy.boiling_point(760.0)).abs() < 1e-9);
         assert!((v.eval(1.0, f64::NAN).unwrap().temperature - light.boiling_point(760.0)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_curvature_bound_holds_on_a_finer_grid() {
+        // second differences of y on a grid ten times finer than the bound's own
+        for v in [
+            Vle::ConstantVolatility { alpha: 1.5 },
+            Vle::ConstantVolatility { alpha: 4.0 },
+            Vle::ethanol_water(),
+        ] {
+            let bound = v.curvature_bound();
+            assert!(bound.is_finite() && bound > 0.0, "{v:?}: {bound}");
+            let (m, mut t, mut largest) = (20000, f64::NAN, 0.0f64);
+            let mut y = Vec::with_capacity(m + 1);
+            for i in 0..=m {
+                let pt = v.eval(i as f64 / m as f64, t).unwrap();
+                t = pt.temperature;
+                y.push(pt.y);
+            }
+            for i in 1..m {
+                largest = largest.max(((y[i + 1] - 2.0 * y[i] + y[i - 1]) * (m * m) as f64).abs());
+            }
+            assert!(largest <= bound, "{v:?}: |y''| reaches {largest}, bound {bound}");
+            assert!(largest > 0.3 * bound, "{v:?}: bound {bound} far above |y''| {largest}");
+        }
     }
 
     #[test]
