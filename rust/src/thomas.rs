@@ -1,27 +1,26 @@
 //! Tridiagonal solves by the Thomas algorithm, in O(m) with no allocation: the algebraic trays of
 //! a compartment model, whose balances couple each tray only to its two neighbours.
+//!
+//! The elimination runs from both ends at once and meets in the middle (a twisted
+//! factorisation): each sweep is a serial chain of one multiply-add and one division per row, and
+//! two independent chains of half the length take about half the time of one (the division's
+//! latency, not the number of operations, is the cost of a long block).
 
 /// Solves `a_i x_{i-1} + b_i x_i + c_i x_{i+1} = r_i` (`i = 0..m`; `a_0` and `c_{m-1}` are not
 /// used) into `x`, with `cp` (m long) as scratch. Returns `false` when the solution is not finite:
 /// a zero pivot (the system is singular to the algorithm) or entries that are not finite.
 ///
 /// Elimination without pivoting, stable for the diagonally dominant systems it is used on (the
-/// balances' Jacobian on a block of algebraic trays). The forward sweep divides by each pivot
-/// rather than multiplying by its inverse: its serial chain is then one multiply-add and one
-/// division per row (the division's latency is the cost), with the two quotients of a row
-/// independent of each other. A zero pivot gives an infinite quotient, and NaN from there on, so
-/// one finiteness check of the solution replaces a check per pivot.
+/// balances' Jacobian on a block of algebraic trays). A zero pivot gives an infinite quotient, and
+/// NaN from there on, so one finiteness check of the solution replaces a check per pivot.
 #[inline]
 pub fn solve(a: &[f64], b: &[f64], c: &[f64], r: &[f64], x: &mut [f64], cp: &mut [f64]) -> bool {
-    eliminate(a, b, c, r, x, cp);
-    let mut next = 0.0;
-    let mut ok = true;
-    for (v, cp) in x.iter_mut().zip(cp.iter()).rev() {
-        next = *v - cp * next;
-        *v = next;
-        ok &= next.is_finite();
-    }
-    ok
+    let mut sum = 0.0f64;
+    twisted((a, b, c), r, x, cp, |_, v, slot| {
+        sum += v;
+        *slot = v;
+    });
+    sum.is_finite()
 }
 
 /// A Newton step on `x` for the tridiagonal Jacobian `(a, b, c)` and the residual `r`: `x` moves
@@ -29,49 +28,98 @@ pub fn solve(a: &[f64], b: &[f64], c: &[f64], r: &[f64], x: &mut [f64], cp: &mut
 /// clipping). Returns the largest `|dx|` and whether a bound clipped any entry, or `None` when
 /// `J^-1 r` is not finite (see [`solve`]).
 ///
-/// The move is applied in the back substitution's sweep, whose serial multiply-add chain leaves
+/// The move is applied in the back substitution's sweeps, whose serial multiply-add chains leave
 /// room for it (one pass over the rows instead of two).
 #[inline]
 pub fn newton_step(
-    (a, b, c): (&[f64], &[f64], &[f64]),
+    jac: (&[f64], &[f64], &[f64]),
     r: &[f64],
     (lo, hi): (f64, f64),
     x: &mut [f64],
     dx: &mut [f64],
     cp: &mut [f64],
 ) -> Option<(f64, bool)> {
-    eliminate(a, b, c, r, dx, cp);
     // comparisons written out (one instruction each; `f64::max` and `clamp` add the handling of
     // NaN), with a sum of the solution to catch a NaN or infinity instead
-    let (mut next, mut largest, mut sum) = (0.0f64, 0.0f64, 0.0f64);
+    let (mut largest, mut sum) = (0.0f64, 0.0f64);
     let mut clipped = false;
-    for ((d, x), cp) in dx.iter_mut().zip(x.iter_mut()).zip(cp.iter()).rev() {
-        next = *d - cp * next;
-        sum += next;
-        let free = *x - next;
+    twisted(jac, r, dx, cp, |i, v, slot| {
+        sum += v;
+        let old = x[i];
+        let free = old - v;
         let mut new = if free < lo { lo } else { free };
         new = if new > hi { hi } else { new };
         clipped |= new != free;
-        *d = new - *x;
-        *x = new;
-        let moved = d.abs();
+        *slot = new - old;
+        x[i] = new;
+        let moved = slot.abs();
         largest = if moved > largest { moved } else { largest };
-    }
+    });
     sum.is_finite().then_some((largest, clipped))
 }
 
-/// The forward sweep: `cp` the normalised upper diagonal, `x` the eliminated right-hand side.
+/// The twisted elimination: rows `0..k` eliminated downwards (`cp` their normalised upper
+/// diagonal), rows `k+1..m` upwards (`cp` their normalised lower diagonal), the two sweeps in one
+/// loop; row `k` solved from both; then the substitution outwards from `k`, both ways in one loop.
+/// `emit(i, x_i, &mut w[i])` receives each entry of the solution once (`w` holds the eliminated
+/// right-hand side until then: the callback writes what it keeps there).
 #[inline]
-fn eliminate(a: &[f64], b: &[f64], c: &[f64], r: &[f64], x: &mut [f64], cp: &mut [f64]) {
-    let (mut cprev, mut xprev) = (0.0, 0.0);
-    // a_0 multiplies the zeros it starts from, so the first row needs no case of its own
-    let rows = a.iter().zip(b).zip(c).zip(r);
-    for ((((a, b), c), r), (x, cp)) in rows.zip(x.iter_mut().zip(cp.iter_mut())) {
-        let den = b - a * cprev;
-        cprev = c / den;
-        xprev = (r - a * xprev) / den;
-        *cp = cprev;
-        *x = xprev;
+fn twisted(
+    (a, b, c): (&[f64], &[f64], &[f64]),
+    r: &[f64],
+    w: &mut [f64],
+    cp: &mut [f64],
+    mut emit: impl FnMut(usize, f64, &mut f64),
+) {
+    let m = b.len();
+    if m == 0 {
+        return;
+    }
+    let (a, c, r, w, cp) = (&a[..m], &c[..m], &r[..m], &mut w[..m], &mut cp[..m]);
+    // rows above k: 0..k; below: k+1..m (as many or one more)
+    let k = (m - 1) / 2;
+    let (mut cu, mut wu) = (0.0, 0.0); // downward sweep: normalised upper diagonal, right-hand side
+    let (mut al, mut wl) = (0.0, 0.0); // upward sweep: normalised lower diagonal, right-hand side
+    for j in 0..k {
+        let i = j;
+        let den = b[i] - a[i] * cu;
+        cu = c[i] / den;
+        wu = (r[i] - a[i] * wu) / den;
+        cp[i] = cu;
+        w[i] = wu;
+        let i = m - 1 - j;
+        let den = b[i] - c[i] * al;
+        al = a[i] / den;
+        wl = (r[i] - c[i] * wl) / den;
+        cp[i] = al;
+        w[i] = wl;
+    }
+    if m - 1 - k > k {
+        // the one row more below
+        let i = k + 1;
+        let den = b[i] - c[i] * al;
+        al = a[i] / den;
+        wl = (r[i] - c[i] * wl) / den;
+        cp[i] = al;
+        w[i] = wl;
+    }
+    // row k: a_k x_{k-1} + b_k x_k + c_k x_{k+1} = r_k with x_{k-1} = wu - cu x_k (when k > 0)
+    // and x_{k+1} = wl - al x_k (when k + 1 < m): the zeros the sweeps start from cover the ends
+    let xk = (r[k] - a[k] * wu - c[k] * wl) / (b[k] - a[k] * cu - c[k] * al);
+    emit(k, xk, &mut w[k]);
+    let (mut up, mut down) = (xk, xk);
+    for j in 1..=k {
+        let i = k - j;
+        up = w[i] - cp[i] * up;
+        emit(i, up, &mut w[i]);
+        let i = k + j;
+        down = w[i] - cp[i] * down;
+        emit(i, down, &mut w[i]);
+    }
+    if m - 1 - k > k {
+        let i = m - 1;
+        down = w[i] - cp[i] * down;
+        emit(i, down, &mut w[i]);
     }
 }
 
@@ -168,8 +216,12 @@ mod tests {
     #[test]
     fn a_zero_or_non_finite_pivot_is_reported() {
         let (mut x, mut cp) = (vec![0.0; 3], vec![0.0; 3]);
-        // the second pivot is 1 - 1 * 1 = 0
-        assert!(!solve(&[0.0, 1.0, 1.0], &[1.0, 1.0, 2.0], &[1.0, 1.0, 0.0], &[1.0; 3], &mut x, &mut cp));
+        // singular: [1 1 0; 1 2 1; 0 1 1] (the middle pivot is 2 - 1 - 1 = 0)
+        assert!(!solve(&[0.0, 1.0, 1.0], &[1.0, 2.0, 1.0], &[1.0, 1.0, 0.0], &[1.0; 3], &mut x, &mut cp));
+        // a zero pivot of the downward sweep (its second, 1 - 1 * 1), the matrix itself regular
+        let (mut x5, mut cp5) = (vec![0.0; 5], vec![0.0; 5]);
+        let (a5, b5, c5) = ([0.0, 1.0, 1.0, 1.0, 1.0], [1.0, 1.0, 3.0, 3.0, 3.0], [1.0, 1.0, 1.0, 1.0, 0.0]);
+        assert!(!solve(&a5, &b5, &c5, &[1.0; 5], &mut x5, &mut cp5));
         assert!(!solve(
             &[0.0, 1.0, 1.0],
             &[1.0, f64::NAN, 2.0],
