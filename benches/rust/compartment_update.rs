@@ -115,10 +115,11 @@ fn main() -> puio::Result<()> {
         rk.step(&mut warm, 0.0, k, 0.01, &mut x0)?;
     }
     let feed: Vec<f64> =
-        (0..steps).flat_map(|k| [if k as f64 * DT < 10.0 { 1.0 } else { 1.05 }, 0.5]).collect();
+        (0..steps.max(1)).flat_map(|k| [if k as f64 * DT < 10.0 { 1.0 } else { 1.05 }, 0.5]).collect();
     let d = Signal::new("d", feed, 2)?;
     let mut seed = 1u64;
-    let noise: Vec<f64> = (0..steps * SENSORS.len()).map(|_| 2e-3 * 3f64.sqrt() * lcg(&mut seed)).collect();
+    let noise: Vec<f64> =
+        (0..steps.max(1) * SENSORS.len()).map(|_| 2e-3 * 3f64.sqrt() * lcg(&mut seed)).collect();
     let noise = Signal::new("noise", noise, SENSORS.len())?;
     let u = Signal::constant(&U0);
     if mode == "plant" {

@@ -8,8 +8,8 @@
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use puio::{
     Balances, ClosedLoop, Column, ColumnModel, DescriptorModel, DescriptorPlant, NonlinearObserver, Observer,
-    ObserverShape, Ode, Output, PiObserver, PlantShape, PolytopicObserver, Rk4, Scheduler, Signal, Source,
-    Vle,
+    ObserverShape, Ode, Output, PiObserver, PlantShape, PolytopicObserver, ReducedColumn, Rk4, Scheduler,
+    Signal, Source, Vle,
 };
 use std::hint::black_box;
 
@@ -152,7 +152,7 @@ fn bench(c: &mut Criterion) {
 
 /// The nonlinear observer's fused step on the column: plant + observer per RK4 step, with five
 /// sensors (diagonal `U`, one entry per column of `M`, dense `K`), against the plant alone; and
-/// the observer's update alone with four sensors.
+/// the observer's update alone with four sensors, every tray dynamic and the compartment model.
 fn nonlinear(c: &mut Criterion) {
     let mut g = c.benchmark_group("column_with_nonlinear_observer");
     for n in [41usize, 161] {
@@ -234,6 +234,44 @@ fn nonlinear(c: &mut Criterion) {
                 &n,
                 |b, _| {
                     b.iter(|| obs4.derivative(black_box(&s4), &[2.70629, 3.20629], &y4, &mut ds4).unwrap())
+                },
+            );
+            // the same four sensors with the compartment model (`reduce(measured=...)`): the sensor
+            // trays, the feed tray and the ends dynamic, the trays between them eliminated; the
+            // unknown inputs alternate between two values 1e-4 apart, so that every call solves
+            let dynamic = [0, four[0], four[1], n / 2, four[2], four[3], n - 1];
+            let nd = dynamic.len();
+            let mut e = vec![0.0; n];
+            let mut ud = vec![0.0; nd * nd];
+            for (k, &t) in dynamic.iter().enumerate() {
+                e[t] = 2.0;
+                ud[k * nd + k] = 0.5;
+            }
+            let mut obs_c = NonlinearObserver::new(
+                Balances::eliminating(ReducedColumn::new(col.clone(), &e).unwrap()),
+                &ud,
+                &vec![0.0; nd * 4],
+                &filled(nd * 4, &mut seed, 1.0),
+                &filled(2 * 4, &mut seed, 0.1),
+                Output::new(&c4, n).unwrap(),
+                Scheduler::single(),
+                &[0.0, 0.0],
+                &[2.0, 1.0],
+            )
+            .unwrap();
+            let mut sc: Vec<f64> = dynamic.iter().map(|&t| x[t]).collect();
+            sc.extend([1.0, 0.5]);
+            let mut dsc = vec![0.0; nd + 2];
+            let mut flip = 1e-4;
+            g.bench_with_input(
+                BenchmarkId::new(format!("{name}/compartment_update_4_sensors"), n),
+                &n,
+                |b, _| {
+                    b.iter(|| {
+                        flip = -flip;
+                        sc[nd] += flip;
+                        obs_c.derivative(black_box(&sc), &[2.70629, 3.20629], &y4, &mut dsc).unwrap()
+                    })
                 },
             );
             let mut rk = Rk4::new(lp.dim());
