@@ -191,16 +191,23 @@ def pi_observer(quick: bool) -> dict:
 
 
 def main() -> None:
+    global PROCESS
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter runs (a smoke run)")
     ap.add_argument("--out", default="bench_peers.json")
+    ap.add_argument(
+        "--q-zf", type=float, default=PROCESS[2], help="process intensity of zF for every estimator (default 1e-7)"
+    )
+    ap.add_argument("--job-only", action="store_true", help="only the few-sensor job (its accuracy and cost)")
     args = ap.parse_args()
+    PROCESS = (PROCESS[0], PROCESS[1], args.q_zf)
     print(f"machine: {os.cpu_count()} cores (shared: quote the ratios); puio {puio.__version__}")
     job = few_sensor_job(args.quick)
     ekf = next((r for r in job["rows"] if r["estimator"] == "augmented EKF, numba"), None)
     print(
         f"\n41-tray alpha-1.5 column, composition sensors {job['sensors']}, noise {NOISE} every {DT} min, "
-        f"+{STEP:.0%} F at {STEP_AT:.0f} min, {job['samples']} samples; plant RK4 step {job['plant_us']:.2f} µs\n"
+        f"+{STEP:.0%} F at {STEP_AT:.0f} min, {job['samples']} samples, q (x, F, zF) {PROCESS}; "
+        f"plant RK4 step {job['plant_us']:.2f} µs\n"
     )
     print("| estimator | F̂ RMS, last 60 min | ẑF max error | µs per step | vs plant step | numba EKF / this |")
     print("|---|---:|---:|---:|---:|---:|")
@@ -218,6 +225,10 @@ def main() -> None:
             f"| {r['estimator']} | {acc[0]} | {acc[1]} | {r['us_per_step']:.2f} "
             f"| {r['us_per_step'] / job['plant_us']:.1f}x | {vs} |"
         )
+    if args.job_only:
+        with open(args.out, "w") as fh:
+            json.dump(dict(job=job, process=PROCESS), fh, indent=2)
+        return
     costs = [observer_cost(41, 1.5), observer_cost(161, 1.1)]
     print(
         "\nObserver update per RK4 step (simulate with the job's noise and F step: plant + observer minus the plant"
