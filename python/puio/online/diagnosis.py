@@ -68,12 +68,17 @@ class ObserverBank:
     input_noise : float or dict, optional
         The noise of the measured inputs the observers are given (a flowmeter's ``{"F": 0.002}``, as
         :func:`puio.simulate` takes it): part of the innovations' covariance the test whitens with.
+    model_points : int, optional
+        Grid points along each unknown input's range at which the innovations' model is computed
+        (default the region's ``grid``): more where a small change of an unknown input moves a
+        profile's front across the sensors.
     """
 
     main: NonlinearObserver
     members: tuple[NonlinearObserver | None, ...]
     reasons: tuple[str | None, ...]
     input_noise: Any = None
+    model_points: int | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.main, NonlinearObserver):
@@ -92,7 +97,9 @@ class ObserverBank:
         input_noise_std(self.main, self.input_noise)  # refuses a noise of inputs the observers do not measure
 
     @classmethod
-    def design(cls, model: Any, *, measured: list[int], input_noise: Any = None, **design: Any) -> ObserverBank:
+    def design(
+        cls, model: Any, *, measured: list[int], input_noise: Any = None, model_points: int | None = None, **design: Any
+    ) -> ObserverBank:
         """The main observer on ``measured`` and one member per sensor on the others, each by
         :func:`puio.design_observer` with the same arguments. A member whose design is refused (its
         sensors cannot estimate the unknown inputs) is None, with the refusal as its reason.
@@ -105,6 +112,8 @@ class ObserverBank:
             The sensor trays (from 1) of the main observer.
         input_noise : float or dict, optional
             The noise of the measured inputs (see the class).
+        model_points : int, optional
+            Grid points of the innovations' model along each unknown input (see the class).
         **design
             The other arguments of :func:`puio.design_observer` (``region``, ``output``, ``noise``,
             ``sample_time``, ``process``, ``unknown_inputs``, ...), the same for every observer.
@@ -130,7 +139,7 @@ class ObserverBank:
             except DesignError as exc:
                 members.append(None)
                 reasons.append(str(exc))
-        return cls(main, tuple(members), tuple(reasons), input_noise)
+        return cls(main, tuple(members), tuple(reasons), input_noise, model_points)
 
     @property
     def observers(self) -> list[NonlinearObserver | None]:
@@ -149,7 +158,10 @@ class ObserverBank:
         cache = self.__dict__.setdefault("_models", {})
         if window not in cache:
             cache[window] = [
-                None if o is None else innovation_model(o, window, input_noise=self.input_noise) for o in self.observers
+                None
+                if o is None
+                else innovation_model(o, window, input_noise=self.input_noise, points=self.model_points)
+                for o in self.observers
             ]
         return list(cache[window])
 
@@ -222,8 +234,9 @@ def full_d(obs: NonlinearObserver, dhat: Array) -> Array:
 def window_statistics(
     model: InnovationModel, weights: Array, means: Array, starts: NDArray[np.intp], w: int, d: Array | None = None
 ) -> Array:
-    """``m^T V^-1 m`` per window, ``V`` blended at the window's mean weights and mean ``d`` (the
-    estimate of ``(F, zF)``, ``(T, 2)``; None: the model at the middle of the region's ``d``)."""
+    """``m^T V^-1 m`` per window, ``V`` blended at the window's mean weights and mean ``d`` (per sample,
+    ``(T, 2)``: :meth:`InnovationModel.equivalent_d` of the estimated state; None: the model at the
+    middle of the region's ``d``)."""
     idx = starts[:, None] + np.arange(w)[None, :]
     V, _ = model.at(weights[idx].mean(axis=1), None if d is None else d[idx].mean(axis=1))
     ok = np.all(np.isfinite(means), axis=1)
@@ -341,7 +354,9 @@ def diagnose(
             continue
         m = window_means(innovations(obs, res.xhat, res.y), starts, w)
         means.append(m)
-        statistics[:, i] = window_statistics(model, res.weights, m, starts, w, full_d(obs, res.dhat))
+        statistics[:, i] = window_statistics(
+            model, res.weights, m, starts, w, model.equivalent_d(res.weights, res.xhat)
+        )
     # each sensor's offset as the member without it predicts it (None where no member)
     offsets = np.full((n_win, p), np.nan)
     for i, (obs, res) in enumerate(zip(bank.members, runs[1:], strict=True)):
@@ -358,7 +373,8 @@ def diagnose(
     ua = np.broadcast_to(np.asarray(main.u, float), (T, main.u.shape[1]))
     d_mid = np.asarray(bank.main.region.centre[1], float)
     Gu = input_gain(bank.main, ua[0, :2], d_mid)
-    Vm, S0 = m0.at(main.weights[idx].mean(axis=1), full_d(bank.main, main.dhat)[idx].mean(axis=1))
+    d_eq = m0.equivalent_d(main.weights, main.xhat)
+    Vm, S0 = m0.at(main.weights[idx].mean(axis=1), d_eq[idx].mean(axis=1))
     limit = float(stats.chi2.ppf(1.0 - alpha, max(p - 1, 1)))
     for k in range(n_win):
         t0, t1 = float(tt[starts[k]]), float(tt[starts[k] + w - 1])

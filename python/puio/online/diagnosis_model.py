@@ -34,10 +34,14 @@ unknown inputs; an offset it can explain, like a change of ``F``, gives ``S0 b =
 
 The Jacobians, and with them ``V_W`` and ``S0``, move with ``d``: a change of ``zF`` of 1e-4 can
 move the readings by many noise standard deviations, so one model at the middle of the region's
-``d`` does not hold across it. The model is computed at every node of the region's grid in ``d``
-(``Region.grid`` points per axis of ``F`` and ``zF`` that is not a point) times every node of the
-gain schedule, and blended per window multilinearly in the estimate ``d-hat`` (clipped to the
-region), times the schedule's weights in ``u``, as the gains are blended.
+``d`` does not hold across it. The model is computed at every node of a grid in ``d`` (``points``
+per axis of an unknown input, default ``Region.grid``; ``Region.grid`` per axis of a measured one;
+one node on an axis the region fixes) times every node of the gain schedule, and blended per
+window multilinearly in ``d``, times the schedule's weights in ``u``, as the gains are blended.
+The ``d`` it is blended at is the one whose steady state is nearest the estimated tray state
+(:meth:`InnovationModel.equivalent_d`, on a lattice four times finer than the grid), not ``d-hat``:
+a column whose own profile lags its inputs by hundreds of minutes (a front crossing the sensors)
+is linearised where its state is, which can be far from the steady state of the current ``d``.
 """
 
 from __future__ import annotations
@@ -51,6 +55,7 @@ import numpy as np
 import scipy.linalg as sla
 from numpy.typing import NDArray
 
+from .._util.validate import integer
 from ..errors import ArgumentError
 from ..observers.lmi import noise_input
 from ..observers.nonlinear import NonlinearObserver
@@ -69,7 +74,10 @@ class InnovationModel:
     per constant offset of the readings; ``gamma0`` (J, p, p), the innovations' covariance.
     ``d_axes``: the grid nodes of each input of ``d`` (one node, the middle, for an input the region
     fixes); ``grid_V``, ``grid_S0`` (G, J, p, p): the model at each node of their tensor grid
-    (``itertools.product`` order) and of the schedule."""
+    (``itertools.product`` order) and of the schedule; ``grid_x`` (G, J, N): the steady-state tray
+    compositions there (NaN where there is none); ``unstable``: the ``d`` nodes where the frozen error
+    matrix is not Hurwitz at some node of the schedule (the gains do not stabilise the linearisation
+    there), which take the middle's model."""
 
     V: Array
     S0: Array
@@ -79,6 +87,8 @@ class InnovationModel:
     d_axes: tuple[Array, ...] = ()
     grid_V: Array | None = field(default=None, repr=False)
     grid_S0: Array | None = field(default=None, repr=False)
+    grid_x: Array | None = field(default=None, repr=False)
+    unstable: tuple[tuple[float, ...], ...] = ()
 
     def d_weights(self, d: Array) -> Array:
         """``(T, G)`` multilinear weights of the ``d`` grid's nodes at ``d`` (``(T, 2)``, clipped to
@@ -95,6 +105,36 @@ class InnovationModel:
         for more in per_axis[1:]:
             w = (w[:, :, None] * more[:, None, :]).reshape(da.shape[0], -1)
         return w
+
+    def equivalent_d(self, weights: Array, x: Array, refine: int = 4) -> Array:
+        """``(T, 2)``: per row, the ``d`` whose steady state (interpolated multilinearly over the
+        grid, blended over the schedule with ``weights``, ``(T, J)``) is nearest the tray state
+        ``x`` (``(T, N)``), on a lattice ``refine`` times finer than the grid.
+
+        Parameters
+        ----------
+        weights : ndarray, shape (T, J)
+            The schedule's weights.
+        x : ndarray, shape (T, N)
+            The estimated tray compositions.
+        refine : int
+            Lattice points per grid interval.
+        """
+        xa = np.atleast_2d(np.asarray(x, dtype=float))
+        if self.grid_x is None:
+            raise ArgumentError("this model has no steady states of its d grid")
+        lat_axes = [a if a.size == 1 else np.linspace(a[0], a[-1], refine * (a.size - 1) + 1) for a in self.d_axes]
+        lattice = np.array(list(itertools.product(*lat_axes)), dtype=float)
+        gx = np.where(np.isfinite(self.grid_x), self.grid_x, 0.0)
+        bad = ~np.all(np.isfinite(self.grid_x), axis=(1, 2))
+        wl = self.d_weights(lattice)  # (L, G)
+        xl = np.einsum("lg,gjn->ljn", wl, gx)  # (L, J, N): the lattice's steady states per schedule node
+        w = np.broadcast_to(np.atleast_2d(weights), (xa.shape[0], xl.shape[1]))
+        cross = np.einsum("tn,ljn,tj->tl", xa, xl, w)
+        gram = np.einsum("ljn,lkn->ljk", xl, xl)
+        dist = -2.0 * cross + np.einsum("tj,ljk,tk->tl", w, gram, w)
+        dist[:, (wl[:, bad] > 0).any(axis=1)] = np.inf  # no steady state at a node it leans on
+        return lattice[np.argmin(dist, axis=1)]
 
     def at(self, weights: Array, d: Array | None = None) -> tuple[Array, Array]:
         """``(V, S0)`` blended with scheduling ``weights`` (``(T, J)`` -> ``(T, p, p)``) and, when
@@ -182,11 +222,13 @@ def innovation_model(
     sample_time: float | None = None,
     process: Any = None,
     input_noise: Any = None,
+    points: int | None = None,
 ) -> InnovationModel:
     """The :class:`InnovationModel` of a nonlinear observer (``M = 0``, the innovation ``y - h(xhat)``)
     for windows of ``window`` samples, under the noise the design stated (or the arguments), and the
     noise of the measured inputs it is given (``input_noise``, as :func:`puio.simulate` takes it: a
-    flowmeter's ``{"F": 0.002}``, each reading held over a period)."""
+    flowmeter's ``{"F": 0.002}``, each reading held over a period), on a grid of ``points`` per axis
+    of an unknown input (default the region's ``grid``)."""
     if not isinstance(obs, NonlinearObserver) or np.any(obs.M):
         raise ArgumentError("diagnosis needs a puio.NonlinearObserver with M = 0 (every temperature observer)")
     cov, h, q = stated_noise(obs, noise, sample_time, process)
@@ -218,8 +260,13 @@ def innovation_model(
 
     V0, S00, G0 = at_d(np.asarray(obs.region.centre[1], dtype=float), nodes)
     bounds = np.asarray(obs.region.d, dtype=float)
-    axes = tuple(np.linspace(lo, hi, obs.region.grid) if hi > lo else np.array([lo]) for lo, hi in bounds)
-    gV, gS = [], []
+    n_unknown = obs.region.grid if points is None else integer("points", points, minimum=2)
+    axes = tuple(
+        np.linspace(lo, hi, n_unknown if i in obs.unknown_index else obs.region.grid) if hi > lo else np.array([lo])
+        for i, (lo, hi) in enumerate(bounds)
+    )
+    gV, gS, gX = [], [], []
+    unstable: list[tuple[float, ...]] = []
     for dn in itertools.product(*axes):
         d = np.array(dn, dtype=float)
         try:
@@ -227,11 +274,19 @@ def innovation_model(
         except Exception:  # an infeasible corner of the box (V >= L + F): the middle's model there
             gV.append(V0)
             gS.append(S00)
+            gX.append(np.full((len(nodes), obs.column.trays), np.nan))
             continue
-        Vd, Sd, _ = at_d(d, steady)
+        gX.append(np.array([x for _, _, x, _ in steady]))
+        try:
+            Vd, Sd, _ = at_d(d, steady)
+        except ArgumentError:  # the gains do not stabilise the linearisation there: the middle's model
+            unstable.append(tuple(float(v) for v in d))
+            Vd, Sd = V0, S00
         gV.append(Vd)
         gS.append(Sd)
-    return InnovationModel(V0, S00, G0, int(window), float(h), axes, np.array(gV), np.array(gS))
+    return InnovationModel(
+        V0, S00, G0, int(window), float(h), axes, np.array(gV), np.array(gS), np.array(gX, dtype=float), tuple(unstable)
+    )
 
 
 def input_gain(obs: NonlinearObserver, u: Any, d: Any) -> Array:

@@ -19,7 +19,7 @@ from .._util.validate import integer, real
 from ..errors import ArgumentError
 from ..simulation.measured import expand_dhat
 from . import core as _c
-from .diagnosis import ObserverBank, explain_by_actuator, full_d, innovations, window_means, window_statistics
+from .diagnosis import ObserverBank, explain_by_actuator, innovations, window_means, window_statistics
 from .diagnosis_logic import Alarm, Decider
 from .diagnosis_model import input_gain
 from .uncertainty import error_variances
@@ -165,7 +165,7 @@ class Monitor:
                 continue
             L = lay if j == 0 else self._layouts[j - 1]
             xhat, dh, weights, _ = L.split(rec)
-            dfull = full_d(obs, expand_dhat(obs, dh, uu[:, 2:]))
+            dfull = model.equivalent_d(weights, xhat)
             ycols = yy if j == 0 else np.delete(yy, j - 1, axis=1)
             m = window_means(innovations(obs, xhat, ycols), starts, w)
             means.append(m)
@@ -180,8 +180,8 @@ class Monitor:
         yw = yy[idx]
         with np.errstate(invalid="ignore"):
             flat = (np.nanmax(yw, axis=1) == np.nanmin(yw, axis=1)) & (np.isfinite(yw).sum(axis=1) >= max(2, w // 2))
-        _, dh0, wts0, _ = lay.split(main_rec)
-        d0 = full_d(bank.main, expand_dhat(bank.main, dh0, uu[:, 2:]))
+        x0, _, wts0, _ = lay.split(main_rec)
+        d0 = self._models[0].equivalent_d(wts0, x0)
         Vm, S0 = self._models[0].at(wts0[idx].mean(axis=1), d0[idx].mean(axis=1))
         for q in range(k):
             s, e = int(starts[q]), int(starts[q] + w - 1)
