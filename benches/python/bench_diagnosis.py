@@ -21,9 +21,13 @@ bias, a 0.02 degC/min drift and a stuck reading from ``T_FAULT``; and the reflux
 setpoint: detection and isolation delays, what was isolated, and |F_hat - F| (A) or |zF_hat - zF|
 (B) over the last 10 min of the run (after isolation). Prints the tables. A few minutes.
 
-    python benches/python/bench_diagnosis.py [--free 2000] [--seed 1] [--separated-free]
+    python benches/python/bench_diagnosis.py [--free 2000] [--seed 1] [--separated-free] [--separated]
+        [--separated-qx 1e-8]
 
-``--separated-free``: only B's fault-free rows (no diagnosability table, cost or fault rows).
+``--separated-free``: only B's fault-free rows (no diagnosability table, cost or fault rows);
+``--separated``: only B; ``--separated-qx``: B's state intensity q_x (1e-8; 1e-4 corrects the
+estimated front directly, see docs/diagnosis.md "Moving unknowns"). B prints
+``puio.online.motion_check`` for its fault-free zF motion.
 """
 
 from __future__ import annotations
@@ -41,7 +45,7 @@ import puio  # noqa: E402
 SD, H = 0.05, 0.5
 T_FAULT, T_END = 100.0, 200.0
 PINCHED_Q = (1e-8, 1e-5, 1e-7)
-SEPARATED_Q = (1e-8, 1e-2, 1e-7)
+SEPARATED_Q = (1e-8, 1e-2, 1e-7)  # q_x from --separated-qx
 FLOWMETER = 0.002  # kmol/min, the metered F's noise
 
 
@@ -51,7 +55,7 @@ def nodes(region: puio.Region) -> list[tuple[np.ndarray, np.ndarray]]:
     return [(u, d_mid) for u in {tuple(u): u for u, _ in region.operating_points()}.values()]
 
 
-def setups(old: bool = False) -> list[dict]:
+def setups(old: bool = False, separated_qx: float = SEPARATED_Q[0]) -> list[dict]:
     p = puio.examples.pinched_ethanol_water_column()
     u, d = np.asarray(p.u), np.asarray(p.d)
     region = puio.Region(u=[(u[0] - 0.05, u[0] + 0.05), (u[1] - 0.05, u[1] + 0.05)], d=[(0.9, 1.15), (0.45, 0.55)])
@@ -74,7 +78,8 @@ def setups(old: bool = False) -> list[dict]:
     )  # fmt: skip
     b = dict(name="B separated, F measured" + (" (old layout)" if old else ""), col=s.column, u=u, d=d,
              trays=[int(t) for t in lay.trays], plain=None,
-             region=region, unknown=s.unknown_inputs, q=SEPARATED_Q, dt=0.05,
+             region=region, unknown=s.unknown_inputs, q=(separated_qx, *SEPARATED_Q[1:]), model_points=21,
+             dt=0.05 if separated_qx <= 1e-6 else 0.025,  # RK4 on the observer's faster modes
              free=[("F moving (metered), zF constant", (0.008, 0.0, 0.0, 0.0)),
                    ("F and zF moving", (0.008, 0.008, 0.0, 0.0))])  # fmt: skip
     return [a, b]
@@ -84,7 +89,7 @@ def design(case: dict, trays: list[int]) -> puio.ObserverBank:
     return puio.ObserverBank.design(
         case["col"], region=case["region"], measured=trays, output="temperature", noise=SD, sample_time=H,
         process=case["q"], unknown_inputs=case["unknown"], n_samples=0,
-        input_noise=None if "F" in case["unknown"] else {"F": FLOWMETER},
+        input_noise=None if "F" in case["unknown"] else {"F": FLOWMETER}, model_points=case.get("model_points"),
     )  # fmt: skip
 
 
@@ -133,15 +138,21 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--old", action="store_true", help="also the earlier layouts (tolerate_loss=True alone)")
     ap.add_argument("--separated-free", action="store_true", help="only the separated preset's fault-free rows")
+    ap.add_argument("--separated", action="store_true", help="only the separated preset (B)")
+    ap.add_argument("--separated-qx", type=float, default=SEPARATED_Q[0], help="B's state intensity q_x")
     args = ap.parse_args()
     rows = []
-    cases = setups() + (setups(old=True) if args.old else [])
-    if args.separated_free:
+    cases = setups(separated_qx=args.separated_qx) + (setups(old=True) if args.old else [])
+    if args.separated_free or args.separated:
         cases = [c for c in cases if c["name"].startswith("B")]
     for case in cases:
         t0 = time.perf_counter()
         bank = design(case, case["trays"])
         print(f"{case['name']}: sensors on trays {case['trays']}, bank designed in {time.perf_counter() - t0:.1f} s")
+        print(f"  process {case['q']}, dt {case['dt']}")
+        if "F" not in case["unknown"]:  # zF moving as in the fault-free row below, at most 8.2e-5 per min
+            rate = {"zF": 0.008 * 2 * np.pi / 610}
+            print("  " + repr(puio.online.motion_check(bank.main, rate, input_noise={"F": FLOWMETER})))
         if not args.separated_free:
             print("  diagnosability (detection probability per window once settled, and isolability):")
             print("  " + str(puio.diagnosability(bank)).replace("\n", "\n  "))
@@ -168,7 +179,11 @@ def main() -> None:
         kinds = (("bias", 0.5, 10.0, 30.0), ("drift", 0.02, 30.0, 30.0), ("stuck", 0.0, 30.0, 30.0))
         for kind, size, det, iso in kinds:
             for i, tray in enumerate(case["trays"]):
-                res, dg, _ = run(case, bank, T_END, [puio.SensorFault(i, kind, size, T_FAULT)], args.seed + 1 + i)
+                try:
+                    res, dg, _ = run(case, bank, T_END, [puio.SensorFault(i, kind, size, T_FAULT)], args.seed + 1 + i)
+                except puio.errors.SimulationError:  # the simulated plant's own observer run (the flowmeter's record)
+                    rows.append((case["name"], f"{kind} on sensor {i} (tray {tray})", "", "observer diverged", False))
+                    continue
                 a = dg.alarms[0] if dg.alarms else None
                 ok_det = a is not None and a.detected - T_FAULT <= det
                 ok_iso = a is not None and a.kind == "sensor" and a.sensor == i and a.isolated - T_FAULT <= iso
