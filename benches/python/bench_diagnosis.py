@@ -195,7 +195,7 @@ def main() -> None:
                 tgt += ", |F err| <= 0.005" if j == 0 and kind == "bias" else ""
                 ok = ok_det and ok_iso and (err <= 0.005 if j == 0 and kind == "bias" else True)
                 got = (
-                    (f"det {a.detected - T_FAULT:+.1f}, " if a else "no alarm")
+                    (f"det {a.detected - T_FAULT:+.1f}, " if a else "no alarm, ")
                     + (
                         f"{a.kind} {a.sensor if a.kind == 'sensor' else a.input} at {a.isolated - T_FAULT:+.1f} min, "
                         if a and a.isolated is not None
