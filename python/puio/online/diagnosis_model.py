@@ -62,7 +62,7 @@ from ..observers.nonlinear import NonlinearObserver
 from ..simulation.measured import input_noise_std
 from .uncertainty import process_matrix, schedule_nodes, stated_noise
 
-__all__ = ["InnovationModel", "innovation_model", "input_gain"]
+__all__ = ["InnovationModel", "innovation_model", "input_gain", "node_model", "input_noise_columns"]
 
 Array = NDArray[np.float64]
 
@@ -171,7 +171,7 @@ def _discrete(A: Array, B: Array, Q: Array, h: float) -> tuple[Array, Array, Arr
     return Ad, Bd, 0.5 * (Qd + Qd.T)
 
 
-def _node_model(
+def node_model(
     A: Array, B: Array, C: Array, Q: Array, cov: Array, h: float, window: int, inputs: tuple | None = None
 ) -> tuple:
     """``(V, S0, gamma0)`` at one node; ``inputs = (Bi, Di, cov_i)``: the noise of the measured inputs
@@ -199,7 +199,7 @@ def _node_model(
     return 0.5 * (V + V.T), S0, g0
 
 
-def _input_noise(obs: NonlinearObserver, x: Array, u: Array, d: Array, na: int) -> tuple[Array, Array] | None:
+def input_noise_columns(obs: NonlinearObserver, x: Array, u: Array, d: Array, na: int) -> tuple[Array, Array] | None:
     """``(Bi, Di)``: how an error of the measured inputs the observer is given enters its augmented
     error (the Jacobian's columns of those inputs) and its innovation (minus ``Cbar``'s); None when
     it measures none."""
@@ -250,9 +250,9 @@ def innovation_model(
             B = noise_input(Abar[None], Kbar[None], Cbar, obs.M)[0]
             inputs = None
             if ci is not None:
-                bd = _input_noise(obs, x, u, d, Abar.shape[0])
+                bd = input_noise_columns(obs, x, u, d, Abar.shape[0])
                 inputs = None if bd is None else (*bd, ci)
-            V, S0, g0 = _node_model(Abar - Kbar @ Cbar, B, Cbar, Q * 1.0, cov, float(h), window, inputs)
+            V, S0, g0 = node_model(Abar - Kbar @ Cbar, B, Cbar, Q * 1.0, cov, float(h), window, inputs)
             Vs.append(V)
             Ss.append(S0)
             Gs.append(g0)

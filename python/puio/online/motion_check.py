@@ -34,7 +34,7 @@ from ..errors import ArgumentError, PuioError
 from ..observers.lmi import noise_input
 from ..observers.nonlinear import NonlinearObserver
 from ..simulation.measured import input_noise_std
-from .diagnosis_model import _input_noise, _node_model
+from .diagnosis_model import input_noise_columns, node_model
 from .uncertainty import process_matrix, schedule_nodes, stated_noise
 
 __all__ = ["MotionCheck", "motion_check"]
@@ -186,10 +186,10 @@ def motion_check(
             B = noise_input(Abar[None], Kbar[None], Cbar, obs.M)[0]
             inputs = None
             if ci is not None:
-                bd = _input_noise(obs, x, u, d, Abar.shape[0])
+                bd = input_noise_columns(obs, x, u, d, Abar.shape[0])
                 inputs = None if bd is None else (*bd, ci)
             Q = process_matrix(obs, q, Abar.shape[0])
-            V = _node_model(Ae, B, Cbar, Q, cov, float(h), w, inputs)[0]
+            V = node_model(Ae, B, Cbar, Q, cov, float(h), w, inputs)[0]
             E = np.zeros((Ae.shape[0], r.size))
             E[Ae.shape[0] - r.size + np.arange(r.size), np.arange(r.size)] = 1.0
             lag = -Cbar @ np.linalg.solve(Ae, E)  # the innovations' mean per unit rate
