@@ -3,6 +3,8 @@ and the samples of the window not yet complete come back, and the run goes on wi
 an uninterrupted one, through a sensor fault; a file whose diagnosis state does not fit its bank is
 refused."""
 
+import json
+
 import numpy as np
 import pytest
 from diagnosis_setup import SETTINGS, record
@@ -70,6 +72,12 @@ def _altered(src, dst, **arrays):
     return dst
 
 
+def _edit_alarm(data, **fields):
+    dec = json.loads(str(data["diag.decisions"]))
+    dec["alarms"][-1].update(fields)
+    return json.dumps(dec)
+
+
 def test_a_diagnosis_state_that_does_not_fit_its_bank_is_refused(plant_bank, faulty, tmp_path):
     t, u, f, y = faulty
     est = start(plant_bank, t, u, f, y)
@@ -86,6 +94,21 @@ def test_a_diagnosis_state_that_does_not_fit_its_bank_is_refused(plant_bank, fau
         ),
         "a window longer than the window": ({"diag.buf0": np.arange(12.0)}, "fewer than the window"),
         "a diagnosis without its bank": ({"bank.bank": None}, "without its bank"),
+        # what a member or the window copies from the estimator or from another array must equal it
+        "a member's inputs": ({"diag.core1.u": data["diag.core1.u"] + 0.1}, "member 1's 'u' is not the estimator's"),
+        "a member's readings": ({"diag.core1.y": data["diag.core1.y"] + 1}, "member 1's 'y' is not the estimator's"),
+        "a member's last record": ({"diag.last1": data["diag.last1"] + 0.1}, "last record of member 1"),
+        "a member's last record removed": ({"diag.last1": None}, "exactly when samples came"),
+        "the window's times moved": ({"diag.buf0": data["diag.buf0"] + 100}, "window times must increase"),
+        "the window's last reading": (
+            {"diag.buf2": data["diag.buf2"] + np.r_[np.zeros((len(data["diag.buf2"]) - 1, 4)), np.ones((1, 4))]},
+            "window's last sample",
+        ),
+        "an alarm detected after the last sample": (
+            {"diag.decisions": _edit_alarm(data, detected=1000.0)},
+            "in order and not after",
+        ),
+        "an alarm started after its detection": ({"diag.decisions": _edit_alarm(data, start=99.0)}, "in order"),
     }
     for what, (change, match) in bad.items():
         with pytest.raises(ArgumentError, match=match):
@@ -99,3 +122,21 @@ def test_a_bank_is_saved_and_loaded(plant_bank, tmp_path):
     assert isinstance(back, puio.ObserverBank) and back.reasons == plant_bank.reasons
     for a, b in zip(back.observers, plant_bank.observers, strict=True):
         assert a.measured == b.measured and np.array_equal(a.K, b.K) and np.array_equal(a.P, b.P)
+
+
+def test_a_member_of_another_design_is_refused(plant_bank):
+    main = plant_bank.main
+    recipe = dict(region=main.region, output="temperature", noise=0.05, process=(1e-8, 1e-5, 1e-7), n_samples=0,
+                  unknown_inputs=("zF",))  # fmt: skip
+    trays = [s for k, s in enumerate(main.measured) if k != 1]
+    other_column = puio.Column(main.column.trays, main.column.feed_tray - 1, main.column.holdup, main.column.vle)
+    for what, member in {
+        "column": puio.design_observer(other_column, measured=trays, sample_time=0.5, **recipe),
+        "'sample_time'": puio.design_observer(main.column, measured=trays, sample_time=2.0, **recipe),
+    }.items():
+        members = list(plant_bank.members)
+        members[1] = member
+        with pytest.raises(ArgumentError, match=f"members\\[1\\]. must be designed as the main observer.*{what}"):
+            puio.ObserverBank(main, tuple(members), plant_bank.reasons)
+    with pytest.raises(ArgumentError, match="reasons"):
+        puio.ObserverBank(main, plant_bank.members, ("refused", None, None, None))

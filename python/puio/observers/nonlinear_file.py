@@ -23,6 +23,7 @@ re-runs the stored design recipe (``load(..., verify=True)``).
 from __future__ import annotations
 
 import itertools
+import json
 from typing import Any
 
 import numpy as np
@@ -106,6 +107,33 @@ def to_arrays(obs: NonlinearObserver) -> dict[str, np.ndarray]:
         "sampled_decay": g.sampled_decay,
         "spec": io.encode_json(spec),
     }
+
+
+def recipe(obs: NonlinearObserver, leave_out: int | None = None) -> Any:
+    """What ``obs`` was designed from, as decoded JSON: its column, region, output, formulation,
+    unknown inputs and design arguments, with its sensors and their noise (sensor ``leave_out``
+    dropped from them). Two observers of one recipe on sensors that differ by one give equal
+    recipes when the other's is taken with that sensor left out."""
+    col, reg = obs.column, obs.region
+    req = dict(obs.requested)
+    for key in ("measured", "noise"):
+        value = req.get(key)
+        if leave_out is not None and value is not None and np.ndim(value) == 1:
+            req[key] = np.delete(np.asarray(value), leave_out)
+    return json.loads(  # plain JSON (arrays as lists): compared with ==
+        str(
+            io.encode_json(
+                dict(
+                    column=dict(trays=col.trays, feed_tray=col.feed_tray, holdup=col.holdup, vle=_vle_spec(col.vle)),
+                    region=dict(u=reg.u, d=reg.d, x=reg.x, margin=reg.margin, grid=reg.grid),
+                    requested=req,
+                    output=obs.output,
+                    formulation=obs.formulation,
+                    unknown_inputs=list(obs.unknown_inputs),
+                )
+            )
+        )
+    )
 
 
 def _limits(spec: dict, n_sampled: int) -> None:

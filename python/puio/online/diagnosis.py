@@ -21,6 +21,7 @@ from scipy import stats
 
 from .._util.validate import as_array, integer, real
 from ..errors import ArgumentError, DesignError, DimensionError, PlausibilityWarning
+from ..observers import nonlinear_file
 from ..observers.design import design_observer
 from ..observers.nonlinear import NonlinearObserver
 from ..simulation.measured import input_noise_std
@@ -94,6 +95,24 @@ class ObserverBank:
                 raise ArgumentError(f"`members[{i}]` must be an observer of the trays {want} (all but sensor {i})")
             if m.unknown_inputs != self.main.unknown_inputs or m.output != self.main.output:
                 raise ArgumentError(f"`members[{i}]` must estimate the main observer's unknown inputs from its output")
+            mine, theirs = nonlinear_file.recipe(m), nonlinear_file.recipe(self.main, leave_out=i)
+            differ = [k for k in theirs if k != "requested" and mine.get(k) != theirs[k]]
+            differ += [
+                f"design argument {k!r}"
+                for k in theirs["requested"]
+                if mine["requested"].get(k) != theirs["requested"][k]
+            ]
+            if differ:
+                raise ArgumentError(
+                    f"`members[{i}]` must be designed as the main observer is, on its sensors but sensor {i}: its "
+                    f"{', '.join(differ)} not the main observer's"
+                )
+        if all(m is None for m in self.members):
+            raise ArgumentError("the bank has no member: no sensor fault could be isolated (every design refused?)")
+        if any(m is not None and r is not None for m, r in zip(self.members, self.reasons, strict=True)):
+            raise ArgumentError(
+                "`reasons[i]` must be None where member i is present (a reason says why one is missing)"
+            )
         input_noise_std(self.main, self.input_noise)  # refuses a noise of inputs the observers do not measure
 
     @classmethod

@@ -304,11 +304,12 @@ def _run_key(k: Any, p: int) -> Any:
     raise ArgumentError(f"a stored run count has the unknown key {k!r:.40}")
 
 
-def monitor_from_arrays(
-    data: io.Stored, bank: ObserverBank, h: float, substeps: int | None, t: float, nu: int
-) -> Monitor:
+def monitor_from_arrays(data: io.Stored, bank: ObserverBank, h: float, substeps: int | None, main: tuple) -> Monitor:
     """The started monitor of :func:`monitor_arrays`, on ``bank``, its members' cores stepped as the
-    estimator's (``h``, ``substeps``), at its time ``t`` and with its ``nu`` inputs per sample."""
+    estimator's (``h``, ``substeps``), beside the estimator's main core at its stored ``main`` state
+    (``(t, s, u, y, y_last, masked, scale, steps)``). What a member or a window copies from the main
+    core or from another array (its inputs, its readings but one, the last samples) must equal it."""
+    t, nu = float(main[0]), len(main[2])
     settings = data.json("diag.settings")
     if not isinstance(settings, dict) or set(settings) != {"window", "false_alarm", "confirm", "clear", "startup"}:
         raise ArgumentError("the array 'diag.settings' must hold window, false_alarm, confirm, clear and startup")
@@ -323,6 +324,7 @@ def monitor_from_arrays(
     members = [o is not None for o in bank.members]
     decider = Decider(p, members, unstarted.false_alarm, unstarted.confirm, unstarted.clear)
     _restore_decisions(decider, data.json("diag.decisions"), p)
+    _check_alarms(decider, members, t)
     mon = unstarted.derived(float(origin[0]), origin[1:])
     mon._decider = decider
     for i, obs in enumerate(bank.members):
@@ -347,11 +349,77 @@ def monitor_from_arrays(
             float(st[1]),
             int(steps),
         )
+        _same_as_main(i, state, main, p)
         mon._cores.append(_c.fresh_core(obs, state, h, substeps))
-        if f"diag.last{i}" in data:
-            mon._member_last[i] = data.real(f"diag.last{i}", shape=(_width(mon._layouts[i]),))
+        fed = t > float(origin[0])
+        if (f"diag.last{i}" in data) != fed:
+            raise ArgumentError(
+                f"the file must store member {i}'s last record ('diag.last{i}') exactly when samples came after "
+                "the start"
+            )
+        if fed:
+            last = data.real(f"diag.last{i}", shape=(_width(mon._layouts[i]),))
+            if not np.array_equal(last[: len(state[1])], state[1]):
+                raise ArgumentError(f"the stored last record of member {i} is not its stored state: altered or damaged")
+            mon._member_last[i] = last
     _restore_buffers(mon, data, nu)
+    _check_buffers(mon, main)
     return mon
+
+
+def _same_as_main(i: int, member: tuple, main: tuple, p: int) -> None:
+    """A member's stored core copies the main core's inputs and its readings but sensor ``i``."""
+    keep = [k for k in range(p) if k != i]
+
+    def same(a: Any, b: Any) -> bool:
+        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+        return a.shape == b.shape and bool(np.array_equal(a, b, equal_nan=True))
+
+    checks = [("u", 2, main[2])]
+    for name, j in (("y", 3), ("y_last", 4), ("masked", 5)):
+        value = np.asarray(main[j], dtype=float)
+        checks.append((name, j, value[keep] if value.size == p else value))
+    for name, j, want in checks:
+        if not same(member[j], want):
+            raise ArgumentError(
+                f"the stored member {i}'s {name!r} is not the estimator's (without sensor {i}): altered or damaged"
+            )
+
+
+def _check_alarms(d: Decider, members: list[bool], t: float) -> None:
+    """The stored alarms as the decisions make them: times in order and not after ``t``; a sensor's
+    alarm isolated, by a member the bank has."""
+    for a in d.alarms:
+        times = [a.start, a.detected, a.isolated, a.cleared]
+        known = [x for x in times if x is not None]
+        if any(b < a_ for a_, b in zip(known, known[1:], strict=False)) or known[-1] > t:
+            raise ArgumentError(
+                f"a stored alarm's times (start, detected, isolated, cleared) = {times} must be in order and not "
+                f"after the estimator's last sample {t!r}"
+            )
+        if a.kind == "sensor" and (a.isolated is None or a.sensor is None or not members[a.sensor]):
+            raise ArgumentError("a stored sensor alarm must be isolated, by a member the bank has")
+
+
+def _check_buffers(mon: Monitor, main: tuple) -> None:
+    """The window's stored samples: times increasing up to the last sample's, whose inputs,
+    readings and records are the main core's and the members' stored ones."""
+    if not mon._buf[0]:
+        return
+    tt = mon._buf[0][0]
+    if not (np.all(np.diff(tt) > 0) and tt[-1] == main[0] and tt[0] >= mon.origin[0]):
+        raise ArgumentError("the stored window times must increase to the estimator's last sample: altered or damaged")
+    u_last, y_last = mon._buf[1][0][-1], mon._buf[2][0][-1]
+    s_main = np.asarray(main[1], dtype=float)
+    ok = np.array_equal(u_last, np.asarray(main[2], dtype=float)) and np.array_equal(
+        y_last, np.asarray(main[3], dtype=float), equal_nan=True
+    )
+    ok = ok and np.array_equal(mon._buf[3][0][-1][: s_main.size], s_main)
+    for i, last in enumerate(mon._member_last):
+        if last is not None and mon._buf[4 + i]:
+            ok = ok and np.array_equal(mon._buf[4 + i][0][-1], last)
+    if not ok:
+        raise ArgumentError("the stored window's last sample is not the estimator's last sample: altered or damaged")
 
 
 def _width(lay: _c.Layout) -> int:

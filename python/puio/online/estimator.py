@@ -442,7 +442,7 @@ def _from_arrays(data: io.Stored) -> OnlineEstimator:
         bank = bank_from_arrays(
             io.Stored({k[len("bank.") :]: v for k, v in data.items() if k.startswith("bank.")}), obs
         )
-        mon = monitor_from_arrays(data, bank, est._h, est._fixed_substeps, state[0], len(state[2]))
+        mon = monitor_from_arrays(data, bank, est._h, est._fixed_substeps, state)
         est._monitor = mon
         est._last = _diagnosed(mon, est._last, np.asarray(state[2])[obs.n_inputs :])
     elif any(k.startswith("diag.") for k in data):
