@@ -158,6 +158,11 @@ class ObserverBank:
             except DesignError as exc:
                 members.append(None)
                 reasons.append(str(exc))
+        if all(m is None for m in members):
+            raise DesignError(
+                "no member of the bank could be designed (each sensor is needed to estimate the unknown inputs: "
+                f"add sensors): {reasons[0]}"
+            )
         return cls(main, tuple(members), tuple(reasons), input_noise, model_points)
 
     @property
