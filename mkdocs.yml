@@ -29,6 +29,7 @@ nav:
       - The mathematics: mathematics.md
       - What puio reproduce draws: reproduce.md
       - Benchmarks: benchmarks.md
+      - Benchmarks of the estimator in use: benchmarks-in-use.md
       - Developing puio: development.md
       - Renamed names: renamed.md
   - API reference:
