@@ -107,8 +107,6 @@ class ObserverBank:
                     f"`members[{i}]` must be designed as the main observer is, on its sensors but sensor {i}: its "
                     f"{', '.join(differ)} not the main observer's"
                 )
-        if all(m is None for m in self.members):
-            raise ArgumentError("the bank has no member: no sensor fault could be isolated (every design refused?)")
         if any(m is not None and r is not None for m, r in zip(self.members, self.reasons, strict=True)):
             raise ArgumentError(
                 "`reasons[i]` must be None where member i is present (a reason says why one is missing)"
@@ -158,11 +156,6 @@ class ObserverBank:
             except DesignError as exc:
                 members.append(None)
                 reasons.append(str(exc))
-        if all(m is None for m in members):
-            raise DesignError(
-                "no member of the bank could be designed (each sensor is needed to estimate the unknown inputs: "
-                f"add sensors): {reasons[0]}"
-            )
         return cls(main, tuple(members), tuple(reasons), input_noise, model_points)
 
     @property
