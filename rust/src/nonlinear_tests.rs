@@ -66,11 +66,13 @@ fn an_eliminating_model_solves_its_algebraic_trays_and_reads_its_sensors_on_the_
     col.vle_profile(&full, &mut prof).unwrap();
     let mut all = [0.0; 7];
     col.balances(&full, &prof.y, &u, &d, &mut all);
+    // to the observer's tolerance (its last step may be a chord step, whose balances are updated
+    // to first order with the Jacobian of the factorisation)
     for p in [1, 2, 4, 5] {
-        assert!(all[p].abs() < 1e-12, "tray {}: {}", p + 1, all[p]);
+        assert!(all[p].abs() < 0.5 * crate::reduced::OBSERVER_NEWTON_TOL, "tray {}: {}", p + 1, all[p]);
     }
     for (gk, p) in g.iter().zip([0, 3, 6]) {
-        assert!((gk - all[p]).abs() < 1e-12, "{gk} vs {}", all[p]);
+        assert!((gk - all[p]).abs() < 0.5 * crate::reduced::OBSERVER_NEWTON_TOL, "{gk} vs {}", all[p]);
     }
     // a temperature sensor on an eliminated tray reads the bubble point of the solved state
     let mut out = Output::temperature(&[0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0], 7, col.vle()).unwrap();

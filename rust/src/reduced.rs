@@ -33,6 +33,11 @@ pub struct SolveCounts {
     pub solves: u64,
     /// Evaluations of the equilibria and balances (one per Newton iteration).
     pub evaluations: u64,
+    /// Newton steps with a new Jacobian and its factorisation (the others are chord steps).
+    pub factorisations: u64,
+    /// Of those, the ones after a chord step that did not divide the residual by
+    /// [`CHORD_CONTRACTION`] (the chord's fallback).
+    pub chord_fallbacks: u64,
 }
 
 /// Residual of the algebraic balances (kmol/min) at which the Newton solve stops.
@@ -43,6 +48,10 @@ pub const NEWTON_TOL: f64 = 1e-13;
 /// far below an RK4 step's own error at the observer's steps and below any sensor's noise, and it
 /// ends most stages' solves after one Newton step from the last stage's solution.
 pub const OBSERVER_NEWTON_TOL: f64 = 1e-10;
+
+/// The least factor by which a chord step (the last full Newton step's Jacobian) must divide the
+/// residual for the next step to be a chord step too: above it, the next is a full Newton step.
+pub const CHORD_CONTRACTION: f64 = 0.25;
 
 /// Most Newton iterations of one algebraic solve.
 pub const NEWTON_MAX_ITER: usize = 60;
@@ -70,8 +79,10 @@ pub struct ReducedWork {
     pub prof: VleProfile,
     jac: Tridiagonal,
     pub(crate) g: Vec<f64>,
-    /// Scratch of the tridiagonal solves.
+    /// The factorisation of the last Newton step's Jacobian (the tridiagonal elimination's
+    /// multipliers and inverse pivots), for chord steps.
     cp: Vec<f64>,
+    piv: Vec<f64>,
     /// The last Newton step taken by each algebraic tray (zero on the dynamic trays).
     dp: Vec<f64>,
     /// Full tray state (dynamic trays from the integrator, algebraic trays warm starts).
@@ -87,6 +98,7 @@ impl ReducedWork {
             jac: Tridiagonal { lower: vec![0.0; n], diag: vec![0.0; n], upper: vec![0.0; n] },
             g: vec![0.0; n],
             cp: vec![0.0; n],
+            piv: vec![0.0; n],
             dp: vec![0.0; n],
             x: vec![0.5; n],
             counts: SolveCounts::default(),
@@ -151,7 +163,10 @@ impl ReducedColumn {
     /// tolerance: a balance is linear in `x` but for the two equilibria `V y(x)` in it, so after
     /// a step `dx` its residual is `g + J dx` plus at most `V max|y''| max|dx|^2`
     /// ([`crate::vle::Vle::curvature_bound`]), and the balances there are updated to first order from the
-    /// Jacobian instead of evaluated once more. At most [`NEWTON_MAX_ITER`] iterations.
+    /// Jacobian instead of evaluated once more. The steps after a full one are chord steps (its
+    /// Jacobian's factorisation reused, no division) while each divides the residual by
+    /// [`CHORD_CONTRACTION`]; one that does not is followed by a full step. At most
+    /// [`NEWTON_MAX_ITER`] iterations.
     pub fn solve_algebraic(&self, u: &[f64], d: &[f64], w: &mut ReducedWork) -> Result<()> {
         self.solve_algebraic_to(u, d, w, NEWTON_TOL)
     }
@@ -191,25 +206,24 @@ impl ReducedColumn {
         }
     }
 
-    /// One Newton step on every block of algebraic trays from the Jacobian in `w.jac` and the
-    /// balances in `w.g`: the trays move by `-J^-1 g`, kept inside [0, 1] (their physical range),
-    /// and `w.dp` holds the step taken (zero on the dynamic trays). Returns the largest move and
-    /// whether a bound clipped it.
+    /// One Newton step on every block of algebraic trays from the balances in `w.g`: the trays
+    /// move by `-J^-1 g`, kept inside [0, 1] (their physical range), and `w.dp` holds the step
+    /// taken (zero on the dynamic trays). With `chord`, `J` is the Jacobian of the last full step
+    /// (its factorisation in `w.cp`, `w.piv`), else the one in `w.jac`, factorised anew. Returns
+    /// the largest move and whether a bound clipped it.
     #[inline]
-    fn step(&self, w: &mut ReducedWork) -> Result<(f64, bool)> {
-        let ReducedWork { jac, g, cp, dp, x, .. } = w;
+    fn step(&self, w: &mut ReducedWork, chord: bool) -> Result<(f64, bool)> {
+        let ReducedWork { jac, g, cp, piv, dp, x, .. } = w;
         let (mut largest, mut clipped) = (0.0f64, false);
         for &(s, e) in &self.blocks {
             let r = s..e;
-            let jac = (&jac.lower[r.clone()], &jac.diag[r.clone()], &jac.upper[r.clone()]);
-            let moved = thomas::newton_step(
-                jac,
-                &g[r.clone()],
-                (0.0, 1.0),
-                &mut x[r.clone()],
-                &mut dp[r.clone()],
-                &mut cp[r],
-            );
+            let (a, b, c) = (&jac.lower[r.clone()], &jac.diag[r.clone()], &jac.upper[r.clone()]);
+            let (g, x, dp) = (&g[r.clone()], &mut x[r.clone()], &mut dp[r.clone()]);
+            let moved = if chord {
+                thomas::chord_step((a, c), (&cp[r.clone()], &piv[r]), g, (0.0, 1.0), x, dp)
+            } else {
+                thomas::newton_step((a, b, c), g, (0.0, 1.0), x, dp, (&mut cp[r.clone()], &mut piv[r]))
+            };
             let Some((moved, clip)) = moved else {
                 return Err(Error::NoConvergence {
                     what: "algebraic tray solve".into(),
@@ -240,26 +254,41 @@ impl ReducedColumn {
 
     /// Newton from the algebraic entries of `w.x`, at most `max_iter` iterations (see
     /// [`ReducedColumn::solve_algebraic`]).
+    ///
+    /// After a full Newton step whose residual has contracted, the next steps are chord steps
+    /// (the same Jacobian and its factorisation, no division) for as long as each divides the
+    /// residual by [`CHORD_CONTRACTION`] at least; a chord step that does not is followed by a
+    /// full step. A chord step's residual beyond its linear part also holds the change of the
+    /// slopes since the factorisation: with `s` the largest move of a tray since then, a step
+    /// `dx` leaves at most `V max|y''| (dx^2 + 2 s dx)`, the bound the last step is held to.
     fn newton(&self, u: &[f64], d: &[f64], w: &mut ReducedWork, tol: f64, max_iter: usize) -> Result<()> {
         let tol = tol.clamp(NEWTON_TOL, 1e-10);
         // the residual a step leaves beyond its linear part is below `V max|y''| step^2`: half the
-        // tolerance for it, half for the linear part (infinite for a linear equilibrium)
-        let last_step = (0.5 * tol / (u[1].abs() * self.curvature)).sqrt();
+        // tolerance for it, half for the linear part (zero for a linear equilibrium)
+        let vc = u[1].abs() * self.curvature;
         // the balances' update reads the step of every tray: none on the dynamic ones
         for &p in &self.dyn_idx {
             w.dp[p] = 0.0;
         }
         let mut last = f64::INFINITY;
+        // the largest move of a tray since the factorisation in `w.cp`, `w.piv` (none: infinite)
+        let mut since = f64::INFINITY;
         for _ in 0..max_iter {
             self.evaluate(u, d, w)?;
             let res = self.residual(w);
             if res < tol || (res < 1e-10 && res >= 0.5 * last) {
                 return Ok(());
             }
+            let chord = since.is_finite() && res <= CHORD_CONTRACTION * last;
             last = res;
-            self.col.balance_jacobian(&w.prof, u, d, &mut w.jac);
-            let (moved, clipped) = self.step(w)?;
-            if moved <= last_step {
+            if !chord {
+                self.col.balance_jacobian(&w.prof, u, d, &mut w.jac);
+                w.counts.factorisations += 1;
+                w.counts.chord_fallbacks += since.is_finite() as u64;
+                since = 0.0;
+            }
+            let (moved, clipped) = self.step(w, chord)?;
+            if vc * moved * (moved + 2.0 * since) <= 0.5 * tol {
                 self.update_balances(w);
                 // what is left is the linear part, nonzero only where the step was clipped at 0
                 // or 1: evaluated again when it is not below the tolerance
@@ -267,6 +296,7 @@ impl ReducedColumn {
                     return Ok(());
                 }
             }
+            since += moved;
         }
         Err(Error::NoConvergence {
             what: "algebraic tray solve".into(),

@@ -162,3 +162,45 @@ fn newton_counts_its_evaluations() {
     assert_eq!(w.counts.solves, 2);
     assert_eq!(w.counts.evaluations, cold.evaluations + 1);
 }
+
+#[test]
+fn a_chord_step_that_does_not_contract_falls_back_to_newton() {
+    // from a cold start far from the solution the Jacobian changes along the way: a chord step
+    // from the first factorisation does not divide the residual by CHORD_CONTRACTION, and a full
+    // step follows; the solution is that of the tight solve all the same
+    let col = Column::new(21, 10, &[0.5], Vle::ConstantVolatility { alpha: 4.0 }).unwrap();
+    let mut e = vec![0.0; 21];
+    for p in [0, 10, 20] {
+        e[p] = 1.0;
+    }
+    let red = ReducedColumn::new(col.clone(), &e).unwrap();
+    let mut w = ReducedWork::new(21);
+    w.x[0] = 0.99;
+    w.x[10] = 0.5;
+    w.x[20] = 0.01;
+    let (u, d) = ([2.7, 3.2], [1.0, 0.5]);
+    red.solve_algebraic(&u, &d, &mut w).unwrap();
+    let c = w.counts;
+    assert!(c.chord_fallbacks >= 1, "{c:?}");
+    // chord steps were taken: fewer factorisations than steps (one per evaluation but the last)
+    assert!(c.factorisations + 1 < c.evaluations, "{c:?}");
+    let mut prof = VleProfile::new(21);
+    col.vle_profile(&w.x, &mut prof).unwrap();
+    let mut g = vec![0.0; 21];
+    col.balances(&w.x, &prof.y, &u, &d, &mut g);
+    for p in 0..21 {
+        if e[p] == 0.0 {
+            assert!(g[p].abs() < 1e-12, "tray {p}: {}", g[p]);
+        }
+    }
+    // near the solution the steps after the first are chord steps: one factorisation
+    for p in [0, 10, 20] {
+        w.x[p] += 1e-4;
+    }
+    let before = w.counts;
+    red.solve_algebraic_to(&u, &d, &mut w, OBSERVER_NEWTON_TOL).unwrap();
+    let (evals, facts) =
+        (w.counts.evaluations - before.evaluations, w.counts.factorisations - before.factorisations);
+    assert!(evals >= 2 && facts == 1, "{:?}", w.counts);
+    assert_eq!(w.counts.chord_fallbacks, before.chord_fallbacks);
+}
