@@ -121,35 +121,21 @@ fn twisted(
     let k = (m - 1) / 2;
     let (mut cu, mut wu) = (0.0, 0.0); // downward sweep: normalised upper diagonal, right-hand side
     let (mut al, mut wl) = (0.0, 0.0); // upward sweep: normalised lower diagonal, right-hand side
-                                       // the multiplier's division is the serial chain; the inverse pivot, divided beside it, takes
-                                       // the right-hand side's division off the chain (and is what a chord step reuses)
     for j in 0..k {
         let i = j;
-        let den = b[i] - a[i] * cu;
-        cu = c[i] / den;
-        let inv = 1.0 / den;
-        wu = (r[i] - a[i] * wu) * inv;
+        (cu, wu, piv[i]) = eliminate(a[i], b[i], c[i], r[i], cu, wu);
         cp[i] = cu;
-        piv[i] = inv;
         w[i] = wu;
         let i = m - 1 - j;
-        let den = b[i] - c[i] * al;
-        al = a[i] / den;
-        let inv = 1.0 / den;
-        wl = (r[i] - c[i] * wl) * inv;
+        (al, wl, piv[i]) = eliminate(c[i], b[i], a[i], r[i], al, wl);
         cp[i] = al;
-        piv[i] = inv;
         w[i] = wl;
     }
     if m - 1 - k > k {
         // the one row more below
         let i = k + 1;
-        let den = b[i] - c[i] * al;
-        al = a[i] / den;
-        let inv = 1.0 / den;
-        wl = (r[i] - c[i] * wl) * inv;
+        (al, wl, piv[i]) = eliminate(c[i], b[i], a[i], r[i], al, wl);
         cp[i] = al;
-        piv[i] = inv;
         w[i] = wl;
     }
     // row k: a_k x_{k-1} + b_k x_k + c_k x_{k+1} = r_k with x_{k-1} = wu - cu x_k (when k > 0)
@@ -158,6 +144,17 @@ fn twisted(
     piv[k] = inv;
     let xk = (r[k] - a[k] * wu - c[k] * wl) * inv;
     substitute(k, xk, w, cp, emit);
+}
+
+/// One row of a sweep: the row `prev x_prev + diag x + next x_next = r` with `x_prev = w_prev -
+/// m_prev x` from the row before gives `x = w - m x_next`; returns `(m, w, 1 / pivot)`. The
+/// multiplier's division is the serial chain; the inverse pivot, divided beside it, takes the
+/// right-hand side's division off the chain (and is what a chord step reuses).
+#[inline(always)]
+fn eliminate(prev: f64, diag: f64, next: f64, r: f64, m_prev: f64, w_prev: f64) -> (f64, f64, f64) {
+    let den = diag - prev * m_prev;
+    let inv = 1.0 / den;
+    (next / den, (r - prev * w_prev) * inv, inv)
 }
 
 /// The substitution outwards from row `k` (solved: `xk`), both ways in one loop.
