@@ -113,6 +113,9 @@ def test_bad_arguments_are_refused(bank):
     args = (res.t, res.u, res.y)
     with pytest.raises(ArgumentError, match="window"):
         puio.diagnose(bank, *args, d=res.d[:, [0]], window=1)
+    with pytest.raises(ArgumentError, match="window"):  # a window no run could fill would test nothing
+        puio.OnlineEstimator(bank.main, res.t[0], res.u[0], res.y[0], d0=res.d[0, :1],
+                             diagnosis=puio.online.diagnosis_online.Monitor(bank, window=10**9))  # fmt: skip
     with pytest.raises(ArgumentError, match="false_alarm"):
         puio.diagnose(bank, *args, d=res.d[:, [0]], false_alarm=0.0)
     with pytest.raises(DimensionError, match="one column per sensor"):

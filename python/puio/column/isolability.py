@@ -27,6 +27,9 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import stats
 
+#: The longest window of the diagnosis' test, in samples (a window no run could fill would test nothing).
+MAX_WINDOW = 10_000
+
 __all__ = ["COLLINEAR_INFLATION", "isolation_table", "isolation_margin", "members_estimable"]
 
 Array = NDArray[np.float64]

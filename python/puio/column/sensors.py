@@ -35,7 +35,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .._util.validate import integer, positive, real
 from ..errors import ArgumentError, DesignError, ModelError, PuioError
-from .isolability import isolation_table, members_estimable
+from .isolability import MAX_WINDOW, isolation_table, members_estimable
 from .measurements import check_output, tray_list
 from .model import Column
 
@@ -390,7 +390,11 @@ def sensor_layout(
     ell = real("correlation_length", correlation_length)
     if me < 0 or ell < 0:
         raise ArgumentError(f"`model_error` and `correlation_length` must be >= 0, got {me} and {ell}")
-    b_iso, w_iso, a_iso = real("bias", bias), integer("window", window, minimum=2), real("false_alarm", false_alarm)
+    b_iso, w_iso, a_iso = (
+        real("bias", bias),
+        integer("window", window, minimum=2, maximum=MAX_WINDOW),
+        real("false_alarm", false_alarm),
+    )
     if iso and (b_iso == 0 or not 0 < a_iso < 1):
         raise ArgumentError(f"`bias` must be nonzero and `false_alarm` in (0, 1), got {bias!r} and {false_alarm!r}")
     G = steady_state_gain(column, u, d, output=output)

@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from scipy import stats
 
 from .._util.validate import integer, real
+from ..column.isolability import MAX_WINDOW
 from ..errors import ArgumentError
 from .diagnosis import ObserverBank, unexplained
 from .diagnosis_model import input_gain
@@ -99,7 +100,7 @@ def diagnosability(
     if not isinstance(bank, ObserverBank):
         raise ArgumentError(f"`bank` must be a puio.ObserverBank, got {type(bank).__name__}")
     b, da = real("bias", bias), real("actuator", actuator)
-    w = integer("window", window, minimum=2)
+    w = integer("window", window, minimum=2, maximum=MAX_WINDOW)
     alpha = real("false_alarm", false_alarm)
     if not 0 < alpha < 1:
         raise ArgumentError(f"`false_alarm` must be a probability in (0, 1), got {false_alarm!r}")

@@ -20,6 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import stats
 
 from .._util.validate import as_array, integer, real
+from ..column.isolability import MAX_WINDOW
 from ..errors import ArgumentError, DesignError, DimensionError, PlausibilityWarning
 from ..observers import nonlinear_file
 from ..observers.design import design_observer
@@ -333,7 +334,7 @@ def diagnose(
 
     if not isinstance(bank, ObserverBank):
         raise ArgumentError(f"`bank` must be a puio.ObserverBank, got {type(bank).__name__}")
-    w = integer("window", window, minimum=2)
+    w = integer("window", window, minimum=2, maximum=MAX_WINDOW)
     t_skip = real("startup", startup)
     if t_skip < 0:
         raise ArgumentError(f"`startup` must be >= 0 (min), got {startup!r}")

@@ -25,7 +25,8 @@ from scipy import stats
 
 from .. import io
 from .._util.validate import as_array, integer, real
-from ..errors import ArgumentError
+from ..column.isolability import MAX_WINDOW
+from ..errors import ArgumentError, DimensionError
 from ..simulation.measured import expand_dhat
 from . import core as _c
 from .diagnosis import ObserverBank, explain_by_actuator, innovations, window_means, window_statistics
@@ -62,7 +63,7 @@ class Monitor:
         if not isinstance(bank, ObserverBank):
             raise ArgumentError(f"`diagnosis` must be a puio.ObserverBank or a Monitor, got {type(bank).__name__}")
         self.bank = bank
-        self.window = integer("window", window, minimum=2)
+        self.window = integer("window", window, minimum=2, maximum=MAX_WINDOW)
         self.false_alarm = real("false_alarm", false_alarm)
         if not 0 < self.false_alarm < 1:
             raise ArgumentError(f"`false_alarm` must be a probability in (0, 1), got {false_alarm!r}")
@@ -350,7 +351,10 @@ def monitor_from_arrays(data: io.Stored, bank: ObserverBank, h: float, substeps:
             int(steps),
         )
         _same_as_main(i, state, main, p)
-        mon._cores.append(_c.fresh_core(obs, state, h, substeps))
+        try:
+            mon._cores.append(_c.fresh_core(obs, state, h, substeps))
+        except (ArgumentError, DimensionError) as exc:
+            raise ArgumentError(f"the stored state of member {i} ('diag.core{i}.*') does not fit it: {exc}") from None
         fed = t > float(origin[0])
         if (f"diag.last{i}" in data) != fed:
             raise ArgumentError(

@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 from scipy import stats
 
 from .._util.validate import integer
+from ..column.isolability import MAX_WINDOW
 from ..errors import ArgumentError, PuioError
 from ..observers.lmi import noise_input
 from ..observers.nonlinear import NonlinearObserver
@@ -146,7 +147,7 @@ def motion_check(
     """
     if not isinstance(obs, NonlinearObserver) or np.any(obs.M):
         raise ArgumentError("`obs` must be a puio.NonlinearObserver with M = 0 (every temperature observer)")
-    w = integer("window", window, minimum=2)
+    w = integer("window", window, minimum=2, maximum=MAX_WINDOW)
     n_pts = integer("points", points, minimum=2)
     if not 0 < float(false_alarm) < 1:
         raise ArgumentError(f"`false_alarm` must be a probability in (0, 1), got {false_alarm!r}")
