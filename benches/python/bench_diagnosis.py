@@ -5,9 +5,8 @@ Two setups of the 41-tray ethanol-water column, 0.5-min samples with 0.05 degC n
 temperature sensors, a bank of the main observer and one member without each sensor:
 
 A. The docs point (``puio.examples.pinched_ethanol_water_column()``), F and zF unknown, six sensors
-   from ``puio.sensor_layout(..., isolable=True, points=...)`` (the design's schedule nodes; the
-   five-sensor isolable layout passes the steady-state checks but its main observer's Riccati design
-   fails, see docs/diagnosis.md).
+   from ``puio.sensor_layout(..., isolable=True, points=...)`` (the design's schedule nodes; it refuses
+   five: at the node (L, V) = (2.65, 3.25) the bottom section is stripped to water, see docs/diagnosis.md).
 B. The well-separated preset (``puio.examples.ethanol_water_column()``), F measured (0.002 kmol/min
    flowmeter noise, stated to the bank), five sensors from ``sensor_layout(criterion="information",
    unknown=("zF",), isolable=True)``.

@@ -95,16 +95,26 @@ def isolation_margin(G: Array, trays: Sequence[int], cols: Sequence[int], **kwar
     return float(np.nanmin(table))
 
 
-def members_estimable(G: Array, trays: Sequence[int], cols: Sequence[int], *, collinear: bool = True) -> bool:
+def members_estimable(
+    G: Array, trays: Sequence[int], cols: Sequence[int], *, collinear: bool = True, floor: float = 0.0
+) -> bool:
     """Whether the unknowns stay estimable without any one of the sensors on ``trays``: a gain of full
     rank (else the observer's integrators of the unknowns are undetectable and no gain stabilises
     them), and with two unknowns (``collinear``) a joint steady-state error below
     ``COLLINEAR_INFLATION`` times what either alone would have (``sqrt((G^T G)^-1_nn) ||G_n||``), the
-    rule by which a design refuses nearly collinear gains at its region's centre."""
+    rule by which a design refuses nearly collinear gains at its region's centre.
+
+    ``floor``: the smallest singular value each member's gain (``G``'s unit) must reach as well. The
+    rank test alone is relative to the gain's own size; at an operating point where the sensors'
+    trays hold a pure component (a stripped section) the gain is tiny but of full rank, the
+    augmented pair's integrators fail the PBH test at 0 to rounding and the design's Riccati
+    equation has no stabilising solution."""
     t = list(trays)
     for j in range(len(t)):
         g = G[[s - 1 for i, s in enumerate(t) if i != j]][:, list(cols)]
         if g.shape[0] < g.shape[1] or not np.all(np.isfinite(g)):
+            return False
+        if floor > 0 and float(np.linalg.svd(g, compute_uv=False)[-1]) < floor:
             return False
         g = g / max(float(np.abs(g).max()), 1e-300)
         _, sv, vt = np.linalg.svd(g, full_matrices=False)

@@ -53,6 +53,10 @@ EXHAUSTIVE = 5000
 #: ``isolable``: the detection probability per window above which an observer detects a fault (that of
 #: :func:`puio.diagnosability`).
 POWER = 0.5
+#: ``isolable`` with ``points``: at each point, every member's gain of the unknowns must have a smallest
+#: singular value of at least this fraction of the largest gain at ``(u, d)`` (else its observer's
+#: integrators are undetectable to rounding there and the design's Riccati equation fails).
+NODE_GAIN_FLOOR = 1e-6
 #: ``isolable``, when the greedy layout is not isolable: single swaps from up to this many other starts.
 RESTARTS = 8
 
@@ -347,7 +351,11 @@ def sensor_layout(
         ``isolable``: operating points at each of which the steady-state gain of the unknowns must
         keep full rank without any one sensor: the points where the observers' gains are designed
         (each ``(L, V)`` node of the design region's grid, with the middle of its ``d``), where a
-        member whose sensors are blind to an unknown is refused. An infeasible point is skipped.
+        member whose sensors are blind to an unknown is refused. An infeasible point is skipped. A gain
+        of full rank is not enough: every member's smallest singular value there must reach
+        ``NODE_GAIN_FLOOR`` times the largest gain at ``(u, d)`` (a section stripped to a pure
+        component at one point leaves its sensors a tiny gain of full rank, the augmented pair's
+        integrators undetectable to rounding, and the main observer's Riccati design fails).
     bias, window, false_alarm : float, int, float
         ``isolable``: the bias to isolate (the sensors' unit), the window and its false-alarm
         probability (as :func:`puio.diagnosability` and :func:`puio.diagnose` take them).
@@ -405,12 +413,32 @@ def sensor_layout(
         return layout_score(G, da, trays, **opts)  # type: ignore[arg-type]
 
     tiny = 1e-12 * max(1.0, float(np.abs(G[:, cols] / sd).max()))
+    # at a design point, a member's gain must be resolvable, not only of full rank relative to itself
+    floor = NODE_GAIN_FLOOR * float(np.abs(G[:, cols]).max())
     others: list[Array] = []
+    where: list[str] = []
     for up, dp in points if (iso and points is not None) else ():
         try:
             others.append(steady_state_gain(column, up, dp, output=output))
         except PuioError:  # an infeasible point (e.g. V >= L + F): not one the column runs at
             continue
+        where.append(f"(L, V) = ({', '.join(f'{v:g}' for v in np.ravel(up))})")
+
+    def lost(trays: Sequence[int]) -> str:
+        """Where the unknowns are lost without some sensor ('' if nowhere)."""
+        if not members_estimable(G, trays, cols):
+            return " and loses the unknowns without some sensor"
+        bad = [
+            w
+            for g, w in zip(others, where, strict=True)
+            if not members_estimable(g, trays, cols, collinear=False, floor=floor)
+        ]
+        if bad:
+            return (
+                f" and at {', '.join(bad)} loses the unknowns without some sensor (a member's gain below "
+                f"{floor:.3g}: there its observer's Riccati design has no stabilising solution)"
+            )
+        return ""
 
     def isolation(trays: Sequence[int]) -> tuple[float, float]:
         """The smallest detection probability of the table, and its entries' mean shortfall below POWER."""
@@ -434,7 +462,7 @@ def sensor_layout(
         m, short = isolation(trays)
         r = robust(trays)
         ok = r > tiny and members_estimable(G, trays, cols)
-        ok = ok and all(members_estimable(g, trays, cols, collinear=False) for g in others)
+        ok = ok and all(members_estimable(g, trays, cols, collinear=False, floor=floor) for g in others)
         if m > POWER and ok:
             return r
         return -max(short, 1e-6) - (not ok)  # a member that cannot be designed: worse still
@@ -454,8 +482,7 @@ def sensor_layout(
             f"{POWER} per window of {w_iso} samples by the observer with every sensor and by every member that "
             f"keeps the sensor): the best found, {sorted(chosen)}, "
             f"detects some of them with probability {isolation(chosen)[0]:.3g}"
-            f"{'' if score(chosen) > -1 else ' and loses the unknowns without some sensor'}; try more sensors, other "
-            "candidates or a larger `bias`"
+            f"{lost(chosen)}; try more sensors, other candidates or a larger `bias`"
         )
     if not (np.isfinite(value) and value > 1e-12 * max(1.0, float(np.abs(Gs).max()))):
         what = "tell F from zF" if n_u == 2 else f"see {names[0]}"
