@@ -74,3 +74,30 @@ def test_five_sensors_are_refused_with_the_reason(case):
     # stripped node) fails isolation at the centre: the refusal says so, not a layout that fails design
     with pytest.raises(DesignError, match="no layout of 5"):
         layout(case, 5, candidates=list(range(14, 42)))
+
+
+@pytest.mark.parametrize("v_high", [3.23, 3.24])
+def test_the_node_check_and_the_design_agree_on_a_smaller_region(case, v_high):
+    # V up to 3.23: no node strips the bottom section, the layout is accepted and designs; up to 3.24:
+    # the node (2.65, 3.24) does, the check refuses and the design fails
+    p, u, d, _, _ = case
+    region = puio.Region(u=[(2.65, 2.75), (3.15, v_high)], d=[(0.9, 1.15), (0.45, 0.55)])
+    d_mid = np.asarray(region.d).mean(axis=1)
+    nodes = [(np.array(v), d_mid) for v in {tuple(a): a for a, _ in region.operating_points()}]
+    try:
+        puio.sensor_layout(
+            p.column, u, d, n_sensors=5, output="temperature", noise=SD, isolable=True, points=nodes,
+            candidates=BELOW_FEED,
+        )  # fmt: skip
+        accepted = True
+    except DesignError:
+        accepted = False
+    try:
+        puio.ObserverBank.design(
+            p.column, region=region, measured=BELOW_FEED, output="temperature", noise=SD, sample_time=H,
+            process=Q, unknown_inputs=("F", "zF"), n_samples=0,
+        )  # fmt: skip
+        designed = True
+    except DesignError:
+        designed = False
+    assert accepted == designed == (v_high < 3.235)

@@ -436,7 +436,7 @@ def sensor_layout(
         if bad:
             return (
                 f" and at {', '.join(bad)} loses the unknowns without some sensor (a member's gain below "
-                f"{floor:.3g}: there its observer's Riccati design has no stabilising solution)"
+                f"{floor:.3g}: there its observer's Riccati design fails, the integrators of the unknowns undetectable)"
             )
         return ""
 
