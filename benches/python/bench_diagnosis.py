@@ -6,7 +6,8 @@ temperature sensors, a bank of the main observer and one member without each sen
 
 A. The docs point (``puio.examples.pinched_ethanol_water_column()``), F and zF unknown, six sensors
    from ``puio.sensor_layout(..., isolable=True, points=...)`` (the design's schedule nodes; it refuses
-   five: at the node (L, V) = (2.65, 3.25) the bottom section is stripped to water, see docs/diagnosis.md).
+   five: at the node (L, V) = (2.65, 3.25) the bottom section is stripped to water, see docs/diagnosis.md;
+   ``--five`` cuts the region's upper V bound and places five, below).
 B. The well-separated preset (``puio.examples.ethanol_water_column()``), F measured (0.002 kmol/min
    flowmeter noise, stated to the bank), five sensors from ``sensor_layout(criterion="information",
    unknown=("zF",), isolable=True)``.
@@ -21,12 +22,19 @@ setpoint: detection and isolation delays, what was isolated, and |F_hat - F| (A)
 (B) over the last 10 min of the run (after isolation). Prints the tables. A few minutes.
 
     python benches/python/bench_diagnosis.py [--free 2000] [--seed 1] [--separated-free] [--separated]
-        [--separated-qx 1e-8]
+        [--separated-qx 1e-8] [--five]
 
 ``--separated-free``: only B's fault-free rows (no diagnosability table, cost or fault rows);
 ``--separated``: only B; ``--separated-qx``: B's state intensity q_x (1e-8; 1e-4 corrects the
 estimated front directly, see docs/diagnosis.md "Moving unknowns"). B prints
 ``puio.online.motion_check`` for its fault-free zF motion.
+
+``--five``: only A, with five sensors from the same ``sensor_layout(..., isolable=True, points=...)`` call
+on A's region with its upper V bound cut (``five_region``): the distillate leaves near the azeotrope,
+``x_top`` (0.884, the top tray at the point with the middle of d), so a node keeps ethanol in the bottom
+section while (V - L) x_top < F zF; the cut keeps every node's at most ``1 - FIVE_MARGIN`` (98 %) of the
+F zF = 0.5125 fed at the middle of d: V up to L_low + 0.98 F zF / x_top = 3.2184 (D <= 0.568 at L = 2.65).
+The fault-free run's V moves by 0.0184 instead of 0.02, inside the cut region.
 """
 
 from __future__ import annotations
@@ -46,6 +54,22 @@ T_FAULT, T_END = 100.0, 200.0
 PINCHED_Q = (1e-8, 1e-5, 1e-7)
 SEPARATED_Q = (1e-8, 1e-2, 1e-7)  # q_x from --separated-qx
 FLOWMETER = 0.002  # kmol/min, the metered F's noise
+FIVE_MARGIN = 0.02  # --five: every node's distillate carries at most 98 % of the ethanol fed
+
+
+def five_region(column, u: np.ndarray, d: np.ndarray) -> puio.Region:
+    """Setup A's region with its upper V bound cut so that no node strips the bottom section.
+
+    The distillate leaves near the azeotrope, ``x_top`` (the top tray's ethanol fraction at the point
+    with the middle of d); a node keeps ethanol in the bottom section while D x_top < F zF. The cut:
+    V <= L_low + (1 - FIVE_MARGIN) F zF / x_top, both at the middle of d.
+    """
+    lo, hi = u - 0.05, u + 0.05
+    d_range = [(0.9, 1.15), (0.45, 0.55)]
+    d_mid = np.asarray(d_range).mean(axis=1)
+    x_top = float(np.asarray(column.steady_state(u, d_mid))[0])
+    v_hi = min(hi[1], lo[0] + (1.0 - FIVE_MARGIN) * d_mid[0] * d_mid[1] / x_top)
+    return puio.Region(u=[(lo[0], hi[0]), (lo[1], v_hi)], d=d_range)
 
 
 def nodes(region: puio.Region) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -54,10 +78,21 @@ def nodes(region: puio.Region) -> list[tuple[np.ndarray, np.ndarray]]:
     return [(u, d_mid) for u in {tuple(u): u for u, _ in region.operating_points()}.values()]
 
 
-def setups(old: bool = False, separated_qx: float = SEPARATED_Q[0]) -> list[dict]:
+def setups(old: bool = False, separated_qx: float = SEPARATED_Q[0], five: bool = False) -> list[dict]:
     p = puio.examples.pinched_ethanol_water_column()
     u, d = np.asarray(p.u), np.asarray(p.d)
     region = puio.Region(u=[(u[0] - 0.05, u[0] + 0.05), (u[1] - 0.05, u[1] + 0.05)], d=[(0.9, 1.15), (0.45, 0.55)])
+    if five:
+        region = five_region(p.column, u, d)
+        lay = puio.sensor_layout(
+            p.column, u, d, n_sensors=5, output="temperature", noise=SD, isolable=True, points=nodes(region)
+        )
+        (v_lo, v_hi) = region.u[1]
+        name = f"A docs point, five sensors (V {v_lo:.3f}-{v_hi:.4f})"
+        a_v = min(0.02, float(v_hi - u[1]))  # V's motion kept inside the cut region
+        return [dict(name=name, col=p.column, u=u, d=d, trays=[int(s) for s in lay.trays], plain=None,
+                     region=region, unknown=("F", "zF"), q=PINCHED_Q, dt=0.01,
+                     free=[(f"F zF L V moving (V by {a_v:.4f})", (0.04, 0.02, 0.02, a_v))])]  # fmt: skip
     if old:
         lay = puio.sensor_layout(p.column, u, d, n_sensors=5, output="temperature", noise=SD, tolerate_loss=True)
     else:
@@ -139,9 +174,13 @@ def main() -> None:
     ap.add_argument("--separated-free", action="store_true", help="only the separated preset's fault-free rows")
     ap.add_argument("--separated", action="store_true", help="only the separated preset (B)")
     ap.add_argument("--separated-qx", type=float, default=SEPARATED_Q[0], help="B's state intensity q_x")
+    ap.add_argument("--five", action="store_true", help="only A, five sensors on the region with V's upper bound cut")
     args = ap.parse_args()
     rows = []
-    cases = setups(separated_qx=args.separated_qx) + (setups(old=True) if args.old else [])
+    if args.five:
+        cases = setups(five=True)
+    else:
+        cases = setups(separated_qx=args.separated_qx) + (setups(old=True) if args.old else [])
     if args.separated_free or args.separated:
         cases = [c for c in cases if c["name"].startswith("B")]
     for case in cases:
@@ -149,6 +188,10 @@ def main() -> None:
         bank = design(case, case["trays"])
         print(f"{case['name']}: sensors on trays {case['trays']}, bank designed in {time.perf_counter() - t0:.1f} s")
         print(f"  process {case['q']}, dt {case['dt']}")
+        if args.five:
+            (l_lo, l_hi), (v_lo, v_hi) = case["region"].u
+            (f_lo, f_hi), (z_lo, z_hi) = case["region"].d
+            print(f"  region L {l_lo:g}-{l_hi:g}, V {v_lo:g}-{v_hi:.4f}, F {f_lo:g}-{f_hi:g}, zF {z_lo:g}-{z_hi:g}")
         if "F" not in case["unknown"]:  # zF moving as in the fault-free row below, at most 8.2e-5 per min
             rate = {"zF": 0.008 * 2 * np.pi / 610}
             print("  " + repr(puio.online.motion_check(bank.main, rate, input_noise={"F": FLOWMETER})))
