@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import time
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -34,7 +35,7 @@ from .._util.files import atomic_write_text, output_folder
 from .._util.validate import positive
 from ..column.model import Column
 from ..column.vle import ethanol_water
-from ..errors import InternalError
+from ..errors import InternalError, PlausibilityWarning
 from ..observers.design import design_observer
 from ..observers.nonlinear import Region
 from ..observers.pi import PIObserver
@@ -91,7 +92,31 @@ def _record_every(dt: float) -> int:
 
 
 def _run_info(res: SimulationResult, dt: float) -> dict[str, Any]:
-    return dict(dt=dt, steps=res.info["n_steps"], run_time_s=res.info["run_time"])
+    info = dict(dt=dt, steps=res.info["n_steps"], run_time_s=res.info["run_time"])
+    counts = {k: v for k, v in res.info.get("flag_counts", {}).items() if v}
+    if counts:  # recorded samples carrying each plausibility flag (puio.online.flags.Flag)
+        info["flag_counts"] = counts
+    return info
+
+
+def _simulate(say: Say, name: str, *args: Any, **kwargs: Any) -> SimulationResult:
+    """:func:`puio.simulate`, its plausibility warning said as a note: the scenarios take F outside
+    the observers' design point on purpose (the unknown-input pulse; the regions hold d at its
+    nominal value), so the estimates there are flagged ``OUTSIDE_REGION`` (counted in
+    metrics.json) without being wrong."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", PlausibilityWarning)
+        res = simulate(*args, **kwargs)
+    for w in caught:
+        if not issubclass(w.category, PlausibilityWarning):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    outside = res.info.get("flag_counts", {}).get("OUTSIDE_REGION", 0)
+    if outside:
+        say(
+            f"{name}: F-hat is off the design region's d on {outside} of {res.t.size} samples (the region holds d "
+            "at its nominal value, so any F-hat off it counts, the pulse's among them: expected; in metrics.json)"
+        )
+    return res
 
 
 def paper_column_open_loop(dt: float, figs: FigureRecord, say: Say) -> dict[str, Any]:
@@ -190,7 +215,7 @@ def paper_column_observers(dt: float, figs: FigureRecord, say: Say) -> dict[str,
         ("noise_aware_lpv_observer", quiet_obs, "the LPV observer of the paper's model, objective='h2' at decay 0.05"),
         ("nonlinear_observer", nl_obs, "the nonlinear PI observer (reduced paper column, Kalman gains over the box)"),
     ):
-        r = simulate(column, o, t_end=sc.t_end, dt=dt, u=sc.absolute, d=d_abs, record_every=k)
+        r = _simulate(say, name, column, o, t_end=sc.t_end, dt=dt, u=sc.absolute, d=d_abs, record_every=k)
         runs[name] = r
         section[name] = dict(
             observer=what,
@@ -385,7 +410,9 @@ def own_column_nonlinear_observer(dt: float, figs: FigureRecord, say: Say, lpv_r
     region = Region(u=[(OWN_BOX[0][0], OWN_BOX[0][-1]), (OWN_BOX[1][0], OWN_BOX[1][-1])], d=[d0[:1] * 2, d0[1:] * 2])
     obs = design_observer(col.reduce(), region=region, **NONLINEAR_DESIGN)
     say(f"own column: designed {obs}")
-    res = simulate(
+    res = _simulate(
+        say,
+        "own column",
         col,
         obs,
         t_end=OWN_SCENARIO.t_end,

@@ -13,6 +13,7 @@ build the four-vertex polytope and design the LPV observer. Behind ``puio scale`
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +26,7 @@ from .._util.validate import integer_like, positive
 from ..column.model import Column
 from ..column.sensors import sensor_layout
 from ..column.vle import ConstantVolatility, ModifiedRaoult
-from ..errors import ArgumentError, PuioError
+from ..errors import ArgumentError, PlausibilityWarning, PuioError
 from ..observers.design import design_lpv_observer, design_nonlinear_observer
 from ..observers.region import Region
 from ..simulation.loop import simulate
@@ -288,7 +289,9 @@ def _measure(
             N, p, model_time, method, time.perf_counter() - t0, None, plant_step * 1e6, None, None, None, fail
         )
     design_time = time.perf_counter() - t0
-    res = simulate(col, obs, t_end=t_end, dt=dt, u=u, d=D0, x0=x0, record_every=100, **start)
+    with warnings.catch_warnings():  # the region holds d at D0: any d-hat off it is flagged OUTSIDE_REGION,
+        warnings.simplefilter("ignore", PlausibilityWarning)  # which this study measures as the error instead
+        res = simulate(col, obs, t_end=t_end, dt=dt, u=u, d=D0, x0=x0, record_every=100, **start)
     e = np.abs(res.error)
     after = res.t >= t_end / 2
     return ScaleRow(
