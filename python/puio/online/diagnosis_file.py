@@ -13,7 +13,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from .. import io
 from ..errors import ArgumentError
@@ -21,12 +20,6 @@ from ..observers import nonlinear_file
 from .diagnosis import ObserverBank
 
 __all__ = ["bank_arrays", "bank_from_arrays"]
-
-Array = NDArray[np.float64]
-
-_KINDS = ("detected", "sensor", "actuator", "unexplained")
-_MODES = (None, "offset", "stuck")
-_INPUTS = (None, "L", "V")
 
 
 def _sub(data: io.Stored, prefix: str) -> io.Stored:

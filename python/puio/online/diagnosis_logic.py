@@ -24,7 +24,13 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import stats
 
-__all__ = ["Alarm", "Decider"]
+__all__ = ["Alarm", "Decider", "ALARM_KINDS", "ALARM_MODES", "ALARM_INPUTS"]
+
+#: What an :class:`Alarm` can be, in the order the service numbers them (1, 2, ...).
+ALARM_KINDS = ("detected", "sensor", "actuator", "unexplained")
+#: A sensor alarm's mode (None until isolated) and an actuator alarm's input (None for the others).
+ALARM_MODES = (None, "offset", "stuck")
+ALARM_INPUTS = (None, "L", "V")
 
 Array = NDArray[np.float64]
 

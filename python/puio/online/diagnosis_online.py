@@ -30,7 +30,7 @@ from ..errors import ArgumentError, DimensionError
 from ..simulation.measured import expand_dhat
 from . import core as _c
 from .diagnosis import ObserverBank, explain_by_actuator, innovations, window_means, window_statistics
-from .diagnosis_logic import Alarm, Decider
+from .diagnosis_logic import ALARM_INPUTS, ALARM_KINDS, ALARM_MODES, Alarm, Decider
 from .diagnosis_model import input_gain
 from .uncertainty import error_variances
 
@@ -231,9 +231,6 @@ class Monitor:
 
 
 # --- the state of a started monitor, in a saved estimator ----------------------------------------------
-_KINDS = ("detected", "sensor", "actuator", "unexplained")
-_MODES = (None, "offset", "stuck")
-_INPUTS = (None, "L", "V")
 
 
 def monitor_arrays(mon: Monitor) -> dict[str, np.ndarray]:
@@ -276,7 +273,7 @@ def _alarm(d: Any, p: int) -> Alarm:
     names = {f.name for f in fields(Alarm)}
     if not isinstance(d, dict) or set(d) != names:
         raise ArgumentError(f"a stored alarm must be an object with the fields {sorted(names)}")
-    if d["kind"] not in _KINDS or d["mode"] not in _MODES or d["input"] not in _INPUTS:
+    if d["kind"] not in ALARM_KINDS or d["mode"] not in ALARM_MODES or d["input"] not in ALARM_INPUTS:
         raise ArgumentError(
             f"a stored alarm has an unknown kind, mode or input: "
             f"{d['kind']!r:.20}, {d['mode']!r:.20}, {d['input']!r:.20}"

@@ -23,6 +23,7 @@ import numpy as np
 from .. import io
 from ..errors import ArgumentError, PuioError
 from ..observers.nonlinear import NonlinearObserver
+from . import diagnosis_logic
 from .diagnosis import ObserverBank
 from .diagnosis_online import Monitor
 from .estimator import Estimate, OnlineEstimator
@@ -37,7 +38,7 @@ log = logging.getLogger("puio.serve")
 
 
 #: ``alarm_kind``: the active alarm's kind as a number (0: no alarm).
-ALARM_KINDS = {"detected": 1, "sensor": 2, "actuator": 3, "unexplained": 4}
+ALARM_KINDS = {kind: i + 1 for i, kind in enumerate(diagnosis_logic.ALARM_KINDS)}
 
 
 def diagnosis_names(observer: NonlinearObserver) -> list[str]:
