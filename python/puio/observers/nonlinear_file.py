@@ -79,13 +79,21 @@ def _vle_from_spec(spec: dict) -> Any:
     )
 
 
+def _column_spec(col: Column) -> dict:
+    return dict(trays=col.trays, feed_tray=col.feed_tray, holdup=col.holdup, vle=_vle_spec(col.vle))
+
+
+def _region_spec(reg: Region) -> dict:
+    return dict(u=reg.u, d=reg.d, x=reg.x, margin=reg.margin, grid=reg.grid)
+
+
 def to_arrays(obs: NonlinearObserver) -> dict[str, np.ndarray]:
     """The arrays of ``obs``'s file."""
     col, g, reg = obs.column, obs.guarantees, obs.region
     spec = dict(
-        column=dict(trays=col.trays, feed_tray=col.feed_tray, holdup=col.holdup, vle=_vle_spec(col.vle)),
+        column=_column_spec(col),
         dynamic_trays=None if isinstance(obs.model, Column) else list(obs.model.dynamic_trays),
-        region=dict(u=reg.u, d=reg.d, x=reg.x, margin=reg.margin, grid=reg.grid),
+        region=_region_spec(reg),
         scheduler=None if obs.scheduler is None else dict(points=obs.scheduler.points, signals=obs.scheduler.signals),
         guarantees=dict(
             certified=g.certified,
@@ -124,8 +132,8 @@ def recipe(obs: NonlinearObserver, leave_out: int | None = None) -> Any:
         str(
             io.encode_json(
                 dict(
-                    column=dict(trays=col.trays, feed_tray=col.feed_tray, holdup=col.holdup, vle=_vle_spec(col.vle)),
-                    region=dict(u=reg.u, d=reg.d, x=reg.x, margin=reg.margin, grid=reg.grid),
+                    column=_column_spec(col),
+                    region=_region_spec(reg),
                     requested=req,
                     output=obs.output,
                     formulation=obs.formulation,
