@@ -1,14 +1,17 @@
-"""Where the compartment observer's update spends its instructions: callgrind on the
-``compartment_update`` example, each instruction's cost given to the innermost function of this
-crate in its inline chain (``addr2line -i``), so that inlined kernels are counted where they are
-written. Instruction counts repeat on a shared machine where times do not.
+"""Where an observer loop spends its instructions: callgrind on an example binary (the
+``compartment_update`` observer by default, or ``paper_loop``), each instruction's cost given to the
+innermost function of this crate in its inline chain (``addr2line -i``), so that inlined kernels are
+counted where they are written. Instruction counts repeat on a shared machine where times do not.
 
     cargo build --profile profiling --example compartment_update
     python benches/rust/callgrind_breakdown.py [--steps 4000] [--binary PATH]
+    cargo build --profile profiling --example paper_loop
+    python benches/rust/callgrind_breakdown.py --example paper_loop --whole
 
 Runs the example four times under valgrind (plant + observer and the plant alone, N steps and
 none: the set-up and the plant's warm-up cancel) and prints, per RK4 step, the instructions of
-each function in the observer's share (plant + observer minus the plant alone).
+each function in the observer's share (plant + observer minus the plant alone); with ``--whole``
+twice (plant + observer, N steps and none) and the whole step's breakdown.
 """
 
 from __future__ import annotations
@@ -90,18 +93,23 @@ def short(name: str) -> str:
 def main() -> None:
     target = os.environ.get("CARGO_TARGET_DIR", "target")
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--binary", default=os.path.join(target, "profiling", "examples", "compartment_update"))
+    ap.add_argument("--example", default="compartment_update", help="the example's name (its binary's)")
+    ap.add_argument("--binary", help="the binary (default: the example's profiling build)")
     ap.add_argument("--steps", type=int, default=4000)
     ap.add_argument("--rows", type=int, default=20)
+    ap.add_argument("--whole", action="store_true", help="the whole plant + observer step, the plant not subtracted")
     a = ap.parse_args()
+    binary = a.binary or os.path.join(target, "profiling", "examples", a.example)
     n = str(a.steps)
     with tempfile.TemporaryDirectory() as tmp:
-        both = profile(a.binary, ["observer", n], tmp)
-        both.subtract(profile(a.binary, ["observer", "0"], tmp))
-        plant = profile(a.binary, ["plant", n], tmp)
-        plant.subtract(profile(a.binary, ["plant", "0"], tmp))
+        both = profile(binary, ["observer", n], tmp)
+        both.subtract(profile(binary, ["observer", "0"], tmp))
+        plant: collections.Counter = collections.Counter()
+        if not a.whole:
+            plant = profile(binary, ["plant", n], tmp)
+            plant.subtract(profile(binary, ["plant", "0"], tmp))
     addrs = sorted(x for x, c in (both + plant).items() if c)
-    owner = owners(a.binary, addrs)
+    owner = owners(binary, addrs)
     per: collections.Counter = collections.Counter()
     for x, c in both.items():
         per[owner.get(x, "other (std, libc)")] += c
@@ -109,9 +117,13 @@ def main() -> None:
         per[owner.get(x, "other (std, libc)")] -= c
     total_both, total_plant = sum(both.values()) / a.steps, sum(plant.values()) / a.steps
     obs = total_both - total_plant
-    print(f"instructions per RK4 step: plant + observer {total_both:,.0f}, plant alone {total_plant:,.0f}, ", end="")
-    print(f"observer {obs:,.0f} ({obs / total_plant:.1f}x the plant)")
-    print("\n| function (file) | instructions per step | share of the observer's |\n|---|---:|---:|")
+    if a.whole:
+        print(f"instructions per RK4 step of plant + observer: {total_both:,.0f}")
+    else:
+        print(f"instructions per RK4 step: plant + observer {total_both:,.0f}, ", end="")
+        print(f"plant alone {total_plant:,.0f}, observer {obs:,.0f} ({obs / total_plant:.1f}x the plant)")
+    share = "the step's" if a.whole else "the observer's"
+    print(f"\n| function (file) | instructions per step | share of {share} |\n|---|---:|---:|")
     rows = sorted(per.items(), key=lambda kv: -kv[1])
     for name, c in rows[: a.rows]:
         print(f"| {name[:90]} | {c / a.steps:,.0f} | {100 * c / a.steps / obs:.1f} % |")
