@@ -3,15 +3,19 @@
 //!
 //! With `E = U_s S V^T` and `xi = V^T x`, the equations `U_s^T (...)` split into `r = rank E`
 //! differential rows `s_j xi1_j' = (A~ xi + b~)_j` and `n - r` algebraic rows
-//! `0 = A~21 xi1 + A~22 xi2 + b~2`. The algebraic coordinates are solved exactly at every stage
-//! (index 1 means `A~22` is invertible) by an LU factorisation in preallocated buffers.
+//! `0 = A~21 xi1 + A~22 xi2 + b~2`. The algebraic coordinates are eliminated exactly (index 1
+//! means `A~22` is invertible): `xi2 = K xi1 + c`, `K = -A~22^{-1} A~21`, `c = -A~22^{-1} b~2`,
+//! so the differential rows are `xi1' = (A~11 + A~12 K) xi1 / s + (b~1 + A~12 c) / s`. These are
+//! formed once per change of the weights or inputs (held over a step: once per step at most),
+//! and an RK4 stage is two small affine products (the derivative and `x = V xi`).
 
-use nalgebra::{DMatrix, DVector, DVectorView, DVectorViewMut, Dyn, LU};
+use nalgebra::{DMatrix, DVector, DVectorView, DVectorViewMut};
 
 use crate::check::{check_args, Arg};
 use crate::error::{num, Error, Result};
 use crate::model::{Model, Violation, GROWTH};
-use crate::scheduler::{blend, HeldWeights, Scheduler, Source};
+use crate::scheduler::{blend, Scheduler, Source};
+use crate::small;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct DescriptorPlant {
@@ -29,18 +33,25 @@ pub struct DescriptorPlant {
     v: DMatrix<f64>,
 }
 
-/// Scratch space: blended matrices and the LU of the algebraic block, kept while the weights
-/// and inputs stay the same (they are held over a step, so the four RK4 stages share them).
+/// Scratch space: the blend of the vertices and the plant with its algebraic part eliminated,
+/// kept while the weights and inputs stay the same (they are held over a step, so the four RK4
+/// stages share them and a stage is two small affine products).
 #[derive(Debug, Clone)]
 pub struct DescriptorWork {
     a: DMatrix<f64>,
     b: DVector<f64>,
-    /// The LU factors of the `(n - r) x (n - r)` algebraic block of the blend.
-    lu: Option<LU<f64, Dyn, Dyn>>,
-    /// `[weights; u; d]` of the blend in `a`, `b`, `lu` (valid when `cached`).
+    /// `-A22^{-1} [A21 b2] = [K c]` (`(n - r) x (r + 1)`): the algebraic coordinates are
+    /// `xi2 = K xi1 + c`.
+    kc: DMatrix<f64>,
+    /// `xi1' = ar xi1 + br`: `(A11 + A12 K) / s` and `(b1 + A12 c) / s` (row `i` over `s_i`).
+    ar: DMatrix<f64>,
+    br: DVector<f64>,
+    /// `x = V xi = p xi1 + q`: `V1 + V2 K` and `V2 c`.
+    p: DMatrix<f64>,
+    q: DVector<f64>,
+    /// `[weights; u; d]` of the matrices above (valid when `cached`).
     key: Vec<f64>,
     cached: bool,
-    pub xi: DVector<f64>,
 }
 
 /// Sizes of a [`DescriptorPlant`]: `n` states, `r = rank E`, `nu` inputs, `l` unknown inputs,
@@ -107,66 +118,88 @@ impl DescriptorPlant {
     }
 
     pub fn work(&self) -> DescriptorWork {
+        let (n, r) = (self.n, self.r);
         DescriptorWork {
-            a: DMatrix::zeros(self.n, self.n),
-            b: DVector::zeros(self.n),
-            lu: None,
+            a: DMatrix::zeros(n, n),
+            b: DVector::zeros(n),
+            kc: DMatrix::zeros(n - r, r + 1),
+            ar: DMatrix::zeros(r, r),
+            br: DVector::zeros(r),
+            p: DMatrix::zeros(n, r),
+            q: DVector::zeros(n),
             key: vec![0.0; self.at.len() + self.nu + self.l],
             cached: false,
-            xi: DVector::zeros(self.n),
         }
     }
 
-    /// Blends the vertices with weights `wt` into `w.a`, `w.b` and solves the algebraic
-    /// coordinates for `xi1`: on return `w.xi = [xi1; xi2]`.
-    fn solve(&self, xi1: &[f64], u: &[f64], d: &[f64], wt: &[f64], w: &mut DescriptorWork) -> Result<()> {
+    /// The matrices of `w` for weights `wt` and inputs `u`, `d`, made when these changed since the
+    /// last call: the blend of the vertices and the elimination of the algebraic coordinates
+    /// (`A22 xi2 = -(A21 xi1 + b2)`, index 1: `A22` invertible), by an LU of `A22` on the stack
+    /// for blocks up to 8 x 8 ([`small::solve_in_place`]).
+    pub fn prepare(&self, u: &[f64], d: &[f64], wt: &[f64], w: &mut DescriptorWork) -> Result<()> {
         let (n, r, nu) = (self.n, self.r, self.nu);
         let (m, j) = (n - r, self.at.len());
-        let same = w.cached && w.key[..j] == *wt && w.key[j..j + nu] == *u && w.key[j + nu..] == *d;
-        if !same {
-            w.cached = false;
-            w.b.fill(0.0);
-            let (u, d) = (DVectorView::from_slice(u, nu), DVectorView::from_slice(d, self.l));
-            blend(&mut w.a, &self.at, wt);
-            for (i, &wi) in wt.iter().enumerate() {
-                if wi == 0.0 {
-                    continue;
-                }
-                w.b.gemv(wi, &self.bt[i], &u, 1.0);
-                w.b.gemv(wi, &self.rt[i], &d, 1.0);
-                w.b.axpy(wi, &self.offset_t[i], 1.0);
-            }
-            // nalgebra's LU takes its matrix by value (one allocation per refactorisation, at
-            // most once per step); the criterion bench `linalg` shows it faster than the former
-            // hand-written LU from an 8 x 8 block up, and 13 ns slower on a 2 x 2 one
-            w.lu = Some(w.a.view((r, r), (m, m)).clone_owned().lu());
-            w.key[..j].copy_from_slice(wt);
-            w.key[j..j + nu].copy_from_slice(u.as_slice());
-            w.key[j + nu..].copy_from_slice(d.as_slice());
-            w.cached = true;
+        if w.cached && w.key[..j] == *wt && w.key[j..j + nu] == *u && w.key[j + nu..] == *d {
+            return Ok(());
         }
-        // A22 xi2 = -(A21 xi1 + b2)
-        let xi1 = DVectorView::from_slice(xi1, r);
-        let (mut top, mut bottom) = w.xi.rows_range_pair_mut(..r, r..);
-        top.copy_from(&xi1);
-        bottom.copy_from(&w.b.rows_range(r..));
-        bottom.gemv(-1.0, &w.a.view((r, 0), (m, r)), &xi1, -1.0);
-        let solved = match &w.lu {
-            Some(lu) => m == 0 || lu.solve_mut(&mut bottom),
-            None => false,
-        };
-        if !solved || bottom.iter().any(|v| !v.is_finite()) {
-            w.cached = false;
+        w.cached = false;
+        w.b.fill(0.0);
+        let (uv, dv) = (DVectorView::from_slice(u, nu), DVectorView::from_slice(d, self.l));
+        blend(&mut w.a, &self.at, wt);
+        for (i, &wi) in wt.iter().enumerate() {
+            if wi == 0.0 {
+                continue;
+            }
+            w.b.gemv(wi, &self.bt[i], &uv, 1.0);
+            w.b.gemv(wi, &self.rt[i], &dv, 1.0);
+            w.b.axpy(wi, &self.offset_t[i], 1.0);
+        }
+        w.kc.view_mut((0, 0), (m, r)).copy_from(&w.a.view((r, 0), (m, r)));
+        w.kc.column_mut(r).copy_from(&w.b.rows_range(r..));
+        w.kc.neg_mut();
+        if !small::solve_in_place(w.a.view((r, r), (m, m)), &mut w.kc) || w.kc.iter().any(|v| !v.is_finite())
+        {
             return Err(Error::NoConvergence {
                 what: "algebraic solve of the descriptor plant".into(),
                 detail: "the algebraic block A22 is singular at this point: the plant is not of index 1"
                     .into(),
             });
         }
+        let (k, c) = (w.kc.columns(0, r), w.kc.column(r));
+        let a12 = w.a.view((0, r), (r, m));
+        w.ar.copy_from(&w.a.view((0, 0), (r, r)));
+        w.ar.gemm(1.0, &a12, &k, 1.0);
+        w.br.copy_from(&w.b.rows_range(..r));
+        w.br.gemv(1.0, &a12, &c, 1.0);
+        for (i, &s) in self.sr.iter().enumerate() {
+            w.ar.row_mut(i).apply(|v| *v /= s);
+            w.br[i] /= s;
+        }
+        let v2 = self.v.columns(r, m);
+        w.p.copy_from(&self.v.columns(0, r));
+        w.p.gemm(1.0, &v2, &k, 1.0);
+        w.q.gemv(1.0, &v2, &c, 0.0);
+        w.key[..j].copy_from_slice(wt);
+        w.key[j..j + nu].copy_from_slice(u);
+        w.key[j + nu..].copy_from_slice(d);
+        w.cached = true;
         Ok(())
     }
 
-    /// `dxi1 = (A~ xi + b~)[..r] / s` with the algebraic part solved (left in `w.xi`).
+    /// Whether `w` holds the matrices of the inputs `u`, `d` (of the last [`DescriptorPlant::prepare`]).
+    #[inline]
+    pub fn prepared_for(&self, u: &[f64], d: &[f64], w: &DescriptorWork) -> bool {
+        let at = w.key.len() - self.nu - self.l;
+        w.cached && w.key[at..at + self.nu] == *u && w.key[at + self.nu..] == *d
+    }
+
+    /// `dxi1` at `xi1` with the matrices of the last [`DescriptorPlant::prepare`].
+    #[inline]
+    pub fn rhs_prepared(&self, xi1: &[f64], w: &DescriptorWork, dxi1: &mut [f64]) {
+        small::affine_columns(w.ar.as_slice(), xi1, w.br.as_slice(), dxi1);
+    }
+
+    /// `dxi1 = (A~ xi + b~)[..r] / s` with the algebraic part `xi2 = K xi1 + c` eliminated.
     #[inline]
     pub fn rhs(
         &self,
@@ -177,20 +210,16 @@ impl DescriptorPlant {
         w: &mut DescriptorWork,
         dxi1: &mut [f64],
     ) -> Result<()> {
-        self.solve(xi1, u, d, wt, w)?;
-        let r = self.r;
-        let mut out = DVectorViewMut::from_slice(dxi1, r);
-        out.copy_from(&w.b.rows_range(..r));
-        out.gemv(1.0, &w.a.rows_range(..r), &w.xi, 1.0);
-        out.component_div_assign(&DVectorView::from_slice(&self.sr, r));
+        self.prepare(u, d, wt, w)?;
+        self.rhs_prepared(xi1, w, dxi1);
         Ok(())
     }
 
-    /// The full state `x = V xi` of the last [`DescriptorPlant::rhs`] call (held in `w.xi`), into
-    /// `x`.
+    /// The full state `x = V xi` at `xi1` (its algebraic part solved) for the weights and inputs
+    /// of the last [`DescriptorPlant::rhs`] call, into `x`.
     #[inline]
-    pub fn full_state_into(&self, w: &DescriptorWork, x: &mut [f64]) {
-        DVectorViewMut::from_slice(x, self.n).gemv(1.0, &self.v, &w.xi, 0.0);
+    pub fn full_state_into(&self, w: &DescriptorWork, xi1: &[f64], x: &mut [f64]) {
+        small::affine_columns(w.p.as_slice(), xi1, w.q.as_slice(), x);
     }
 
     /// Length of the integrated state: the `r = rank E` differential coordinates.
@@ -217,9 +246,9 @@ pub struct DescriptorModel {
     plant: DescriptorPlant,
     sched: Scheduler,
     work: DescriptorWork,
+    /// The weights of the `u` of `work` (the plant's schedule is on `u` only, so they change with
+    /// it: both are kept while `u` and `d` are the same, i.e. over a step).
     wt: Vec<f64>,
-    /// `wt` kept while `u` is the same (the plant's schedule is on `u`).
-    held: HeldWeights,
     /// The largest `|offset|` entry of the vertices: part of the run's scale (the growth bound).
     offset_scale: f64,
 }
@@ -239,8 +268,7 @@ impl DescriptorModel {
         sched.check_signals(plant.nu, 0)?;
         let work = plant.work();
         let offset_scale = plant.offset_t.iter().flat_map(|o| o.iter()).fold(0.0, |m: f64, v| m.max(v.abs()));
-        let held = HeldWeights::new(&sched);
-        Ok(DescriptorModel { plant, sched, work, wt: vec![0.0; j], held, offset_scale })
+        Ok(DescriptorModel { plant, sched, work, wt: vec![0.0; j], offset_scale })
     }
     pub fn plant(&self) -> &DescriptorPlant {
         &self.plant
@@ -269,11 +297,15 @@ impl Model for DescriptorModel {
     }
     #[inline]
     fn derivative(&mut self, xs: &[f64], u: &[f64], d: &[f64], dxs: &mut [f64]) -> Result<()> {
-        self.held.weights(&self.sched, u, &[], &mut self.wt);
-        self.plant.rhs(xs, u, d, &self.wt, &mut self.work, dxs)
+        if !self.plant.prepared_for(u, d, &self.work) {
+            self.sched.weights(u, &[], &mut self.wt);
+            self.plant.prepare(u, d, &self.wt, &mut self.work)?;
+        }
+        self.plant.rhs_prepared(xs, &self.work, dxs);
+        Ok(())
     }
-    fn full_state_into(&self, _xs: &[f64], x: &mut [f64]) {
-        self.plant.full_state_into(&self.work, x);
+    fn full_state_into(&self, xs: &[f64], x: &mut [f64]) {
+        self.plant.full_state_into(&self.work, xs, x);
     }
     fn weights(&self) -> &[f64] {
         &self.wt

@@ -23,6 +23,7 @@ pub mod rk4;
 pub mod sampled;
 pub mod scheduler;
 pub mod signal;
+pub mod small;
 pub mod thomas;
 pub mod vle;
 

@@ -9,9 +9,10 @@
 //! ```
 //!
 //! with `offset_i` the affine term of vertex `i` of the plant model. The per-vertex matrices are
-//! stacked into one block `[N_i G_i L_i H_i U offset_i]` per vertex
-//! (nalgebra, column-major), applied to `v = [z; u; y; dhat; 1]` by one matrix-vector product
-//! over the blend of the current weights (a sequence of column `axpy`s, which vectorises).
+//! stacked into one block `[N_i G_i L_i H_i U offset_i]` per vertex (nalgebra, column-major);
+//! when the weights or `u` change (once per step at most with a scheduler on `u`), their blend
+//! becomes the update as one affine map of the observer state `s = [z; dhat]` and `y`
+//! ([`ObserverWork`]), and a stage is that map (column `axpy`s, which vectorise).
 //! The nonlinear observer ([`crate::NonlinearObserver`]), whose predictor is the column model
 //! itself ([`crate::Balances`]), implements the same trait.
 
@@ -21,6 +22,7 @@ use crate::check::{check_args, Arg};
 use crate::error::{num, Error, Result};
 use crate::model::{Violation, GROWTH};
 use crate::scheduler::{blend, BlendKey, HeldWeights, Scheduler};
+use crate::small;
 
 /// What the closed loop needs of an observer with state `s = [z; dhat]`.
 pub trait Observer {
@@ -78,21 +80,35 @@ pub struct PiObserver {
     blocks: Vec<DMatrix<f64>>,
     /// Per vertex: `Phi_i`, `l x p`.
     phi: Vec<DMatrix<f64>>,
-    /// `C^T` (n x p): `C xhat` as `p` dot products of length `n` (`gemv_tr`), not `n` axpys of
-    /// length `p` (criterion `observer/update` at n = 41: 0.68 us that way, 0.56 us this way).
-    ct: DMatrix<f64>,
+    c: DMatrix<f64>,
+    /// `I - C M` (p x p): the innovation is `(I - C M) y - C z`.
+    i_minus_cm: DMatrix<f64>,
     m: DMatrix<f64>,
 }
 
-/// Scratch space of the observer update: the blended block and `Phi` of the last weights (the
-/// weights of a scheduler on `u` are held over a step, so the four RK4 stages reuse the blend).
+/// Scratch space of the observer update: the blend of the last weights and the update as one
+/// affine map of the observer state and the measurement, `ds = fs s + fy y + f0`, made when the
+/// weights or `u` change (a scheduler on `u` holds them over a step, so the four RK4 stages
+/// share it):
+///
+/// ```text
+/// fs = [ N     H ]    fy = [ L           ]    f0 = [ G u + U offset ]
+///      [ -Phi C 0 ]         [ Phi (I - C M) ]         [ 0            ]
+/// ```
+///
+/// (the blends of the vertices' matrices), from `z' = N z + G u + L y + H dhat + U offset` and
+/// `dhat' = Phi (y - C (z + M y))`.
 #[derive(Debug, Clone)]
 pub struct ObserverWork {
-    v: DVector<f64>,
-    innovation: DVector<f64>,
     blend: DMatrix<f64>,
     phi_blend: DMatrix<f64>,
+    fs: DMatrix<f64>,
+    fy: DMatrix<f64>,
+    f0: DVector<f64>,
     key: BlendKey,
+    /// The `u` of `f0` (valid when `u_valid`).
+    u: Vec<f64>,
+    u_valid: bool,
     pub xhat: DVector<f64>,
 }
 
@@ -151,16 +167,9 @@ impl PiObserver {
             })
             .collect();
         let phi = (0..j).map(|i| DMatrix::from_row_slice(l, p, &phi[i * l * p..(i + 1) * l * p])).collect();
-        Ok(PiObserver {
-            n,
-            nu,
-            p,
-            l,
-            blocks,
-            phi,
-            ct: DMatrix::from_row_slice(p, n, c).transpose(),
-            m: DMatrix::from_row_slice(n, p, m),
-        })
+        let (c, m) = (DMatrix::from_row_slice(p, n, c), DMatrix::from_row_slice(n, p, m));
+        let i_minus_cm = DMatrix::identity(p, p) - &c * &m;
+        Ok(PiObserver { n, nu, p, l, blocks, phi, c, i_minus_cm, m })
     }
 
     /// Its sizes (what [`Observer::shape`] of the [`PolytopicObserver`] around it reports).
@@ -169,14 +178,17 @@ impl PiObserver {
     }
 
     pub fn work(&self) -> ObserverWork {
-        let width = self.n + self.nu + self.p + self.l + 1;
+        let (n, p, l) = (self.n, self.p, self.l);
         ObserverWork {
-            v: DVector::zeros(width),
-            innovation: DVector::zeros(self.p),
-            blend: DMatrix::zeros(self.n, width),
-            phi_blend: DMatrix::zeros(self.l, self.p),
+            blend: DMatrix::zeros(n, n + self.nu + p + l + 1),
+            phi_blend: DMatrix::zeros(l, p),
+            fs: DMatrix::zeros(n + l, n + l),
+            fy: DMatrix::zeros(n + l, p),
+            f0: DVector::zeros(n + l),
             key: BlendKey::new(self.blocks.len()),
-            xhat: DVector::zeros(self.n),
+            u: vec![0.0; self.nu],
+            u_valid: false,
+            xhat: DVector::zeros(n),
         }
     }
 
@@ -194,10 +206,39 @@ impl PiObserver {
         z.gemv(-1.0, &self.m, &DVectorView::from_slice(y, self.p), 1.0);
     }
 
+    /// The update's matrices `fs`, `fy`, `f0` of `w` (see [`ObserverWork`]) for the weights `wt`
+    /// and input `u`, made when these changed since the last call.
+    pub fn prepare(&self, wt: &[f64], u: &[f64], w: &mut ObserverWork) {
+        let (n, nu, p, l) = (self.n, self.nu, self.p, self.l);
+        let reblend = w.key.changed(wt);
+        if reblend {
+            blend(&mut w.blend, &self.blocks, wt);
+            blend(&mut w.phi_blend, &self.phi, wt);
+            w.fs.view_mut((0, 0), (n, n)).copy_from(&w.blend.columns(0, n));
+            w.fs.view_mut((0, n), (n, l)).copy_from(&w.blend.columns(n + nu + p, l));
+            w.fs.view_mut((n, 0), (l, n)).gemm(-1.0, &w.phi_blend, &self.c, 0.0);
+            w.fy.rows_mut(0, n).copy_from(&w.blend.columns(n + nu, p));
+            w.fy.rows_mut(n, l).gemm(1.0, &w.phi_blend, &self.i_minus_cm, 0.0);
+        }
+        if reblend || !w.u_valid || w.u != u {
+            let mut f0 = w.f0.rows_mut(0, n);
+            f0.copy_from(&w.blend.column(n + nu + p + l));
+            f0.gemv(1.0, &w.blend.columns(n, nu), &DVectorView::from_slice(u, nu), 1.0);
+            w.u.copy_from_slice(u);
+            w.u_valid = true;
+        }
+    }
+
+    /// The derivative of the observer state `s = [z; dhat]` into `ds` for the measurement `y`,
+    /// with the matrices of the last [`PiObserver::prepare`]: one affine map, `fs s + fy y + f0`.
+    #[inline]
+    pub fn derivative_prepared(&self, s: &[f64], y: &[f64], w: &ObserverWork, ds: &mut [f64]) {
+        small::affine_columns2(w.fs.as_slice(), s, w.fy.as_slice(), y, w.f0.as_slice(), ds);
+    }
+
     /// The derivative of the observer state `s = [z; dhat]` into `ds` at the given scheduling
     /// weights `wt` (the observer update: [`Observer::derivative`] of the [`PolytopicObserver`]
     /// takes the weights from its scheduler first), for known input `u` and measurement `y`.
-    /// Leaves `w.xhat` = `z + M y`.
     #[inline]
     pub fn derivative_at_weights(
         &self,
@@ -208,42 +249,8 @@ impl PiObserver {
         w: &mut ObserverWork,
         ds: &mut [f64],
     ) {
-        let (n, nu, p, l) = (self.n, self.nu, self.p, self.l);
-        let (z, dhat) = s.split_at(n);
-        let (dz, ddhat) = ds.split_at_mut(n);
-        let v = w.v.as_mut_slice();
-        v[..n].copy_from_slice(z);
-        v[n..n + nu].copy_from_slice(u);
-        v[n + nu..n + nu + p].copy_from_slice(y);
-        v[n + nu + p..n + nu + p + l].copy_from_slice(dhat);
-        v[n + nu + p + l] = 1.0;
-        self.state_estimate(z, y, w);
-        w.innovation.copy_from_slice(y);
-        w.innovation.gemv_tr(-1.0, &self.ct, &w.xhat, 1.0);
-        if w.key.changed(wt) {
-            blend(&mut w.blend, &self.blocks, wt);
-            blend(&mut w.phi_blend, &self.phi, wt);
-        }
-        // `dz = blend v` and `ddhat = phi_blend innovation` as column axpys over nalgebra's
-        // column-major storage: on these short products nalgebra's `gemv` cost 15 % more at
-        // n = 5 and 11 (criterion bench `observer/update`), and the same from n = 41 up
-        axpy_columns(w.blend.as_slice(), w.v.as_slice(), dz);
-        axpy_columns(w.phi_blend.as_slice(), w.innovation.as_slice(), ddhat);
-    }
-}
-
-/// `out = A x` for the column-major `A` with `out.len()` rows: one axpy per column (independent
-/// additions, which vectorise).
-#[inline]
-fn axpy_columns(a: &[f64], x: &[f64], out: &mut [f64]) {
-    out.fill(0.0);
-    if out.is_empty() {
-        return;
-    }
-    for (col, &xc) in a.chunks_exact(out.len()).zip(x) {
-        for (o, v) in out.iter_mut().zip(col) {
-            *o += xc * v;
-        }
+        self.prepare(wt, u, w);
+        self.derivative_prepared(s, y, w, ds);
     }
 }
 
@@ -256,6 +263,8 @@ pub struct PolytopicObserver {
     wt: Vec<f64>,
     /// `wt` kept while `u` is the same, for a schedule on `u`.
     held: HeldWeights,
+    /// Whether `wt` or `u` may have changed since the last [`PiObserver::prepare`].
+    stale: bool,
 }
 
 impl PolytopicObserver {
@@ -270,7 +279,7 @@ impl PolytopicObserver {
         sched.check_signals(s.nu, s.p)?;
         let work = obs.work();
         let held = HeldWeights::new(&sched);
-        Ok(PolytopicObserver { obs, sched, work, wt: vec![0.0; s.j], held })
+        Ok(PolytopicObserver { obs, sched, work, wt: vec![0.0; s.j], held, stale: true })
     }
     pub fn pi(&self) -> &PiObserver {
         &self.obs
@@ -286,12 +295,18 @@ impl Observer for PolytopicObserver {
     }
     #[inline]
     fn derivative(&mut self, s: &[f64], u: &[f64], y: &[f64], ds: &mut [f64]) -> Result<()> {
-        self.held.weights(&self.sched, u, y, &mut self.wt);
-        self.obs.derivative_at_weights(&self.wt, s, u, y, &mut self.work, ds);
+        // `held` reports fresh weights when `u` changed (or at every call, for a schedule on `y`):
+        // otherwise `wt` and `u` are those of the last `prepare`
+        self.stale |= self.held.weights(&self.sched, u, y, &mut self.wt);
+        if self.stale {
+            self.obs.prepare(&self.wt, u, &mut self.work);
+            self.stale = false;
+        }
+        self.obs.derivative_prepared(s, y, &self.work, ds);
         Ok(())
     }
     fn estimate(&mut self, s: &[f64], u: &[f64], y: &[f64]) -> Result<(&[f64], &[f64])> {
-        self.held.weights(&self.sched, u, y, &mut self.wt);
+        self.stale |= self.held.weights(&self.sched, u, y, &mut self.wt);
         self.obs.state_estimate(&s[..self.obs.n], y, &mut self.work);
         Ok((self.work.xhat.as_slice(), &self.wt))
     }

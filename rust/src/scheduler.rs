@@ -153,16 +153,18 @@ impl HeldWeights {
         }
     }
     /// The weights of `sched` at `u`, `y` into `w` (left as they are when `u` is the last call's and
-    /// the schedule is on `u` only).
+    /// the schedule is on `u` only). Returns whether they were computed afresh (`u` changed, or
+    /// the schedule is on `y`): when not, `u` and `w` are the last call's.
     #[inline]
-    pub fn weights(&mut self, sched: &Scheduler, u: &[f64], y: &[f64], w: &mut [f64]) {
+    pub fn weights(&mut self, sched: &Scheduler, u: &[f64], y: &[f64], w: &mut [f64]) -> bool {
         if self.on_u && self.valid && self.u == u {
-            return;
+            return false;
         }
         sched.weights(u, y, w);
         self.u.clear();
         self.u.extend_from_slice(u);
         self.valid = true;
+        true
     }
 }
 
@@ -172,7 +174,10 @@ pub fn blend(out: &mut DMatrix<f64>, stack: &[DMatrix<f64>], w: &[f64]) {
     out.fill(0.0);
     for (m, &wi) in stack.iter().zip(w) {
         if wi != 0.0 {
-            out.zip_apply(m, |o, a| *o += wi * a);
+            // over the contiguous storage (nalgebra's `zip_apply` iterates by index pairs)
+            for (o, a) in out.as_mut_slice().iter_mut().zip(m.as_slice()) {
+                *o += wi * a;
+            }
         }
     }
 }

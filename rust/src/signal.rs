@@ -7,6 +7,8 @@ use crate::error::{Error, Result};
 pub struct Signal {
     data: Vec<f64>,
     width: usize,
+    /// `data.len() / width`, at least 1 (kept: [`Signal::at`] runs at every RK4 stage).
+    rows: usize,
 }
 
 impl Signal {
@@ -15,14 +17,15 @@ impl Signal {
             return Err(Error::invalid(arg, format!("rows of {width} values")));
         }
         crate::error::check_finite(arg, &data)?;
-        Ok(Signal { data, width })
+        let rows = data.len() / width;
+        Ok(Signal { data, width, rows })
     }
     pub fn constant(v: &[f64]) -> Self {
-        Signal { data: v.to_vec(), width: v.len() }
+        Signal { data: v.to_vec(), width: v.len(), rows: 1 }
     }
     /// Number of rows (1 for a signal of no columns, which holds the empty value).
     pub fn rows(&self) -> usize {
-        self.data.len().checked_div(self.width).unwrap_or(1).max(1)
+        self.rows
     }
     pub fn width(&self) -> usize {
         self.width
@@ -34,7 +37,7 @@ impl Signal {
     /// The value held during step `step` (the last row past the end).
     #[inline]
     pub fn at(&self, step: usize) -> &[f64] {
-        let r = step.min(self.rows() - 1);
+        let r = step.min(self.rows - 1);
         &self.data[r * self.width..(r + 1) * self.width]
     }
 }
