@@ -190,6 +190,17 @@ def pi_observer(quick: bool) -> dict:
     return out
 
 
+def print_pi(pi: dict) -> None:
+    print("\nThe paper's LPV plant + PI observer (5 states), per RK4 step:")
+    if "numba_us" in pi:
+        print(
+            f"  puio {pi['puio_us']:.3f} µs, naive numba loop {pi['numba_us']:.3f} µs: numba / puio {pi['ratio']:.1f}x "
+            f"(max |dhat numba - puio| {pi['max_dhat_diff']:.1e})"
+        )
+    else:
+        print(f"  puio {pi['puio_us']:.3f} µs; numba not installed (pip install -e '.[bench]'): peer skipped")
+
+
 def main() -> None:
     global PROCESS
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -199,9 +210,16 @@ def main() -> None:
         "--q-zf", type=float, default=PROCESS[2], help="process intensity of zF for every estimator (default 1e-7)"
     )
     ap.add_argument("--job-only", action="store_true", help="only the few-sensor job (its accuracy and cost)")
+    ap.add_argument("--pi-only", action="store_true", help="only the paper's LPV plant + PI observer (section 3)")
     args = ap.parse_args()
     PROCESS = (PROCESS[0], PROCESS[1], args.q_zf)
     print(f"machine: {os.cpu_count()} cores (shared: quote the ratios); puio {puio.__version__}")
+    if args.pi_only:
+        pi = pi_observer(args.quick)
+        print_pi(pi)
+        with open(args.out, "w") as fh:
+            json.dump(dict(pi_observer=pi), fh, indent=2)
+        return
     job = few_sensor_job(args.quick)
     ekf = next((r for r in job["rows"] if r["estimator"] == "augmented EKF, numba"), None)
     print(
@@ -249,14 +267,7 @@ def main() -> None:
                 f"| {r['both_us']:.2f} | {r['ratio']:.2f}x | {counts[0]} | {counts[1]} |"
             )
     pi = pi_observer(args.quick)
-    print("\nThe paper's LPV plant + PI observer (5 states), per RK4 step:")
-    if "numba_us" in pi:
-        print(
-            f"  puio {pi['puio_us']:.3f} µs, naive numba loop {pi['numba_us']:.3f} µs: numba / puio {pi['ratio']:.1f}x "
-            f"(max |dhat numba - puio| {pi['max_dhat_diff']:.1e})"
-        )
-    else:
-        print(f"  puio {pi['puio_us']:.3f} µs; numba not installed (pip install -e '.[bench]'): peer skipped")
+    print_pi(pi)
     with open(args.out, "w") as fh:
         json.dump(dict(job=job, observer_cost=costs, pi_observer=pi), fh, indent=2)
 

@@ -113,7 +113,8 @@ fn main() -> puio::Result<()> {
         &a["v"],
     )?;
     let plant = DescriptorModel::new(plant, scheduler(&a))?;
-    let (u, d) = scenario(&a, steps.max(1));
+    // the whole scenario whatever the steps, so that its set-up cancels in the breakdown (N steps less 0)
+    let (u, d) = scenario(&a, steps.max(30000));
     let (u, d) = (Signal::new("u", u, nu)?, Signal::new("d", d, l)?);
     let x0 = &a["x0"];
     if mode == "plant" {

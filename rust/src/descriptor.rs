@@ -26,9 +26,10 @@ pub struct DescriptorPlant {
     /// Per vertex: `U_s^T A_i V` (n x n), `U_s^T B_i` (n x nu), `U_s^T R_i` (n x l), and the
     /// transformed affine term `U_s^T offset_i` (n).
     at: Vec<DMatrix<f64>>,
-    bt: Vec<DMatrix<f64>>,
-    rt: Vec<DMatrix<f64>>,
-    offset_t: Vec<DVector<f64>>,
+    /// `[U_s^T B_i  U_s^T R_i  U_s^T offset_i]` (n x (nu + l + 1)): `b~ = bro [u; d; 1]`.
+    bro: Vec<DMatrix<f64>>,
+    /// The largest `|offset|` entry of the vertices.
+    offset_scale: f64,
     sr: Vec<f64>,
     v: DMatrix<f64>,
 }
@@ -39,6 +40,7 @@ pub struct DescriptorPlant {
 #[derive(Debug, Clone)]
 pub struct DescriptorWork {
     a: DMatrix<f64>,
+    bro: DMatrix<f64>,
     b: DVector<f64>,
     /// `-A22^{-1} [A21 b2] = [K c]` (`(n - r) x (r + 1)`): the algebraic coordinates are
     /// `xi2 = K xi1 + c`.
@@ -105,9 +107,16 @@ impl DescriptorPlant {
             nu,
             l,
             at: (0..j).map(|i| vertex(at, i, n, n)).collect(),
-            bt: (0..j).map(|i| vertex(bt, i, n, nu)).collect(),
-            rt: (0..j).map(|i| vertex(rt, i, n, l)).collect(),
-            offset_t: (0..j).map(|i| DVector::from_column_slice(&offset_t[i * n..(i + 1) * n])).collect(),
+            bro: (0..j)
+                .map(|i| {
+                    let mut m = DMatrix::zeros(n, nu + l + 1);
+                    m.columns_mut(0, nu).copy_from(&vertex(bt, i, n, nu));
+                    m.columns_mut(nu, l).copy_from(&vertex(rt, i, n, l));
+                    m.column_mut(nu + l).copy_from_slice(&offset_t[i * n..(i + 1) * n]);
+                    m
+                })
+                .collect(),
+            offset_scale: offset_t.iter().fold(0.0, |m: f64, v| m.max(v.abs())),
             sr: sr.to_vec(),
             v: DMatrix::from_row_slice(n, n, v),
         })
@@ -121,6 +130,7 @@ impl DescriptorPlant {
         let (n, r) = (self.n, self.r);
         DescriptorWork {
             a: DMatrix::zeros(n, n),
+            bro: DMatrix::zeros(n, self.nu + self.l + 1),
             b: DVector::zeros(n),
             kc: DMatrix::zeros(n - r, r + 1),
             ar: DMatrix::zeros(r, r),
@@ -143,17 +153,11 @@ impl DescriptorPlant {
             return Ok(());
         }
         w.cached = false;
-        w.b.fill(0.0);
-        let (uv, dv) = (DVectorView::from_slice(u, nu), DVectorView::from_slice(d, self.l));
         blend(&mut w.a, &self.at, wt);
-        for (i, &wi) in wt.iter().enumerate() {
-            if wi == 0.0 {
-                continue;
-            }
-            w.b.gemv(wi, &self.bt[i], &uv, 1.0);
-            w.b.gemv(wi, &self.rt[i], &dv, 1.0);
-            w.b.axpy(wi, &self.offset_t[i], 1.0);
-        }
+        blend(&mut w.bro, &self.bro, wt);
+        let (bm, rest) = w.bro.as_slice().split_at(n * nu);
+        let (rm, offset) = rest.split_at(n * self.l);
+        small::affine_columns2(bm, u, rm, d, offset, w.b.as_mut_slice());
         w.kc.view_mut((0, 0), (m, r)).copy_from(&w.a.view((r, 0), (m, r)));
         w.kc.column_mut(r).copy_from(&w.b.rows_range(r..));
         w.kc.neg_mut();
@@ -267,7 +271,7 @@ impl DescriptorModel {
         }
         sched.check_signals(plant.nu, 0)?;
         let work = plant.work();
-        let offset_scale = plant.offset_t.iter().flat_map(|o| o.iter()).fold(0.0, |m: f64, v| m.max(v.abs()));
+        let offset_scale = plant.offset_scale;
         Ok(DescriptorModel { plant, sched, work, wt: vec![0.0; j], offset_scale })
     }
     pub fn plant(&self) -> &DescriptorPlant {

@@ -8,11 +8,11 @@
 //! dhat' = sum_i w_i Phi_i (y - C xhat)
 //! ```
 //!
-//! with `offset_i` the affine term of vertex `i` of the plant model. The per-vertex matrices are
-//! stacked into one block `[N_i G_i L_i H_i U offset_i]` per vertex (nalgebra, column-major);
-//! when the weights or `u` change (once per step at most with a scheduler on `u`), their blend
-//! becomes the update as one affine map of the observer state `s = [z; dhat]` and `y`
-//! ([`ObserverWork`]), and a stage is that map (column `axpy`s, which vectorise).
+//! with `offset_i` the affine term of vertex `i` of the plant model. Each vertex is folded at
+//! construction into one affine map of the observer state `s = [z; dhat]` and `y` ([`PiObserver`],
+//! nalgebra, column-major); when the weights or `u` change (once per step at most with a scheduler
+//! on `u`) the folded vertices are blended, and a stage is that map (column `axpy`s, which
+//! vectorise).
 //! The nonlinear observer ([`crate::NonlinearObserver`]), whose predictor is the column model
 //! itself ([`crate::Balances`]), implements the same trait.
 
@@ -70,40 +70,39 @@ pub trait Observer {
     }
 }
 
+/// The observer with its vertices folded: the update of each vertex as one affine map of the
+/// observer state `s = [z; dhat]` and the measurement `y`, from `z' = N z + G u + L y + H dhat +
+/// U offset` and `dhat' = Phi (y - C (z + M y))`:
+///
+/// ```text
+/// ds = fs s + fy y + f0,   fs = [ N      H ]   fy = [ L             ]   f0 = [ G u + U offset ]
+///                               [ -Phi C 0 ]        [ Phi (I - C M) ]        [ 0              ]
+/// ```
+///
+/// The fold is linear in the vertex matrices, so the blend of the folded vertices is the fold of
+/// the blend: a change of the weights is three blends, with no product.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PiObserver {
     n: usize,
     nu: usize,
     p: usize,
     l: usize,
-    /// Per vertex: `[N_i G_i L_i H_i U offset_i]`, `n x (n + nu + p + l + 1)`.
-    blocks: Vec<DMatrix<f64>>,
-    /// Per vertex: `Phi_i`, `l x p`.
-    phi: Vec<DMatrix<f64>>,
-    c: DMatrix<f64>,
-    /// `I - C M` (p x p): the innovation is `(I - C M) y - C z`.
-    i_minus_cm: DMatrix<f64>,
+    /// Per vertex: `fs_i` (`(n + l) x (n + l)`), `fy_i` (`(n + l) x p`) and `[G_i U offset_i]`
+    /// (`n x (nu + 1)`).
+    fs: Vec<DMatrix<f64>>,
+    fy: Vec<DMatrix<f64>>,
+    gk: Vec<DMatrix<f64>>,
     m: DMatrix<f64>,
 }
 
-/// Scratch space of the observer update: the blend of the last weights and the update as one
-/// affine map of the observer state and the measurement, `ds = fs s + fy y + f0`, made when the
-/// weights or `u` change (a scheduler on `u` holds them over a step, so the four RK4 stages
-/// share it):
-///
-/// ```text
-/// fs = [ N     H ]    fy = [ L           ]    f0 = [ G u + U offset ]
-///      [ -Phi C 0 ]         [ Phi (I - C M) ]         [ 0            ]
-/// ```
-///
-/// (the blends of the vertices' matrices), from `z' = N z + G u + L y + H dhat + U offset` and
-/// `dhat' = Phi (y - C (z + M y))`.
+/// Scratch space of the observer update: the blends of the folded vertices at the last weights,
+/// and `f0` at the last `u`, made when these change (a scheduler on `u` holds them over a step, so
+/// the four RK4 stages share them).
 #[derive(Debug, Clone)]
 pub struct ObserverWork {
-    blend: DMatrix<f64>,
-    phi_blend: DMatrix<f64>,
     fs: DMatrix<f64>,
     fy: DMatrix<f64>,
+    gk: DMatrix<f64>,
     f0: DVector<f64>,
     key: BlendKey,
     /// The `u` of `f0` (valid when `u_valid`).
@@ -152,40 +151,44 @@ impl PiObserver {
             Arg::matrix("C", c, p, n),
             Arg::matrix("M", m, n, p),
         ])?;
-        let width = n + nu + p + l + 1;
-        let blocks = (0..j)
-            .map(|i| {
-                let mut block = DMatrix::zeros(n, width);
-                let mut col = 0;
-                for (src, w) in [(n_mat, n), (g, nu), (l_mat, p), (h, l)] {
-                    let part = &src[i * n * w..(i + 1) * n * w];
-                    block.columns_mut(col, w).copy_from(&DMatrix::from_row_slice(n, w, part));
-                    col += w;
-                }
-                block.column_mut(col).copy_from_slice(&u_offset[i * n..(i + 1) * n]);
-                block
-            })
-            .collect();
-        let phi = (0..j).map(|i| DMatrix::from_row_slice(l, p, &phi[i * l * p..(i + 1) * l * p])).collect();
         let (c, m) = (DMatrix::from_row_slice(p, n, c), DMatrix::from_row_slice(n, p, m));
         let i_minus_cm = DMatrix::identity(p, p) - &c * &m;
-        Ok(PiObserver { n, nu, p, l, blocks, phi, c, i_minus_cm, m })
+        let at = |src: &[f64], i: usize, rows: usize, cols: usize| {
+            DMatrix::from_row_slice(rows, cols, &src[i * rows * cols..(i + 1) * rows * cols])
+        };
+        let (mut fs, mut fy, mut gk) = (Vec::with_capacity(j), Vec::with_capacity(j), Vec::with_capacity(j));
+        for i in 0..j {
+            let phi_i = at(phi, i, l, p);
+            let mut s_i = DMatrix::zeros(n + l, n + l);
+            s_i.view_mut((0, 0), (n, n)).copy_from(&at(n_mat, i, n, n));
+            s_i.view_mut((0, n), (n, l)).copy_from(&at(h, i, n, l));
+            s_i.view_mut((n, 0), (l, n)).copy_from(&(-&phi_i * &c));
+            let mut y_i = DMatrix::zeros(n + l, p);
+            y_i.rows_mut(0, n).copy_from(&at(l_mat, i, n, p));
+            y_i.rows_mut(n, l).copy_from(&(&phi_i * &i_minus_cm));
+            let mut g_i = DMatrix::zeros(n, nu + 1);
+            g_i.columns_mut(0, nu).copy_from(&at(g, i, n, nu));
+            g_i.column_mut(nu).copy_from_slice(&u_offset[i * n..(i + 1) * n]);
+            fs.push(s_i);
+            fy.push(y_i);
+            gk.push(g_i);
+        }
+        Ok(PiObserver { n, nu, p, l, fs, fy, gk, m })
     }
 
     /// Its sizes (what [`Observer::shape`] of the [`PolytopicObserver`] around it reports).
     pub fn sizes(&self) -> ObserverShape {
-        ObserverShape { n: self.n, nu: self.nu, p: self.p, l: self.l, j: self.blocks.len() }
+        ObserverShape { n: self.n, nu: self.nu, p: self.p, l: self.l, j: self.fs.len() }
     }
 
     pub fn work(&self) -> ObserverWork {
         let (n, p, l) = (self.n, self.p, self.l);
         ObserverWork {
-            blend: DMatrix::zeros(n, n + self.nu + p + l + 1),
-            phi_blend: DMatrix::zeros(l, p),
             fs: DMatrix::zeros(n + l, n + l),
             fy: DMatrix::zeros(n + l, p),
+            gk: DMatrix::zeros(n, self.nu + 1),
             f0: DVector::zeros(n + l),
-            key: BlendKey::new(self.blocks.len()),
+            key: BlendKey::new(self.fs.len()),
             u: vec![0.0; self.nu],
             u_valid: false,
             xhat: DVector::zeros(n),
@@ -206,24 +209,19 @@ impl PiObserver {
         z.gemv(-1.0, &self.m, &DVectorView::from_slice(y, self.p), 1.0);
     }
 
-    /// The update's matrices `fs`, `fy`, `f0` of `w` (see [`ObserverWork`]) for the weights `wt`
+    /// The update's matrices `fs`, `fy`, `f0` of `w` (see [`PiObserver`]) for the weights `wt`
     /// and input `u`, made when these changed since the last call.
     pub fn prepare(&self, wt: &[f64], u: &[f64], w: &mut ObserverWork) {
-        let (n, nu, p, l) = (self.n, self.nu, self.p, self.l);
+        let (n, nu) = (self.n, self.nu);
         let reblend = w.key.changed(wt);
         if reblend {
-            blend(&mut w.blend, &self.blocks, wt);
-            blend(&mut w.phi_blend, &self.phi, wt);
-            w.fs.view_mut((0, 0), (n, n)).copy_from(&w.blend.columns(0, n));
-            w.fs.view_mut((0, n), (n, l)).copy_from(&w.blend.columns(n + nu + p, l));
-            w.fs.view_mut((n, 0), (l, n)).gemm(-1.0, &w.phi_blend, &self.c, 0.0);
-            w.fy.rows_mut(0, n).copy_from(&w.blend.columns(n + nu, p));
-            w.fy.rows_mut(n, l).gemm(1.0, &w.phi_blend, &self.i_minus_cm, 0.0);
+            blend(&mut w.fs, &self.fs, wt);
+            blend(&mut w.fy, &self.fy, wt);
+            blend(&mut w.gk, &self.gk, wt);
         }
         if reblend || !w.u_valid || w.u != u {
-            let mut f0 = w.f0.rows_mut(0, n);
-            f0.copy_from(&w.blend.column(n + nu + p + l));
-            f0.gemv(1.0, &w.blend.columns(n, nu), &DVectorView::from_slice(u, nu), 1.0);
+            let (g, offset) = w.gk.as_slice().split_at(n * nu);
+            small::affine_columns(g, u, offset, &mut w.f0.as_mut_slice()[..n]);
             w.u.copy_from_slice(u);
             w.u_valid = true;
         }

@@ -168,17 +168,31 @@ impl HeldWeights {
     }
 }
 
-/// `out = sum_i w_i stack_i`, skipping zero weights: the blend of per-vertex matrices.
+/// `out = sum_i w_i stack_i`, skipping zero weights: the blend of per-vertex matrices, over their
+/// contiguous storage (the first term written, not added to zeros: nalgebra's `fill` and
+/// `zip_apply` iterate element by element and cost more than the products).
 #[inline]
 pub fn blend(out: &mut DMatrix<f64>, stack: &[DMatrix<f64>], w: &[f64]) {
-    out.fill(0.0);
+    let out = out.as_mut_slice();
+    let mut first = true;
     for (m, &wi) in stack.iter().zip(w) {
-        if wi != 0.0 {
-            // over the contiguous storage (nalgebra's `zip_apply` iterates by index pairs)
-            for (o, a) in out.as_mut_slice().iter_mut().zip(m.as_slice()) {
+        if wi == 0.0 {
+            continue;
+        }
+        let m = m.as_slice();
+        if first {
+            for (o, a) in out.iter_mut().zip(m) {
+                *o = wi * a;
+            }
+            first = false;
+        } else {
+            for (o, a) in out.iter_mut().zip(m) {
                 *o += wi * a;
             }
         }
+    }
+    if first {
+        out.fill(0.0);
     }
 }
 
