@@ -1,7 +1,9 @@
 //! Criterion bench that decided the LU of the descriptor plant's algebraic block (refactored at
 //! every step whose inputs changed): nalgebra's `LU`, which takes its matrix by value and allocates
-//! its permutation (so it gets a fresh copy of the block each time, as the plant gives it), against
-//! the hand-written LU in caller-owned buffers that puio used before (kept here only to compare).
+//! its permutation (so it gets a fresh copy of the block each time, as the plant gave it), against
+//! the hand-written LU in caller-owned buffers that puio used before (kept here only to compare),
+//! and the plant's solve today, `puio::small::solve_in_place` (nalgebra's fixed-size LU on the
+//! stack up to 8 x 8, its dynamic LU above), on a right-hand side of one column.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use nalgebra::{DMatrix, DVector};
@@ -114,6 +116,13 @@ fn bench(c: &mut Criterion) {
                 zn.copy_from_slice(&rhs);
                 let lu = black_box(na.clone()).lu();
                 assert!(lu.solve_mut(&mut zn));
+            })
+        });
+        let mut zs = DMatrix::from_column_slice(m, 1, &rhs);
+        g.bench_with_input(BenchmarkId::new("solve_in_place", m), &m, |b, _| {
+            b.iter(|| {
+                zs.copy_from_slice(&rhs);
+                assert!(puio::small::solve_in_place(black_box(&na).view((0, 0), (m, m)), &mut zs));
             })
         });
     }
