@@ -43,11 +43,18 @@ pub struct SolveCounts {
 /// Residual of the algebraic balances (kmol/min) at which the Newton solve stops.
 pub const NEWTON_TOL: f64 = 1e-13;
 
-/// The observer's tolerance (its eliminated trays, [`ReducedModel::for_observer`]): a residual of
-/// 1e-10 kmol/min moves an eliminated tray by about 1e-10 / |dg/dx| (below 1e-10 in mole fraction),
-/// far below an RK4 step's own error at the observer's steps and below any sensor's noise, and it
-/// ends most stages' solves after one Newton step from the last stage's solution.
-pub const OBSERVER_NEWTON_TOL: f64 = 1e-10;
+/// The observer's tolerance (its eliminated trays, [`ReducedModel::for_observer`]), in kmol/min.
+///
+/// An observer's stage moves its unknown inputs by their gain times the innovation (about 1e-4
+/// per stage on a noisy record), so the first Newton step from the last stage's solution is of
+/// that size and leaves a residual of about `V max|y''| dx^2` (a few 1e-8 kmol/min). This
+/// tolerance takes that step as the solution: one evaluation and one factorisation per stage
+/// (a tolerance of 1e-10 needed a second, chord step on half the stages, a third of the update's
+/// instructions). What it leaves is a bias of the eliminated trays of the order of the residual
+/// over the balances' flows, about 1e-8 in mole fraction, five orders below the composition a
+/// 0.05 degC sensor or an analyser resolves: the observers' estimates stay within 1e-7 of the
+/// numpy reference's, which solves to 1e-14 (tests/observers, `ELIMINATED_GAP`).
+pub const OBSERVER_NEWTON_TOL: f64 = 1e-7;
 
 /// The least factor by which a chord step (the last full Newton step's Jacobian) must divide the
 /// residual for the next step to be a chord step too: above it, the next is a full Newton step.
@@ -154,7 +161,8 @@ impl ReducedColumn {
 
     /// Solves `g_p(x) = 0` on the algebraic trays for the dynamic trays held in `w.x`; the
     /// algebraic entries of `w.x` are the starting point and hold the solution on return, and
-    /// `w.g` the balances of every tray there.
+    /// `w.g` the balances of the dynamic trays there (those of the algebraic trays are below the
+    /// tolerance, held in `w.g` as last evaluated or updated).
     ///
     /// Newton on the tridiagonal Jacobian, one block of consecutive algebraic trays at a time
     /// (their coupling to the dynamic trays around them is part of the balances, not of the
@@ -172,7 +180,10 @@ impl ReducedColumn {
     }
 
     /// [`ReducedColumn::solve_algebraic`] to the residual `tol` (between [`NEWTON_TOL`] and
-    /// 1e-10): the last step allowed without another evaluation is `sqrt(tol / (2 V max|y''|))`.
+    /// [`OBSERVER_NEWTON_TOL`]): the last step allowed without another evaluation is
+    /// `sqrt(tol / (2 V max|y''|))`. `w.g` holds the balances of the dynamic trays at the solution;
+    /// those of the algebraic trays are below `tol` (updated to first order only when a bound
+    /// clipped the last step, where they are tested).
     pub fn solve_algebraic_to(&self, u: &[f64], d: &[f64], w: &mut ReducedWork, tol: f64) -> Result<()> {
         w.counts.solves += 1;
         TOTALS[0].fetch_add(1, Ordering::Relaxed);
@@ -252,6 +263,22 @@ impl ReducedColumn {
         }
     }
 
+    /// [`ReducedColumn::update_balances`] on the dynamic trays alone (their own step is zero: a
+    /// dynamic tray's balance moves with its neighbours' steps).
+    #[inline]
+    fn update_dynamic_balances(&self, w: &mut ReducedWork) {
+        let ReducedWork { jac, g, dp, .. } = w;
+        let n = g.len();
+        for &p in &self.dyn_idx {
+            if p > 0 {
+                g[p] += jac.lower[p] * dp[p - 1];
+            }
+            if p + 1 < n {
+                g[p] += jac.upper[p] * dp[p + 1];
+            }
+        }
+    }
+
     /// Newton from the algebraic entries of `w.x`, at most `max_iter` iterations (see
     /// [`ReducedColumn::solve_algebraic`]).
     ///
@@ -262,7 +289,7 @@ impl ReducedColumn {
     /// slopes since the factorisation: with `s` the largest move of a tray since then, a step
     /// `dx` leaves at most `V max|y''| (dx^2 + 2 s dx)`, the bound the last step is held to.
     fn newton(&self, u: &[f64], d: &[f64], w: &mut ReducedWork, tol: f64, max_iter: usize) -> Result<()> {
-        let tol = tol.clamp(NEWTON_TOL, 1e-10);
+        let tol = tol.clamp(NEWTON_TOL, OBSERVER_NEWTON_TOL);
         // the residual a step leaves beyond its linear part is below `V max|y''| step^2`: half the
         // tolerance for it, half for the linear part (zero for a linear equilibrium)
         let vc = u[1].abs() * self.curvature;
@@ -289,10 +316,15 @@ impl ReducedColumn {
             }
             let (moved, clipped) = self.step(w, chord)?;
             if vc * moved * (moved + 2.0 * since) <= 0.5 * tol {
+                if !clipped {
+                    // the step solved the linear part: only the dynamic trays' balances are read
+                    self.update_dynamic_balances(w);
+                    return Ok(());
+                }
+                // what is left is the linear part where the step was clipped at 0 or 1:
+                // evaluated again when it is not below the tolerance
                 self.update_balances(w);
-                // what is left is the linear part, nonzero only where the step was clipped at 0
-                // or 1: evaluated again when it is not below the tolerance
-                if !clipped || self.residual(w) < 0.5 * tol {
+                if self.residual(w) < 0.5 * tol {
                     return Ok(());
                 }
             }

@@ -31,7 +31,7 @@ fn algebraic_solve_zeroes_the_quasi_static_balances() {
 }
 
 #[test]
-fn the_observers_tolerance_stays_within_1e_9_of_the_tight_solve() {
+fn the_observers_tolerance_stays_within_its_bound_of_the_tight_solve() {
     // the same warm-started sequence solved to NEWTON_TOL and to OBSERVER_NEWTON_TOL
     let col = Column::new(41, 21, &[0.5], Vle::ConstantVolatility { alpha: 1.5 }).unwrap();
     let dynamic = [0, 14, 15, 20, 29, 30, 40];
@@ -55,10 +55,18 @@ fn the_observers_tolerance_stays_within_1e_9_of_the_tight_solve() {
         }
         red.solve_algebraic(&u, &d, &mut tight).unwrap();
         red.solve_algebraic_to(&u, &d, &mut loose, OBSERVER_NEWTON_TOL).unwrap();
+        // a residual below the tolerance moves a tray by at most about the tolerance over the
+        // balances' smallest flow (L here): 1e-7 / 2.7 in mole fraction, the dynamic trays'
+        // balances by the flows times that
+        let (mut dx, mut dg) = (0.0f64, 0.0f64);
         for p in 0..41 {
-            assert!((tight.x[p] - loose.x[p]).abs() < 1e-9, "step {k}, tray {p}");
-            assert!((tight.g[p] - loose.g[p]).abs() < 1e-9, "step {k}, tray {p}");
+            dx = dx.max((tight.x[p] - loose.x[p]).abs());
+            if e[p] > 0.0 {
+                dg = dg.max((tight.g[p] - loose.g[p]).abs());
+            }
         }
+        assert!(dx < OBSERVER_NEWTON_TOL / u[0], "step {k}: trays {dx:e} apart");
+        assert!(dg < 2.0 * OBSERVER_NEWTON_TOL, "step {k}: balances {dg:e} apart");
     }
 }
 
@@ -90,8 +98,9 @@ fn warm_started_solve_leaves_the_balances_of_its_solution() {
             let mut g = vec![0.0; 21];
             col.balances(&w.x, &prof.y, &u, &d, &mut g);
             for p in 0..21 {
-                assert!((g[p] - w.g[p]).abs() < 1e-13, "step {k}, tray {p}: {} vs {}", g[p], w.g[p]);
-                if e[p] == 0.0 {
+                if e[p] > 0.0 {
+                    assert!((g[p] - w.g[p]).abs() < 1e-13, "step {k}, tray {p}: {} vs {}", g[p], w.g[p]);
+                } else {
                     assert!(g[p].abs() < 1e-12, "step {k}, tray {p}: residual {}", g[p]);
                 }
             }

@@ -69,8 +69,9 @@ def test_each_formulation_matches_the_numpy_reference(ew, cv, case):
         assert obs.formulation == "compartment" and 7 in model.algebraic_trays
     res, ref = run_both(col, obs)
     assert np.abs(res.x - ref["x"]).max() < 1e-11
-    assert np.abs(res.xhat - ref["xhat"]).max() < 1e-8
-    assert np.abs(res.dhat - ref["dhat"]).max() < 1e-8
+    gap = reference.ELIMINATED_GAP if obs.formulation == "compartment" else 1e-8
+    assert np.abs(res.xhat - ref["xhat"]).max() < gap
+    assert np.abs(res.dhat - ref["dhat"]).max() < gap
     if obs.output == "temperature":  # the plant measured bubble points, in degC
         np.testing.assert_allclose(res.y, reference.vle(col.vle, res.x[:, obs.C.argmax(1)])[2], atol=1e-9)
         assert 78 < res.y.min() and res.y.max() < 100

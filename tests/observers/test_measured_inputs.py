@@ -76,8 +76,9 @@ def test_each_formulation_with_f_measured_matches_the_numpy_reference(ew, cv, ca
     assert obs.formulation == case.split("-")[0]
     res, ref = run_both(col, obs)
     assert np.abs(res.x - ref["x"]).max() < 1e-11
-    assert np.abs(res.xhat - ref["xhat"]).max() < 1e-8
-    assert np.abs(res.dhat[:, 1] - ref["dhat"][:, 0]).max() < 1e-8
+    gap = reference.ELIMINATED_GAP if obs.formulation == "compartment" else 1e-8
+    assert np.abs(res.xhat - ref["xhat"]).max() < gap
+    assert np.abs(res.dhat[:, 1] - ref["dhat"][:, 0]).max() < gap
     # dhat in the full (F, zF) layout: the measured F as the observer was given it (no input noise: d's)
     assert res.dhat.shape == (151, 2)
     np.testing.assert_array_equal(res.dhat[:, 0], res.d[:, 0])

@@ -16,6 +16,7 @@ from ..column.vle import ConstantVolatility, ModifiedRaoult
 from ..systems.polytopic import PolytopicSystem
 
 __all__ = [
+    "ELIMINATED_GAP",
     "vle",
     "column_balances",
     "column_rhs",
@@ -27,6 +28,14 @@ __all__ = [
 ]
 
 Array = NDArray[np.float64]
+
+#: How far a compartment observer's estimates may lie from this reference's: the compiled observer
+#: solves its eliminated trays to a residual of 1e-7 kmol/min (one Newton step per stage from the
+#: last stage's solution), this reference to ``xtol`` 1e-14; over the balances' flows (a few
+#: kmol/min) that residual is a few 1e-8 in mole fraction, and the unknown inputs, which integrate
+#: the innovations it shifts, move by up to about 6e-8 over a transient of 150 steps. The compiled
+#: plant and the dynamic formulations solve to 1e-13 and are compared at 1e-8 and below.
+ELIMINATED_GAP = 1e-7
 
 
 def vle(
