@@ -59,9 +59,9 @@ fn the_observers_tolerance_stays_within_its_bound_of_the_tight_solve() {
         // balances' smallest flow (L here): 1e-7 / 2.7 in mole fraction, the dynamic trays'
         // balances by the flows times that
         let (mut dx, mut dg) = (0.0f64, 0.0f64);
-        for p in 0..41 {
+        for (p, ep) in e.iter().enumerate() {
             dx = dx.max((tight.x[p] - loose.x[p]).abs());
-            if e[p] > 0.0 {
+            if *ep > 0.0 {
                 dg = dg.max((tight.g[p] - loose.g[p]).abs());
             }
         }
