@@ -230,3 +230,18 @@ def test_cli_errors_name_the_argument(tmp_path, capsys):
     assert "`--port` must be a TCP port" in capsys.readouterr().err
     assert main(["plant", "--speed", "0"]) == 2
     assert "--speed" in capsys.readouterr().err
+
+
+def test_a_non_numeric_reading_is_logged_once_per_service(caplog):
+    """Each service keeps its own record of the tags it logged: a second service in the same
+    process logs the same tag again (a module-wide record would silence it)."""
+    ua = pytest.importorskip("asyncua").ua
+    from puio.online.serve_nodes import reading
+
+    dv = ua.DataValue(ua.Variant("on", ua.VariantType.String))
+    first, second = set(), set()
+    with caplog.at_level("ERROR", logger="puio"):
+        assert np.isnan(reading(dv, "TI-103", first)) and np.isnan(reading(dv, "TI-103", first))
+        assert np.isnan(reading(dv, "TI-103", second))
+    assert caplog.text.count("not a number") == 2 and first == second == {"TI-103"}
+    assert reading(ua.DataValue(ua.Variant(81.5, ua.VariantType.Double)), "TI-103", first) == 81.5

@@ -266,7 +266,7 @@ async def _session(client: Any, engine: Engine, stop: asyncio.Event, on_estimate
                 continue
             if dv.ServerTimestamp is not None:
                 arrived[stamp] = max(arrived.get(stamp, dv.ServerTimestamp), dv.ServerTimestamp)
-            ready = assembler.add(str(tag), stamp, reading(dv, str(tag)))
+            ready = assembler.add(str(tag), stamp, reading(dv, str(tag), engine.not_numbers))
         if queue.empty():  # no reading waiting: a sample that waited long enough goes out partial
             ready += assembler.expire()
             if loop.time() - polled >= 1.0:
@@ -313,7 +313,7 @@ def _keep_unstored(engine: Engine, samples: list[tuple[Any, dict[str, float]]], 
     while not queue.empty():
         tag, dv = queue.get_nowait()
         if tag is not None and dv.SourceTimestamp is not None:
-            v = reading(dv, tag)
+            v = reading(dv, tag, engine.not_numbers)
             lines.append(
                 json.dumps({"stamp": dv.SourceTimestamp.isoformat(), "values": {tag: v if math.isfinite(v) else None}})
             )

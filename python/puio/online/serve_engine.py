@@ -324,6 +324,7 @@ class Engine:
         self._last_u: np.ndarray | None = None
         self._range = sensor_range(observer)
         self._out_of_range: set[int] = set()
+        self.not_numbers: set[str] = set()  # the tags logged for a value that is not a number
         self._anchor: tuple[_dt.datetime, _dt.datetime] | None = None  # (stamp, wall clock) of the last sample
         self._waiting_logged = False
         self.store_failed = False

@@ -39,18 +39,17 @@ def ua_types() -> Any:
     return ua
 
 
-_NOT_NUMBERS: set[str] = set()  # the tags already logged for a value that is not a number
-
-
-def reading(dv: Any, tag: str = "") -> float:
+def reading(dv: Any, tag: str = "", logged: set[str] | None = None) -> float:
     """A DataValue as a float: NaN for a Bad or Uncertain status or a value that is not a number
-    (a Boolean or a string is not read as one: logged once per tag)."""
+    (a Boolean or a string is not read as one: logged once per tag of ``logged``, the set of tags
+    a service has already logged so, which this adds to; every time without it)."""
     if dv.StatusCode is not None and not dv.StatusCode.is_good():
         return math.nan
     v = getattr(dv.Value, "Value", None)
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        if tag not in _NOT_NUMBERS:
-            _NOT_NUMBERS.add(tag)
+        if logged is None or tag not in logged:
+            if logged is not None:
+                logged.add(tag)
             log.error("the node %r holds %s %r, not a number: read as missing", tag, type(v).__name__, v)
         return math.nan
     v = float(v)
