@@ -1,12 +1,15 @@
 """The criterion benches of two revisions, run alternately on one machine, as a table of ratios.
 
-    python benches/rust/before_after.py REV [--rounds 3] [--measurement-time 2] [--filter REGEX]
+    python benches/rust/before_after.py REV [--rounds 3] [--measurement-time 2] [--filter REGEX] [--keep DIR]
 
 REV (a commit, tag or branch) is checked out in a temporary git worktree; the benches of REV and of
 the working tree are compiled (each with its own target directory), then run in alternation, round
 after round, so that a load on the machine falls on both alike. Each bench's time is criterion's
 point estimate; the table gives the median over rounds of before and after and their ratio
 (after / before: > 1 is a slowdown). Benches present in only one revision are listed apart.
+With ``--keep DIR`` the worktree of REV and its build stay in DIR (reused by the next run with the
+same DIR and REV: its compilation can be done ahead, e.g. while the machine is busy, with
+``--rounds 0``).
 """
 
 from __future__ import annotations
@@ -71,12 +74,20 @@ def main() -> None:
     p.add_argument("--rounds", type=int, default=3)
     p.add_argument("--measurement-time", type=float, default=2.0)
     p.add_argument("--filter", default=None, help="criterion's bench-name filter (a regex)")
+    p.add_argument("--keep", default=None, help="a folder to keep REV's worktree and build in (reused)")
     a = p.parse_args()
-    with tempfile.TemporaryDirectory() as tmp:
-        before_tree = Path(tmp) / "before"
-        subprocess.run(["git", "worktree", "add", "--detach", str(before_tree), a.rev], cwd=ROOT, check=True)
+    with tempfile.TemporaryDirectory() as scratch:
+        tmp = Path(a.keep).resolve() if a.keep else Path(scratch)
+        before_tree = tmp / "before"
+        if a.keep and before_tree.exists():
+            head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=before_tree, capture_output=True, text=True)
+            want = subprocess.run(["git", "rev-parse", a.rev], cwd=ROOT, capture_output=True, text=True)
+            if head.stdout != want.stdout:
+                sys.exit(f"{before_tree} holds another revision than {a.rev}: remove it or use another --keep")
+        else:
+            subprocess.run(["git", "worktree", "add", "--detach", str(before_tree), a.rev], cwd=ROOT, check=True)
         try:
-            before = bench_binaries(before_tree, Path(tmp) / "target-before")
+            before = bench_binaries(before_tree, tmp / "target-before")
             after = bench_binaries(ROOT, ROOT / "target" / "before-after")
             runs: dict[str, dict[str, list[float]]] = {"before": {}, "after": {}}
             for r in range(a.rounds):
@@ -86,7 +97,8 @@ def main() -> None:
                         for name, t in run_once(exe, a.measurement_time, a.filter).items():
                             runs[side].setdefault(name, []).append(t)
         finally:
-            subprocess.run(["git", "worktree", "remove", "--force", str(before_tree)], cwd=ROOT, check=False)
+            if not a.keep:
+                subprocess.run(["git", "worktree", "remove", "--force", str(before_tree)], cwd=ROOT, check=False)
     both = sorted(set(runs["before"]) & set(runs["after"]))
     print(f"| bench | before | after | after / before |  ({a.rounds} alternating rounds, medians)")
     print("|---|---:|---:|---:|")
