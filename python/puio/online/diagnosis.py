@@ -17,7 +17,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import stats
 
 from .._util.validate import as_array, integer, real
 from ..column.isolability import MAX_WINDOW
@@ -26,6 +25,7 @@ from ..observers import nonlinear_file
 from ..observers.design import design_observer
 from ..observers.nonlinear import NonlinearObserver
 from ..simulation.measured import input_noise_std
+from .diagnosis_glr import explain, since
 from .diagnosis_logic import Alarm, Decider
 from .diagnosis_model import InnovationModel, innovation_model, input_gain
 
@@ -36,7 +36,6 @@ __all__ = [
     "innovations",
     "window_means",
     "window_statistics",
-    "explain_by_actuator",
     "unexplained",
 ]
 
@@ -178,7 +177,9 @@ class ObserverBank:
             cache[window] = [
                 None
                 if o is None
-                else innovation_model(o, window, input_noise=self.input_noise, points=self.model_points)
+                else innovation_model(
+                    o, window, input_noise=self.input_noise, points=self.model_points, responses=o is self.main
+                )
                 for o in self.observers
             ]
         return list(cache[window])
@@ -271,21 +272,6 @@ def unexplained(G: Array, V: Array, m: Array) -> tuple[float, Array]:
     A, b = G.T @ Vi_G, G.T @ Vi_m
     c = np.linalg.lstsq(A, b, rcond=None)[0]
     return float(m @ Vi_m - b @ c), c
-
-
-def explain_by_actuator(S0: Array, Gu: Array, V: Array, m: Array, limit: float) -> tuple[str, float, bool, bool] | None:
-    """The actuator whose steady-state signature (``S0 Gu``, per unit relative error) best explains
-    the window mean ``m`` of the main observer: its name, its least-squares size, whether what is left
-    is within the chi-square ``limit``, and whether it explains ``m`` better than any one sensor's
-    offset (the span of ``e_i`` and ``S0 e_i``: the offset at its start and once the observer has
-    settled)."""
-    if not np.all(np.isfinite(m)):
-        return None
-    p = m.size
-    acts = [(name, *unexplained(S0 @ Gu[:, [j]], V, m)) for j, name in enumerate(("L", "V"))]
-    name, left, c = min(acts, key=lambda a: a[1])
-    sensors = min(unexplained(np.column_stack([np.eye(p)[:, i], S0[:, i]]), V, m)[0] for i in range(p))
-    return name, float(c[0]), bool(left < limit), bool(left < sensors)
 
 
 def diagnose(
@@ -393,12 +379,15 @@ def diagnose(
     Gu = input_gain(bank.main, ua[0, :2], d_mid)
     d_eq = m0.equivalent_d(main.weights, main.xhat)
     Vm, S0 = m0.at(main.weights[idx].mean(axis=1), d_eq[idx].mean(axis=1))
-    limit = float(stats.chi2.ppf(1.0 - alpha, max(p - 1, 1)))
     for k in range(n_win):
         t0, t1 = float(tt[starts[k]]), float(tt[starts[k] + w - 1])
         member = [None if bank.members[j] is None else bool(statistics[k, 1 + j] > thresholds[1 + j]) for j in range(p)]
         main_alarm = bool(statistics[k, 0] > thresholds[0])
-        fit = explain_by_actuator(S0[k], Gu * ua[starts[k], :2], Vm[k], means[0][k], limit) if main_alarm else None
+        fit = None
+        if main_alarm:
+            back = slice(since(tt[starts], k, None if dec.active is None else dec.active.start), k + 1)
+            sig = m0.signature(main.weights[idx[k]].mean(axis=0), d_eq[idx[k]].mean(axis=0))
+            fit = explain(sig, ua[starts[k], :2], means[0][back], Vm[back], w, alpha, S0[k] @ Gu)
         size = [None if not np.isfinite(v) else float(v) for v in offsets[k]]
         dec.window(t0, t1, main_alarm, member, flat[k], fit, size)
     xhat, dhat = np.array(main.xhat), np.array(main.dhat)

@@ -60,6 +60,7 @@ from ..errors import ArgumentError
 from ..observers.lmi import noise_input
 from ..observers.nonlinear import NonlinearObserver
 from ..simulation.measured import input_noise_std
+from .diagnosis_glr import HISTORY, input_columns, node_signatures
 from .uncertainty import process_matrix, schedule_nodes, stated_noise
 
 __all__ = ["InnovationModel", "innovation_model", "input_gain", "node_model", "input_noise_columns"]
@@ -77,7 +78,9 @@ class InnovationModel:
     (``itertools.product`` order) and of the schedule; ``grid_x`` (G, J, N): the steady-state tray
     compositions there (NaN where there is none); ``unstable``: the ``d`` nodes where the frozen error
     matrix is not Hurwitz at some node of the schedule (the gains do not stabilise the linearisation
-    there), which take the middle's model."""
+    there), which take the middle's model. ``sig`` (J, K, H, p), ``grid_sig`` (G, J, K, H, p): the
+    innovations' responses to unit steps of the faults (:func:`.diagnosis_glr.node_signatures`) over
+    ``K`` samples."""
 
     V: Array
     S0: Array
@@ -89,6 +92,8 @@ class InnovationModel:
     grid_S0: Array | None = field(default=None, repr=False)
     grid_x: Array | None = field(default=None, repr=False)
     unstable: tuple[tuple[float, ...], ...] = ()
+    sig: Array | None = field(default=None, repr=False)
+    grid_sig: Array | None = field(default=None, repr=False)
 
     def d_weights(self, d: Array) -> Array:
         """``(T, G)`` multilinear weights of the ``d`` grid's nodes at ``d`` (``(T, 2)``, clipped to
@@ -156,6 +161,25 @@ class InnovationModel:
             np.einsum("tg,tj,gjab->tab", wd, w, self.grid_S0),
         )
 
+    def signature(self, weights: Array, d: Array | None = None) -> Array:
+        """``(K, H, p)``: the faults' responses (``sig``) blended as :meth:`at` blends ``V``, at one
+        window's schedule ``weights`` (``(J,)``) and ``d`` (``(2,)``; None: the middle's).
+
+        Parameters
+        ----------
+        weights : ndarray, shape (J,)
+            The schedule's weights.
+        d : ndarray, shape (2,), optional
+            ``(F, zF)``.
+        """
+        if self.sig is None:
+            raise ArgumentError("this model has no fault responses")
+        w = np.asarray(weights, dtype=float).ravel()
+        if d is None or self.grid_sig is None:
+            return np.einsum("j,jkha->kha", w, self.sig)
+        wd = self.d_weights(np.asarray(d, dtype=float)[None, :])[0]
+        return np.einsum("g,j,gjkha->kha", wd, w, self.grid_sig)
+
 
 def _discrete(A: Array, B: Array, Q: Array, h: float) -> tuple[Array, Array, Array]:  # B: every held input
     """``(Ad, Bd, Qd)`` of ``xi' = A xi + B v + w`` with ``v`` held over ``h``; ``Qd`` from the
@@ -172,11 +196,21 @@ def _discrete(A: Array, B: Array, Q: Array, h: float) -> tuple[Array, Array, Arr
 
 
 def node_model(
-    A: Array, B: Array, C: Array, Q: Array, cov: Array, h: float, window: int, inputs: tuple | None = None
+    A: Array,
+    B: Array,
+    C: Array,
+    Q: Array,
+    cov: Array,
+    h: float,
+    window: int,
+    inputs: tuple | None = None,
+    actuators: tuple[Array, Array] | None = None,
 ) -> tuple:
-    """``(V, S0, gamma0)`` at one node; ``inputs = (Bi, Di, cov_i)``: the noise of the measured inputs
-    (held over a period like the readings), entering the error through ``Bi`` and the innovation
-    directly through ``Di`` (the eliminated trays' dependence on them)."""
+    """``(V, S0, gamma0)`` at one node, and the faults' responses over ``HISTORY`` windows when
+    ``actuators = (Bu, Cu)`` (:func:`.diagnosis_glr.input_columns`) is given; ``inputs = (Bi, Di,
+    cov_i)``: the noise of the measured inputs (held over a period like the readings), entering the
+    error through ``Bi`` and the innovation directly through ``Di`` (the eliminated trays' dependence
+    on them)."""
     p = C.shape[0]
     if np.linalg.eigvals(A).real.max() >= 0:
         raise ArgumentError(
@@ -196,7 +230,10 @@ def node_model(
         Aj = Aj @ Ad
     V /= window**2
     S0 = np.eye(p) + C @ np.linalg.solve(np.eye(A.shape[0]) - Ad, Bd)
-    return 0.5 * (V + V.T), S0, g0
+    if actuators is None:
+        return 0.5 * (V + V.T), S0, g0
+    sig = node_signatures(A, B, C, *actuators, h, HISTORY * window)
+    return 0.5 * (V + V.T), S0, g0, sig
 
 
 def input_noise_columns(obs: NonlinearObserver, x: Array, u: Array, d: Array, na: int) -> tuple[Array, Array] | None:
@@ -223,12 +260,14 @@ def innovation_model(
     process: Any = None,
     input_noise: Any = None,
     points: int | None = None,
+    responses: bool = False,
 ) -> InnovationModel:
     """The :class:`InnovationModel` of a nonlinear observer (``M = 0``, the innovation ``y - h(xhat)``)
     for windows of ``window`` samples, under the noise the design stated (or the arguments), and the
     noise of the measured inputs it is given (``input_noise``, as :func:`puio.simulate` takes it: a
     flowmeter's ``{"F": 0.002}``, each reading held over a period), on a grid of ``points`` per axis
-    of an unknown input (default the region's ``grid``)."""
+    of an unknown input (default the region's ``grid``); with ``responses``, the faults' responses
+    too (``sig``, ``grid_sig``: the main observer's, which the fit of :mod:`.diagnosis_glr` uses)."""
     if not isinstance(obs, NonlinearObserver) or np.any(obs.M):
         raise ArgumentError("diagnosis needs a puio.NonlinearObserver with M = 0 (every temperature observer)")
     cov, h, q = stated_noise(obs, noise, sample_time, process)
@@ -242,8 +281,8 @@ def innovation_model(
     nodes = schedule_nodes(obs)
     Q = process_matrix(obs, q, nodes[0][0].shape[0])
 
-    def at_d(d: Array, steady: list[tuple[Array, Array, Array, Array]]) -> tuple[Array, Array, Array]:
-        Vs, Ss, Gs = [], [], []
+    def at_d(d: Array, steady: list[tuple[Array, Array, Array, Array]]) -> tuple[Array, Array, Array, Array | None]:
+        Vs, Ss, Gs, Rs = [], [], [], []
         for i, (Abar, Cbar, x, u) in enumerate(steady):
             k = min(i, obs.K.shape[0] - 1)
             Kbar = np.concatenate([obs.K[k], obs.Phi[k]], axis=0)
@@ -252,20 +291,22 @@ def innovation_model(
             if ci is not None:
                 bd = input_noise_columns(obs, x, u, d, Abar.shape[0])
                 inputs = None if bd is None else (*bd, ci)
-            V, S0, g0 = node_model(Abar - Kbar @ Cbar, B, Cbar, Q * 1.0, cov, float(h), window, inputs)
+            acts = input_columns(obs.form, x, u, d) if responses else None
+            V, S0, g0, *sig = node_model(Abar - Kbar @ Cbar, B, Cbar, Q * 1.0, cov, float(h), window, inputs, acts)
             Vs.append(V)
             Ss.append(S0)
             Gs.append(g0)
-        return np.array(Vs), np.array(Ss), np.array(Gs)
+            Rs.extend(sig)
+        return np.array(Vs), np.array(Ss), np.array(Gs), np.array(Rs) if responses else None
 
-    V0, S00, G0 = at_d(np.asarray(obs.region.centre[1], dtype=float), nodes)
+    V0, S00, G0, R0 = at_d(np.asarray(obs.region.centre[1], dtype=float), nodes)
     bounds = np.asarray(obs.region.d, dtype=float)
     n_unknown = obs.region.grid if points is None else integer("points", points, minimum=2)
     axes = tuple(
         np.linspace(lo, hi, n_unknown if i in obs.unknown_index else obs.region.grid) if hi > lo else np.array([lo])
         for i, (lo, hi) in enumerate(bounds)
     )
-    gV, gS, gX = [], [], []
+    gV, gS, gX, gR = [], [], [], []
     unstable: list[tuple[float, ...]] = []
     for dn in itertools.product(*axes):
         d = np.array(dn, dtype=float)
@@ -274,19 +315,22 @@ def innovation_model(
         except Exception:  # an infeasible corner of the box (V >= L + F): the middle's model there
             gV.append(V0)
             gS.append(S00)
+            gR.append(R0)
             gX.append(np.full((len(nodes), obs.column.trays), np.nan))
             continue
         gX.append(np.array([x for _, _, x, _ in steady]))
         try:
-            Vd, Sd, _ = at_d(d, steady)
+            Vd, Sd, _, Rd = at_d(d, steady)
         except ArgumentError:  # the gains do not stabilise the linearisation there: the middle's model
             unstable.append(tuple(float(v) for v in d))
-            Vd, Sd = V0, S00
+            Vd, Sd, Rd = V0, S00, R0
         gV.append(Vd)
         gS.append(Sd)
+        gR.append(Rd)
     return InnovationModel(
-        V0, S00, G0, int(window), float(h), axes, np.array(gV), np.array(gS), np.array(gX, dtype=float), tuple(unstable)
-    )
+        V0, S00, G0, int(window), float(h), axes, np.array(gV), np.array(gS), np.array(gX, dtype=float),
+        tuple(unstable), R0, np.array(gR) if responses else None,
+    )  # fmt: skip
 
 
 def input_gain(obs: NonlinearObserver, u: Any, d: Any) -> Array:

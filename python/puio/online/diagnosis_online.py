@@ -21,7 +21,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import stats
 
 from .. import io
 from .._util.validate import as_array, integer, real
@@ -29,7 +28,8 @@ from ..column.isolability import MAX_WINDOW
 from ..errors import ArgumentError, DimensionError
 from ..simulation.measured import expand_dhat
 from . import core as _c
-from .diagnosis import ObserverBank, explain_by_actuator, innovations, window_means, window_statistics
+from .diagnosis import ObserverBank, innovations, window_means, window_statistics
+from .diagnosis_glr import HISTORY, explain, since
 from .diagnosis_logic import ALARM_INPUTS, ALARM_KINDS, ALARM_MODES, Alarm, Decider
 from .diagnosis_model import input_gain
 from .uncertainty import error_variances
@@ -78,7 +78,7 @@ class Monitor:
         self._models: list[Any] = []
         self._decider: Any = None
         self._thresholds: Array = np.zeros(0)
-        self._fit_limit = 0.0
+        self._history: list[Array] = []  # per tested window: its start, the main observer's mean and V
         self._gain: Array = np.zeros((0, 2))
         self._buf: list[list[Array]] = []
         self._member_last: list[Any] = []
@@ -110,9 +110,9 @@ class Monitor:
         m._models = bank.models(self.window)
         m._decider = Decider(p, [o is not None for o in bank.members], self.false_alarm, self.confirm, self.clear)
         m._thresholds = np.array([np.nan if o is None else m._decider.threshold(o.n_outputs) for o in bank.observers])
-        m._fit_limit = float(stats.chi2.ppf(1.0 - self.false_alarm, max(p - 1, 1)))
         m.origin = (float(t0), np.array(u0[:2], dtype=float))
         m._gain = input_gain(bank.main, m.origin[1], np.asarray(bank.main.region.centre[1], float))
+        m._history = []
         m._buf = [[] for _ in range(4 + p)]  # t, u, y, main records, member records
         m._member_last = [None] * p
         m._skip = float(t0) + self.startup
@@ -209,9 +209,15 @@ class Monitor:
             member = [
                 None if bank.members[j] is None else bool(stat[q, 1 + j] > self._thresholds[1 + j]) for j in range(p)
             ]
+            self._history = [*self._history, np.r_[tt[s], means[0][q], Vm[q].ravel()]][-HISTORY:]
             fit = None
             if main_alarm:
-                fit = explain_by_actuator(S0[q], self._gain * uu[s, :2], Vm[q], means[0][q], self._fit_limit)
+                hist = np.array(self._history)
+                a = self._decider.active
+                back = since(hist[:, 0], hist.shape[0] - 1, None if a is None else a.start)
+                sig = self._models[0].signature(wts0[idx[q]].mean(axis=0), d0[idx[q]].mean(axis=0))
+                ms, Vs = hist[back:, 1 : 1 + p], hist[back:, 1 + p :].reshape(-1, p, p)
+                fit = explain(sig, uu[s, :2], ms, Vs, w, self.false_alarm, S0[q] @ self._gain)
             size = [None if not np.isfinite(v) else float(v) for v in offsets[q]]
             self._decider.window(float(tt[s]), float(tt[e]), main_alarm, member, flat[q], fit, size)
 
@@ -266,6 +272,8 @@ def monitor_arrays(mon: Monitor) -> dict[str, np.ndarray]:
     for j, buf in enumerate(mon._buf):
         if buf:
             out[f"diag.buf{j}"] = np.concatenate(buf)
+    if mon._history:
+        out["diag.history"] = np.array(mon._history)
     return out
 
 
@@ -360,11 +368,21 @@ def monitor_from_arrays(data: io.Stored, bank: ObserverBank, h: float, substeps:
             )
         if fed:
             last = data.real(f"diag.last{i}", shape=(_width(mon._layouts[i]),))
-            if not np.array_equal(last[: len(state[1])], state[1]):
+            if not _is_record_of(last, np.asarray(state[1], dtype=float), mon._layouts[i].n):
                 raise ArgumentError(f"the stored last record of member {i} is not its stored state: altered or damaged")
             mon._member_last[i] = last
     _restore_buffers(mon, data, nu)
     _check_buffers(mon, main)
+    if "diag.history" in data:
+        hist = data.real("diag.history", ndim=2, finite=False)
+        if hist.ndim != 2 or hist.shape[1] != 1 + p + p * p or not 0 < hist.shape[0] <= HISTORY:
+            raise ArgumentError(
+                f"the array 'diag.history' must hold at most {HISTORY} rows of a window's start, mean ({p}) and "
+                f"covariance ({p}x{p}), got shape {hist.shape}"
+            )
+        if np.any(np.diff(hist[:, 0]) <= 0) or hist[-1, 0] > t:
+            raise ArgumentError("the windows of 'diag.history' must be in order, before the estimator's last sample")
+        mon._history = list(hist)
     return mon
 
 
@@ -415,12 +433,20 @@ def _check_buffers(mon: Monitor, main: tuple) -> None:
     ok = np.array_equal(u_last, np.asarray(main[2], dtype=float)) and np.array_equal(
         y_last, np.asarray(main[3], dtype=float), equal_nan=True
     )
-    ok = ok and np.array_equal(mon._buf[3][0][-1][: s_main.size], s_main)
+    ok = ok and _is_record_of(mon._buf[3][0][-1], s_main, _c.Layout.of(mon.bank.main).n)
     for i, last in enumerate(mon._member_last):
         if last is not None and mon._buf[4 + i]:
             ok = ok and np.array_equal(mon._buf[4 + i][0][-1], last)
     if not ok:
         raise ArgumentError("the stored window's last sample is not the estimator's last sample: altered or damaged")
+
+
+def _is_record_of(record: Array, state: Array, n: int) -> bool:
+    """Whether ``record`` starts with the core's ``state``: its first ``n`` (the compositions) as
+    the record holds them, clipped to [0, 1]."""
+    head, clipped = record[: state.size], state.copy()
+    clipped[:n] = np.clip(clipped[:n], 0.0, 1.0)
+    return bool(np.array_equal(head, state) or np.array_equal(head, clipped))
 
 
 def _width(lay: _c.Layout) -> int:
