@@ -125,7 +125,9 @@ def test_online_the_reflux_fault_is_named_as_in_the_batch_and_survives_a_save(se
         for k in range(half, res.t.size):
             est.update(res.t[k], res.u[k], res.y[k], d=given[k])
     (a,), (b,) = est.alarms, dg.alarms
-    assert (a.kind, a.input, a.detected, a.isolated) == (b.kind, b.input, b.detected, b.isolated) == (
-        "actuator", "L", b.detected, b.isolated
+    assert (
+        (a.kind, a.input, a.detected, a.isolated)
+        == (b.kind, b.input, b.detected, b.isolated)
+        == ("actuator", "L", b.detected, b.isolated)
     )
     assert a.size == pytest.approx(b.size, rel=1e-9)
