@@ -22,12 +22,14 @@ setpoint: detection and isolation delays, what was isolated, and |F_hat - F| (A)
 (B) over the last 10 min of the run (after isolation). Prints the tables. A few minutes.
 
     python benches/python/bench_diagnosis.py [--free 2000] [--seed 1] [--separated-free] [--separated]
-        [--separated-qx 1e-8] [--five]
+        [--separated-qx 1e-8] [--five] [--motion 0]
 
 ``--separated-free``: only B's fault-free rows (no diagnosability table, cost or fault rows);
 ``--separated``: only B; ``--separated-qx``: B's state intensity q_x (1e-8; 1e-4 corrects the
 estimated front directly, see docs/diagnosis.md "Moving unknowns"). B prints
-``puio.online.motion_check`` for its fault-free zF motion.
+``puio.online.motion_check`` for its fault-free zF motion; ``--motion RATE`` tells B's bank that zF moves
+up to RATE per minute (``ObserverBank(motion=...)``: the innovations' mean of that motion joins the test's
+covariance; the fault-free motion's largest rate is 8.24e-5).
 
 ``--five``: only A, with five sensors from the same ``sensor_layout(..., isolable=True, points=...)`` call
 on A's region with its upper V bound cut (``five_region``): the distillate leaves near the azeotrope,
@@ -78,7 +80,9 @@ def nodes(region: puio.Region) -> list[tuple[np.ndarray, np.ndarray]]:
     return [(u, d_mid) for u in {tuple(u): u for u, _ in region.operating_points()}.values()]
 
 
-def setups(old: bool = False, separated_qx: float = SEPARATED_Q[0], five: bool = False) -> list[dict]:
+def setups(
+    old: bool = False, separated_qx: float = SEPARATED_Q[0], five: bool = False, motion: float = 0.0
+) -> list[dict]:
     p = puio.examples.pinched_ethanol_water_column()
     u, d = np.asarray(p.u), np.asarray(p.d)
     region = puio.Region(u=[(u[0] - 0.05, u[0] + 0.05), (u[1] - 0.05, u[1] + 0.05)], d=[(0.9, 1.15), (0.45, 0.55)])
@@ -113,6 +117,7 @@ def setups(old: bool = False, separated_qx: float = SEPARATED_Q[0], five: bool =
     b = dict(name="B separated, F measured" + (" (old layout)" if old else ""), col=s.column, u=u, d=d,
              trays=[int(t) for t in lay.trays], plain=None,
              region=region, unknown=s.unknown_inputs, q=(separated_qx, *SEPARATED_Q[1:]), model_points=21,
+             motion={"zF": motion} if motion > 0 else None,
              dt=0.05 if separated_qx <= 1e-6 else 0.025,  # RK4 on the observer's faster modes
              free=[("F moving (metered), zF constant", (0.008, 0.0, 0.0, 0.0)),
                    ("F and zF moving", (0.008, 0.008, 0.0, 0.0))])  # fmt: skip
@@ -124,6 +129,7 @@ def design(case: dict, trays: list[int]) -> puio.ObserverBank:
         case["col"], region=case["region"], measured=trays, output="temperature", noise=SD, sample_time=H,
         process=case["q"], unknown_inputs=case["unknown"], n_samples=0,
         input_noise=None if "F" in case["unknown"] else {"F": FLOWMETER}, model_points=case.get("model_points"),
+        motion=case.get("motion"),
     )  # fmt: skip
 
 
@@ -175,19 +181,20 @@ def main() -> None:
     ap.add_argument("--separated", action="store_true", help="only the separated preset (B)")
     ap.add_argument("--separated-qx", type=float, default=SEPARATED_Q[0], help="B's state intensity q_x")
     ap.add_argument("--five", action="store_true", help="only A, five sensors on the region with V's upper bound cut")
+    ap.add_argument("--motion", type=float, default=0.0, help="B's bank told zF moves up to this rate (per min)")
     args = ap.parse_args()
     rows = []
     if args.five:
         cases = setups(five=True)
     else:
-        cases = setups(separated_qx=args.separated_qx) + (setups(old=True) if args.old else [])
+        cases = setups(separated_qx=args.separated_qx, motion=args.motion) + (setups(old=True) if args.old else [])
     if args.separated_free or args.separated:
         cases = [c for c in cases if c["name"].startswith("B")]
     for case in cases:
         t0 = time.perf_counter()
         bank = design(case, case["trays"])
         print(f"{case['name']}: sensors on trays {case['trays']}, bank designed in {time.perf_counter() - t0:.1f} s")
-        print(f"  process {case['q']}, dt {case['dt']}")
+        print(f"  process {case['q']}, dt {case['dt']}" + (f", motion {case['motion']}" if case.get("motion") else ""))
         if args.five:
             (l_lo, l_hi), (v_lo, v_hi) = case["region"].u
             (f_lo, f_hi), (z_lo, z_hi) = case["region"].d

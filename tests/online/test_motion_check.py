@@ -86,3 +86,32 @@ def test_slow_motion_of_the_unknown_input_raises_no_alarm_when_the_states_are_co
     assert len(dg.alarms) >= 3, dg
     worst = motion_check(obs, rate, input_noise={"F": FLOW}).worst
     assert worst[1] > 5.0 and abs(worst[0][1] - 0.196) < 0.003, worst
+
+
+def test_a_bank_told_the_motion_takes_its_mean_into_the_test_covariance(tmp_path):
+    """``ObserverBank(motion=rate)``: every node's window covariance is the one without motion plus
+    ``mu mu^T``, ``mu`` the mean ``motion_check`` predicts at that rate there; so a window whose
+    mean is ``mu`` has a statistic ``lambda / (1 + lambda)`` below one instead of ``lambda``."""
+    col = puio.Column(11, 6, 0.5, puio.ethanol_water())
+    region = puio.Region(u=[(2.7, 2.7), (3.2, 3.2)], d=[(0.95, 1.05), (0.45, 0.55)])
+    kw = dict(
+        region=region, measured=[8, 9, 10, 11], output="temperature", noise=SD, sample_time=H,
+        process=(1e-8, 1e-5, 1e-7), unknown_inputs=("zF",), n_samples=0,
+    )  # fmt: skip
+    plain = puio.ObserverBank.design(col, **kw)
+    told = puio.ObserverBank(plain.main, plain.members, plain.reasons, motion={"zF": 2e-4})
+    check = motion_check(plain.main, {"zF": 2e-4}, points=3)
+    mid = int(np.argmin(np.abs(check.d - [1.0, 0.5]).sum(axis=1)))
+    V0, V1 = plain.models(10)[0].V[0], told.models(10)[0].V[0]
+    mu = check.mean[mid, 0]
+    np.testing.assert_allclose(V1 - V0, np.outer(mu, mu), rtol=1e-6, atol=1e-12 * np.abs(V0).max())
+    lam = float(mu @ np.linalg.solve(V0, mu))
+    assert lam > 0.1
+    assert float(mu @ np.linalg.solve(V1, mu)) == pytest.approx(lam / (1 + lam), rel=1e-6)
+    with pytest.raises(ArgumentError, match="motion"):
+        puio.ObserverBank(plain.main, plain.members, plain.reasons, motion={"F": 1e-3})
+    # a saved bank keeps what its test's model is made of
+    told = puio.ObserverBank(plain.main, plain.members, plain.reasons, model_points=5, motion={"zF": 2e-4})
+    puio.save(told, tmp_path / "bank.npz")
+    back = puio.load(tmp_path / "bank.npz")
+    assert (back.model_points, back.motion) == (5, {"zF": 2e-4})

@@ -23,11 +23,13 @@ from ..column.isolability import MAX_WINDOW
 from ..errors import ArgumentError, DesignError, DimensionError, PlausibilityWarning
 from ..observers import nonlinear_file
 from ..observers.design import design_observer
+from ..observers.formulation import DISTURBANCES
 from ..observers.nonlinear import NonlinearObserver
 from ..simulation.measured import input_noise_std
 from .diagnosis_glr import explain, since
 from .diagnosis_logic import Alarm, Decider
 from .diagnosis_model import InnovationModel, innovation_model, input_gain
+from .motion_check import rates
 
 __all__ = [
     "ObserverBank",
@@ -73,6 +75,10 @@ class ObserverBank:
         Grid points along each unknown input's range at which the innovations' model is computed
         (default the region's ``grid``): more where a small change of an unknown input moves a
         profile's front across the sensors.
+    motion : float or dict, optional
+        The largest rate (per minute) at which the unknown inputs are expected to move, as
+        :func:`puio.online.motion_check` takes it: the innovations' mean that motion leaves
+        (large only where the error decays slowly) joins the test's covariance of every observer.
     """
 
     main: NonlinearObserver
@@ -80,6 +86,7 @@ class ObserverBank:
     reasons: tuple[str | None, ...]
     input_noise: Any = None
     model_points: int | None = None
+    motion: Any = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.main, NonlinearObserver):
@@ -112,10 +119,21 @@ class ObserverBank:
                 "`reasons[i]` must be None where member i is present (a reason says why one is missing)"
             )
         input_noise_std(self.main, self.input_noise)  # refuses a noise of inputs the observers do not measure
+        if self.motion is not None:
+            rates(self.motion, [DISTURBANCES[i] for i in self.main.unknown_index], "motion")
+        if self.model_points is not None:
+            integer("model_points", self.model_points, minimum=2)
 
     @classmethod
     def design(
-        cls, model: Any, *, measured: list[int], input_noise: Any = None, model_points: int | None = None, **design: Any
+        cls,
+        model: Any,
+        *,
+        measured: list[int],
+        input_noise: Any = None,
+        model_points: int | None = None,
+        motion: Any = None,
+        **design: Any,
     ) -> ObserverBank:
         """The main observer on ``measured`` and one member per sensor on the others, each by
         :func:`puio.design_observer` with the same arguments. A member whose design is refused (its
@@ -131,6 +149,8 @@ class ObserverBank:
             The noise of the measured inputs (see the class).
         model_points : int, optional
             Grid points of the innovations' model along each unknown input (see the class).
+        motion : float or dict, optional
+            The unknown inputs' largest expected rates (see the class).
         **design
             The other arguments of :func:`puio.design_observer` (``region``, ``output``, ``noise``,
             ``sample_time``, ``process``, ``unknown_inputs``, ...), the same for every observer.
@@ -156,7 +176,7 @@ class ObserverBank:
             except DesignError as exc:
                 members.append(None)
                 reasons.append(str(exc))
-        return cls(main, tuple(members), tuple(reasons), input_noise, model_points)
+        return cls(main, tuple(members), tuple(reasons), input_noise, model_points, motion)
 
     @property
     def observers(self) -> list[NonlinearObserver | None]:
@@ -178,8 +198,15 @@ class ObserverBank:
                 None
                 if o is None
                 else innovation_model(
-                    o, window, input_noise=self.input_noise, points=self.model_points, responses=o is self.main
-                )
+                    o,
+                    window,
+                    input_noise=self.input_noise,
+                    points=self.model_points,
+                    responses=o is self.main,
+                    motion=None
+                    if self.motion is None
+                    else rates(self.motion, [DISTURBANCES[i] for i in o.unknown_index]),
+                )  # fmt: skip
                 for o in self.observers
             ]
         return list(cache[window])

@@ -40,6 +40,8 @@ def bank_arrays(bank: ObserverBank, *, main: bool = True) -> dict[str, np.ndarra
             "members": [m is not None for m in bank.members],
             "reasons": list(bank.reasons),
             "input_noise": bank.input_noise,
+            "model_points": bank.model_points,
+            "motion": bank.motion,
         }
     )
     return out
@@ -69,7 +71,12 @@ def bank_from_arrays(data: io.Stored, main: Any = None) -> ObserverBank:
     noise = spec.get("input_noise")
     if noise is not None and not isinstance(noise, (int, float, dict)):
         raise ArgumentError(f"the stored bank's input_noise must be a number or an object, got {type(noise).__name__}")
-    return ObserverBank(obs, members, tuple(reasons), noise)
+    points, motion = spec.get("model_points"), spec.get("motion")
+    if points is not None and not isinstance(points, int):
+        raise ArgumentError(f"the stored bank's model_points must be an integer or null, got {points!r:.40}")
+    if motion is not None and not isinstance(motion, (int, float, dict)):
+        raise ArgumentError(f"the stored bank's motion must be a number or an object, got {type(motion).__name__}")
+    return ObserverBank(obs, members, tuple(reasons), noise, points, motion)
 
 
 def _verify_bank(bank: ObserverBank) -> None:

@@ -9,7 +9,8 @@ it alarms above the ``1 - false_alarm`` quantile (``scipy.stats.chi2``). The mai
 raises a fault; the members then say which sensor it is: the one member that stays quiet while
 every other member alarms (it is the only one that does not read the faulty sensor), for
 ``confirm`` windows in a row. Every member alarming means no single sensor explains it: an actuator
-or process fault, told apart by the steady-state signatures of the actuators. A sensor that reads
+or process fault, named as an actuator's by the fit of the faults' responses
+(:mod:`.diagnosis_glr`). A sensor that reads
 exactly the same value over a whole window (with noise stated) is stuck. The fault clears after
 ``clear`` quiet windows of the main observer (of the isolating member's residual of the sensor,
 once a sensor is isolated: the main observer keeps reading the faulty sensor).
@@ -62,7 +63,7 @@ class Alarm:
         drift).
     size : float or None
         Estimated size: a sensor's offset (its unit) over the last window, from the member that does
-        not read it; an actuator's relative error (steady-state fit).
+        not read it; an actuator's relative error (the fit of its response).
     """
 
     kind: str

@@ -63,7 +63,14 @@ from ..simulation.measured import input_noise_std
 from .diagnosis_glr import HISTORY, input_columns, node_signatures
 from .uncertainty import process_matrix, schedule_nodes, stated_noise
 
-__all__ = ["InnovationModel", "innovation_model", "input_gain", "node_model", "input_noise_columns"]
+__all__ = [
+    "InnovationModel",
+    "innovation_model",
+    "input_gain",
+    "node_model",
+    "input_noise_columns",
+    "motion_covariance",
+]
 
 Array = NDArray[np.float64]
 
@@ -261,13 +268,17 @@ def innovation_model(
     input_noise: Any = None,
     points: int | None = None,
     responses: bool = False,
+    motion: Array | None = None,
 ) -> InnovationModel:
     """The :class:`InnovationModel` of a nonlinear observer (``M = 0``, the innovation ``y - h(xhat)``)
     for windows of ``window`` samples, under the noise the design stated (or the arguments), and the
     noise of the measured inputs it is given (``input_noise``, as :func:`puio.simulate` takes it: a
     flowmeter's ``{"F": 0.002}``, each reading held over a period), on a grid of ``points`` per axis
     of an unknown input (default the region's ``grid``); with ``responses``, the faults' responses
-    too (``sig``, ``grid_sig``: the main observer's, which the fit of :mod:`.diagnosis_glr` uses)."""
+    too (``sig``, ``grid_sig``: the main observer's, which the fit of :mod:`.diagnosis_glr` uses).
+    ``motion``: the stated rates of the unknown inputs (per minute, the observer's order), whose
+    steady errors' means ``mu_i = -Cbar A_e^-1 E_i r_i`` (:func:`puio.online.motion_check`) join the
+    window mean's covariance, ``V + sum_i mu_i mu_i^T``, at every node."""
     if not isinstance(obs, NonlinearObserver) or np.any(obs.M):
         raise ArgumentError("diagnosis needs a puio.NonlinearObserver with M = 0 (every temperature observer)")
     cov, h, q = stated_noise(obs, noise, sample_time, process)
@@ -292,7 +303,10 @@ def innovation_model(
                 bd = input_noise_columns(obs, x, u, d, Abar.shape[0])
                 inputs = None if bd is None else (*bd, ci)
             acts = input_columns(obs.form, x, u, d) if responses else None
-            V, S0, g0, *sig = node_model(Abar - Kbar @ Cbar, B, Cbar, Q * 1.0, cov, float(h), window, inputs, acts)
+            Ae = Abar - Kbar @ Cbar
+            V, S0, g0, *sig = node_model(Ae, B, Cbar, Q * 1.0, cov, float(h), window, inputs, acts)
+            if motion is not None and np.any(motion):
+                V = V + motion_covariance(Ae, Cbar, motion)
             Vs.append(V)
             Ss.append(S0)
             Gs.append(g0)
@@ -331,6 +345,18 @@ def innovation_model(
         V0, S00, G0, int(window), float(h), axes, np.array(gV), np.array(gS), np.array(gX, dtype=float),
         tuple(unstable), R0, np.array(gR) if responses else None,
     )  # fmt: skip
+
+
+def motion_covariance(Ae: Array, Cbar: Array, rates: Array) -> Array:
+    """``sum_i mu_i mu_i^T``, ``mu_i = -Cbar Ae^-1 E_i r_i``: the innovations' mean under each unknown
+    input moving steadily at its rate ``r_i`` (``E_i`` its column in the augmented error, the last
+    ones), as a covariance (either sign, any of them)."""
+    r = np.asarray(rates, dtype=float)
+    na = Ae.shape[0]
+    E = np.zeros((na, r.size))
+    E[na - r.size + np.arange(r.size), np.arange(r.size)] = r
+    mu = -Cbar @ np.linalg.solve(Ae, E)
+    return np.asarray(mu @ mu.T, dtype=float)
 
 
 def input_gain(obs: NonlinearObserver, u: Any, d: Any) -> Array:

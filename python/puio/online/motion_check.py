@@ -152,7 +152,7 @@ def motion_check(
     if not 0 < float(false_alarm) < 1:
         raise ArgumentError(f"`false_alarm` must be a probability in (0, 1), got {false_alarm!r}")
     unknown = [_NAMES[i] for i in obs.unknown_index]
-    r = _rates(rate, unknown)
+    r = rates(rate, unknown)
     cov, h, q = stated_noise(obs, None, None, None)
     if cov is None or h is None:
         raise ArgumentError(
@@ -204,20 +204,20 @@ def motion_check(
     return MotionCheck(grid, lam, dec, r, w, thr, fa, mean)
 
 
-def _rates(rate: Any, unknown: list[str]) -> Array:
+def rates(rate: Any, unknown: list[str], name: str = "rate") -> Array:
     """The rates of the unknown inputs (in the observer's order) from a number or a dict."""
     if isinstance(rate, dict):
         bad = [k for k in rate if k not in unknown]
         if bad:
-            raise ArgumentError(f"`rate` names {bad}, not unknown inputs of the observer ({unknown})")
+            raise ArgumentError(f"`{name}` names {bad}, not unknown inputs of the observer ({unknown})")
         r = np.array([float(rate.get(k, 0.0)) for k in unknown])
     else:
         try:
             r = np.full(len(unknown), float(rate))
         except (TypeError, ValueError):
             raise ArgumentError(
-                f"`rate` must be a number or a dict of the unknown inputs' rates, got {rate!r}"
+                f"`{name}` must be a number or a dict of the unknown inputs' rates, got {rate!r}"
             ) from None
     if not np.all(np.isfinite(r)) or np.any(r < 0):
-        raise ArgumentError(f"`rate` must be finite and >= 0 (per minute), got {rate!r}")
+        raise ArgumentError(f"`{name}` must be finite and >= 0 (per minute), got {rate!r}")
     return np.abs(r)
