@@ -75,7 +75,9 @@ def input_columns(form: Any, x: Array, u: Array, d: Array) -> tuple[Array, Array
         Bs = Ju
     Bu = np.zeros((n + len(form.unknown), 2))
     Bu[:n] = form.U @ Bs
-    Cu = form._output_slopes(x)[:, None] * dX[meas]
+    xm = np.clip(form.C @ x, 0.0, 1.0)
+    slope = np.ones_like(xm) if form.output == "composition" else col.vle.bubble_point_slope(xm)
+    Cu = slope[:, None] * dX[meas]
     return Bu, Cu
 
 
