@@ -16,7 +16,7 @@ state is checked against the bank (shapes, sensors, kinds, times).
 from __future__ import annotations
 
 import copy
-from dataclasses import asdict, fields
+from dataclasses import asdict
 from typing import Any
 
 import numpy as np
@@ -29,8 +29,16 @@ from ..errors import ArgumentError, DimensionError
 from ..simulation.measured import expand_dhat
 from . import core as _c
 from .diagnosis import ObserverBank, innovations, window_means, window_statistics
+from .diagnosis_checks import (
+    check_alarms,
+    is_record_of,
+    record_width,
+    restore_decisions,
+    same_as_main,
+    stored_readings,
+)
 from .diagnosis_glr import HISTORY, explain, since
-from .diagnosis_logic import ALARM_INPUTS, ALARM_KINDS, ALARM_MODES, Alarm, Decider
+from .diagnosis_logic import Alarm, Decider
 from .diagnosis_model import input_gain
 from .uncertainty import error_variances
 
@@ -277,39 +285,6 @@ def monitor_arrays(mon: Monitor) -> dict[str, np.ndarray]:
     return out
 
 
-def _alarm(d: Any, p: int) -> Alarm:
-    names = {f.name for f in fields(Alarm)}
-    if not isinstance(d, dict) or set(d) != names:
-        raise ArgumentError(f"a stored alarm must be an object with the fields {sorted(names)}")
-    if d["kind"] not in ALARM_KINDS or d["mode"] not in ALARM_MODES or d["input"] not in ALARM_INPUTS:
-        raise ArgumentError(
-            f"a stored alarm has an unknown kind, mode or input: "
-            f"{d['kind']!r:.20}, {d['mode']!r:.20}, {d['input']!r:.20}"
-        )
-    sensor = None if d["sensor"] is None else integer("alarm sensor", d["sensor"], minimum=0)
-    if sensor is not None and sensor >= p:
-        raise ArgumentError(f"a stored alarm names sensor {sensor}; the bank has {p}")
-    if (d["kind"] == "sensor") != (sensor is not None):
-        raise ArgumentError("a stored alarm names a sensor exactly when it is a sensor's")
-    times = {
-        k: None if d[k] is None else real(f"alarm {k}", d[k]) for k in ("start", "detected", "isolated", "cleared")
-    }
-    if times["start"] is None or times["detected"] is None:
-        raise ArgumentError("a stored alarm must have a start and a detection time")
-    size = None if d["size"] is None else real("alarm size", d["size"])
-    return Alarm(d["kind"], sensor=sensor, input=d["input"], mode=d["mode"], size=size, **times)  # type: ignore[arg-type]
-
-
-def _run_key(k: Any, p: int) -> Any:
-    if k == "every":
-        return k
-    if isinstance(k, list) and len(k) == 2 and k[0] in ("stuck", "sensor"):
-        i = integer("run sensor", k[1], minimum=0)
-        if i < p:
-            return (k[0], i)
-    raise ArgumentError(f"a stored run count has the unknown key {k!r:.40}")
-
-
 def monitor_from_arrays(data: io.Stored, bank: ObserverBank, h: float, substeps: int | None, main: tuple) -> Monitor:
     """The started monitor of :func:`monitor_arrays`, on ``bank``, its members' cores stepped as the
     estimator's (``h``, ``substeps``), beside the estimator's main core at its stored ``main`` state
@@ -329,8 +304,8 @@ def monitor_from_arrays(data: io.Stored, bank: ObserverBank, h: float, substeps:
             raise ArgumentError(f"the stored member {i} is at time {data[f'diag.core{i}.state'][0]!r}, not at {t!r}")
     members = [o is not None for o in bank.members]
     decider = Decider(p, members, unstarted.false_alarm, unstarted.confirm, unstarted.clear)
-    _restore_decisions(decider, data.json("diag.decisions"), p)
-    _check_alarms(decider, members, t)
+    restore_decisions(decider, data.json("diag.decisions"), p)
+    check_alarms(decider, members, t)
     mon = unstarted.derived(float(origin[0]), origin[1:])
     mon._decider = decider
     for i, obs in enumerate(bank.members):
@@ -355,7 +330,7 @@ def monitor_from_arrays(data: io.Stored, bank: ObserverBank, h: float, substeps:
             float(st[1]),
             int(steps),
         )
-        _same_as_main(i, state, main, p)
+        same_as_main(i, state, main, p)
         try:
             mon._cores.append(_c.fresh_core(obs, state, h, substeps))
         except (ArgumentError, DimensionError) as exc:
@@ -367,8 +342,8 @@ def monitor_from_arrays(data: io.Stored, bank: ObserverBank, h: float, substeps:
                 "the start"
             )
         if fed:
-            last = data.real(f"diag.last{i}", shape=(_width(mon._layouts[i]),))
-            if not _is_record_of(last, np.asarray(state[1], dtype=float), mon._layouts[i].n):
+            last = data.real(f"diag.last{i}", shape=(record_width(mon._layouts[i]),))
+            if not is_record_of(last, np.asarray(state[1], dtype=float), mon._layouts[i].n):
                 raise ArgumentError(f"the stored last record of member {i} is not its stored state: altered or damaged")
             mon._member_last[i] = last
     _restore_buffers(mon, data, nu)
@@ -386,40 +361,6 @@ def monitor_from_arrays(data: io.Stored, bank: ObserverBank, h: float, substeps:
     return mon
 
 
-def _same_as_main(i: int, member: tuple, main: tuple, p: int) -> None:
-    """A member's stored core copies the main core's inputs and its readings but sensor ``i``."""
-    keep = [k for k in range(p) if k != i]
-
-    def same(a: Any, b: Any) -> bool:
-        a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-        return a.shape == b.shape and bool(np.array_equal(a, b, equal_nan=True))
-
-    checks = [("u", 2, main[2])]
-    for name, j in (("y", 3), ("y_last", 4), ("masked", 5)):
-        value = np.asarray(main[j], dtype=float)
-        checks.append((name, j, value[keep] if value.size == p else value))
-    for name, j, want in checks:
-        if not same(member[j], want):
-            raise ArgumentError(
-                f"the stored member {i}'s {name!r} is not the estimator's (without sensor {i}): altered or damaged"
-            )
-
-
-def _check_alarms(d: Decider, members: list[bool], t: float) -> None:
-    """The stored alarms as the decisions make them: times in order and not after ``t``; a sensor's
-    alarm isolated, by a member the bank has."""
-    for a in d.alarms:
-        times = [a.start, a.detected, a.isolated, a.cleared]
-        known = [x for x in times if x is not None]
-        if any(b < a_ for a_, b in zip(known, known[1:], strict=False)) or known[-1] > t:
-            raise ArgumentError(
-                f"a stored alarm's times (start, detected, isolated, cleared) = {times} must be in order and not "
-                f"after the estimator's last sample {t!r}"
-            )
-        if a.kind == "sensor" and (a.isolated is None or a.sensor is None or not members[a.sensor]):
-            raise ArgumentError("a stored sensor alarm must be isolated, by a member the bank has")
-
-
 def _check_buffers(mon: Monitor, main: tuple) -> None:
     """The window's stored samples: times increasing up to the last sample's, whose inputs,
     readings and records are the main core's and the members' stored ones."""
@@ -433,24 +374,12 @@ def _check_buffers(mon: Monitor, main: tuple) -> None:
     ok = np.array_equal(u_last, np.asarray(main[2], dtype=float)) and np.array_equal(
         y_last, np.asarray(main[3], dtype=float), equal_nan=True
     )
-    ok = ok and _is_record_of(mon._buf[3][0][-1], s_main, _c.Layout.of(mon.bank.main).n)
+    ok = ok and is_record_of(mon._buf[3][0][-1], s_main, _c.Layout.of(mon.bank.main).n)
     for i, last in enumerate(mon._member_last):
         if last is not None and mon._buf[4 + i]:
             ok = ok and np.array_equal(mon._buf[4 + i][0][-1], last)
     if not ok:
         raise ArgumentError("the stored window's last sample is not the estimator's last sample: altered or damaged")
-
-
-def _is_record_of(record: Array, state: Array, n: int) -> bool:
-    """Whether ``record`` starts with the core's ``state``: its first ``n`` (the compositions) as
-    the record holds them, clipped to [0, 1]."""
-    head, clipped = record[: state.size], state.copy()
-    clipped[:n] = np.clip(clipped[:n], 0.0, 1.0)
-    return bool(np.array_equal(head, state) or np.array_equal(head, clipped))
-
-
-def _width(lay: _c.Layout) -> int:
-    return lay.n + lay.l + lay.j + lay.p
 
 
 def _restore_buffers(mon: Monitor, data: io.Stored, nu: int) -> None:
@@ -470,9 +399,9 @@ def _restore_buffers(mon: Monitor, data: io.Stored, nu: int) -> None:
                 raise ArgumentError(f"the file stores samples of member {j - 4}, which the bank does not have")
             continue
         if j == 2:
-            a = _readings(data, name)
+            a = stored_readings(data, name)
         else:
-            width = None if j == 0 else nu if j == 1 else _width(lays[j - 3])
+            width = None if j == 0 else nu if j == 1 else record_width(lays[j - 3])
             a = (
                 data.real(name, ndim=1, allow_empty=True)
                 if j == 0
@@ -488,31 +417,3 @@ def _restore_buffers(mon: Monitor, data: io.Stored, nu: int) -> None:
         if j == 2 and a.shape[1] != p:
             raise ArgumentError(f"the stored window readings must have {p} columns, got {a.shape[1]}")
         mon._buf[j] = [a] if rows else []
-
-
-def _readings(data: io.Stored, name: str) -> Array:
-    a = data[name]
-    if a.dtype.kind != "f" or a.ndim != 2 or np.isinf(a).any():
-        raise ArgumentError(f"the array {name!r} must be a 2-D array of readings (finite or NaN)")
-    return np.asarray(a, dtype=np.float64)
-
-
-def _restore_decisions(d: Decider, dec: Any, p: int) -> None:
-    if (
-        not isinstance(dec, dict)
-        or set(dec) != {"alarms", "active", "run", "quiet"}
-        or not isinstance(dec["alarms"], list)
-    ):
-        raise ArgumentError("the array 'diag.decisions' must hold alarms, active, run and quiet")
-    d.alarms = [_alarm(a, p) for a in dec["alarms"]]
-    if dec["active"] is not None:
-        k = integer("active alarm", dec["active"], minimum=0)
-        if k >= len(d.alarms) or d.alarms[k].cleared is not None:
-            raise ArgumentError("the stored active alarm must be one of the alarms, not cleared")
-        d.active = d.alarms[k]
-    if any(a.cleared is None and a is not d.active for a in d.alarms):
-        raise ArgumentError("every stored alarm but the active one must be cleared")
-    if not isinstance(dec["run"], list) or not all(isinstance(r, list) and len(r) == 2 for r in dec["run"]):
-        raise ArgumentError("the stored run counts must be a list of [key, count] pairs")
-    d.run = {_run_key(k, p): integer("run count", v, minimum=0) for k, v in dec["run"]}
-    d.quiet = integer("quiet windows", dec["quiet"], minimum=0)
