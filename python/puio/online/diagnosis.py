@@ -17,17 +17,19 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import stats
 
 from .._util.validate import as_array, integer, real
 from ..column.isolability import MAX_WINDOW
 from ..errors import ArgumentError, DesignError, DimensionError, PlausibilityWarning
 from ..observers import nonlinear_file
 from ..observers.design import design_observer
+from ..observers.formulation import DISTURBANCES
 from ..observers.nonlinear import NonlinearObserver
 from ..simulation.measured import input_noise_std
+from .diagnosis_glr import explain, since
 from .diagnosis_logic import Alarm, Decider
 from .diagnosis_model import InnovationModel, innovation_model, input_gain
+from .motion_check import rates
 
 __all__ = [
     "ObserverBank",
@@ -36,7 +38,6 @@ __all__ = [
     "innovations",
     "window_means",
     "window_statistics",
-    "explain_by_actuator",
     "unexplained",
 ]
 
@@ -74,6 +75,10 @@ class ObserverBank:
         Grid points along each unknown input's range at which the innovations' model is computed
         (default the region's ``grid``): more where a small change of an unknown input moves a
         profile's front across the sensors.
+    motion : float or dict, optional
+        The largest rate (per minute) at which the unknown inputs are expected to move, as
+        :func:`puio.online.motion_check` takes it: the innovations' mean that motion leaves
+        (large only where the error decays slowly) joins the test's covariance of every observer.
     """
 
     main: NonlinearObserver
@@ -81,6 +86,7 @@ class ObserverBank:
     reasons: tuple[str | None, ...]
     input_noise: Any = None
     model_points: int | None = None
+    motion: Any = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.main, NonlinearObserver):
@@ -113,10 +119,21 @@ class ObserverBank:
                 "`reasons[i]` must be None where member i is present (a reason says why one is missing)"
             )
         input_noise_std(self.main, self.input_noise)  # refuses a noise of inputs the observers do not measure
+        if self.motion is not None:
+            rates(self.motion, [DISTURBANCES[i] for i in self.main.unknown_index], "motion")
+        if self.model_points is not None:
+            integer("model_points", self.model_points, minimum=2)
 
     @classmethod
     def design(
-        cls, model: Any, *, measured: list[int], input_noise: Any = None, model_points: int | None = None, **design: Any
+        cls,
+        model: Any,
+        *,
+        measured: list[int],
+        input_noise: Any = None,
+        model_points: int | None = None,
+        motion: Any = None,
+        **design: Any,
     ) -> ObserverBank:
         """The main observer on ``measured`` and one member per sensor on the others, each by
         :func:`puio.design_observer` with the same arguments. A member whose design is refused (its
@@ -132,6 +149,8 @@ class ObserverBank:
             The noise of the measured inputs (see the class).
         model_points : int, optional
             Grid points of the innovations' model along each unknown input (see the class).
+        motion : float or dict, optional
+            The unknown inputs' largest expected rates (see the class).
         **design
             The other arguments of :func:`puio.design_observer` (``region``, ``output``, ``noise``,
             ``sample_time``, ``process``, ``unknown_inputs``, ...), the same for every observer.
@@ -157,7 +176,7 @@ class ObserverBank:
             except DesignError as exc:
                 members.append(None)
                 reasons.append(str(exc))
-        return cls(main, tuple(members), tuple(reasons), input_noise, model_points)
+        return cls(main, tuple(members), tuple(reasons), input_noise, model_points, motion)
 
     @property
     def observers(self) -> list[NonlinearObserver | None]:
@@ -178,7 +197,16 @@ class ObserverBank:
             cache[window] = [
                 None
                 if o is None
-                else innovation_model(o, window, input_noise=self.input_noise, points=self.model_points)
+                else innovation_model(
+                    o,
+                    window,
+                    input_noise=self.input_noise,
+                    points=self.model_points,
+                    responses=o is self.main,
+                    motion=None
+                    if self.motion is None
+                    else rates(self.motion, [DISTURBANCES[i] for i in o.unknown_index]),
+                )  # fmt: skip
                 for o in self.observers
             ]
         return list(cache[window])
@@ -271,21 +299,6 @@ def unexplained(G: Array, V: Array, m: Array) -> tuple[float, Array]:
     A, b = G.T @ Vi_G, G.T @ Vi_m
     c = np.linalg.lstsq(A, b, rcond=None)[0]
     return float(m @ Vi_m - b @ c), c
-
-
-def explain_by_actuator(S0: Array, Gu: Array, V: Array, m: Array, limit: float) -> tuple[str, float, bool, bool] | None:
-    """The actuator whose steady-state signature (``S0 Gu``, per unit relative error) best explains
-    the window mean ``m`` of the main observer: its name, its least-squares size, whether what is left
-    is within the chi-square ``limit``, and whether it explains ``m`` better than any one sensor's
-    offset (the span of ``e_i`` and ``S0 e_i``: the offset at its start and once the observer has
-    settled)."""
-    if not np.all(np.isfinite(m)):
-        return None
-    p = m.size
-    acts = [(name, *unexplained(S0 @ Gu[:, [j]], V, m)) for j, name in enumerate(("L", "V"))]
-    name, left, c = min(acts, key=lambda a: a[1])
-    sensors = min(unexplained(np.column_stack([np.eye(p)[:, i], S0[:, i]]), V, m)[0] for i in range(p))
-    return name, float(c[0]), bool(left < limit), bool(left < sensors)
 
 
 def diagnose(
@@ -393,12 +406,15 @@ def diagnose(
     Gu = input_gain(bank.main, ua[0, :2], d_mid)
     d_eq = m0.equivalent_d(main.weights, main.xhat)
     Vm, S0 = m0.at(main.weights[idx].mean(axis=1), d_eq[idx].mean(axis=1))
-    limit = float(stats.chi2.ppf(1.0 - alpha, max(p - 1, 1)))
     for k in range(n_win):
         t0, t1 = float(tt[starts[k]]), float(tt[starts[k] + w - 1])
         member = [None if bank.members[j] is None else bool(statistics[k, 1 + j] > thresholds[1 + j]) for j in range(p)]
         main_alarm = bool(statistics[k, 0] > thresholds[0])
-        fit = explain_by_actuator(S0[k], Gu * ua[starts[k], :2], Vm[k], means[0][k], limit) if main_alarm else None
+        fit = None
+        if main_alarm:
+            back = slice(since(tt[starts], k, None if dec.active is None else dec.active.start), k + 1)
+            sig = m0.signature(main.weights[idx[k]].mean(axis=0), d_eq[idx[k]].mean(axis=0))
+            fit = explain(sig, ua[starts[k], :2], means[0][back], Vm[back], w, alpha, S0[k] @ Gu)
         size = [None if not np.isfinite(v) else float(v) for v in offsets[k]]
         dec.window(t0, t1, main_alarm, member, flat[k], fit, size)
     xhat, dhat = np.array(main.xhat), np.array(main.dhat)
