@@ -16,6 +16,7 @@
 //! print their time per step (the fastest chunk of 1000 steps: a rough guide on a shared machine) and the observer the algebraic
 //! solves counted.
 
+use puio::testing::lcg;
 use puio::{
     Balances, ClosedLoop, Column, ColumnModel, NonlinearObserver, Output, PolytopicObserver, ReducedColumn,
     Rk4, Scheduler, Signal, Vle,
@@ -71,11 +72,6 @@ const PHI: [f64; 8] = [
 const U0: [f64; 2] = [2.70629, 3.20629];
 
 /// A small deterministic generator of noise in [-0.5, 0.5).
-fn lcg(seed: &mut u64) -> f64 {
-    *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-    ((*seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-}
-
 /// Runs `step(k)` for `k` in `0..steps`: the fastest of its chunks of 1000 steps, in us per step
 /// (the least disturbed by the other work of a shared machine).
 fn timed(steps: usize, mut step: impl FnMut(usize) -> puio::Result<()>) -> puio::Result<f64> {

@@ -6,6 +6,7 @@
 //! not a particular model.
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use puio::testing::lcg;
 use puio::{
     Balances, ClosedLoop, Column, ColumnModel, DescriptorModel, DescriptorPlant, NonlinearObserver, Observer,
     ObserverShape, Ode, Output, PiObserver, PlantShape, PolytopicObserver, ReducedColumn, Rk4, Scheduler,
@@ -14,11 +15,6 @@ use puio::{
 use std::hint::black_box;
 
 /// A small deterministic generator (no dependency needed for bench data).
-fn lcg(seed: &mut u64) -> f64 {
-    *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-    ((*seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-}
-
 fn filled(len: usize, seed: &mut u64, scale: f64) -> Vec<f64> {
     (0..len).map(|_| scale * lcg(seed)).collect()
 }

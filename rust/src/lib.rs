@@ -24,6 +24,8 @@ pub mod sampled;
 pub mod scheduler;
 pub mod signal;
 pub mod small;
+#[doc(hidden)]
+pub mod testing;
 pub mod thomas;
 pub mod vle;
 

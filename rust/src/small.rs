@@ -113,12 +113,8 @@ pub fn solve_in_place(a: DMatrixView<'_, f64>, rhs: &mut DMatrix<f64>) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::testing::lcg;
     use nalgebra::DVector;
-
-    fn lcg(seed: &mut u64) -> f64 {
-        *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        ((*seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-    }
 
     #[test]
     fn the_affine_products_equal_nalgebras_gemv() {

@@ -217,12 +217,8 @@ fn resweep(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::testing::lcg;
     use nalgebra::{DMatrix, DVector};
-
-    fn lcg(seed: &mut u64) -> f64 {
-        *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-        ((*seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-    }
 
     #[test]
     fn matches_a_dense_lu_on_random_diagonally_dominant_systems() {

@@ -8,15 +8,11 @@
 //!   `dhat' = sum_i w_i Phi_i (y - C (z + M y))`.
 
 use nalgebra::{DMatrix, DVector};
+use puio::testing::lcg;
 use puio::{
     DescriptorModel, DescriptorPlant, Model, Observer, ObserverShape, PiObserver, PlantShape,
     PolytopicObserver, Scheduler, Source,
 };
-
-fn lcg(seed: &mut u64) -> f64 {
-    *seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-    ((*seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-}
 
 fn random(len: usize, seed: &mut u64) -> Vec<f64> {
     (0..len).map(|_| lcg(seed)).collect()
