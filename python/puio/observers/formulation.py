@@ -143,23 +143,15 @@ class Formulation:
         col = self.column
         Jx, _, Jd = col.balance_jacobians(x, u, d)
         Jd = Jd[:, list(self.unknown)]  # a measured input is known: no error of the observer in it
-        n, l_, N = self.n, Jd.shape[1], col.trays
+        n, l_ = self.n, Jd.shape[1]
         meas = np.asarray(self.measured) - 1
         if self.eliminated:
             s = self.states
-            a = np.setdiff1d(np.arange(N), s)
-            Jaa = Jx[np.ix_(a, a)]
-            try:
-                Xs = -np.linalg.solve(Jaa, Jx[np.ix_(a, s)])
-                Xd = -np.linalg.solve(Jaa, Jd[a])
-            except np.linalg.LinAlgError:
-                raise DesignError("the algebraic trays' Jacobian is singular at a design point") from None
-            A = Jx[np.ix_(s, s)] + Jx[np.ix_(s, a)] @ Xs
-            B = Jd[s] + Jx[np.ix_(s, a)] @ Xd
+            A, Xs = self._through_eliminated(Jx, Jx[:, s])
+            B, Xd = self._through_eliminated(Jx, Jd)
             # d x_full / d (x_s, d): identity on the states, the Schur rows on the eliminated trays
-            dX = np.zeros((N, n + l_))
+            dX = np.hstack([Xs, Xd])
             dX[s, np.arange(n)] = 1.0
-            dX[a, :n], dX[a, n:] = Xs, Xd
             Cbar = dX[meas]
         else:
             A, B = Jx, Jd
@@ -168,6 +160,33 @@ class Formulation:
         Abar = np.zeros((n + l_, n + l_))
         Abar[:n, :n], Abar[:n, n:] = self.U @ A, self.U @ B
         return Abar, Cbar
+
+    def input_jacobians(self, x: Array, u: Array, d: Array) -> tuple[Array, Array]:
+        """``(Bu, Cu)`` at the full state ``x``: how a change of the applied ``(L, V)`` enters the
+        model's states (``U`` times the balances' Jacobian in ``u``, through the eliminated trays for
+        a compartment model; ``(n, 2)``) and the outputs directly (through eliminated measured trays;
+        ``(p, 2)``, zero for a dynamic model)."""
+        Jx, Ju, _ = self.column.balance_jacobians(x, u, d)
+        B, dX = self._through_eliminated(Jx, Ju)
+        meas = np.asarray(self.measured) - 1
+        return self.U @ B, self._output_slopes(x)[:, None] * dX[meas]
+
+    def _through_eliminated(self, Jx: Array, Jin: Array) -> tuple[Array, Array]:
+        """The balances' Jacobian ``Jin`` (``(N, k)``, in some inputs) as the model's states see it,
+        ``(n, k)``: ``Jin_s + Jx_sa X`` with ``X = -Jx_aa^-1 Jin_a`` the eliminated trays' response (the
+        Schur complement); and ``d x_full`` (``(N, k)``: ``X`` on the eliminated trays, zero on the
+        states). A dynamic model: ``Jin`` itself and zeros."""
+        dX = np.zeros_like(Jin)
+        if not self.eliminated:
+            return Jin, dX
+        s = self.states
+        a = np.setdiff1d(np.arange(self.column.trays), s)
+        try:
+            X = -np.linalg.solve(Jx[np.ix_(a, a)], Jin[a])
+        except np.linalg.LinAlgError:
+            raise DesignError("the algebraic trays' Jacobian is singular at a design point") from None
+        dX[a] = X
+        return Jin[s] + Jx[np.ix_(s, a)] @ X, dX
 
     def sample_state(self, x: Array, u: Array, d: Array) -> Array | None:
         """A full state of the model at a sampled ``x`` (its eliminated trays solved), or None when

@@ -60,24 +60,9 @@ def input_columns(form: Any, x: Array, u: Array, d: Array) -> tuple[Array, Array
     """``(Bu, Cu)``: how an error ``du`` of the applied ``(L, V)`` enters the augmented error of an
     observer of formulation ``form`` (``(n + l, 2)``, the unknowns' rows zero) and its innovation
     directly (``(p, 2)``: through eliminated measured trays; zero for a dynamic model)."""
-    col = form.column
-    Jx, Ju, _ = col.balance_jacobians(x, u, d)
-    n, N = form.n, col.trays
-    meas = np.asarray(form.measured) - 1
-    dX = np.zeros((N, 2))
-    if form.eliminated:
-        s = form.states
-        a = np.setdiff1d(np.arange(N), s)
-        Xu = -np.linalg.solve(Jx[np.ix_(a, a)], Ju[a])
-        Bs = Ju[s] + Jx[np.ix_(s, a)] @ Xu
-        dX[a] = Xu
-    else:
-        Bs = Ju
-    Bu = np.zeros((n + len(form.unknown), 2))
-    Bu[:n] = form.U @ Bs
-    xm = np.clip(form.C @ x, 0.0, 1.0)
-    slope = np.ones_like(xm) if form.output == "composition" else col.vle.bubble_point_slope(xm)
-    Cu = slope[:, None] * dX[meas]
+    Bs, Cu = form.input_jacobians(x, u, d)
+    Bu = np.zeros((form.n + len(form.unknown), 2))
+    Bu[: form.n] = Bs
     return Bu, Cu
 
 
