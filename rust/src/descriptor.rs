@@ -28,7 +28,7 @@ pub struct DescriptorPlant {
     at: Vec<DMatrix<f64>>,
     /// `[U_s^T B_i  U_s^T R_i  U_s^T offset_i]` (n x (nu + l + 1)): `b~ = bro [u; d; 1]`.
     bro: Vec<DMatrix<f64>>,
-    /// The largest `|offset|` entry of the vertices.
+    /// The largest `|offset|` entry of the vertices: part of a run's scale (the growth bound).
     offset_scale: f64,
     sr: Vec<f64>,
     v: DMatrix<f64>,
@@ -253,8 +253,6 @@ pub struct DescriptorModel {
     /// The weights of the `u` of `work` (the plant's schedule is on `u` only, so they change with
     /// it: both are kept while `u` and `d` are the same, i.e. over a step).
     wt: Vec<f64>,
-    /// The largest `|offset|` entry of the vertices: part of the run's scale (the growth bound).
-    offset_scale: f64,
 }
 
 impl DescriptorModel {
@@ -271,8 +269,7 @@ impl DescriptorModel {
         }
         sched.check_signals(plant.nu, 0)?;
         let work = plant.work();
-        let offset_scale = plant.offset_scale;
-        Ok(DescriptorModel { plant, sched, work, wt: vec![0.0; j], offset_scale })
+        Ok(DescriptorModel { plant, sched, work, wt: vec![0.0; j] })
     }
     pub fn plant(&self) -> &DescriptorPlant {
         &self.plant
@@ -325,7 +322,8 @@ impl Model for DescriptorModel {
         _dt: f64,
         scale: f64,
     ) -> Option<Violation> {
-        let scale = scale.max(self.offset_scale);
+        // the vertices' largest offset is part of the run's scale (the growth bound)
+        let scale = scale.max(self.plant.offset_scale);
         let bound = GROWTH * scale;
         if xs.iter().fold(true, |ok, v| ok & (v.abs() <= bound)) {
             return None;
