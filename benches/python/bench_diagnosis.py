@@ -129,7 +129,8 @@ def design(case: dict, trays: list[int]) -> puio.ObserverBank:
         case["col"], region=case["region"], measured=trays, output="temperature", noise=SD, sample_time=H,
         process=case["q"], unknown_inputs=case["unknown"], n_samples=0,
         input_noise=None if "F" in case["unknown"] else {"F": FLOWMETER}, model_points=case.get("model_points"),
-        motion=case.get("motion"),
+        motion=case.get("motion"), schedule=case.get("schedule", "u"), schedule_points=case.get("schedule_points"),
+        schedule_by=case.get("schedule_by", "estimate"),
     )  # fmt: skip
 
 

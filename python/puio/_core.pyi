@@ -65,7 +65,7 @@ class Scheduler:
     ) -> Self: ...
     @staticmethod
     def single() -> Scheduler: ...
-    def weights(self, u: _F, y: _F) -> _F: ...
+    def weights(self, u: _F, y: _F, d: _F) -> _F: ...
 
 @final
 class Observer:
@@ -88,6 +88,7 @@ class NonlinearObserver:
         reduced: ReducedColumn | None = None,
         temperature: bool = False,
         measured_inputs: list[int] = ...,
+        profile: tuple[int, list[float], _F] | None = None,
     ) -> Self: ...
 
 @final

@@ -267,7 +267,7 @@ impl DescriptorModel {
         if sched.signals().iter().any(|(s, _)| *s == Source::Y) {
             return Err(Error::invalid("plant scheduler", "scheduling on u only (y depends on the state)"));
         }
-        sched.check_signals(plant.nu, 0)?;
+        sched.check_signals(plant.nu, 0, 0)?;
         let work = plant.work();
         Ok(DescriptorModel { plant, sched, work, wt: vec![0.0; j] })
     }
@@ -299,7 +299,7 @@ impl Model for DescriptorModel {
     #[inline]
     fn derivative(&mut self, xs: &[f64], u: &[f64], d: &[f64], dxs: &mut [f64]) -> Result<()> {
         if !self.plant.prepared_for(u, d, &self.work) {
-            self.sched.weights(u, &[], &mut self.wt);
+            self.sched.weights(u, &[], &[], &mut self.wt);
             self.plant.prepare(u, d, &self.wt, &mut self.work)?;
         }
         self.plant.rhs_prepared(xs, &self.work, dxs);

@@ -24,7 +24,8 @@
 //! `g` is evaluated at the full estimate, with no algebraic solve: for a reduced column the
 //! algebraic residuals enter the error dynamics through the columns of `U` on the algebraic rows.
 //! The gains are constant or scheduled: `K = sum_i w_i K_i`, `Phi = sum_i w_i Phi_i` with the
-//! weights of a [`Scheduler`] on `(u, y)`.
+//! weights of a [`Scheduler`] on `u`, `y` and the unknown inputs, these through `dhat` or through
+//! the estimated profile ([`ProfileSchedule`]).
 
 use nalgebra::{DMatrix, DVector, DVectorView, DVectorViewMut};
 use nalgebra_sparse::CsrMatrix;
@@ -226,6 +227,63 @@ impl Map {
     }
 }
 
+/// The value of one scheduled unknown input that the estimated profile stands for: the point of
+/// the polyline through the nodes' steady states (one per node along that input) nearest the
+/// estimate `xhat` (Euclidean, in the observer's states), mapped linearly onto the nodes' values.
+///
+/// A column whose profile lags its feed by hundreds of minutes (a front crossing the sensors) is
+/// rarely at the steady state of its current `zF`: its Jacobians, and the gains designed at them,
+/// are those of the steady state its profile looks like. `J` nodes of `n` states: `O(J n)` per call.
+#[derive(Debug, Clone)]
+pub struct ProfileSchedule {
+    entry: usize,
+    values: Vec<f64>,
+    /// Row-major, one row of `n` states per node.
+    states: Vec<f64>,
+    /// `|s_(j+1) - s_j|^2` per segment.
+    lengths: Vec<f64>,
+    n: usize,
+}
+
+impl ProfileSchedule {
+    /// `values` increasing, one per node; `states` row-major, `values.len()` rows of `n`.
+    pub fn new(entry: usize, values: Vec<f64>, states: Vec<f64>, n: usize) -> Self {
+        let lengths = (0..values.len() - 1)
+            .map(|j| (0..n).map(|i| (states[(j + 1) * n + i] - states[j * n + i]).powi(2)).sum())
+            .collect();
+        ProfileSchedule { entry, values, states, lengths, n }
+    }
+
+    /// The nodes' value at the point of the polyline nearest `x`.
+    #[inline]
+    pub fn value(&self, x: &[f64]) -> f64 {
+        self.nearest(x).1
+    }
+
+    /// `(squared distance, value)` of the point of the polyline nearest `x`: per segment
+    /// `a + t (b - a)`, one pass for `|x - a|^2` and `(x - a).(b - a)`, the distance
+    /// `|x - a|^2 - 2 t ax + t^2 |b - a|^2`.
+    pub fn nearest(&self, x: &[f64]) -> (f64, f64) {
+        let n = self.n;
+        let mut best = (f64::INFINITY, self.values[0]);
+        for (j, &ab) in self.lengths.iter().enumerate() {
+            let (a, b) = (&self.states[j * n..(j + 1) * n], &self.states[(j + 1) * n..(j + 2) * n]);
+            let (mut xa, mut ax) = (0.0, 0.0);
+            for ((ai, bi), xi) in a.iter().zip(b).zip(x) {
+                let r = xi - ai;
+                xa += r * r;
+                ax += r * (bi - ai);
+            }
+            let t = if ab > 0.0 { (ax / ab).clamp(0.0, 1.0) } else { 0.0 };
+            let dist = xa - 2.0 * t * ax + t * t * ab;
+            if dist < best.0 {
+                best = (dist, self.values[j] + t * (self.values[j + 1] - self.values[j]));
+            }
+        }
+        best
+    }
+}
+
 /// The nonlinear PI-UIO over the balances of a column.
 #[derive(Debug, Clone)]
 pub struct NonlinearObserver {
@@ -246,6 +304,11 @@ pub struct NonlinearObserver {
     unknown_d: Vec<usize>,
     /// The weights in `wt`, recomputed only when `u` changes for a schedule on `u`.
     held: HeldWeights,
+    /// A schedule that follows an unknown input through the estimated profile (see
+    /// [`ProfileSchedule`]); None: through `dhat`.
+    profile: Option<ProfileSchedule>,
+    /// The unknown inputs the scheduler reads: `dclip`, with the profile's value in its entry.
+    dsched: Vec<f64>,
     // scratch
     wt: Vec<f64>,
     k_blend: DMatrix<f64>,
@@ -334,7 +397,7 @@ impl NonlinearObserver {
         if d_lo.iter().zip(d_hi).any(|(a, b)| a.partial_cmp(b).is_none_or(|o| o.is_gt())) {
             return Err(Error::invalid("dhat bounds", "lower <= upper (not NaN) for every unknown input"));
         }
-        sched.check_signals(nu, p)?;
+        sched.check_signals(nu, p, l)?;
         let held = HeldWeights::new(&sched);
         Ok(NonlinearObserver {
             model,
@@ -350,6 +413,8 @@ impl NonlinearObserver {
             measured_d: measured.to_vec(),
             unknown_d,
             held,
+            profile: None,
+            dsched: vec![0.0; l],
             wt: vec![0.0; j],
             k_blend: DMatrix::zeros(n, p),
             phi_blend: DMatrix::zeros(l, p),
@@ -381,7 +446,34 @@ impl NonlinearObserver {
         for (&i, v) in self.unknown_d.iter().zip(&self.dclip) {
             self.dfull[i] = *v;
         }
-        self.held.weights(&self.sched, u, y, &mut self.wt);
+        self.dsched.copy_from_slice(&self.dclip);
+        if let Some(p) = &self.profile {
+            self.dsched[p.entry] = p.value(self.xhat.as_slice());
+        }
+        self.held.weights(&self.sched, u, y, &self.dsched, &mut self.wt);
+    }
+
+    /// Schedules the gains along the unknown input `entry` (an index into `dhat`) through the
+    /// estimated profile instead of its estimate: `values` (increasing) are that input at the nodes
+    /// and `states` (`values.len()` rows of the observer's integrated states, row-major) the steady
+    /// states there. The scheduler must follow `dhat[entry]` alone, on the axis `values`.
+    pub fn follow_profile(&mut self, entry: usize, values: Vec<f64>, states: &[f64]) -> Result<()> {
+        let (n, k) = (self.n, values.len());
+        let on_axis = self.sched.signals() == [(crate::scheduler::Source::D, entry)];
+        if !on_axis || self.sched.n_vertices() != k || k < 2 {
+            return Err(Error::invalid(
+                "profile schedule",
+                format!(
+                    "a scheduler on dhat[{entry}] alone with one vertex per node ({k} nodes, at least 2)"
+                ),
+            ));
+        }
+        if values.iter().any(|v| !v.is_finite()) || values.windows(2).any(|w| w[1] <= w[0]) {
+            return Err(Error::invalid("profile schedule", "finite, strictly increasing node values"));
+        }
+        check_args(&[Arg::matrix("profile states", states, k, n)])?;
+        self.profile = Some(ProfileSchedule::new(entry, values, states.to_vec(), n));
+        Ok(())
     }
 
     /// Indices into the model's `d` of the measured disturbances (the observer's inputs past the

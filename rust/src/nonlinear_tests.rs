@@ -225,3 +225,78 @@ fn weights_held_for_a_held_input_follow_a_new_one() {
         assert_eq!(a, b, "u = {u:?}");
     }
 }
+
+#[test]
+fn the_profile_value_is_the_nearest_point_of_the_polyline() {
+    // against a dense search along every segment, on random polylines and points
+    let mut seed = 7u64;
+    let mut r = move || crate::testing::lcg(&mut seed) + 0.5; // uniform in [0, 1)
+    for _ in 0..50 {
+        let (j, n) = (2 + (r() * 6.0) as usize, 1 + (r() * 9.0) as usize);
+        let values: Vec<f64> = (0..j).map(|i| 0.1 * i as f64 + 0.05 * r()).collect();
+        let states: Vec<f64> = (0..j * n).map(|_| r()).collect();
+        let x: Vec<f64> = (0..n).map(|_| 1.4 * r() - 0.2).collect();
+        let p = ProfileSchedule::new(0, values.clone(), states.clone(), n);
+        // per segment, the nearest of 20001 points; the polyline's nearest is the best of them
+        let mut per_segment = Vec::new();
+        for s in 0..j - 1 {
+            let mut seg = (f64::INFINITY, 0.0);
+            for k in 0..=20000 {
+                let t = k as f64 / 20000.0;
+                let d: f64 = (0..n)
+                    .map(|i| {
+                        (x[i] - states[s * n + i] - t * (states[(s + 1) * n + i] - states[s * n + i])).powi(2)
+                    })
+                    .sum();
+                if d < seg.0 {
+                    seg = (d, values[s] + t * (values[s + 1] - values[s]));
+                }
+            }
+            per_segment.push(seg);
+        }
+        per_segment.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let (dist, got) = p.nearest(&x);
+        assert!(
+            dist <= per_segment[0].0 + 1e-12 && dist >= per_segment[0].0 - 1e-7,
+            "{dist} {per_segment:?}"
+        );
+        assert_eq!(p.value(&x), got);
+        if per_segment.len() < 2 || per_segment[1].0 - per_segment[0].0 > 1e-6 {
+            // a unique nearest segment: the same point on it
+            assert!((got - per_segment[0].1).abs() < 2e-5, "got {got}, want {}", per_segment[0].1);
+        }
+    }
+}
+
+#[test]
+fn a_profile_schedule_needs_a_scheduler_on_its_input_alone() {
+    let col = Column::new(5, 2, &[0.5], Vle::ConstantVolatility { alpha: 1.5 }).unwrap();
+    let on = |signals| Scheduler::new(vec![vec![0.4, 0.5, 0.6]], vec![0, 1, 2], signals, vec![0.0]).unwrap();
+    let eye: Vec<f64> = (0..25).map(|k| if k % 6 == 0 { 2.0 } else { 0.0 }).collect();
+    let make = |sched| {
+        NonlinearObserver::new(
+            Balances::full(col.clone()),
+            &eye,
+            &[0.0; 5],
+            &[0.1; 3 * 5],
+            &[0.05; 3 * 2],
+            Output::new(&[0.0, 1.0, 0.0, 0.0, 0.0], 5).unwrap(),
+            sched,
+            &[0.5, 0.0],
+            &[1.5, 1.0],
+        )
+        .unwrap()
+    };
+    let states: Vec<f64> = (0..15).map(|i| 0.05 * i as f64).collect();
+    let mut obs = make(on(vec![(Source::D, 1)]));
+    assert!(obs.follow_profile(1, vec![0.4, 0.5, 0.6], &states).is_ok());
+    assert!(obs.follow_profile(0, vec![0.4, 0.5, 0.6], &states).is_err()); // not the scheduled entry
+    assert!(obs.follow_profile(1, vec![0.4, 0.6, 0.5], &states).is_err()); // not increasing
+    assert!(obs.follow_profile(1, vec![0.4, 0.5, 0.6], &states[..10]).is_err()); // rows missing
+    assert!(make(on(vec![(Source::U, 0)])).follow_profile(1, vec![0.4, 0.5, 0.6], &states).is_err());
+    // the weights follow the profile: at node 2's state the derivative is that of its gains alone
+    let s = [0.50, 0.55, 0.60, 0.65, 0.70, 1.0, 0.3];
+    let mut ds = [0.0; 7];
+    obs.derivative(&s, &[2.7, 3.2], &[0.6], &mut ds).unwrap();
+    assert_eq!(obs.estimate(&s, &[2.7, 3.2], &[0.6]).unwrap().1, &[0.0, 0.0, 1.0]);
+}

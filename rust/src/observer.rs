@@ -274,7 +274,7 @@ impl PolytopicObserver {
                 format!("a scheduler with {} vertices, got {}", s.j, sched.n_vertices()),
             ));
         }
-        sched.check_signals(s.nu, s.p)?;
+        sched.check_signals(s.nu, s.p, 0)?;
         let work = obs.work();
         let held = HeldWeights::new(&sched);
         Ok(PolytopicObserver { obs, sched, work, wt: vec![0.0; s.j], held, stale: true })
@@ -295,7 +295,7 @@ impl Observer for PolytopicObserver {
     fn derivative(&mut self, s: &[f64], u: &[f64], y: &[f64], ds: &mut [f64]) -> Result<()> {
         // `held` reports fresh weights when `u` changed (or at every call, for a schedule on `y`):
         // otherwise `wt` and `u` are those of the last `prepare`
-        self.stale |= self.held.weights(&self.sched, u, y, &mut self.wt);
+        self.stale |= self.held.weights(&self.sched, u, y, &[], &mut self.wt);
         if self.stale {
             self.obs.prepare(&self.wt, u, &mut self.work);
             self.stale = false;
@@ -304,7 +304,7 @@ impl Observer for PolytopicObserver {
         Ok(())
     }
     fn estimate(&mut self, s: &[f64], u: &[f64], y: &[f64]) -> Result<(&[f64], &[f64])> {
-        self.stale |= self.held.weights(&self.sched, u, y, &mut self.wt);
+        self.stale |= self.held.weights(&self.sched, u, y, &[], &mut self.wt);
         self.obs.state_estimate(&s[..self.obs.n], y, &mut self.work);
         Ok((self.work.xhat.as_slice(), &self.wt))
     }

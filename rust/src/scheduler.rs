@@ -1,5 +1,6 @@
 //! Scheduling weights as data: multilinear interpolation over a tensor grid of operating points,
-//! driven by known signals (entries of `u` or `y`). Mirrors `puio.MultilinearScheduler`.
+//! driven by signals the loop has (entries of `u` or `y`, or of a nonlinear observer's estimate
+//! `dhat` of its unknown inputs). Mirrors `puio.MultilinearScheduler`.
 
 use nalgebra::DMatrix;
 
@@ -8,11 +9,16 @@ use crate::error::{Error, Result};
 /// Largest number of scheduling variables (2^q grid corners are visited per evaluation).
 pub const MAX_VARIABLES: usize = 12;
 
-/// Which known signal a scheduling variable follows.
+/// Which signal a scheduling variable follows.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Source {
+    /// The known input.
     U,
+    /// The measurement.
     Y,
+    /// An observer's estimate of its unknown inputs (`dhat`, clipped to its range): the gains of a
+    /// nonlinear observer follow the operating point it estimates (only its own estimate has it).
+    D,
 }
 
 /// `rho_j = offset_j + signal_j`; weights are the multilinear interpolation weights of the grid
@@ -77,10 +83,21 @@ impl Scheduler {
         &self.signals
     }
 
-    /// Checks that the signals exist in `u` (width `nu`) and `y` (width `ny`).
-    pub fn check_signals(&self, nu: usize, ny: usize) -> Result<()> {
+    /// Checks that the signals exist in `u` (width `nu`), `y` (width `ny`) and `dhat` (width `nd`;
+    /// 0 where the user of the weights has no estimate to give).
+    pub fn check_signals(&self, nu: usize, ny: usize, nd: usize) -> Result<()> {
         for &(s, i) in &self.signals {
-            let (w, name) = if s == Source::U { (nu, "u") } else { (ny, "y") };
+            let (w, name) = match s {
+                Source::U => (nu, "u"),
+                Source::Y => (ny, "y"),
+                Source::D => (nd, "dhat"),
+            };
+            if s == Source::D && nd == 0 {
+                return Err(Error::invalid(
+                    "scheduler",
+                    format!("follows dhat[{i}], which only a nonlinear observer's gains may follow"),
+                ));
+            }
             if i >= w {
                 return Err(Error::invalid(
                     "scheduler",
@@ -91,10 +108,10 @@ impl Scheduler {
         Ok(())
     }
 
-    /// Writes the weights (`n_vertices` values, >= 0, summing to 1) for the signals `u`, `y`.
-    /// No allocation; the signals must have been checked with [`Scheduler::check_signals`].
+    /// Writes the weights (`n_vertices` values, >= 0, summing to 1) for the signals `u`, `y`,
+    /// `dhat`. No allocation; the signals must have been checked with [`Scheduler::check_signals`].
     #[inline]
-    pub fn weights(&self, u: &[f64], y: &[f64], w: &mut [f64]) {
+    pub fn weights(&self, u: &[f64], y: &[f64], dhat: &[f64], w: &mut [f64]) {
         let q = self.axes.len();
         if q == 0 {
             w[0] = 1.0;
@@ -105,7 +122,11 @@ impl Scheduler {
         for j in 0..q {
             let a = &self.axes[j];
             let (src, i) = self.signals[j];
-            let s = if src == Source::U { u[i] } else { y[i] };
+            let s = match src {
+                Source::U => u[i],
+                Source::Y => y[i],
+                Source::D => dhat[i],
+            };
             if a.len() == 1 {
                 continue;
             }
@@ -136,7 +157,7 @@ impl Scheduler {
 /// The weights of a scheduler kept while its inputs are the same: a schedule on `u` only is
 /// recomputed when `u` changes (it is held over a step, so the four RK4 stages share one
 /// computation: callgrind had the weights at a quarter of the paper's plant + observer step); a
-/// schedule on `y` at every call.
+/// schedule on `y` or `dhat` at every call.
 #[derive(Debug, Clone)]
 pub struct HeldWeights {
     on_u: bool,
@@ -152,15 +173,15 @@ impl HeldWeights {
             valid: false,
         }
     }
-    /// The weights of `sched` at `u`, `y` into `w` (left as they are when `u` is the last call's and
-    /// the schedule is on `u` only). Returns whether they were computed afresh (`u` changed, or
-    /// the schedule is on `y`): when not, `u` and `w` are the last call's.
+    /// The weights of `sched` at `u`, `y`, `dhat` into `w` (left as they are when `u` is the last
+    /// call's and the schedule is on `u` only). Returns whether they were computed afresh (`u`
+    /// changed, or the schedule is on `y` or `dhat`): when not, `u` and `w` are the last call's.
     #[inline]
-    pub fn weights(&mut self, sched: &Scheduler, u: &[f64], y: &[f64], w: &mut [f64]) -> bool {
+    pub fn weights(&mut self, sched: &Scheduler, u: &[f64], y: &[f64], dhat: &[f64], w: &mut [f64]) -> bool {
         if self.on_u && self.valid && self.u == u {
             return false;
         }
-        sched.weights(u, y, w);
+        sched.weights(u, y, dhat, w);
         self.u.clear();
         self.u.extend_from_slice(u);
         self.valid = true;
@@ -239,9 +260,9 @@ mod tests {
             let mut held = HeldWeights::new(&sched);
             let mut w = vec![0.0; sched.n_vertices()];
             for (u, y) in inputs {
-                held.weights(&sched, &u, &y, &mut w);
+                held.weights(&sched, &u, &y, &[], &mut w);
                 let mut fresh = vec![0.0; sched.n_vertices()];
-                sched.weights(&u, &y, &mut fresh);
+                sched.weights(&u, &y, &[], &mut fresh);
                 assert_eq!(w, fresh, "u {u:?}, y {y:?}");
             }
         }
@@ -258,16 +279,42 @@ mod tests {
         )
         .unwrap();
         let mut w = [0.0; 4];
-        s.weights(&[0.25, 0.5], &[], &mut w);
+        s.weights(&[0.25, 0.5], &[], &[], &mut w);
         let want = [0.375, 0.125, 0.125, 0.375];
         for (a, b) in w.iter().zip(want) {
             assert!((a - b).abs() < 1e-15);
         }
         // clipped outside the box: the nearest corner gets everything
-        s.weights(&[2.0, 2.0], &[], &mut w);
+        s.weights(&[2.0, 2.0], &[], &[], &mut w);
         assert_eq!(w, [0.0, 0.0, 1.0, 0.0]);
         assert!(Scheduler::new(vec![vec![1.0, 0.0]], vec![0, 1], vec![(Source::U, 0)], vec![0.0]).is_err());
         assert!(Scheduler::new(vec![vec![0.0, 1.0]], vec![0, 0], vec![(Source::U, 0)], vec![0.0]).is_err());
-        assert!(s.check_signals(1, 0).is_err());
+        assert!(s.check_signals(1, 0, 0).is_err());
+    }
+
+    #[test]
+    fn a_schedule_on_dhat_follows_the_estimate_and_only_where_one_is_given() {
+        // u[0] on the first axis, dhat[1] on the second; vertices in grid order
+        let s = Scheduler::new(
+            vec![vec![0.0, 1.0], vec![0.1, 0.3]],
+            vec![0, 1, 2, 3],
+            vec![(Source::U, 0), (Source::D, 1)],
+            vec![0.0, 0.0],
+        )
+        .unwrap();
+        assert!(s.check_signals(1, 0, 2).is_ok());
+        assert!(s.check_signals(1, 5, 0).unwrap_err().to_string().contains("nonlinear observer"));
+        assert!(s.check_signals(1, 0, 1).is_err());
+        let mut w = [0.0; 4];
+        s.weights(&[0.25], &[], &[9.0, 0.15], &mut w);
+        let want = [0.75 * 0.75, 0.75 * 0.25, 0.25 * 0.75, 0.25 * 0.25];
+        for (a, b) in w.iter().zip(want) {
+            assert!((a - b).abs() < 1e-15, "{w:?}");
+        }
+        // held weights are recomputed at every call when they follow dhat
+        let mut held = HeldWeights::new(&s);
+        held.weights(&s, &[0.25], &[], &[0.0, 0.1], &mut w);
+        assert!(held.weights(&s, &[0.25], &[], &[0.0, 0.3], &mut w));
+        assert_eq!(w, [0.0, 0.75, 0.0, 0.25]);
     }
 }

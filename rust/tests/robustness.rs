@@ -94,7 +94,7 @@ proptest! {
         let _ = Signal::new("u", data, width);
         if let Ok(s) = Scheduler::new(vec![vec![a, b]], vec![0, 1], vec![(Source::U, 0)], vec![off]) {
             let mut w = [0.0; 2];
-            s.weights(&[a + b], &[], &mut w);
+            s.weights(&[a + b], &[], &[], &mut w);
             if (a + b + off).is_finite() {
                 prop_assert!(w.iter().all(|v| *v >= 0.0) && (w[0] + w[1] - 1.0).abs() < 1e-12);
             }

@@ -150,7 +150,7 @@ fn the_plant_model_follows_its_inputs_through_the_schedule() {
         let mut got = [0.0; 2];
         model.derivative(&xs, &u, &d, &mut got).unwrap();
         let mut wt = [0.0; 2];
-        sched.weights(&u, &[], &mut wt);
+        sched.weights(&u, &[], &[], &mut wt);
         let mut want = [0.0; 2];
         plant.rhs(&xs, &u, &d, &wt, &mut fresh, &mut want).unwrap();
         assert_eq!(got, want, "u {u:?} d {d:?}");
@@ -229,7 +229,7 @@ fn the_scheduled_observer_refolds_when_u_changes_between_an_estimate_and_a_stage
         let mut got = [0.0; 4];
         obs.derivative(&s, u, &y, &mut got).unwrap();
         let mut wt = [0.0; 2];
-        sched.weights(u, &y, &mut wt);
+        sched.weights(u, &y, &[], &mut wt);
         let mut want = [0.0; 4];
         pi.derivative_at_weights(&wt, &s, u, &y, &mut fresh, &mut want);
         assert_eq!(got, want, "call {k}, u {u:?}");

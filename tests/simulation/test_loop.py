@@ -191,17 +191,22 @@ def test_noise_is_seeded_and_bit_identical(paper):
 
 
 def test_compiled_scheduler_matches_the_python_one(rng):
-    pts = np.array([[a, b, c] for c in (0.0, 2.0) for a in (1.0, 1.5, 3.0) for b in (-1.0, 1.0)])
+    pts = np.array([[a, b, c, e] for e in (0.1, 0.3) for c in (0.0, 2.0) for a in (1.0, 1.5, 3.0) for b in (-1.0, 1.0)])
     rng.shuffle(pts)
-    s = puio.MultilinearScheduler(pts, signals=[("u", 1), ("y", 0), ("u", 0)], offset=[0.1, 0.0, -0.2])
+    s = puio.MultilinearScheduler(pts, signals=[("u", 1), ("y", 0), ("u", 0), ("d", 1)], offset=[0.1, 0.0, -0.2, 0.0])
     from puio import _core
     from puio.systems.polytopic import compiled_scheduler as _scheduler
 
-    cs = _scheduler(s, s.n_vertices, "test")
+    with pytest.raises(puio.ArgumentError, match="only the gains of a puio.NonlinearObserver"):
+        _scheduler(s, s.n_vertices, "plant")
+    cs = _scheduler(s, s.n_vertices, "test", estimate=True)
     for _ in range(200):
         u = rng.uniform(-1, 4, size=2)
         y = rng.uniform(-2, 2, size=1)
-        assert np.abs(cs.weights(u, y) - s.weights(u=u, y=y)).max() < 1e-14
+        d = rng.uniform(0.0, 0.4, size=2)
+        assert np.abs(cs.weights(u, y, d) - s.weights(u=u, y=y, d=d)).max() < 1e-14
+    with pytest.raises(puio.ArgumentError, match="dhat"):
+        cs.weights(u, y, d[:1])
     assert isinstance(cs, _core.Scheduler)
 
 

@@ -25,6 +25,7 @@ from .guarantees import lyapunov_guarantees
 from .lmi import solve_region_lmi
 from .nonlinear import NonlinearGuarantees, NonlinearObserver
 from .region import Region, region_points
+from .schedule import observer_weights
 
 __all__ = [
     "MAX_REGION_STATES",
@@ -46,10 +47,10 @@ def points_observer(
     form: Formulation,
     region: Region,
     xb: Array,
-    nodes: list[Array | None],
     designs: list[tuple[Array, Array, Array, Array]],
     *,
-    schedule: str | None,
+    scheduler: MultilinearScheduler | None,
+    profile: Array | None = None,
     asked: tuple[float, float | None] | None,
     d_bounds: Array,
     n_samples: int,
@@ -62,7 +63,8 @@ def points_observer(
     certified at), its guarantees recomputed (the frozen decay and radius at those Jacobians, and
     the frozen decay at ``n_samples`` Jacobians drawn across the region); ``asked`` ``(decay,
     radius)`` of an LMI design must be met by them. ``xb`` are the region's composition bounds,
-    ``nodes`` the ``(L, V)`` of the schedule (``[None]``: one gain), ``t0`` the design's start."""
+    ``scheduler`` the gain schedule (:mod:`.schedule`; None: one gain) and ``profile`` its nodes'
+    steady states when it follows the estimated profile, ``t0`` the design's start."""
     Kbar = np.array([Kb for Kb, *_ in designs])
     Ps = [P for _, P, _, _ in designs]
     frozen = [lyapunov_guarantees(A - Kb[None] @ C, P, Kbar[i : i + 1]) for i, (Kb, P, A, C) in enumerate(designs)]
@@ -81,13 +83,13 @@ def points_observer(
                 f"the solver succeeded, but the recomputed guarantees fail: decay {decay_c:.6g} "
                 f"(asked {sigma}), radius {radius_c:.6g} (asked {r}); try a larger `margin`"
             )
-    sched = MultilinearScheduler(np.array(nodes), signals=[("u", 0), ("u", 1)]) if schedule == "u" else None
+    sched = scheduler
     guar = NonlinearGuarantees(
         certified="points",
         decay=float(decay_c),
         radius=float(radius_c),
         n_design_points=sum(A.shape[0] for *_, A, _ in designs),
-        sampled_decay=sampled_decay(form, Kbar, sched, region, xb, n_samples, seed),
+        sampled_decay=sampled_decay(form, Kbar, sched, region, xb, n_samples, seed, profile),
         gain_norm=float(max(np.linalg.norm(k, 2) for k in Kbar)),
     )
     n = form.U.shape[0]
@@ -101,6 +103,7 @@ def points_observer(
         Phi=Kbar[:, n:],
         P=Ps[len(Ps) // 2],
         P_nodes=np.array(Ps),
+        schedule_states=profile,
         scheduler=sched,
         region=region,
         d_bounds=d_bounds,
@@ -121,6 +124,7 @@ def sampled_decay(
     xb: Array,
     n: int,
     seed: int,
+    profile: Array | None = None,
 ) -> Array:
     """``-max Re eig`` of the frozen error matrix at ``n`` points of the region (with the gain
     scheduled there; a compartment model's eliminated trays solved at each point)."""
@@ -129,7 +133,7 @@ def sampled_decay(
         xf = form.sample_state(x, u, d)
         if xf is None:
             continue
-        w = sched.weights(u=u) if sched is not None else np.ones(1)
+        w = observer_weights(sched, u, d, form.unknown, xf[form.states], profile)
         K = np.tensordot(w, Kbar, axes=1)
         Abar, Cbar = form.jacobians(xf, u, d)
         out.append(float(-np.linalg.eigvals(Abar - K @ Cbar).real.max()))
@@ -303,6 +307,7 @@ def sampled_lyapunov_decay(
     xb: Array,
     n: int,
     seed: int,
+    profile: Array | None = None,
 ) -> Array:
     """The Lyapunov decay ``-max eig(L^-1 (Lam^T P + P Lam) L^-T) / 2`` (``P = L L^T``) of the frozen
     error matrix at ``n`` points of the region."""

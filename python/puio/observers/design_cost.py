@@ -18,6 +18,7 @@ from ..column.reduced import ReducedColumn
 from ..errors import DesignError, PuioError
 from .formulation import DISTURBANCES, measured_trays, unknown_inputs
 from .region import Region
+from .schedule import schedule_grid, schedule_names
 
 __all__ = ["MAX_DESIGN_SECONDS", "estimated_seconds", "check_design_cost"]
 
@@ -60,9 +61,12 @@ def check_design_cost(model: Any, options: dict[str, Any], method: str, certify:
         n = states + len(unknown_inputs(options.get("unknown_inputs", DISTURBANCES)))
     except (PuioError, TypeError, ValueError):
         return
-    scheduled = options.get("schedule", "u") == "u"
-    nodes = region.grid**2 if scheduled else 1
-    per_node = region.grid**2 if scheduled else region.grid**4
+    try:
+        names = schedule_names(options.get("schedule", "u"))
+        nodes = 1 if names is None else len(schedule_grid(names, region, options.get("schedule_points")))
+    except (PuioError, TypeError, ValueError):
+        return
+    per_node = max(1, region.grid**4 // nodes)
     n_samples = options.get("n_samples", 2000)
     n_samples = n_samples if isinstance(n_samples, int) else 2000
     lmi = method == "lmi" or bool(options.get("search_p", False))

@@ -41,6 +41,7 @@ from ..errors import ArgumentError, ConvergenceError
 from ..systems.polytopic import MultilinearScheduler, compiled_scheduler
 from .formulation import DISTURBANCES, Formulation
 from .region import Region
+from .schedule import node_inputs, observer_weights
 
 __all__ = ["NonlinearObserver", "NonlinearGuarantees"]
 
@@ -108,7 +109,8 @@ class NonlinearObserver(io.Saveable):
     P : ndarray
         A Lyapunov certificate of the augmented error (the middle node's when scheduled).
     scheduler : MultilinearScheduler or None
-        Blends the gains over ``(L, V)`` (None: constant gains).
+        Blends the gains over the inputs the design's ``schedule`` names (``(L, V)`` by default;
+        an unknown input through the observer's estimate or its profile; None: constant gains).
     region : Region
         The region the gains were designed for.
     d_bounds : ndarray, shape (2, 2)
@@ -136,6 +138,10 @@ class NonlinearObserver(io.Saveable):
     P_nodes : ndarray or None
         ``certify="points"``: the Lyapunov matrix of every node of the schedule (``P`` the middle
         one), from which loading recomputes the certified decay and radius.
+    schedule_states : ndarray or None
+        A schedule that follows its unknown input through the estimated profile
+        (``schedule_by="profile"``): the steady state of each node in the observer's states,
+        shape ``(J, n)``; None: it follows ``dhat``.
     """
 
     model: Column | ReducedColumn
@@ -159,6 +165,10 @@ class NonlinearObserver(io.Saveable):
     """``certify="points"``: the Lyapunov matrix of every node of the schedule, shape ``(J, n + l,
     n + l)`` (``P`` is the middle one), from which loading recomputes the certified decay and radius
     (None for files of earlier versions)."""
+    schedule_states: Array | None = field(default=None, repr=False, compare=False)
+    """A schedule that follows its unknown input through the estimated profile
+    (``schedule_by="profile"``): the steady state of each node in the observer's states, shape
+    ``(J, n)``; None: the schedule follows ``dhat``."""
 
     @property
     def column(self) -> Column:
@@ -253,10 +263,34 @@ class NonlinearObserver(io.Saveable):
         """
         form = self.form
         ua, da = check_inputs(u), check_disturbances(d)
-        Abar, Cbar = form.jacobians(form.full_state(check_profile("x", x, self.column.trays), ua, da), ua, da)
-        w = self.scheduler.weights(u=ua) if self.scheduler is not None else np.ones(1)
-        Kbar = np.tensordot(w, np.concatenate([self.K, self.Phi], axis=1), axes=1)
+        xf = form.full_state(check_profile("x", x, self.column.trays), ua, da)
+        Abar, Cbar = form.jacobians(xf, ua, da)
+        Kbar = np.tensordot(self.weights(ua, da, xf), np.concatenate([self.K, self.Phi], axis=1), axes=1)
         return Abar - Kbar @ Cbar
+
+    def weights(self, u: ArrayLike, d: ArrayLike, x: ArrayLike | None = None) -> Array:
+        """The gain schedule's weights (``J`` of them) at ``(L, V) = u`` and ``(F, zF) = d``, as the
+        compiled observer blends its gains there (an unknown input scheduled through its estimate:
+        ``d`` is then the estimate; through the profile: from the tray state ``x``).
+
+        Parameters
+        ----------
+        u, d : array_like, shape (..., 2)
+            ``(L, V)`` and ``(F, zF)``.
+        x : array_like, shape (N,), optional
+            The estimated tray compositions (needed when :attr:`schedule_states` is set).
+        """
+        ua, da = np.asarray(u, dtype=float), np.asarray(d, dtype=float)
+        if ua.shape[-1:] != (2,) or da.shape[-1:] != (2,):
+            raise ArgumentError(f"`u` and `d` must end in 2 entries ((L, V), (F, zF)), got {ua.shape}, {da.shape}")
+        xs = None if x is None else check_profile("x", x, self.column.trays)[self.form.states]
+        return observer_weights(self.scheduler, ua, da, self.unknown_index, xs, self.schedule_states)
+
+    @property
+    def nodes(self) -> list[tuple[Array, Array]]:
+        """``(u, d)`` of each node of the gain schedule (its inputs the schedule does not follow at
+        the region's centre; one node, the centre, for constant gains)."""
+        return node_inputs(self.scheduler, self.region, self.unknown_index)
 
     def start(self, u0: ArrayLike, y0: ArrayLike, d0: ArrayLike | None = None) -> tuple[Array, Array]:
         """The default start ``(xhat0, dhat0)``: the steady state at ``u0`` whose measurements are
@@ -342,12 +376,24 @@ class NonlinearObserver(io.Saveable):
             self.K,
             self.Phi,
             self.C,
-            compiled_scheduler(self.scheduler, self.K.shape[0], "observer"),
+            compiled_scheduler(self.scheduler, self.K.shape[0], "observer", estimate=True),
             self.d_bounds[self.unknown_index, 0].copy(),
             self.d_bounds[self.unknown_index, 1].copy(),
             reduced=reduced,
             temperature=self.output == "temperature",
             measured_inputs=self.measured_index,
+            profile=self._compiled_profile(),
+        )
+
+    def _compiled_profile(self) -> tuple[int, list[float], Array] | None:
+        """``(entry, values, states)`` of a schedule that follows the profile, in increasing values."""
+        if self.schedule_states is None or self.scheduler is None:
+            return None
+        order = np.argsort(self.scheduler.points[:, 0])
+        return (
+            int(self.scheduler.signals[0][1]),
+            self.scheduler.points[order, 0].tolist(),
+            np.ascontiguousarray(self.schedule_states[order], dtype=float),
         )
 
     def __repr__(self) -> str:

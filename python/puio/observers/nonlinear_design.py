@@ -21,7 +21,6 @@ What each certifies (the nonlinear observer's page of the docs, docs/nonlinear-o
 
 from __future__ import annotations
 
-import itertools
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -33,6 +32,7 @@ from .._util.validate import as_array, integer, positive
 from ..column.model import Column
 from ..column.reduced import ReducedColumn
 from ..errors import ArgumentError, DesignError
+from ..systems.polytopic import MultilinearScheduler
 from .certificate import MAX_REGION_STATES, design_over_region, points_observer
 from .formulation import DISTURBANCES, Formulation, formulation, unknown_inputs
 from .identifiable import check_identifiable
@@ -40,6 +40,16 @@ from .lmi import certify_decay, check_solver, noise_covariance, solve_observer_l
 from .nonlinear import NonlinearObserver
 from .region import Region, estimate_bounds
 from .riccati import riccati_certificate, riccati_gain
+from .schedule import (
+    INPUT_NAMES,
+    assigned_points,
+    check_profile_schedule,
+    node_inputs,
+    node_states,
+    schedule_grid,
+    schedule_names,
+    schedule_signals,
+)
 
 __all__ = ["METHODS", "REGION_METHODS", "design_nonlinear_riccati", "design_nonlinear_lmi", "design_nonlinear_region"]
 
@@ -55,17 +65,16 @@ def _sensor_hint(form: Formulation) -> str:
 
 def _common(
     model: Any, region: Any, schedule: Any, decay: Any, n_samples: Any, measured: Any, output: Any, unknown: Any
-) -> tuple[float, int, Formulation]:
-    """The checks every design makes; ``(decay, n_samples, formulation)``."""
+) -> tuple[float, int, Formulation, tuple[str, ...] | None]:
+    """The checks every design makes; ``(decay, n_samples, formulation, scheduled inputs)``."""
     if not isinstance(model, (Column, ReducedColumn)):
         raise ArgumentError(f"`model` must be a puio.Column or ReducedColumn, got {type(model).__name__}")
     if not isinstance(region, Region):
         raise ArgumentError(f"`region` must be a puio.Region, got {type(region).__name__}")
-    if schedule not in ("u", None):
-        raise ArgumentError(f"`schedule` must be 'u' or None, got {schedule!r}")
+    names = schedule_names(schedule)
     sigma = positive("decay", decay, allow_zero=True)
     n_samples = integer("n_samples", n_samples, minimum=0)
-    return sigma, n_samples, formulation(model, measured, output, unknown_inputs(unknown))
+    return sigma, n_samples, formulation(model, measured, output, unknown_inputs(unknown)), names
 
 
 def form_unknown(form: Formulation) -> tuple[str, ...]:
@@ -78,20 +87,27 @@ def _stack(pairs: list[tuple[Array, Array]]) -> tuple[Array, Array]:
     return np.array([a for a, _ in pairs]), np.array([c for _, c in pairs])
 
 
-def _nodes(pts: list[tuple[Array, Array]], schedule: str | None) -> list[Array | None]:
-    """The ``(L, V)`` points of the gain schedule (``[None]``: one gain for the region)."""
-    if schedule != "u":
-        return [None]
-    lv = [np.unique([u[0] for u, _ in pts]), np.unique([u[1] for u, _ in pts])]
-    return [np.array(v) for v in itertools.product(*lv)]
+def _nodes(form: Formulation, region: Region, names: tuple[str, ...] | None, points: int | None, by: str) -> tuple:
+    """``(scheduler, nodes)``: the gain schedule over ``names`` (None: one gain) and the ``(u, d)``
+    of each of its nodes (:mod:`.schedule`); ``by``: how it follows an unknown input."""
+    if by not in ("estimate", "profile"):
+        raise ArgumentError(f"`schedule_by` must be 'estimate' or 'profile', got {by!r}")
+    if by == "profile":
+        check_profile_schedule(names, form.unknown)
+    if names is None:
+        return None, node_inputs(None, region, form.unknown)
+    if points is not None and not any(INPUT_NAMES.index(n) >= 2 for n in names):
+        raise ArgumentError("`schedule_points` sets the nodes along inputs of d: the schedule follows none")
+    sched = MultilinearScheduler(schedule_grid(names, region, points), signals=schedule_signals(names, form.unknown))
+    return sched, node_inputs(sched, region, form.unknown)
 
 
-def _at_node(pts: list[tuple[Array, Array]], node: Array | None) -> list[int]:
-    """The operating points of the grid at the ``(L, V)`` of ``node`` (all of them for None)."""
-    sel = [i for i, (u, _) in enumerate(pts) if node is None or np.allclose(u, node)]
-    if not sel:
-        raise DesignError(f"no feasible operating point of the region at (L, V) = {node}")
-    return sel
+def _where(node: tuple[Array, Array], names: tuple[str, ...] | None) -> str:
+    """``at (L, V) = ...`` for the error messages (every scheduled input)."""
+    if names is None:
+        return "over the region"
+    v = np.r_[node[0], node[1]]
+    return "at " + ", ".join(f"{n} = {float(v[INPUT_NAMES.index(n)]):.6g}" for n in names)
 
 
 def design_nonlinear_riccati(
@@ -105,7 +121,9 @@ def design_nonlinear_riccati(
     measured: Sequence[int] | None = None,
     output: str | None = None,
     unknown_inputs: Sequence[str] = DISTURBANCES,
-    schedule: str | None = "u",
+    schedule: str | Sequence[str] | None = "u",
+    schedule_points: int | None = None,
+    schedule_by: str = "estimate",
     dhat_bounds: ArrayLike | None = None,
     search_p: bool = False,
     solver: str = "CLARABEL",
@@ -156,8 +174,20 @@ def design_nonlinear_riccati(
         The inputs of ``d = (F, zF)`` the observer estimates (default both); the others are
         measured and given to the observer as inputs (:attr:`NonlinearObserver.unknown_inputs`):
         ``("zF",)`` for a column whose feed flow is metered.
-    schedule : {"u", None}
-        Gains per ``(L, V)`` point, or one gain.
+    schedule : "u", sequence of {"L", "V", "F", "zF"}, or None
+        The inputs the gains follow (:mod:`puio.observers.schedule`): ``"u"`` (``(L, V)``), any of
+        ``L``, ``V``, ``F``, ``zF`` (an unknown one through the observer's own estimate of it: where
+        the profile moves far with it, e.g. ``("zF",)`` on a column whose front crosses the sensors),
+        or one gain for the region (None).
+    schedule_points : int, optional
+        Nodes along each scheduled input of ``d`` (default the region's ``grid``; ``(L, V)`` always
+        on the region's grid).
+    schedule_by : {"estimate", "profile"}
+        How a scheduled unknown input is followed: through the observer's estimate of it, or
+        through the estimated profile (the value whose steady state is nearest the estimated tray
+        compositions, between two nodes; one scheduled input only). A column whose front lags its
+        feed by hundreds of minutes needs ``"profile"``: the gains of the steady state its profile
+        looks like.
     dhat_bounds : array_like, shape (2, 2), optional
         The range the unknown-input estimate is held in (no wind-up past it); default the region's
         ``d`` widened by its width (at least 25 % of its centre) on each side, ``zF`` within [0, 1].
@@ -196,7 +226,7 @@ def design_nonlinear_riccati(
     ('points', (9, 5, 2), True)
     """
     t0 = time.perf_counter()
-    sigma, n_samples, form = _common(model, region, schedule, decay, n_samples, measured, output, unknown_inputs)
+    sigma, n_samples, form, names = _common(model, region, schedule, decay, n_samples, measured, output, unknown_inputs)
     n, p = form.U.shape[0], form.C.shape[0]
     std = as_array("noise", noise)
     std = np.full(p, float(std)) if std.ndim == 0 else std
@@ -211,26 +241,22 @@ def design_nonlinear_riccati(
     d_bounds = estimate_bounds(region, dhat_bounds)
     pts, xs = region.steady_states(form.column)
     xb = region.composition_bounds(form.column, xs)
-    nodes = _nodes(pts, schedule)
-    d_mid = np.asarray(region.d, dtype=float).mean(axis=1)
+    sched, nodes = _nodes(form, region, names, schedule_points, schedule_by)
+    sel_of = assigned_points(pts, nodes, names, region)
+    states = node_states(form, nodes, pts, xs)
     designs = []
-    for node in nodes:
-        sel = _at_node(pts, node)
-        # the gain at the Jacobian of the point's steady state at the middle of d (a grid point
-        # when the grid has a middle: its steady state is already known)
-        uc = region.centre[0] if node is None else node
-        known = [i for i, (u, d) in enumerate(pts) if np.allclose(u, uc) and np.allclose(d, d_mid)]
-        xc = xs[known[0]] if known else form.column.steady_state(uc, d_mid)
-        Ac, Cc = form.jacobians(xc, uc, d_mid)
+    for (un, dn), xn, sel in zip(nodes, states, sel_of, strict=True):
+        # the gain at the Jacobian of the node's steady state (its unscheduled inputs at the region's centre)
+        Ac, Cc = form.jacobians(xn, un, dn)
         try:
             Kb, S = riccati_gain(Ac, Cc, Q, R, sigma)
         except (np.linalg.LinAlgError, ValueError) as exc:
             raise DesignError(
-                f"the Riccati equation of the observer has no stabilising solution ({exc}){_sensor_hint(form)}, "
-                "or `noise` and `process` are out of scale with each other"
+                f"the Riccati equation of the observer has no stabilising solution {_where((un, dn), names)} "
+                f"({exc}){_sensor_hint(form)}, or `noise` and `process` are out of scale with each other"
             ) from None
         P = riccati_certificate(Ac, Cc, Kb, S, hint=_sensor_hint(form))
-        if search_p:  # one Lyapunov matrix for this gain at every Jacobian of this point (over d)
+        if search_p and sel:  # one Lyapunov matrix for this gain at every Jacobian where it is in use
             Abar, Cbar = _stack([form.jacobians(xs[i], *pts[i]) for i in sel])
             _, Pc = certify_decay(Abar - Kb[None] @ Cbar, solver=solver, iters=6)
             P = P if Pc is None else Pc
@@ -241,7 +267,9 @@ def design_nonlinear_riccati(
         method="riccati",
         decay=sigma,
         radius=None,
-        schedule=schedule,
+        schedule=schedule if names is None or schedule == "u" else list(names),
+        schedule_points=schedule_points,
+        schedule_by=schedule_by,
         gain_bound=None,
         measured=form.C.argmax(1) + 1,
         output=form.output,
@@ -259,9 +287,9 @@ def design_nonlinear_riccati(
         form,
         region,
         xb,
-        nodes,
         designs,
-        schedule=schedule,
+        scheduler=sched,
+        profile=None if schedule_by == "estimate" else np.array([x[form.states] for x in states]),
         asked=None,
         d_bounds=d_bounds,
         n_samples=n_samples,
@@ -283,7 +311,9 @@ def design_nonlinear_lmi(
     measured: Sequence[int] | None = None,
     output: str | None = None,
     unknown_inputs: Sequence[str] = DISTURBANCES,
-    schedule: str | None = "u",
+    schedule: str | Sequence[str] | None = "u",
+    schedule_points: int | None = None,
+    schedule_by: str = "estimate",
     dhat_bounds: ArrayLike | None = None,
     margin: float = 1e-6,
     solver: str = "CLARABEL",
@@ -322,8 +352,20 @@ def design_nonlinear_lmi(
         What the sensors read, as for :func:`design_nonlinear_riccati`.
     unknown_inputs : sequence of {"F", "zF"}
         The inputs estimated, the others measured, as for :func:`design_nonlinear_riccati`.
-    schedule : {"u", None}
-        Gains per ``(L, V)`` point, or one gain.
+    schedule : "u", sequence of {"L", "V", "F", "zF"}, or None
+        The inputs the gains follow (:mod:`puio.observers.schedule`): ``"u"`` (``(L, V)``), any of
+        ``L``, ``V``, ``F``, ``zF`` (an unknown one through the observer's own estimate of it: where
+        the profile moves far with it, e.g. ``("zF",)`` on a column whose front crosses the sensors),
+        or one gain for the region (None).
+    schedule_points : int, optional
+        Nodes along each scheduled input of ``d`` (default the region's ``grid``; ``(L, V)`` always
+        on the region's grid).
+    schedule_by : {"estimate", "profile"}
+        How a scheduled unknown input is followed: through the observer's estimate of it, or
+        through the estimated profile (the value whose steady state is nearest the estimated tray
+        compositions, between two nodes; one scheduled input only). A column whose front lags its
+        feed by hundreds of minutes needs ``"profile"``: the gains of the steady state its profile
+        looks like.
     dhat_bounds : array_like, shape (2, 2), optional
         The range the unknown-input estimate is held in, as for :func:`design_nonlinear_riccati`.
     margin : float
@@ -349,7 +391,7 @@ def design_nonlinear_lmi(
         recomputed guarantees fail.
     """
     t0 = time.perf_counter()
-    sigma, n_samples, form = _common(model, region, schedule, decay, n_samples, measured, output, unknown_inputs)
+    sigma, n_samples, form, names = _common(model, region, schedule, decay, n_samples, measured, output, unknown_inputs)
     solver_options = check_solver(solver, solver_options)
     r = None if radius is None else positive("radius", radius)
     if objective not in ("trace", "h2", "hinf"):
@@ -359,12 +401,15 @@ def design_nonlinear_lmi(
     d_bounds = estimate_bounds(region, dhat_bounds)
     pts, xs = region.steady_states(form.column)
     xb = region.composition_bounds(form.column, xs)
-    nodes = _nodes(pts, schedule)
+    sched, nodes = _nodes(form, region, names, schedule_points, schedule_by)
+    sel_of = assigned_points(pts, nodes, names, region)
+    states = node_states(form, nodes, pts, xs) if not all(sel_of) or schedule_by == "profile" else None
     designs = []
-    for node in nodes:
-        sel = _at_node(pts, node)
-        where = "over the region" if node is None else f"at (L, V) = {tuple(float(v) for v in node)}"
-        Abar, Cbar = _stack([form.jacobians(xs[i], *pts[i]) for i in sel])
+    for k, (node, sel) in enumerate(zip(nodes, sel_of, strict=True)):
+        where = _where(node, names)
+        # the Jacobians where the node's gain is in use (its own, when no grid point is nearest it)
+        jac = [form.jacobians(xs[i], *pts[i]) for i in sel] if sel else [form.jacobians(states[k], *node)]  # type: ignore[index]
+        Abar, Cbar = _stack(jac)
         res = solve_observer_lmi(
             Abar,
             Cbar,
@@ -381,10 +426,10 @@ def design_nonlinear_lmi(
         )
         if res.P is None or res.Kbar is None:
             raise DesignError(
-                f"no Lyapunov matrix {where} ({len(sel)} Jacobians at steady states) for decay {sigma}"
+                f"no Lyapunov matrix {where} ({len(jac)} Jacobians at steady states) for decay {sigma}"
                 + ("" if r is None else f" and radius {r}")
                 + f" (solver: {res.status}); try a lower decay, a larger radius, a smaller region of d"
-                + (", or schedule='u' (a gain per operating point)" if node is None else "")
+                + (", or schedule='u' (a gain per operating point)" if names is None else "")
                 + ", or method='riccati'"
             )
         designs.append((res.Kbar[0], res.P, Abar, Cbar))
@@ -392,7 +437,9 @@ def design_nonlinear_lmi(
         method="lmi",
         decay=sigma,
         radius=r,
-        schedule=schedule,
+        schedule=schedule if names is None or schedule == "u" else list(names),
+        schedule_points=schedule_points,
+        schedule_by=schedule_by,
         gain_bound=gain_bound,
         measured=form.C.argmax(1) + 1,
         output=form.output,
@@ -409,9 +456,9 @@ def design_nonlinear_lmi(
         form,
         region,
         xb,
-        nodes,
         designs,
-        schedule=schedule,
+        scheduler=sched,
+        profile=None if schedule_by == "estimate" else np.array([x[form.states] for x in states]),  # type: ignore[union-attr]
         asked=(sigma, r),
         d_bounds=d_bounds,
         n_samples=n_samples,
@@ -489,7 +536,7 @@ def design_nonlinear_region(
         is too large for the SDP, or a sampled Jacobian breaks the certificate.
     """
     t0 = time.perf_counter()
-    sigma, n_samples, form = _common(model, region, schedule, decay, n_samples, measured, output, unknown_inputs)
+    sigma, n_samples, form, names = _common(model, region, schedule, decay, n_samples, measured, output, unknown_inputs)
     solver_options = check_solver(solver, solver_options)
     r = None if radius is None else positive("radius", radius)
     if schedule is not None:

@@ -9,8 +9,9 @@ schedule, the guarantees, the design arguments). On loading, in this order, each
 2. ``E``, ``C``, ``U``, ``M`` and the formulation are built again from the model, the measured
    trays, the sensors' kind and the unknown inputs, and must equal the stored ones;
 3. ``d_bounds`` must contain the region's ``d`` and equal the range the design arguments give;
-4. the schedule's points must be the ``(L, V)`` of the region's grid, the certificate's kind and
-   design-point count what the method gives;
+4. the schedule's points and signals must be what the design's ``schedule`` gives over the region
+   (the ``(L, V)`` of its grid by default), the certificate's kind and design-point count what the
+   method gives;
 5. the guarantees are checked against the gains: the gain norm recomputed, the decay and radius
    against the frozen error matrices at the schedule's nodes (and ``P`` at the middle one), and the
    sampled decay computed again at the same sampled points (a fingerprint of the gains, the model
@@ -41,6 +42,14 @@ from .formulation import DISTURBANCES, formulation
 from .guarantees import lyapunov_guarantees
 from .nonlinear import NonlinearGuarantees, NonlinearObserver
 from .region import Region, check_bounds, estimate_bounds
+from .schedule import (
+    assigned_points,
+    check_profile_schedule,
+    node_states,
+    schedule_grid,
+    schedule_names,
+    schedule_signals,
+)
 
 __all__ = ["LOAD_LIMITS", "VERIFY_LIMIT", "to_arrays", "from_arrays", "verify"]
 
@@ -112,6 +121,7 @@ def to_arrays(obs: NonlinearObserver) -> dict[str, np.ndarray]:
     return {
         **{name: np.asarray(getattr(obs, name)) for name in _MATRICES},
         **({} if obs.P_nodes is None else {"P_nodes": np.asarray(obs.P_nodes)}),
+        **({} if obs.schedule_states is None else {"schedule_states": np.asarray(obs.schedule_states)}),
         "sampled_decay": g.sampled_decay,
         "spec": io.encode_json(spec),
     }
@@ -215,6 +225,7 @@ def from_arrays(data: io.Stored) -> NonlinearObserver:
         formulation=str(spec.get("formulation", "descriptor")),
         unknown_inputs=tuple(n for n in DISTURBANCES if n in unknown),
         P_nodes=data.real("P_nodes", ndim=3) if "P_nodes" in data else None,
+        schedule_states=data.real("schedule_states", ndim=2) if "schedule_states" in data else None,
         **arrays,
     )
     _check_shapes(obs)
@@ -330,40 +341,68 @@ def _feasible_grid(obs: NonlinearObserver) -> list[tuple[np.ndarray, np.ndarray]
     return pts
 
 
-def _check_schedule(obs: NonlinearObserver) -> list[np.ndarray]:
-    """The schedule's points are the ``(L, V)`` of the region's grid; the certificate's kind and
-    design-point count are the method's. Returns the ``(L, V)`` of the gain nodes."""
+def _check_schedule(obs: NonlinearObserver) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The schedule's points and signals are what the design's ``schedule`` gives over the region
+    (:mod:`.schedule`); the certificate's kind and design-point count are the method's. Returns the
+    ``(u, d)`` of the gain nodes."""
     req, g = obs.requested, obs.guarantees
     kind = "region" if req.get("certify") == "region" else "points"
     if g.certified != kind:
         raise ArgumentError(f"the stored certificate {g.certified!r} is not the design's ({kind!r}): {_ALTERED}")
     pts = _feasible_grid(obs)
+    one = req.get("method") == "riccati" and not req.get("search_p", False)
     if kind == "region":
         if obs.scheduler is not None or obs.K.shape[0] != 1:
             raise ArgumentError(f"a certificate over the region has one gain and no schedule: {_ALTERED}")
         count = len(list(itertools.product(*np.asarray(obs.region.u), np.asarray(obs.region.d)[0])))
-        nodes = [obs.region.centre[0]]
-    elif obs.scheduler is None:
-        if obs.K.shape[0] != 1 or req.get("schedule", None) is not None:
-            raise ArgumentError(f"the stored gains have no schedule but the design had one: {_ALTERED}")
-        nodes = [obs.region.centre[0]]
-        count = 1 if req.get("method") == "riccati" and not req.get("search_p", False) else len(pts)
-    else:
-        lv = [np.unique([u[0] for u, _ in pts]), np.unique([u[1] for u, _ in pts])]
-        want = np.array([np.array(v) for v in itertools.product(*lv)])
-        if [tuple(s) for s in obs.scheduler.signals] != [("u", 0), ("u", 1)]:
-            raise ArgumentError(f"the stored schedule is not over (L, V): {_ALTERED}")
-        _same("schedule points", obs.scheduler.points, want)
-        nodes = list(want)
-        count = len(nodes) if req.get("method") == "riccati" and not req.get("search_p", False) else len(pts)
-    if g.n_design_points != count:
+        return _counted(g.n_design_points, count, obs.nodes)
+    try:
+        names = schedule_names(req.get("schedule", None))
+        points = req.get("schedule_points")
+        want = None if names is None else schedule_grid(names, obs.region, points)
+    except PuioError as exc:
         raise ArgumentError(
-            f"the stored certificate counts {g.n_design_points} design points, the design has {count}: {_ALTERED}"
-        )
+            f"the stored schedule {req.get('schedule')!r:.60} is not a design's ({exc}): {_ALTERED}"
+        ) from None
+    if obs.scheduler is None:
+        if obs.K.shape[0] != 1 or names is not None:
+            raise ArgumentError(f"the stored gains have no schedule but the design had one: {_ALTERED}")
+    else:
+        if want is None or [tuple(s) for s in obs.scheduler.signals] != schedule_signals(names, obs.unknown_index):  # type: ignore[arg-type]
+            raise ArgumentError(f"the stored schedule does not follow the inputs the design names: {_ALTERED}")
+        _same("schedule points", obs.scheduler.points, want)
+        _same("schedule offset", obs.scheduler.offset, np.zeros(len(names)))  # type: ignore[arg-type]
+    nodes = obs.nodes
+    _check_profile(obs, names, nodes)
+    count = len(nodes) if one else sum(max(1, len(a)) for a in assigned_points(pts, nodes, names, obs.region))
+    return _counted(g.n_design_points, count, nodes)
+
+
+def _check_profile(obs: NonlinearObserver, names: tuple[str, ...] | None, nodes: list) -> None:
+    """A schedule that follows the profile stores its nodes' steady states: they must be what the
+    nodes give (computed as the design computed them); any other schedule stores none."""
+    by = obs.requested.get("schedule_by", "estimate")
+    if by not in ("estimate", "profile") or (by == "profile") != (obs.schedule_states is not None):
+        raise ArgumentError(f"the stored schedule_states do not fit the design's schedule_by {by!r:.20}: {_ALTERED}")
+    if obs.schedule_states is None:
+        return
+    try:
+        check_profile_schedule(names, obs.unknown_index)
+    except PuioError:
+        raise ArgumentError(f"the stored schedule cannot follow the profile: {_ALTERED}") from None
+    pts, xs = obs.region.steady_states(obs.column)
+    states = node_states(obs.form, nodes, pts, xs)
+    _same("schedule_states", obs.schedule_states, np.array([x[obs.form.states] for x in states]))
+
+
+def _counted(stored: int, count: int, nodes: list) -> list:
+    """``nodes``, once the stored design-point count is the design's ``count``."""
+    if stored != count:
+        raise ArgumentError(f"the stored certificate counts {stored} design points, the design has {count}: {_ALTERED}")
     return nodes
 
 
-def _check_guarantees(obs: NonlinearObserver, nodes: list[np.ndarray]) -> None:
+def _check_guarantees(obs: NonlinearObserver, nodes: list[tuple[np.ndarray, np.ndarray]]) -> None:
     """The gain norm recomputed; the decay and radius recomputed from each node's ``P`` at its
     design Jacobians (files of earlier versions: checked against the frozen error matrices at the
     nodes); the sampled decay computed again at the design's sampled points."""
@@ -380,17 +419,19 @@ def _check_guarantees(obs: NonlinearObserver, nodes: list[np.ndarray]) -> None:
     if isinstance(seed, bool) or not isinstance(seed, int):
         raise ArgumentError(f"the stored seed {seed!r:.40} is not an integer")
     pts, xs = obs.region.steady_states(obs.column)
-    d_mid = obs.region.centre[1]
     tol = 1e-6 * max(1.0, g.radius)
     form = obs.form
     if obs.P_nodes is not None:  # the certificate itself, recomputed
         one = obs.requested.get("method") == "riccati" and not obs.requested.get("search_p", False)
+        names = schedule_names(obs.requested.get("schedule", None))
+        sel_of = assigned_points(pts, nodes, names, obs.region)
         decays, radii = [], []
-        for i, u in enumerate(nodes):
-            if one:
-                jac = [form.jacobians(obs.column.steady_state(u, d_mid), u, d_mid)]
+        states = node_states(form, nodes, pts, xs)
+        for i, ((u, d), sel) in enumerate(zip(nodes, sel_of, strict=True)):
+            if one or not sel:
+                jac = [form.jacobians(states[i], u, d)]
             else:
-                jac = [form.jacobians(xs[k], *pts[k]) for k, (uk, _) in enumerate(pts) if np.allclose(uk, u)]
+                jac = [form.jacobians(xs[k], *pts[k]) for k in sel]
             lam = np.array([A - Kbar[i] @ C for A, C in jac])
             pg = lyapunov_guarantees(lam, 0.5 * (obs.P_nodes[i] + obs.P_nodes[i].T), Kbar[i : i + 1])
             decays.append(pg.decay)
@@ -401,8 +442,8 @@ def _check_guarantees(obs: NonlinearObserver, nodes: list[np.ndarray]) -> None:
                 f"Lyapunov matrices give ({min(decays):.6g}, {max(radii):.6g}): {_ALTERED}"
             )
     else:  # a necessary condition: every frozen error matrix at a node has its eigenvalues left of -decay
-        for u in nodes:
-            eig = np.linalg.eigvals(obs.error_matrix(obs.column.steady_state(u, d_mid), u, d_mid))
+        for (u, d_mid), x in zip(nodes, node_states(form, nodes, pts, xs), strict=True):
+            eig = np.linalg.eigvals(obs.error_matrix(x, u, d_mid))
             if eig.real.max() > -g.decay + tol or np.abs(eig).max() > g.radius + tol:
                 raise ArgumentError(
                     f"the stored decay {g.decay:.6g} and radius {g.radius:.6g} are not what the stored gains give: "
@@ -414,7 +455,7 @@ def _check_guarantees(obs: NonlinearObserver, nodes: list[np.ndarray]) -> None:
     if g.certified == "region":
         again = sampled_lyapunov_decay(form, Kbar[0], 0.5 * (obs.P + obs.P.T), obs.region, xb, n, seed)
     else:
-        again = sampled_decay(form, Kbar, obs.scheduler, obs.region, xb, n, seed)
+        again = sampled_decay(form, Kbar, obs.scheduler, obs.region, xb, n, seed, obs.schedule_states)
     if again.shape != g.sampled_decay.shape or not np.allclose(again, g.sampled_decay, rtol=1e-9, atol=1e-12):
         raise ArgumentError(
             "the stored sampled decay is not what the stored gains, model and region give at the design's sampled "

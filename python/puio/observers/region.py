@@ -127,7 +127,7 @@ class Region:
                 continue
             # warm-started from the previous grid point (fewer iterations); cold, then by continuation
             # from the previous point in four steps of (u, d), when that fails (long azeotropic columns)
-            xs.append(_steady_state_near(column, u, d, pts[-1] if pts else None, xs[-1] if xs else None))
+            xs.append(steady_state_near(column, u, d, pts[-1] if pts else None, xs[-1] if xs else None))
             pts.append((u, d))
         if not pts:
             raise DesignError("no point of the region is a feasible operating point (need L < V < L + F)")
@@ -155,7 +155,7 @@ class Region:
         return np.column_stack([lo, hi])
 
 
-def _steady_state_near(
+def steady_state_near(
     column: Column, u: Array, d: Array, prev: tuple[Array, Array] | None, x_prev: Array | None
 ) -> Array:
     """The steady state at ``(u, d)``: from the neighbour's ``x_prev`` (``steady_state`` also tries a

@@ -293,7 +293,7 @@ def innovation_model(
     Q = process_matrix(obs, q, nodes[0][0].shape[0])
 
     def at_d(d: Array, steady: list[tuple[Array, Array, Array, Array]]) -> tuple[Array, Array, Array, Array | None]:
-        Vs, Ss, Gs, Rs = [], [], [], []
+        out: list[tuple | None] = []
         for i, (Abar, Cbar, x, u) in enumerate(steady):
             k = min(i, obs.K.shape[0] - 1)
             Kbar = np.concatenate([obs.K[k], obs.Phi[k]], axis=0)
@@ -304,16 +304,32 @@ def innovation_model(
                 inputs = None if bd is None else (*bd, ci)
             acts = input_columns(obs.form, x, u, d) if responses else None
             Ae = Abar - Kbar @ Cbar
-            V, S0, g0, *sig = node_model(Ae, B, Cbar, Q * 1.0, cov, float(h), window, inputs, acts)
+            try:
+                V, S0, g0, *sig = node_model(Ae, B, Cbar, Q * 1.0, cov, float(h), window, inputs, acts)
+            except ArgumentError:
+                if len(steady) == 1 or not obs.scheduler.follows_estimate:  # type: ignore[union-attr]
+                    raise
+                out.append(None)  # a gain of a node far along an estimated input: see below
+                continue
             if motion is not None and np.any(motion):
                 V = V + motion_covariance(Ae, Cbar, motion)
-            Vs.append(V)
-            Ss.append(S0)
-            Gs.append(g0)
-            Rs.extend(sig)
-        return np.array(Vs), np.array(Ss), np.array(Gs), np.array(Rs) if responses else None
+            out.append((V, S0, g0, sig))
+        for i, o in enumerate(out):
+            if o is None:
+                # a schedule along an estimated input: where a far node's gain does not stabilise the
+                # plant at d, the node takes the model of the gain in use there (the largest weight)
+                o = out[int(np.argmax(obs.weights(steady[i][3], d, steady[i][2])))]
+                if o is None:
+                    raise ArgumentError("the gain in use does not stabilise the linearisation at d")
+                out[i] = o
+        Vs, Ss, Gs = (np.array([o[i] for o in out]) for i in range(3))  # type: ignore[index]
+        Rs = np.array([r for o in out for r in o[3]]) if responses else None  # type: ignore[index]
+        return Vs, Ss, Gs, Rs
 
-    V0, S00, G0, R0 = at_d(np.asarray(obs.region.centre[1], dtype=float), nodes)
+    d_mid = np.asarray(obs.region.centre[1], dtype=float)
+    V0, S00, G0, R0 = at_d(
+        d_mid, nodes if obs.scheduler is None or not obs.scheduler.follows_estimate else schedule_nodes(obs, d_mid)
+    )
     bounds = np.asarray(obs.region.d, dtype=float)
     n_unknown = obs.region.grid if points is None else integer("points", points, minimum=2)
     axes = tuple(

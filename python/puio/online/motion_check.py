@@ -177,6 +177,8 @@ def motion_check(
         except (PuioError, ValueError, np.linalg.LinAlgError):  # no steady state there (V >= L + F)
             continue
         for j, (Abar, Cbar, x, u) in enumerate(steady):
+            if obs.scheduler is not None and obs.scheduler.follows_estimate and obs.weights(u, d, x)[j] == 0.0:
+                continue  # a schedule along an estimated input: this node's gain is not in use at d
             k = min(j, obs.K.shape[0] - 1)
             Kbar = np.concatenate([obs.K[k], obs.Phi[k]], axis=0)
             Ae = Abar - Kbar @ Cbar

@@ -48,7 +48,7 @@ DEFAULT_GRID = {
 }
 
 #: The design options of the observer a tuning passes on (taken from a designed observer).
-_PASSED = ("noise", "measured", "output", "schedule", "unknown_inputs")
+_PASSED = ("noise", "measured", "output", "schedule", "schedule_points", "unknown_inputs")
 
 
 @dataclass(frozen=True)

@@ -93,17 +93,13 @@ def _lyapunov(A: Array, W: Array) -> Array:
 
 def schedule_nodes(obs: NonlinearObserver, d: Array | None = None) -> list[tuple[Array, Array, Array, Array]]:
     """Per node of the schedule: the Jacobians ``(Abar, Cbar)`` at the steady state of the node's
-    inputs (and ``d``, default the middle of the region's), the full state there and the node's
-    inputs."""
-    u_mid, d_mid = obs.region.centre
-    d_mid = np.asarray(d_mid if d is None else d, dtype=float)
-    nodes = (
-        [np.asarray(u_mid, float)] if obs.scheduler is None else [np.asarray(v, float) for v in obs.scheduler.points]
-    )
+    inputs (:attr:`NonlinearObserver.nodes`; with ``d`` given, at that ``d`` instead of the node's:
+    the node's gain where the plant is at ``d``), the full state there and the node's inputs."""
     form, out = obs.form, []
-    for u in nodes:
-        x = form.full_state(obs.column.steady_state(u, d_mid), u, d_mid)
-        Abar, Cbar = form.jacobians(x, u, d_mid)
+    for u, dn in obs.nodes:
+        dj = np.asarray(dn if d is None else d, dtype=float)
+        x = form.full_state(obs.column.steady_state(u, dj), u, dj)
+        Abar, Cbar = form.jacobians(x, u, dj)
         out.append((Abar, Cbar, x, u))
     return out
 
@@ -170,13 +166,13 @@ def _compute(obs: Any, cov: Array, h: float, q: Any) -> ErrorVariances:
     xs, ds = [], []
     if isinstance(obs, NonlinearObserver):
         n = obs.n_observer_states
-        for i, (Abar, Cbar, x, u) in enumerate(schedule_nodes(obs)):
+        for i, ((Abar, Cbar, x, u), (_, dn)) in enumerate(zip(schedule_nodes(obs), obs.nodes, strict=True)):
             k = min(i, obs.K.shape[0] - 1)
             Kbar = np.concatenate([obs.K[k], obs.Phi[k]], axis=0)
             B = noise_input(Abar[None], Kbar[None], Cbar, obs.M)[0]
             Q = process_matrix(obs, q, Abar.shape[0])
             X = _lyapunov(Abar - Kbar @ Cbar, B @ R @ B.T + Q)
-            G = _full_map(obs, x, u, np.asarray(obs.region.centre[1], float))
+            G = _full_map(obs, x, u, dn)
             Mfull = np.zeros((obs.column.trays, obs.n_outputs))
             Mfull[obs.form.states] = obs.M
             xs.append(np.einsum("ij,jk,ik->i", G, X, G) + np.einsum("ij,jk,ik->i", Mfull, cov, Mfull))

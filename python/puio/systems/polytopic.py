@@ -39,8 +39,10 @@ def check_weights(weights: ArrayLike, n_vertices: int, *, name: str = "weights",
 class MultilinearScheduler:
     """Multilinear interpolation over a grid of operating points.
 
-    The scheduling variables are ``rho_j = offset_j + s_j`` with ``s_j`` a known signal, the
-    input ``("u", i)`` or the output ``("y", i)``. The vertex operating points must form a full
+    The scheduling variables are ``rho_j = offset_j + s_j`` with ``s_j`` a signal the loop has: the
+    input ``("u", i)``, the output ``("y", i)``, or (for the gains of a
+    :class:`~puio.NonlinearObserver` only) the observer's own estimate of its ``i``-th unknown input
+    ``("d", i)``. The vertex operating points must form a full
     tensor grid (any order, e.g. the four corners of a box); inside a grid cell the weights are
     the multilinear (bilinear for two variables) interpolation weights of its corners, outside
     the grid ``rho`` is first clipped to it. The weights are >= 0 and sum to 1.
@@ -50,7 +52,7 @@ class MultilinearScheduler:
     points : array_like, shape (J, q)
         Operating point of each vertex in the scheduling variables.
     signals : sequence of (str, int)
-        For each scheduling variable, the signal it follows: ``("u", i)`` or ``("y", i)``.
+        For each scheduling variable, the signal it follows: ``("u", i)``, ``("y", i)`` or ``("d", i)``.
     offset : array_like, shape (q,), optional
         Added to the signals (e.g. the centre of the box for a model in deviation variables).
 
@@ -67,19 +69,21 @@ class MultilinearScheduler:
         try:
             sig = list(signals)
         except TypeError:
-            raise ArgumentError(f"`signals` must be a sequence of ('u', i) or ('y', i), got {signals!r:.80}") from None
+            raise ArgumentError(
+                f"`signals` must be a sequence of ('u', i), ('y', i) or ('d', i), got {signals!r:.80}"
+            ) from None
         if len(sig) != q:
             raise DimensionError(f"`signals` must name one signal per scheduling variable ({q}), got {len(sig)}")
         for s in sig:
             if not (
                 isinstance(s, tuple)
                 and len(s) == 2
-                and s[0] in ("u", "y")
+                and s[0] in ("u", "y", "d")
                 and isinstance(s[1], (int, np.integer))
                 and not isinstance(s[1], (bool, np.bool_))
                 and s[1] >= 0
             ):
-                raise ArgumentError(f"`signals` entries must be ('u', i) or ('y', i) with i >= 0, got {s!r}")
+                raise ArgumentError(f"`signals` entries must be ('u', i), ('y', i) or ('d', i) with i >= 0, got {s!r}")
         self.signals = [(str(a), int(b)) for a, b in sig]
         self.offset = np.zeros(q) if offset is None else as_array("offset", offset, shape=(q,))
         axes = [np.unique(pts[:, j]) for j in range(q)]
@@ -105,17 +109,18 @@ class MultilinearScheduler:
     def n_variables(self) -> int:
         return len(self.signals)
 
-    def rho(self, u: ArrayLike | None = None, y: ArrayLike | None = None) -> Array:
-        """The scheduling variables from ``u`` and ``y`` (each of shape (..., width)).
+    def rho(self, u: ArrayLike | None = None, y: ArrayLike | None = None, d: ArrayLike | None = None) -> Array:
+        """The scheduling variables from ``u``, ``y`` and ``d`` (each of shape (..., width)).
 
         Parameters
         ----------
-        u, y : array_like, optional
-            Known inputs and measured outputs, shape (..., width); only those the scheduler follows are needed.
+        u, y, d : array_like, optional
+            Known inputs, measured outputs and unknown-input estimates, shape (..., width); only those
+            the scheduler follows are needed.
         """
         cols = []
         for kind, i in self.signals:
-            src = u if kind == "u" else y
+            src = {"u": u, "y": y, "d": d}[kind]
             if src is None:
                 raise ArgumentError(f"the scheduler needs `{kind}` (it follows {kind}[{i}])")
             a = np.atleast_1d(as_array(kind, src))
@@ -165,15 +170,21 @@ class MultilinearScheduler:
             np.add.at(out, (np.arange(r.shape[0]), self.vertex_of_grid[g]), w)
         return out.reshape(*lead, self.n_vertices)
 
-    def weights(self, u: ArrayLike | None = None, y: ArrayLike | None = None) -> Array:
-        """Weights (..., J) from the known signals ``u`` and ``y``.
+    def weights(self, u: ArrayLike | None = None, y: ArrayLike | None = None, d: ArrayLike | None = None) -> Array:
+        """Weights (..., J) from the signals ``u``, ``y`` and ``d``.
 
         Parameters
         ----------
-        u, y : array_like, optional
-            Known inputs and measured outputs, shape (..., width); only those the scheduler follows are needed.
+        u, y, d : array_like, optional
+            Known inputs, measured outputs and unknown-input estimates, shape (..., width); only those
+            the scheduler follows are needed.
         """
-        return self.weights_at(self.rho(u, y))
+        return self.weights_at(self.rho(u, y, d))
+
+    @property
+    def follows_estimate(self) -> bool:
+        """Whether a variable follows an observer's unknown-input estimate (``("d", i)``)."""
+        return any(kind == "d" for kind, _ in self.signals)
 
     def __repr__(self) -> str:
         axes = [a.tolist() for a in self.axes]
@@ -411,8 +422,14 @@ def _from_arrays(data: io.Stored) -> PolytopicSystem:
 io.register("PolytopicSystem", PolytopicSystem, _to_arrays, _from_arrays)
 
 
-def compiled_scheduler(s: MultilinearScheduler | None, J: int, what: str) -> Any:
-    """The compiled scheduler of ``s`` for ``J`` vertices (the single-model one if ``s`` is None)."""
+def compiled_scheduler(s: MultilinearScheduler | None, J: int, what: str, estimate: bool = False) -> Any:
+    """The compiled scheduler of ``s`` for ``J`` vertices (the single-model one if ``s`` is None);
+    ``estimate``: whether its user has an unknown-input estimate to follow (``("d", i)`` signals)."""
+    if s is not None and s.follows_estimate and not estimate:
+        raise ArgumentError(
+            f"the {what}'s scheduler follows an unknown-input estimate ('d', i): only the gains of a "
+            "puio.NonlinearObserver may (a plant or a PI observer schedules on u and y)"
+        )
     if s is None:
         if J != 1:
             raise ArgumentError(f"the {what} has {J} vertices but no scheduler: give it a MultilinearScheduler")

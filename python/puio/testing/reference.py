@@ -260,6 +260,23 @@ def nonlinear_observer_estimate(obs, z: Array, dhat: Array, u: Array, y: Array) 
     return _observer_full_state(obs, np.clip(z + obs.M @ y, 0.0, 1.0), um, d)
 
 
+def _profile_value(obs, xhat: Array) -> float:
+    """The scheduled unknown input that the estimated profile stands for: per segment between
+    neighbouring nodes' steady states, the least-squares position of the estimate along it (kept in
+    the segment), and the node values at the nearest of those points."""
+    order = np.argsort(obs.scheduler.points[:, 0])
+    values, states = obs.scheduler.points[order, 0], obs.schedule_states[order]
+    x = np.asarray(xhat, float)[obs.form.states]
+    best, value = np.inf, values[0]
+    for j in range(values.size - 1):
+        seg = (states[j + 1] - states[j])[:, None]
+        t = float(np.clip(np.linalg.lstsq(seg, x - states[j], rcond=None)[0][0], 0.0, 1.0))
+        dist = float(np.linalg.norm(x - states[j] - t * seg[:, 0]))
+        if dist < best:
+            best, value = dist, values[j] + t * (values[j + 1] - values[j])
+    return float(value)
+
+
 def nonlinear_observer_rhs(obs, z: Array, dhat: Array, u: Array, y: Array) -> tuple[Array, Array]:
     """``(z', dhat')`` of the nonlinear PI observer of a column (``puio.NonlinearObserver``), in numpy:
     ``xhat = clip(z + M y)`` (completed by the eliminated trays of a compartment model),
@@ -280,7 +297,12 @@ def nonlinear_observer_rhs(obs, z: Array, dhat: Array, u: Array, y: Array) -> tu
     unk = _unknown(obs)
     lo, hi = obs.d_bounds[unk, 0], obs.d_bounds[unk, 1]
     u = np.asarray(u, float)
-    w = np.ones(1) if obs.scheduler is None else obs.scheduler.weights(u=u[:2])
+    # the gains follow the observer's inputs and, scheduled on an unknown input, its clipped estimate
+    # (or the value the estimated profile stands for)
+    dsched = np.clip(dhat, lo, hi)
+    if obs.schedule_states is not None:
+        dsched[obs.scheduler.signals[0][1]] = _profile_value(obs, nonlinear_observer_estimate(obs, z, dhat, u, y))
+    w = np.ones(1) if obs.scheduler is None else obs.scheduler.weights(u=u, d=dsched)
     K, Phi = np.tensordot(w, obs.K, 1), np.tensordot(w, obs.Phi, 1)
     um, dcl = _model_inputs(obs, u, np.clip(dhat, lo, hi))
     xhat = nonlinear_observer_estimate(obs, z, dhat, u, y)

@@ -245,7 +245,8 @@ pub struct PyScheduler {
 #[pymethods]
 impl PyScheduler {
     /// `axes`: grid values per variable; `vertex_of_grid`: vertex at each flat grid index;
-    /// `signals`: `("u" | "y", index)` per variable; `offset`: added to the signals.
+    /// `signals`: `("u" | "y" | "d", index)` per variable (`"d"`: a nonlinear observer's estimate of
+    /// its unknown inputs); `offset`: added to the signals.
     #[new]
     fn new(
         axes: Vec<Vec<f64>>,
@@ -259,7 +260,8 @@ impl PyScheduler {
                 .map(|(kind, i)| match kind.as_str() {
                     "u" => Ok((Source::U, i)),
                     "y" => Ok((Source::Y, i)),
-                    other => Err(Error::invalid("signals", format!("'u' or 'y', got {other:?}"))),
+                    "d" => Ok((Source::D, i)),
+                    other => Err(Error::invalid("signals", format!("'u', 'y' or 'd', got {other:?}"))),
                 })
                 .collect::<Result<Vec<_>, _>>()?;
             Ok(PyScheduler { inner: Scheduler::new(axes, vertex_of_grid, sig, offset)? })
@@ -272,20 +274,22 @@ impl PyScheduler {
         PyScheduler { inner: Scheduler::single() }
     }
 
-    /// Weights at the signals `u`, `y` (1-D arrays).
+    /// Weights at the signals `u`, `y`, `d` (1-D arrays; `d` the unknown-input estimate).
     fn weights<'py>(
         &self,
         py: Python<'py>,
         u: PyReadonlyArray1<'py, f64>,
         y: PyReadonlyArray1<'py, f64>,
+        d: PyReadonlyArray1<'py, f64>,
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         guard(|| {
-            let (u, y) = (vec1(&u), vec1(&y));
-            self.inner.check_signals(u.len(), y.len())?;
+            let (u, y, d) = (vec1(&u), vec1(&y), vec1(&d));
+            self.inner.check_signals(u.len(), y.len(), d.len())?;
             crate::error::check_finite("u", &u)?;
             crate::error::check_finite("y", &y)?;
+            crate::error::check_finite("d", &d)?;
             let mut w = vec![0.0; self.inner.n_vertices()];
-            self.inner.weights(&u, &y, &mut w);
+            self.inner.weights(&u, &y, &d, &mut w);
             Ok(PyArray1::from_vec(py, w))
         })
     }

@@ -89,11 +89,13 @@ impl PyNonlinearObserver {
     /// (`n` of them) and its algebraic trays are eliminated; with `temperature`, the measurements
     /// are the bubble points of the trays that the rows of `C` select. `measured_inputs`: indices
     /// into `(F, zF)` of the measured disturbances, appended to the observer's inputs (`Phi`,
-    /// `d_lo`, `d_hi` are then over the unknown ones only).
+    /// `d_lo`, `d_hi` are then over the unknown ones only). `profile = (entry, values, states)`: the
+    /// scheduler follows `dhat[entry]` through the estimated profile (`states`: one row of the
+    /// observer's states per node, the steady state at `values[j]`; see `ProfileSchedule`).
     #[new]
     #[allow(clippy::too_many_arguments)]
     #[pyo3(signature = (column, u, m, k, phi, c, scheduler, d_lo, d_hi, reduced=None, temperature=false,
-                        measured_inputs=Vec::new()))]
+                        measured_inputs=Vec::new(), profile=None))]
     fn new(
         column: &PyColumn,
         u: PyReadonlyArray2<'_, f64>,
@@ -107,6 +109,7 @@ impl PyNonlinearObserver {
         reduced: Option<PyRef<'_, PyReducedColumn>>,
         temperature: bool,
         measured_inputs: Vec<usize>,
+        profile: Option<(usize, Vec<f64>, PyReadonlyArray2<'_, f64>)>,
     ) -> PyResult<Self> {
         guard(|| {
             let model = match &reduced {
@@ -124,7 +127,7 @@ impl PyNonlinearObserver {
             } else {
                 Output::new(&c, trays)?
             };
-            let inner = NonlinearObserver::with_measured_inputs(
+            let mut inner = NonlinearObserver::with_measured_inputs(
                 model,
                 &vec2(&u).0,
                 &vec2(&m).0,
@@ -136,6 +139,9 @@ impl PyNonlinearObserver {
                 &vec1(&d_hi),
                 &measured_inputs,
             )?;
+            if let Some((entry, values, states)) = &profile {
+                inner.follow_profile(*entry, values.clone(), &vec2(states).0)?;
+            }
             Ok(PyNonlinearObserver { inner })
         })
     }

@@ -1,0 +1,220 @@
+"""The gain schedule of a nonlinear observer: which signals its gains follow, the nodes they are
+designed at, and the weights at an operating point.
+
+A schedule names the inputs the gains follow, among ``(L, V, F, zF)``. A manipulated input and a
+measured input of ``d`` are known: the compiled observer reads them from its inputs (``("u", i)``,
+the measured disturbances after ``(L, V)``). An unknown input is followed through the observer's
+own estimate of it (``("d", i)``, ``dhat`` clipped to its range): where a column's profile moves
+far with ``zF`` (a front crossing the sensors), the gains designed where the estimate says the
+plant is correct the front where it is, as an extended Kalman filter's gain follows its estimate.
+The nodes are the tensor grid of the scheduled inputs over the region (``points`` per axis, default
+the region's ``grid``); the inputs the schedule does not follow stay at the region's centre.
+
+An unknown input may instead be followed through the estimated profile (``schedule_by="profile"``,
+one scheduled input): the value that the nearest point of the polyline through the nodes' steady
+states stands for (:func:`profile_value`). A column whose front lags its feed by hundreds of
+minutes is rarely at the steady state of its current ``zF``: its Jacobians are those of the steady
+state its profile looks like, and so are the gains it needs.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .._util.validate import integer
+from ..errors import ArgumentError
+from ..systems.polytopic import MultilinearScheduler
+from .formulation import DISTURBANCES, Formulation
+from .region import Region, steady_state_near
+
+__all__ = [
+    "INPUT_NAMES",
+    "schedule_names",
+    "schedule_signals",
+    "schedule_grid",
+    "node_inputs",
+    "node_states",
+    "observer_weights",
+    "profile_value",
+    "assigned_points",
+]
+
+Array = NDArray[np.float64]
+
+#: The inputs a gain schedule may follow: ``(L, V)``, then ``d = (F, zF)``.
+INPUT_NAMES = ("L", "V", *DISTURBANCES)
+
+
+def schedule_names(schedule: Any) -> tuple[str, ...] | None:
+    """The inputs ``schedule`` follows, in the order of :data:`INPUT_NAMES` (None: one gain);
+    ``"u"`` is ``("L", "V")``."""
+    if schedule is None:
+        return None
+    if isinstance(schedule, str):
+        if schedule == "u":
+            return ("L", "V")
+        raise ArgumentError(
+            f"`schedule` must be 'u', None or a sequence of names among {list(INPUT_NAMES)}, got {schedule!r}"
+        )
+    try:
+        names = list(schedule)
+    except TypeError:
+        raise ArgumentError(
+            f"`schedule` must be 'u', None or a sequence of names among {list(INPUT_NAMES)}, got {schedule!r:.60}"
+        ) from None
+    if not names or any(n not in INPUT_NAMES for n in names) or len(set(names)) != len(names):
+        raise ArgumentError(
+            f"`schedule` must name distinct inputs among {list(INPUT_NAMES)} (at least one), got {names!r:.80}"
+        )
+    return tuple(n for n in INPUT_NAMES if n in names)
+
+
+def schedule_signals(names: Sequence[str], unknown: Sequence[int]) -> list[tuple[str, int]]:
+    """The compiled observer's signal of each scheduled input: ``("u", i)`` in its inputs ``[L, V,
+    d[measured]]``, ``("d", i)`` in its estimate ``dhat`` (``unknown``: the columns of ``d`` it
+    estimates, in order)."""
+    measured = [i for i in range(len(DISTURBANCES)) if i not in unknown]
+    out = []
+    for n in names:
+        j = INPUT_NAMES.index(n)
+        if j < 2:
+            out.append(("u", j))
+        elif j - 2 in unknown:
+            out.append(("d", list(unknown).index(j - 2)))
+        else:
+            out.append(("u", 2 + measured.index(j - 2)))
+    return out
+
+
+def _name_of(signal: tuple[str, int], unknown: Sequence[int]) -> str:
+    """The input a compiled signal stands for (the inverse of :func:`schedule_signals`)."""
+    kind, i = signal
+    measured = [k for k in range(len(DISTURBANCES)) if k not in unknown]
+    if kind == "d":
+        return DISTURBANCES[list(unknown)[i]]
+    return INPUT_NAMES[i] if i < 2 else DISTURBANCES[measured[i - 2]]
+
+
+def schedule_grid(names: Sequence[str], region: Region, points: int | None = None) -> Array:
+    """``(J, q)``: the nodes of the schedule, the tensor grid of the scheduled inputs over the
+    region (``points`` per axis of an input of ``d``, default the region's ``grid``; ``(L, V)`` on
+    the region's grid; one node on an axis the region fixes), in ``itertools.product`` order."""
+    k = region.grid if points is None else integer("schedule_points", points, minimum=2)
+    bounds = np.vstack([np.asarray(region.u, dtype=float), np.asarray(region.d, dtype=float)])
+    axes = []
+    for n in names:
+        lo, hi = bounds[INPUT_NAMES.index(n)]
+        count = region.grid if INPUT_NAMES.index(n) < 2 else k
+        axes.append(np.array([lo]) if hi <= lo else np.linspace(lo, hi, count))
+    return np.array(list(itertools.product(*axes)), dtype=float)
+
+
+def node_inputs(
+    scheduler: MultilinearScheduler | None, region: Region, unknown: Sequence[int]
+) -> list[tuple[Array, Array]]:
+    """``(u, d)`` of each vertex of a nonlinear observer's schedule: its scheduled inputs from the
+    vertex's point, the others at the region's centre (one pair, the centre, for no schedule)."""
+    u_mid, d_mid = (np.asarray(v, dtype=float) for v in region.centre)
+    if scheduler is None:
+        return [(u_mid.copy(), d_mid.copy())]
+    out = []
+    for p in scheduler.points:
+        v = np.r_[u_mid, d_mid]
+        for value, sig, off in zip(p, scheduler.signals, scheduler.offset, strict=True):
+            v[INPUT_NAMES.index(_name_of(sig, unknown))] = value - off  # rho = offset + signal
+        out.append((v[:2].copy(), v[2:].copy()))
+    return out
+
+
+def profile_value(values: Array, states: Array, x: Array) -> float:
+    """The value along a schedule's one axis that the profile ``x`` (the observer's states) stands
+    for: the point of the polyline through the nodes' steady states ``states`` (``(J, n)``, at the
+    increasing ``values``) nearest ``x``, mapped linearly onto ``values`` (what the compiled
+    observer computes at every evaluation; a column whose profile lags its feed is linearised where
+    its profile is)."""
+    a, b = states[:-1], states[1:]
+    seg = b - a
+    ab = np.einsum("jn,jn->j", seg, seg)
+    t = np.clip(np.einsum("jn,jn->j", seg, x[None, :] - a) / np.where(ab > 0, ab, 1.0), 0.0, 1.0)
+    t = np.where(ab > 0, t, 0.0)
+    dist = np.einsum("jn,jn->j", x[None, :] - a - t[:, None] * seg, x[None, :] - a - t[:, None] * seg)
+    j = int(np.argmin(dist))
+    return float(values[j] + t[j] * (values[j + 1] - values[j]))
+
+
+def observer_weights(
+    scheduler: MultilinearScheduler | None,
+    u: Array,
+    d: Array,
+    unknown: Sequence[int],
+    x: Array | None = None,
+    profile: Array | None = None,
+) -> Array:
+    """The schedule's weights at ``(L, V) = u`` and ``(F, zF) = d`` (each ``(..., 2)``): the measured
+    inputs of ``d`` as the compiled observer's inputs, the unknown ones as its estimate; with
+    ``profile`` (the nodes' steady states in the observer's states, a schedule that follows the
+    profile), the scheduled unknown input is the one the observer's states ``x`` stand for
+    (:func:`profile_value`; one point only)."""
+    if scheduler is None:
+        return np.ones(np.shape(u)[:-1] + (1,))
+    ua, da = np.asarray(u, dtype=float), np.array(d, dtype=float)
+    if profile is not None:
+        if x is None or da.ndim != 1:
+            raise ArgumentError("this schedule follows the estimated profile: give one point's observer states `x`")
+        order = np.argsort(scheduler.points[:, 0])
+        entry = scheduler.signals[0][1]
+        da[list(unknown)[entry]] = profile_value(scheduler.points[order, 0], profile[order], np.asarray(x, float))
+    measured = [i for i in range(len(DISTURBANCES)) if i not in unknown]
+    inputs = np.concatenate([ua, da[..., measured]], axis=-1)
+    return np.asarray(scheduler.weights(u=inputs, d=da[..., list(unknown)]), dtype=float)
+
+
+def node_states(form: Formulation, nodes: Sequence[tuple[Array, Array]], pts: Sequence, xs: Array) -> list[Array]:
+    """The steady state at each node (the region grid's own, ``pts`` and ``xs``, where the node is a
+    grid point; else from the previous node's, by continuation when that fails)."""
+    out: list[Array] = []
+    for i, (u, d) in enumerate(nodes):
+        known = [k for k, (uk, dk) in enumerate(pts) if np.allclose(uk, u) and np.allclose(dk, d)]
+        if known:
+            out.append(xs[known[0]])
+        else:
+            prev = nodes[i - 1] if i else None
+            out.append(steady_state_near(form.column, u, d, prev, out[-1] if out else None))
+    return out
+
+
+def check_profile_schedule(names: Sequence[str] | None, unknown: Sequence[int]) -> None:
+    """A schedule that follows the profile follows one unknown input alone."""
+    if names is None or len(names) != 1 or INPUT_NAMES.index(names[0]) - 2 not in unknown:
+        raise ArgumentError(
+            "`schedule_by='profile'` follows one unknown input through the estimated profile: pass "
+            f"`schedule` naming it alone (e.g. ('zF',)), got {None if names is None else list(names)}"
+        )
+
+
+def assigned_points(
+    pts: Sequence[tuple[Array, Array]],
+    nodes: Sequence[tuple[Array, Array]],
+    names: Sequence[str] | None,
+    region: Region,
+) -> list[list[int]]:
+    """Per node, the operating points of the region's grid whose scheduled inputs are nearest that
+    node's (each point to one node, by the distance in the scheduled inputs scaled by the region's
+    widths; every point to the one node of no schedule): where the node's gain is the one in use,
+    so where a design certifies it. On a schedule over ``(L, V)`` these are the points at the node's
+    ``(L, V)``."""
+    if names is None:
+        return [list(range(len(pts)))]
+    cols = [INPUT_NAMES.index(n) for n in names]
+    bounds = np.vstack([np.asarray(region.u, dtype=float), np.asarray(region.d, dtype=float)])[cols]
+    width = np.where(bounds[:, 1] > bounds[:, 0], bounds[:, 1] - bounds[:, 0], 1.0)
+    at = np.array([np.r_[u, d][cols] for u, d in nodes]) / width
+    out: list[list[int]] = [[] for _ in nodes]
+    for i, (u, d) in enumerate(pts):
+        out[int(np.argmin(np.abs(at - np.r_[u, d][cols] / width).sum(axis=1)))].append(i)
+    return out

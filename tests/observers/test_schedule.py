@@ -1,0 +1,133 @@
+"""Gains scheduled along an unknown input (module ``puio.observers.schedule``): through the
+observer's estimate or through the estimated profile. The compiled observer against the numpy
+reference while the estimate crosses the nodes, the gains at the nodes against Riccati gains
+computed again there, the weights' analytic facts, the file, and the arguments."""
+
+import numpy as np
+import pytest
+
+import puio
+from puio import reference
+from puio.errors import ArgumentError
+from puio.observers.riccati import riccati_gain
+from puio.observers.schedule import profile_value
+
+U0, D0 = [2.7, 3.2], [1.0, 0.5]
+REGION = puio.Region(u=[(U0[0], U0[0]), (U0[1], U0[1])], d=[(0.95, 1.05), (0.44, 0.56)])
+
+
+@pytest.fixture(scope="module")
+def ew():
+    return puio.Column(11, 6, 0.5, puio.ethanol_water())
+
+
+def design(model, by="estimate", points=5, **kw):
+    kw = dict(measured=[3, 8, 10], output="temperature", noise=0.05, **kw) if isinstance(model, puio.Column) else kw
+    return puio.design_observer(
+        model, region=REGION, unknown_inputs=("zF",), n_samples=10, schedule=("zF",), schedule_points=points,
+        schedule_by=by, sample_time=0.5, process=(1e-6, 1e-2, 1e-4), **kw,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("by", ["estimate", "profile"])
+@pytest.mark.parametrize("formulation", ["dynamic", "compartment"])
+def test_the_compiled_schedule_matches_the_numpy_reference(ew, by, formulation):
+    model = ew if formulation == "dynamic" else ew.reduce([1, 3, 6, 9, 11], measured=[7, 9], output="temperature")
+    obs = design(model, by, noise=0.05) if formulation == "compartment" else design(model, by)
+    assert obs.formulation == formulation and obs.K.shape[0] == 5
+    assert np.ptp(obs.K, axis=0).max() > 1e-3 * np.abs(obs.K).max()  # the gains differ along zF
+    n, dt = 400, 0.02
+    d_rows = np.array([D0 if k < 50 else [1.0, 0.53] for k in range(n + 1)])  # zF-hat crosses a node
+    x0 = ew.steady_state(U0, D0)
+    xhat0, dhat0 = np.clip(x0 + 0.004, 0, 1), np.array([0.49])
+    res = puio.simulate(ew, obs, t_end=n * dt, dt=dt, u=U0, d=d_rows, x0=x0, xhat0=xhat0, dhat0=dhat0, check_step=False)
+    s0 = np.r_[xhat0[obs.form.states] - obs.M @ reference.observer_outputs(obs, x0), dhat0]
+    u_rows = np.tile(U0, (n + 1, 1))
+    ref = reference.simulate_column(ew.vle, ew.feed_tray, ew.holdup, x0, dt, n, u_rows, d_rows, observer=obs, s0=s0)
+    gap = reference.ELIMINATED_GAP if formulation == "compartment" else 1e-8
+    assert np.abs(res.xhat - ref["xhat"]).max() < gap
+    assert np.abs(res.dhat[:, 1] - ref["dhat"][:, 0]).max() < gap
+    assert res.dhat[:, 1].min() < 0.5 < res.dhat[:, 1].max()  # the weights moved between nodes
+    changed = np.abs(np.diff(res.weights, axis=0)).max(axis=1) > 1e-3
+    assert changed.sum() > 10
+
+
+def test_the_gains_at_the_nodes_are_the_riccati_gains_there(ew):
+    obs = design(ew)
+    Q = np.diag(np.r_[np.full(obs.n_observer_states, 1e-6), 1e-4])
+    R = np.diag(np.full(3, 0.05**2 * 0.5))
+    zf = np.linspace(0.44, 0.56, 5)
+    assert [tuple(d) for _, d in obs.nodes] == [(1.0, z) for z in zf]
+    for j, (u, d) in enumerate(obs.nodes):
+        x = ew.steady_state(u, d)
+        A, C = obs.form.jacobians(x, u, d)
+        Kb, _ = riccati_gain(A, C, Q, R, 0.0)
+        np.testing.assert_allclose(np.concatenate([obs.K[j], obs.Phi[j]]), Kb, rtol=1e-9, atol=1e-12)
+        w = obs.weights(u, d)
+        assert w[j] == 1.0 and w.sum() == 1.0
+    # between two nodes, linear in the estimate; the measured F does not move the weights
+    w = obs.weights(U0, [1.04, 0.5 + 0.25 * 0.03])
+    np.testing.assert_allclose(w, [0, 0, 0.75, 0.25, 0], atol=1e-15)
+
+
+def test_the_profile_value_is_the_nearest_point_of_the_node_polyline():
+    values = np.array([0.1, 0.2, 0.4])
+    states = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 2.0]])
+    assert profile_value(values, states, np.array([0.5, 0.0])) == pytest.approx(0.15)
+    assert profile_value(values, states, np.array([0.25, -3.0])) == pytest.approx(0.125)  # off the line
+    assert profile_value(values, states, np.array([1.3, 0.5])) == pytest.approx(0.25)  # the second segment
+    assert profile_value(values, states, np.array([-5.0, 0.0])) == 0.1  # clipped to the ends
+    assert profile_value(values, states, np.array([1.0, 9.0])) == 0.4
+
+
+def test_a_profile_schedule_follows_the_state_not_the_estimate(ew):
+    obs = design(ew, "profile")
+    assert obs.schedule_states.shape == (5, ew.trays)
+    for j, (u, d) in enumerate(obs.nodes):
+        x = ew.steady_state(u, d)
+        np.testing.assert_allclose(obs.schedule_states[j], x, atol=1e-12)
+        w = obs.weights(u, [1.0, 0.3], x)  # the estimate says 0.3; the profile says node j
+        assert w[j] == pytest.approx(1.0, abs=1e-9)
+    with pytest.raises(ArgumentError, match="profile"):
+        obs.weights(U0, D0)
+
+
+@pytest.mark.parametrize("by", ["estimate", "profile"])
+def test_a_scheduled_observer_saves_loads_and_runs_the_same(ew, tmp_path, by):
+    obs = design(ew, by)
+    path = tmp_path / "obs.npz"
+    obs.save(path)
+    back = puio.load(path)
+    np.testing.assert_array_equal(back.K, obs.K)
+    assert back.scheduler.signals == [("d", 0)] and back.requested["schedule_by"] == by
+    assert (back.schedule_states is None) == (by == "estimate")
+    kw = dict(t_end=2.0, dt=0.02, u=U0, d=[1.0, 0.53], check_step=False)
+    np.testing.assert_array_equal(puio.simulate(ew, back, **kw).dhat, puio.simulate(ew, obs, **kw).dhat)
+    if by == "profile":  # the nodes' steady states are derived again on loading
+        data = dict(np.load(path))
+        data["schedule_states"] = data["schedule_states"] * (1 + 1e-6)
+        np.savez(tmp_path / "bad.npz", **data)
+        with pytest.raises(ArgumentError, match="schedule_states"):
+            puio.load(tmp_path / "bad.npz")
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(schedule="zF"), "'u', None or a sequence"),
+        (dict(schedule=("zF", "T")), "distinct inputs among"),
+        (dict(schedule=("zF", "zF")), "distinct inputs among"),
+        (dict(schedule=()), "at least one"),
+        (dict(schedule=("L", "V"), schedule_points=5), "follows none"),
+        (dict(schedule=("zF",), schedule_points=1), "schedule_points"),
+        (dict(schedule=("zF",), schedule_by="state"), "'estimate' or 'profile'"),
+        (dict(schedule=("F", "zF"), schedule_by="profile"), "one unknown input"),
+        (dict(schedule=("F",), schedule_by="profile"), "one unknown input"),
+    ],
+)
+def test_bad_schedules_are_refused_by_name(ew, kw, match):
+    with pytest.raises(ArgumentError, match=match):
+        puio.design_observer(
+            ew, region=REGION, measured=[3, 8, 10], output="temperature", noise=0.05, unknown_inputs=("zF",),
+            n_samples=0, **kw,
+        )  # fmt: skip
