@@ -22,14 +22,18 @@ setpoint: detection and isolation delays, what was isolated, and |F_hat - F| (A)
 (B) over the last 10 min of the run (after isolation). Prints the tables. A few minutes.
 
     python benches/python/bench_diagnosis.py [--free 2000] [--seed 1] [--separated-free] [--separated]
-        [--separated-qx 1e-8] [--five] [--motion 0]
+        [--separated-qx 1e-8] [--five] [--motion 0] [--schedule-points 0] [--schedule-by profile]
+        [--run-noise 0.05]
 
 ``--separated-free``: only B's fault-free rows (no diagnosability table, cost or fault rows);
 ``--separated``: only B; ``--separated-qx``: B's state intensity q_x (1e-8; 1e-4 corrects the
 estimated front directly, see docs/diagnosis.md "Moving unknowns"). B prints
 ``puio.online.motion_check`` for its fault-free zF motion; ``--motion RATE`` tells B's bank that zF moves
 up to RATE per minute (``ObserverBank(motion=...)``: the innovations' mean of that motion joins the test's
-covariance; the fault-free motion's largest rate is 8.24e-5).
+covariance; the fault-free motion's largest rate is 8.24e-5). ``--schedule-points N``: B's gains along zF on
+N nodes (``schedule=("zF",)``), following zF through ``--schedule-by`` (``profile``, the default, or
+``estimate``). ``--run-noise``: the simulated sensors' noise (the banks keep their stated 0.05 degC; 1e-9
+shows the innovations an observer's own transient leaves).
 
 ``--five``: only A, with five sensors from the same ``sensor_layout(..., isolable=True, points=...)`` call
 on A's region with its upper V bound cut (``five_region``): the distillate leaves near the azeotrope,
@@ -81,7 +85,11 @@ def nodes(region: puio.Region) -> list[tuple[np.ndarray, np.ndarray]]:
 
 
 def setups(
-    old: bool = False, separated_qx: float = SEPARATED_Q[0], five: bool = False, motion: float = 0.0
+    old: bool = False,
+    separated_qx: float = SEPARATED_Q[0],
+    five: bool = False,
+    motion: float = 0.0,
+    schedule: tuple[int, str] | None = None,
 ) -> list[dict]:
     p = puio.examples.pinched_ethanol_water_column()
     u, d = np.asarray(p.u), np.asarray(p.d)
@@ -118,6 +126,8 @@ def setups(
              trays=[int(t) for t in lay.trays], plain=None,
              region=region, unknown=s.unknown_inputs, q=(separated_qx, *SEPARATED_Q[1:]), model_points=21,
              motion={"zF": motion} if motion > 0 else None,
+             **({} if schedule is None else
+                dict(schedule=("zF",), schedule_points=schedule[0], schedule_by=schedule[1])),
              dt=0.05 if separated_qx <= 1e-6 else 0.025,  # RK4 on the observer's faster modes
              free=[("F moving (metered), zF constant", (0.008, 0.0, 0.0, 0.0)),
                    ("F and zF moving", (0.008, 0.008, 0.0, 0.0))])  # fmt: skip
@@ -146,7 +156,8 @@ def run(case: dict, bank: puio.ObserverBank, t_end: float, faults: list, seed: i
         d, u = np.broadcast_to(d0, (n + 1, 2)).copy(), np.broadcast_to(u0, (n + 1, 2)).copy()
     measured_f = "F" not in case["unknown"]
     res = puio.simulate(
-        case["col"], bank.main, t_end=t_end, dt=dt, u=u, d=d, noise=SD, seed=seed, measurement="held",
+        case["col"], bank.main, t_end=t_end, dt=dt, u=u, d=d, noise=case.get("run_noise", SD), seed=seed,
+        measurement="held",
         record_every=int(round(H / dt)), faults=faults, input_noise={"F": FLOWMETER} if measured_f else None,
     )  # fmt: skip
     given = res.dhat[:, [0]] if measured_f else None  # the flowmeter's readings, as the observer was given them
@@ -183,19 +194,29 @@ def main() -> None:
     ap.add_argument("--separated-qx", type=float, default=SEPARATED_Q[0], help="B's state intensity q_x")
     ap.add_argument("--five", action="store_true", help="only A, five sensors on the region with V's upper bound cut")
     ap.add_argument("--motion", type=float, default=0.0, help="B's bank told zF moves up to this rate (per min)")
+    ap.add_argument("--schedule-points", type=int, default=0, help="B's gains along zF on this many nodes (0: none)")
+    ap.add_argument("--schedule-by", default="profile", help="how B's schedule follows zF: estimate or profile")
+    ap.add_argument("--run-noise", type=float, default=SD, help="the simulated sensors' noise (the banks keep SD)")
     args = ap.parse_args()
     rows = []
     if args.five:
         cases = setups(five=True)
     else:
-        cases = setups(separated_qx=args.separated_qx, motion=args.motion) + (setups(old=True) if args.old else [])
+        sched = (args.schedule_points, args.schedule_by) if args.schedule_points else None
+        cases = setups(separated_qx=args.separated_qx, motion=args.motion, schedule=sched)
+        cases += setups(old=True) if args.old else []
     if args.separated_free or args.separated:
         cases = [c for c in cases if c["name"].startswith("B")]
     for case in cases:
+        case["run_noise"] = args.run_noise
         t0 = time.perf_counter()
         bank = design(case, case["trays"])
         print(f"{case['name']}: sensors on trays {case['trays']}, bank designed in {time.perf_counter() - t0:.1f} s")
-        print(f"  process {case['q']}, dt {case['dt']}" + (f", motion {case['motion']}" if case.get("motion") else ""))
+        extra = f", motion {case['motion']}" if case.get("motion") else ""
+        if case.get("schedule"):
+            extra += f", gains along zF ({case['schedule_points']} nodes, by {case['schedule_by']})"
+        extra += f", run noise {args.run_noise:g}" if args.run_noise != SD else ""
+        print(f"  process {case['q']}, dt {case['dt']}" + extra)
         if args.five:
             (l_lo, l_hi), (v_lo, v_hi) = case["region"].u
             (f_lo, f_hi), (z_lo, z_hi) = case["region"].d
@@ -211,8 +232,10 @@ def main() -> None:
             n_win = dg.windows.shape[0]
             j = 0 if "F" in case["unknown"] else 1
             err = float(np.abs(dg.dhat[:, j] - res.d[:, j])[res.t > 60.0].max())
+            over = int((dg.statistics[:, 0] > dg.thresholds[0]).sum())
             rows.append((case["name"], f"fault-free {args.free:g} min, {label}", "<= 1 alarm",
-                         f"{len(dg.alarms)} alarm(s) in {n_win} windows (design {dg.false_alarm * n_win:.2f}); "
+                         f"{len(dg.alarms)} alarm(s) in {n_win} windows (design {dg.false_alarm * n_win:.2f}; "
+                         f"{over} over, largest statistic {np.nanmax(dg.statistics[:, 0]):.0f}); "
                          f"max |{'F' if j == 0 else 'zF'} err| {err:.4f}", len(dg.alarms) <= 1))  # fmt: skip
         if args.separated_free:
             continue

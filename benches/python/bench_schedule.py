@@ -7,7 +7,8 @@ flowmeter noise), zF unknown, the five temperature sensors of the diagnosis benc
 0.05 degC noise, 2000 min with F and zF moving (amplitudes 0.008, periods 470 and 610 min: zF crosses the
 feed balance where the steady-state front jumps across every sensor). Per design (the intensities
 ``process``; constant gains, gains along zF-hat, gains along the estimated profile): the RMS and largest
-error of zF-hat and of the worst tray's composition (after 60 min), from ``puio.estimate`` on the record.
+error of zF-hat and of the worst tray's composition (after 60 min), from ``puio.estimate`` on the record,
+and the time of that estimate (best of 3) against the constant gains' (the first row of each intensity).
 
     python benches/python/bench_schedule.py [--t-end 2000] [--seed 1]
 
@@ -49,8 +50,12 @@ def main() -> None:
     d = np.column_stack([d0[0] + 0.008 * np.sin(2 * np.pi * t / 470), d0[1] + 0.008 * np.sin(2 * np.pi * t / 610)])
     print(f"sensors on trays {case['trays']}; {args.t_end:g} min, F and zF moving; errors after 60 min")
     print()
-    print("| process (q_x, q_F, q_zF) | gains | zF-hat RMS | zF-hat max | worst tray RMS | worst tray max | design s |")
-    print("|---|---|---|---|---|---|---|")
+    print(
+        "| process (q_x, q_F, q_zF) | gains | zF-hat RMS | zF-hat max | worst tray RMS | worst tray max | design s "
+        "| estimate time / constant gains' |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
+    base = 1.0
     for q in PROCESS:
         for label, schedule, points, by in DESIGNS:
             t0 = time.perf_counter()
@@ -64,13 +69,18 @@ def main() -> None:
                 case["col"], obs, t_end=args.t_end, dt=dt, u=u0, d=d, noise=SD, seed=args.seed,
                 measurement="held", record_every=int(round(H / dt)), input_noise={"F": FLOWMETER},
             )  # fmt: skip
-            est = puio.estimate(obs, res.t, res.u, res.y, d=res.dhat[:, [0]])  # the flowmeter's readings
+            runs = []
+            for _ in range(3):  # best of 3: the estimate's time against the constant gains'
+                t1 = time.perf_counter()
+                est = puio.estimate(obs, res.t, res.u, res.y, d=res.dhat[:, [0]])  # the flowmeter's readings
+                runs.append(time.perf_counter() - t1)
+            base = min(runs) if schedule == "u" else base
             keep = res.t > 60.0
             ez = est.dhat[keep, 1] - res.d[keep, 1]
             ex = np.abs(est.xhat[keep] - res.x[keep]).max(axis=1)
             print(
                 f"| {q} | {label} | {np.sqrt(np.mean(ez**2)):.5f} | {np.abs(ez).max():.4f} | "
-                f"{np.sqrt(np.mean(ex**2)):.4f} | {ex.max():.3f} | {took:.1f} |",
+                f"{np.sqrt(np.mean(ex**2)):.4f} | {ex.max():.3f} | {took:.1f} | {min(runs) / base:.2f} |",
                 flush=True,
             )
 

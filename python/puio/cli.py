@@ -98,7 +98,8 @@ def _serve_parsers(sub: Any, defaults: Any) -> None:
         description="An OPC UA server (asyncua) with the 41-tray ethanol-water column simulated in accelerated "
         "time: L and V moving, F stepping, four temperature sensors with noise; faults are injected by writing "
         "the nodes TI-1xx.offset and TI-1xx.bad. With --write-config DIR, first designs the observer of the plant "
-        "and writes DIR/observer.npz and DIR/serve.toml for puio serve.",
+        "and writes DIR/observer.npz and DIR/serve.toml for puio serve (with --diagnosis, also the observer bank "
+        "DIR/bank.npz: the service then says which sensor lies).",
     )
     pl.add_argument("--host", default="127.0.0.1", help="address to listen on")
     pl.add_argument("--port", type=int, default=4840, help="TCP port")
@@ -106,6 +107,11 @@ def _serve_parsers(sub: Any, defaults: Any) -> None:
     pl.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
     pl.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds")
     pl.add_argument("--write-config", metavar="DIR", default=None, help="write observer.npz and serve.toml here")
+    pl.add_argument(
+        "--diagnosis",
+        action="store_true",
+        help="with --write-config: also design the observer bank (bank.npz) and configure the diagnosis",
+    )
 
 
 def _sensors(value: str) -> int | None:
@@ -173,6 +179,7 @@ def _plant(args: argparse.Namespace) -> None:
         seed=args.seed,
         duration=None if args.duration is None else positive("--duration", args.duration),
         write_config=args.write_config,
+        diagnosis=args.diagnosis,
     )
 
 

@@ -95,3 +95,41 @@ def test_a_sensor_offset_raises_its_alarm_and_the_served_estimate_leaves_it_out(
     # the checkpoint holds the bank and its alarms
     back = puio.load(config.checkpoint)
     assert [(x.kind, x.sensor, x.isolated) for x in back.alarms] == [(a.kind, a.sensor, a.isolated)]
+
+
+def test_puio_plant_writes_a_configuration_that_serves_the_diagnosis(tmp_path):
+    # `puio plant --write-config DIR --diagnosis`: the bank, its main observer and serve.toml, which
+    # `puio serve --check` accepts against the plant and which serves every sensor's status
+    from asyncua import Client
+
+    from puio.online.serve_cli import write_plant_config
+
+    served = PlantThread(PlantServer(SPEC, port=free_port(), speed=SPEED))
+    seen: list[float] = []
+    try:
+        written = write_plant_config(SPEC, tmp_path / "cfg", served.server.url, speed=SPEED, diagnosis=True)
+        assert [p.name for p in written] == ["observer.npz", "bank.npz", "serve.toml"]
+        config = load_config(written[-1])
+        assert config.diagnosis is not None and config.diagnosis["bank"] == written[1]
+        assert config.inputs["F"] == "ns=2;s=FI-F" and "status9" in config.outputs
+        bank, main = puio.load(written[1]), puio.load(written[0])
+        assert np.array_equal(bank.main.K, main.K) and main.unknown_inputs == ("zF",)
+        assert sum(m is not None for m in bank.members) == len(SPEC.sensors)
+
+        async def scenario():
+            assert "OK" in await check(config)
+            stop = asyncio.Event()
+            task = asyncio.create_task(serve(config, stop=stop, on_estimate=lambda t, *_: seen.append(t)))
+            await until(lambda: seen and seen[-1] >= 40.0, timeout=30.0)
+            stop.set()
+            engine = await task
+            async with Client(served.server.url) as client:
+                status = [await client.get_node(f"ns=2;s=puio.status{k}").read_value() for k in SPEC.sensors]
+                used = await client.get_node("ns=2;s=puio.used").read_value()
+            return engine, status, used
+
+        engine, status, used = asyncio.run(scenario())
+        engine.close()
+    finally:
+        served.close()
+    assert status == [0, 0, 0, 0] and used == 0b1111 and not engine.estimator.alarms

@@ -142,9 +142,15 @@ class InnovationModel:
         wl = self.d_weights(lattice)  # (L, G)
         xl = np.einsum("lg,gjn->ljn", wl, gx)  # (L, J, N): the lattice's steady states per schedule node
         w = np.broadcast_to(np.atleast_2d(weights), (xa.shape[0], xl.shape[1]))
-        cross = np.einsum("tn,ljn,tj->tl", xa, xl, w)
-        gram = np.einsum("ljn,lkn->ljk", xl, xl)
-        dist = -2.0 * cross + np.einsum("tj,ljk,tk->tl", w, gram, w)
+        if xl.shape[1] == 1:  # |x - xl|^2 without |x|^2: one product per sample and lattice point
+            dist = -2.0 * (xa @ xl[:, 0].T) + np.einsum("ln,ln->l", xl[:, 0], xl[:, 0])[None, :]
+        else:  # blended per sample (a matrix product per chunk of samples: T x L x N memory otherwise)
+            dist = np.empty((xa.shape[0], xl.shape[0]))
+            flat = xl.transpose(1, 0, 2).reshape(xl.shape[1], -1)  # (J, L N)
+            step = max(1, int(2e6 // (xl.shape[0] * xl.shape[2])))
+            for i in range(0, xa.shape[0], step):
+                blend = (w[i : i + step] @ flat).reshape(-1, xl.shape[0], xl.shape[2]) - xa[i : i + step, None, :]
+                dist[i : i + step] = np.einsum("tln,tln->tl", blend, blend)
         dist[:, (wl[:, bad] > 0).any(axis=1)] = np.inf  # no steady state at a node it leans on
         return lattice[np.argmin(dist, axis=1)]
 

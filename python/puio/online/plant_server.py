@@ -99,18 +99,22 @@ class PlantSpec:
         d = np.column_stack([self.d0[0] + step, np.full(t.size, self.d0[1])])
         return u, d
 
-    def design_observer(self) -> Any:
-        """The nonlinear observer of this plant's sensors, designed for its noise and sampling (a few
-        seconds on 41 trays): the region is 0.05 kmol/min around ``u0`` and F in (0.9, 1.15) times
-        ``d0``, the process intensities those of ``benches/python/bench_online.py``."""
+    def region(self) -> Region:
+        """The region the observers of this plant are designed for: 0.05 kmol/min around ``u0``, F in
+        (0.9, 1.15) times ``d0``, zF within 0.05 of ``d0``'s."""
         u0, d0 = self.u0, self.d0
-        region = Region(
+        return Region(
             u=[(u0[0] - 0.05, u0[0] + 0.05), (u0[1] - 0.05, u0[1] + 0.05)],
             d=[(0.9 * d0[0], 1.15 * d0[0]), (d0[1] - 0.05, d0[1] + 0.05)],
         )
+
+    def design_observer(self) -> Any:
+        """The nonlinear observer of this plant's sensors, designed for its noise and sampling (a few
+        seconds on 41 trays) on :meth:`region`, F and zF unknown, the process intensities those of
+        ``benches/python/bench_online.py``."""
         return design_observer(
             self.column(),
-            region=region,
+            region=self.region(),
             measured=list(self.sensors),
             output="temperature",
             noise=self.noise,
@@ -119,12 +123,39 @@ class PlantSpec:
             n_samples=0,
         )
 
+    def design_bank(self) -> Any:
+        """The observer bank of this plant's sensors for the diagnosis of ``puio serve``
+        (:class:`~puio.ObserverBank`: the main observer and one without each sensor) on
+        :meth:`region`: F given (the plant's ``FI-F`` node), zF unknown, the noise, sampling and
+        intensities of :meth:`design_observer`."""
+        from .diagnosis import ObserverBank
+
+        return ObserverBank.design(
+            self.column(),
+            region=self.region(),
+            measured=list(self.sensors),
+            output="temperature",
+            noise=self.noise,
+            sample_time=self.sample_time,
+            process=(1e-8, 1e-5, 1e-7),
+            n_samples=0,
+            unknown_inputs=("zF",),
+        )
+
     def config_text(
-        self, url: str, observer: str = "observer.npz", outputs: tuple[str, ...] = (), speed: float = 1.0
+        self,
+        url: str,
+        observer: str = "observer.npz",
+        outputs: tuple[str, ...] = (),
+        speed: float = 1.0,
+        bank: str | None = None,
     ) -> str:
         """A ``puio serve`` configuration (TOML) for this plant at ``url``: the inputs, the sensors,
         and as outputs F, zF, their standard deviations, the flags and ``outputs`` (more names);
-        ``speed``: the server's plant minutes per wall minute (``clock_speed``)."""
+        ``speed``: the server's plant minutes per wall minute (``clock_speed``). With ``bank`` (the
+        file of :meth:`design_bank`'s bank, whose main observer is ``observer``): the feed flow as
+        an input, the diagnosis' outputs (each sensor's status, the alarm's kind, start and size, the
+        sensors in use) and its ``[diagnosis]`` section."""
         lines = [
             "[server]",
             f'url = "{url}"',
@@ -139,12 +170,19 @@ class PlantSpec:
             "[inputs]",
             'L = "ns=2;s=FC-L"',
             'V = "ns=2;s=FC-V"',
+            *(['F = "ns=2;s=FI-F"'] if bank is not None else []),
             "",
             "[sensors]",
         ]
         lines += [f'{k} = "ns=2;s=TI-{100 + k}"' for k in self.sensors]
         lines += ["", "[outputs]"]
-        lines += [f'{n} = "ns=2;s=puio.{n}"' for n in ("F", "zF", "F_std", "zF_std", "flags", *outputs)]
+        names = ("F", "zF", "F_std", "zF_std", "flags", *outputs)
+        if bank is not None:
+            more = (*(f"status{k}" for k in self.sensors), "alarm_kind", "alarm_start", "alarm_size", "used")
+            names += tuple(n for n in more if n not in names)
+        lines += [f'{n} = "ns=2;s=puio.{n}"' for n in names]
+        if bank is not None:
+            lines += ["", "[diagnosis]", f'bank = "{bank}"']
         return "\n".join(lines) + "\n"
 
     def tags(self) -> dict[str, list[str]]:

@@ -16,7 +16,7 @@ from . import serve as _serve
 from .plant_server import PlantServer, PlantSpec
 from .serve_config import load_config
 
-__all__ = ["run_serve", "run_plant"]
+__all__ = ["run_serve", "run_plant", "write_plant_config"]
 
 
 def _logging(quiet: bool) -> None:
@@ -51,6 +51,30 @@ def run_serve(path: str, *, check: bool = False, quiet: bool = False) -> None:
     asyncio.run(main())  # (a Ctrl-C before the handlers are installed: puio.cli.main, exit 130)
 
 
+def write_plant_config(
+    spec: PlantSpec, folder: str | Path, url: str, *, speed: float = 60.0, diagnosis: bool = False
+) -> list[Path]:
+    """``puio plant --write-config DIR``: the observer of ``spec``'s plant (``observer.npz``), a
+    ``state`` folder and ``serve.toml`` for ``puio serve`` at ``url``; with ``diagnosis``
+    (``--diagnosis``), the observer bank (``bank.npz``, its main observer the observer) and the
+    configuration's ``[diagnosis]``. Returns the files written."""
+    out = output_folder("--write-config", folder)
+    written = [out / "observer.npz"]
+    if diagnosis:
+        from .. import io
+
+        bank = spec.design_bank()
+        bank.main.save(out / "observer.npz")
+        io.save(bank, out / "bank.npz")
+        written.append(out / "bank.npz")
+    else:
+        spec.design_observer().save(out / "observer.npz")
+    (out / "state").mkdir(exist_ok=True)
+    text = spec.config_text(url, speed=speed, bank="bank.npz" if diagnosis else None)
+    atomic_write_text(out / "serve.toml", text, name="--write-config")
+    return [*written, out / "serve.toml"]
+
+
 def run_plant(
     *,
     host: str = "127.0.0.1",
@@ -59,20 +83,19 @@ def run_plant(
     seed: int = 0,
     duration: float | None = None,
     write_config: str | Path | None = None,
+    diagnosis: bool = False,
 ) -> None:
     """``puio plant``: serves the simulated column until Ctrl-C (or ``duration`` seconds)."""
     _logging(False)
     if not 0 < port < 65536:
         raise ArgumentError(f"`--port` must be a TCP port (1 to 65535), got {port}")
+    if diagnosis and write_config is None:
+        raise ArgumentError("`--diagnosis` designs the bank written with the configuration: give `--write-config DIR`")
     spec = PlantSpec(seed=seed)
     plant = PlantServer(spec, port=port, speed=speed, host=host)
     if write_config is not None:
-        folder = output_folder("--write-config", write_config)
-        obs = spec.design_observer()
-        obs.save(folder / "observer.npz")
-        (folder / "state").mkdir(exist_ok=True)
-        atomic_write_text(folder / "serve.toml", spec.config_text(plant.url, speed=speed), name="--write-config")
-        print(f"wrote {folder / 'observer.npz'} and {folder / 'serve.toml'}", flush=True)
+        written = write_plant_config(spec, write_config, plant.url, speed=speed, diagnosis=diagnosis)
+        print("wrote " + ", ".join(str(p) for p in written), flush=True)
 
     async def main() -> None:
         stop = asyncio.Event()
