@@ -23,7 +23,7 @@ setpoint: detection and isolation delays, what was isolated, and |F_hat - F| (A)
 
     python benches/python/bench_diagnosis.py [--free 2000] [--seed 1] [--separated-free] [--separated]
         [--separated-qx 1e-8] [--five] [--motion 0] [--schedule-points 0] [--schedule-by profile]
-        [--run-noise 0.05]
+        [--run-noise 0.05] [--pinched-qf 1e-5]
 
 ``--separated-free``: only B's fault-free rows (no diagnosability table, cost or fault rows);
 ``--separated``: only B; ``--separated-qx``: B's state intensity q_x (1e-8; 1e-4 corrects the
@@ -32,8 +32,9 @@ estimated front directly, see docs/diagnosis.md "Moving unknowns"). B prints
 up to RATE per minute (``ObserverBank(motion=...)``: the innovations' mean of that motion joins the test's
 covariance; the fault-free motion's largest rate is 8.24e-5). ``--schedule-points N``: B's gains along zF on
 N nodes (``schedule=("zF",)``), following zF through ``--schedule-by`` (``profile``, the default, or
-``estimate``). ``--run-noise``: the simulated sensors' noise (the banks keep their stated 0.05 degC; 1e-9
-shows the innovations an observer's own transient leaves).
+``estimate``). ``--pinched-qf``: A's random-walk intensity of F (1e-5). ``--run-noise``: the simulated
+sensors' noise (the banks keep their stated 0.05 degC; 1e-9 shows the innovations an observer's own
+transient leaves).
 
 ``--five``: only A, with five sensors from the same ``sensor_layout(..., isolable=True, points=...)`` call
 on A's region with its upper V bound cut (``five_region``): the distillate leaves near the azeotrope,
@@ -90,6 +91,7 @@ def setups(
     five: bool = False,
     motion: float = 0.0,
     schedule: tuple[int, str] | None = None,
+    pinched_q: tuple[float, float, float] = PINCHED_Q,
 ) -> list[dict]:
     p = puio.examples.pinched_ethanol_water_column()
     u, d = np.asarray(p.u), np.asarray(p.d)
@@ -103,7 +105,7 @@ def setups(
         name = f"A docs point, five sensors (V {v_lo:.3f}-{v_hi:.4f})"
         a_v = min(0.02, float(v_hi - u[1]))  # V's motion kept inside the cut region
         return [dict(name=name, col=p.column, u=u, d=d, trays=[int(s) for s in lay.trays], plain=None,
-                     region=region, unknown=("F", "zF"), q=PINCHED_Q, dt=0.01,
+                     region=region, unknown=("F", "zF"), q=pinched_q, dt=0.01,
                      free=[(f"F zF L V moving (V by {a_v:.4f})", (0.04, 0.02, 0.02, a_v))])]  # fmt: skip
     if old:
         lay = puio.sensor_layout(p.column, u, d, n_sensors=5, output="temperature", noise=SD, tolerate_loss=True)
@@ -113,7 +115,7 @@ def setups(
         )
     a = dict(name="A docs point" + (" (old layout)" if old else ""), col=p.column, u=u, d=d,
              trays=[int(s) for s in lay.trays], plain=None,
-             region=region, unknown=("F", "zF"), q=PINCHED_Q, dt=0.01,
+             region=region, unknown=("F", "zF"), q=pinched_q, dt=0.01,
              free=[("F zF L V moving", (0.04, 0.02, 0.02, 0.02))])  # fmt: skip
     s = puio.examples.ethanol_water_column()
     u, d = np.asarray(s.u), np.asarray(s.d)
@@ -196,14 +198,16 @@ def main() -> None:
     ap.add_argument("--motion", type=float, default=0.0, help="B's bank told zF moves up to this rate (per min)")
     ap.add_argument("--schedule-points", type=int, default=0, help="B's gains along zF on this many nodes (0: none)")
     ap.add_argument("--schedule-by", default="profile", help="how B's schedule follows zF: estimate or profile")
+    ap.add_argument("--pinched-qf", type=float, default=PINCHED_Q[1], help="A's random-walk intensity of F")
     ap.add_argument("--run-noise", type=float, default=SD, help="the simulated sensors' noise (the banks keep SD)")
     args = ap.parse_args()
     rows = []
+    pinched = (PINCHED_Q[0], args.pinched_qf, PINCHED_Q[2])
     if args.five:
-        cases = setups(five=True)
+        cases = setups(five=True, pinched_q=pinched)
     else:
         sched = (args.schedule_points, args.schedule_by) if args.schedule_points else None
-        cases = setups(separated_qx=args.separated_qx, motion=args.motion, schedule=sched)
+        cases = setups(separated_qx=args.separated_qx, motion=args.motion, schedule=sched, pinched_q=pinched)
         cases += setups(old=True) if args.old else []
     if args.separated_free or args.separated:
         cases = [c for c in cases if c["name"].startswith("B")]

@@ -49,6 +49,11 @@ def main() -> None:
     t = np.arange(n + 1) * dt
     d = np.column_stack([d0[0] + 0.008 * np.sin(2 * np.pi * t / 470), d0[1] + 0.008 * np.sin(2 * np.pi * t / 610)])
     print(f"sensors on trays {case['trays']}; {args.t_end:g} min, F and zF moving; errors after 60 min")
+    col, trays = case["col"], case["trays"]
+    print("the sensors' steady-state temperatures (degC) along zF, F = 1:")
+    for zf in np.linspace(0.18, 0.22, 17):
+        y = col.vle.bubble_point(col.steady_state(u0, [1.0, zf])[np.asarray(trays) - 1])
+        print(f"  zF {zf:.4f}: " + " ".join(f"{v:6.2f}" for v in np.atleast_1d(y)))
     print()
     print(
         "| process (q_x, q_F, q_zF) | gains | zF-hat RMS | zF-hat max | worst tray RMS | worst tray max | design s "
