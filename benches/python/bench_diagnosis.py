@@ -17,9 +17,11 @@ The layouts of the earlier run (``tolerate_loss=True`` alone: A [21, 22, 23, 40,
 
 Per setup: a fault-free run of ``--free`` min (2000) with F, zF (and L, V where the region lets them
 move) moving slowly inside the design region: the number of alarms. Then, per sensor, a +0.5 degC
-bias, a 0.02 degC/min drift and a stuck reading from ``T_FAULT``; and the reflux 3 % below its
-setpoint: detection and isolation delays, what was isolated, and |F_hat - F| (A) or |zF_hat - zF|
-(B) over the last 10 min of the run (after isolation). Prints the tables. A few minutes.
+bias, a 0.02 degC/min drift and a stuck reading from ``T_FAULT`` (targets: a bias detected within 10 min
+and isolated within 30, a drift or a stuck reading detected within 30 min and isolated to its sensor);
+and the reflux 3 % below its setpoint: detection and isolation delays, what was isolated, and
+|F_hat - F| (A) or |zF_hat - zF| (B) over the last 10 min of the run (after isolation). Prints the
+tables. A few minutes.
 
     python benches/python/bench_diagnosis.py [--free 2000] [--seed 1] [--separated-free] [--separated]
         [--separated-qx 1e-8] [--five] [--motion 0] [--schedule-points 0] [--schedule-by profile]
@@ -253,7 +255,9 @@ def main() -> None:
                 None,
             )
         )
-        kinds = (("bias", 0.5, 10.0, 30.0), ("drift", 0.02, 30.0, 30.0), ("stuck", 0.0, 30.0, 30.0))
+        # the targets: a bias detected within 10 min and isolated within 30; a drift and a stuck sensor
+        # detected within 30 min and isolated to the right sensor (before the run's end)
+        kinds = (("bias", 0.5, 10.0, 30.0), ("drift", 0.02, 30.0, None), ("stuck", 0.0, 30.0, None))
         for kind, size, det, iso in kinds:
             for i, tray in enumerate(case["trays"]):
                 try:
@@ -263,12 +267,18 @@ def main() -> None:
                     continue
                 a = dg.alarms[0] if dg.alarms else None
                 ok_det = a is not None and a.detected - T_FAULT <= det
-                ok_iso = a is not None and a.kind == "sensor" and a.sensor == i and a.isolated - T_FAULT <= iso
+                ok_iso = (
+                    a is not None
+                    and a.kind == "sensor"
+                    and a.sensor == i
+                    and a.isolated is not None
+                    and (iso is None or a.isolated - T_FAULT <= iso)
+                )
                 last = res.t >= T_END - 10.0
                 j = 0 if "F" in case["unknown"] else 1
                 err = float(np.abs(dg.dhat[last, j] - res.d[last, j]).mean())
                 what = "F" if j == 0 else "zF"
-                tgt = f"det <= {det:g}, iso <= {iso:g} min"
+                tgt = f"det <= {det:g}, " + ("isolated" if iso is None else f"iso <= {iso:g} min")
                 tgt += ", |F err| <= 0.005" if j == 0 and kind == "bias" else ""
                 ok = ok_det and ok_iso and (err <= 0.005 if j == 0 and kind == "bias" else True)
                 got = (

@@ -246,8 +246,9 @@ pub struct ProfileSchedule {
 }
 
 impl ProfileSchedule {
-    /// `values` increasing, one per node; `states` row-major, `values.len()` rows of `n`.
-    pub fn new(entry: usize, values: Vec<f64>, states: Vec<f64>, n: usize) -> Self {
+    /// `values` increasing, at least two; `states` row-major, `values.len()` rows of `n` (checked
+    /// by [`NonlinearObserver::follow_profile`], the way to build one).
+    pub(crate) fn new(entry: usize, values: Vec<f64>, states: Vec<f64>, n: usize) -> Self {
         let lengths = (0..values.len() - 1)
             .map(|j| (0..n).map(|i| (states[(j + 1) * n + i] - states[j * n + i]).powi(2)).sum())
             .collect();
@@ -265,7 +266,9 @@ impl ProfileSchedule {
     /// `|x - a|^2 - 2 t ax + t^2 |b - a|^2`.
     pub fn nearest(&self, x: &[f64]) -> (f64, f64) {
         let n = self.n;
-        let mut best = (f64::INFINITY, self.values[0]);
+        // NaN when no distance compares (a NaN in `x`): the scheduler then clips it to the grid's end,
+        // and the observer's state check refuses the non-finite estimate
+        let mut best = (f64::INFINITY, f64::NAN);
         for (j, &ab) in self.lengths.iter().enumerate() {
             let (a, b) = (&self.states[j * n..(j + 1) * n], &self.states[(j + 1) * n..(j + 2) * n]);
             let (mut xa, mut ax) = (0.0, 0.0);
@@ -470,6 +473,13 @@ impl NonlinearObserver {
         }
         if values.iter().any(|v| !v.is_finite()) || values.windows(2).any(|w| w[1] <= w[0]) {
             return Err(Error::invalid("profile schedule", "finite, strictly increasing node values"));
+        }
+        let (axis, offset) = (&self.sched.axes()[0], self.sched.offset()[0]);
+        if axis.iter().zip(&values).any(|(a, v)| (a - offset - v).abs() > 1e-12 * a.abs().max(1.0)) {
+            return Err(Error::invalid(
+                "profile schedule",
+                "node values on the scheduler's axis (less its offset)",
+            ));
         }
         check_args(&[Arg::matrix("profile states", states, k, n)])?;
         self.profile = Some(ProfileSchedule::new(entry, values, states.to_vec(), n));

@@ -83,6 +83,16 @@ impl Scheduler {
         &self.signals
     }
 
+    /// The grid values of each variable.
+    pub fn axes(&self) -> &[Vec<f64>] {
+        &self.axes
+    }
+
+    /// The offsets added to the signals.
+    pub fn offset(&self) -> &[f64] {
+        &self.offset
+    }
+
     /// Checks that the signals exist in `u` (width `nu`), `y` (width `ny`) and `dhat` (width `nd`;
     /// 0 where the user of the weights has no estimate to give).
     pub fn check_signals(&self, nu: usize, ny: usize, nd: usize) -> Result<()> {
@@ -95,7 +105,10 @@ impl Scheduler {
             if s == Source::D && nd == 0 {
                 return Err(Error::invalid(
                     "scheduler",
-                    format!("follows dhat[{i}], which only a nonlinear observer's gains may follow"),
+                    format!(
+                        "signals of u or y here (it follows dhat[{i}], an unknown-input estimate: only a \
+                         nonlinear observer's gains may)"
+                    ),
                 ));
             }
             if i >= w {

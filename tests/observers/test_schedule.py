@@ -122,12 +122,89 @@ def test_a_scheduled_observer_saves_loads_and_runs_the_same(ew, tmp_path, by):
         (dict(schedule=("zF",), schedule_points=1), "schedule_points"),
         (dict(schedule=("zF",), schedule_by="state"), "'estimate' or 'profile'"),
         (dict(schedule=("F", "zF"), schedule_by="profile"), "one unknown input"),
-        (dict(schedule=("F",), schedule_by="profile"), "one unknown input"),
+        (dict(schedule=("F",), schedule_by="profile"), "F is measured"),
+        (dict(schedule=None, schedule_points=5), "follows none"),
+        (dict(schedule={"zF": 3}), "'u', None or a sequence"),
+        (dict(schedule=("zF",), schedule_points=500), r"schedule_points.*\[2, 201\]"),
+        (
+            dict(schedule=("zF",), region=puio.Region(u=[(2.7, 2.7), (3.2, 3.2)], d=[(0.95, 1.05), (0.5, 0.5)])),
+            "which the region fixes",
+        ),
+        (
+            dict(
+                schedule_by="profile",
+                schedule=("zF",),
+                region=puio.Region(u=[(2.7, 2.7), (3.2, 3.2)], d=[(0.95, 1.05), (0.5, 0.5)]),
+            ),
+            "which the region fixes",
+        ),
     ],
 )
 def test_bad_schedules_are_refused_by_name(ew, kw, match):
+    kw = {"region": REGION, **kw}
     with pytest.raises(ArgumentError, match=match):
         puio.design_observer(
-            ew, region=REGION, measured=[3, 8, 10], output="temperature", noise=0.05, unknown_inputs=("zF",),
-            n_samples=0, **kw,
+            ew, measured=[3, 8, 10], output="temperature", noise=0.05, unknown_inputs=("zF",), n_samples=0, **kw,
         )  # fmt: skip
+
+
+def test_a_schedule_may_be_an_array_of_names(ew):
+    obs = puio.design_observer(
+        ew, region=REGION, measured=[3, 8, 10], output="temperature", noise=0.05, unknown_inputs=("zF",),
+        n_samples=0, schedule=np.array(["zF"]), schedule_points=3,
+    )  # fmt: skip
+    assert obs.requested["schedule"] == ["zF"] and obs.K.shape[0] == 3
+
+
+def test_the_lv_nodes_are_those_with_a_feasible_point(ew, tmp_path):
+    # L = 1.8 has no feasible operating point at V = 3.2 (V >= L + F): the (L, V) nodes are the grid's
+    # values that have one, as before schedules along d existed; the file loads
+    reg = puio.Region(u=[(1.8, 2.7), (3.2, 3.2)], d=[(0.95, 1.05), (0.44, 0.56)])
+    obs = puio.design_observer(
+        ew, region=reg, measured=[3, 8, 10], output="temperature", noise=0.05, unknown_inputs=("zF",), n_samples=5
+    )
+    assert [float(u[0]) for u, _ in obs.nodes] == [2.25, 2.7]
+    obs.save(tmp_path / "lv.npz")
+    np.testing.assert_array_equal(puio.load(tmp_path / "lv.npz").K, obs.K)
+
+
+def test_a_certificate_covers_only_the_grid_points_where_one_gain_runs():
+    from puio.observers.schedule import assigned_points
+
+    reg = puio.Region(u=[(2.7, 2.7), (3.2, 3.2)], d=[(1.0, 1.0), (0.45, 0.55)])
+    pts = [(np.array([2.7, 3.2]), np.array([1.0, z])) for z in (0.45, 0.5, 0.55)]
+    nodes = [(np.array([2.7, 3.2]), np.array([1.0, z])) for z in (0.45, 0.55)]
+    assert assigned_points(pts, nodes, ("zF",), reg) == [[0], [2]]  # 0.5 runs a blend of both gains
+    assert assigned_points(pts, nodes, None, reg) == [[0, 1, 2]]
+
+
+def test_tuning_keeps_the_schedule_and_designs_its_candidates_on_the_slice(ew):
+    from puio.online.tuning import _design_arguments, _slice_options
+
+    obs = design(ew, "profile")
+    _, _, opts = _design_arguments(obs, None, None, {})
+    assert opts["schedule"] == ["zF"] and opts["schedule_by"] == "profile" and opts["schedule_points"] == 5
+    on_slice = _slice_options(opts)  # the slice fixes d: no schedule along it
+    assert on_slice["schedule"] is None and "schedule_by" not in on_slice and "schedule_points" not in on_slice
+    assert _slice_options({"schedule": ("L", "zF"), "schedule_points": 3})["schedule"] == ("L",)
+    assert _slice_options({"schedule": "u"}) == {"schedule": "u"}
+
+
+def test_diagnosability_uses_the_gains_in_use_at_the_middle(ew):
+    from puio.online.diagnosability import _over_nodes
+
+    obs = design(ew)
+    V = np.random.default_rng(0).random((5, 3, 3))
+    np.testing.assert_allclose(_over_nodes(obs, V), V[2])  # zF = 0.5 is node 2: its gains alone
+    plain = puio.design_observer(
+        ew, region=REGION, measured=[3, 8, 10], output="temperature", noise=0.05, unknown_inputs=("zF",), n_samples=0
+    )
+    np.testing.assert_allclose(_over_nodes(plain, V[:1]), V[0])
+
+
+def test_schedulers_on_an_estimate_are_refused_where_no_estimate_is():
+    sched = puio.MultilinearScheduler([[0.4], [0.6]], signals=[("d", 0)])
+    E, C = np.eye(2), np.eye(2)
+    A, B, R = np.stack([-np.eye(2)] * 2), np.zeros((2, 2, 1)), np.ones((2, 2, 1))
+    with pytest.raises(ArgumentError, match="polytopic system schedules on u and y"):
+        puio.PolytopicSystem(E, C, A, B, R, scheduler=sched)

@@ -181,6 +181,7 @@ def design_observer(
     unknown_inputs: Sequence[str] = ("F", "zF"),
     schedule: str | Sequence[str] | None = "u",
     schedule_points: int | None = None,
+    schedule_by: str = "estimate",
     dhat_bounds: ArrayLike | None = None,
     search_p: bool = False,
     radius: float | None = None,

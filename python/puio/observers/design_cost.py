@@ -63,7 +63,7 @@ def check_design_cost(model: Any, options: dict[str, Any], method: str, certify:
         return
     try:
         names = schedule_names(options.get("schedule", "u"))
-        nodes = 1 if names is None else len(schedule_grid(names, region, options.get("schedule_points")))
+        nodes = 1 if names is None else len(schedule_grid(names, region, options.get("schedule_points")))  # at most
     except (PuioError, TypeError, ValueError):
         return
     per_node = max(1, region.grid**4 // nodes)

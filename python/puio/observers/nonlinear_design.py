@@ -87,18 +87,33 @@ def _stack(pairs: list[tuple[Array, Array]]) -> tuple[Array, Array]:
     return np.array([a for a, _ in pairs]), np.array([c for _, c in pairs])
 
 
-def _nodes(form: Formulation, region: Region, names: tuple[str, ...] | None, points: int | None, by: str) -> tuple:
+def _nodes(
+    form: Formulation, region: Region, names: tuple[str, ...] | None, points: int | None, by: str, pts: list
+) -> tuple:
     """``(scheduler, nodes)``: the gain schedule over ``names`` (None: one gain) and the ``(u, d)``
-    of each of its nodes (:mod:`.schedule`); ``by``: how it follows an unknown input."""
+    of each of its nodes (:mod:`.schedule`; ``(L, V)`` where the region's grid has feasible
+    points ``pts``); ``by``: how it follows an unknown input."""
     if by not in ("estimate", "profile"):
         raise ArgumentError(f"`schedule_by` must be 'estimate' or 'profile', got {by!r}")
+    if points is not None and (names is None or not any(INPUT_NAMES.index(n) >= 2 for n in names)):
+        raise ArgumentError("`schedule_points` sets the nodes along inputs of d: the schedule follows none")
     if by == "profile":
         check_profile_schedule(names, form.unknown)
     if names is None:
         return None, node_inputs(None, region, form.unknown)
-    if points is not None and not any(INPUT_NAMES.index(n) >= 2 for n in names):
-        raise ArgumentError("`schedule_points` sets the nodes along inputs of d: the schedule follows none")
-    sched = MultilinearScheduler(schedule_grid(names, region, points), signals=schedule_signals(names, form.unknown))
+    dr = np.asarray(region.d, dtype=float)
+    fixed = [
+        n
+        for n in names
+        if INPUT_NAMES.index(n) >= 2 and dr[INPUT_NAMES.index(n) - 2, 1] <= dr[INPUT_NAMES.index(n) - 2, 0]
+    ]
+    if fixed:
+        raise ArgumentError(
+            f"`schedule` names {fixed}, which the region fixes (d = {dr.tolist()}): a schedule along an input "
+            "needs the region to span it"
+        )
+    grid = schedule_grid(names, region, points, feasible=pts)
+    sched = MultilinearScheduler(grid, signals=schedule_signals(names, form.unknown))
     return sched, node_inputs(sched, region, form.unknown)
 
 
@@ -241,7 +256,7 @@ def design_nonlinear_riccati(
     d_bounds = estimate_bounds(region, dhat_bounds)
     pts, xs = region.steady_states(form.column)
     xb = region.composition_bounds(form.column, xs)
-    sched, nodes = _nodes(form, region, names, schedule_points, schedule_by)
+    sched, nodes = _nodes(form, region, names, schedule_points, schedule_by, pts)
     sel_of = assigned_points(pts, nodes, names, region)
     states = node_states(form, nodes, pts, xs)
     designs = []
@@ -267,7 +282,7 @@ def design_nonlinear_riccati(
         method="riccati",
         decay=sigma,
         radius=None,
-        schedule=schedule if names is None or schedule == "u" else list(names),
+        schedule=schedule if names is None or isinstance(schedule, str) else list(names),
         schedule_points=schedule_points,
         schedule_by=schedule_by,
         gain_bound=None,
@@ -401,7 +416,7 @@ def design_nonlinear_lmi(
     d_bounds = estimate_bounds(region, dhat_bounds)
     pts, xs = region.steady_states(form.column)
     xb = region.composition_bounds(form.column, xs)
-    sched, nodes = _nodes(form, region, names, schedule_points, schedule_by)
+    sched, nodes = _nodes(form, region, names, schedule_points, schedule_by, pts)
     sel_of = assigned_points(pts, nodes, names, region)
     states = node_states(form, nodes, pts, xs) if not all(sel_of) or schedule_by == "profile" else None
     designs = []
@@ -437,7 +452,7 @@ def design_nonlinear_lmi(
         method="lmi",
         decay=sigma,
         radius=r,
-        schedule=schedule if names is None or schedule == "u" else list(names),
+        schedule=schedule if names is None or isinstance(schedule, str) else list(names),
         schedule_points=schedule_points,
         schedule_by=schedule_by,
         gain_bound=gain_bound,

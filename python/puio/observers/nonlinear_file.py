@@ -359,7 +359,7 @@ def _check_schedule(obs: NonlinearObserver) -> list[tuple[np.ndarray, np.ndarray
     try:
         names = schedule_names(req.get("schedule", None))
         points = req.get("schedule_points")
-        want = None if names is None else schedule_grid(names, obs.region, points)
+        want = None if names is None else schedule_grid(names, obs.region, points, feasible=pts)
     except PuioError as exc:
         raise ArgumentError(
             f"the stored schedule {req.get('schedule')!r:.60} is not a design's ({exc}): {_ALTERED}"

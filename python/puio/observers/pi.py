@@ -304,6 +304,11 @@ def _check_observer(obs: PIObserver) -> None:
         raise ArgumentError("`P` must be positive definite (it is the Lyapunov certificate)") from None
     if obs.scheduler is not None and not isinstance(obs.scheduler, MultilinearScheduler):
         raise ArgumentError(f"`scheduler` must be a MultilinearScheduler or None, got {type(obs.scheduler).__name__}")
+    if obs.scheduler is not None and obs.scheduler.follows_estimate:
+        raise ArgumentError(
+            "`scheduler` follows an unknown-input estimate ('d', i): a PI observer schedules on u and y (only a "
+            "puio.NonlinearObserver's gains follow their estimate)"
+        )
     if obs.scheduler is not None and obs.scheduler.n_vertices != J:
         raise DimensionError(f"`scheduler` has {obs.scheduler.n_vertices} vertices, the gains {J}")
     if not isinstance(obs.guarantees, Guarantees):

@@ -20,7 +20,8 @@ state its profile looks like, and so are the gains it needs.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from collections.abc import Set as AbstractSet
 from typing import Any
 
 import numpy as np
@@ -42,6 +43,7 @@ __all__ = [
     "observer_weights",
     "profile_value",
     "assigned_points",
+    "MAX_POINTS",
 ]
 
 Array = NDArray[np.float64]
@@ -62,7 +64,9 @@ def schedule_names(schedule: Any) -> tuple[str, ...] | None:
             f"`schedule` must be 'u', None or a sequence of names among {list(INPUT_NAMES)}, got {schedule!r}"
         )
     try:
-        names = list(schedule)
+        if isinstance(schedule, (Mapping, AbstractSet)):
+            raise TypeError
+        names = [str(n) if isinstance(n, np.str_) else n for n in schedule]
     except TypeError:
         raise ArgumentError(
             f"`schedule` must be 'u', None or a sequence of names among {list(INPUT_NAMES)}, got {schedule!r:.60}"
@@ -100,17 +104,30 @@ def _name_of(signal: tuple[str, int], unknown: Sequence[int]) -> str:
     return INPUT_NAMES[i] if i < 2 else DISTURBANCES[measured[i - 2]]
 
 
-def schedule_grid(names: Sequence[str], region: Region, points: int | None = None) -> Array:
+#: Most nodes along one input of ``d`` (each node is a steady state and a gain design).
+MAX_POINTS = 201
+
+
+def schedule_grid(
+    names: Sequence[str],
+    region: Region,
+    points: int | None = None,
+    feasible: Sequence[tuple[Array, Array]] | None = None,
+) -> Array:
     """``(J, q)``: the nodes of the schedule, the tensor grid of the scheduled inputs over the
-    region (``points`` per axis of an input of ``d``, default the region's ``grid``; ``(L, V)`` on
-    the region's grid; one node on an axis the region fixes), in ``itertools.product`` order."""
-    k = region.grid if points is None else integer("schedule_points", points, minimum=2)
+    region, in ``itertools.product`` order: ``(L, V)`` at the values of the region's grid that have
+    a ``feasible`` operating point (all of the grid's when not given), an input of ``d`` on
+    ``points`` values (default the region's ``grid``; one node on an axis the region fixes)."""
+    k = region.grid if points is None else integer("schedule_points", points, minimum=2, maximum=MAX_POINTS)
     bounds = np.vstack([np.asarray(region.u, dtype=float), np.asarray(region.d, dtype=float)])
     axes = []
     for n in names:
-        lo, hi = bounds[INPUT_NAMES.index(n)]
-        count = region.grid if INPUT_NAMES.index(n) < 2 else k
-        axes.append(np.array([lo]) if hi <= lo else np.linspace(lo, hi, count))
+        j = INPUT_NAMES.index(n)
+        lo, hi = bounds[j]
+        if j < 2 and feasible is not None:
+            axes.append(np.unique([float(u[j]) for u, _ in feasible]))
+        else:
+            axes.append(np.array([lo]) if hi <= lo else np.linspace(lo, hi, region.grid if j < 2 else k))
     return np.array(list(itertools.product(*axes)), dtype=float)
 
 
@@ -190,11 +207,18 @@ def node_states(form: Formulation, nodes: Sequence[tuple[Array, Array]], pts: Se
 
 def check_profile_schedule(names: Sequence[str] | None, unknown: Sequence[int]) -> None:
     """A schedule that follows the profile follows one unknown input alone."""
-    if names is None or len(names) != 1 or INPUT_NAMES.index(names[0]) - 2 not in unknown:
-        raise ArgumentError(
-            "`schedule_by='profile'` follows one unknown input through the estimated profile: pass "
-            f"`schedule` naming it alone (e.g. ('zF',)), got {None if names is None else list(names)}"
-        )
+    if names is not None and len(names) == 1 and INPUT_NAMES.index(names[0]) >= 2:
+        if INPUT_NAMES.index(names[0]) - 2 not in unknown:
+            raise ArgumentError(
+                f"`schedule_by='profile'` follows an unknown input through the estimated profile; {names[0]} is "
+                "measured here (`unknown_inputs`): schedule on it with schedule_by='estimate' (it is then read "
+                "from the observer's inputs)"
+            )
+        return
+    raise ArgumentError(
+        "`schedule_by='profile'` follows one unknown input through the estimated profile: pass "
+        f"`schedule` naming it alone (e.g. ('zF',)), got {None if names is None else list(names)}"
+    )
 
 
 def assigned_points(
@@ -203,18 +227,19 @@ def assigned_points(
     names: Sequence[str] | None,
     region: Region,
 ) -> list[list[int]]:
-    """Per node, the operating points of the region's grid whose scheduled inputs are nearest that
-    node's (each point to one node, by the distance in the scheduled inputs scaled by the region's
-    widths; every point to the one node of no schedule): where the node's gain is the one in use,
-    so where a design certifies it. On a schedule over ``(L, V)`` these are the points at the node's
-    ``(L, V)``."""
+    """Per node, the operating points of the region's grid where that node's gain alone is in use:
+    those whose scheduled inputs are the node's (every point for the one node of no schedule). A
+    point between nodes runs a blend of their gains, which no node's certificate covers; it is
+    left out. On a schedule over ``(L, V)`` these are the points at the node's ``(L, V)``."""
     if names is None:
         return [list(range(len(pts)))]
     cols = [INPUT_NAMES.index(n) for n in names]
     bounds = np.vstack([np.asarray(region.u, dtype=float), np.asarray(region.d, dtype=float)])[cols]
-    width = np.where(bounds[:, 1] > bounds[:, 0], bounds[:, 1] - bounds[:, 0], 1.0)
-    at = np.array([np.r_[u, d][cols] for u, d in nodes]) / width
+    scale = 1e-9 * np.maximum(np.maximum(bounds[:, 1] - bounds[:, 0], np.abs(bounds).max(axis=1)), 1.0)
+    at = np.array([np.r_[u, d][cols] for u, d in nodes])
     out: list[list[int]] = [[] for _ in nodes]
     for i, (u, d) in enumerate(pts):
-        out[int(np.argmin(np.abs(at - np.r_[u, d][cols] / width).sum(axis=1)))].append(i)
+        same = np.flatnonzero(np.all(np.abs(at - np.r_[u, d][cols]) <= scale, axis=1))
+        if same.size:
+            out[int(same[0])].append(i)
     return out

@@ -16,6 +16,7 @@ the best fit by ``e_i`` and ``S0 e_i`` is itself detectable).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -120,7 +121,7 @@ def diagnosability(
         if obs is None or model is None:
             continue
         keep = list(range(p)) if k == 0 else [i for i in range(p) if i != k - 1]
-        V, S0 = model.V.mean(axis=0), model.S0.mean(axis=0)
+        V, S0 = _over_nodes(obs, model.V), _over_nodes(obs, model.S0)
         thr = stats.chi2.ppf(1 - alpha, len(keep))
         for f, (_, off) in enumerate(offsets):
             g = S0 @ off[keep]
@@ -130,7 +131,7 @@ def diagnosability(
     isolable = np.zeros(len(offsets), dtype=bool)
     not_sensor = np.zeros(len(offsets), dtype=bool)
     members = [m is not None for m in bank.members]
-    V0, S00 = models[0].V.mean(axis=0), models[0].S0.mean(axis=0)  # type: ignore[union-attr]
+    V0, S00 = _over_nodes(main, models[0].V), _over_nodes(main, models[0].S0)  # type: ignore[union-attr]
     thr0 = stats.chi2.ppf(1 - alpha, p)
     for f in range(len(offsets)):
         if f < p:
@@ -142,3 +143,20 @@ def diagnosability(
             left = min(unexplained(np.column_stack([np.eye(p)[:, i], S00[:, i]]), V0, g)[0] for i in range(p))
             isolable[f] = bool(not_sensor[f] and stats.ncx2.sf(thr0, p, max(left, 0.0)) > power)
     return Diagnosability([n for n, _ in offsets], detect, isolable, not_sensor, list(main.measured))
+
+
+def _over_nodes(obs: Any, per_node: Array) -> Array:
+    """The mean over the schedule's ``(L, V)`` nodes of the model of the gains in use there at the
+    middle of ``d`` (``per_node``: ``(J, p, p)``, each node's gains at the middle of ``d``): on a
+    schedule along an unknown input, the blend its weights give there, not the far nodes' gains."""
+    if obs.scheduler is None or not obs.scheduler.follows_estimate:
+        return np.asarray(per_node.mean(axis=0))
+    d_mid = np.asarray(obs.region.centre[1], dtype=float)
+    states: dict[tuple[float, ...], Array] = {}
+    w = []
+    for u, _ in obs.nodes:
+        key = tuple(np.round(u, 12))
+        if key not in states:
+            states[key] = obs.column.steady_state(u, d_mid)
+        w.append(obs.weights(u, d_mid, states[key]))
+    return np.asarray(np.einsum("j,jab->ab", np.mean(w, axis=0), per_node))

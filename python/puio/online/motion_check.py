@@ -177,10 +177,9 @@ def motion_check(
         except (PuioError, ValueError, np.linalg.LinAlgError):  # no steady state there (V >= L + F)
             continue
         for j, (Abar, Cbar, x, u) in enumerate(steady):
-            if obs.scheduler is not None and obs.scheduler.follows_estimate and obs.weights(u, d, x)[j] == 0.0:
-                continue  # a schedule along an estimated input: this node's gain is not in use at d
-            k = min(j, obs.K.shape[0] - 1)
-            Kbar = np.concatenate([obs.K[k], obs.Phi[k]], axis=0)
+            # the gains in use at the node's (L, V) and d: the node's own, or on a schedule along an
+            # unknown input the blend its weights give there (the steady state of d its estimate)
+            Kbar = np.tensordot(obs.weights(u, d, x), np.concatenate([obs.K, obs.Phi], axis=1), axes=1)
             Ae = Abar - Kbar @ Cbar
             dec[g, j] = -float(np.linalg.eigvals(Ae).real.max())
             if dec[g, j] <= 0:

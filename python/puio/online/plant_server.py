@@ -40,6 +40,7 @@ from ..errors import ArgumentError
 from ..observers.design import design_observer
 from ..observers.region import Region
 from ..simulation.loop import simulate
+from .diagnosis import ObserverBank
 from .serve import asyncua_module, ua_types
 
 __all__ = ["PlantSpec", "Plant", "PlantServer", "PlantThread", "Sample", "NAMESPACE"]
@@ -128,8 +129,6 @@ class PlantSpec:
         (:class:`~puio.ObserverBank`: the main observer and one without each sensor) on
         :meth:`region`: F given (the plant's ``FI-F`` node), zF unknown, the noise, sampling and
         intensities of :meth:`design_observer`."""
-        from .diagnosis import ObserverBank
-
         return ObserverBank.design(
             self.column(),
             region=self.region(),

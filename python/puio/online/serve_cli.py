@@ -10,6 +10,7 @@ import signal
 import sys
 from pathlib import Path
 
+from .. import io
 from .._util.files import atomic_write_text, output_folder
 from ..errors import ArgumentError
 from . import serve as _serve
@@ -61,8 +62,6 @@ def write_plant_config(
     out = output_folder("--write-config", folder)
     written = [out / "observer.npz"]
     if diagnosis:
-        from .. import io
-
         bank = spec.design_bank()
         bank.main.save(out / "observer.npz")
         io.save(bank, out / "bank.npz")

@@ -33,6 +33,7 @@ from ..errors import ArgumentError, PlausibilityWarning
 from ..observers.design import design_observer
 from ..observers.nonlinear import NonlinearObserver
 from ..observers.region import Region, estimate_bounds
+from ..observers.schedule import INPUT_NAMES, schedule_names
 from ..simulation import recorded  # as a module: recorded imports this package's core
 from .historian import Samples, prepare, resample
 
@@ -48,7 +49,7 @@ DEFAULT_GRID = {
 }
 
 #: The design options of the observer a tuning passes on (taken from a designed observer).
-_PASSED = ("noise", "measured", "output", "schedule", "schedule_points", "unknown_inputs")
+_PASSED = ("noise", "measured", "output", "schedule", "schedule_points", "schedule_by", "unknown_inputs")
 
 
 @dataclass(frozen=True)
@@ -194,10 +195,12 @@ def tune(
     bounds = estimate_bounds(region, opts.pop("dhat_bounds", None))
     cache: dict[tuple[float, float, float], dict] = {}
 
+    on_slice = _slice_options(opts)
+
     def score(q: tuple[float, float, float]) -> float:
         if q not in cache:
             obs = design_observer(
-                base, region=slice_, sample_time=h, process=q, dhat_bounds=bounds, n_samples=0, **opts
+                base, region=slice_, sample_time=h, process=q, dhat_bounds=bounds, n_samples=0, **on_slice
             )
             e = innovations(obs, samples.t, samples.u, samples.y, d=samples.d)[use]
             e = e[~np.isnan(e).any(axis=1)]
@@ -226,6 +229,18 @@ def tune(
         tuning_time=tuning_time,
         design_time=time.perf_counter() - t_design,
     )
+
+
+def _slice_options(opts: dict) -> dict:
+    """The options of a candidate's design on the slice at the middle of ``d``: a schedule without
+    the inputs of ``d`` (the slice fixes them; the final design has the whole schedule)."""
+    names = schedule_names(opts.get("schedule", "u"))
+    if names is None or all(INPUT_NAMES.index(n) < 2 for n in names):
+        return opts
+    kept = tuple(n for n in names if INPUT_NAMES.index(n) < 2)
+    out = {k: v for k, v in opts.items() if k not in ("schedule_points", "schedule_by")}
+    out["schedule"] = kept or None
+    return out
 
 
 def innovations(

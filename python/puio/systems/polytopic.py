@@ -257,6 +257,11 @@ class PolytopicSystem(io.Saveable):
                 raise ArgumentError("`scheduler` must be a puio.MultilinearScheduler")
             if scheduler.n_vertices != J:
                 raise DimensionError(f"`scheduler` has {scheduler.n_vertices} vertices, the system {J}")
+            if scheduler.follows_estimate:
+                raise ArgumentError(
+                    "`scheduler` follows an unknown-input estimate ('d', i): a polytopic system schedules on u and "
+                    "y (only a puio.NonlinearObserver's gains follow their estimate)"
+                )
             for kind, i in scheduler.signals:
                 width = v0.n_inputs if kind == "u" else v0.n_outputs
                 if i >= width:
