@@ -113,8 +113,11 @@ class PlantSpec:
         """The nonlinear observer of this plant's sensors, designed for its noise and sampling (a few
         seconds on 41 trays) on :meth:`region`, F and zF unknown, the process intensities those of
         ``benches/python/bench_online.py``."""
-        return design_observer(
-            self.column(),
+        return design_observer(self.column(), **self._design_options())
+
+    def _design_options(self) -> dict[str, Any]:
+        """The design arguments of this plant's observers (its sensors, noise, sampling, region)."""
+        return dict(
             region=self.region(),
             measured=list(self.sensors),
             output="temperature",
@@ -129,17 +132,7 @@ class PlantSpec:
         (:class:`~puio.ObserverBank`: the main observer and one without each sensor) on
         :meth:`region`: F given (the plant's ``FI-F`` node), zF unknown, the noise, sampling and
         intensities of :meth:`design_observer`."""
-        return ObserverBank.design(
-            self.column(),
-            region=self.region(),
-            measured=list(self.sensors),
-            output="temperature",
-            noise=self.noise,
-            sample_time=self.sample_time,
-            process=(1e-8, 1e-5, 1e-7),
-            n_samples=0,
-            unknown_inputs=("zF",),
-        )
+        return ObserverBank.design(self.column(), unknown_inputs=("zF",), **self._design_options())
 
     def config_text(
         self,
