@@ -208,3 +208,14 @@ def test_schedulers_on_an_estimate_are_refused_where_no_estimate_is():
     A, B, R = np.stack([-np.eye(2)] * 2), np.zeros((2, 2, 1)), np.ones((2, 2, 1))
     with pytest.raises(ArgumentError, match="polytopic system schedules on u and y"):
         puio.PolytopicSystem(E, C, A, B, R, scheduler=sched)
+
+
+def test_a_node_without_an_operating_point_is_refused_by_name(ew):
+    # (L, V) = (2.2, 3.2) is feasible on the grid only at F = 1.05; the node's gain is designed at the
+    # middle of d (F = 1.0), where V >= L + F
+    reg = puio.Region(u=[(2.2, 2.7), (3.0, 3.2)], d=[(0.95, 1.05), (0.44, 0.56)])
+    with pytest.raises(puio.DesignError, match=r"no feasible operating point of the region at L = 2.2, V = 3.2"):
+        puio.design_observer(
+            ew, region=reg, measured=[3, 8, 10], output="temperature", noise=0.05, unknown_inputs=("zF",),
+            n_samples=0,
+        )  # fmt: skip

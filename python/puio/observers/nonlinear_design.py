@@ -31,7 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 from .._util.validate import as_array, integer, positive
 from ..column.model import Column
 from ..column.reduced import ReducedColumn
-from ..errors import ArgumentError, DesignError
+from ..errors import ArgumentError, DesignError, PuioError
 from ..systems.polytopic import MultilinearScheduler
 from .certificate import MAX_REGION_STATES, design_over_region, points_observer
 from .formulation import DISTURBANCES, Formulation, formulation, unknown_inputs
@@ -114,7 +114,15 @@ def _nodes(
         )
     grid = schedule_grid(names, region, points, feasible=pts)
     sched = MultilinearScheduler(grid, signals=schedule_signals(names, form.unknown))
-    return sched, node_inputs(sched, region, form.unknown)
+    nodes = node_inputs(sched, region, form.unknown)
+    for node in nodes:
+        try:
+            form.column.check_operating_point(*node)
+        except PuioError as exc:
+            raise DesignError(
+                f"no feasible operating point of the region {_where(node, names)} (a node of the schedule): {exc}"
+            ) from None
+    return sched, nodes
 
 
 def _where(node: tuple[Array, Array], names: tuple[str, ...] | None) -> str:
