@@ -114,7 +114,8 @@ def test_a_scheduled_observer_saves_loads_and_runs_the_same(ew, tmp_path, by):
 @pytest.mark.parametrize(
     "kw, match",
     [
-        (dict(schedule="zF"), "'u', None or a sequence"),
+        (dict(schedule="T"), "'u', None or a sequence"),
+        (dict(schedule=("V", "zF")), "which the region fixes"),
         (dict(schedule=("zF", "T")), "distinct inputs among"),
         (dict(schedule=("zF", "zF")), "distinct inputs among"),
         (dict(schedule=()), "at least one"),
@@ -148,7 +149,12 @@ def test_bad_schedules_are_refused_by_name(ew, kw, match):
         )  # fmt: skip
 
 
-def test_a_schedule_may_be_an_array_of_names(ew):
+def test_a_schedule_may_be_one_name_or_an_array_of_names(ew):
+    one = puio.design_observer(
+        ew, region=REGION, measured=[3, 8, 10], output="temperature", noise=0.05, unknown_inputs=("zF",),
+        n_samples=0, schedule="zF", schedule_points=3,
+    )  # fmt: skip
+    assert one.scheduler.signals == [("d", 0)] and one.K.shape[0] == 3
     obs = puio.design_observer(
         ew, region=REGION, measured=[3, 8, 10], output="temperature", noise=0.05, unknown_inputs=("zF",),
         n_samples=0, schedule=np.array(["zF"]), schedule_points=3,

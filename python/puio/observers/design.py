@@ -224,7 +224,12 @@ def design_observer(
         :func:`~puio.observers.nonlinear_design.design_nonlinear_lmi` or
         :func:`~puio.observers.nonlinear_design.design_nonlinear_region` (``region`` always;
         ``unknown_inputs``, default ``("F", "zF")``: the disturbances to estimate, the others
-        measured and given to the observer, e.g. ``("zF",)`` with the feed flow metered).
+        measured and given to the observer, e.g. ``("zF",)`` with the feed flow metered;
+        ``schedule``, default ``"u"``: the inputs the gains follow, ``(L, V)``, any of ``"L"``,
+        ``"V"``, ``"F"``, ``"zF"``, or None for one gain; ``schedule_points``: the nodes along a
+        scheduled input of ``d``; ``schedule_by``, ``"estimate"`` or ``"profile"``: how a scheduled
+        unknown input is followed, through its estimate or through the estimated profile; see
+        docs/nonlinear-observer.md, "Gains along an unknown input").
 
     Returns
     -------

@@ -88,29 +88,36 @@ def _stack(pairs: list[tuple[Array, Array]]) -> tuple[Array, Array]:
 
 
 def _nodes(
-    form: Formulation, region: Region, names: tuple[str, ...] | None, points: int | None, by: str, pts: list
+    form: Formulation,
+    region: Region,
+    names: tuple[str, ...] | None,
+    points: int | None,
+    by: str,
+    pts: list,
+    explicit: bool = True,
 ) -> tuple:
     """``(scheduler, nodes)``: the gain schedule over ``names`` (None: one gain) and the ``(u, d)``
     of each of its nodes (:mod:`.schedule`; ``(L, V)`` where the region's grid has feasible
-    points ``pts``); ``by``: how it follows an unknown input."""
+    points ``pts``); ``by``: how it follows an unknown input; ``explicit``: the inputs were named
+    (not the default ``"u"``)."""
     if by not in ("estimate", "profile"):
         raise ArgumentError(f"`schedule_by` must be 'estimate' or 'profile', got {by!r}")
     if points is not None and (names is None or not any(INPUT_NAMES.index(n) >= 2 for n in names)):
-        raise ArgumentError("`schedule_points` sets the nodes along inputs of d: the schedule follows none")
+        raise ArgumentError(
+            f"`schedule_points` sets the nodes along inputs of d, but the schedule ({names}) follows none: drop "
+            "`schedule_points`, or name F or zF in `schedule`"
+        )
     if by == "profile":
         check_profile_schedule(names, form.unknown)
     if names is None:
         return None, node_inputs(None, region, form.unknown)
-    dr = np.asarray(region.d, dtype=float)
-    fixed = [
-        n
-        for n in names
-        if INPUT_NAMES.index(n) >= 2 and dr[INPUT_NAMES.index(n) - 2, 1] <= dr[INPUT_NAMES.index(n) - 2, 0]
-    ]
-    if fixed:
+    box = np.vstack([np.asarray(region.u, dtype=float), np.asarray(region.d, dtype=float)])
+    # named inputs the region fixes (the default "u" takes (L, V) as they come: one node on a fixed axis)
+    fixed = [n for n in names if box[INPUT_NAMES.index(n), 1] <= box[INPUT_NAMES.index(n), 0]]
+    if fixed and (explicit or any(INPUT_NAMES.index(n) >= 2 for n in fixed)):
         raise ArgumentError(
-            f"`schedule` names {fixed}, which the region fixes (d = {dr.tolist()}): a schedule along an input "
-            "needs the region to span it"
+            f"`schedule` names {fixed}, which the region fixes (u = {box[:2].tolist()}, d = {box[2:].tolist()}): "
+            "a schedule along an input needs the region to span it"
         )
     grid = schedule_grid(names, region, points, feasible=pts)
     sched = MultilinearScheduler(grid, signals=schedule_signals(names, form.unknown))
@@ -160,10 +167,12 @@ def design_nonlinear_riccati(
 
     The gains are computed at the Jacobians of the steady states of the region's grid: one gain per
     ``(L, V)`` point of the grid (``schedule="u"``, blended multilinearly in ``(L, V)`` while running,
-    as an extended Kalman filter's gain follows the operating point), or one gain for all
-    (``schedule=None``). Either way the certificate holds at those points (frozen error dynamics),
-    not for the nonlinear error dynamics between them: :attr:`NonlinearObserver.guarantees` says so
-    and reports the frozen decay at Jacobians sampled across the region's box of states and inputs.
+    as an extended Kalman filter's gain follows the operating point), one per node along the inputs
+    ``schedule`` names (an unknown input followed through its estimate or the estimated profile,
+    ``schedule_by``), or one gain for all (``schedule=None``). Either way the certificate holds at
+    those points (frozen error dynamics), not for the nonlinear error dynamics between them:
+    :attr:`NonlinearObserver.guarantees` says so and reports the frozen decay at Jacobians sampled
+    across the region's box of states and inputs.
 
     Parameters
     ----------
@@ -264,7 +273,8 @@ def design_nonlinear_riccati(
     d_bounds = estimate_bounds(region, dhat_bounds)
     pts, xs = region.steady_states(form.column)
     xb = region.composition_bounds(form.column, xs)
-    sched, nodes = _nodes(form, region, names, schedule_points, schedule_by, pts)
+    named = not (isinstance(schedule, str) and schedule == "u")
+    sched, nodes = _nodes(form, region, names, schedule_points, schedule_by, pts, named)
     sel_of = assigned_points(pts, nodes, names, region)
     states = node_states(form, nodes, pts, xs)
     designs = []
@@ -424,7 +434,8 @@ def design_nonlinear_lmi(
     d_bounds = estimate_bounds(region, dhat_bounds)
     pts, xs = region.steady_states(form.column)
     xb = region.composition_bounds(form.column, xs)
-    sched, nodes = _nodes(form, region, names, schedule_points, schedule_by, pts)
+    named = not (isinstance(schedule, str) and schedule == "u")
+    sched, nodes = _nodes(form, region, names, schedule_points, schedule_by, pts, named)
     sel_of = assigned_points(pts, nodes, names, region)
     states = node_states(form, nodes, pts, xs) if not all(sel_of) or schedule_by == "profile" else None
     designs = []

@@ -54,12 +54,14 @@ INPUT_NAMES = ("L", "V", *DISTURBANCES)
 
 def schedule_names(schedule: Any) -> tuple[str, ...] | None:
     """The inputs ``schedule`` follows, in the order of :data:`INPUT_NAMES` (None: one gain);
-    ``"u"`` is ``("L", "V")``."""
+    ``"u"`` is ``("L", "V")``, a single name that input alone."""
     if schedule is None:
         return None
     if isinstance(schedule, str):
         if schedule == "u":
             return ("L", "V")
+        if schedule in INPUT_NAMES:  # one input, named alone
+            return (schedule,)
         raise ArgumentError(
             f"`schedule` must be 'u', None or a sequence of names among {list(INPUT_NAMES)}, got {schedule!r}"
         )
