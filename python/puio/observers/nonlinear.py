@@ -41,7 +41,7 @@ from ..errors import ArgumentError, ConvergenceError
 from ..systems.polytopic import MultilinearScheduler, compiled_scheduler
 from .formulation import DISTURBANCES, Formulation
 from .region import Region
-from .schedule import node_inputs, observer_weights
+from .schedule import name_of, node_inputs, observer_weights
 
 __all__ = ["NonlinearObserver", "NonlinearGuarantees"]
 
@@ -396,12 +396,21 @@ class NonlinearObserver(io.Saveable):
             np.ascontiguousarray(self.schedule_states[order], dtype=float),
         )
 
+    def _schedule_text(self) -> str:
+        """``, schedule=(...)`` naming the inputs the gains follow (and how an unknown one), or ''."""
+        if self.scheduler is None:
+            return ""
+        names = [name_of(sig, self.unknown_index) for sig in self.scheduler.signals]
+        by = ", schedule_by='profile'" if self.schedule_states is not None else ""
+        return f", schedule={tuple(names)!r}{by}"
+
     def __repr__(self) -> str:
         g = self.guarantees
         return (
             f"NonlinearObserver(n_states={self.n_states}, n_observer_states={self.n_observer_states}, "
             f"formulation={self.formulation!r}, output={self.output!r}, n_outputs={self.n_outputs}, "
-            f"unknown_inputs={self.unknown_inputs!r}, n_gains={self.K.shape[0]}, certified={g.certified!r}, "
+            f"unknown_inputs={self.unknown_inputs!r}, n_gains={self.K.shape[0]}{self._schedule_text()}, "
+            f"certified={g.certified!r}, "
             f"decay={g.decay:.4g}, radius={g.radius:.4g}, sampled_stable={g.sampled_fraction:.2f})"
         )
 

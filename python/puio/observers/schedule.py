@@ -43,6 +43,7 @@ __all__ = [
     "observer_weights",
     "profile_value",
     "assigned_points",
+    "name_of",
     "MAX_POINTS",
 ]
 
@@ -97,7 +98,7 @@ def schedule_signals(names: Sequence[str], unknown: Sequence[int]) -> list[tuple
     return out
 
 
-def _name_of(signal: tuple[str, int], unknown: Sequence[int]) -> str:
+def name_of(signal: tuple[str, int], unknown: Sequence[int]) -> str:
     """The input a compiled signal stands for (the inverse of :func:`schedule_signals`)."""
     kind, i = signal
     measured = [k for k in range(len(DISTURBANCES)) if k not in unknown]
@@ -145,7 +146,7 @@ def node_inputs(
     for p in scheduler.points:
         v = np.r_[u_mid, d_mid]
         for value, sig, off in zip(p, scheduler.signals, scheduler.offset, strict=True):
-            v[INPUT_NAMES.index(_name_of(sig, unknown))] = value - off  # rho = offset + signal
+            v[INPUT_NAMES.index(name_of(sig, unknown))] = value - off  # rho = offset + signal
         out.append((v[:2].copy(), v[2:].copy()))
     return out
 
