@@ -88,7 +88,7 @@ class NonlinearObserver:
         reduced: ReducedColumn | None = None,
         temperature: bool = False,
         measured_inputs: list[int] = ...,
-        profile: tuple[int, list[float], _F] | None = None,
+        profile: tuple[int, _F] | None = None,
     ) -> Self: ...
 
 @final

@@ -18,6 +18,7 @@ pub mod model;
 pub mod nonlinear;
 pub mod observer;
 pub mod output;
+pub mod profile_schedule;
 pub mod reduced;
 pub mod rk4;
 pub mod sampled;

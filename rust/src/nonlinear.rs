@@ -36,6 +36,7 @@ use crate::error::{num, Error, Result};
 use crate::model::{Model, Violation};
 use crate::observer::{Observer, ObserverShape};
 use crate::output::Output;
+use crate::profile_schedule::ProfileSchedule;
 use crate::reduced::{ReducedColumn, ReducedModel};
 use crate::scheduler::{blend, BlendKey, HeldWeights, Scheduler};
 
@@ -227,66 +228,6 @@ impl Map {
     }
 }
 
-/// The value of one scheduled unknown input that the estimated profile stands for: the point of
-/// the polyline through the nodes' steady states (one per node along that input) nearest the
-/// estimate `xhat` (Euclidean, in the observer's states), mapped linearly onto the nodes' values.
-///
-/// A column whose profile lags its feed by hundreds of minutes (a front crossing the sensors) is
-/// rarely at the steady state of its current `zF`: its Jacobians, and the gains designed at them,
-/// are those of the steady state its profile looks like. `J` nodes of `n` states: `O(J n)` per call.
-#[derive(Debug, Clone)]
-pub struct ProfileSchedule {
-    entry: usize,
-    values: Vec<f64>,
-    /// Row-major, one row of `n` states per node.
-    states: Vec<f64>,
-    /// `|s_(j+1) - s_j|^2` per segment.
-    lengths: Vec<f64>,
-    n: usize,
-}
-
-impl ProfileSchedule {
-    /// `values` increasing, at least two; `states` row-major, `values.len()` rows of `n` (checked
-    /// by [`NonlinearObserver::follow_profile`], the way to build one).
-    pub(crate) fn new(entry: usize, values: Vec<f64>, states: Vec<f64>, n: usize) -> Self {
-        let lengths = (0..values.len() - 1)
-            .map(|j| (0..n).map(|i| (states[(j + 1) * n + i] - states[j * n + i]).powi(2)).sum())
-            .collect();
-        ProfileSchedule { entry, values, states, lengths, n }
-    }
-
-    /// The nodes' value at the point of the polyline nearest `x`.
-    #[inline]
-    pub fn value(&self, x: &[f64]) -> f64 {
-        self.nearest(x).1
-    }
-
-    /// `(squared distance, value)` of the point of the polyline nearest `x`: per segment
-    /// `a + t (b - a)`, one pass for `|x - a|^2` and `(x - a).(b - a)`, the distance
-    /// `|x - a|^2 - 2 t ax + t^2 |b - a|^2`.
-    pub fn nearest(&self, x: &[f64]) -> (f64, f64) {
-        let n = self.n;
-        // NaN when no distance compares (a NaN in `x`): the scheduler then clips it to the grid's end,
-        // and the observer's state check refuses the non-finite estimate
-        let mut best = (f64::INFINITY, f64::NAN);
-        for (j, &ab) in self.lengths.iter().enumerate() {
-            let (a, b) = (&self.states[j * n..(j + 1) * n], &self.states[(j + 1) * n..(j + 2) * n]);
-            let (mut xa, mut ax) = (0.0, 0.0);
-            for ((ai, bi), xi) in a.iter().zip(b).zip(x) {
-                let r = xi - ai;
-                xa += r * r;
-                ax += r * (bi - ai);
-            }
-            let t = if ab > 0.0 { (ax / ab).clamp(0.0, 1.0) } else { 0.0 };
-            let dist = xa - 2.0 * t * ax + t * t * ab;
-            if dist < best.0 {
-                best = (dist, self.values[j] + t * (self.values[j + 1] - self.values[j]));
-            }
-        }
-        best
-    }
-}
-
 /// The nonlinear PI-UIO over the balances of a column.
 #[derive(Debug, Clone)]
 pub struct NonlinearObserver {
@@ -457,32 +398,22 @@ impl NonlinearObserver {
     }
 
     /// Schedules the gains along the unknown input `entry` (an index into `dhat`) through the
-    /// estimated profile instead of its estimate: `values` (increasing) are that input at the nodes
-    /// and `states` (`values.len()` rows of the observer's integrated states, row-major) the steady
-    /// states there. The scheduler must follow `dhat[entry]` alone, on the axis `values`.
-    pub fn follow_profile(&mut self, entry: usize, values: Vec<f64>, states: &[f64]) -> Result<()> {
-        let (n, k) = (self.n, values.len());
-        let on_axis = self.sched.signals() == [(crate::scheduler::Source::D, entry)];
-        if !on_axis || self.sched.n_vertices() != k || k < 2 {
+    /// estimated profile instead of its estimate: `states` (one row of the observer's integrated
+    /// states per node, row-major, in the order of the scheduler's axis) are the steady states at the
+    /// nodes, whose values are the axis (less its offset). The scheduler must follow `dhat[entry]`
+    /// alone.
+    pub fn follow_profile(&mut self, entry: usize, states: &[f64]) -> Result<()> {
+        let k = self.sched.n_vertices();
+        if self.sched.signals() != [(crate::scheduler::Source::D, entry)] || k < 2 {
             return Err(Error::invalid(
                 "profile schedule",
-                format!(
-                    "a scheduler on dhat[{entry}] alone with one vertex per node ({k} nodes, at least 2)"
-                ),
+                format!("a scheduler on dhat[{entry}] alone with at least 2 nodes ({k} nodes)"),
             ));
         }
-        if values.iter().any(|v| !v.is_finite()) || values.windows(2).any(|w| w[1] <= w[0]) {
-            return Err(Error::invalid("profile schedule", "finite, strictly increasing node values"));
-        }
-        let (axis, offset) = (&self.sched.axes()[0], self.sched.offset()[0]);
-        if axis.iter().zip(&values).any(|(a, v)| (a - offset - v).abs() > 1e-12 * a.abs().max(1.0)) {
-            return Err(Error::invalid(
-                "profile schedule",
-                "node values on the scheduler's axis (less its offset)",
-            ));
-        }
-        check_args(&[Arg::matrix("profile states", states, k, n)])?;
-        self.profile = Some(ProfileSchedule::new(entry, values, states.to_vec(), n));
+        check_args(&[Arg::matrix("profile states", states, k, self.n)])?;
+        let offset = self.sched.offset()[0];
+        let values = self.sched.axes()[0].iter().map(|a| a - offset).collect();
+        self.profile = Some(ProfileSchedule::new(entry, values, states.to_vec(), self.n));
         Ok(())
     }
 

@@ -2,6 +2,7 @@
 
 use super::*;
 use crate::column::VleProfile;
+use crate::profile_schedule::ProfileSchedule;
 use crate::scheduler::Source;
 use crate::vle::Vle;
 
@@ -289,13 +290,11 @@ fn a_profile_schedule_needs_a_scheduler_on_its_input_alone() {
     };
     let states: Vec<f64> = (0..15).map(|i| 0.05 * i as f64).collect();
     let mut obs = make(on(vec![(Source::D, 1)]));
-    assert!(obs.follow_profile(1, vec![0.4, 0.5, 0.6], &states).is_ok());
-    assert!(obs.follow_profile(0, vec![0.4, 0.5, 0.6], &states).is_err()); // not the scheduled entry
-    assert!(obs.follow_profile(1, vec![0.4, 0.6, 0.5], &states).is_err()); // not increasing
-    assert!(obs.follow_profile(1, vec![0.4, 0.5, 0.7], &states).is_err()); // not the scheduler's axis
+    assert!(obs.follow_profile(1, &states).is_ok());
+    assert!(obs.follow_profile(0, &states).is_err()); // not the scheduled entry
     assert!(ProfileSchedule::new(0, vec![0.4, 0.5], vec![0.0, 1.0], 1).value(&[f64::NAN]).is_nan());
-    assert!(obs.follow_profile(1, vec![0.4, 0.5, 0.6], &states[..10]).is_err()); // rows missing
-    assert!(make(on(vec![(Source::U, 0)])).follow_profile(1, vec![0.4, 0.5, 0.6], &states).is_err());
+    assert!(obs.follow_profile(1, &states[..10]).is_err()); // rows missing
+    assert!(make(on(vec![(Source::U, 0)])).follow_profile(1, &states).is_err());
     // the weights follow the profile: at node 2's state the derivative is that of its gains alone
     let s = [0.50, 0.55, 0.60, 0.65, 0.70, 1.0, 0.3];
     let mut ds = [0.0; 7];

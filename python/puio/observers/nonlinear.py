@@ -385,16 +385,12 @@ class NonlinearObserver(io.Saveable):
             profile=self._compiled_profile(),
         )
 
-    def _compiled_profile(self) -> tuple[int, list[float], Array] | None:
-        """``(entry, values, states)`` of a schedule that follows the profile, in increasing values."""
+    def _compiled_profile(self) -> tuple[int, Array] | None:
+        """``(entry, states)`` of a schedule that follows the profile, in the order of its axis."""
         if self.schedule_states is None or self.scheduler is None:
             return None
         order = np.argsort(self.scheduler.points[:, 0])
-        return (
-            int(self.scheduler.signals[0][1]),
-            self.scheduler.points[order, 0].tolist(),
-            np.ascontiguousarray(self.schedule_states[order], dtype=float),
-        )
+        return int(self.scheduler.signals[0][1]), np.ascontiguousarray(self.schedule_states[order], dtype=float)
 
     def _schedule_text(self) -> str:
         """``, schedule=(...)`` naming the inputs the gains follow (and how an unknown one), or ''."""

@@ -31,8 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 from .._util.validate import as_array, integer, positive
 from ..column.model import Column
 from ..column.reduced import ReducedColumn
-from ..errors import ArgumentError, DesignError, PuioError
-from ..systems.polytopic import MultilinearScheduler
+from ..errors import ArgumentError, DesignError
 from .certificate import MAX_REGION_STATES, design_over_region, points_observer
 from .formulation import DISTURBANCES, Formulation, formulation, unknown_inputs
 from .identifiable import check_identifiable
@@ -40,16 +39,7 @@ from .lmi import certify_decay, check_solver, noise_covariance, solve_observer_l
 from .nonlinear import NonlinearObserver
 from .region import Region, estimate_bounds
 from .riccati import riccati_certificate, riccati_gain
-from .schedule import (
-    INPUT_NAMES,
-    assigned_points,
-    check_profile_schedule,
-    node_inputs,
-    node_states,
-    schedule_grid,
-    schedule_names,
-    schedule_signals,
-)
+from .schedule import assigned_points, design_schedule, node_states, node_text, schedule_names
 
 __all__ = ["METHODS", "REGION_METHODS", "design_nonlinear_riccati", "design_nonlinear_lmi", "design_nonlinear_region"]
 
@@ -85,59 +75,6 @@ def form_unknown(form: Formulation) -> tuple[str, ...]:
 def _stack(pairs: list[tuple[Array, Array]]) -> tuple[Array, Array]:
     """``(Abar (J, na, na), Cbar (J, p, na))`` from per-point pairs."""
     return np.array([a for a, _ in pairs]), np.array([c for _, c in pairs])
-
-
-def _nodes(
-    form: Formulation,
-    region: Region,
-    names: tuple[str, ...] | None,
-    points: int | None,
-    by: str,
-    pts: list,
-    explicit: bool = True,
-) -> tuple:
-    """``(scheduler, nodes)``: the gain schedule over ``names`` (None: one gain) and the ``(u, d)``
-    of each of its nodes (:mod:`.schedule`; ``(L, V)`` where the region's grid has feasible
-    points ``pts``); ``by``: how it follows an unknown input; ``explicit``: the inputs were named
-    (not the default ``"u"``)."""
-    if by not in ("estimate", "profile"):
-        raise ArgumentError(f"`schedule_by` must be 'estimate' or 'profile', got {by!r}")
-    if points is not None and (names is None or not any(INPUT_NAMES.index(n) >= 2 for n in names)):
-        raise ArgumentError(
-            f"`schedule_points` sets the nodes along inputs of d, but the schedule ({names}) follows none: drop "
-            "`schedule_points`, or name F or zF in `schedule`"
-        )
-    if by == "profile":
-        check_profile_schedule(names, form.unknown)
-    if names is None:
-        return None, node_inputs(None, region, form.unknown)
-    box = np.vstack([np.asarray(region.u, dtype=float), np.asarray(region.d, dtype=float)])
-    # named inputs the region fixes (the default "u" takes (L, V) as they come: one node on a fixed axis)
-    fixed = [n for n in names if box[INPUT_NAMES.index(n), 1] <= box[INPUT_NAMES.index(n), 0]]
-    if fixed and (explicit or any(INPUT_NAMES.index(n) >= 2 for n in fixed)):
-        raise ArgumentError(
-            f"`schedule` names {fixed}, which the region fixes (u = {box[:2].tolist()}, d = {box[2:].tolist()}): "
-            "a schedule along an input needs the region to span it"
-        )
-    grid = schedule_grid(names, region, points, feasible=pts)
-    sched = MultilinearScheduler(grid, signals=schedule_signals(names, form.unknown))
-    nodes = node_inputs(sched, region, form.unknown)
-    for node in nodes:
-        try:
-            form.column.check_operating_point(*node)
-        except PuioError as exc:
-            raise DesignError(
-                f"no feasible operating point of the region {_where(node, names)} (a node of the schedule): {exc}"
-            ) from None
-    return sched, nodes
-
-
-def _where(node: tuple[Array, Array], names: tuple[str, ...] | None) -> str:
-    """``at (L, V) = ...`` for the error messages (every scheduled input)."""
-    if names is None:
-        return "over the region"
-    v = np.r_[node[0], node[1]]
-    return "at " + ", ".join(f"{n} = {float(v[INPUT_NAMES.index(n)]):.6g}" for n in names)
 
 
 def design_nonlinear_riccati(
@@ -273,8 +210,7 @@ def design_nonlinear_riccati(
     d_bounds = estimate_bounds(region, dhat_bounds)
     pts, xs = region.steady_states(form.column)
     xb = region.composition_bounds(form.column, xs)
-    named = not (isinstance(schedule, str) and schedule == "u")
-    sched, nodes = _nodes(form, region, names, schedule_points, schedule_by, pts, named)
+    sched, nodes = design_schedule(form, region, schedule, schedule_points, schedule_by, pts)
     sel_of = assigned_points(pts, nodes, names, region)
     states = node_states(form, nodes, pts, xs)
     designs = []
@@ -285,7 +221,7 @@ def design_nonlinear_riccati(
             Kb, S = riccati_gain(Ac, Cc, Q, R, sigma)
         except (np.linalg.LinAlgError, ValueError) as exc:
             raise DesignError(
-                f"the Riccati equation of the observer has no stabilising solution {_where((un, dn), names)} "
+                f"the Riccati equation of the observer has no stabilising solution {node_text((un, dn), names)} "
                 f"({exc}){_sensor_hint(form)}, or `noise` and `process` are out of scale with each other"
             ) from None
         P = riccati_certificate(Ac, Cc, Kb, S, hint=_sensor_hint(form))
@@ -386,19 +322,11 @@ def design_nonlinear_lmi(
     unknown_inputs : sequence of {"F", "zF"}
         The inputs estimated, the others measured, as for :func:`design_nonlinear_riccati`.
     schedule : "u", sequence of {"L", "V", "F", "zF"}, or None
-        The inputs the gains follow (:mod:`puio.observers.schedule`): ``"u"`` (``(L, V)``), any of
-        ``L``, ``V``, ``F``, ``zF`` (an unknown one through the observer's own estimate of it: where
-        the profile moves far with it, e.g. ``("zF",)`` on a column whose front crosses the sensors),
-        or one gain for the region (None).
+        The inputs the gains follow, as for :func:`design_nonlinear_riccati`.
     schedule_points : int, optional
-        Nodes along each scheduled input of ``d`` (default the region's ``grid``; ``(L, V)`` always
-        on the region's grid).
+        Nodes along each scheduled input of ``d``, as for :func:`design_nonlinear_riccati`.
     schedule_by : {"estimate", "profile"}
-        How a scheduled unknown input is followed: through the observer's estimate of it, or
-        through the estimated profile (the value whose steady state is nearest the estimated tray
-        compositions, between two nodes; one scheduled input only). A column whose front lags its
-        feed by hundreds of minutes needs ``"profile"``: the gains of the steady state its profile
-        looks like.
+        How a scheduled unknown input is followed, as for :func:`design_nonlinear_riccati`.
     dhat_bounds : array_like, shape (2, 2), optional
         The range the unknown-input estimate is held in, as for :func:`design_nonlinear_riccati`.
     margin : float
@@ -434,13 +362,12 @@ def design_nonlinear_lmi(
     d_bounds = estimate_bounds(region, dhat_bounds)
     pts, xs = region.steady_states(form.column)
     xb = region.composition_bounds(form.column, xs)
-    named = not (isinstance(schedule, str) and schedule == "u")
-    sched, nodes = _nodes(form, region, names, schedule_points, schedule_by, pts, named)
+    sched, nodes = design_schedule(form, region, schedule, schedule_points, schedule_by, pts)
     sel_of = assigned_points(pts, nodes, names, region)
     states = node_states(form, nodes, pts, xs) if not all(sel_of) or schedule_by == "profile" else None
     designs = []
     for k, (node, sel) in enumerate(zip(nodes, sel_of, strict=True)):
-        where = _where(node, names)
+        where = node_text(node, names)
         # the Jacobians where the node's gain is in use (its own, when no grid point is nearest it)
         jac = [form.jacobians(xs[i], *pts[i]) for i in sel] if sel else [form.jacobians(states[k], *node)]  # type: ignore[index]
         Abar, Cbar = _stack(jac)

@@ -379,8 +379,8 @@ def _check_schedule(obs: NonlinearObserver) -> list[tuple[np.ndarray, np.ndarray
 
 
 def _check_profile(obs: NonlinearObserver, names: tuple[str, ...] | None, nodes: list) -> None:
-    """A schedule that follows the profile stores its nodes' steady states: they must be what the
-    nodes give (computed as the design computed them); any other schedule stores none."""
+    """A schedule that follows the profile stores its nodes' steady states (compared with what the
+    nodes give in :func:`_check_guarantees`, which solves for them); any other schedule stores none."""
     by = obs.requested.get("schedule_by", "estimate")
     if by not in ("estimate", "profile") or (by == "profile") != (obs.schedule_states is not None):
         raise ArgumentError(f"the stored schedule_states do not fit the design's schedule_by {by!r:.20}: {_ALTERED}")
@@ -390,9 +390,6 @@ def _check_profile(obs: NonlinearObserver, names: tuple[str, ...] | None, nodes:
         check_profile_schedule(names, obs.unknown_index)
     except PuioError:
         raise ArgumentError(f"the stored schedule cannot follow the profile: {_ALTERED}") from None
-    pts, xs = obs.region.steady_states(obs.column)
-    states = node_states(obs.form, nodes, pts, xs)
-    _same("schedule_states", obs.schedule_states, np.array([x[obs.form.states] for x in states]))
 
 
 def _counted(stored: int, count: int, nodes: list) -> list:
@@ -421,12 +418,14 @@ def _check_guarantees(obs: NonlinearObserver, nodes: list[tuple[np.ndarray, np.n
     pts, xs = obs.region.steady_states(obs.column)
     tol = 1e-6 * max(1.0, g.radius)
     form = obs.form
+    states = node_states(form, nodes, pts, xs)  # as the design solved for them
+    if obs.schedule_states is not None:  # a schedule along the profile: its stored nodes' states
+        _same("schedule_states", obs.schedule_states, np.array([x[form.states] for x in states]))
     if obs.P_nodes is not None:  # the certificate itself, recomputed
         one = obs.requested.get("method") == "riccati" and not obs.requested.get("search_p", False)
         names = schedule_names(obs.requested.get("schedule", None))
         sel_of = assigned_points(pts, nodes, names, obs.region)
         decays, radii = [], []
-        states = node_states(form, nodes, pts, xs)
         for i, ((u, d), sel) in enumerate(zip(nodes, sel_of, strict=True)):
             if one or not sel:
                 jac = [form.jacobians(states[i], u, d)]
@@ -442,7 +441,7 @@ def _check_guarantees(obs: NonlinearObserver, nodes: list[tuple[np.ndarray, np.n
                 f"Lyapunov matrices give ({min(decays):.6g}, {max(radii):.6g}): {_ALTERED}"
             )
     else:  # a necessary condition: every frozen error matrix at a node has its eigenvalues left of -decay
-        for (u, d_mid), x in zip(nodes, node_states(form, nodes, pts, xs), strict=True):
+        for (u, d_mid), x in zip(nodes, states, strict=True):
             eig = np.linalg.eigvals(obs.error_matrix(x, u, d_mid))
             if eig.real.max() > -g.decay + tol or np.abs(eig).max() > g.radius + tol:
                 raise ArgumentError(

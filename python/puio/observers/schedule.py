@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._util.validate import integer
-from ..errors import ArgumentError
+from ..errors import ArgumentError, DesignError, PuioError
 from ..systems.polytopic import MultilinearScheduler
 from .formulation import DISTURBANCES, Formulation
 from .region import Region, steady_state_near
@@ -44,6 +44,8 @@ __all__ = [
     "profile_value",
     "assigned_points",
     "name_of",
+    "design_schedule",
+    "node_text",
     "MAX_POINTS",
 ]
 
@@ -246,3 +248,49 @@ def assigned_points(
         if same.size:
             out[int(same[0])].append(i)
     return out
+
+
+def design_schedule(form: Formulation, region: Region, schedule: Any, points: int | None, by: str, pts: list) -> tuple:
+    """``(scheduler, nodes)``: the gain schedule ``schedule`` names (None: one gain) and the ``(u, d)``
+    of each of its nodes (:mod:`.schedule`; ``(L, V)`` where the region's grid has feasible
+    points ``pts``); ``by``: how it follows an unknown input."""
+    names = schedule_names(schedule)
+    explicit = not (isinstance(schedule, str) and schedule == "u")  # "u" takes (L, V) as they come
+    if by not in ("estimate", "profile"):
+        raise ArgumentError(f"`schedule_by` must be 'estimate' or 'profile', got {by!r}")
+    if points is not None and (names is None or not any(INPUT_NAMES.index(n) >= 2 for n in names)):
+        raise ArgumentError(
+            f"`schedule_points` sets the nodes along inputs of d, but the schedule ({names}) follows none: drop "
+            "`schedule_points`, or name F or zF in `schedule`"
+        )
+    if by == "profile":
+        check_profile_schedule(names, form.unknown)
+    if names is None:
+        return None, node_inputs(None, region, form.unknown)
+    box = np.vstack([np.asarray(region.u, dtype=float), np.asarray(region.d, dtype=float)])
+    # named inputs the region fixes (the default "u" takes (L, V) as they come: one node on a fixed axis)
+    fixed = [n for n in names if box[INPUT_NAMES.index(n), 1] <= box[INPUT_NAMES.index(n), 0]]
+    if fixed and (explicit or any(INPUT_NAMES.index(n) >= 2 for n in fixed)):
+        raise ArgumentError(
+            f"`schedule` names {fixed}, which the region fixes (u = {box[:2].tolist()}, d = {box[2:].tolist()}): "
+            "a schedule along an input needs the region to span it"
+        )
+    grid = schedule_grid(names, region, points, feasible=pts)
+    sched = MultilinearScheduler(grid, signals=schedule_signals(names, form.unknown))
+    nodes = node_inputs(sched, region, form.unknown)
+    for node in nodes:
+        try:
+            form.column.check_operating_point(*node)
+        except PuioError as exc:
+            raise DesignError(
+                f"no feasible operating point of the region {node_text(node, names)} (a node of the schedule): {exc}"
+            ) from None
+    return sched, nodes
+
+
+def node_text(node: tuple[Array, Array], names: tuple[str, ...] | None) -> str:
+    """``at (L, V) = ...`` for the error messages (every scheduled input)."""
+    if names is None:
+        return "over the region"
+    v = np.r_[node[0], node[1]]
+    return "at " + ", ".join(f"{n} = {float(v[INPUT_NAMES.index(n)]):.6g}" for n in names)

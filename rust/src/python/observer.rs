@@ -89,9 +89,9 @@ impl PyNonlinearObserver {
     /// (`n` of them) and its algebraic trays are eliminated; with `temperature`, the measurements
     /// are the bubble points of the trays that the rows of `C` select. `measured_inputs`: indices
     /// into `(F, zF)` of the measured disturbances, appended to the observer's inputs (`Phi`,
-    /// `d_lo`, `d_hi` are then over the unknown ones only). `profile = (entry, values, states)`: the
+    /// `d_lo`, `d_hi` are then over the unknown ones only). `profile = (entry, states)`: the
     /// scheduler follows `dhat[entry]` through the estimated profile (`states`: one row of the
-    /// observer's states per node, the steady state at `values[j]`; see `ProfileSchedule`).
+    /// observer's states per node of the scheduler's axis, in its order; see `ProfileSchedule`).
     #[new]
     #[allow(clippy::too_many_arguments)]
     #[pyo3(signature = (column, u, m, k, phi, c, scheduler, d_lo, d_hi, reduced=None, temperature=false,
@@ -109,7 +109,7 @@ impl PyNonlinearObserver {
         reduced: Option<PyRef<'_, PyReducedColumn>>,
         temperature: bool,
         measured_inputs: Vec<usize>,
-        profile: Option<(usize, Vec<f64>, PyReadonlyArray2<'_, f64>)>,
+        profile: Option<(usize, PyReadonlyArray2<'_, f64>)>,
     ) -> PyResult<Self> {
         guard(|| {
             let model = match &reduced {
@@ -139,8 +139,8 @@ impl PyNonlinearObserver {
                 &vec1(&d_hi),
                 &measured_inputs,
             )?;
-            if let Some((entry, values, states)) = &profile {
-                inner.follow_profile(*entry, values.clone(), &vec2(states).0)?;
+            if let Some((entry, states)) = &profile {
+                inner.follow_profile(*entry, &vec2(states).0)?;
             }
             Ok(PyNonlinearObserver { inner })
         })
