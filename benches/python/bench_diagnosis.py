@@ -24,7 +24,7 @@ and the reflux 3 % below its setpoint: detection and isolation delays, what was 
 tables. A few minutes.
 
     python benches/python/bench_diagnosis.py [--free 2000] [--seed 1] [--separated-free] [--separated]
-        [--separated-qx 1e-8] [--five] [--motion 0] [--schedule-points 0] [--schedule-by profile]
+        [--separated-qx 1e-8] [--five] [--motion 8.24e-5] [--schedule-points 0] [--schedule-by profile]
         [--run-noise 0.05] [--pinched-qf 1e-5]
 
 ``--separated-free``: only B's fault-free rows (no diagnosability table, cost or fault rows);
@@ -32,7 +32,7 @@ tables. A few minutes.
 estimated front directly, see docs/diagnosis.md "Moving unknowns"). B prints
 ``puio.online.motion_check`` for its fault-free zF motion; ``--motion RATE`` tells B's bank that zF moves
 up to RATE per minute (``ObserverBank(motion=...)``: the innovations' mean of that motion joins the test's
-covariance; the fault-free motion's largest rate is 8.24e-5). ``--schedule-points N``: B's gains along zF on
+covariance); the default is the fault-free motion's largest rate, 2 pi 0.008 / 610 = 8.24e-5 (0: none). ``--schedule-points N``: B's gains along zF on
 N nodes (``schedule=("zF",)``), following zF through ``--schedule-by`` (``profile``, the default, or
 ``estimate``). ``--pinched-qf``: A's random-walk intensity of F (1e-5). ``--run-noise``: the simulated
 sensors' noise (the banks keep their stated 0.05 degC; 1e-9 shows the innovations an observer's own
@@ -62,6 +62,7 @@ SD, H = 0.05, 0.5
 T_FAULT, T_END = 100.0, 200.0
 PINCHED_Q = (1e-8, 1e-5, 1e-7)
 SEPARATED_Q = (1e-8, 1e-2, 1e-7)  # q_x from --separated-qx
+ZF_RATE = 0.008 * 2 * np.pi / 610  # the largest rate of B's fault-free zF motion, per min
 FLOWMETER = 0.002  # kmol/min, the metered F's noise
 FIVE_MARGIN = 0.02  # --five: every node's distillate carries at most 98 % of the ethanol fed
 
@@ -197,7 +198,7 @@ def main() -> None:
     ap.add_argument("--separated", action="store_true", help="only the separated preset (B)")
     ap.add_argument("--separated-qx", type=float, default=SEPARATED_Q[0], help="B's state intensity q_x")
     ap.add_argument("--five", action="store_true", help="only A, five sensors on the region with V's upper bound cut")
-    ap.add_argument("--motion", type=float, default=0.0, help="B's bank told zF moves up to this rate (per min)")
+    ap.add_argument("--motion", type=float, default=ZF_RATE, help="B's bank told zF moves up to this rate (per min)")
     ap.add_argument("--schedule-points", type=int, default=0, help="B's gains along zF on this many nodes (0: none)")
     ap.add_argument("--schedule-by", default="profile", help="how B's schedule follows zF: estimate or profile")
     ap.add_argument("--pinched-qf", type=float, default=PINCHED_Q[1], help="A's random-walk intensity of F")
@@ -228,7 +229,7 @@ def main() -> None:
             (f_lo, f_hi), (z_lo, z_hi) = case["region"].d
             print(f"  region L {l_lo:g}-{l_hi:g}, V {v_lo:g}-{v_hi:.4f}, F {f_lo:g}-{f_hi:g}, zF {z_lo:g}-{z_hi:g}")
         if "F" not in case["unknown"]:  # zF moving as in the fault-free row below, at most 8.2e-5 per min
-            rate = {"zF": 0.008 * 2 * np.pi / 610}
+            rate = {"zF": ZF_RATE}
             print("  " + repr(puio.online.motion_check(bank.main, rate, input_noise={"F": FLOWMETER})))
         if not args.separated_free:
             print("  diagnosability (detection probability per window once settled, and isolability):")

@@ -109,6 +109,10 @@ def test_a_diagnosis_state_that_does_not_fit_its_bank_is_refused(plant_bank, fau
             "in order and not after",
         ),
         "an alarm started after its detection": ({"diag.decisions": _edit_alarm(data, start=99.0)}, "in order"),
+        # the innovations' covariance tracked along the run
+        "a tracked covariance not positive": ({"diag.P0": -data["diag.P0"]}, "positive semidefinite"),
+        "a tracked covariance of another size": ({"diag.P1": data["diag.P1"][1:, 1:]}, "'diag.P1' must be"),
+        "a tracked covariance of no observer": ({"diag.P9": data["diag.P1"]}, "does not have"),
     }
     for what, (change, match) in bad.items():
         with pytest.raises(ArgumentError, match=match):

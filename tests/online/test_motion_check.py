@@ -81,9 +81,11 @@ def test_slow_motion_of_the_unknown_input_raises_no_alarm_when_the_states_are_co
     assert motion_check(obs, rate, input_noise={"F": FLOW}).worst[1] < 1.0
     # the same run with the states' intensity 1e-8: the front's position is corrected only through
     # zF-hat, its error decays with a time constant of hundreds of minutes where the front crosses
-    # tray 13, and the windows there alarm; the check before the run says so
+    # tray 13, and the stationary first-order model says the windows there would alarm; the test's
+    # covariance, tracked along the run at the estimate (it grew while the front sat between the
+    # sensors), expects those innovations: the grid model's stationary covariance gave 3 alarms here
     obs, dg = _alarms(separated, 1e-8)
-    assert len(dg.alarms) >= 3, dg
+    assert len(dg.alarms) <= 1, dg
     worst = motion_check(obs, rate, input_noise={"F": FLOW}).worst
     assert worst[1] > 5.0 and abs(worst[0][1] - 0.196) < 0.003, worst
 

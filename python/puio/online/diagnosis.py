@@ -26,6 +26,7 @@ from ..observers.design import design_observer
 from ..observers.formulation import DISTURBANCES
 from ..observers.nonlinear import NonlinearObserver
 from ..simulation.measured import input_noise_std
+from .diagnosis_covariance import CovarianceTrack
 from .diagnosis_glr import explain, since
 from .diagnosis_logic import Alarm, Decider
 from .diagnosis_model import InnovationModel, innovation_model, input_gain
@@ -37,6 +38,7 @@ __all__ = [
     "diagnose",
     "innovations",
     "window_means",
+    "window_covariances",
     "window_statistics",
     "unexplained",
 ]
@@ -203,13 +205,28 @@ class ObserverBank:
                     input_noise=self.input_noise,
                     points=self.model_points,
                     responses=o is self.main,
-                    motion=None
-                    if self.motion is None
-                    else rates(self.motion, [DISTURBANCES[i] for i in o.unknown_index]),
-                )  # fmt: skip
+                    motion=self.rates_of(o),
+                )
                 for o in self.observers
             ]
         return list(cache[window])
+
+    def rates_of(self, obs: NonlinearObserver) -> Array | None:
+        """The stated ``motion`` rates of ``obs``'s unknown inputs (None: none stated)."""
+        return None if self.motion is None else rates(self.motion, [DISTURBANCES[i] for i in obs.unknown_index])
+
+    def tracks(self, window: int) -> list[CovarianceTrack | None]:
+        """A fresh :class:`.CovarianceTrack` of each observer (:meth:`observers`) for one run.
+
+        Parameters
+        ----------
+        window : int
+            Samples per window.
+        """
+        return [
+            None if o is None else CovarianceTrack(o, window, self.input_noise, self.rates_of(o))
+            for o in self.observers
+        ]
 
 
 @dataclass(frozen=True)
@@ -277,14 +294,29 @@ def full_d(obs: NonlinearObserver, dhat: Array) -> Array:
     return out
 
 
-def window_statistics(
-    model: InnovationModel, weights: Array, means: Array, starts: NDArray[np.intp], w: int, d: Array | None = None
+def window_covariances(
+    model: InnovationModel, weights: Array, starts: NDArray[np.intp], w: int, d: Array | None = None
 ) -> Array:
-    """``m^T V^-1 m`` per window, ``V`` blended at the window's mean weights and mean ``d`` (per sample,
-    ``(T, 2)``: :meth:`InnovationModel.equivalent_d` of the estimated state; None: the model at the
-    middle of the region's ``d``)."""
+    """``(k, p, p)``: the grid model's covariance of each window's mean, blended at the window's mean
+    weights and mean ``d`` (per sample, ``(T, 2)``: :meth:`InnovationModel.equivalent_d` of the
+    estimated state; None: the model at the middle of the region's ``d``)."""
     idx = starts[:, None] + np.arange(w)[None, :]
-    V, _ = model.at(weights[idx].mean(axis=1), None if d is None else d[idx].mean(axis=1))
+    return model.at(weights[idx].mean(axis=1), None if d is None else d[idx].mean(axis=1))[0]
+
+
+def window_statistics(
+    model: InnovationModel,
+    weights: Array,
+    means: Array,
+    starts: NDArray[np.intp],
+    w: int,
+    d: Array | None = None,
+    V: Array | None = None,
+) -> Array:
+    """``m^T V^-1 m`` per window; ``V`` given (``(k, p, p)``: a :class:`.CovarianceTrack`'s), or the
+    grid model's (:func:`window_covariances`)."""
+    if V is None:
+        V = window_covariances(model, weights, starts, w, d)
     ok = np.all(np.isfinite(means), axis=1)
     out = np.full(means.shape[0], np.nan)
     if ok.any():
@@ -375,6 +407,7 @@ def diagnose(
     n_win = max(0, (T - first) // w)
     starts = first + np.arange(n_win) * w
     models = bank.models(w)
+    tracks = bank.tracks(w)
     dec = Decider(p, [m is not None for m in bank.members], alpha, confirm=confirm, clear=clear)
     thresholds = np.array([np.nan if o is None else dec.threshold(o.n_outputs) for o in bank.observers])
     statistics = np.full((n_win, 1 + p), np.nan)
@@ -385,9 +418,10 @@ def diagnose(
             continue
         m = window_means(innovations(obs, res.xhat, res.y), starts, w)
         means.append(m)
-        statistics[:, i] = window_statistics(
-            model, res.weights, m, starts, w, model.equivalent_d(res.weights, res.xhat)
-        )
+        grid = window_covariances(model, res.weights, starts, w, model.equivalent_d(res.weights, res.xhat))
+        ua_i = np.broadcast_to(np.asarray(res.u, float), (T, np.shape(res.u)[-1]))
+        V = tracks[i].windows(res.xhat, ua_i, full_d(obs, res.dhat), res.weights, starts, grid)  # type: ignore[union-attr]
+        statistics[:, i] = window_statistics(model, res.weights, m, starts, w, V=V)
     # each sensor's offset as the member without it predicts it (None where no member)
     offsets = np.full((n_win, p), np.nan)
     for i, (obs, res) in enumerate(zip(bank.members, runs[1:], strict=True)):

@@ -28,7 +28,7 @@ from ..column.isolability import MAX_WINDOW
 from ..errors import ArgumentError, DimensionError
 from ..simulation.measured import expand_dhat
 from . import core as _c
-from .diagnosis import ObserverBank, innovations, window_means, window_statistics
+from .diagnosis import ObserverBank, innovations, window_covariances, window_means, window_statistics
 from .diagnosis_checks import (
     check_alarms,
     is_record_of,
@@ -84,6 +84,7 @@ class Monitor:
         self._layouts: list[Any] = []
         self._vars: list[Any] = []
         self._models: list[Any] = []
+        self._tracks: list[Any] = []
         self._decider: Any = None
         self._thresholds: Array = np.zeros(0)
         self._history: list[Array] = []  # per tested window: its start, the main observer's mean and V
@@ -116,6 +117,7 @@ class Monitor:
         m._layouts = [None if o is None else _c.Layout.of(o) for o in bank.members]
         m._vars = [None if o is None else error_variances(o) for o in bank.members]
         m._models = bank.models(self.window)
+        m._tracks = bank.tracks(self.window)
         m._decider = Decider(p, [o is not None for o in bank.members], self.false_alarm, self.confirm, self.clear)
         m._thresholds = np.array([np.nan if o is None else m._decider.threshold(o.n_outputs) for o in bank.observers])
         m.origin = (float(t0), np.array(u0[:2], dtype=float))
@@ -193,11 +195,13 @@ class Monitor:
                 continue
             L = lay if j == 0 else self._layouts[j - 1]
             xhat, dh, weights, _ = L.split(rec)
-            dfull = model.equivalent_d(weights, xhat)
+            grid = window_covariances(model, weights, starts, w, model.equivalent_d(weights, xhat))
             ycols = yy if j == 0 else np.delete(yy, j - 1, axis=1)
             m = window_means(innovations(obs, xhat, ycols), starts, w)
             means.append(m)
-            stat[:, j] = window_statistics(model, weights, m, starts, w, dfull)
+            dfull = expand_dhat(obs, dh, uu[:, obs.n_inputs :])
+            V = self._tracks[j].windows(xhat, uu, dfull, weights, starts, grid)  # type: ignore[union-attr]
+            stat[:, j] = window_statistics(model, weights, m, starts, w, V=V)
         offsets = np.full((k, p), np.nan)
         for i in range(p):
             rec = cat[4 + i]
@@ -282,6 +286,9 @@ def monitor_arrays(mon: Monitor) -> dict[str, np.ndarray]:
             out[f"diag.buf{j}"] = np.concatenate(buf)
     if mon._history:
         out["diag.history"] = np.array(mon._history)
+    for j, track in enumerate(mon._tracks):
+        if track is not None and track.P is not None:
+            out[f"diag.P{j}"] = track.P
     return out
 
 
@@ -358,6 +365,22 @@ def monitor_from_arrays(data: io.Stored, bank: ObserverBank, h: float, substeps:
         if np.any(np.diff(hist[:, 0]) <= 0) or hist[-1, 0] > t:
             raise ArgumentError("the windows of 'diag.history' must be in order, before the estimator's last sample")
         mon._history = list(hist)
+    tracked = {f"diag.P{j}": tr for j, tr in enumerate(mon._tracks) if tr is not None}
+    for key in (k for k in data if k.startswith("diag.P") and k not in tracked):
+        raise ArgumentError(f"the file stores a covariance '{key}' for an observer the bank does not have")
+    for key, track in tracked.items():
+        if key not in data:
+            continue
+        P = data.real(key, ndim=2)
+        na = track.Q.shape[0]
+        psd = (
+            P.shape == (na, na)
+            and np.allclose(P, P.T)
+            and np.linalg.eigvalsh(0.5 * (P + P.T)).min() >= -1e-9 * np.abs(P).max()
+        )
+        if not psd:
+            raise ArgumentError(f"the array '{key}' must be a symmetric positive semidefinite {na}x{na} covariance")
+        track.P = P
     return mon
 
 

@@ -1,0 +1,150 @@
+"""The innovations' covariance tracked along a run (the docs page "When a sensor lies").
+
+:mod:`.diagnosis_model` gives each window the stationary covariance of the first-order error model at
+nodes of a grid, blended at the steady state nearest the estimate. Where a column's front crosses
+its sensors that is not the covariance the innovations have: the error's covariance ``P`` is not
+stationary (it grew while the front sat between sensors, where its position is barely observed, and
+is still large when the front reaches one), and the linearisation at the estimate, which lies on no
+steady state, is not a blend of the grid's. :class:`CovarianceTrack` follows the extended Kalman
+filter's covariance recursion for the fixed-gain observer instead. For each window it linearises the
+augmented error once, at the estimate of the window's middle sample (``Abar``, ``Cbar`` from
+:meth:`~puio.observers.formulation.Formulation.jacobians`, the gain the schedule has there,
+``A_e = Abar - Kbar Cbar``), discretises it over the sampling period as
+:func:`.diagnosis_model.node_model` does (the process noise over a period by the trapezoidal rule,
+``Qd = h (Ad Q Ad^T + Q) / 2``), and runs the error's covariance through the window's samples,
+``P <- Ad P Ad^T + Bd Sigma Bd^T + Bdi Sigma_i Bdi^T + Qd``; the covariance ``V_W`` of the window's
+mean sums the innovations' covariances and cross-covariances at those ``P`` (at a stationary ``P``,
+the formula of :mod:`.diagnosis_model`). ``P`` starts at the stationary covariance of the first
+window's linearisation and is carried from each window to the next. With ``motion``, the mean
+``mu mu^T`` of :func:`.diagnosis_model.motion_covariance` at the estimate joins ``V_W``.
+
+On the separated preset's 2000 fault-free minutes of the docs' benchmark this per-window
+linearisation gives what one at every sample gives (1 alarm, 4 windows over the threshold, statistics
+up to 46 against 47, in a fifth of the time); linearised at each window's first sample instead, 2
+alarms and statistics up to 80.
+
+Where ``A_e`` is not Hurwitz at the estimate (the gain does not stabilise the linearisation there)
+the window takes the grid model's covariance and ``P`` is held. The state ``P`` goes with the run:
+an online monitor keeps one track per observer and saves ``P`` with its other state.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sla
+from numpy.typing import NDArray
+
+from ..errors import ArgumentError
+from ..observers.lmi import noise_input
+from ..observers.nonlinear import NonlinearObserver
+from ..simulation.measured import input_noise_std
+from .diagnosis_model import input_noise_columns, motion_covariance
+from .uncertainty import process_matrix, stated_noise
+
+__all__ = ["CovarianceTrack"]
+
+Array = NDArray[np.float64]
+
+
+class CovarianceTrack:
+    """The covariance of each window's mean innovation for one observer along one run.
+
+    Parameters
+    ----------
+    observer : NonlinearObserver
+        Designed with ``noise`` and ``sample_time`` (the stated noise and process intensities are used).
+    window : int
+        Samples per window.
+    input_noise : float or dict, optional
+        The noise of the measured inputs the observer is given, as :func:`puio.simulate` takes it.
+    motion : ndarray, optional
+        The stated rates of the observer's unknown inputs (per minute), whose steady error's mean joins
+        every window's covariance.
+    """
+
+    def __init__(self, observer: NonlinearObserver, window: int, input_noise: Any = None, motion: Any = None) -> None:
+        cov, h, q = stated_noise(observer, None, None, None)
+        if cov is None or h is None:
+            raise ArgumentError("tracking the innovations' covariance needs the observer's noise and sample_time")
+        self.observer = observer
+        self.window = int(window)
+        self.cov, self.h = np.asarray(cov, dtype=float), float(h)
+        na = observer.n_observer_states + observer.n_unknown_inputs
+        self.Q = process_matrix(observer, q, na)
+        std = input_noise_std(observer, input_noise)
+        self.input_cov = None if std is None else np.diag(std**2)
+        self.motion = None if motion is None or not np.any(motion) else np.asarray(motion, dtype=float)
+        self._gains = np.concatenate([observer.K, observer.Phi], axis=1)  # (J, na, p)
+        self.P: Array | None = None
+
+    def _linearised(self, x: Array, u: Array, d: Array, weights: Array) -> tuple | None:
+        """``(Ad, Bd, Bdi, Di, Cbar, D, extra)`` at the estimate (``D`` the driving covariance of one
+        period, ``extra`` the motion's ``mu mu^T``); None where ``A_e`` is not Hurwitz."""
+        obs, p = self.observer, self.cov.shape[0]
+        Abar, Cbar = obs.form.jacobians(x, u, d)
+        Kbar = np.einsum("j,jab->ab", weights, self._gains)
+        Ae = Abar - Kbar @ Cbar
+        if not np.all(np.isfinite(Ae)) or np.linalg.eigvals(Ae).real.max() >= 0:
+            return None
+        na = Ae.shape[0]
+        B = noise_input(Abar[None], Kbar[None], Cbar, obs.M)[0]
+        Bi, Di = np.zeros((na, 0)), np.zeros((p, 0))
+        if self.input_cov is not None:
+            cols = input_noise_columns(obs, x, u, d, na)
+            if cols is not None:
+                Bi, Di = cols
+        Ball = np.hstack([B, Bi])
+        M = np.zeros((na + Ball.shape[1],) * 2)
+        M[:na, :na], M[:na, na:] = Ae * self.h, Ball * self.h
+        Em = sla.expm(M)
+        Ad, Bd, Bdi = Em[:na, :na], Em[:na, na : na + p], Em[:na, na + p :]
+        D = Bd @ self.cov @ Bd.T + 0.5 * self.h * (Ad @ self.Q @ Ad.T + self.Q)
+        if Bdi.shape[1]:
+            D = D + Bdi @ self.input_cov @ Bdi.T
+        extra = np.zeros((p, p)) if self.motion is None else motion_covariance(Ae, Cbar, self.motion)
+        return Ad, Bd, Bdi, Di, Cbar, 0.5 * (D + D.T), extra
+
+    def _window(self, lin: tuple) -> Array:
+        """``V_W`` of the window starting at the current ``P``, whose dynamics are ``lin``; ``P`` moved on
+        to the next window's first sample. Within the window ``P_i`` grows (``P_{i+1} = Ad P_i Ad^T + D``)
+        and ``cov(e_j, e_i) = Cbar Ad^(j-i-1) (Ad P_i Cbar^T + Bd Sigma + Bdi Sigma_i Di^T)`` for ``j > i``:
+        at a stationary ``P`` this is the formula of :func:`.diagnosis_model.node_model`."""
+        Ad, Bd, Bdi, Di, C, D, extra = lin
+        P, w, cov = self.P, self.window, self.cov
+        assert P is not None
+        has_i = Bdi.shape[1] > 0
+        cross = Bd @ cov + (Bdi @ self.input_cov @ Di.T if has_i else 0.0)  # (na, p)
+        direct = cov + (Di @ self.input_cov @ Di.T if has_i else 0.0)
+        V = np.zeros_like(cov)
+        for i in range(w):
+            V += C @ P @ C.T + direct
+            X = Ad @ P @ C.T + cross  # cov(xi_{i+1}, e_i)
+            for _ in range(i + 1, w):
+                g = C @ X
+                V += g + g.T
+                X = Ad @ X
+            P = Ad @ P @ Ad.T + D
+        self.P = 0.5 * (P + P.T)
+        V /= w**2
+        return np.asarray(0.5 * (V + V.T) + extra, dtype=float)
+
+    def windows(self, x: Array, u: Array, d: Array, weights: Array, starts: NDArray[np.intp], fallback: Array) -> Array:
+        """``(k, p, p)``: the covariance of each window's mean, the windows ``[s, s + window)`` of
+        ``starts`` in order and back to back (the first continuing where the last call's last ended),
+        each linearised at its middle sample: ``x`` (the full tray estimates), ``u`` (``(L, V)``), ``d``
+        (``(F, zF)``), ``weights`` (the schedule's) per sample; ``fallback`` (``(k, p, p)``, the grid
+        model's) where the gain does not stabilise the linearisation.
+        """
+        out = np.array(fallback, dtype=float, copy=True)
+        for k, s in enumerate(np.asarray(starts, dtype=np.intp)):
+            c = s + self.window // 2  # the window's middle sample
+            lin = self._linearised(x[c], u[c, :2], d[c], weights[c])
+            if lin is None:
+                continue  # P held over a window whose linearisation the gain does not stabilise
+            Ad, D = lin[0], lin[5]
+            if self.P is None:
+                self.P = sla.solve_discrete_lyapunov(Ad, D)
+            out[k] = self._window(lin)
+        return out
