@@ -19,9 +19,9 @@ Per setup: a fault-free run of ``--free`` min (2000) with F, zF (and L, V where 
 move) moving slowly inside the design region: the number of alarms. Then, per sensor, a +0.5 degC
 bias, a 0.02 degC/min drift and a stuck reading from ``T_FAULT`` (targets: a bias detected within 10 min
 and isolated within 30, a drift or a stuck reading detected within 30 min and isolated to its sensor);
-and the reflux 3 % below its setpoint: detection and isolation delays, what was isolated, and
-|F_hat - F| (A) or |zF_hat - zF| (B) over the last 10 min of the run (after isolation). Prints the
-tables. A few minutes.
+the reflux and the boilup 3 % below their setpoints (the targets ask the reflux): detection and
+isolation delays, what was isolated, and |F_hat - F| (A) or |zF_hat - zF| (B) over the last 10 min of
+the run (after isolation). Prints the tables. About ten minutes.
 
     python benches/python/bench_diagnosis.py [--free 2000] [--seed 1] [--separated-free] [--separated]
         [--separated-qx 1e-8] [--five] [--motion 8.24e-5] [--schedule-points 0] [--schedule-by profile]
@@ -32,7 +32,8 @@ tables. A few minutes.
 estimated front directly, see docs/diagnosis.md "Moving unknowns"). B prints
 ``puio.online.motion_check`` for its fault-free zF motion; ``--motion RATE`` tells B's bank that zF moves
 up to RATE per minute (``ObserverBank(motion=...)``: the innovations' mean of that motion joins the test's
-covariance); the default is the fault-free motion's largest rate, 2 pi 0.008 / 610 = 8.24e-5 (0: none). ``--schedule-points N``: B's gains along zF on
+covariance); the default is the fault-free motion's largest rate, 2 pi 0.008 / 610 = 8.24e-5 (0: none).
+``--schedule-points N``: B's gains along zF on
 N nodes (``schedule=("zF",)``), following zF through ``--schedule-by`` (``profile``, the default, or
 ``estimate``). ``--pinched-qf``: A's random-walk intensity of F (1e-5). ``--run-noise``: the simulated
 sensors' noise (the banks keep their stated 0.05 degC; 1e-9 shows the innovations an observer's own
@@ -292,11 +293,12 @@ def main() -> None:
                     + f"|{what} err| {err:.4f}"
                 )
                 rows.append((case["name"], f"{kind} on sensor {i} (tray {tray})", tgt, got, ok))
-        res, dg, _ = run(case, bank, T_END, [puio.ActuatorFault("L", -0.03, T_FAULT)], args.seed + 20)
-        a = dg.alarms[0] if dg.alarms else None
-        ok = a is not None and a.detected - T_FAULT <= 20.0 and all(x.kind != "sensor" for x in dg.alarms)
-        rows.append((case["name"], "reflux 3 % below setpoint", "det <= 20 min, no sensor blamed",
-                     describe(dg), ok))  # fmt: skip
+        for name, what in (("L", "reflux"), ("V", "boilup")):
+            res, dg, _ = run(case, bank, T_END, [puio.ActuatorFault(name, -0.03, T_FAULT)], args.seed + 20)
+            a = dg.alarms[0] if dg.alarms else None
+            ok = a is not None and a.detected - T_FAULT <= 20.0 and all(x.kind != "sensor" for x in dg.alarms)
+            rows.append((case["name"], f"{what} 3 % below setpoint", "det <= 20 min, no sensor blamed",
+                         describe(dg), ok if name == "L" else None))  # fmt: skip
     print()
     print("| setup | case | target | measured | |")
     print("|---|---|---|---|---|")

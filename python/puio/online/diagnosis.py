@@ -212,7 +212,13 @@ class ObserverBank:
         return list(cache[window])
 
     def rates_of(self, obs: NonlinearObserver) -> Array | None:
-        """The stated ``motion`` rates of ``obs``'s unknown inputs (None: none stated)."""
+        """The stated ``motion`` rates of ``obs``'s unknown inputs (None: none stated).
+
+        Parameters
+        ----------
+        obs : NonlinearObserver
+            The main observer or a member.
+        """
         return None if self.motion is None else rates(self.motion, [DISTURBANCES[i] for i in obs.unknown_index])
 
     def tracks(self, window: int) -> list[CovarianceTrack | None]:

@@ -30,6 +30,7 @@ an online monitor keeps one track per observer and saves ``P`` with its other st
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -40,7 +41,7 @@ from ..errors import ArgumentError
 from ..observers.lmi import noise_input
 from ..observers.nonlinear import NonlinearObserver
 from ..simulation.measured import input_noise_std
-from .diagnosis_model import input_noise_columns, motion_covariance
+from .diagnosis_model import motion_covariance
 from .uncertainty import process_matrix, stated_noise
 
 __all__ = ["CovarianceTrack"]
@@ -77,24 +78,39 @@ class CovarianceTrack:
         self.input_cov = None if std is None else np.diag(std**2)
         self.motion = None if motion is None or not np.any(motion) else np.asarray(motion, dtype=float)
         self._gains = np.concatenate([observer.K, observer.Phi], axis=1)  # (J, na, p)
+        # with measured inputs: one Jacobian in every input of d gives the observer's and the inputs'
+        self._full = dataclasses.replace(observer.form, unknown=(0, 1)) if observer.measured_index else None
         self.P: Array | None = None
+
+    def jacobians(self, x: Array, u: Array, d: Array) -> tuple[Array, Array, Array, Array]:
+        """``(Abar, Cbar, Bi, Di)`` at the full state ``x``: the augmented error's Jacobians and how an
+        error of the measured inputs enters it and the innovation (:func:`.diagnosis_model.input_noise_columns`;
+        no columns when none is measured), from one evaluation of the balances' Jacobians."""
+        obs, p = self.observer, self.cov.shape[0]
+        if self._full is None:
+            Abar, Cbar = obs.form.jacobians(x, u, d)
+            return Abar, Cbar, np.zeros((Abar.shape[0], 0)), np.zeros((p, 0))
+        Ab, Cb = self._full.jacobians(x, u, d)
+        n = Ab.shape[0] - 2
+        keep = np.r_[np.arange(n), n + np.asarray(obs.unknown_index, dtype=int)]
+        meas = n + np.asarray(obs.measured_index, dtype=int)
+        Bi = np.zeros((keep.size, meas.size))
+        Bi[:n] = -Ab[:n, meas]
+        return Ab[np.ix_(keep, keep)], Cb[:, keep], Bi, -Cb[:, meas]
 
     def _linearised(self, x: Array, u: Array, d: Array, weights: Array) -> tuple | None:
         """``(Ad, Bd, Bdi, Di, Cbar, D, extra)`` at the estimate (``D`` the driving covariance of one
         period, ``extra`` the motion's ``mu mu^T``); None where ``A_e`` is not Hurwitz."""
         obs, p = self.observer, self.cov.shape[0]
-        Abar, Cbar = obs.form.jacobians(x, u, d)
+        Abar, Cbar, Bi, Di = self.jacobians(x, u, d)
+        if self.input_cov is None:  # measured inputs taken as exact
+            Bi, Di = Bi[:, :0], Di[:, :0]
         Kbar = np.einsum("j,jab->ab", weights, self._gains)
         Ae = Abar - Kbar @ Cbar
         if not np.all(np.isfinite(Ae)) or np.linalg.eigvals(Ae).real.max() >= 0:
             return None
         na = Ae.shape[0]
         B = noise_input(Abar[None], Kbar[None], Cbar, obs.M)[0]
-        Bi, Di = np.zeros((na, 0)), np.zeros((p, 0))
-        if self.input_cov is not None:
-            cols = input_noise_columns(obs, x, u, d, na)
-            if cols is not None:
-                Bi, Di = cols
         Ball = np.hstack([B, Bi])
         M = np.zeros((na + Ball.shape[1],) * 2)
         M[:na, :na], M[:na, na:] = Ae * self.h, Ball * self.h
@@ -117,14 +133,17 @@ class CovarianceTrack:
         has_i = Bdi.shape[1] > 0
         cross = Bd @ cov + (Bdi @ self.input_cov @ Di.T if has_i else 0.0)  # (na, p)
         direct = cov + (Di @ self.input_cov @ Di.T if has_i else 0.0)
+        # S[m] = sum_{k<m} Cbar Ad^k: the sum over j > i of the cross-covariances is S[w - 1 - i] X_i
+        CA = [C]
+        for _ in range(w - 2):
+            CA.append(CA[-1] @ Ad)
+        S = np.concatenate([np.zeros((1, *C.shape)), np.cumsum(np.array(CA), axis=0)])
         V = np.zeros_like(cov)
         for i in range(w):
             V += C @ P @ C.T + direct
-            X = Ad @ P @ C.T + cross  # cov(xi_{i+1}, e_i)
-            for _ in range(i + 1, w):
-                g = C @ X
+            if i < w - 1:
+                g = S[w - 1 - i] @ (Ad @ P @ C.T + cross)  # X_i = cov(xi_{i+1}, e_i)
                 V += g + g.T
-                X = Ad @ X
             P = Ad @ P @ Ad.T + D
         self.P = 0.5 * (P + P.T)
         V /= w**2
