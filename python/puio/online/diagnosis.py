@@ -418,6 +418,7 @@ def diagnose(
     thresholds = np.array([np.nan if o is None else dec.threshold(o.n_outputs) for o in bank.observers])
     statistics = np.full((n_win, 1 + p), np.nan)
     means: list[Array | None] = []
+    Vm = np.zeros((n_win, p, p))
     for i, (obs, res, model) in enumerate(zip(bank.observers, runs, models, strict=True)):
         if obs is None or res is None or model is None:
             means.append(None)
@@ -428,6 +429,8 @@ def diagnose(
         ua_i = np.broadcast_to(np.asarray(res.u, float), (T, np.shape(res.u)[-1]))
         V = tracks[i].windows(res.xhat, ua_i, full_d(obs, res.dhat), res.weights, starts, grid)  # type: ignore[union-attr]
         statistics[:, i] = window_statistics(model, res.weights, m, starts, w, V=V)
+        if i == 0:
+            Vm = V  # the main observer's: the fit of the faults' responses weighs its windows by it
     # each sensor's offset as the member without it predicts it (None where no member)
     offsets = np.full((n_win, p), np.nan)
     for i, (obs, res) in enumerate(zip(bank.members, runs[1:], strict=True)):
@@ -445,7 +448,7 @@ def diagnose(
     d_mid = np.asarray(bank.main.region.centre[1], float)
     Gu = input_gain(bank.main, ua[0, :2], d_mid)
     d_eq = m0.equivalent_d(main.weights, main.xhat)
-    Vm, S0 = m0.at(main.weights[idx].mean(axis=1), d_eq[idx].mean(axis=1))
+    S0 = m0.at(main.weights[idx].mean(axis=1), d_eq[idx].mean(axis=1))[1]
     for k in range(n_win):
         t0, t1 = float(tt[starts[k]]), float(tt[starts[k] + w - 1])
         member = [None if bank.members[j] is None else bool(statistics[k, 1 + j] > thresholds[1 + j]) for j in range(p)]

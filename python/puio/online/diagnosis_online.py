@@ -187,6 +187,7 @@ class Monitor:
         lay = _c.Layout.of(bank.main)
         stat = np.full((k, 1 + p), np.nan)
         means: list[Any] = []
+        Vm = np.zeros((k, p, p))
         for j, obs in enumerate(bank.observers):
             rec = main_rec if j == 0 else cat[3 + j]
             model = self._models[j]
@@ -200,8 +201,10 @@ class Monitor:
             m = window_means(innovations(obs, xhat, ycols), starts, w)
             means.append(m)
             dfull = expand_dhat(obs, dh, uu[:, obs.n_inputs :])
-            V = self._tracks[j].windows(xhat, uu, dfull, weights, starts, grid)  # type: ignore[union-attr]
+            V = self._tracks[j].windows(xhat, uu, dfull, weights, starts, grid)
             stat[:, j] = window_statistics(model, weights, m, starts, w, V=V)
+            if j == 0:
+                Vm = V  # the main observer's: the fit of the faults' responses weighs its windows by it
         offsets = np.full((k, p), np.nan)
         for i in range(p):
             rec = cat[4 + i]
@@ -214,7 +217,7 @@ class Monitor:
             flat = (np.nanmax(yw, axis=1) == np.nanmin(yw, axis=1)) & (np.isfinite(yw).sum(axis=1) >= max(2, w // 2))
         x0, _, wts0, _ = lay.split(main_rec)
         d0 = self._models[0].equivalent_d(wts0, x0)
-        Vm, S0 = self._models[0].at(wts0[idx].mean(axis=1), d0[idx].mean(axis=1))
+        S0 = self._models[0].at(wts0[idx].mean(axis=1), d0[idx].mean(axis=1))[1]
         for q in range(k):
             s, e = int(starts[q]), int(starts[q] + w - 1)
             main_alarm = bool(stat[q, 0] > self._thresholds[0])
