@@ -21,7 +21,7 @@ bias, a 0.02 degC/min drift and a stuck reading from ``T_FAULT`` (targets: a bia
 and isolated within 30, a drift or a stuck reading detected within 30 min and isolated to its sensor);
 the reflux and the boilup 3 % below their setpoints (the targets ask the reflux): detection and
 isolation delays, what was isolated, and |F_hat - F| (A) or |zF_hat - zF| (B) over the last 10 min of
-the run (after isolation). Prints the tables. About ten minutes.
+the run (after isolation). Prints the tables. About five minutes.
 
     python benches/python/bench_diagnosis.py [--free 2000] [--seed 1] [--separated-free] [--separated]
         [--separated-qx 1e-8] [--five] [--motion 8.24e-5] [--schedule-points 0] [--schedule-by profile]

@@ -27,15 +27,25 @@ def setup():
     return obs, u, d, np.asarray(x, dtype=float)
 
 
-def _run(track, x, u, d, k, fallback=None):
+def _run(track, x, u, d, k):
     T = k * W
     starts = np.arange(k) * W
-    fb = np.zeros((k, 4, 4)) if fallback is None else fallback
-    return track.windows(np.tile(x, (T, 1)), np.tile(u, (T, 1)), np.tile(d, (T, 1)), np.ones((T, 1)), starts, fb)
+
+    def no_fallback(idx):
+        raise AssertionError(f"windows {idx} fell back to the grid model")
+
+    tile = [np.tile(a, (T, 1)) for a in (x, u, d)]
+    return track.windows(*tile, np.ones((T, 1)), starts, no_fallback)
 
 
-def test_at_a_fixed_estimate_it_is_the_grid_models_stationary_covariance(setup):
+@pytest.mark.parametrize("q_x", [1e-8, 1e-4])  # 1e-4: fast modes, |lambda| h >> 1
+def test_at_a_fixed_estimate_it_is_the_grid_models_stationary_covariance(setup, q_x):
     obs, u, d, x = setup
+    if q_x != 1e-8:
+        obs = puio.design_observer(
+            obs.column, region=obs.region, measured=[8, 9, 10, 11], output="temperature", noise=SD,
+            sample_time=H, process=(q_x, 1e-5, 1e-7), unknown_inputs=("zF",), n_samples=0,
+        )  # fmt: skip
     model = innovation_model(obs, W, input_noise={"F": FLOW})  # the middle of d is the steady state's
     for motion in (None, np.array([2e-4])):
         track = CovarianceTrack(obs, W, {"F": FLOW}, motion)
@@ -44,8 +54,8 @@ def test_at_a_fixed_estimate_it_is_the_grid_models_stationary_covariance(setup):
         if motion is not None:
             ref = innovation_model(obs, W, input_noise={"F": FLOW}, motion=motion).V[0]
             assert not np.allclose(ref, model.V[0], rtol=1e-3)  # the motion's mean counts
-        for Vk in V:  # P starts stationary and stays so; the trapezoid's Qd, against the exact one
-            np.testing.assert_allclose(Vk, ref, rtol=2e-3, atol=1e-4 * np.abs(ref).max())
+        for Vk in V:  # P starts stationary and stays so
+            np.testing.assert_allclose(Vk, ref, rtol=1e-7, atol=1e-9 * np.abs(ref).max())
 
 
 def test_the_recursion_is_the_sum_of_the_driving_terms(setup):
@@ -64,14 +74,60 @@ def test_the_recursion_is_the_sum_of_the_driving_terms(setup):
     assert np.all(np.diff([np.trace(v) for v in V]) > 0)  # the covariance grows towards the stationary one
 
 
-def test_where_the_gain_does_not_stabilise_the_linearisation_the_grid_model_serves(setup):
+def test_where_the_gain_does_not_stabilise_the_linearisation_the_grid_model_serves_and_p_is_held(setup):
     obs, u, d, x = setup
     track = CovarianceTrack(obs, W)
-    # every gain zero: the augmented error's unknown-input integrator is not corrected (A_e not Hurwitz)
-    track._gains = np.zeros_like(track._gains)
-    fallback = np.tile(np.eye(4), (2, 1, 1)) * 7.0
-    np.testing.assert_array_equal(_run(track, x, u, d, 2, fallback), fallback)
-    assert track.P is None  # held: never started
+    # two nodes: the observer's gain, and no gain (the unknown input's integrator then uncorrected:
+    # A_e not Hurwitz); the windows run on the first, the second, a blend, the first
+    track._gains = np.concatenate([track._gains, np.zeros_like(track._gains)])
+    weights = np.repeat([[1.0, 0.0], [0.0, 1.0], [0.5, 0.5], [1.0, 0.0]], W, axis=0)
+    T = weights.shape[0]
+    asked: list = []
+
+    def grid(idx):
+        asked.append(idx.tolist())
+        return np.full((idx.size, 4, 4), 7.0)
+
+    V = track.windows(np.tile(x, (T, 1)), np.tile(u, (T, 1)), np.tile(d, (T, 1)), weights, np.arange(4) * W, grid)
+    assert asked == [[1]]  # only the window without a gain takes the grid's covariance
+    np.testing.assert_array_equal(V[1], np.full((4, 4), 7.0))
+    # the others are the tracked ones, P held over the second window: the same as a run without it
+    ref = CovarianceTrack(obs, W)
+    half = CovarianceTrack(obs, W)
+    half._gains = 0.5 * half._gains
+    V_ref = [_run(ref, x, u, d, 1)[0]]
+    half.P = ref.P
+    V_ref.append(_run(half, x, u, d, 1)[0])
+    ref.P = half.P
+    V_ref.append(_run(ref, x, u, d, 1)[0])
+    np.testing.assert_allclose(V[[0, 2, 3]], np.array(V_ref), rtol=1e-12)
+    np.testing.assert_allclose(track.P, ref.P, rtol=1e-12)
+
+
+def test_a_reading_of_a_measured_input_moves_the_error_as_the_compiled_observer_does():
+    """A flowmeter's error over one period, against the compiled observer stepped by ``estimate``: on a
+    compartment model whose sensor trays are eliminated, the reading enters the correction too
+    (``Bi - Kbar Di``), not only the model."""
+    col = puio.Column(11, 6, 0.5, puio.ethanol_water())
+    region = puio.Region(u=[(2.7, 2.7), (3.2, 3.2)], d=[(0.95, 1.05), (0.45, 0.55)])
+    model = col.reduce([1, 6, 11], measured=[3, 9], output="temperature")
+    obs = puio.design_observer(
+        model, region=region, measured=[3, 9], output="temperature", noise=SD, sample_time=H,
+        process=(1e-8, 1e-5, 1e-7), unknown_inputs=("zF",), n_samples=0,
+    )  # fmt: skip
+    u, d = np.array([2.7, 3.2]), np.array([1.0, 0.5])
+    x = obs.form.full_state(col.steady_state(u, d), u, d)
+    y = obs.form.outputs(x)
+    delta = 1e-4  # the reading's error, held over the period
+    res = puio.estimate(
+        obs, np.arange(3) * H, np.tile(u, (3, 1)), np.tile(y, (3, 1)), d=np.full((3, 1), d[0] + delta),
+        xhat0=x, dhat0=[d[1]], missing="skip",
+    )  # fmt: skip
+    s = obs.form.states
+    xi = np.r_[x[s] - res.xhat[1][s], d[1] - res.dhat[1, 1]] / delta
+    Bdi = CovarianceTrack(obs, W, {"F": FLOW})._linearised(x, u, d, np.ones(1))[2][:, 0]
+    assert np.abs(Bdi[-1]) > 5e-4  # the unknown input's error: through the correction (1.4e-4 without it)
+    np.testing.assert_allclose(Bdi, xi, rtol=0.02, atol=0.02 * np.abs(xi).max())
 
 
 def test_one_jacobian_gives_the_observers_and_the_measured_inputs_columns():

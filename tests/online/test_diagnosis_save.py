@@ -43,6 +43,9 @@ def test_a_saved_estimator_with_diagnosis_goes_on_as_an_uninterrupted_one(plant_
             assert loaded.t == t[k - 1] and loaded.estimate.used == ref[k - 2].used
             assert np.array_equal(loaded.estimate.dhat, est.estimate.dhat)
             assert [vars(x) for x in loaded.estimate.alarms] == [vars(x) for x in est.estimate.alarms]
+            # the test's covariance tracked along the run goes on from where it was
+            tracks = [(m.P, n.P) for m, n in zip(est.diagnosis._tracks, loaded.diagnosis._tracks, strict=True)]
+            assert all(a is not None and np.array_equal(a, b) for a, b in tracks)
         e, r = est.update(t[k], u[k], y[k], d=f[k]), ref[k - 1]
         b = e if loaded is est else loaded.update(t[k], u[k], y[k], d=f[k])
         assert np.array_equal(e.xhat, b.xhat) and np.array_equal(e.dhat, b.dhat), k
@@ -86,6 +89,7 @@ def test_a_diagnosis_state_that_does_not_fit_its_bank_is_refused(plant_bank, fau
     src = tmp_path / "est.npz"
     est.save(src)
     data = np.load(src)
+    skew = 1e-3 * np.abs(data["diag.P0"]).max() * np.triu(np.ones_like(data["diag.P0"]), 1)
     bad = {
         "a member at another time": ({"diag.core0.state": data["diag.core0.state"] + [0.5, 0, 0]}, "member 0"),
         "an unknown alarm kind": (
@@ -113,6 +117,8 @@ def test_a_diagnosis_state_that_does_not_fit_its_bank_is_refused(plant_bank, fau
         "a tracked covariance not positive": ({"diag.P0": -data["diag.P0"]}, "positive semidefinite"),
         "a tracked covariance of another size": ({"diag.P1": data["diag.P1"][1:, 1:]}, "'diag.P1' must be"),
         "a tracked covariance of no observer": ({"diag.P9": data["diag.P1"]}, "does not have"),
+        "a tracked covariance not symmetric": ({"diag.P0": data["diag.P0"] + skew}, "symmetric"),
+        "a tracked covariance before any tested window": ({"diag.history": None}, "no tested window"),
     }
     for what, (change, match) in bad.items():
         with pytest.raises(ArgumentError, match=match):

@@ -12,6 +12,7 @@ are a few numpy operations per window (:mod:`.diagnosis_logic`, :mod:`.diagnosis
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -38,6 +39,7 @@ __all__ = [
     "diagnose",
     "innovations",
     "window_means",
+    "grid_fallback",
     "window_covariances",
     "window_statistics",
     "unexplained",
@@ -205,13 +207,13 @@ class ObserverBank:
                     input_noise=self.input_noise,
                     points=self.model_points,
                     responses=o is self.main,
-                    motion=self.rates_of(o),
+                    motion=self._rates_of(o),
                 )
                 for o in self.observers
             ]
         return list(cache[window])
 
-    def rates_of(self, obs: NonlinearObserver) -> Array | None:
+    def _rates_of(self, obs: NonlinearObserver) -> Array | None:
         """The stated ``motion`` rates of ``obs``'s unknown inputs (None: none stated).
 
         Parameters
@@ -230,7 +232,7 @@ class ObserverBank:
             Samples per window.
         """
         return [
-            None if o is None else CovarianceTrack(o, window, self.input_noise, self.rates_of(o))
+            None if o is None else CovarianceTrack(o, window, self.input_noise, self._rates_of(o))
             for o in self.observers
         ]
 
@@ -308,6 +310,20 @@ def window_covariances(
     estimated state; None: the model at the middle of the region's ``d``)."""
     idx = starts[:, None] + np.arange(w)[None, :]
     return model.at(weights[idx].mean(axis=1), None if d is None else d[idx].mean(axis=1))[0]
+
+
+def grid_fallback(
+    model: InnovationModel, weights: Array, x: Array, starts: NDArray[np.intp], w: int
+) -> Callable[[NDArray[np.intp]], Array]:
+    """The grid model's covariances of the windows ``idx`` of ``starts`` (a :class:`.CovarianceTrack`'s
+    fallback), blended at :meth:`InnovationModel.equivalent_d` of the estimates ``x`` of their samples."""
+
+    def at(idx: NDArray[np.intp]) -> Array:
+        rows = (starts[idx][:, None] + np.arange(w)[None, :]).ravel()
+        first = np.arange(idx.size, dtype=np.intp) * w
+        return window_covariances(model, weights[rows], first, w, model.equivalent_d(weights[rows], x[rows]))
+
+    return at
 
 
 def window_statistics(
@@ -418,14 +434,14 @@ def diagnose(
     thresholds = np.array([np.nan if o is None else dec.threshold(o.n_outputs) for o in bank.observers])
     statistics = np.full((n_win, 1 + p), np.nan)
     means: list[Array | None] = []
-    Vm = np.zeros((n_win, p, p))
+    Vm: Array = np.empty((0, p, p))
     for i, (obs, res, model) in enumerate(zip(bank.observers, runs, models, strict=True)):
         if obs is None or res is None or model is None:
             means.append(None)
             continue
         m = window_means(innovations(obs, res.xhat, res.y), starts, w)
         means.append(m)
-        grid = window_covariances(model, res.weights, starts, w, model.equivalent_d(res.weights, res.xhat))
+        grid = grid_fallback(model, res.weights, res.xhat, starts, w)
         ua_i = np.broadcast_to(np.asarray(res.u, float), (T, np.shape(res.u)[-1]))
         V = tracks[i].windows(res.xhat, ua_i, full_d(obs, res.dhat), res.weights, starts, grid)  # type: ignore[union-attr]
         statistics[:, i] = window_statistics(model, res.weights, m, starts, w, V=V)

@@ -10,18 +10,16 @@ filter's covariance recursion for the fixed-gain observer instead. For each wind
 augmented error once, at the estimate of the window's middle sample (``Abar``, ``Cbar`` from
 :meth:`~puio.observers.formulation.Formulation.jacobians`, the gain the schedule has there,
 ``A_e = Abar - Kbar Cbar``), discretises it over the sampling period as
-:func:`.diagnosis_model.node_model` does (the process noise over a period by the trapezoidal rule,
-``Qd = h (Ad Q Ad^T + Q) / 2``), and runs the error's covariance through the window's samples,
+:func:`.diagnosis_model.node_model` does (the process noise over a period ``Qd = X - Ad X Ad^T``,
+``X`` the stationary covariance under ``Q``), and runs the error's covariance through the window's samples,
 ``P <- Ad P Ad^T + Bd Sigma Bd^T + Bdi Sigma_i Bdi^T + Qd``; the covariance ``V_W`` of the window's
 mean sums the innovations' covariances and cross-covariances at those ``P`` (at a stationary ``P``,
 the formula of :mod:`.diagnosis_model`). ``P`` starts at the stationary covariance of the first
 window's linearisation and is carried from each window to the next. With ``motion``, the mean
 ``mu mu^T`` of :func:`.diagnosis_model.motion_covariance` at the estimate joins ``V_W``.
 
-On the separated preset's 2000 fault-free minutes of the docs' benchmark this per-window
-linearisation gives what one at every sample gives (1 alarm, 4 windows over the threshold, statistics
-up to 46 against 47, in a fifth of the time); linearised at each window's first sample instead, 2
-alarms and statistics up to 80.
+``P`` moves on by the window's samples, not by the time they span: a gap in the record, or a reading
+the observer skipped (its correction then missing), is not modelled.
 
 Where ``A_e`` is not Hurwitz at the estimate (the gain does not stabilise the linearisation there)
 the window takes the grid model's covariance and ``P`` is held. The state ``P`` goes with the run:
@@ -31,6 +29,7 @@ an online monitor keeps one track per observer and saves ``P`` with its other st
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -110,13 +109,18 @@ class CovarianceTrack:
         if not np.all(np.isfinite(Ae)) or np.linalg.eigvals(Ae).real.max() >= 0:
             return None
         na = Ae.shape[0]
-        B = noise_input(Abar[None], Kbar[None], Cbar, obs.M)[0]
-        Ball = np.hstack([B, Bi])
+        B = noise_input(Abar[None], Kbar[None], Cbar, obs.M)[0]  # -Kbar (M = 0)
+        # an input reading's error moves the model (Bi) and, through the eliminated trays' outputs,
+        # the correction (B Di = -Kbar Di)
+        Ball = np.hstack([B, Bi + B @ Di])
         M = np.zeros((na + Ball.shape[1],) * 2)
         M[:na, :na], M[:na, na:] = Ae * self.h, Ball * self.h
         Em = sla.expm(M)
         Ad, Bd, Bdi = Em[:na, :na], Em[:na, na : na + p], Em[:na, na + p :]
-        D = Bd @ self.cov @ Bd.T + 0.5 * self.h * (Ad @ self.Q @ Ad.T + self.Q)
+        D = Bd @ self.cov @ Bd.T
+        if np.any(self.Q):  # the process noise over a period, X - Ad X Ad^T (X: A_e X + X A_e^T + Q = 0)
+            X = sla.solve_continuous_lyapunov(Ae, -self.Q)
+            D = D + X - Ad @ X @ Ad.T
         if Bdi.shape[1]:
             D = D + Bdi @ self.input_cov @ Bdi.T
         extra = np.zeros((p, p)) if self.motion is None else motion_covariance(Ae, Cbar, self.motion)
@@ -149,21 +153,37 @@ class CovarianceTrack:
         V /= w**2
         return np.asarray(0.5 * (V + V.T) + extra, dtype=float)
 
-    def windows(self, x: Array, u: Array, d: Array, weights: Array, starts: NDArray[np.intp], fallback: Array) -> Array:
+    def windows(
+        self,
+        x: Array,
+        u: Array,
+        d: Array,
+        weights: Array,
+        starts: NDArray[np.intp],
+        fallback: Callable[[NDArray[np.intp]], Array],
+    ) -> Array:
         """``(k, p, p)``: the covariance of each window's mean, the windows ``[s, s + window)`` of
         ``starts`` in order and back to back (the first continuing where the last call's last ended),
         each linearised at its middle sample: ``x`` (the full tray estimates), ``u`` (``(L, V)``), ``d``
-        (``(F, zF)``), ``weights`` (the schedule's) per sample; ``fallback`` (``(k, p, p)``, the grid
-        model's) where the gain does not stabilise the linearisation.
+        (``(F, zF)``), ``weights`` (the schedule's) per sample. ``fallback(idx)``: the grid model's
+        covariances (``(len(idx), p, p)``) of the windows ``idx`` whose linearisation the gain does not
+        stabilise (called only when there are some).
         """
-        out = np.array(fallback, dtype=float, copy=True)
-        for k, s in enumerate(np.asarray(starts, dtype=np.intp)):
+        starts = np.asarray(starts, dtype=np.intp)
+        p = self.cov.shape[0]
+        out = np.empty((starts.size, p, p))
+        held: list[int] = []
+        for k, s in enumerate(starts):
             c = s + self.window // 2  # the window's middle sample
             lin = self._linearised(x[c], u[c, :2], d[c], weights[c])
             if lin is None:
-                continue  # P held over a window whose linearisation the gain does not stabilise
+                held.append(k)  # P held over a window whose linearisation the gain does not stabilise
+                continue
             Ad, D = lin[0], lin[5]
             if self.P is None:
                 self.P = sla.solve_discrete_lyapunov(Ad, D)
             out[k] = self._window(lin)
+        if held:
+            idx = np.array(held, dtype=np.intp)
+            out[idx] = fallback(idx)
         return out

@@ -11,8 +11,10 @@ of the uncertainty page), ``v_k`` the measurement noise (covariance ``Sigma``) a
 noise over one period (covariance ``X - Ad X Ad^T``, ``X`` the stationary covariance under ``Q``).
 A measured input the observer is given with noise (a flowmeter's reading of ``F``, held over the
 period) adds ``Bdi n_k`` to the error and ``Di n_k`` to the innovation (``Di`` nonzero when eliminated
-trays depend on it): with ``Sigma_i`` its covariance, ``Bdi Sigma_i Bdi^T`` joins the driving term of
-``P``, ``Di Sigma_i Di^T`` joins ``gamma_0`` and ``Cbar Ad^(j-1) Bdi Sigma_i Di^T`` joins ``gamma_j``.
+trays depend on it; ``Bdi = int_0^h exp(A_e s) ds (Bi - Kbar Di)``, ``Bi`` its Jacobian columns: the
+reading moves the model, and through ``Di`` the correction): with ``Sigma_i`` its covariance,
+``Bdi Sigma_i Bdi^T`` joins the driving term of ``P``, ``Di Sigma_i Di^T`` joins ``gamma_0`` and
+``Cbar Ad^(j-1) Bdi Sigma_i Di^T`` joins ``gamma_j``.
 ``xi_k`` does not depend on ``v_k`` (the innovation of a sample is taken before the sample is used),
 so with ``P`` the stationary covariance of ``xi`` the innovations have the autocovariances
 
@@ -23,7 +25,9 @@ they are coloured (a fixed-gain observer is not the Kalman filter of the sampled
 
     V_W = (W gamma_0 + sum_{j=1}^{W-1} (W - j) (gamma_j + gamma_j^T)) / W^2,
 
-the exact covariance the windowed test of :mod:`puio.online.diagnosis` whitens with. A constant
+the stationary covariance of the window mean (the windowed test of :mod:`puio.online.diagnosis`
+whitens with the one :mod:`.diagnosis_covariance` tracks along the run, equal to this one at a
+fixed estimate; this one serves where that linearisation is not stabilised). A constant
 offset ``b`` of the readings (a sensor bias, or the steady-state effect ``G_u du`` of an actuator
 that does not apply its command) leaves the stationary innovation
 
@@ -230,7 +234,8 @@ def node_model(
             "the observer's frozen error matrix is not Hurwitz at a node: its innovations have no model"
         )
     Bi, Di, ci = inputs if inputs is not None else (np.zeros((A.shape[0], 0)), np.zeros((p, 0)), np.zeros((0, 0)))
-    Ad, Bd_all, Qd = _discrete(A, np.hstack([B, Bi]), Q, h)
+    # an input reading's error moves the model (Bi) and the correction through Di (B = -Kbar, M = 0)
+    Ad, Bd_all, Qd = _discrete(A, np.hstack([B, Bi + B @ Di]), Q, h)
     Bd, Bdi = Bd_all[:, :p], Bd_all[:, p:]
     P = sla.solve_discrete_lyapunov(Ad, Bd @ cov @ Bd.T + Bdi @ ci @ Bdi.T + Qd)
     P = 0.5 * (P + P.T)

@@ -28,7 +28,7 @@ from ..column.isolability import MAX_WINDOW
 from ..errors import ArgumentError, DimensionError
 from ..simulation.measured import expand_dhat
 from . import core as _c
-from .diagnosis import ObserverBank, innovations, window_covariances, window_means, window_statistics
+from .diagnosis import ObserverBank, grid_fallback, innovations, window_means, window_statistics
 from .diagnosis_checks import (
     check_alarms,
     is_record_of,
@@ -187,7 +187,7 @@ class Monitor:
         lay = _c.Layout.of(bank.main)
         stat = np.full((k, 1 + p), np.nan)
         means: list[Any] = []
-        Vm = np.zeros((k, p, p))
+        Vm: Array = np.empty((0, p, p))
         for j, obs in enumerate(bank.observers):
             rec = main_rec if j == 0 else cat[3 + j]
             model = self._models[j]
@@ -196,7 +196,7 @@ class Monitor:
                 continue
             L = lay if j == 0 else self._layouts[j - 1]
             xhat, dh, weights, _ = L.split(rec)
-            grid = window_covariances(model, weights, starts, w, model.equivalent_d(weights, xhat))
+            grid = grid_fallback(model, weights, xhat, starts, w)
             ycols = yy if j == 0 else np.delete(yy, j - 1, axis=1)
             m = window_means(innovations(obs, xhat, ycols), starts, w)
             means.append(m)
@@ -374,12 +374,12 @@ def monitor_from_arrays(data: io.Stored, bank: ObserverBank, h: float, substeps:
     for key, track in tracked.items():
         if key not in data:
             continue
+        if not mon._history:  # a covariance is tracked from the first tested window on
+            raise ArgumentError(f"the file stores a covariance '{key}' but no tested window ('diag.history')")
         P = data.real(key, ndim=2)
         na = track.Q.shape[0]
-        psd = (
-            P.shape == (na, na)
-            and np.allclose(P, P.T)
-            and np.linalg.eigvalsh(0.5 * (P + P.T)).min() >= -1e-9 * np.abs(P).max()
+        psd = (  # saved exactly symmetric
+            P.shape == (na, na) and np.array_equal(P, P.T) and np.linalg.eigvalsh(P).min() >= -1e-9 * np.abs(P).max()
         )
         if not psd:
             raise ArgumentError(f"the array '{key}' must be a symmetric positive semidefinite {na}x{na} covariance")

@@ -14,7 +14,10 @@ have the mean ``mu = Cbar xi`` and each window's statistic the noncentrality
 ``lambda = mu^T V_W^-1 mu`` (``V_W`` of :mod:`.diagnosis_model` at that steady state): its mean is
 ``p + lambda``. Where ``A_e`` has a slow mode that the motion excites (a sensor on the steep front
 of a profile, whose estimate the gains correct only through the unknown input), ``lambda`` is large
-and the windows alarm with nothing wrong. :func:`motion_check` tabulates ``lambda`` and the slowest
+and windows whitened with the stationary covariance alarm with nothing wrong. (The test tracks its
+covariance along the run, :mod:`.diagnosis_covariance`, which expects much of such an error; a bank
+told the motion adds its ``mu mu^T`` there too. ``lambda`` is the first-order, stationary measure of
+the motion's effect, not a prediction of the alarms.) :func:`motion_check` tabulates ``lambda`` and the slowest
 decay of ``A_e`` on a grid of the region's ``d``, finer along the unknown inputs (where a front
 crosses a sensor within a small change of them) than along the measured ones.
 """
