@@ -35,7 +35,7 @@ def _run(track, x, u, d, k):
         raise AssertionError(f"windows {idx} fell back to the grid model")
 
     tile = [np.tile(a, (T, 1)) for a in (x, u, d)]
-    return track.windows(*tile, np.ones((T, 1)), starts, no_fallback)
+    return track.windows(np.arange(T) * H, *tile, np.ones((T, 1)), starts, no_fallback)
 
 
 @pytest.mark.parametrize("q_x", [1e-8, 1e-4])  # 1e-4: fast modes, |lambda| h >> 1
@@ -74,7 +74,7 @@ def test_the_recursion_is_the_sum_of_the_driving_terms(setup):
     assert np.all(np.diff([np.trace(v) for v in V]) > 0)  # the covariance grows towards the stationary one
 
 
-def test_where_the_gain_does_not_stabilise_the_linearisation_the_grid_model_serves_and_p_is_held(setup):
+def test_where_the_gain_does_not_stabilise_the_linearisation_the_grid_model_serves(setup):
     obs, u, d, x = setup
     track = CovarianceTrack(obs, W)
     # two nodes: the observer's gain, and no gain (the unknown input's integrator then uncorrected:
@@ -88,20 +88,24 @@ def test_where_the_gain_does_not_stabilise_the_linearisation_the_grid_model_serv
         asked.append(idx.tolist())
         return np.full((idx.size, 4, 4), 7.0)
 
-    V = track.windows(np.tile(x, (T, 1)), np.tile(u, (T, 1)), np.tile(d, (T, 1)), weights, np.arange(4) * W, grid)
+    V = track.windows(
+        np.arange(T) * H, np.tile(x, (T, 1)), np.tile(u, (T, 1)), np.tile(d, (T, 1)), weights, np.arange(4) * W, grid
+    )
     assert asked == [[1]]  # only the window without a gain takes the grid's covariance
     np.testing.assert_array_equal(V[1], np.full((4, 4), 7.0))
-    # the others are the tracked ones, P held over the second window: the same as a run without it
+    # the others are the tracked ones; over the second window P runs on as over a gap, with the next
+    # window's linearisation (the blend's)
     ref = CovarianceTrack(obs, W)
-    half = CovarianceTrack(obs, W)
-    half._gains = 0.5 * half._gains
-    V_ref = [_run(ref, x, u, d, 1)[0]]
-    half.P = ref.P
-    V_ref.append(_run(half, x, u, d, 1)[0])
-    ref.P = half.P
-    V_ref.append(_run(ref, x, u, d, 1)[0])
-    np.testing.assert_allclose(V[[0, 2, 3]], np.array(V_ref), rtol=1e-12)
-    np.testing.assert_allclose(track.P, ref.P, rtol=1e-12)
+    full, half = (ref._linearised(x, u, d, np.array([g])) for g in (1.0, 0.5))
+    ref.P = sla.solve_discrete_lyapunov(full[0], full[5])
+    V_ref = [ref._window(full)]
+    P = ref.P
+    for _ in range(W):
+        P = half[0] @ P @ half[0].T + half[5]
+    ref.P = P
+    V_ref += [ref._window(half), ref._window(full)]
+    np.testing.assert_allclose(V[[0, 2, 3]], np.array(V_ref), rtol=1e-10)
+    np.testing.assert_allclose(track.P, ref.P, rtol=1e-10)
 
 
 def test_a_reading_of_a_measured_input_moves_the_error_as_the_compiled_observer_does():
@@ -180,3 +184,20 @@ def test_a_growing_covariance_gives_the_window_mean_of_the_stacked_linear_model(
     V = track._window(lin)
     np.testing.assert_allclose(V, mean_map @ cov @ mean_map.T + extra, rtol=1e-9, atol=1e-15)
     np.testing.assert_allclose(track.P, xi @ cov @ xi.T, rtol=1e-9, atol=1e-15 * np.abs(D).max())
+
+
+def test_over_a_gap_between_windows_p_runs_on_over_the_periods_missed(setup):
+    obs, u, d, x = setup
+    track = CovarianceTrack(obs, W)
+    lin = track._linearised(x, u, d, np.ones(1))
+    Ad, D = lin[0], lin[5]
+    T, gap = 2 * W, 7  # two windows, 7 periods missing between them
+    t = np.arange(T) * H
+    t[W:] += gap * H
+    track.P = np.zeros_like(Ad)
+    tile = [np.tile(a, (T, 1)) for a in (x, u, d)]
+    track.windows(t, *tile, np.ones((T, 1)), np.arange(2) * W, lambda idx: None)
+    X = sla.solve_discrete_lyapunov(Ad, D)  # from P = 0: X - Ad^n X Ad^nT after n periods
+    An = np.linalg.matrix_power(Ad, 2 * W + gap)
+    np.testing.assert_allclose(track.P, X - An @ X @ An.T, rtol=1e-6, atol=1e-14 * np.abs(X).max())
+    assert track.t == t[-1] + H

@@ -44,8 +44,8 @@ def test_a_saved_estimator_with_diagnosis_goes_on_as_an_uninterrupted_one(plant_
             assert np.array_equal(loaded.estimate.dhat, est.estimate.dhat)
             assert [vars(x) for x in loaded.estimate.alarms] == [vars(x) for x in est.estimate.alarms]
             # the test's covariance tracked along the run goes on from where it was
-            tracks = [(m.P, n.P) for m, n in zip(est.diagnosis._tracks, loaded.diagnosis._tracks, strict=True)]
-            assert all(a is not None and np.array_equal(a, b) for a, b in tracks)
+            tracks = list(zip(est.diagnosis._tracks, loaded.diagnosis._tracks, strict=True))
+            assert all(a.P is not None and np.array_equal(a.P, b.P) and a.t == b.t for a, b in tracks)
         e, r = est.update(t[k], u[k], y[k], d=f[k]), ref[k - 1]
         b = e if loaded is est else loaded.update(t[k], u[k], y[k], d=f[k])
         assert np.array_equal(e.xhat, b.xhat) and np.array_equal(e.dhat, b.dhat), k
@@ -119,6 +119,8 @@ def test_a_diagnosis_state_that_does_not_fit_its_bank_is_refused(plant_bank, fau
         "a tracked covariance of no observer": ({"diag.P9": data["diag.P1"]}, "does not have"),
         "a tracked covariance not symmetric": ({"diag.P0": data["diag.P0"] + skew}, "symmetric"),
         "a tracked covariance before any tested window": ({"diag.history": None}, "no tested window"),
+        "a tracked covariance without its time": ({"diag.Pt0": None}, "together"),
+        "a covariance's time after the last sample": ({"diag.Pt0": data["diag.Pt0"] + 10.0}, "at most a period"),
     }
     for what, (change, match) in bad.items():
         with pytest.raises(ArgumentError, match=match):

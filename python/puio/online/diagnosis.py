@@ -443,7 +443,7 @@ def diagnose(
         means.append(m)
         grid = grid_fallback(model, res.weights, res.xhat, starts, w)
         ua_i = np.broadcast_to(np.asarray(res.u, float), (T, np.shape(res.u)[-1]))
-        V = tracks[i].windows(res.xhat, ua_i, full_d(obs, res.dhat), res.weights, starts, grid)  # type: ignore[union-attr]
+        V = tracks[i].windows(tt, res.xhat, ua_i, full_d(obs, res.dhat), res.weights, starts, grid)  # type: ignore[union-attr]
         statistics[:, i] = window_statistics(model, res.weights, m, starts, w, V=V)
         if i == 0:
             Vm = V  # the main observer's: the fit of the faults' responses weighs its windows by it

@@ -18,11 +18,13 @@ the formula of :mod:`.diagnosis_model`). ``P`` starts at the stationary covarian
 window's linearisation and is carried from each window to the next. With ``motion``, the mean
 ``mu mu^T`` of :func:`.diagnosis_model.motion_covariance` at the estimate joins ``V_W``.
 
-``P`` moves on by the window's samples, not by the time they span: a gap in the record, or a reading
-the observer skipped (its correction then missing), is not modelled.
+``P`` moves on by the window's samples, and over the periods of a gap between two windows (with the
+later window's linearisation); a gap within a window, and a reading the observer skipped (its
+correction then missing), are not modelled.
 
 Where ``A_e`` is not Hurwitz at the estimate (the gain does not stabilise the linearisation there)
-the window takes the grid model's covariance and ``P`` is held. The state ``P`` goes with the run:
+the window takes the grid model's covariance, and ``P`` runs on over it as over a gap, with the next
+window's linearisation. The state ``P`` goes with the run:
 an online monitor keeps one track per observer and saves ``P`` with its other state.
 """
 
@@ -80,6 +82,8 @@ class CovarianceTrack:
         # with measured inputs: one Jacobian in every input of d gives the observer's and the inputs'
         self._full = dataclasses.replace(observer.form, unknown=(0, 1)) if observer.measured_index else None
         self.P: Array | None = None
+        #: The time ``P`` is at: the sample after the last tested window's last one (min).
+        self.t: float | None = None
 
     def jacobians(self, x: Array, u: Array, d: Array) -> tuple[Array, Array, Array, Array]:
         """``(Abar, Cbar, Bi, Di)`` at the full state ``x``: the augmented error's Jacobians and how an
@@ -155,6 +159,7 @@ class CovarianceTrack:
 
     def windows(
         self,
+        t: Array,
         x: Array,
         u: Array,
         d: Array,
@@ -163,11 +168,13 @@ class CovarianceTrack:
         fallback: Callable[[NDArray[np.intp]], Array],
     ) -> Array:
         """``(k, p, p)``: the covariance of each window's mean, the windows ``[s, s + window)`` of
-        ``starts`` in order and back to back (the first continuing where the last call's last ended),
-        each linearised at its middle sample: ``x`` (the full tray estimates), ``u`` (``(L, V)``), ``d``
-        (``(F, zF)``), ``weights`` (the schedule's) per sample. ``fallback(idx)``: the grid model's
-        covariances (``(len(idx), p, p)``) of the windows ``idx`` whose linearisation the gain does not
-        stabilise (called only when there are some).
+        ``starts`` in order (the first continuing where the last call's last ended), each linearised at
+        its middle sample: ``t`` (min), ``x`` (the full tray estimates), ``u`` (``(L, V)``), ``d``
+        (``(F, zF)``), ``weights`` (the schedule's) per sample. Where more time passed between one
+        window's last sample and the next one's first than a sampling period (a gap in the record),
+        ``P`` is run on over the periods missed, with the next window's linearisation.
+        ``fallback(idx)``: the grid model's covariances (``(len(idx), p, p)``) of the windows ``idx``
+        whose linearisation the gain does not stabilise (called only when there are some).
         """
         starts = np.asarray(starts, dtype=np.intp)
         p = self.cov.shape[0]
@@ -177,12 +184,18 @@ class CovarianceTrack:
             c = s + self.window // 2  # the window's middle sample
             lin = self._linearised(x[c], u[c, :2], d[c], weights[c])
             if lin is None:
-                held.append(k)  # P held over a window whose linearisation the gain does not stabilise
+                held.append(k)  # P runs on over it as over a gap, at the next window
                 continue
             Ad, D = lin[0], lin[5]
             if self.P is None:
                 self.P = sla.solve_discrete_lyapunov(Ad, D)
+            elif self.t is not None:
+                P = self.P
+                for _ in range(max(0, int(round((float(t[s]) - self.t) / self.h)))):  # a gap
+                    P = Ad @ P @ Ad.T + D
+                self.P = 0.5 * (P + P.T)
             out[k] = self._window(lin)
+            self.t = float(t[s + self.window - 1]) + self.h
         if held:
             idx = np.array(held, dtype=np.intp)
             out[idx] = fallback(idx)

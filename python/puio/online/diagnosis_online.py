@@ -201,7 +201,7 @@ class Monitor:
             m = window_means(innovations(obs, xhat, ycols), starts, w)
             means.append(m)
             dfull = expand_dhat(obs, dh, uu[:, obs.n_inputs :])
-            V = self._tracks[j].windows(xhat, uu, dfull, weights, starts, grid)
+            V = self._tracks[j].windows(tt, xhat, uu, dfull, weights, starts, grid)
             stat[:, j] = window_statistics(model, weights, m, starts, w, V=V)
             if j == 0:
                 Vm = V  # the main observer's: the fit of the faults' responses weighs its windows by it
@@ -292,6 +292,7 @@ def monitor_arrays(mon: Monitor) -> dict[str, np.ndarray]:
     for j, track in enumerate(mon._tracks):
         if track is not None and track.P is not None:
             out[f"diag.P{j}"] = track.P
+            out[f"diag.Pt{j}"] = np.array([track.t])
     return out
 
 
@@ -369,13 +370,24 @@ def monitor_from_arrays(data: io.Stored, bank: ObserverBank, h: float, substeps:
             raise ArgumentError("the windows of 'diag.history' must be in order, before the estimator's last sample")
         mon._history = list(hist)
     tracked = {f"diag.P{j}": tr for j, tr in enumerate(mon._tracks) if tr is not None}
-    for key in (k for k in data if k.startswith("diag.P") and k not in tracked):
+    known = set(tracked) | {f"diag.Pt{k[6:]}" for k in tracked}
+    for key in (k for k in data if k.startswith("diag.P") and k not in known):
         raise ArgumentError(f"the file stores a covariance '{key}' for an observer the bank does not have")
     for key, track in tracked.items():
+        key_t = f"diag.Pt{key[6:]}"
+        if (key in data) != (key_t in data):
+            raise ArgumentError(f"the file must store '{key}' and its time '{key_t}' together")
         if key not in data:
             continue
         if not mon._history:  # a covariance is tracked from the first tested window on
             raise ArgumentError(f"the file stores a covariance '{key}' but no tested window ('diag.history')")
+        t_p = float(data.real(key_t, shape=(1,))[0])
+        if not float(mon._history[-1][0]) < t_p <= t + track.h + 1e-9:
+            raise ArgumentError(
+                f"the time '{key_t}' of a tracked covariance must follow the last tested window's start and "
+                f"the estimator's last sample by at most a period, got {t_p!r}"
+            )
+        track.t = t_p
         P = data.real(key, ndim=2)
         na = track.Q.shape[0]
         psd = (  # saved exactly symmetric
