@@ -201,3 +201,24 @@ def test_over_a_gap_between_windows_p_runs_on_over_the_periods_missed(setup):
     An = np.linalg.matrix_power(Ad, 2 * W + gap)
     np.testing.assert_allclose(track.P, X - An @ X @ An.T, rtol=1e-6, atol=1e-14 * np.abs(X).max())
     assert track.t == t[-1] + H
+
+
+@pytest.mark.parametrize("scale", [1e-3, 1.0, 80.0])  # |A| h from below 1/64 (no doubling) to stiff
+def test_the_discretisation_is_the_exponential_and_the_lyapunov_ways(scale):
+    from puio.online.diagnosis_covariance import discretised
+
+    rng = np.random.default_rng(3)
+    n, p, h = 12, 3, 0.5
+    A = scale * (-np.diag(rng.uniform(0.5, 2.0, n)) + 0.3 * rng.standard_normal((n, n)))
+    A -= (np.linalg.eigvals(A).real.max() + 0.1 * scale) * np.eye(n)  # Hurwitz
+    B = rng.standard_normal((n, p))
+    L = rng.standard_normal((n, n))
+    Q = L @ L.T * 1e-3
+    Ad, Bd, Qd = discretised(A, B, Q, h)
+    M = np.zeros((n + p, n + p))
+    M[:n, :n], M[:n, n:] = A * h, B * h
+    Em = sla.expm(M)
+    X = sla.solve_continuous_lyapunov(A, -Q)
+    np.testing.assert_allclose(Ad, Em[:n, :n], rtol=1e-9, atol=1e-12 * max(1.0, np.abs(Em[:n, :n]).max()))
+    np.testing.assert_allclose(Bd, Em[:n, n:], rtol=1e-9, atol=1e-12 * np.abs(Em[:n, n:]).max())
+    np.testing.assert_allclose(Qd, X - Ad @ X @ Ad.T, rtol=1e-8, atol=1e-11 * np.abs(X).max())

@@ -9,9 +9,9 @@ steady state, is not a blend of the grid's. :class:`CovarianceTrack` follows the
 filter's covariance recursion for the fixed-gain observer instead. For each window it linearises the
 augmented error once, at the estimate of the window's middle sample (``Abar``, ``Cbar`` from
 :meth:`~puio.observers.formulation.Formulation.jacobians`, the gain the schedule has there,
-``A_e = Abar - Kbar Cbar``), discretises it over the sampling period as
-:func:`.diagnosis_model.node_model` does (the process noise over a period ``Qd = X - Ad X Ad^T``,
-``X`` the stationary covariance under ``Q``), and runs the error's covariance through the window's samples,
+``A_e = Abar - Kbar Cbar``), discretises it over the sampling period (:func:`discretised`: the
+exponential, the held noise's input and the process noise over a period in one scaling-and-squaring
+pass), and runs the error's covariance through the window's samples,
 ``P <- Ad P Ad^T + Bd Sigma Bd^T + Bdi Sigma_i Bdi^T + Qd``; the covariance ``V_W`` of the window's
 mean sums the innovations' covariances and cross-covariances at those ``P`` (at a stationary ``P``,
 the formula of :mod:`.diagnosis_model`). ``P`` starts at the stationary covariance of the first
@@ -48,6 +48,32 @@ from .uncertainty import process_matrix, stated_noise
 __all__ = ["CovarianceTrack"]
 
 Array = NDArray[np.float64]
+
+
+def discretised(A: Array, B: Array, Q: Array, h: float) -> tuple[Array, Array, Array]:
+    """``(Ad, Bd, Qd)``: ``exp(A h)``, ``int_0^h exp(A s) ds B`` and ``int_0^h exp(A s) Q exp(A^T s) ds``
+    (the process noise over a period), by scaling and squaring: over ``tau = h / 2^m`` (``|A| tau <=
+    1/64``) by Simpson's rule, ``exp(A tau / 2)`` by its Taylor series, then ``m`` doublings
+    ``W <- W + E W E^T``, ``G <- G + E G``, ``E <- E E``. One pass for all three, where an exponential of
+    the augmented matrix and a Lyapunov equation (:func:`.diagnosis_model.node_model`'s way) cost twice
+    as much; a test checks it against that way."""
+    n = A.shape[0]
+    norm = float(np.abs(A).sum(axis=1).max()) * h
+    m = int(np.ceil(np.log2(norm * 64.0))) if norm > 1.0 / 64.0 else 0
+    tau = h / 2.0**m
+    half = A * (tau / 2.0)
+    Eh, term = np.eye(n), np.eye(n)
+    for k in range(1, 9):  # |A tau / 2| <= 1/128: the series' remainder is below 1e-20
+        term = term @ half / k
+        Eh = Eh + term
+    E = Eh @ Eh
+    G = tau / 6.0 * (B + 4.0 * (Eh @ B) + E @ B)
+    W = tau / 6.0 * (Q + 4.0 * (Eh @ Q @ Eh.T) + E @ Q @ E.T)
+    for _ in range(m):
+        W = W + E @ W @ E.T
+        G = G + E @ G
+        E = E @ E
+    return E, G, 0.5 * (W + W.T)
 
 
 class CovarianceTrack:
@@ -112,20 +138,14 @@ class CovarianceTrack:
         Ae = Abar - Kbar @ Cbar
         if not np.all(np.isfinite(Ae)) or np.linalg.eigvals(Ae).real.max() >= 0:
             return None
-        na = Ae.shape[0]
         B = noise_input(Abar[None], Kbar[None], Cbar, obs.M)[0]  # -Kbar (M = 0)
         # an input reading's error moves the model (Bi) and, through the eliminated trays' outputs,
         # the correction (B Di = -Kbar Di)
         Ball = np.hstack([B, Bi + B @ Di])
-        M = np.zeros((na + Ball.shape[1],) * 2)
-        M[:na, :na], M[:na, na:] = Ae * self.h, Ball * self.h
-        Em = sla.expm(M)
-        Ad, Bd, Bdi = Em[:na, :na], Em[:na, na : na + p], Em[:na, na + p :]
-        D = Bd @ self.cov @ Bd.T
-        if np.any(self.Q):  # the process noise over a period, X - Ad X Ad^T (X: A_e X + X A_e^T + Q = 0)
-            X = sla.solve_continuous_lyapunov(Ae, -self.Q)
-            D = D + X - Ad @ X @ Ad.T
-        if Bdi.shape[1]:
+        Ad, Bd_all, Qd = discretised(Ae, Ball, self.Q, self.h)
+        Bd, Bdi = Bd_all[:, :p], Bd_all[:, p:]
+        D = Bd @ self.cov @ Bd.T + Qd
+        if Bdi.shape[1] and self.input_cov is not None:
             D = D + Bdi @ self.input_cov @ Bdi.T
         extra = np.zeros((p, p)) if self.motion is None else motion_covariance(Ae, Cbar, self.motion)
         return Ad, Bd, Bdi, Di, Cbar, 0.5 * (D + D.T), extra
