@@ -40,6 +40,7 @@ __all__ = [
     "innovations",
     "window_means",
     "grid_fallback",
+    "tracked_statistics",
     "window_covariances",
     "window_statistics",
     "unexplained",
@@ -326,6 +327,16 @@ def grid_fallback(
     return at
 
 
+def tracked_statistics(
+    track: CovarianceTrack, model: InnovationModel, t: Array, x: Array, u: Array, d: Array, weights: Array,
+    means: Array, starts: NDArray[np.intp], w: int,
+) -> tuple[Array, Array]:  # fmt: skip
+    """``(m^T V^-1 m, V)`` per window, ``V`` tracked along the run by ``track`` (the grid model's where
+    the gain does not stabilise the linearisation): what :func:`diagnose` and the online monitor test."""
+    V = track.windows(t, x, u, d, weights, starts, grid_fallback(model, weights, x, starts, w))
+    return window_statistics(model, weights, means, starts, w, V=V), V
+
+
 def window_statistics(
     model: InnovationModel,
     weights: Array,
@@ -425,6 +436,7 @@ def diagnose(
             runs.append(None if obs is None else estimate(obs, t, u, ya[:, keep], d=d, missing="skip", **start))
     tt = main.t
     T = tt.size
+    ua = np.broadcast_to(np.asarray(main.u, float), (T, main.u.shape[1]))
     first = max(1, int(np.searchsorted(tt, tt[0] + t_skip - 1e-9)))  # the start transient is not tested
     n_win = max(0, (T - first) // w)
     starts = first + np.arange(n_win) * w
@@ -441,10 +453,11 @@ def diagnose(
             continue
         m = window_means(innovations(obs, res.xhat, res.y), starts, w)
         means.append(m)
-        grid = grid_fallback(model, res.weights, res.xhat, starts, w)
-        ua_i = np.broadcast_to(np.asarray(res.u, float), (T, np.shape(res.u)[-1]))
-        V = tracks[i].windows(tt, res.xhat, ua_i, full_d(obs, res.dhat), res.weights, starts, grid)  # type: ignore[union-attr]
-        statistics[:, i] = window_statistics(model, res.weights, m, starts, w, V=V)
+        track = tracks[i]
+        assert track is not None
+        statistics[:, i], V = tracked_statistics(
+            track, model, tt, res.xhat, ua, full_d(obs, res.dhat), res.weights, m, starts, w
+        )
         if i == 0:
             Vm = V  # the main observer's: the fit of the faults' responses weighs its windows by it
     # each sensor's offset as the member without it predicts it (None where no member)
@@ -460,7 +473,6 @@ def diagnose(
         flat = (np.nanmax(yw, axis=1) == np.nanmin(yw, axis=1)) & (np.isfinite(yw).sum(axis=1) >= max(2, w // 2))
     m0 = models[0]
     assert m0 is not None and means[0] is not None
-    ua = np.broadcast_to(np.asarray(main.u, float), (T, main.u.shape[1]))
     d_mid = np.asarray(bank.main.region.centre[1], float)
     Gu = input_gain(bank.main, ua[0, :2], d_mid)
     d_eq = m0.equivalent_d(main.weights, main.xhat)

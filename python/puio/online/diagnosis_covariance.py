@@ -42,7 +42,7 @@ from ..errors import ArgumentError
 from ..observers.lmi import noise_input
 from ..observers.nonlinear import NonlinearObserver
 from ..simulation.measured import input_noise_std
-from .diagnosis_model import motion_covariance
+from .diagnosis_model import motion_covariance, split_jacobians
 from .uncertainty import process_matrix, stated_noise
 
 __all__ = ["CovarianceTrack"]
@@ -113,19 +113,13 @@ class CovarianceTrack:
 
     def jacobians(self, x: Array, u: Array, d: Array) -> tuple[Array, Array, Array, Array]:
         """``(Abar, Cbar, Bi, Di)`` at the full state ``x``: the augmented error's Jacobians and how an
-        error of the measured inputs enters it and the innovation (:func:`.diagnosis_model.input_noise_columns`;
+        error of the measured inputs enters it and the innovation (:func:`.diagnosis_model.split_jacobians`;
         no columns when none is measured), from one evaluation of the balances' Jacobians."""
         obs, p = self.observer, self.cov.shape[0]
         if self._full is None:
             Abar, Cbar = obs.form.jacobians(x, u, d)
             return Abar, Cbar, np.zeros((Abar.shape[0], 0)), np.zeros((p, 0))
-        Ab, Cb = self._full.jacobians(x, u, d)
-        n = Ab.shape[0] - 2
-        keep = np.r_[np.arange(n), n + np.asarray(obs.unknown_index, dtype=int)]
-        meas = n + np.asarray(obs.measured_index, dtype=int)
-        Bi = np.zeros((keep.size, meas.size))
-        Bi[:n] = -Ab[:n, meas]
-        return Ab[np.ix_(keep, keep)], Cb[:, keep], Bi, -Cb[:, meas]
+        return split_jacobians(obs, *self._full.jacobians(x, u, d))
 
     def _linearised(self, x: Array, u: Array, d: Array, weights: Array) -> tuple | None:
         """``(Ad, Bd, Bdi, Di, Cbar, D, extra)`` at the estimate (``D`` the driving covariance of one
@@ -199,12 +193,12 @@ class CovarianceTrack:
         starts = np.asarray(starts, dtype=np.intp)
         p = self.cov.shape[0]
         out = np.empty((starts.size, p, p))
-        held: list[int] = []
+        unstable: list[int] = []
         for k, s in enumerate(starts):
             c = s + self.window // 2  # the window's middle sample
             lin = self._linearised(x[c], u[c, :2], d[c], weights[c])
             if lin is None:
-                held.append(k)  # P runs on over it as over a gap, at the next window
+                unstable.append(k)  # P runs on over it as over a gap, at the next window
                 continue
             Ad, D = lin[0], lin[5]
             if self.P is None:
@@ -216,7 +210,7 @@ class CovarianceTrack:
                 self.P = 0.5 * (P + P.T)
             out[k] = self._window(lin)
             self.t = float(t[s + self.window - 1]) + self.h
-        if held:
-            idx = np.array(held, dtype=np.intp)
+        if unstable:
+            idx = np.array(unstable, dtype=np.intp)
             out[idx] = fallback(idx)
         return out

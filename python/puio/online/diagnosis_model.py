@@ -73,6 +73,7 @@ __all__ = [
     "input_gain",
     "node_model",
     "input_noise_columns",
+    "split_jacobians",
     "motion_covariance",
 ]
 
@@ -258,15 +259,22 @@ def input_noise_columns(obs: NonlinearObserver, x: Array, u: Array, d: Array, na
     """``(Bi, Di)``: how an error of the measured inputs the observer is given enters its augmented
     error (the Jacobian's columns of those inputs) and its innovation (minus ``Cbar``'s); None when
     it measures none."""
-    idx = obs.measured_index
-    if not idx:
+    if not obs.measured_index:
         return None
     full = dataclasses.replace(obs.form, unknown=(0, 1))  # the Jacobians of every input of d
-    Ab, Cb = full.jacobians(x, u, d)
+    return split_jacobians(obs, *full.jacobians(x, u, d))[2:]
+
+
+def split_jacobians(obs: NonlinearObserver, Ab: Array, Cb: Array) -> tuple[Array, Array, Array, Array]:
+    """``(Abar, Cbar, Bi, Di)`` from the augmented error's Jacobians in every input of ``d`` (``Ab``,
+    ``Cb``): the observer's own (the columns of its unknown inputs) and those of its measured inputs
+    (:func:`input_noise_columns`)."""
     n = Ab.shape[0] - 2
-    Bi = np.zeros((na, len(idx)))
-    Bi[:n] = -Ab[:n, [n + i for i in idx]]
-    return Bi, -Cb[:, [n + i for i in idx]]
+    keep = np.r_[np.arange(n), n + np.asarray(obs.unknown_index, dtype=int)]
+    meas = n + np.asarray(obs.measured_index, dtype=int)
+    Bi = np.zeros((keep.size, meas.size))
+    Bi[:n] = -Ab[:n, meas]
+    return Ab[np.ix_(keep, keep)], Cb[:, keep], Bi, -Cb[:, meas]
 
 
 def innovation_model(

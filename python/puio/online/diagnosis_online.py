@@ -28,7 +28,7 @@ from ..column.isolability import MAX_WINDOW
 from ..errors import ArgumentError, DimensionError
 from ..simulation.measured import expand_dhat
 from . import core as _c
-from .diagnosis import ObserverBank, grid_fallback, innovations, window_means, window_statistics
+from .diagnosis import ObserverBank, innovations, tracked_statistics, window_means
 from .diagnosis_checks import (
     check_alarms,
     is_record_of,
@@ -196,13 +196,11 @@ class Monitor:
                 continue
             L = lay if j == 0 else self._layouts[j - 1]
             xhat, dh, weights, _ = L.split(rec)
-            grid = grid_fallback(model, weights, xhat, starts, w)
             ycols = yy if j == 0 else np.delete(yy, j - 1, axis=1)
             m = window_means(innovations(obs, xhat, ycols), starts, w)
             means.append(m)
             dfull = expand_dhat(obs, dh, uu[:, obs.n_inputs :])
-            V = self._tracks[j].windows(tt, xhat, uu, dfull, weights, starts, grid)
-            stat[:, j] = window_statistics(model, weights, m, starts, w, V=V)
+            stat[:, j], V = tracked_statistics(self._tracks[j], model, tt, xhat, uu, dfull, weights, m, starts, w)
             if j == 0:
                 Vm = V  # the main observer's: the fit of the faults' responses weighs its windows by it
         offsets = np.full((k, p), np.nan)
