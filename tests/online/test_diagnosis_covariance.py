@@ -62,7 +62,7 @@ def test_the_recursion_is_the_sum_of_the_driving_terms(setup):
     obs, u, d, x = setup
     track = CovarianceTrack(obs, W, {"F": FLOW})
     lin = track._linearised(x, u, d, np.ones(1))
-    Ad, D = lin[0], lin[5]
+    Ad, D = lin.Ad, lin.D
     track.P = np.zeros_like(Ad)  # an error known exactly at the start
     k = 4
     V = _run(track, x, u, d, k)
@@ -97,11 +97,11 @@ def test_where_the_gain_does_not_stabilise_the_linearisation_the_grid_model_serv
     # window's linearisation (the blend's)
     ref = CovarianceTrack(obs, W)
     full, half = (ref._linearised(x, u, d, np.array([g])) for g in (1.0, 0.5))
-    ref.P = sla.solve_discrete_lyapunov(full[0], full[5])
+    ref.P = sla.solve_discrete_lyapunov(full.Ad, full.D)
     V_ref = [ref._window(full)]
     P = ref.P
     for _ in range(W):
-        P = half[0] @ P @ half[0].T + half[5]
+        P = half.Ad @ P @ half.Ad.T + half.D
     ref.P = P
     V_ref += [ref._window(half), ref._window(full)]
     np.testing.assert_allclose(V[[0, 2, 3]], np.array(V_ref), rtol=1e-10)
@@ -129,7 +129,7 @@ def test_a_reading_of_a_measured_input_moves_the_error_as_the_compiled_observer_
     )  # fmt: skip
     s = obs.form.states
     xi = np.r_[x[s] - res.xhat[1][s], d[1] - res.dhat[1, 1]] / delta
-    Bdi = CovarianceTrack(obs, W, {"F": FLOW})._linearised(x, u, d, np.ones(1))[2][:, 0]
+    Bdi = CovarianceTrack(obs, W, {"F": FLOW})._linearised(x, u, d, np.ones(1)).Bdi[:, 0]
     assert np.abs(Bdi[-1]) > 5e-4  # the unknown input's error: through the correction (1.4e-4 without it)
     np.testing.assert_allclose(Bdi, xi, rtol=0.02, atol=0.02 * np.abs(xi).max())
 
@@ -155,14 +155,20 @@ def test_one_jacobian_gives_the_observers_and_the_measured_inputs_columns():
             np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-14 * max(1.0, np.abs(ref).max()))
 
 
-def test_a_growing_covariance_gives_the_window_mean_of_the_stacked_linear_model(setup):
+@pytest.mark.parametrize("missing", [False, True])
+def test_a_growing_covariance_gives_the_window_mean_of_the_stacked_linear_model(setup, missing):
     """From ``P = 0`` (an error known exactly), the window's ``V`` equals the covariance of the mean of
     ``e_i = Cbar xi_i + v_i + Di n_i``, ``xi_{i+1} = Ad xi_i + Bd v_i + Bdi n_i + w_i``, built as one
-    linear map of every noise of the window (an independent computation of the same model)."""
+    linear map of every noise of the window (an independent computation of the same model); with
+    readings missing, each sensor's mean over those present."""
     obs, u, d, x = setup
+    present = np.ones((W, 4), dtype=bool)
+    if missing:
+        present[[0, 3, 4], 1] = present[[2, 9], 3] = present[5] = False
+    n = present.sum(axis=0)
     track = CovarianceTrack(obs, W, {"F": FLOW}, np.array([1e-4]))
     lin = track._linearised(x, u, d, np.ones(1))
-    Ad, Bd, Bdi, Di, C, D, extra = lin
+    Ad, Bd, Bdi, Di, C, D, extra = lin.Ad, lin.Bd, lin.Bdi, lin.Di, lin.C, lin.D, lin.extra
     na, p, m = Ad.shape[0], C.shape[0], Bdi.shape[1]
     Qd = D - Bd @ track.cov @ Bd.T - Bdi @ track.input_cov @ Bdi.T  # the process noise's part of D
     # the noises of the window, stacked: v_0..v_{W-1} (p each), n_0.. (m each), w_0.. (na each)
@@ -175,13 +181,13 @@ def test_a_growing_covariance_gives_the_window_mean_of_the_stacked_linear_model(
         e = C @ xi
         e[:, off[i] : off[i + 1]] += np.eye(p)
         e[:, off[W + i] : off[W + i + 1]] += Di
-        mean_map += e / W
+        mean_map += (present[i] / n)[:, None] * e
         xi = Ad @ xi
         xi[:, off[i] : off[i + 1]] += Bd
         xi[:, off[W + i] : off[W + i + 1]] += Bdi
         xi[:, off[2 * W + i] : off[2 * W + i + 1]] += np.eye(na)
     track.P = np.zeros((na, na))
-    V = track._window(lin)
+    V = track._window(lin, present if missing else None)
     np.testing.assert_allclose(V, mean_map @ cov @ mean_map.T + extra, rtol=1e-9, atol=1e-15)
     np.testing.assert_allclose(track.P, xi @ cov @ xi.T, rtol=1e-9, atol=1e-15 * np.abs(D).max())
 
@@ -190,7 +196,7 @@ def test_over_a_gap_between_windows_p_runs_on_over_the_periods_missed(setup):
     obs, u, d, x = setup
     track = CovarianceTrack(obs, W)
     lin = track._linearised(x, u, d, np.ones(1))
-    Ad, D = lin[0], lin[5]
+    Ad, D = lin.Ad, lin.D
     T, gap = 2 * W, 7  # two windows, 7 periods missing between them
     t = np.arange(T) * H
     t[W:] += gap * H
@@ -222,3 +228,32 @@ def test_the_discretisation_is_the_exponential_and_the_lyapunov_ways(scale):
     np.testing.assert_allclose(Ad, Em[:n, :n], rtol=1e-9, atol=1e-12 * max(1.0, np.abs(Em[:n, :n]).max()))
     np.testing.assert_allclose(Bd, Em[:n, n:], rtol=1e-9, atol=1e-12 * np.abs(Em[:n, n:]).max())
     np.testing.assert_allclose(Qd, X - Ad @ X @ Ad.T, rtol=1e-8, atol=1e-11 * np.abs(X).max())
+
+
+def test_readings_missing_at_random_keep_the_test_at_its_rate_online_and_offline(plant_bank):
+    """A record with 30 % of its readings missing (NaN): each window's mean is over the readings present
+    and its covariance says so, so the statistics keep their size (within 10 % of the complete
+    record's mean), the alarms do not multiply, and the online monitor finds what ``diagnose`` finds."""
+    import warnings
+
+    from diagnosis_setup import SETTINGS, record
+
+    from puio.online.diagnosis_online import Monitor
+
+    t, u, f, y = record(2400, sensor=0, offset=0.0, start=0.0)
+    clean = puio.diagnose(plant_bank, t, u, y, d=f, **SETTINGS)
+    rng = np.random.default_rng(1)
+    gone = rng.random(y.shape) < 0.3
+    gone[0] = False  # the start needs a complete sample
+    yn = np.where(gone, np.nan, y)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", puio.errors.PlausibilityWarning)
+        dg = puio.diagnose(plant_bank, t, u, yn, d=f, **SETTINGS)
+        est = puio.OnlineEstimator(
+            plant_bank.main, t[0], u[0], yn[0], d0=f[0], diagnosis=Monitor(plant_bank, **SETTINGS)
+        )
+        est.update(t[1:], u[1:], yn[1:], d=f[1:])
+    ref, got = np.nanmean(clean.statistics[:, 0]), np.nanmean(dg.statistics[:, 0])
+    assert abs(got / ref - 1.0) < 0.1, (got, ref)
+    assert len(dg.alarms) <= max(1, len(clean.alarms))
+    assert [(a.kind, a.start, a.detected) for a in est.alarms] == [(a.kind, a.start, a.detected) for a in dg.alarms]

@@ -126,6 +126,10 @@ def test_a_diagnosis_state_that_does_not_fit_its_bank_is_refused(plant_bank, fau
         with pytest.raises(ArgumentError, match=match):
             puio.load(_altered(src, tmp_path / "bad.npz", **change))
         assert what
+    # a file saved before the covariance was tracked loads, and says its test starts afresh
+    with pytest.warns(UserWarning, match="no tracked covariance 'diag.P0'"):
+        old = puio.load(_altered(src, tmp_path / "old.npz", **{"diag.P0": None, "diag.Pt0": None}))
+    assert old.diagnosis._tracks[0].P is None and old.diagnosis._tracks[1].P is not None
 
 
 def test_a_bank_is_saved_and_loaded(plant_bank, tmp_path):
@@ -152,3 +156,38 @@ def test_a_member_of_another_design_is_refused(plant_bank):
             puio.ObserverBank(main, tuple(members), plant_bank.reasons)
     with pytest.raises(ArgumentError, match="reasons"):
         puio.ObserverBank(main, plant_bank.members, ("refused", None, None, None))
+
+
+def test_an_update_that_fails_in_the_diagnosis_leaves_the_estimator_where_it_was(plant_bank, faulty, monkeypatch):
+    """An error raised while a window is tested (after the members ran and the tracks moved) leaves
+    the estimator, its members, buffers, decisions and tracked covariances at the last sample: the
+    same update given again goes on as an uninterrupted run."""
+    t, u, f, y = faulty
+    whole = start(plant_bank, t, u, f, y)
+    ref = [whole.update(t[k], u[k], y[k], d=f[k]) for k in range(1, t.size)]
+    est = start(plant_bank, t, u, f, y)
+    mon = est.diagnosis
+    real_test = mon._test
+    failed = []
+
+    def fails_once(cat, k):
+        real_test(cat, k)  # everything moved on, then the error
+        if not failed and est.alarms:
+            failed.append(float(cat[0][0]))
+            raise FloatingPointError("raised inside the diagnosis")
+
+    monkeypatch.setattr(mon, "_test", fails_once)
+    for k in range(1, t.size):
+        try:
+            e = est.update(t[k], u[k], y[k], d=f[k])
+        except FloatingPointError:
+            assert est.t == t[k - 1] and est.alarms == [] and est.estimate.alarms == ()
+            e = est.update(t[k], u[k], y[k], d=f[k])
+        r = ref[k - 1]
+        np.testing.assert_allclose(e.dhat, r.dhat, rtol=0, atol=1e-10)
+        assert [(x.kind, x.sensor, x.start, x.detected, x.isolated) for x in e.alarms] == [
+            (x.kind, x.sensor, x.start, x.detected, x.isolated) for x in r.alarms
+        ], k
+    assert failed  # the error came, after the first alarm was raised
+    tracks = zip(est.diagnosis._tracks, whole.diagnosis._tracks, strict=True)
+    assert all(np.allclose(a.P, b.P, rtol=1e-9, atol=0) and a.t == b.t for a, b in tracks)

@@ -8,13 +8,17 @@ import os
 
 from ..errors import ArgumentError
 
-__all__ = ["ENV_CAP", "FRACTION", "FALLBACK_BYTES", "available_bytes", "check_fits"]
+__all__ = ["ENV_CAP", "FRACTION", "FALLBACK_BYTES", "SMALL_BYTES", "available_bytes", "check_fits"]
 
 #: Share of the available memory one request may take (the rest is left to everything else).
 FRACTION = 0.8
 #: Available memory assumed where the system does not say (no ``/proc/meminfo``, no sysconf): 4 GiB.
 FALLBACK_BYTES = 4 * 2**30
 
+
+#: Requests up to this many bytes are not checked against the system's memory (reading it costs more
+#: than such an allocation); ``$PUIO_MAX_MEMORY``, when set, still applies to them.
+SMALL_BYTES = 2**20
 
 #: Environment variable that caps the memory puio assumes available (bytes; e.g. ``2e9``).
 ENV_CAP = "PUIO_MAX_MEMORY"
@@ -56,11 +60,14 @@ def _size(n: float) -> str:
 
 
 def check_fits(what: str, n_bytes: float, hint: str) -> None:
-    """Raises :class:`ArgumentError` if ``n_bytes`` exceed :data:`FRACTION` of the available memory.
+    """Raises :class:`ArgumentError` if ``n_bytes`` exceed :data:`FRACTION` of the available memory
+    (not read for requests up to :data:`SMALL_BYTES` unless ``$PUIO_MAX_MEMORY`` is set).
 
     ``what`` names the request (e.g. "`Column.jacobian` of 100000 trays (a dense 100000 x 100000
     matrix)"), ``hint`` what to do instead.
     """
+    if n_bytes <= SMALL_BYTES and not os.environ.get(ENV_CAP):
+        return
     limit = FRACTION * available_bytes()
     if n_bytes > limit:
         raise ArgumentError(

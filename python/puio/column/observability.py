@@ -163,7 +163,7 @@ def _frequency_gain(omega: float, A: Array, Bd: Array, C: Array, cols: list[int]
     """The gain ``C (i omega I - A)^-1 Bd`` over the unknowns' columns, and the cosine of both columns."""
     Gw = C @ np.linalg.solve(1j * omega * np.eye(A.shape[0]) - A, Bd.astype(complex))
     Gu = Gw[:, cols]
-    s = np.linalg.svd(Gu, compute_uv=False)
+    s = np.asarray(np.linalg.svd(Gu, compute_uv=False), dtype=float)
     cond = float(s[0] / s[-1]) if Gu.shape[0] >= Gu.shape[1] and s[-1] > 0 else float("inf")
     return FrequencyGain(omega=float(omega), singular_values=s, condition=cond, cosine=_cosine(Gw[:, 0], Gw[:, 1]))
 

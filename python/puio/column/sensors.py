@@ -116,7 +116,7 @@ def check_unknown(unknown: Sequence[str] | str) -> list[int]:
     return sorted(DISTURBANCES.index(n) for n in names)
 
 
-def _model_error_covariance(G: Array, d: Array, trays: Array, model_error: float, length: float) -> Array:
+def _model_error_covariance(G: Array, d: Array, trays: NDArray[np.intp], model_error: float, length: float) -> Array:
     """``R_model`` of sensors on ``trays`` (from 1): standard deviations ``model_error * ||G_p * d||``
     (what a relative change ``model_error`` of the feed moves the reading by), correlation
     ``exp(-|i - j| / length)`` between trays ``i`` and ``j`` (none for ``length`` 0)."""

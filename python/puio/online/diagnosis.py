@@ -329,11 +329,12 @@ def grid_fallback(
 
 def tracked_statistics(
     track: CovarianceTrack, model: InnovationModel, t: Array, x: Array, u: Array, d: Array, weights: Array,
-    means: Array, starts: NDArray[np.intp], w: int,
+    means: Array, starts: NDArray[np.intp], w: int, present: NDArray[np.bool_] | None = None,
 ) -> tuple[Array, Array]:  # fmt: skip
     """``(m^T V^-1 m, V)`` per window, ``V`` tracked along the run by ``track`` (the grid model's where
-    the gain does not stabilise the linearisation): what :func:`diagnose` and the online monitor test."""
-    V = track.windows(t, x, u, d, weights, starts, grid_fallback(model, weights, x, starts, w))
+    the gain does not stabilise the linearisation), for the means of the readings ``present`` (``(T,
+    p)``; None: all): what :func:`diagnose` and the online monitor test."""
+    V = track.windows(t, x, u, d, weights, starts, grid_fallback(model, weights, x, starts, w), present)
     return window_statistics(model, weights, means, starts, w, V=V), V
 
 
@@ -451,12 +452,15 @@ def diagnose(
         if obs is None or res is None or model is None:
             means.append(None)
             continue
-        m = window_means(innovations(obs, res.xhat, res.y), starts, w)
+        # the readings as given: a missing one is left out of its window's mean (res.y holds the
+        # observer's prediction there)
+        e = innovations(obs, res.xhat, ya if i == 0 else np.delete(ya, i - 1, axis=1))
+        m = window_means(e, starts, w)
         means.append(m)
         track = tracks[i]
         assert track is not None
         statistics[:, i], V = tracked_statistics(
-            track, model, tt, res.xhat, ua, full_d(obs, res.dhat), res.weights, m, starts, w
+            track, model, tt, res.xhat, ua, full_d(obs, res.dhat), res.weights, m, starts, w, np.isfinite(e)
         )
         if i == 0:
             Vm = V  # the main observer's: the fit of the faults' responses weighs its windows by it

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import scipy.linalg as sla
@@ -50,6 +50,57 @@ __all__ = ["CovarianceTrack"]
 Array = NDArray[np.float64]
 
 
+class _Linearisation(NamedTuple):
+    """One window's dynamics: the error's ``xi_{i+1} = Ad xi_i + Bd v_i + Bdi n_i + w_i`` and
+    innovation ``e_i = C xi_i + v_i + Di n_i`` (``v`` the readings' noise, ``n`` the measured inputs'
+    readings', ``w`` the process noise, of covariance ``Qd``), ``D`` the driving covariance of one
+    period, ``extra`` the motion's ``mu mu^T``; ``S`` (``(p, na)``: the window mean's response to the
+    error at its first sample), ``Ad^w`` and ``L_w`` (``P``'s move over a window: ``P <- Ad^w P Ad^wT +
+    L_w``), and ``V0``, the mean's covariance from the noise within the window (with ``extra``)."""
+
+    Ad: Array
+    Bd: Array
+    Bdi: Array
+    Di: Array
+    C: Array
+    Qd: Array
+    D: Array
+    extra: Array
+    S: Array
+    Aw: Array
+    Lw: Array
+    V0: Array
+
+
+def _contracts(Ad: Array, squarings: int = 16) -> bool:
+    """Whether ``||Ad^(2^j)||_F < 1`` for some ``j <= squarings``: then the spectral radius of ``Ad =
+    exp(A_e h)`` is below one, so ``A_e`` is Hurwitz (a proof for a few squarings, where an eigenvalue
+    computation costs some forty products). False leaves it undecided: the eigenvalues decide."""
+    E = Ad
+    for _ in range(squarings + 1):
+        norm = float(np.sqrt(np.einsum("ij,ij->", E, E)))
+        if norm < 1.0:
+            return True
+        if not norm < 1e30:  # growing: leave it to the eigenvalues
+            return False
+        E = E @ E
+    return False
+
+
+def _power(A: Array, D: Array, n: int) -> tuple[Array, Array]:
+    """``(A^n, sum_{k<n} A^k D A^kT)``: ``n`` steps of ``P <- A P A^T + D`` as ``P <- A^n P A^nT + L_n``,
+    by binary powers (the steps of one map commute)."""
+    An, Ln = np.eye(A.shape[0]), np.zeros_like(D)
+    Ak, Lk = A, D
+    while n:
+        if n & 1:
+            Ln, An = Ak @ Ln @ Ak.T + Lk, Ak @ An
+        n >>= 1
+        if n:
+            Lk, Ak = Ak @ Lk @ Ak.T + Lk, Ak @ Ak
+    return An, 0.5 * (Ln + Ln.T)
+
+
 def discretised(A: Array, B: Array, Q: Array, h: float) -> tuple[Array, Array, Array]:
     """``(Ad, Bd, Qd)``: ``exp(A h)``, ``int_0^h exp(A s) ds B`` and ``int_0^h exp(A s) Q exp(A^T s) ds``
     (the process noise over a period), by scaling and squaring: over ``tau = h / 2^m`` (``|A| tau <=
@@ -63,7 +114,7 @@ def discretised(A: Array, B: Array, Q: Array, h: float) -> tuple[Array, Array, A
     tau = h / 2.0**m
     half = A * (tau / 2.0)
     Eh, term = np.eye(n), np.eye(n)
-    for k in range(1, 9):  # |A tau / 2| <= 1/128: the series' remainder is below 1e-20
+    for k in range(1, 7):  # |A tau / 2| <= 1/128: the series' remainder is below 1e-17
         term = term @ half / k
         Eh = Eh + term
     E = Eh @ Eh
@@ -92,7 +143,13 @@ class CovarianceTrack:
         every window's covariance.
     """
 
-    def __init__(self, observer: NonlinearObserver, window: int, input_noise: Any = None, motion: Any = None) -> None:
+    def __init__(
+        self,
+        observer: NonlinearObserver,
+        window: int,
+        input_noise: Any = None,
+        motion: Any = None,
+    ) -> None:
         cov, h, q = stated_noise(observer, None, None, None)
         if cov is None or h is None:
             raise ArgumentError("tracking the innovations' covariance needs the observer's noise and sample_time")
@@ -121,55 +178,76 @@ class CovarianceTrack:
             return Abar, Cbar, np.zeros((Abar.shape[0], 0)), np.zeros((p, 0))
         return split_jacobians(obs, *self._full.jacobians(x, u, d))
 
-    def _linearised(self, x: Array, u: Array, d: Array, weights: Array) -> tuple | None:
-        """``(Ad, Bd, Bdi, Di, Cbar, D, extra)`` at the estimate (``D`` the driving covariance of one
-        period, ``extra`` the motion's ``mu mu^T``); None where ``A_e`` is not Hurwitz."""
-        obs, p = self.observer, self.cov.shape[0]
+    def _linearised(self, x: Array, u: Array, d: Array, weights: Array) -> _Linearisation | None:
+        """The window's dynamics at the estimate (:class:`_Linearisation`); None where ``A_e`` is not
+        Hurwitz."""
+        obs, p, w = self.observer, self.cov.shape[0], self.window
         Abar, Cbar, Bi, Di = self.jacobians(x, u, d)
         if self.input_cov is None:  # measured inputs taken as exact
             Bi, Di = Bi[:, :0], Di[:, :0]
         Kbar = np.einsum("j,jab->ab", weights, self._gains)
         Ae = Abar - Kbar @ Cbar
-        if not np.all(np.isfinite(Ae)) or np.linalg.eigvals(Ae).real.max() >= 0:
+        if not np.all(np.isfinite(Ae)):
             return None
         B = noise_input(Abar[None], Kbar[None], Cbar, obs.M)[0]  # -Kbar (M = 0)
         # an input reading's error moves the model (Bi) and, through the eliminated trays' outputs,
         # the correction (B Di = -Kbar Di)
         Ball = np.hstack([B, Bi + B @ Di])
         Ad, Bd_all, Qd = discretised(Ae, Ball, self.Q, self.h)
+        if not _contracts(Ad) and np.linalg.eigvals(Ae).real.max() >= 0:
+            return None
         Bd, Bdi = Bd_all[:, :p], Bd_all[:, p:]
         D = Bd @ self.cov @ Bd.T + Qd
         if Bdi.shape[1] and self.input_cov is not None:
             D = D + Bdi @ self.input_cov @ Bdi.T
-        extra = np.zeros((p, p)) if self.motion is None else motion_covariance(Ae, Cbar, self.motion)
-        return Ad, Bd, Bdi, Di, Cbar, 0.5 * (D + D.T), extra
-
-    def _window(self, lin: tuple) -> Array:
-        """``V_W`` of the window starting at the current ``P``, whose dynamics are ``lin``; ``P`` moved on
-        to the next window's first sample. Within the window ``P_i`` grows (``P_{i+1} = Ad P_i Ad^T + D``)
-        and ``cov(e_j, e_i) = Cbar Ad^(j-i-1) (Ad P_i Cbar^T + Bd Sigma + Bdi Sigma_i Di^T)`` for ``j > i``:
-        at a stationary ``P`` this is the formula of :func:`.diagnosis_model.node_model`."""
-        Ad, Bd, Bdi, Di, C, D, extra = lin
-        P, w, cov = self.P, self.window, self.cov
-        assert P is not None
-        has_i = Bdi.shape[1] > 0
-        cross = Bd @ cov + (Bdi @ self.input_cov @ Di.T if has_i else 0.0)  # (na, p)
-        direct = cov + (Di @ self.input_cov @ Di.T if has_i else 0.0)
-        # S[m] = sum_{k<m} Cbar Ad^k: the sum over j > i of the cross-covariances is S[w - 1 - i] X_i
-        CA = [C]
-        for _ in range(w - 2):
+        D = 0.5 * (D + D.T)
+        # S[m] = sum_{k<m} Cbar Ad^k, m = 0..w: what the error at a window's sample adds to the mean of
+        # the next m innovations
+        CA = [Cbar]
+        for _ in range(w - 1):
             CA.append(CA[-1] @ Ad)
-        S = np.concatenate([np.zeros((1, *C.shape)), np.cumsum(np.array(CA), axis=0)])
-        V = np.zeros_like(cov)
-        for i in range(w):
-            V += C @ P @ C.T + direct
-            if i < w - 1:
-                g = S[w - 1 - i] @ (Ad @ P @ C.T + cross)  # X_i = cov(xi_{i+1}, e_i)
-                V += g + g.T
-            P = Ad @ P @ Ad.T + D
+        S = np.concatenate([np.zeros((1, *Cbar.shape)), np.cumsum(np.array(CA), axis=0)])
+        # the noise of sample j (its reading's, its input reading's, the process's over the period
+        # after it) reaches the window's sum directly and through the next m = w - 1 - j errors
+        Sm = S[:w]
+        G = Sm @ Bd + np.eye(p)
+        V0 = G @ self.cov @ G.transpose(0, 2, 1) + Sm @ Qd @ Sm.transpose(0, 2, 1)
+        if Bdi.shape[1] and self.input_cov is not None:
+            H = Sm @ Bdi + Di
+            V0 = V0 + H @ self.input_cov @ H.transpose(0, 2, 1)
+        V0 = V0.sum(axis=0) / w**2
+        extra = np.zeros((p, p)) if self.motion is None else motion_covariance(Ae, Cbar, self.motion)
+        Aw, Lw = _power(Ad, D, w)
+        V0 = 0.5 * (V0 + V0.T) + extra
+        return _Linearisation(Ad, Bd, Bdi, Di, Cbar, Qd, D, extra, S[w] / w, Aw, Lw, V0)
+
+    def _window(self, lin: _Linearisation, present: NDArray[np.bool_] | None = None) -> Array:
+        """``V_W`` of the window starting at the current ``P``, whose dynamics are ``lin``; ``P`` moved on
+        to the next window's first sample: ``V_W = V0 + S P S^T`` (``S`` the mean's response to the
+        error at the window's first sample), ``P <- Ad^w P Ad^wT + L_w``. With ``present`` (``(w, p)``)
+        missing some readings, each sensor's mean is that of its ``n_j`` readings present: the mean
+        weighs sample ``i`` by ``M_i = diag(present_i / n)``, its response to the error at sample ``i``
+        is ``T_i = M_i Cbar + T_{i+1} Ad`` (``T_w = 0``), and sample ``i``'s noises reach it through
+        ``M_i`` and ``T_{i+1}`` (the observer's correction taken as made: a skipped one is not modelled)."""
+        P = self.P
+        assert P is not None
+        if present is None or present.all():
+            V = lin.V0 + lin.S @ P @ lin.S.T
+        else:
+            M = present / np.maximum(present.sum(axis=0), 1)  # (w, p); a sensor without any: no mean
+            T = np.zeros_like(lin.C)
+            V = np.zeros((lin.C.shape[0],) * 2)
+            for i in range(self.window - 1, -1, -1):  # a loop over the samples of a window with gaps only
+                G = np.diag(M[i]) + T @ lin.Bd
+                V += G @ self.cov @ G.T + T @ lin.Qd @ T.T
+                if lin.Bdi.shape[1] and self.input_cov is not None:
+                    H = M[i][:, None] * lin.Di + T @ lin.Bdi
+                    V += H @ self.input_cov @ H.T
+                T = M[i][:, None] * lin.C + T @ lin.Ad
+            V += T @ P @ T.T + lin.extra
+        P = lin.Aw @ P @ lin.Aw.T + lin.Lw
         self.P = 0.5 * (P + P.T)
-        V /= w**2
-        return np.asarray(0.5 * (V + V.T) + extra, dtype=float)
+        return np.asarray(0.5 * (V + V.T), dtype=float)
 
     def windows(
         self,
@@ -180,6 +258,7 @@ class CovarianceTrack:
         weights: Array,
         starts: NDArray[np.intp],
         fallback: Callable[[NDArray[np.intp]], Array],
+        present: NDArray[np.bool_] | None = None,
     ) -> Array:
         """``(k, p, p)``: the covariance of each window's mean, the windows ``[s, s + window)`` of
         ``starts`` in order (the first continuing where the last call's last ended), each linearised at
@@ -189,6 +268,8 @@ class CovarianceTrack:
         ``P`` is run on over the periods missed, with the next window's linearisation.
         ``fallback(idx)``: the grid model's covariances (``(len(idx), p, p)``) of the windows ``idx``
         whose linearisation the gain does not stabilise (called only when there are some).
+        ``present`` (``(T, p)``, optional): which readings the record has; a window's mean of a sensor
+        is then that of its readings present (:meth:`_window` weighs them so).
         """
         starts = np.asarray(starts, dtype=np.intp)
         p = self.cov.shape[0]
@@ -200,15 +281,15 @@ class CovarianceTrack:
             if lin is None:
                 unstable.append(k)  # P runs on over it as over a gap, at the next window
                 continue
-            Ad, D = lin[0], lin[5]
             if self.P is None:
-                self.P = sla.solve_discrete_lyapunov(Ad, D)
+                self.P = sla.solve_discrete_lyapunov(lin.Ad, lin.D)
             elif self.t is not None:
-                P = self.P
-                for _ in range(max(0, int(round((float(t[s]) - self.t) / self.h)))):  # a gap
-                    P = Ad @ P @ Ad.T + D
-                self.P = 0.5 * (P + P.T)
-            out[k] = self._window(lin)
+                n = max(0, int(round((float(t[s]) - self.t) / self.h)))  # a gap
+                if n:
+                    An, Ln = _power(lin.Ad, lin.D, n)
+                    P = An @ self.P @ An.T + Ln
+                    self.P = 0.5 * (P + P.T)
+            out[k] = self._window(lin, None if present is None else present[s : s + self.window])
             self.t = float(t[s + self.window - 1]) + self.h
         if unstable:
             idx = np.array(unstable, dtype=np.intp)

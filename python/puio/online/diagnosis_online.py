@@ -16,6 +16,7 @@ state is checked against the bank (shapes, sensors, kinds, times).
 from __future__ import annotations
 
 import copy
+import warnings
 from dataclasses import asdict
 from typing import Any
 
@@ -134,6 +135,26 @@ class Monitor:
         banked = zip(self.bank.members, self._cores, strict=True)
         self._cores = [None if c is None else _c.fresh_core(o, c.state(), h, substeps) for o, c in banked]
 
+    def snapshot(self) -> tuple:
+        """What an update changes (the members' cores' states, the buffers, the members' last
+        records, the tested windows' history, the decisions, the tracked covariances), for
+        :meth:`restore`: an update that fails leaves the monitor where it was."""
+        cores = [None if c is None else c.state() for c in self._cores]
+        tracks = [None if tr is None else (tr.P, tr.t) for tr in self._tracks]
+        buf = [list(b) for b in self._buf]
+        return cores, buf, list(self._member_last), list(self._history), copy.deepcopy(self._decider), tracks
+
+    def restore(self, snap: tuple) -> None:
+        """Back to a :meth:`snapshot`."""
+        cores, buf, last, history, decider, tracks = snap
+        for core, state in zip(self._cores, cores, strict=True):
+            if core is not None:
+                core.restore(*state)
+        for tr, kept in zip(self._tracks, tracks, strict=True):
+            if tr is not None:
+                tr.P, tr.t = kept
+        self._buf, self._member_last, self._history, self._decider = buf, last, history, decider
+
     @property
     def alarms(self) -> list[Alarm]:
         """Every alarm raised so far (cleared ones included)."""
@@ -197,10 +218,12 @@ class Monitor:
             L = lay if j == 0 else self._layouts[j - 1]
             xhat, dh, weights, _ = L.split(rec)
             ycols = yy if j == 0 else np.delete(yy, j - 1, axis=1)
-            m = window_means(innovations(obs, xhat, ycols), starts, w)
+            e = innovations(obs, xhat, ycols)
+            m = window_means(e, starts, w)
             means.append(m)
             dfull = expand_dhat(obs, dh, uu[:, obs.n_inputs :])
-            stat[:, j], V = tracked_statistics(self._tracks[j], model, tt, xhat, uu, dfull, weights, m, starts, w)
+            track = self._tracks[j]
+            stat[:, j], V = tracked_statistics(track, model, tt, xhat, uu, dfull, weights, m, starts, w, np.isfinite(e))
             if j == 0:
                 Vm = V  # the main observer's: the fit of the faults' responses weighs its windows by it
         offsets = np.full((k, p), np.nan)
@@ -376,6 +399,13 @@ def monitor_from_arrays(data: io.Stored, bank: ObserverBank, h: float, substeps:
         if (key in data) != (key_t in data):
             raise ArgumentError(f"the file must store '{key}' and its time '{key_t}' together")
         if key not in data:
+            if mon._history:  # tested windows but no covariance: a file saved before it was tracked
+                warnings.warn(
+                    f"the file stores tested windows but no tracked covariance '{key}' (saved by an earlier "
+                    "puio): that observer's test starts again from the stationary covariance",
+                    UserWarning,
+                    stacklevel=4,
+                )
             continue
         if not mon._history:  # a covariance is tracked from the first tested window on
             raise ArgumentError(f"the file stores a covariance '{key}' but no tested window ('diag.history')")

@@ -261,7 +261,8 @@ class OnlineEstimator(io.Saveable):
             Inputs that are not a feasible operating point of the column (``0 < L < V < L + F``).
         SimulationError
             The compiled run stopped at a sample (the observer diverged); the estimator stays at the
-            sample before the call (its solvers' warm starts aside), so it can go on from there.
+            sample before the call (its solvers' warm starts aside), so it can go on from there. So
+            does any other error raised while the samples were taken in (the diagnosis' too).
         BusyError
             Another thread is updating this estimator.
         """
@@ -292,17 +293,22 @@ class OnlineEstimator(io.Saveable):
             step = _c.gap_step(self._observer, np.asarray(self._watch.recent))
             tb, ub, yb, real = _c.bridge_gaps(float(last), ts, ua, ya, step, self._max_gap)
             before = self._core.state()
+            kept = None if self._monitor is None else self._monitor.snapshot()
             try:
                 rec = self._core.run(tb, ub, yb)[real]
+                if not real.all():
+                    extra |= int(Flag.GAP)
+                last = self._estimate(ts, ua, ya, rec, extra)
+                if self._monitor is not None:
+                    self._monitor.feed(tb, ub, yb, real, rec)
+                    last = _diagnosed(self._monitor, last, ua[-1, self._observer.n_inputs :])
             except Exception:
-                self._core.restore(*before)  # a failed update leaves the estimator at its last sample
+                # a failed update leaves the estimator (and its diagnosis) at its last sample
+                self._core.restore(*before)
+                if kept is not None:
+                    self._monitor.restore(kept)  # type: ignore[union-attr]
                 raise
-            if not real.all():
-                extra |= int(Flag.GAP)
-            self._last = self._estimate(ts, ua, ya, rec, extra)
-            if self._monitor is not None:
-                self._monitor.feed(tb, ub, yb, real, rec)
-                self._last = _diagnosed(self._monitor, self._last, ua[-1, self._observer.n_inputs :])
+            self._last = last
             return self._last
         finally:
             self._lock.release()
