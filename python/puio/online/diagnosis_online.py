@@ -218,12 +218,14 @@ class Monitor:
             L = lay if j == 0 else self._layouts[j - 1]
             xhat, dh, weights, _ = L.split(rec)
             ycols = yy if j == 0 else np.delete(yy, j - 1, axis=1)
-            e = innovations(obs, xhat, ycols)
-            m = window_means(e, starts, w)
+            inn = innovations(obs, xhat, ycols)
+            m = window_means(inn, starts, w)
             means.append(m)
             dfull = expand_dhat(obs, dh, uu[:, obs.n_inputs :])
             track = self._tracks[j]
-            stat[:, j], V = tracked_statistics(track, model, tt, xhat, uu, dfull, weights, m, starts, w, np.isfinite(e))
+            stat[:, j], V = tracked_statistics(
+                track, model, tt, xhat, uu, dfull, weights, m, starts, w, np.isfinite(inn)
+            )
             if j == 0:
                 Vm = V  # the main observer's: the fit of the faults' responses weighs its windows by it
         offsets = np.full((k, p), np.nan)
