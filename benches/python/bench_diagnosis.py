@@ -186,6 +186,26 @@ def cost(case: dict, bank: puio.ObserverBank, res: puio.SimulationResult) -> tup
     return min(one), min(all_)
 
 
+def floor(case: dict, bank: puio.ObserverBank, t_end: float, seed: int) -> str:
+    """What the target "F-hat after isolation within 0.005" asks of each observer with no fault: on a
+    fault-free run at the point (inputs constant), the share of 10-min windows whose mean |F-hat - F|
+    is over 0.005, per observer (the main one, then the one without each sensor)."""
+    res, _, _ = run(case, bank, t_end, [], seed + 100)
+    p = len(case["trays"])
+    shares = []
+    for j, obs in enumerate(bank.observers):
+        if obs is None:
+            shares.append("-")
+            continue
+        keep = list(range(p)) if j == 0 else [k for k in range(p) if k != j - 1]
+        est = puio.estimate(obs, res.t, res.u, res.y[:, keep], missing="skip")
+        e = np.abs((est.dhat[:, 0] - res.d[:, 0])[res.t > 60.0])
+        n = int(10.0 / H)
+        means = e[: e.size // n * n].reshape(-1, n).mean(axis=1)  # as the target: the mean of |F-hat - F|
+        shares.append(f"{(means > 0.005).mean():.2f}")
+    return f"share of 10-min means over 0.005: main {shares[0]}, without each sensor " + " / ".join(shares[1:])
+
+
 def describe(dg: puio.Diagnosis) -> str:
     return "; ".join(repr(a) for a in dg.alarms) or "no alarm"
 
@@ -247,6 +267,9 @@ def main() -> None:
                          f"max |{'F' if j == 0 else 'zF'} err| {err:.4f}", len(dg.alarms) <= 1))  # fmt: skip
         if args.separated_free:
             continue
+        if "F" in case["unknown"]:
+            rows.append((case["name"], f"F-hat's own error, fault-free {args.free:g} min at the point", "(context)",
+                         floor(case, bank, args.free, args.seed), None))  # fmt: skip
         one, full = cost(case, bank, res)
         rows.append(
             (
