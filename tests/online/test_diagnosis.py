@@ -91,7 +91,7 @@ def test_the_false_alarm_rate_is_the_design_value_on_a_long_fault_free_run(bank)
     zf = D0[1] + np.cumsum(np.sqrt(1e-7 * dt) * rng.standard_normal(n_steps + 1))
     d = np.column_stack([np.full(n_steps + 1, D0[0]), zf])
     res = puio.simulate(COL, bank.main, **dict(KW, t_end=t_end, dt=dt, d=d, seed=11, record_every=5))
-    dg = puio.diagnose(bank, res.t, res.u, res.y, d=res.d[:, [0]], window=w, false_alarm=alpha)
+    dg = puio.diagnose(bank, res.t, res.u, res.y, d=res.d[:, [0]], window=w, false_alarm=alpha, members="always")
     n = dg.statistics.shape[0]
     sd = np.sqrt(n * alpha * (1 - alpha))
     for j in range(5):  # the main observer and every member
@@ -175,7 +175,7 @@ def test_the_flowmeter_noise_is_in_the_innovations_model(bank):
     dof = np.array([o.n_outputs for o in bank.observers], dtype=float)
     means = {}
     for name, b in (("left out", bank), ("stated", stated)):
-        dg = puio.diagnose(b, res.t, res.u, res.y, d=res.dhat[:, [0]], window=10)
+        dg = puio.diagnose(b, res.t, res.u, res.y, d=res.dhat[:, [0]], window=10, members="always")
         means[name] = np.nanmean(dg.statistics, axis=0)
         if name == "stated":
             assert len(dg.alarms) <= 1, dg

@@ -191,3 +191,20 @@ def test_an_update_that_fails_in_the_diagnosis_leaves_the_estimator_where_it_was
     assert failed  # the error came, after the first alarm was raised
     tracks = zip(est.diagnosis._tracks, whole.diagnosis._tracks, strict=True)
     assert all(np.allclose(a.P, b.P, rtol=1e-9, atol=0) and a.t == b.t for a, b in tracks)
+
+
+def test_members_tested_only_where_the_decisions_read_them_give_the_same_alarms(plant_bank, faulty):
+    """``members="on alarm"`` (the default, and the online monitor's way) computes a member's test only
+    from the window a fault is raised until it clears: the alarms are those of testing every window,
+    the members' statistics are there on those windows and NaN elsewhere."""
+    t, u, f, y = faulty
+    lazy = puio.diagnose(plant_bank, t, u, y, d=f, **SETTINGS)
+    full = puio.diagnose(plant_bank, t, u, y, d=f, members="always", **SETTINGS)
+    assert [vars(a) for a in lazy.alarms] == [vars(a) for a in full.alarms] and lazy.alarms
+    np.testing.assert_array_equal(lazy.statistics[:, 0], full.statistics[:, 0])
+    (a,) = lazy.alarms
+    read = lazy.windows[:, 1] >= a.detected  # from the window that raised it (not cleared here)
+    assert np.isnan(lazy.statistics[~read, 1:]).all() and np.isfinite(lazy.statistics[read, 1:]).all()
+    assert np.isfinite(full.statistics).all()
+    with pytest.raises(ArgumentError, match="`members` must be"):
+        puio.diagnose(plant_bank, t, u, y, d=f, members="sometimes", **SETTINGS)

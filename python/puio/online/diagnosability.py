@@ -25,8 +25,9 @@ from scipy import stats
 from .._util.validate import integer, real
 from ..column.isolability import MAX_WINDOW
 from ..errors import ArgumentError
-from .diagnosis import ObserverBank, unexplained
+from .diagnosis import ObserverBank
 from .diagnosis_model import input_gain
+from .diagnosis_windows import unexplained
 
 __all__ = ["Diagnosability", "diagnosability"]
 

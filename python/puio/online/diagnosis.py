@@ -6,13 +6,13 @@ with the sensors each sample used).
 
 Each observer of the bank runs over the whole record in the compiled sampled-data core of
 :func:`puio.estimate` (no Python per sample); the innovations ``y - h(xhat)`` and the windowed test
-are a few numpy operations per window (:mod:`.diagnosis_logic`, :mod:`.diagnosis_model`).
+are a few numpy operations per window (:mod:`.diagnosis_windows`, :mod:`.diagnosis_logic`,
+:mod:`.diagnosis_model`).
 """
 
 from __future__ import annotations
 
 import warnings
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -31,6 +31,17 @@ from .diagnosis_covariance import CovarianceTrack
 from .diagnosis_glr import explain, since
 from .diagnosis_logic import Alarm, Decider
 from .diagnosis_model import InnovationModel, innovation_model, input_gain
+from .diagnosis_windows import (
+    MemberTest,
+    fault_model,
+    grid_fallback,
+    innovations,
+    tracked_statistics,
+    unexplained,
+    window_covariances,
+    window_means,
+    window_statistics,
+)
 from .motion_check import rates
 
 __all__ = [
@@ -47,14 +58,6 @@ __all__ = [
 ]
 
 Array = NDArray[np.float64]
-
-
-def innovations(obs: NonlinearObserver, xhat: Array, y: Array) -> Array:
-    """``y - h(xhat)`` of each sample (``xhat`` the full tray estimate before the sample is used)."""
-    xm = np.clip(np.asarray(xhat) @ obs.C.T, 0.0, 1.0)
-    if obs.output == "temperature":
-        xm = obs.column.vle.bubble_point(xm.ravel()).reshape(xm.shape)  # type: ignore[union-attr]
-    return np.asarray(y, dtype=float) - xm
 
 
 @dataclass(frozen=True)
@@ -258,7 +261,8 @@ class Diagnosis:
     used : ndarray of bool, shape (T, p)
         The sensors each sample's estimate used.
     statistics : ndarray, shape (W, 1 + p)
-        Per window, the test statistic of the main observer and of each member (NaN: no member).
+        Per window, the test statistic of the main observer and of each member (NaN: no member, or a
+        window whose members the decisions did not read, with ``members="on alarm"``).
     thresholds : ndarray, shape (1 + p,)
         Their chi-square thresholds.
     windows : ndarray, shape (W, 2)
@@ -284,14 +288,6 @@ class Diagnosis:
         return f"Diagnosis({self.t.size} samples, {self.windows.shape[0]} windows, alarms: {body})"
 
 
-def window_means(e: Array, starts: NDArray[np.intp], w: int) -> Array:
-    """Mean of ``e`` over each window ``[s, s + w)`` (NaN samples left out)."""
-    idx = starts[:, None] + np.arange(w)[None, :]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        return np.nanmean(e[idx], axis=1)
-
-
 def full_d(obs: NonlinearObserver, dhat: Array) -> Array:
     """``(T, 2)`` ``(F, zF)``: ``dhat`` as is when it has both, else its columns at the observer's
     unknown inputs and the middle of the region's ``d`` for the others."""
@@ -301,70 +297,6 @@ def full_d(obs: NonlinearObserver, dhat: Array) -> Array:
     out = np.tile(np.asarray(obs.region.centre[1], dtype=float), (dh.shape[0], 1))
     out[:, obs.unknown_index] = dh
     return out
-
-
-def window_covariances(
-    model: InnovationModel, weights: Array, starts: NDArray[np.intp], w: int, d: Array | None = None
-) -> Array:
-    """``(k, p, p)``: the grid model's covariance of each window's mean, blended at the window's mean
-    weights and mean ``d`` (per sample, ``(T, 2)``: :meth:`InnovationModel.equivalent_d` of the
-    estimated state; None: the model at the middle of the region's ``d``)."""
-    idx = starts[:, None] + np.arange(w)[None, :]
-    return model.at(weights[idx].mean(axis=1), None if d is None else d[idx].mean(axis=1))[0]
-
-
-def grid_fallback(
-    model: InnovationModel, weights: Array, x: Array, starts: NDArray[np.intp], w: int
-) -> Callable[[NDArray[np.intp]], Array]:
-    """The grid model's covariances of the windows ``idx`` of ``starts`` (a :class:`.CovarianceTrack`'s
-    fallback), blended at :meth:`InnovationModel.equivalent_d` of the estimates ``x`` of their samples."""
-
-    def at(idx: NDArray[np.intp]) -> Array:
-        rows = (starts[idx][:, None] + np.arange(w)[None, :]).ravel()
-        first = np.arange(idx.size, dtype=np.intp) * w
-        return window_covariances(model, weights[rows], first, w, model.equivalent_d(weights[rows], x[rows]))
-
-    return at
-
-
-def tracked_statistics(
-    track: CovarianceTrack, model: InnovationModel, t: Array, x: Array, u: Array, d: Array, weights: Array,
-    means: Array, starts: NDArray[np.intp], w: int, present: NDArray[np.bool_] | None = None,
-) -> tuple[Array, Array]:  # fmt: skip
-    """``(m^T V^-1 m, V)`` per window, ``V`` tracked along the run by ``track`` (the grid model's where
-    the gain does not stabilise the linearisation), for the means of the readings ``present`` (``(T,
-    p)``; None: all): what :func:`diagnose` and the online monitor test."""
-    V = track.windows(t, x, u, d, weights, starts, grid_fallback(model, weights, x, starts, w), present)
-    return window_statistics(model, weights, means, starts, w, V=V), V
-
-
-def window_statistics(
-    model: InnovationModel,
-    weights: Array,
-    means: Array,
-    starts: NDArray[np.intp],
-    w: int,
-    d: Array | None = None,
-    V: Array | None = None,
-) -> Array:
-    """``m^T V^-1 m`` per window; ``V`` given (``(k, p, p)``: a :class:`.CovarianceTrack`'s), or the
-    grid model's (:func:`window_covariances`)."""
-    if V is None:
-        V = window_covariances(model, weights, starts, w, d)
-    ok = np.all(np.isfinite(means), axis=1)
-    out = np.full(means.shape[0], np.nan)
-    if ok.any():
-        sol = np.linalg.solve(V[ok], means[ok][:, :, None])[:, :, 0]
-        out[ok] = np.einsum("ka,ka->k", means[ok], sol)
-    return out
-
-
-def unexplained(G: Array, V: Array, m: Array) -> tuple[float, Array]:
-    """What of ``m^T V^-1 m`` the columns of ``G`` (p, r) leave unexplained, and their fit."""
-    Vi_m, Vi_G = np.linalg.solve(V, m), np.linalg.solve(V, G)
-    A, b = G.T @ Vi_G, G.T @ Vi_m
-    c = np.linalg.lstsq(A, b, rcond=None)[0]
-    return float(m @ Vi_m - b @ c), c
 
 
 def diagnose(
@@ -379,6 +311,7 @@ def diagnose(
     confirm: int = 2,
     clear: int = 3,
     startup: float = 30.0,
+    members: str = "on alarm",
 ) -> Diagnosis:
     """Detects, isolates and reconfigures around sensor and actuator faults in a recorded run.
 
@@ -400,6 +333,11 @@ def diagnose(
     startup : float
         Minutes after the first sample in which no window is tested (the observers' start
         transient: they start at the steady state closest to the first readings).
+    members : {"on alarm", "always"}
+        When the members' tests are computed: only on the windows the decisions read them (from the
+        window the main observer's test raises a fault until it clears; the online monitor's way), or
+        on every window (``Diagnosis.statistics`` then has them all, at about twice the cost). The
+        members run on every sample either way, and the alarms are the same.
 
     Returns
     -------
@@ -417,6 +355,8 @@ def diagnose(
     t_skip = real("startup", startup)
     if t_skip < 0:
         raise ArgumentError(f"`startup` must be >= 0 (min), got {startup!r}")
+    if members not in ("on alarm", "always"):
+        raise ArgumentError(f"`members` must be 'on alarm' or 'always', got {members!r}")
     alpha = real("false_alarm", false_alarm)
     if not 0 < alpha < 1:
         raise ArgumentError(f"`false_alarm` must be a probability in (0, 1), got {false_alarm!r}")
@@ -448,6 +388,7 @@ def diagnose(
     statistics = np.full((n_win, 1 + p), np.nan)
     means: list[Array | None] = []
     Vm: Array = np.empty((0, p, p))
+    later: list[MemberTest | None] = [None] * p  # the members' tests, when the decisions ask
     for i, (obs, res, model) in enumerate(zip(bank.observers, runs, models, strict=True)):
         if obs is None or res is None or model is None:
             means.append(None)
@@ -459,9 +400,11 @@ def diagnose(
         means.append(m)
         track = tracks[i]
         assert track is not None
-        statistics[:, i], V = tracked_statistics(
-            track, model, tt, res.xhat, ua, full_d(obs, res.dhat), res.weights, m, starts, w, np.isfinite(e)
-        )
+        args = (track, model, tt, res.xhat, ua, full_d(obs, res.dhat), res.weights, m, starts, w, np.isfinite(e))
+        if i > 0 and members == "on alarm":
+            later[i - 1] = MemberTest(*args)
+            continue
+        statistics[:, i], V = tracked_statistics(*args)
         if i == 0:
             Vm = V  # the main observer's: the fit of the faults' responses weighs its windows by it
     # each sensor's offset as the member without it predicts it (None where no member)
@@ -479,17 +422,19 @@ def diagnose(
     assert m0 is not None and means[0] is not None
     d_mid = np.asarray(bank.main.region.centre[1], float)
     Gu = input_gain(bank.main, ua[0, :2], d_mid)
-    d_eq = m0.equivalent_d(main.weights, main.xhat)
-    S0 = m0.at(main.weights[idx].mean(axis=1), d_eq[idx].mean(axis=1))[1]
     for k in range(n_win):
         t0, t1 = float(tt[starts[k]]), float(tt[starts[k] + w - 1])
-        member = [None if bank.members[j] is None else bool(statistics[k, 1 + j] > thresholds[1 + j]) for j in range(p)]
         main_alarm = bool(statistics[k, 0] > thresholds[0])
+        if dec.active is not None or main_alarm or flat[k].any():  # the decisions read the members
+            for j, test in enumerate(later):
+                if test is not None:
+                    statistics[k, 1 + j] = test.at(k)
+        member = [None if bank.members[j] is None else bool(statistics[k, 1 + j] > thresholds[1 + j]) for j in range(p)]
         fit = None
         if main_alarm:
             back = slice(since(tt[starts], k, None if dec.active is None else dec.active.start), k + 1)
-            sig = m0.signature(main.weights[idx[k]].mean(axis=0), d_eq[idx[k]].mean(axis=0))
-            fit = explain(sig, ua[starts[k], :2], means[0][back], Vm[back], w, alpha, S0[k] @ Gu)
+            sig, S0 = fault_model(m0, main.weights[idx[k]], main.xhat[idx[k]])
+            fit = explain(sig, ua[starts[k], :2], means[0][back], Vm[back], w, alpha, S0 @ Gu)
         size = [None if not np.isfinite(v) else float(v) for v in offsets[k]]
         dec.window(t0, t1, main_alarm, member, flat[k], fit, size)
     xhat, dhat = np.array(main.xhat), np.array(main.dhat)

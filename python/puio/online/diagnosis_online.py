@@ -29,7 +29,7 @@ from ..column.isolability import MAX_WINDOW
 from ..errors import ArgumentError, DimensionError
 from ..simulation.measured import expand_dhat
 from . import core as _c
-from .diagnosis import ObserverBank, innovations, tracked_statistics, window_means
+from .diagnosis import ObserverBank
 from .diagnosis_checks import (
     check_alarms,
     is_record_of,
@@ -41,6 +41,7 @@ from .diagnosis_checks import (
 from .diagnosis_glr import HISTORY, explain, since
 from .diagnosis_logic import Alarm, Decider
 from .diagnosis_model import input_gain
+from .diagnosis_windows import MemberTest, fault_model, innovations, tracked_statistics, window_means
 from .uncertainty import error_variances
 
 __all__ = ["Monitor", "monitor_arrays", "monitor_from_arrays"]
@@ -209,6 +210,7 @@ class Monitor:
         stat = np.full((k, 1 + p), np.nan)
         means: list[Any] = []
         Vm: Array = np.empty((0, p, p))
+        later: list[MemberTest | None] = [None] * p
         for j, obs in enumerate(bank.observers):
             rec = main_rec if j == 0 else cat[3 + j]
             model = self._models[j]
@@ -222,12 +224,11 @@ class Monitor:
             m = window_means(inn, starts, w)
             means.append(m)
             dfull = expand_dhat(obs, dh, uu[:, obs.n_inputs :])
-            track = self._tracks[j]
-            stat[:, j], V = tracked_statistics(
-                track, model, tt, xhat, uu, dfull, weights, m, starts, w, np.isfinite(inn)
-            )
-            if j == 0:
-                Vm = V  # the main observer's: the fit of the faults' responses weighs its windows by it
+            args = (self._tracks[j], model, tt, xhat, uu, dfull, weights, m, starts, w, np.isfinite(inn))
+            if j > 0:  # a member is tested where the decisions read it (diagnose's members="on alarm")
+                later[j - 1] = MemberTest(*args)
+                continue
+            stat[:, 0], Vm = tracked_statistics(*args)  # Vm: the fit of the faults' responses weighs by it
         offsets = np.full((k, p), np.nan)
         for i in range(p):
             rec = cat[4 + i]
@@ -239,11 +240,13 @@ class Monitor:
         with np.errstate(invalid="ignore"):
             flat = (np.nanmax(yw, axis=1) == np.nanmin(yw, axis=1)) & (np.isfinite(yw).sum(axis=1) >= max(2, w // 2))
         x0, _, wts0, _ = lay.split(main_rec)
-        d0 = self._models[0].equivalent_d(wts0, x0)
-        S0 = self._models[0].at(wts0[idx].mean(axis=1), d0[idx].mean(axis=1))[1]
         for q in range(k):
             s, e = int(starts[q]), int(starts[q] + w - 1)
             main_alarm = bool(stat[q, 0] > self._thresholds[0])
+            if self._decider.active is not None or main_alarm or flat[q].any():
+                for j, test in enumerate(later):
+                    if test is not None:
+                        stat[q, 1 + j] = test.at(q)
             member = [
                 None if bank.members[j] is None else bool(stat[q, 1 + j] > self._thresholds[1 + j]) for j in range(p)
             ]
@@ -253,9 +256,9 @@ class Monitor:
                 hist = np.array(self._history)
                 a = self._decider.active
                 back = since(hist[:, 0], hist.shape[0] - 1, None if a is None else a.start)
-                sig = self._models[0].signature(wts0[idx[q]].mean(axis=0), d0[idx[q]].mean(axis=0))
+                sig, S0 = fault_model(self._models[0], wts0[idx[q]], x0[idx[q]])
                 ms, Vs = hist[back:, 1 : 1 + p], hist[back:, 1 + p :].reshape(-1, p, p)
-                fit = explain(sig, uu[s, :2], ms, Vs, w, self.false_alarm, S0[q] @ self._gain)
+                fit = explain(sig, uu[s, :2], ms, Vs, w, self.false_alarm, S0 @ self._gain)
             size = [None if not np.isfinite(v) else float(v) for v in offsets[q]]
             self._decider.window(float(tt[s]), float(tt[e]), main_alarm, member, flat[q], fit, size)
 
@@ -412,9 +415,12 @@ def monitor_from_arrays(data: io.Stored, bank: ObserverBank, h: float, substeps:
         if not mon._history:  # a covariance is tracked from the first tested window on
             raise ArgumentError(f"the file stores a covariance '{key}' but no tested window ('diag.history')")
         t_p = float(data.real(key_t, shape=(1,))[0])
-        if not float(mon._history[-1][0]) < t_p <= t + track.h + 1e-9:
+        # the main observer's follows the last tested window; a member's, the last window it was
+        # tested in (only where the decisions read it), which may be older
+        after = float(mon._history[-1][0]) if key == "diag.P0" else -np.inf
+        if not after < t_p <= t + track.h + 1e-9:
             raise ArgumentError(
-                f"the time '{key_t}' of a tracked covariance must follow the last tested window's start and "
+                f"the time '{key_t}' of a tracked covariance must follow the last window it was tested in and "
                 f"the estimator's last sample by at most a period, got {t_p!r}"
             )
         track.t = t_p
