@@ -24,7 +24,8 @@ isolation delays, what was isolated, and |F_hat - F| (A) or |zF_hat - zF| (B) ov
 the run (after isolation). Prints the tables. About five minutes.
 
     python benches/python/bench_diagnosis.py [--free 2000] [--seed 1] [--separated-free] [--separated]
-        [--separated-qx 1e-8] [--five] [--motion 8.24e-5] [--schedule-points 0] [--schedule-by profile]
+        [--separated-qx 1e-8] [--five] [--motion 8.24e-5] [--motion-period 610] [--schedule-points 0]
+        [--schedule-by profile]
         [--run-noise 0.05] [--pinched-qf 1e-5]
 
 ``--separated-free``: only B's fault-free rows (no diagnosability table, cost or fault rows);
@@ -32,7 +33,9 @@ the run (after isolation). Prints the tables. About five minutes.
 estimated front directly, see docs/diagnosis.md "Moving unknowns"). B prints
 ``puio.online.motion_check`` for its fault-free zF motion; ``--motion RATE`` tells B's bank that zF moves
 up to RATE per minute (``ObserverBank(motion=...)``: the innovations' mean of that motion joins the test's
-covariance); the default is the fault-free motion's largest rate, 2 pi 0.008 / 610 = 8.24e-5 (0: none).
+covariance); the default is the fault-free motion's largest rate, 2 pi 0.008 / 610 = 8.24e-5 (0: none),
+and ``--motion-period T`` that it swings over periods of at least T min (``motion={"zF": (RATE, T)}``: the
+means of such swings join too); the default is the motion's period, 610 (0: a steady ramp only).
 ``--schedule-points N``: B's gains along zF on
 N nodes (``schedule=("zF",)``), following zF through ``--schedule-by`` (``profile``, the default, or
 ``estimate``). ``--pinched-qf``: A's random-walk intensity of F (1e-5). ``--run-noise``: the simulated
@@ -63,7 +66,8 @@ SD, H = 0.05, 0.5
 T_FAULT, T_END = 100.0, 200.0
 PINCHED_Q = (1e-8, 1e-5, 1e-7)
 SEPARATED_Q = (1e-8, 1e-2, 1e-7)  # q_x from --separated-qx
-ZF_RATE = 0.008 * 2 * np.pi / 610  # the largest rate of B's fault-free zF motion, per min
+ZF_PERIOD = 610.0  # the period of B's fault-free zF motion, min
+ZF_RATE = 0.008 * 2 * np.pi / ZF_PERIOD  # its largest rate, per min
 FLOWMETER = 0.002  # kmol/min, the metered F's noise
 FIVE_MARGIN = 0.02  # --five: every node's distillate carries at most 98 % of the ethanol fed
 
@@ -94,6 +98,7 @@ def setups(
     separated_qx: float = SEPARATED_Q[0],
     five: bool = False,
     motion: float = 0.0,
+    motion_period: float = 0.0,
     schedule: tuple[int, str] | None = None,
     pinched_q: tuple[float, float, float] = PINCHED_Q,
 ) -> list[dict]:
@@ -131,7 +136,7 @@ def setups(
     b = dict(name="B separated, F measured" + (" (old layout)" if old else ""), col=s.column, u=u, d=d,
              trays=[int(t) for t in lay.trays], plain=None,
              region=region, unknown=s.unknown_inputs, q=(separated_qx, *SEPARATED_Q[1:]), model_points=21,
-             motion={"zF": motion} if motion > 0 else None,
+             motion={"zF": (motion, motion_period) if motion_period > 0 else motion} if motion > 0 else None,
              **({} if schedule is None else
                 dict(schedule=("zF",), schedule_points=schedule[0], schedule_by=schedule[1])),
              dt=0.05 if separated_qx <= 1e-6 else 0.025,  # RK4 on the observer's faster modes
@@ -220,6 +225,7 @@ def main() -> None:
     ap.add_argument("--separated-qx", type=float, default=SEPARATED_Q[0], help="B's state intensity q_x")
     ap.add_argument("--five", action="store_true", help="only A, five sensors on the region with V's upper bound cut")
     ap.add_argument("--motion", type=float, default=ZF_RATE, help="B's bank told zF moves up to this rate (per min)")
+    ap.add_argument("--motion-period", type=float, default=ZF_PERIOD, help="... swinging over at least this (min)")
     ap.add_argument("--schedule-points", type=int, default=0, help="B's gains along zF on this many nodes (0: none)")
     ap.add_argument("--schedule-by", default="profile", help="how B's schedule follows zF: estimate or profile")
     ap.add_argument("--pinched-qf", type=float, default=PINCHED_Q[1], help="A's random-walk intensity of F")
@@ -231,7 +237,10 @@ def main() -> None:
         cases = setups(five=True, pinched_q=pinched)
     else:
         sched = (args.schedule_points, args.schedule_by) if args.schedule_points else None
-        cases = setups(separated_qx=args.separated_qx, motion=args.motion, schedule=sched, pinched_q=pinched)
+        cases = setups(
+            separated_qx=args.separated_qx, motion=args.motion, motion_period=args.motion_period, schedule=sched,
+            pinched_q=pinched,
+        )  # fmt: skip
         cases += setups(old=True) if args.old else []
     if args.separated_free or args.separated:
         cases = [c for c in cases if c["name"].startswith("B")]

@@ -231,29 +231,74 @@ def test_the_discretisation_is_the_exponential_and_the_lyapunov_ways(scale):
 
 
 def test_readings_missing_at_random_keep_the_test_at_its_rate_online_and_offline(plant_bank):
-    """A record with 30 % of its readings missing (NaN): each window's mean is over the readings present
-    and its covariance says so, so the statistics keep their size (within 10 % of the complete
-    record's mean), the alarms do not multiply, and the online monitor finds what ``diagnose`` finds."""
+    """Records with 30 % of their readings missing (NaN): each window's mean is over the readings
+    present and its covariance says so, so every observer's statistics keep their size (within 10 % of
+    the complete record's mean), the alarms do not multiply, and the online monitor finds what
+    ``diagnose`` finds, a sensor's offset included."""
     import warnings
 
     from diagnosis_setup import SETTINGS, record
 
     from puio.online.diagnosis_online import Monitor
 
+    def missing(y, seed):
+        gone = np.random.default_rng(seed).random(y.shape) < 0.3
+        gone[0] = False  # the start needs a complete sample
+        return np.where(gone, np.nan, y)
+
+    def online(t, u, f, y):
+        est = puio.OnlineEstimator(
+            plant_bank.main, t[0], u[0], y[0], d0=f[0], diagnosis=Monitor(plant_bank, **SETTINGS)
+        )
+        est.update(t[1:], u[1:], y[1:], d=f[1:])
+        return est.alarms
+
     t, u, f, y = record(2400, sensor=0, offset=0.0, start=0.0)
-    clean = puio.diagnose(plant_bank, t, u, y, d=f, **SETTINGS)
-    rng = np.random.default_rng(1)
-    gone = rng.random(y.shape) < 0.3
-    gone[0] = False  # the start needs a complete sample
-    yn = np.where(gone, np.nan, y)
+    clean = puio.diagnose(plant_bank, t, u, y, d=f, members="always", **SETTINGS)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", puio.errors.PlausibilityWarning)
-        dg = puio.diagnose(plant_bank, t, u, yn, d=f, **SETTINGS)
-        est = puio.OnlineEstimator(
-            plant_bank.main, t[0], u[0], yn[0], d0=f[0], diagnosis=Monitor(plant_bank, **SETTINGS)
-        )
-        est.update(t[1:], u[1:], yn[1:], d=f[1:])
-    ref, got = np.nanmean(clean.statistics[:, 0]), np.nanmean(dg.statistics[:, 0])
-    assert abs(got / ref - 1.0) < 0.1, (got, ref)
-    assert len(dg.alarms) <= max(1, len(clean.alarms))
-    assert [(a.kind, a.start, a.detected) for a in est.alarms] == [(a.kind, a.start, a.detected) for a in dg.alarms]
+        yn = missing(y, 1)
+        dg = puio.diagnose(plant_bank, t, u, yn, d=f, members="always", **SETTINGS)
+        ref, got = np.nanmean(clean.statistics, axis=0), np.nanmean(dg.statistics, axis=0)
+        np.testing.assert_allclose(got, ref, rtol=0.1)
+        assert len(dg.alarms) <= max(1, len(clean.alarms))
+        lazy = puio.diagnose(plant_bank, t, u, yn, d=f, **SETTINGS)
+        key = [(a.kind, a.sensor, a.start, a.detected, a.isolated) for a in lazy.alarms]
+        assert [(a.kind, a.sensor, a.start, a.detected, a.isolated) for a in online(t, u, f, yn)] == key
+        # a sensor's offset on a record with readings missing: found, online as offline
+        t, u, f, y = record(400, sensor=2, offset=0.5, start=60.0)
+        yn = missing(y, 2)
+        lazy = puio.diagnose(plant_bank, t, u, yn, d=f, **SETTINGS)
+        key = [(a.kind, a.sensor, a.start, a.detected, a.isolated) for a in lazy.alarms]
+        assert key and key[0][:2] == ("sensor", 2) and key[0][4] is not None, lazy.alarms
+        assert [(a.kind, a.sensor, a.start, a.detected, a.isolated) for a in online(t, u, f, yn)] == key
+
+
+def test_a_swing_of_the_stated_rate_and_period_is_covered_at_every_phase(setup):
+    """With a shortest period, the motion's covariance bounds the innovations' mean of a swing
+    ``zF' = r cos(w t)`` at every phase (``e^T V^-1 e <= 1``), the mean from integrating the linear
+    error model over many periods (an independent computation); the ramp's alone does not."""
+    from scipy.integrate import solve_ivp
+
+    from puio.online.diagnosis_model import motion_covariance
+
+    obs, u, d, x = setup
+    track = CovarianceTrack(obs, W)
+    Abar, Cbar, _, _ = track.jacobians(x, u, d)
+    Ae = Abar - track._gains[0] @ Cbar
+    na, r, T = Ae.shape[0], 2e-4, 300.0
+    E = np.zeros(na)
+    E[-1] = r
+    V = motion_covariance(Ae, Cbar, np.array([[r, T]]))
+    ramp = motion_covariance(Ae, Cbar, np.array([r]))
+    slowest = -np.linalg.eigvals(Ae).real.max()
+    for period in (T, 1.5 * T, 3.0 * T):
+        w = 2 * np.pi / period
+        t_end = 12.0 / slowest + 3 * period  # the start transient gone
+        sol = solve_ivp(lambda t, z, w=w: Ae @ z + E * np.cos(w * t), (0.0, t_end), np.zeros(na), method="LSODA",
+                        rtol=1e-10, atol=1e-14, t_eval=np.linspace(t_end - period, t_end, 200))  # fmt: skip
+        e = Cbar @ sol.y  # (p, 200): the innovations' mean over the last period
+        reg = 1e-9 * np.trace(V) * np.eye(V.shape[0])
+        inside = np.einsum("it,ij,jt->t", e, np.linalg.inv(V + reg), e)
+        assert 0.25 < inside.max() <= 1.0 + 1e-3, (period, inside.max())  # a bound, not a loose one
+        assert np.einsum("it,ij,jt->t", e, np.linalg.inv(ramp + reg), e).max() > 2.0  # the ramp misses it

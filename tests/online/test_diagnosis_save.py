@@ -4,6 +4,7 @@ an uninterrupted one, through a sensor fault; a file whose diagnosis state does 
 refused."""
 
 import json
+import warnings
 
 import numpy as np
 import pytest
@@ -126,10 +127,22 @@ def test_a_diagnosis_state_that_does_not_fit_its_bank_is_refused(plant_bank, fau
         with pytest.raises(ArgumentError, match=match):
             puio.load(_altered(src, tmp_path / "bad.npz", **change))
         assert what
-    # a file saved before the covariance was tracked loads, and says its test starts afresh
+    # a file saved before the covariance was tracked loads, and says its test starts afresh; a member
+    # not yet tested has none (its test is computed only while a fault is raised): no warning
     with pytest.warns(UserWarning, match="no tracked covariance 'diag.P0'"):
         old = puio.load(_altered(src, tmp_path / "old.npz", **{"diag.P0": None, "diag.Pt0": None}))
     assert old.diagnosis._tracks[0].P is None and old.diagnosis._tracks[1].P is not None
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        quiet = start(plant_bank, t, u, f, y)
+        quiet.update(t[1:80], u[1:80], y[1:80], d=f[1:80])  # fault-free so far: no member tested
+        assert quiet.diagnosis._history and quiet.diagnosis._tracks[1].P is None
+        quiet.save(tmp_path / "quiet.npz")
+        back = puio.load(tmp_path / "quiet.npz")
+        puio.load(_altered(src, tmp_path / "m.npz", **{"diag.P1": None, "diag.Pt1": None}))
+    assert back.diagnosis._tracks[1].P is None and back.diagnosis._tracks[0].P is not None
+    with pytest.raises(ArgumentError, match="must follow the last window it was tested in"):
+        puio.load(_altered(src, tmp_path / "bad.npz", **{"diag.Pt1": np.array([t[0] + 1.0])}))
 
 
 def test_a_bank_is_saved_and_loaded(plant_bank, tmp_path):
@@ -160,20 +173,23 @@ def test_a_member_of_another_design_is_refused(plant_bank):
 
 def test_an_update_that_fails_in_the_diagnosis_leaves_the_estimator_where_it_was(plant_bank, faulty, monkeypatch):
     """An error raised while a window is tested (after the members ran and the tracks moved) leaves
-    the estimator, its members, buffers, decisions and tracked covariances at the last sample: the
-    same update given again goes on as an uninterrupted run."""
+    the estimator, its members, buffers, decisions, tracked covariances and sampling intervals at the
+    last sample, and the alarms a caller holds live: the same update given again goes on as an
+    uninterrupted run."""
     t, u, f, y = faulty
     whole = start(plant_bank, t, u, f, y)
     ref = [whole.update(t[k], u[k], y[k], d=f[k]) for k in range(1, t.size)]
     est = start(plant_bank, t, u, f, y)
     mon = est.diagnosis
     real_test = mon._test
-    failed = []
+    failed, held = [], []
 
     def fails_once(cat, k):
+        known = list(est.alarms)  # what the caller has seen
         real_test(cat, k)  # everything moved on, then the error
-        if not failed and est.alarms:
+        if not failed and len(failed) < 2 and known:
             failed.append(float(cat[0][0]))
+            held.extend(known)
             raise FloatingPointError("raised inside the diagnosis")
 
     monkeypatch.setattr(mon, "_test", fails_once)
@@ -181,30 +197,50 @@ def test_an_update_that_fails_in_the_diagnosis_leaves_the_estimator_where_it_was
         try:
             e = est.update(t[k], u[k], y[k], d=f[k])
         except FloatingPointError:
-            assert est.t == t[k - 1] and est.alarms == [] and est.estimate.alarms == ()
+            assert est.t == t[k - 1] and [vars(a) for a in est.alarms] == [vars(a) for a in ref[k - 2].alarms]
             e = est.update(t[k], u[k], y[k], d=f[k])
         r = ref[k - 1]
         np.testing.assert_allclose(e.dhat, r.dhat, rtol=0, atol=1e-10)
         assert [(x.kind, x.sensor, x.start, x.detected, x.isolated) for x in e.alarms] == [
             (x.kind, x.sensor, x.start, x.detected, x.isolated) for x in r.alarms
         ], k
-    assert failed  # the error came, after the first alarm was raised
+    assert failed and held  # the error came while an alarm was raised and known
+    assert held[0] is est.alarms[0] and held[0].kind == "sensor" and held[0].isolated is not None  # still live
+    assert est._watch.recent == whole._watch.recent
     tracks = zip(est.diagnosis._tracks, whole.diagnosis._tracks, strict=True)
     assert all(np.allclose(a.P, b.P, rtol=1e-9, atol=0) and a.t == b.t for a, b in tracks)
 
 
 def test_members_tested_only_where_the_decisions_read_them_give_the_same_alarms(plant_bank, faulty):
     """``members="on alarm"`` (the default, and the online monitor's way) computes a member's test only
-    from the window a fault is raised until it clears: the alarms are those of testing every window,
-    the members' statistics are there on those windows and NaN elsewhere."""
+    from the window a fault is raised until it clears: here the alarms are those of testing every
+    window, and the members' statistics are there on those windows and NaN elsewhere (after a fault
+    clears too)."""
     t, u, f, y = faulty
+    y = y.copy()
+    y[t >= 75.0, 1] -= 0.5  # the offset gone again: the fault clears
     lazy = puio.diagnose(plant_bank, t, u, y, d=f, **SETTINGS)
     full = puio.diagnose(plant_bank, t, u, y, d=f, members="always", **SETTINGS)
     assert [vars(a) for a in lazy.alarms] == [vars(a) for a in full.alarms] and lazy.alarms
     np.testing.assert_array_equal(lazy.statistics[:, 0], full.statistics[:, 0])
     (a,) = lazy.alarms
-    read = lazy.windows[:, 1] >= a.detected  # from the window that raised it (not cleared here)
+    assert a.kind == "sensor" and a.cleared is not None
+    read = (lazy.windows[:, 1] >= a.detected) & (lazy.windows[:, 0] < a.cleared)
     assert np.isnan(lazy.statistics[~read, 1:]).all() and np.isfinite(lazy.statistics[read, 1:]).all()
+    np.testing.assert_allclose(lazy.statistics[read, 1:], full.statistics[read, 1:], rtol=0.02)
     assert np.isfinite(full.statistics).all()
     with pytest.raises(ArgumentError, match="`members` must be"):
         puio.diagnose(plant_bank, t, u, y, d=f, members="sometimes", **SETTINGS)
+
+
+def test_a_bank_told_a_swing_keeps_its_rate_and_period(plant_bank, tmp_path):
+    import dataclasses
+
+    bank = dataclasses.replace(plant_bank, motion={"zF": (1e-4, 600.0)})
+    np.testing.assert_array_equal(bank._rates_of(bank.main), [[1e-4, 600.0]])
+    puio.save(bank, tmp_path / "bank.npz")
+    back = puio.load(tmp_path / "bank.npz")
+    np.testing.assert_array_equal(back._rates_of(back.main), [[1e-4, 600.0]])
+    for bad, match in (((1e-4, -5.0), "periods must be > 0"), ((1e-4, 600.0, 1.0), "a pair"), ("fast", "a rate")):
+        with pytest.raises(ArgumentError, match=match):
+            dataclasses.replace(plant_bank, motion={"zF": bad})

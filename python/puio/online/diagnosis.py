@@ -87,6 +87,10 @@ class ObserverBank:
         The largest rate (per minute) at which the unknown inputs are expected to move, as
         :func:`puio.online.motion_check` takes it: the innovations' mean that motion leaves
         (large only where the error decays slowly) joins the test's covariance of every observer.
+        A dict's entry may be a pair ``(rate, shortest period)`` (min), e.g. ``{"zF": (8e-5, 600)}``
+        for a feed composition that swings over at least 600 min: the means of a swing at that rate
+        and of periods from the shortest to three times it join too
+        (:func:`.diagnosis_model.motion_covariance`).
     """
 
     main: NonlinearObserver
@@ -128,7 +132,7 @@ class ObserverBank:
             )
         input_noise_std(self.main, self.input_noise)  # refuses a noise of inputs the observers do not measure
         if self.motion is not None:
-            rates(self.motion, [DISTURBANCES[i] for i in self.main.unknown_index], "motion")
+            rates(self.motion, [DISTURBANCES[i] for i in self.main.unknown_index], "motion", periods=True)
         if self.model_points is not None:
             integer("model_points", self.model_points, minimum=2)
 
@@ -225,7 +229,8 @@ class ObserverBank:
         obs : NonlinearObserver
             The main observer or a member.
         """
-        return None if self.motion is None else rates(self.motion, [DISTURBANCES[i] for i in obs.unknown_index])
+        unknown = [DISTURBANCES[i] for i in obs.unknown_index]
+        return None if self.motion is None else rates(self.motion, unknown, "motion", periods=True)
 
     def tracks(self, window: int) -> list[CovarianceTrack | None]:
         """A fresh :class:`.CovarianceTrack` of each observer (:meth:`observers`) for one run.
@@ -337,7 +342,9 @@ def diagnose(
         When the members' tests are computed: only on the windows the decisions read them (from the
         window the main observer's test raises a fault until it clears; the online monitor's way), or
         on every window (``Diagnosis.statistics`` then has them all, at about twice the cost). The
-        members run on every sample either way, and the alarms are the same.
+        members run on every sample either way; the members' statistics differ by their
+        covariances' history (a member first tested at a fault starts from the stationary one), so
+        the alarms are, as a rule, the same.
 
     Returns
     -------

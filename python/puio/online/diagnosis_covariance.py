@@ -18,7 +18,7 @@ the formula of :mod:`.diagnosis_model`). ``P`` starts at the stationary covarian
 window's linearisation and is carried from each window to the next. With ``motion``, the mean
 ``mu mu^T`` of :func:`.diagnosis_model.motion_covariance` at the estimate joins ``V_W``.
 
-``P`` moves on by the window's samples, and over the periods of a gap between two windows (with the
+``P`` moves on by the window, and over the periods of a gap between two windows (with the
 later window's linearisation); a gap within a window, and a reading the observer skipped (its
 correction then missing), are not modelled.
 
@@ -42,7 +42,7 @@ from ..errors import ArgumentError
 from ..observers.lmi import noise_input
 from ..observers.nonlinear import NonlinearObserver
 from ..simulation.measured import input_noise_std
-from .diagnosis_model import motion_covariance, split_jacobians
+from .diagnosis_model import motion_covariance, moving, split_jacobians
 from .uncertainty import process_matrix, stated_noise
 
 __all__ = ["CovarianceTrack"]
@@ -139,8 +139,9 @@ class CovarianceTrack:
     input_noise : float or dict, optional
         The noise of the measured inputs the observer is given, as :func:`puio.simulate` takes it.
     motion : ndarray, optional
-        The stated rates of the observer's unknown inputs (per minute), whose steady error's mean joins
-        every window's covariance.
+        The stated rates of the observer's unknown inputs (per minute; ``(l, 2)``: with their shortest
+        periods), whose error's means join every window's covariance
+        (:func:`.diagnosis_model.motion_covariance`).
     """
 
     def __init__(
@@ -160,7 +161,7 @@ class CovarianceTrack:
         self.Q = process_matrix(observer, q, na)
         std = input_noise_std(observer, input_noise)
         self.input_cov = None if std is None else np.diag(std**2)
-        self.motion = None if motion is None or not np.any(motion) else np.asarray(motion, dtype=float)
+        self.motion = np.asarray(motion, dtype=float) if moving(motion) else None
         self._gains = np.concatenate([observer.K, observer.Phi], axis=1)  # (J, na, p)
         # with measured inputs: one Jacobian in every input of d gives the observer's and the inputs'
         self._full = dataclasses.replace(observer.form, unknown=(0, 1)) if observer.measured_index else None

@@ -107,6 +107,18 @@ class Decider:
     run: dict[Any, int] = field(default_factory=dict)
     quiet: int = 0
 
+    def snapshot(self) -> tuple:
+        """The decisions' state, for :meth:`restore` (each alarm's fields: a restore puts them back
+        into the same :class:`Alarm` objects, which callers may hold)."""
+        return list(self.alarms), [dict(vars(a)) for a in self.alarms], self.active, dict(self.run), self.quiet
+
+    def restore(self, snap: tuple) -> None:
+        """Back to a :meth:`snapshot`."""
+        alarms, fields, self.active, run, self.quiet = snap
+        for a, f in zip(alarms, fields, strict=True):
+            vars(a).update(f)
+        self.alarms, self.run = list(alarms), dict(run)
+
     def threshold(self, dof: int) -> float:
         """The chi-square threshold of one window's test with ``dof`` degrees of freedom."""
         return float(stats.chi2.ppf(1.0 - self.false_alarm, dof))

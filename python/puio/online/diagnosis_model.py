@@ -75,6 +75,7 @@ __all__ = [
     "input_noise_columns",
     "split_jacobians",
     "motion_covariance",
+    "moving",
 ]
 
 Array = NDArray[np.float64]
@@ -330,7 +331,7 @@ def innovation_model(
                     raise
                 out.append(None)  # a gain of a node far along an estimated input: see below
                 continue
-            if motion is not None and np.any(motion):
+            if motion is not None and moving(motion):
                 V = V + motion_covariance(Ae, Cbar, motion)
             out.append((V, S0, g0, sig))
         for i, o in enumerate(out):
@@ -382,16 +383,34 @@ def innovation_model(
     )  # fmt: skip
 
 
+def moving(motion: Array | None) -> bool:
+    """Whether stated ``motion`` (rates, or ``(l, 2)`` rates and periods) moves any unknown input."""
+    if motion is None:
+        return False
+    m = np.asarray(motion, dtype=float)
+    return bool(np.any(m[:, 0] if m.ndim == 2 else m))
+
+
 def motion_covariance(Ae: Array, Cbar: Array, rates: Array) -> Array:
     """``sum_i mu_i mu_i^T``, ``mu_i = -Cbar Ae^-1 E_i r_i``: the innovations' mean under each unknown
     input moving steadily at its rate ``r_i`` (``E_i`` its column in the augmented error, the last
-    ones), as a covariance (either sign, any of them)."""
-    r = np.asarray(rates, dtype=float)
+    ones), as a covariance (either sign, any of them). ``rates`` ``(l, 2)``: rates and shortest
+    periods ``T_i`` (``inf``: a ramp only); an input that swings, ``d_i' = r_i cos(w t)``, leaves the
+    mean ``Re(g e^(j w t))``, ``g = Cbar (j w I - Ae)^-1 E_i r_i``, and ``a a^T + b b^T`` (``a``, ``b``
+    the real and imaginary parts of ``g``) bounds its outer product at every phase: those of ``w =
+    2 pi / T_i`` times 1, 2/3 and 1/3 join."""
+    m = np.asarray(rates, dtype=float)
+    r, T = (m, np.full(m.shape, np.inf)) if m.ndim == 1 else (m[:, 0], m[:, 1])
     na = Ae.shape[0]
     E = np.zeros((na, r.size))
     E[na - r.size + np.arange(r.size), np.arange(r.size)] = r
     mu = -Cbar @ np.linalg.solve(Ae, E)
-    return np.asarray(mu @ mu.T, dtype=float)
+    V = mu @ mu.T
+    for i in np.flatnonzero(np.isfinite(T)):
+        for k in (1.0, 2.0 / 3.0, 1.0 / 3.0):
+            g = Cbar @ np.linalg.solve(1j * (2.0 * np.pi * k / T[i]) * np.eye(na) - Ae, E[:, i].astype(complex))
+            V = V + np.outer(g.real, g.real) + np.outer(g.imag, g.imag)
+    return np.asarray(V, dtype=float)
 
 
 def input_gain(obs: NonlinearObserver, u: Any, d: Any) -> Array:

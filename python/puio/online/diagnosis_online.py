@@ -143,7 +143,7 @@ class Monitor:
         cores = [None if c is None else c.state() for c in self._cores]
         tracks = [None if tr is None else (tr.P, tr.t) for tr in self._tracks]
         buf = [list(b) for b in self._buf]
-        return cores, buf, list(self._member_last), list(self._history), copy.deepcopy(self._decider), tracks
+        return cores, buf, list(self._member_last), list(self._history), self._decider.snapshot(), tracks
 
     def restore(self, snap: tuple) -> None:
         """Back to a :meth:`snapshot`."""
@@ -154,7 +154,8 @@ class Monitor:
         for tr, kept in zip(self._tracks, tracks, strict=True):
             if tr is not None:
                 tr.P, tr.t = kept
-        self._buf, self._member_last, self._history, self._decider = buf, last, history, decider
+        self._buf, self._member_last, self._history = buf, last, history
+        self._decider.restore(decider)
 
     @property
     def alarms(self) -> list[Alarm]:
@@ -404,7 +405,7 @@ def monitor_from_arrays(data: io.Stored, bank: ObserverBank, h: float, substeps:
         if (key in data) != (key_t in data):
             raise ArgumentError(f"the file must store '{key}' and its time '{key_t}' together")
         if key not in data:
-            if mon._history:  # tested windows but no covariance: a file saved before it was tracked
+            if mon._history and key == "diag.P0":  # the main observer is tested on every window: an old file
                 warnings.warn(
                     f"the file stores tested windows but no tracked covariance '{key}' (saved by an earlier "
                     "puio): that observer's test starts again from the stationary covariance",
@@ -417,7 +418,7 @@ def monitor_from_arrays(data: io.Stored, bank: ObserverBank, h: float, substeps:
         t_p = float(data.real(key_t, shape=(1,))[0])
         # the main observer's follows the last tested window; a member's, the last window it was
         # tested in (only where the decisions read it), which may be older
-        after = float(mon._history[-1][0]) if key == "diag.P0" else -np.inf
+        after = float(mon._history[-1][0]) if key == "diag.P0" else mon._skip
         if not after < t_p <= t + track.h + 1e-9:
             raise ArgumentError(
                 f"the time '{key_t}' of a tracked covariance must follow the last window it was tested in and "

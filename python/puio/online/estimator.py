@@ -289,6 +289,7 @@ class OnlineEstimator(io.Saveable):
                 )
             if self._check_step:
                 _c.check_substeps(steps, self._fixed_substeps, self._h)
+            recent = list(self._watch.recent)
             self._watch.add(steps)
             step = _c.gap_step(self._observer, np.asarray(self._watch.recent))
             tb, ub, yb, real = _c.bridge_gaps(float(last), ts, ua, ya, step, self._max_gap)
@@ -305,6 +306,7 @@ class OnlineEstimator(io.Saveable):
             except Exception:
                 # a failed update leaves the estimator (and its diagnosis) at its last sample
                 self._core.restore(*before)
+                self._watch.restore(recent)
                 if kept is not None:
                     self._monitor.restore(kept)  # type: ignore[union-attr]
                 raise

@@ -208,20 +208,42 @@ def motion_check(
     return MotionCheck(grid, lam, dec, r, w, thr, fa, mean)
 
 
-def rates(rate: Any, unknown: list[str], name: str = "rate") -> Array:
-    """The rates of the unknown inputs (in the observer's order) from a number or a dict."""
+def rates(rate: Any, unknown: list[str], name: str = "rate", periods: bool = False) -> Array:
+    """The rates of the unknown inputs (in the observer's order) from a number or a dict. With
+    ``periods``, a dict's value may also be a pair ``(rate, shortest period)`` (min): the result is
+    then ``(l, 2)``, rates and periods (``inf`` where none is given: a steady ramp)."""
     if isinstance(rate, dict):
         bad = [k for k in rate if k not in unknown]
         if bad:
             raise ArgumentError(f"`{name}` names {bad}, not unknown inputs of the observer ({unknown})")
-        r = np.array([float(rate.get(k, 0.0)) for k in unknown])
+        pairs = [_pair(rate.get(k, 0.0), name, periods) for k in unknown]
+        r, T = np.array([a for a, _ in pairs]), np.array([b for _, b in pairs])
     else:
         try:
-            r = np.full(len(unknown), float(rate))
+            r, T = np.full(len(unknown), float(rate)), np.full(len(unknown), np.inf)
         except (TypeError, ValueError):
             raise ArgumentError(
                 f"`{name}` must be a number or a dict of the unknown inputs' rates, got {rate!r}"
             ) from None
     if not np.all(np.isfinite(r)) or np.any(r < 0):
         raise ArgumentError(f"`{name}` must be finite and >= 0 (per minute), got {rate!r}")
-    return np.abs(r)
+    if not np.all(T > 0):
+        raise ArgumentError(f"`{name}`'s shortest periods must be > 0 (min), got {rate!r}")
+    return np.column_stack([r, T]) if np.isfinite(T).any() else np.abs(r)
+
+
+def _pair(value: Any, name: str, periods: bool) -> tuple[float, float]:
+    """``(rate, shortest period)`` of one input's entry: a number (period ``inf``), or, with
+    ``periods``, a pair."""
+    if periods and isinstance(value, (tuple, list)):
+        if len(value) != 2:
+            raise ArgumentError(f"`{name}`'s entry must be a rate or a pair (rate, shortest period), got {value!r}")
+        try:
+            return float(value[0]), float(value[1])
+        except (TypeError, ValueError):
+            raise ArgumentError(f"`{name}`'s pair must be two numbers, got {value!r}") from None
+    try:
+        return float(value), np.inf
+    except (TypeError, ValueError):
+        what = "a rate or a pair (rate, shortest period)" if periods else "a rate"
+        raise ArgumentError(f"`{name}`'s entry must be {what}, got {value!r}") from None

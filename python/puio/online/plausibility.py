@@ -211,6 +211,10 @@ class StepWatch:
         """The last intervals seen (min)."""
         return self._recent
 
+    def restore(self, recent: list[float]) -> None:
+        """Back to the intervals :attr:`recent` gave (an update that failed after :meth:`add`)."""
+        self._recent = list(recent)
+
     def add(self, steps: Array) -> None:
         """Takes the intervals of one update; refuses when their recent median is implausible."""
         self._recent = (self._recent + [float(s) for s in steps[-self.WINDOW :]])[-self.WINDOW :]
