@@ -177,18 +177,27 @@ def run(case: dict, bank: puio.ObserverBank, t_end: float, faults: list, seed: i
     return res, dg, time.perf_counter() - t0
 
 
-def cost(case: dict, bank: puio.ObserverBank, res: puio.SimulationResult) -> tuple[float, float]:
-    """Best of 3: the main observer's estimate alone, and diagnose (the whole bank)."""
+def cost(case: dict, bank: puio.ObserverBank, res: puio.SimulationResult) -> tuple[float, float, float]:
+    """Best of 3, interleaved: the main observer's estimate alone, diagnose (the whole bank), and the
+    sum over the bank's observers of each one's estimate on its own sensors (what the target calls
+    the bank's observers)."""
     given = res.dhat[:, [0]] if "F" not in case["unknown"] else None
+    p = len(case["trays"])
+    subsets = [list(range(p)) if j == 0 else [k for k in range(p) if k != j - 1] for j in range(p + 1)]
     one, all_ = [], []
+    each: list[list[float]] = [[] for _ in bank.observers]
     for _ in range(3):
-        t0 = time.perf_counter()
-        puio.estimate(bank.main, res.t, res.u, res.y, d=given, missing="skip")
-        one.append(time.perf_counter() - t0)
+        for j, obs in enumerate(bank.observers):
+            if obs is None:
+                continue
+            t0 = time.perf_counter()
+            puio.estimate(obs, res.t, res.u, res.y[:, subsets[j]], d=given, missing="skip")
+            each[j].append(time.perf_counter() - t0)
+        one.append(each[0][-1])
         t0 = time.perf_counter()
         puio.diagnose(bank, res.t, res.u, res.y, d=given)
         all_.append(time.perf_counter() - t0)
-    return min(one), min(all_)
+    return min(one), min(all_), sum(min(e) for e in each if e)
 
 
 def floor(case: dict, bank: puio.ObserverBank, t_end: float, seed: int) -> str:
@@ -279,14 +288,16 @@ def main() -> None:
         if "F" in case["unknown"]:
             rows.append((case["name"], f"F-hat's own error, fault-free {args.free:g} min at the point", "(context)",
                          floor(case, bank, args.free, args.seed), None))  # fmt: skip
-        one, full = cost(case, bank, res)
+        one, full, banked = cost(case, bank, res)
+        n_obs = sum(o is not None for o in bank.observers)
         rows.append(
             (
                 case["name"],
-                "cost of diagnose / main observer's estimate",
-                "bank only",
-                f"{full / one:.1f}x ({full:.2f} / {one:.2f} s, {res.t.size} samples, {len(bank.observers)} observers)",
-                None,
+                "cost of diagnose / the bank's observers' estimates (/ the main one's)",
+                "<= 1 (bank only)",
+                f"{full / banked:.2f} ({full:.2f} / {banked:.2f} s; {full / one:.1f}x the main observer's "
+                f"{one:.2f} s; {res.t.size} samples, {n_obs} observers)",
+                full <= banked,
             )
         )
         # the targets: a bias detected within 10 min and isolated within 30; a drift and a stuck sensor
