@@ -42,6 +42,8 @@ N nodes (``schedule=("zF",)``), following zF through ``--schedule-by`` (``profil
 sensors' noise (the banks keep their stated 0.05 degC; 1e-9 shows the innovations an observer's own
 transient leaves).
 
+``--cost-only``: each setup's fault-free rows and its cost row only.
+
 ``--five``: only A, with five sensors from the same ``sensor_layout(..., isolable=True, points=...)`` call
 on A's region with its upper V bound cut (``five_region``): the distillate leaves near the azeotrope,
 ``x_top`` (0.884, the top tray at the point with the middle of d), so a node keeps ethanol in the bottom
@@ -177,27 +179,36 @@ def run(case: dict, bank: puio.ObserverBank, t_end: float, faults: list, seed: i
     return res, dg, time.perf_counter() - t0
 
 
-def cost(case: dict, bank: puio.ObserverBank, res: puio.SimulationResult) -> tuple[float, float, float]:
+def cost(case: dict, bank: puio.ObserverBank, res: puio.SimulationResult) -> tuple[float, float, float, float]:
     """Best of 3, interleaved: the main observer's estimate alone, diagnose (the whole bank), and the
-    sum over the bank's observers of each one's estimate on its own sensors (what the target calls
-    the bank's observers)."""
+    sums over the bank's observers of each one's estimate on its own sensors (what the target calls
+    the bank's observers), each started on its own, and the members started where the main observer
+    started (as diagnose starts them: one start for the bank)."""
     given = res.dhat[:, [0]] if "F" not in case["unknown"] else None
     p = len(case["trays"])
     subsets = [list(range(p)) if j == 0 else [k for k in range(p) if k != j - 1] for j in range(p + 1)]
+    main = puio.estimate(bank.main, res.t, res.u, res.y, d=given, missing="skip")
+    start = dict(xhat0=main.xhat[0], dhat0=main.dhat[0, bank.main.unknown_index])
     one, all_ = [], []
-    each: list[list[float]] = [[] for _ in bank.observers]
+    own: list[list[float]] = [[] for _ in bank.observers]
+    shared: list[list[float]] = [[] for _ in bank.observers]
     for _ in range(3):
         for j, obs in enumerate(bank.observers):
             if obs is None:
                 continue
-            t0 = time.perf_counter()
-            puio.estimate(obs, res.t, res.u, res.y[:, subsets[j]], d=given, missing="skip")
-            each[j].append(time.perf_counter() - t0)
-        one.append(each[0][-1])
+            for times, kw in ((own, {}), (shared, start if j else {})):
+                if j == 0 and times is shared:
+                    continue
+                t0 = time.perf_counter()
+                puio.estimate(obs, res.t, res.u, res.y[:, subsets[j]], d=given, missing="skip", **kw)
+                times[j].append(time.perf_counter() - t0)
+        one.append(own[0][-1])
         t0 = time.perf_counter()
         puio.diagnose(bank, res.t, res.u, res.y, d=given)
         all_.append(time.perf_counter() - t0)
-    return min(one), min(all_), sum(min(e) for e in each if e)
+    best_own = sum(min(e) for e in own if e)
+    best_shared = min(own[0]) + sum(min(e) for e in shared[1:] if e)
+    return min(one), min(all_), best_shared, best_own
 
 
 def floor(case: dict, bank: puio.ObserverBank, t_end: float, seed: int) -> str:
@@ -235,11 +246,14 @@ def main() -> None:
     ap.add_argument("--five", action="store_true", help="only A, five sensors on the region with V's upper bound cut")
     ap.add_argument("--motion", type=float, default=ZF_RATE, help="B's bank told zF moves up to this rate (per min)")
     ap.add_argument("--motion-period", type=float, default=ZF_PERIOD, help="... swinging over at least this (min)")
+    ap.add_argument("--cost-only", action="store_true", help="only each setup's cost row (after its fault-free run)")
     ap.add_argument("--schedule-points", type=int, default=0, help="B's gains along zF on this many nodes (0: none)")
     ap.add_argument("--schedule-by", default="profile", help="how B's schedule follows zF: estimate or profile")
     ap.add_argument("--pinched-qf", type=float, default=PINCHED_Q[1], help="A's random-walk intensity of F")
     ap.add_argument("--run-noise", type=float, default=SD, help="the simulated sensors' noise (the banks keep SD)")
     args = ap.parse_args()
+    if args.motion_period < 0:
+        ap.error("--motion-period must be >= 0 (0: a steady ramp)")
     rows = []
     pinched = (PINCHED_Q[0], args.pinched_qf, PINCHED_Q[2])
     if args.five:
@@ -285,21 +299,24 @@ def main() -> None:
                          f"max |{'F' if j == 0 else 'zF'} err| {err:.4f}", len(dg.alarms) <= 1))  # fmt: skip
         if args.separated_free:
             continue
-        if "F" in case["unknown"]:
+        if "F" in case["unknown"] and not args.cost_only:
             rows.append((case["name"], f"F-hat's own error, fault-free {args.free:g} min at the point", "(context)",
                          floor(case, bank, args.free, args.seed), None))  # fmt: skip
-        one, full, banked = cost(case, bank, res)
+        one, full, banked, apart = cost(case, bank, res)
         n_obs = sum(o is not None for o in bank.observers)
         rows.append(
             (
                 case["name"],
-                "cost of diagnose / the bank's observers' estimates (/ the main one's)",
+                "cost of diagnose / the bank's observers' estimates, started as diagnose starts them",
                 "<= 1 (bank only)",
-                f"{full / banked:.2f} ({full:.2f} / {banked:.2f} s; {full / one:.1f}x the main observer's "
-                f"{one:.2f} s; {res.t.size} samples, {n_obs} observers)",
+                f"{full / banked:.2f} ({full:.2f} / {banked:.2f} s; {full / apart:.2f} of their estimates each "
+                f"started on its own; {full / one:.1f}x the main observer's {one:.2f} s; {res.t.size} samples, "
+                f"{n_obs} observers)",
                 full <= banked,
             )
         )
+        if args.cost_only:
+            continue
         # the targets: a bias detected within 10 min and isolated within 30; a drift and a stuck sensor
         # detected within 30 min and isolated to the right sensor (before the run's end)
         kinds = (("bias", 0.5, 10.0, 30.0), ("drift", 0.02, 30.0, None), ("stuck", 0.0, 30.0, None))

@@ -276,11 +276,12 @@ def test_readings_missing_at_random_keep_the_test_at_its_rate_online_and_offline
 
 def test_a_swing_of_the_stated_rate_and_period_is_covered_at_every_phase(setup):
     """With a shortest period, the motion's covariance bounds the innovations' mean of a swing
-    ``zF' = r cos(w t)`` at every phase (``e^T V^-1 e <= 1``), the mean from integrating the linear
-    error model over many periods (an independent computation); the ramp's alone does not."""
+    ``zF' = r cos(w t)`` at every phase (``e^T V^-1 e <= 1``) at the covered periods (the shortest
+    times 1, 2, ..., 64), and nearly so between and beyond them; the mean from integrating the linear
+    error model over many periods (an independent computation). The ramp's alone does not cover it."""
     from scipy.integrate import solve_ivp
 
-    from puio.online.diagnosis_model import motion_covariance
+    from puio.online.diagnosis_model import SWING_PERIODS, motion_covariance
 
     obs, u, d, x = setup
     track = CovarianceTrack(obs, W)
@@ -291,14 +292,20 @@ def test_a_swing_of_the_stated_rate_and_period_is_covered_at_every_phase(setup):
     E[-1] = r
     V = motion_covariance(Ae, Cbar, np.array([[r, T]]))
     ramp = motion_covariance(Ae, Cbar, np.array([r]))
+    reg = 1e-9 * np.trace(V) * np.eye(V.shape[0])
     slowest = -np.linalg.eigvals(Ae).real.max()
-    for period in (T, 1.5 * T, 3.0 * T):
+    tightest = 0.0
+    for factor in (*SWING_PERIODS[[0, 1, 3, 6]], 1.5, 6.0, 30.0, 200.0):
+        period = T * factor
         w = 2 * np.pi / period
         t_end = 12.0 / slowest + 3 * period  # the start transient gone
         sol = solve_ivp(lambda t, z, w=w: Ae @ z + E * np.cos(w * t), (0.0, t_end), np.zeros(na), method="LSODA",
                         rtol=1e-10, atol=1e-14, t_eval=np.linspace(t_end - period, t_end, 200))  # fmt: skip
         e = Cbar @ sol.y  # (p, 200): the innovations' mean over the last period
-        reg = 1e-9 * np.trace(V) * np.eye(V.shape[0])
-        inside = np.einsum("it,ij,jt->t", e, np.linalg.inv(V + reg), e)
-        assert 0.25 < inside.max() <= 1.0 + 1e-3, (period, inside.max())  # a bound, not a loose one
-        assert np.einsum("it,ij,jt->t", e, np.linalg.inv(ramp + reg), e).max() > 2.0  # the ramp misses it
+        inside = np.einsum("it,ij,jt->t", e, np.linalg.inv(V + reg), e).max()
+        on_grid = factor in SWING_PERIODS
+        assert inside <= (1.0 + 1e-3 if on_grid else 1.2), (factor, inside)
+        tightest = max(tightest, inside)
+        if factor <= 6.0:
+            assert np.einsum("it,ij,jt->t", e, np.linalg.inv(ramp + reg), e).max() > 2.0  # the ramp misses it
+    assert tightest > 0.1  # a bound, not a loose one

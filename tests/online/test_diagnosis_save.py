@@ -141,7 +141,7 @@ def test_a_diagnosis_state_that_does_not_fit_its_bank_is_refused(plant_bank, fau
         back = puio.load(tmp_path / "quiet.npz")
         puio.load(_altered(src, tmp_path / "m.npz", **{"diag.P1": None, "diag.Pt1": None}))
     assert back.diagnosis._tracks[1].P is None and back.diagnosis._tracks[0].P is not None
-    with pytest.raises(ArgumentError, match="must follow the last window it was tested in"):
+    with pytest.raises(ArgumentError, match="must be after the start transient"):
         puio.load(_altered(src, tmp_path / "bad.npz", **{"diag.Pt1": np.array([t[0] + 1.0])}))
 
 

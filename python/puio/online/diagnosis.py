@@ -88,8 +88,8 @@ class ObserverBank:
         :func:`puio.online.motion_check` takes it: the innovations' mean that motion leaves
         (large only where the error decays slowly) joins the test's covariance of every observer.
         A dict's entry may be a pair ``(rate, shortest period)`` (min), e.g. ``{"zF": (8e-5, 600)}``
-        for a feed composition that swings over at least 600 min: the means of a swing at that rate
-        and of periods from the shortest to three times it join too
+        for a feed composition that swings over at least 600 min: the means of swings at that rate,
+        of periods from the shortest to 64 times it, join too
         (:func:`.diagnosis_model.motion_covariance`).
     """
 
@@ -133,6 +133,9 @@ class ObserverBank:
         input_noise_std(self.main, self.input_noise)  # refuses a noise of inputs the observers do not measure
         if self.motion is not None:
             rates(self.motion, [DISTURBANCES[i] for i in self.main.unknown_index], "motion", periods=True)
+            if isinstance(self.motion, dict):  # a pair as a tuple of floats, as it comes back from a file
+                pairs = {k: tuple(float(x) for x in v) if np.ndim(v) == 1 else v for k, v in self.motion.items()}
+                object.__setattr__(self, "motion", pairs)
         if self.model_points is not None:
             integer("model_points", self.model_points, minimum=2)
 

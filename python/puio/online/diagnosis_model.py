@@ -383,6 +383,11 @@ def innovation_model(
     )  # fmt: skip
 
 
+#: The periods, in multiples of a stated shortest period, at which a swing's innovation means are
+#: covered (a grid by octaves up to 64 times it; longer swings approach the ramp's ``mu``).
+SWING_PERIODS = 2.0 ** np.arange(7)
+
+
 def moving(motion: Array | None) -> bool:
     """Whether stated ``motion`` (rates, or ``(l, 2)`` rates and periods) moves any unknown input."""
     if motion is None:
@@ -397,8 +402,9 @@ def motion_covariance(Ae: Array, Cbar: Array, rates: Array) -> Array:
     ones), as a covariance (either sign, any of them). ``rates`` ``(l, 2)``: rates and shortest
     periods ``T_i`` (``inf``: a ramp only); an input that swings, ``d_i' = r_i cos(w t)``, leaves the
     mean ``Re(g e^(j w t))``, ``g = Cbar (j w I - Ae)^-1 E_i r_i``, and ``a a^T + b b^T`` (``a``, ``b``
-    the real and imaginary parts of ``g``) bounds its outer product at every phase: those of ``w =
-    2 pi / T_i`` times 1, 2/3 and 1/3 join."""
+    the real and imaginary parts of ``g``) bounds its outer product at every phase: those of the
+    periods ``T_i`` times :data:`SWING_PERIODS` join (a bound at those periods and for one motion at
+    a time; between them and for several at once, an approximation)."""
     m = np.asarray(rates, dtype=float)
     r, T = (m, np.full(m.shape, np.inf)) if m.ndim == 1 else (m[:, 0], m[:, 1])
     na = Ae.shape[0]
@@ -406,10 +412,12 @@ def motion_covariance(Ae: Array, Cbar: Array, rates: Array) -> Array:
     E[na - r.size + np.arange(r.size), np.arange(r.size)] = r
     mu = -Cbar @ np.linalg.solve(Ae, E)
     V = mu @ mu.T
+    eye = np.eye(na)
     for i in np.flatnonzero(np.isfinite(T)):
-        for k in (1.0, 2.0 / 3.0, 1.0 / 3.0):
-            g = Cbar @ np.linalg.solve(1j * (2.0 * np.pi * k / T[i]) * np.eye(na) - Ae, E[:, i].astype(complex))
-            V = V + np.outer(g.real, g.real) + np.outer(g.imag, g.imag)
+        w = 2.0 * np.pi / (T[i] * SWING_PERIODS)  # (k,)
+        g = Cbar @ np.linalg.solve(1j * w[:, None, None] * eye - Ae, np.broadcast_to(E[:, i], (w.size, na))[..., None])
+        a, b = g[..., 0].real, g[..., 0].imag  # (k, p)
+        V = V + a.T @ a + b.T @ b
     return np.asarray(V, dtype=float)
 
 

@@ -416,12 +416,12 @@ def monitor_from_arrays(data: io.Stored, bank: ObserverBank, h: float, substeps:
         if not mon._history:  # a covariance is tracked from the first tested window on
             raise ArgumentError(f"the file stores a covariance '{key}' but no tested window ('diag.history')")
         t_p = float(data.real(key_t, shape=(1,))[0])
-        # the main observer's follows the last tested window; a member's, the last window it was
-        # tested in (only where the decisions read it), which may be older
-        after = float(mon._history[-1][0]) if key == "diag.P0" else mon._skip
-        if not after < t_p <= t + track.h + 1e-9:
+        # after the start transient (a member's is that of the last window it was tested in, only
+        # where the decisions read it; a window whose linearisation the gain does not stabilise leaves
+        # it where it was): not before the first window could end, nor after the last sample's period
+        if not mon._skip < t_p <= t + track.h + 1e-9:
             raise ArgumentError(
-                f"the time '{key_t}' of a tracked covariance must follow the last window it was tested in and "
+                f"the time '{key_t}' of a tracked covariance must be after the start transient and follow "
                 f"the estimator's last sample by at most a period, got {t_p!r}"
             )
         track.t = t_p

@@ -235,7 +235,7 @@ def rates(rate: Any, unknown: list[str], name: str = "rate", periods: bool = Fal
 def _pair(value: Any, name: str, periods: bool) -> tuple[float, float]:
     """``(rate, shortest period)`` of one input's entry: a number (period ``inf``), or, with
     ``periods``, a pair."""
-    if periods and isinstance(value, (tuple, list)):
+    if periods and isinstance(value, (tuple, list, np.ndarray)) and np.ndim(value) == 1:
         if len(value) != 2:
             raise ArgumentError(f"`{name}`'s entry must be a rate or a pair (rate, shortest period), got {value!r}")
         try:
