@@ -34,6 +34,7 @@ from .diagnosis_model import InnovationModel, innovation_model, input_gain
 from .diagnosis_windows import (
     MemberTest,
     fault_model,
+    fill_member_tests,
     grid_fallback,
     innovations,
     tracked_statistics,
@@ -435,10 +436,8 @@ def diagnose(
     for k in range(n_win):
         t0, t1 = float(tt[starts[k]]), float(tt[starts[k] + w - 1])
         main_alarm = bool(statistics[k, 0] > thresholds[0])
-        if dec.active is not None or main_alarm or flat[k].any():  # the decisions read the members
-            for j, test in enumerate(later):
-                if test is not None:
-                    statistics[k, 1 + j] = test.at(k)
+        if dec.reads_members(main_alarm, flat[k]):
+            fill_member_tests(later, statistics[k], k)
         member = [None if bank.members[j] is None else bool(statistics[k, 1 + j] > thresholds[1 + j]) for j in range(p)]
         fit = None
         if main_alarm:

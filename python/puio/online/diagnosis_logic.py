@@ -127,6 +127,12 @@ class Decider:
         self.run[key] = self.run.get(key, 0) + 1 if hit else 0
         return self.run[key]
 
+    def reads_members(self, main: bool, stuck: NDArray[np.bool_]) -> bool:
+        """Whether :meth:`window` reads the members' alarms for a window with the main test's alarm
+        ``main`` and the ``stuck`` sensors: while a fault is raised, and in the window that raises one
+        (otherwise their tests need not be computed)."""
+        return self.active is not None or main or bool(stuck.any())
+
     def window(
         self,
         t0: float,
@@ -140,15 +146,14 @@ class Decider:
         """One window ``[t0, t1]``: the main test's alarm, each member's (None: no member), the
         stuck sensors, the best actuator fit ``(input, size, consistent, better than any sensor's)``,
         and each sensor's offset over the window as its member (the observer without it) predicts it."""
+        if not self.reads_members(main, stuck):
+            return
         a = self.active
         if a is None:
-            if main or stuck.any():
-                self.active = a = Alarm(kind="detected", start=t0, detected=t1)
-                self.alarms.append(a)
-                self.run.clear()
-                self.quiet = 0
-            else:
-                return
+            self.active = a = Alarm(kind="detected", start=t0, detected=t1)
+            self.alarms.append(a)
+            self.run.clear()
+            self.quiet = 0
         if a.kind == "sensor":
             assert a.sensor is not None
             if a.mode == "offset" and size[a.sensor] is not None:

@@ -53,7 +53,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeGuard
 
 import numpy as np
 import scipy.linalg as sla
@@ -331,7 +331,7 @@ def innovation_model(
                     raise
                 out.append(None)  # a gain of a node far along an estimated input: see below
                 continue
-            if motion is not None and moving(motion):
+            if moving(motion):
                 V = V + motion_covariance(Ae, Cbar, motion)
             out.append((V, S0, g0, sig))
         for i, o in enumerate(out):
@@ -388,7 +388,7 @@ def innovation_model(
 SWING_PERIODS = 2.0 ** np.arange(7)
 
 
-def moving(motion: Array | None) -> bool:
+def moving(motion: Array | None) -> TypeGuard[Array]:
     """Whether stated ``motion`` (rates, or ``(l, 2)`` rates and periods) moves any unknown input."""
     if motion is None:
         return False

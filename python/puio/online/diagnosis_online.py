@@ -41,7 +41,14 @@ from .diagnosis_checks import (
 from .diagnosis_glr import HISTORY, explain, since
 from .diagnosis_logic import Alarm, Decider
 from .diagnosis_model import input_gain
-from .diagnosis_windows import MemberTest, fault_model, innovations, tracked_statistics, window_means
+from .diagnosis_windows import (
+    MemberTest,
+    fault_model,
+    fill_member_tests,
+    innovations,
+    tracked_statistics,
+    window_means,
+)
 from .uncertainty import error_variances
 
 __all__ = ["Monitor", "monitor_arrays", "monitor_from_arrays"]
@@ -244,10 +251,8 @@ class Monitor:
         for q in range(k):
             s, e = int(starts[q]), int(starts[q] + w - 1)
             main_alarm = bool(stat[q, 0] > self._thresholds[0])
-            if self._decider.active is not None or main_alarm or flat[q].any():
-                for j, test in enumerate(later):
-                    if test is not None:
-                        stat[q, 1 + j] = test.at(q)
+            if self._decider.reads_members(main_alarm, flat[q]):
+                fill_member_tests(later, stat[q], q)
             member = [
                 None if bank.members[j] is None else bool(stat[q, 1 + j] > self._thresholds[1 + j]) for j in range(p)
             ]

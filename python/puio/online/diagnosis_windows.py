@@ -24,6 +24,7 @@ __all__ = [
     "grid_fallback",
     "tracked_statistics",
     "MemberTest",
+    "fill_member_tests",
     "window_statistics",
     "unexplained",
     "fault_model",
@@ -95,6 +96,14 @@ class MemberTest:
         track, model, t, x, u, d, weights, means, starts, w, present = self.args
         one = slice(k, k + 1)
         return float(tracked_statistics(track, model, t, x, u, d, weights, means[one], starts[one], w, present)[0][0])
+
+
+def fill_member_tests(later: list[MemberTest | None], row: Array, k: int) -> None:
+    """Fills one window's statistics ``row`` (``(1 + p,)``: the main observer's, then each member's)
+    with the members' tests ``later`` of window ``k``."""
+    for j, test in enumerate(later):
+        if test is not None:
+            row[1 + j] = test.at(k)
 
 
 def window_statistics(
