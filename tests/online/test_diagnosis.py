@@ -73,6 +73,35 @@ def test_no_fault_no_alarm(bank):
     assert dg.alarms == [] and dg.isolated is None and dg.used.all()
 
 
+def test_the_members_run_once_read_and_the_same_in_any_number_of_threads(bank, monkeypatch):
+    """With members="on alarm" a record the main observer's test never raises a fault on runs no
+    member; one with a fault runs them once, over the whole record, and gives the estimates and alarms
+    of running them first (members="always"), in one thread or in several."""
+    calls = []
+
+    def counted(*args):
+        calls.append(args[-1])  # the workers
+        return real(*args)
+
+    real = D.member_runs
+    monkeypatch.setattr(D, "member_runs", counted)
+    _, quiet = run(bank, [])
+    assert quiet.alarms == [] and calls == [] and np.isnan(quiet.statistics[:, 1:]).all()
+    res = puio.simulate(COL, bank.main, faults=[puio.SensorFault(1, "bias", 0.5, 60.0)], **KW)
+    got = [puio.diagnose(bank, res.t, res.u, res.y, d=res.d[:, [0]], workers=n) for n in (1, 3)]
+    assert calls == [1, 3]
+    first = puio.diagnose(bank, res.t, res.u, res.y, d=res.d[:, [0]], members="always", workers=2)
+    assert [(a.kind, a.sensor) for a in first.alarms] == [("sensor", 1)]
+    for dg in got:
+        assert [vars(a) for a in dg.alarms] == [vars(a) for a in got[0].alarms]
+        assert [(a.kind, a.sensor, a.detected, a.isolated) for a in dg.alarms] == [
+            (a.kind, a.sensor, a.detected, a.isolated) for a in first.alarms
+        ]
+        assert np.array_equal(dg.dhat, first.dhat) and np.array_equal(dg.xhat, first.xhat)
+    with pytest.raises(ArgumentError, match="workers"):
+        puio.diagnose(bank, res.t, res.u, res.y, d=res.d[:, [0]], workers=0)
+
+
 def test_an_actuator_fault_is_detected_and_not_blamed_on_a_sensor(bank):
     _, dg = run(bank, [puio.ActuatorFault("L", -0.03, 60.0)])
     assert dg.alarms and dg.alarms[0].detected - 60.0 <= 20.0, dg

@@ -5,7 +5,8 @@ each sensor: the generalised observer scheme), :func:`diagnose` on a recorded ru
 with the sensors each sample used).
 
 Each observer of the bank runs over the whole record in the compiled sampled-data core of
-:func:`puio.estimate` (no Python per sample); the innovations ``y - h(xhat)`` and the windowed test
+:func:`puio.estimate` (no Python per sample), the members only once the decisions need them and side
+by side in threads (:mod:`.diagnosis_members`); the innovations ``y - h(xhat)`` and the windowed test
 are a few numpy operations per window (:mod:`.diagnosis_windows`, :mod:`.diagnosis_logic`,
 :mod:`.diagnosis_model`).
 """
@@ -30,6 +31,7 @@ from ..simulation.measured import input_noise_std
 from .diagnosis_covariance import CovarianceTrack
 from .diagnosis_glr import explain, since
 from .diagnosis_logic import Alarm, Decider
+from .diagnosis_members import default_workers, member_runs
 from .diagnosis_model import InnovationModel, innovation_model, input_gain
 from .diagnosis_windows import (
     MemberTest,
@@ -321,6 +323,7 @@ def diagnose(
     clear: int = 3,
     startup: float = 30.0,
     members: str = "on alarm",
+    workers: int | None = None,
 ) -> Diagnosis:
     """Detects, isolates and reconfigures around sensor and actuator faults in a recorded run.
 
@@ -345,10 +348,15 @@ def diagnose(
     members : {"on alarm", "always"}
         When the members' tests are computed: only on the windows the decisions read them (from the
         window the main observer's test raises a fault until it clears; the online monitor's way), or
-        on every window (``Diagnosis.statistics`` then has them all, at about twice the cost). The
-        members run on every sample either way; the members' statistics differ by their
-        covariances' history (a member first tested at a fault starts from the stationary one), so
-        the alarms are, as a rule, the same.
+        on every window (``Diagnosis.statistics`` then has them all, at about twice the cost). With
+        "on alarm" the members themselves run only once the decisions first read them (a record
+        the main observer's test never raises a fault on costs the main observer and its test), over
+        the whole record: the same estimates as with "always", which runs them first. The members'
+        statistics differ by their covariances' history (a member first tested at a fault starts
+        from the stationary one), so the alarms are, as a rule, the same.
+    workers : int, optional
+        Threads running the members side by side (the compiled runs release the GIL; default: the
+        machine's processors). The results do not depend on it.
 
     Returns
     -------
@@ -375,17 +383,14 @@ def diagnose(
     p = bank.main.n_outputs
     if ya.shape[1] != p:
         raise DimensionError(f"`y` must have one column per sensor of the main observer ({p}), got {ya.shape[1]}")
-    runs: list[Any] = []
+    n_workers = default_workers(workers)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PlausibilityWarning)  # a faulty sensor makes implausible estimates
         main = estimate(bank.main, t, u, ya, d=d, missing="skip")
-        assert main.xhat is not None and main.dhat is not None
-        runs.append(main)
-        # every member starts where the main observer started (one steady-state solve, not p + 1)
-        start = dict(xhat0=main.xhat[0], dhat0=main.dhat[0, bank.main.unknown_index])
-        for i, obs in enumerate(bank.members):
-            keep = [k for k in range(p) if k != i]
-            runs.append(None if obs is None else estimate(obs, t, u, ya[:, keep], d=d, missing="skip", **start))
+    assert main.xhat is not None and main.dhat is not None
+    # every member starts where the main observer started (one steady-state solve, not p + 1)
+    start = dict(xhat0=main.xhat[0], dhat0=main.dhat[0, bank.main.unknown_index])
+    runs: list[Any] = [main] + [None] * p
     tt = main.t
     T = tt.size
     ua = np.broadcast_to(np.asarray(main.u, float), (T, main.u.shape[1]))
@@ -397,53 +402,64 @@ def diagnose(
     dec = Decider(p, [m is not None for m in bank.members], alpha, confirm=confirm, clear=clear)
     thresholds = np.array([np.nan if o is None else dec.threshold(o.n_outputs) for o in bank.observers])
     statistics = np.full((n_win, 1 + p), np.nan)
-    means: list[Array | None] = []
-    Vm: Array = np.empty((0, p, p))
     later: list[MemberTest | None] = [None] * p  # the members' tests, when the decisions ask
-    for i, (obs, res, model) in enumerate(zip(bank.observers, runs, models, strict=True)):
-        if obs is None or res is None or model is None:
-            means.append(None)
-            continue
+    offsets = np.full((n_win, p), np.nan)  # each sensor's offset as the member without it predicts it
+    ran = False  # whether the members have run
+
+    def test(i: int) -> tuple[Array, Any]:
+        """Observer ``i``'s window means and its test's arguments (:func:`tracked_statistics`'s)."""
+        obs, res, model, track = bank.observers[i], runs[i], models[i], tracks[i]
+        assert obs is not None and res is not None and model is not None and track is not None
         # the readings as given: a missing one is left out of its window's mean (res.y holds the
         # observer's prediction there)
         e = innovations(obs, res.xhat, ya if i == 0 else np.delete(ya, i - 1, axis=1))
         m = window_means(e, starts, w)
-        means.append(m)
-        track = tracks[i]
-        assert track is not None
-        args = (track, model, tt, res.xhat, ua, full_d(obs, res.dhat), res.weights, m, starts, w, np.isfinite(e))
-        if i > 0 and members == "on alarm":
-            later[i - 1] = MemberTest(*args)
-            continue
-        statistics[:, i], V = tracked_statistics(*args)
-        if i == 0:
-            Vm = V  # the main observer's: the fit of the faults' responses weighs its windows by it
-    # each sensor's offset as the member without it predicts it (None where no member)
-    offsets = np.full((n_win, p), np.nan)
-    for i, (obs, res) in enumerate(zip(bank.members, runs[1:], strict=True)):
-        if obs is not None and res is not None:
+        return m, (track, model, tt, res.xhat, ua, full_d(obs, res.dhat), res.weights, m, starts, w, np.isfinite(e))
+
+    def run_members() -> None:
+        """The members' runs, their tests (computed on every window with "always", else as asked)
+        and the offsets they predict."""
+        nonlocal ran
+        ran = True
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", PlausibilityWarning)
+            runs[1:] = member_runs(bank, t, u, ya, d, start, n_workers)
+        for i, res in enumerate(runs[1:], start=1):
+            if res is None or models[i] is None:
+                continue
+            later[i - 1] = MemberTest(*test(i)[1])
+            if members == "always":
+                statistics[:, i] = tracked_statistics(*later[i - 1].args)[0]
+                later[i - 1] = None
             full = innovations(bank.main, res.xhat, ya)
-            offsets[:, i] = window_means(full[:, [i]], starts, w)[:, 0]
+            offsets[:, i - 1] = window_means(full[:, [i - 1]], starts, w)[:, 0]
+
+    m0 = models[0]
+    assert m0 is not None
+    mean0, args0 = test(0)
+    statistics[:, 0], Vm = tracked_statistics(*args0)  # Vm: the fit of the faults' responses weighs by it
+    if members == "always":
+        run_members()
     idx = starts[:, None] + np.arange(w)[None, :]
     yw = ya[idx]  # (W, w, p)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         flat = (np.nanmax(yw, axis=1) == np.nanmin(yw, axis=1)) & (np.isfinite(yw).sum(axis=1) >= max(2, w // 2))
-    m0 = models[0]
-    assert m0 is not None and means[0] is not None
     d_mid = np.asarray(bank.main.region.centre[1], float)
     Gu = input_gain(bank.main, ua[0, :2], d_mid)
     for k in range(n_win):
         t0, t1 = float(tt[starts[k]]), float(tt[starts[k] + w - 1])
         main_alarm = bool(statistics[k, 0] > thresholds[0])
         if dec.reads_members(main_alarm, flat[k]):
+            if not ran:
+                run_members()
             fill_member_tests(later, statistics[k], k)
         member = [None if bank.members[j] is None else bool(statistics[k, 1 + j] > thresholds[1 + j]) for j in range(p)]
         fit = None
         if main_alarm:
             back = slice(since(tt[starts], k, None if dec.active is None else dec.active.start), k + 1)
             sig, S0 = fault_model(m0, main.weights[idx[k]], main.xhat[idx[k]])
-            fit = explain(sig, ua[starts[k], :2], means[0][back], Vm[back], w, alpha, S0 @ Gu)
+            fit = explain(sig, ua[starts[k], :2], mean0[back], Vm[back], w, alpha, S0 @ Gu)
         size = [None if not np.isfinite(v) else float(v) for v in offsets[k]]
         dec.window(t0, t1, main_alarm, member, flat[k], fit, size)
     xhat, dhat = np.array(main.xhat), np.array(main.dhat)
