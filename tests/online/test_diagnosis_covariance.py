@@ -309,3 +309,33 @@ def test_a_swing_of_the_stated_rate_and_period_is_covered_at_every_phase(setup):
         if factor <= 6.0:
             assert np.einsum("it,ij,jt->t", e, np.linalg.inv(ramp + reg), e).max() > 2.0  # the ramp misses it
     assert tightest > 0.1  # a bound, not a loose one
+
+
+def test_the_windows_dynamics_as_stacks_are_each_windows_own(setup):
+    """``_linearised_many`` computes the windows' dynamics as stacks of matrices: each row is what that
+    window alone gives (the discretisation's doublings taken per window: a row of smaller flows takes
+    fewer), a row without a gain (the unknown input's integrator undamped: not Hurwitz) is None, and
+    the rows keep their order."""
+    from puio.online.diagnosis_covariance import _doublings
+
+    obs, u, d, x = setup
+    col = obs.column
+    slow = np.array([1.3, 1.6])  # smaller flows: a smaller Jacobian, one doubling fewer
+    X = np.array([x, np.asarray(col.steady_state(u, [1.04, 0.46])), x, np.asarray(col.steady_state(slow, d))])
+    U, D = np.array([u, u, u, slow]), np.tile(d, (4, 1))
+    weights = np.array([[1.0], [1.0], [0.0], [1.0]])
+    for track in (CovarianceTrack(obs, W, {"F": FLOW}, np.array([[2e-4, 300.0]])), CovarianceTrack(obs, W)):
+        many = track._linearised_many(X, U, D, weights)
+        assert many[2] is None and all(many[k] is not None for k in (0, 1, 3))
+        alone = [track._linearised_many(X[k : k + 1], U[k : k + 1], D[:1], weights[k : k + 1])[0] for k in range(4)]
+        for a, b in zip(many, alone, strict=True):
+            if a is None:
+                assert b is None
+                continue
+            for name, va, vb in zip(a._fields, a, b, strict=True):
+                scale = max(1.0, np.abs(vb).max(initial=0.0))
+                np.testing.assert_allclose(va, vb, rtol=1e-12, atol=1e-14 * scale, err_msg=name)
+        assert not np.allclose(many[0].V0, many[1].V0)  # different windows, different rows
+    jac = [track.jacobians(X[k], U[k], d) for k in (0, 3)]
+    norms = [float(np.abs(A - track._gains[0] @ C).sum(axis=1).max()) * H for A, C, _, _ in jac]
+    assert len({_doublings(n) for n in norms}) == 2

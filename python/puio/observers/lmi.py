@@ -96,9 +96,9 @@ def noise_input(Abar: Array, Kbar: Array, Cbar: Array, M: Array) -> Array:
     """Per vertex, the matrix ``B_i = -(Kbar_i (I - C M) + [U A_i M; 0])`` through which the
     measurement noise enters the error ``(U E x - z, d - dhat)``; ``Abar_i[:n, :n] = U A_i``."""
     n, p = M.shape
-    C = Cbar[:, :n]
-    B0 = np.zeros((Abar.shape[0], Abar.shape[1], p))
-    B0[:, :n, :] = Abar[:, :n, :n] @ M
+    C = Cbar[..., :n]  # one Cbar, or one per vertex
+    B0 = np.zeros((*Abar.shape[:-1], p))
+    B0[..., :n, :] = Abar[..., :n, :n] @ M
     return -(Kbar @ (np.eye(p) - C @ M) + B0)
 
 

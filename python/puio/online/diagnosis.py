@@ -427,10 +427,10 @@ def diagnose(
         for i, res in enumerate(runs[1:], start=1):
             if res is None or models[i] is None:
                 continue
-            later[i - 1] = MemberTest(*test(i)[1])
             if members == "always":
-                statistics[:, i] = tracked_statistics(*later[i - 1].args)[0]
-                later[i - 1] = None
+                statistics[:, i] = tracked_statistics(*test(i)[1])[0]
+            else:
+                later[i - 1] = MemberTest(*test(i)[1])
             full = innovations(bank.main, res.xhat, ya)
             offsets[:, i - 1] = window_means(full[:, [i - 1]], starts, w)[:, 0]
 

@@ -18,6 +18,9 @@ the formula of :mod:`.diagnosis_model`). ``P`` starts at the stationary covarian
 window's linearisation and is carried from each window to the next. With ``motion``, the mean
 ``mu mu^T`` of :func:`.diagnosis_model.motion_covariance` at the estimate joins ``V_W``.
 
+The windows' matrices are computed together, as stacks of :data:`CHUNK` windows (a few numpy calls
+for them all, each window's numbers as alone); only ``P`` goes from one window to the next.
+
 ``P`` moves on by the window, and over the periods of a gap between two windows (with the
 later window's linearisation); a gap within a window, and a reading the observer skipped (its
 correction then missing), are not modelled.
@@ -49,6 +52,9 @@ __all__ = ["CovarianceTrack"]
 
 Array = NDArray[np.float64]
 
+#: Windows whose dynamics are computed together (stacks of this many matrices).
+CHUNK = 64
+
 
 class _Linearisation(NamedTuple):
     """One window's dynamics: the error's ``xi_{i+1} = Ad xi_i + Bd v_i + Bdi n_i + w_i`` and
@@ -72,33 +78,41 @@ class _Linearisation(NamedTuple):
     V0: Array
 
 
-def _contracts(Ad: Array, squarings: int = 16) -> bool:
-    """Whether ``||Ad^(2^j)||_F < 1`` for some ``j <= squarings``: then the spectral radius of ``Ad =
-    exp(A_e h)`` is below one, so ``A_e`` is Hurwitz (a proof for a few squarings, where an eigenvalue
-    computation costs some forty products). False leaves it undecided: the eigenvalues decide."""
-    E = Ad
+def _t(A: Array) -> Array:
+    """The transposes of a stack of matrices (the last two axes)."""
+    return np.swapaxes(A, -1, -2)
+
+
+def _contracts(Ad: Array, squarings: int = 16) -> NDArray[np.bool_]:
+    """Per matrix of the stack ``Ad`` (``(k, n, n)``), whether ``||Ad^(2^j)||_F < 1`` for some ``j <=
+    squarings``: then the spectral radius of ``Ad = exp(A_e h)`` is below one, so ``A_e`` is Hurwitz (a
+    proof for a few squarings, where an eigenvalue computation costs some forty products). False leaves
+    it undecided: the eigenvalues decide."""
+    E = np.array(Ad)
+    proven, growing = np.zeros(Ad.shape[0], dtype=bool), np.zeros(Ad.shape[0], dtype=bool)
     for _ in range(squarings + 1):
-        norm = float(np.sqrt(np.einsum("ij,ij->", E, E)))
-        if norm < 1.0:
-            return True
-        if not norm < 1e30:  # growing: leave it to the eigenvalues
-            return False
+        norm = np.sqrt(np.einsum("kij,kij->k", E, E))
+        proven |= (norm < 1.0) & ~growing
+        growing |= ~(norm < 1e30)  # left to the eigenvalues (and kept from overflowing)
+        E[growing] = 0.0
+        if (proven | growing).all():
+            break
         E = E @ E
-    return False
+    return proven
 
 
 def _power(A: Array, D: Array, n: int) -> tuple[Array, Array]:
     """``(A^n, sum_{k<n} A^k D A^kT)``: ``n`` steps of ``P <- A P A^T + D`` as ``P <- A^n P A^nT + L_n``,
-    by binary powers (the steps of one map commute)."""
-    An, Ln = np.eye(A.shape[0]), np.zeros_like(D)
+    by binary powers (the steps of one map commute); ``A``, ``D`` one matrix each or stacks of them."""
+    An, Ln = np.broadcast_to(np.eye(A.shape[-1]), A.shape), np.zeros_like(D)
     Ak, Lk = A, D
     while n:
         if n & 1:
-            Ln, An = Ak @ Ln @ Ak.T + Lk, Ak @ An
+            Ln, An = Ak @ Ln @ _t(Ak) + Lk, Ak @ An
         n >>= 1
         if n:
-            Lk, Ak = Ak @ Lk @ Ak.T + Lk, Ak @ Ak
-    return An, 0.5 * (Ln + Ln.T)
+            Lk, Ak = Ak @ Lk @ _t(Ak) + Lk, Ak @ Ak
+    return np.array(An), 0.5 * (Ln + _t(Ln))
 
 
 def discretised(A: Array, B: Array, Q: Array, h: float) -> tuple[Array, Array, Array]:
@@ -107,24 +121,43 @@ def discretised(A: Array, B: Array, Q: Array, h: float) -> tuple[Array, Array, A
     1/64``) by Simpson's rule, ``exp(A tau / 2)`` by its Taylor series, then ``m`` doublings
     ``W <- W + E W E^T``, ``G <- G + E G``, ``E <- E E``. One pass for all three, where an exponential of
     the augmented matrix and a Lyapunov equation (:func:`.diagnosis_model.node_model`'s way) cost twice
-    as much; a test checks it against that way."""
-    n = A.shape[0]
+    as much; a test checks it against that way. ``A`` and ``B`` may be stacks (``(k, n, n)``,
+    ``(k, n, q)``; ``Q`` one ``(n, n)``): each matrix takes its own ``m``, as alone."""
+    if A.ndim == 3:
+        norms = np.abs(A).sum(axis=2).max(axis=1) * h
+        ms = np.array([_doublings(float(v)) for v in norms])
+        out = [np.empty(A.shape), np.empty(B.shape), np.empty(A.shape)]
+        for m in np.unique(ms):
+            sel = ms == m
+            for o, part in zip(out, _discretised(A[sel], B[sel], Q, h, int(m)), strict=True):
+                o[sel] = part
+        return out[0], out[1], out[2]
     norm = float(np.abs(A).sum(axis=1).max()) * h
-    m = int(np.ceil(np.log2(norm * 64.0))) if norm > 1.0 / 64.0 else 0
+    return _discretised(A, B, Q, h, _doublings(norm))
+
+
+def _doublings(norm: float) -> int:
+    """``m`` with ``norm / 2^m <= 1/64``."""
+    return int(np.ceil(np.log2(norm * 64.0))) if norm > 1.0 / 64.0 else 0
+
+
+def _discretised(A: Array, B: Array, Q: Array, h: float, m: int) -> tuple[Array, Array, Array]:
+    """:func:`discretised` with ``m`` doublings (of one matrix or a stack)."""
+    n = A.shape[-1]
     tau = h / 2.0**m
     half = A * (tau / 2.0)
-    Eh, term = np.eye(n), np.eye(n)
+    Eh, term = np.broadcast_to(np.eye(n), A.shape), np.broadcast_to(np.eye(n), A.shape)
     for k in range(1, 7):  # |A tau / 2| <= 1/128: the series' remainder is below 1e-17
         term = term @ half / k
         Eh = Eh + term
     E = Eh @ Eh
     G = tau / 6.0 * (B + 4.0 * (Eh @ B) + E @ B)
-    W = tau / 6.0 * (Q + 4.0 * (Eh @ Q @ Eh.T) + E @ Q @ E.T)
+    W = tau / 6.0 * (Q + 4.0 * (Eh @ Q @ _t(Eh)) + E @ Q @ _t(E))
     for _ in range(m):
-        W = W + E @ W @ E.T
+        W = W + E @ W @ _t(E)
         G = G + E @ G
         E = E @ E
-    return E, G, 0.5 * (W + W.T)
+    return E, G, 0.5 * (W + _t(W))
 
 
 class CovarianceTrack:
@@ -182,45 +215,66 @@ class CovarianceTrack:
     def _linearised(self, x: Array, u: Array, d: Array, weights: Array) -> _Linearisation | None:
         """The window's dynamics at the estimate (:class:`_Linearisation`); None where ``A_e`` is not
         Hurwitz."""
+        return self._linearised_many(x[None], u[None], d[None], weights[None])[0]
+
+    def _linearised_many(self, x: Array, u: Array, d: Array, weights: Array) -> list[_Linearisation | None]:
+        """:meth:`_linearised` at each row of ``x``, ``u``, ``d``, ``weights`` (one per window; the
+        matrices computed as stacks: a few numpy calls for them all)."""
         obs, p, w = self.observer, self.cov.shape[0], self.window
-        Abar, Cbar, Bi, Di = self.jacobians(x, u, d)
+        k_all = x.shape[0]
+        out: list[_Linearisation | None] = [None] * k_all
+        jac = [self.jacobians(x[k], u[k], d[k]) for k in range(k_all)]
+        Abar, Cbar, Bi, Di = (np.stack([j[i] for j in jac]) for i in range(4))
         if self.input_cov is None:  # measured inputs taken as exact
-            Bi, Di = Bi[:, :0], Di[:, :0]
-        Kbar = np.einsum("j,jab->ab", weights, self._gains)
+            Bi, Di = Bi[..., :0], Di[..., :0]
+        Kbar = np.einsum("kj,jab->kab", weights, self._gains)
         Ae = Abar - Kbar @ Cbar
-        if not np.all(np.isfinite(Ae)):
-            return None
-        B = noise_input(Abar[None], Kbar[None], Cbar, obs.M)[0]  # -Kbar (M = 0)
+        ok = np.flatnonzero(np.all(np.isfinite(Ae), axis=(1, 2)))
+        if not ok.size:
+            return out
+        Abar, Cbar, Bi, Di, Kbar, Ae = Abar[ok], Cbar[ok], Bi[ok], Di[ok], Kbar[ok], Ae[ok]
+        B = noise_input(Abar, Kbar, Cbar, obs.M)  # -Kbar (M = 0)
         # an input reading's error moves the model (Bi) and, through the eliminated trays' outputs,
         # the correction (B Di = -Kbar Di)
-        Ball = np.hstack([B, Bi + B @ Di])
+        Ball = np.concatenate([B, Bi + B @ Di], axis=2)
         Ad, Bd_all, Qd = discretised(Ae, Ball, self.Q, self.h)
-        if not _contracts(Ad) and np.linalg.eigvals(Ae).real.max() >= 0:
-            return None
-        Bd, Bdi = Bd_all[:, :p], Bd_all[:, p:]
-        D = Bd @ self.cov @ Bd.T + Qd
-        if Bdi.shape[1] and self.input_cov is not None:
-            D = D + Bdi @ self.input_cov @ Bdi.T
-        D = 0.5 * (D + D.T)
+        stable = _contracts(Ad)
+        if not stable.all():
+            rest = np.flatnonzero(~stable)
+            stable[rest] = np.linalg.eigvals(Ae[rest]).real.max(axis=1) < 0
+            ok, keep = ok[stable], np.flatnonzero(stable)
+            if not ok.size:
+                return out
+            Cbar, Di, Ae, Ad, Bd_all, Qd = Cbar[keep], Di[keep], Ae[keep], Ad[keep], Bd_all[keep], Qd[keep]
+        Bd, Bdi = Bd_all[..., :p], Bd_all[..., p:]
+        D = Bd @ self.cov @ _t(Bd) + Qd
+        Si = self.input_cov if Bdi.shape[2] else None  # the input readings' covariance, when they count
+        if Si is not None:
+            D = D + Bdi @ Si @ _t(Bdi)
+        D = 0.5 * (D + _t(D))
         # S[m] = sum_{k<m} Cbar Ad^k, m = 0..w: what the error at a window's sample adds to the mean of
         # the next m innovations
         CA = [Cbar]
         for _ in range(w - 1):
             CA.append(CA[-1] @ Ad)
-        S = np.concatenate([np.zeros((1, *Cbar.shape)), np.cumsum(np.array(CA), axis=0)])
+        S = np.concatenate([np.zeros((ok.size, 1, *Cbar.shape[1:])), np.cumsum(np.stack(CA, axis=1), axis=1)], axis=1)
         # the noise of sample j (its reading's, its input reading's, the process's over the period
         # after it) reaches the window's sum directly and through the next m = w - 1 - j errors
-        Sm = S[:w]
-        G = Sm @ Bd + np.eye(p)
-        V0 = G @ self.cov @ G.transpose(0, 2, 1) + Sm @ Qd @ Sm.transpose(0, 2, 1)
-        if Bdi.shape[1] and self.input_cov is not None:
-            H = Sm @ Bdi + Di
-            V0 = V0 + H @ self.input_cov @ H.transpose(0, 2, 1)
-        V0 = V0.sum(axis=0) / w**2
-        extra = np.zeros((p, p)) if self.motion is None else motion_covariance(Ae, Cbar, self.motion)
+        Sm = S[:, :w]
+        G = Sm @ Bd[:, None] + np.eye(p)
+        V0 = G @ self.cov @ _t(G) + Sm @ Qd[:, None] @ _t(Sm)
+        if Si is not None:
+            H = Sm @ Bdi[:, None] + Di[:, None]
+            V0 = V0 + H @ Si @ _t(H)
+        V0 = V0.sum(axis=1) / w**2
+        extra = np.zeros((ok.size, p, p)) if self.motion is None else motion_covariance(Ae, Cbar, self.motion)
         Aw, Lw = _power(Ad, D, w)
-        V0 = 0.5 * (V0 + V0.T) + extra
-        return _Linearisation(Ad, Bd, Bdi, Di, Cbar, Qd, D, extra, S[w] / w, Aw, Lw, V0)
+        V0 = 0.5 * (V0 + _t(V0)) + extra
+        for j, k in enumerate(ok):
+            out[k] = _Linearisation(
+                Ad[j], Bd[j], Bdi[j], Di[j], Cbar[j], Qd[j], D[j], extra[j], S[j, w] / w, Aw[j], Lw[j], V0[j]
+            )
+        return out
 
     def _window(self, lin: _Linearisation, present: NDArray[np.bool_] | None = None) -> Array:
         """``V_W`` of the window starting at the current ``P``, whose dynamics are ``lin``; ``P`` moved on
@@ -276,9 +330,12 @@ class CovarianceTrack:
         p = self.cov.shape[0]
         out = np.empty((starts.size, p, p))
         unstable: list[int] = []
+        lins: list[_Linearisation | None] = []
         for k, s in enumerate(starts):
-            c = s + self.window // 2  # the window's middle sample
-            lin = self._linearised(x[c], u[c, :2], d[c], weights[c])
+            if k % CHUNK == 0:  # the dynamics of the next windows (their middle samples'), as stacks
+                c = starts[k : k + CHUNK] + self.window // 2
+                lins = self._linearised_many(x[c], u[c, :2], d[c], weights[c])
+            lin = lins[k % CHUNK]
             if lin is None:
                 unstable.append(k)  # P runs on over it as over a gap, at the next window
                 continue

@@ -36,9 +36,7 @@ def default_workers(workers: int | None) -> int:
     return integer("workers", workers, minimum=1)
 
 
-def member_runs(
-    bank: ObserverBank, t: Any, u: Any, y: Array, d: Any, start: dict[str, Array], workers: int
-) -> list[Any]:
+def member_runs(bank: ObserverBank, t: Any, u: Any, y: Array, d: Any, start: dict[str, Any], workers: int) -> list[Any]:
     """Each member's :func:`puio.estimate` over the record ``(t, u, y, d)`` (``y`` with every sensor;
     each member gets its own columns), started at ``start`` (``xhat0``, ``dhat0``: the main observer's
     start), in up to ``workers`` threads; None where the bank has no member."""
@@ -51,7 +49,7 @@ def member_runs(
         if obs is None:
             return None
         keep = [k for k in range(p) if k != i]
-        return estimate(obs, t, u, y[:, keep], d=d, missing="skip", **start)
+        return estimate(obs, t, u, y[:, keep], d=d, missing="skip", xhat0=start["xhat0"], dhat0=start["dhat0"])
 
     todo = [i for i in range(p) if bank.members[i] is not None]
     n = min(workers, len(todo))

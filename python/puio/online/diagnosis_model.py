@@ -407,17 +407,18 @@ def motion_covariance(Ae: Array, Cbar: Array, rates: Array) -> Array:
     a time; between them and for several at once, an approximation)."""
     m = np.asarray(rates, dtype=float)
     r, T = (m, np.full(m.shape, np.inf)) if m.ndim == 1 else (m[:, 0], m[:, 1])
-    na = Ae.shape[0]
+    na = Ae.shape[-1]  # Ae (..., na, na) and Cbar (..., p, na): one model, or a stack of them
     E = np.zeros((na, r.size))
     E[na - r.size + np.arange(r.size), np.arange(r.size)] = r
-    mu = -Cbar @ np.linalg.solve(Ae, E)
-    V = mu @ mu.T
+    mu = -Cbar @ np.linalg.solve(Ae, np.broadcast_to(E, (*Ae.shape[:-2], na, r.size)))
+    V = mu @ np.swapaxes(mu, -1, -2)
     eye = np.eye(na)
     for i in np.flatnonzero(np.isfinite(T)):
         w = 2.0 * np.pi / (T[i] * SWING_PERIODS)  # (k,)
-        g = Cbar @ np.linalg.solve(1j * w[:, None, None] * eye - Ae, np.broadcast_to(E[:, i], (w.size, na))[..., None])
-        a, b = g[..., 0].real, g[..., 0].imag  # (k, p)
-        V = V + a.T @ a + b.T @ b
+        M = 1j * w[:, None, None] * eye - Ae[..., None, :, :]  # (..., k, na, na)
+        g = Cbar[..., None, :, :] @ np.linalg.solve(M, np.broadcast_to(E[:, i, None], (*M.shape[:-1], 1)))
+        a, b = g[..., 0].real, g[..., 0].imag  # (..., k, p)
+        V = V + np.einsum("...kp,...kq->...pq", a, a) + np.einsum("...kp,...kq->...pq", b, b)
     return np.asarray(V, dtype=float)
 
 
