@@ -42,7 +42,8 @@ N nodes (``schedule=("zF",)``), following zF through ``--schedule-by`` (``profil
 sensors' noise (the banks keep their stated 0.05 degC; 1e-9 shows the innovations an observer's own
 transient leaves).
 
-``--cost-only``: each setup's fault-free rows and its cost row only.
+``--cost-only``: each setup's fault-free rows and its cost rows only (that record's, and a record of the
+same length with a +0.5 degC bias on sensor 0 from its middle, on which the members run).
 
 ``--five``: only A, with five sensors from the same ``sensor_layout(..., isolable=True, points=...)`` call
 on A's region with its upper V bound cut (``five_region``): the distillate leaves near the azeotrope,
@@ -179,36 +180,46 @@ def run(case: dict, bank: puio.ObserverBank, t_end: float, faults: list, seed: i
     return res, dg, time.perf_counter() - t0
 
 
-def cost(case: dict, bank: puio.ObserverBank, res: puio.SimulationResult) -> tuple[float, float, float, float]:
-    """Best of 3, interleaved: the main observer's estimate alone, diagnose (the whole bank), and the
-    sums over the bank's observers of each one's estimate on its own sensors (what the target calls
-    the bank's observers), each started on its own, and the members started where the main observer
-    started (as diagnose starts them: one start for the bank)."""
-    given = res.dhat[:, [0]] if "F" not in case["unknown"] else None
+def cost(case: dict, bank: puio.ObserverBank, records: list) -> list[dict[str, tuple[float, float]]]:
+    """Per record ``(res, given)``: best of 3, interleaved, of wall and processor time (all threads):
+    the main observer's estimate alone (``one``), the bank's observers' estimates one after another
+    with the members started where the main observer started, as diagnose starts them (``bank``: what
+    the target calls the bank's observers), the same each started on its own (``apart``), and
+    ``diagnose`` (its members run only if a fault is raised, side by side in threads)."""
     p = len(case["trays"])
     subsets = [list(range(p)) if j == 0 else [k for k in range(p) if k != j - 1] for j in range(p + 1)]
-    main = puio.estimate(bank.main, res.t, res.u, res.y, d=given, missing="skip")
-    start = dict(xhat0=main.xhat[0], dhat0=main.dhat[0, bank.main.unknown_index])
-    one, all_ = [], []
-    own: list[list[float]] = [[] for _ in bank.observers]
-    shared: list[list[float]] = [[] for _ in bank.observers]
-    for _ in range(3):
-        for j, obs in enumerate(bank.observers):
-            if obs is None:
-                continue
-            for times, kw in ((own, {}), (shared, start if j else {})):
-                if j == 0 and times is shared:
-                    continue
-                t0 = time.perf_counter()
-                puio.estimate(obs, res.t, res.u, res.y[:, subsets[j]], d=given, missing="skip", **kw)
-                times[j].append(time.perf_counter() - t0)
-        one.append(own[0][-1])
-        t0 = time.perf_counter()
-        puio.diagnose(bank, res.t, res.u, res.y, d=given)
-        all_.append(time.perf_counter() - t0)
-    best_own = sum(min(e) for e in own if e)
-    best_shared = min(own[0]) + sum(min(e) for e in shared[1:] if e)
-    return min(one), min(all_), best_shared, best_own
+    out = []
+    for res, given in records:
+        main = puio.estimate(bank.main, res.t, res.u, res.y, d=given, missing="skip")
+        start = dict(xhat0=main.xhat[0], dhat0=main.dhat[0, bank.main.unknown_index])
+        times: dict[str, list[tuple[float, float]]] = {"one": [], "bank": [], "apart": [], "diagnose": []}
+        for _ in range(3):
+            for key in ("bank", "apart"):
+                w0, c0 = time.perf_counter(), time.process_time()
+                for j, obs in enumerate(bank.observers):
+                    if obs is not None:
+                        kw = start if j and key == "bank" else {}
+                        puio.estimate(obs, res.t, res.u, res.y[:, subsets[j]], d=given, missing="skip", **kw)
+                    if j == 0 and key == "bank":
+                        times["one"].append((time.perf_counter() - w0, time.process_time() - c0))
+                times[key].append((time.perf_counter() - w0, time.process_time() - c0))
+            w0, c0 = time.perf_counter(), time.process_time()
+            puio.diagnose(bank, res.t, res.u, res.y, d=given)
+            times["diagnose"].append((time.perf_counter() - w0, time.process_time() - c0))
+        out.append({k: (min(a for a, _ in v), min(b for _, b in v)) for k, v in times.items()})
+    return out
+
+
+def cost_row(name: str, what: str, c: dict[str, tuple[float, float]], n_obs: int, n: int) -> tuple:
+    """The row of one record's :func:`cost`: diagnose over the bank's observers, in processor time
+    (the target) and wall time."""
+    (dw, dc), (bw, bc), (_, ac), (_, oc) = c["diagnose"], c["bank"], c["apart"], c["one"]
+    got = (
+        f"processor {dc / bc:.2f}, wall {dw / bw:.2f} ({dc:.2f} / {bc:.2f} s and {dw:.2f} / {bw:.2f} s; "
+        f"{dc / ac:.2f} of their estimates each started on its own; {dc / oc:.1f}x the main observer's "
+        f"{oc:.2f} s; {n} samples, {n_obs} observers, {os.cpu_count()} processors)"
+    )
+    return (name, what, "<= 1 (bank only)", got, dc <= bc)
 
 
 def floor(case: dict, bank: puio.ObserverBank, t_end: float, seed: int) -> str:
@@ -302,19 +313,17 @@ def main() -> None:
         if "F" in case["unknown"] and not args.cost_only:
             rows.append((case["name"], f"F-hat's own error, fault-free {args.free:g} min at the point", "(context)",
                          floor(case, bank, args.free, args.seed), None))  # fmt: skip
-        one, full, banked, apart = cost(case, bank, res)
         n_obs = sum(o is not None for o in bank.observers)
-        rows.append(
-            (
-                case["name"],
-                "cost of diagnose / the bank's observers' estimates, started as diagnose starts them",
-                "<= 1 (bank only)",
-                f"{full / banked:.2f} ({full:.2f} / {banked:.2f} s; {full / apart:.2f} of their estimates each "
-                f"started on its own; {full / one:.1f}x the main observer's {one:.2f} s; {res.t.size} samples, "
-                f"{n_obs} observers)",
-                full <= banked,
-            )
-        )
+        given = res.dhat[:, [0]] if "F" not in case["unknown"] else None
+        t_mid = float(res.t[res.t.size // 2])
+        biased, _, _ = run(case, bank, args.free, [puio.SensorFault(0, "bias", 0.5, t_mid)], args.seed + 30)
+        bias_given = biased.dhat[:, [0]] if given is not None else None
+        quiet, loud = cost(case, bank, [(res, given), (biased, bias_given)])
+        ran = "no fault raised: the members not run" if not dg.alarms else f"{len(dg.alarms)} alarm(s): the members run"
+        rows.append(cost_row(case["name"], f"cost of diagnose / the bank's observers, that record ({ran})",
+                             quiet, n_obs, res.t.size))  # fmt: skip
+        rows.append(cost_row(case["name"], f"cost, a +0.5 degC bias on sensor 0 from {t_mid:g} min (the members run)",
+                             loud, n_obs, biased.t.size))  # fmt: skip
         if args.cost_only:
             continue
         # the targets: a bias detected within 10 min and isolated within 30; a drift and a stuck sensor

@@ -213,9 +213,10 @@ def test_an_update_that_fails_in_the_diagnosis_leaves_the_estimator_where_it_was
 
 def test_members_tested_only_where_the_decisions_read_them_give_the_same_alarms(plant_bank, faulty):
     """``members="on alarm"`` (the default, and the online monitor's way) computes a member's test only
-    from the window a fault is raised until it clears: here the alarms are those of testing every
-    window, and the members' statistics are there on those windows and NaN elsewhere (after a fault
-    clears too)."""
+    from the window a fault is raised until a sensor is isolated (then the main test and the sensor's
+    offset decide until it clears): here the alarms are those of testing every window, and the
+    members' statistics are there on those windows and NaN elsewhere (after the isolation and after
+    the fault clears too)."""
     t, u, f, y = faulty
     y = y.copy()
     y[t >= 75.0, 1] -= 0.5  # the offset gone again: the fault clears
@@ -225,7 +226,8 @@ def test_members_tested_only_where_the_decisions_read_them_give_the_same_alarms(
     np.testing.assert_array_equal(lazy.statistics[:, 0], full.statistics[:, 0])
     (a,) = lazy.alarms
     assert a.kind == "sensor" and a.cleared is not None
-    read = (lazy.windows[:, 1] >= a.detected) & (lazy.windows[:, 0] < a.cleared)
+    read = (lazy.windows[:, 1] >= a.detected) & (lazy.windows[:, 1] <= a.isolated)
+    assert a.isolated < lazy.windows[-1, 1] and (lazy.windows[:, 1] > a.isolated).sum() >= 3
     assert np.isnan(lazy.statistics[~read, 1:]).all() and np.isfinite(lazy.statistics[read, 1:]).all()
     np.testing.assert_allclose(lazy.statistics[read, 1:], full.statistics[read, 1:], rtol=0.02)
     assert np.isfinite(full.statistics).all()

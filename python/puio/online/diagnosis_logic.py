@@ -127,11 +127,18 @@ class Decider:
         self.run[key] = self.run.get(key, 0) + 1 if hit else 0
         return self.run[key]
 
-    def reads_members(self, main: bool, stuck: NDArray[np.bool_]) -> bool:
-        """Whether :meth:`window` reads the members' alarms for a window with the main test's alarm
-        ``main`` and the ``stuck`` sensors: while a fault is raised, and in the window that raises one
-        (otherwise their tests need not be computed)."""
+    def steps(self, main: bool, stuck: NDArray[np.bool_]) -> bool:
+        """Whether :meth:`window` decides anything for a window with the main test's alarm ``main``
+        and the ``stuck`` sensors: while a fault is raised, and in the window that raises one."""
         return self.active is not None or main or bool(stuck.any())
+
+    def reads_members(self, main: bool, stuck: NDArray[np.bool_]) -> bool:
+        """Whether :meth:`window` reads the members' alarms (and the actuators' fit) for such a window:
+        where it :meth:`steps`, until a sensor is isolated (then only the main test, the stuck sensors
+        and the isolated sensor's offset count, until the fault clears). Elsewhere the members' tests
+        and the fit need not be computed."""
+        a = self.active
+        return self.steps(main, stuck) and (a is None or a.kind != "sensor")
 
     def window(
         self,
@@ -145,8 +152,9 @@ class Decider:
     ) -> None:
         """One window ``[t0, t1]``: the main test's alarm, each member's (None: no member), the
         stuck sensors, the best actuator fit ``(input, size, consistent, better than any sensor's)``,
-        and each sensor's offset over the window as its member (the observer without it) predicts it."""
-        if not self.reads_members(main, stuck):
+        and each sensor's offset over the window as its member (the observer without it) predicts it.
+        ``member`` and ``fit`` are read only where :meth:`reads_members` says so."""
+        if not self.steps(main, stuck):
             return
         a = self.active
         if a is None:
