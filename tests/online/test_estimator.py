@@ -222,6 +222,9 @@ def test_a_time_axis_in_seconds_is_refused(temp_obs, temp_record):
         for k in range(1, 10):
             est.update(t[k] * 60, U0, y[k])
     assert k <= 4  # caught within the first few samples
+    for j in range(k + 1, k + 4):  # and refused again on the next ones, one at a time
+        with pytest.raises(puio.ArgumentError, match="time unit looks wrong"):
+            est.update(t[j] * 60, U0, y[j])
     gap = puio.OnlineEstimator(temp_obs, t[0], U0, y[0], xhat0=x0, dhat0=D0)
     gap.update(t[1:5], U0, y[1:5])
     gap.update(t[5] + 30.0, U0, y[5])  # one long gap in minutes is a gap, not a unit error
