@@ -58,6 +58,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
+import warnings
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
@@ -185,41 +186,50 @@ def cost(case: dict, bank: puio.ObserverBank, records: list) -> list[dict[str, t
     the main observer's estimate alone (``one``), the bank's observers' estimates one after another
     with the members started where the main observer started, as diagnose starts them (``bank``: what
     the target calls the bank's observers), the same each started on its own (``apart``), and
-    ``diagnose`` (its members run only if a fault is raised, side by side in threads)."""
+    ``diagnose`` (its members run only if a fault is raised, side by side in threads), and ``diagnose``
+    with them in one thread (``serial``)."""
     p = len(case["trays"])
     subsets = [list(range(p)) if j == 0 else [k for k in range(p) if k != j - 1] for j in range(p + 1)]
     out = []
-    for res, given in records:
-        main = puio.estimate(bank.main, res.t, res.u, res.y, d=given, missing="skip")
-        start = dict(xhat0=main.xhat[0], dhat0=main.dhat[0, bank.main.unknown_index])
-        times: dict[str, list[tuple[float, float]]] = {"one": [], "bank": [], "apart": [], "diagnose": []}
-        for _ in range(3):
-            for key in ("bank", "apart"):
-                w0, c0 = time.perf_counter(), time.process_time()
-                for j, obs in enumerate(bank.observers):
-                    if obs is not None:
-                        kw = start if j and key == "bank" else {}
-                        puio.estimate(obs, res.t, res.u, res.y[:, subsets[j]], d=given, missing="skip", **kw)
-                    if j == 0 and key == "bank":
-                        times["one"].append((time.perf_counter() - w0, time.process_time() - c0))
-                times[key].append((time.perf_counter() - w0, time.process_time() - c0))
-            w0, c0 = time.perf_counter(), time.process_time()
-            puio.diagnose(bank, res.t, res.u, res.y, d=given)
-            times["diagnose"].append((time.perf_counter() - w0, time.process_time() - c0))
-        out.append({k: (min(a for a, _ in v), min(b for _, b in v)) for k, v in times.items()})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", puio.errors.PlausibilityWarning)  # a faulty sensor's estimates
+        for res, given in records:
+            out.append(_timed(bank, subsets, res, given))
     return out
 
 
+def _timed(bank: puio.ObserverBank, subsets: list[list[int]], res: puio.SimulationResult, given) -> dict:
+    """One record's times for :func:`cost`."""
+    main = puio.estimate(bank.main, res.t, res.u, res.y, d=given, missing="skip")
+    start = dict(xhat0=main.xhat[0], dhat0=main.dhat[0, bank.main.unknown_index])
+    times: dict[str, list[tuple[float, float]]] = {"one": [], "bank": [], "apart": [], "diagnose": [], "serial": []}
+    for _ in range(3):
+        for key in ("bank", "apart"):
+            w0, c0 = time.perf_counter(), time.process_time()
+            for j, obs in enumerate(bank.observers):
+                if obs is not None:
+                    kw = start if j and key == "bank" else {}
+                    puio.estimate(obs, res.t, res.u, res.y[:, subsets[j]], d=given, missing="skip", **kw)
+                if j == 0 and key == "bank":
+                    times["one"].append((time.perf_counter() - w0, time.process_time() - c0))
+            times[key].append((time.perf_counter() - w0, time.process_time() - c0))
+        for key, workers in (("diagnose", None), ("serial", 1)):
+            w0, c0 = time.perf_counter(), time.process_time()
+            puio.diagnose(bank, res.t, res.u, res.y, d=given, workers=workers)
+            times[key].append((time.perf_counter() - w0, time.process_time() - c0))
+    return {k: (min(a for a, _ in v), min(b for _, b in v)) for k, v in times.items()}
+
+
 def cost_row(name: str, what: str, c: dict[str, tuple[float, float]], n_obs: int, n: int) -> tuple:
-    """The row of one record's :func:`cost`: diagnose over the bank's observers, in processor time
-    (the target) and wall time."""
-    (dw, dc), (bw, bc), (_, ac), (_, oc) = c["diagnose"], c["bank"], c["apart"], c["one"]
+    """The row of one record's :func:`cost`: diagnose over the bank's observers, in processor time with
+    the members in one thread (the target: like for like) and in wall time with them side by side."""
+    (dw, dc), (sw, sc), (bw, bc), (_, ac), (_, oc) = (c[k] for k in ("diagnose", "serial", "bank", "apart", "one"))
     got = (
-        f"processor {dc / bc:.2f}, wall {dw / bw:.2f} ({dc:.2f} / {bc:.2f} s and {dw:.2f} / {bw:.2f} s; "
-        f"{dc / ac:.2f} of their estimates each started on its own; {dc / oc:.1f}x the main observer's "
-        f"{oc:.2f} s; {n} samples, {n_obs} observers, {os.cpu_count()} processors)"
+        f"processor {sc / bc:.2f} (one thread: {sc:.2f} / {bc:.2f} s), wall {dw / bw:.2f} ({os.cpu_count()} "
+        f"threads: {dw:.2f} / {bw:.2f} s, processor {dc / bc:.2f}); {sc / ac:.2f} of their estimates each "
+        f"started on its own; {sc / oc:.1f}x the main observer's {oc:.2f} s; {n} samples, {n_obs} observers"
     )
-    return (name, what, "<= 1 (bank only)", got, dc <= bc)
+    return (name, what, "<= 1 (bank only)", got, sc <= bc)
 
 
 def floor(case: dict, bank: puio.ObserverBank, t_end: float, seed: int) -> str:
