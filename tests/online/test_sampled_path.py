@@ -103,3 +103,29 @@ def test_times_must_increase_and_the_unit_must_be_plausible(paper_obs):
         puio.estimate(paper_obs, np.r_[t[:4], 0.25, 0.5], [0, 0], y)
     with pytest.raises(puio.ArgumentError, match="time unit looks wrong"):  # seconds mistaken for minutes, 1e8 steps
         puio.estimate(paper_obs, np.array([0.0, 1e7, 2e7, 3e7, 4e7, 5e7]), [0, 0], y)
+
+
+def test_the_eigenvalues_at_the_centre_are_solved_once_per_observer(temp_obs, temp_record, monkeypatch):
+    """Each run checks the observer's eigenvalues at its region's centre (the RK4 step, the plausible
+    sampling interval), each a steady-state solve: an observer keeps them, so a second run solves
+    none, with the same eigenvalues as a fresh copy of the observer computes."""
+    import dataclasses
+
+    t, y, x0 = temp_record
+    obs = dataclasses.replace(temp_obs)  # a fresh copy: nothing kept yet
+    calls = []
+    solve = type(obs.column).steady_state
+
+    def counted(self, *args, **kwargs):
+        calls.append(args)
+        return solve(self, *args, **kwargs)
+
+    monkeypatch.setattr(type(obs.column), "steady_state", counted)
+    first = puio.estimate(obs, t, U0, y, xhat0=x0, dhat0=D0)
+    n = len(calls)
+    again = puio.estimate(obs, t, U0, y, xhat0=x0, dhat0=D0)
+    assert len(calls) == n and np.array_equal(first.xhat, again.xhat)  # the second run solves none
+    kept = observer_eigenvalues(obs)
+    kept[:] = 0.0  # a copy: the kept ones stay
+    fresh = observer_eigenvalues(dataclasses.replace(temp_obs))
+    assert len(calls) == n + 1 and np.array_equal(observer_eigenvalues(obs), fresh)

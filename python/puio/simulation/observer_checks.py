@@ -19,16 +19,24 @@ __all__ = ["Observer", "observer_eigenvalues", "check_observer_step", "check_sta
 
 Observer = PIObserver | NonlinearObserver
 
+#: Where a nonlinear observer keeps the eigenvalues at its region's centre (every run checks them twice:
+#: the RK4 step and the plausible sampling interval; each costs a steady-state solve).
+CENTRE = "_centre_eigenvalues"
+
 
 def observer_eigenvalues(obs: Observer, x: Any = None, u: Any = None) -> NDArray[Any]:
     """The eigenvalues RK4 must be stable on: the vertex error matrices of an LPV observer; the frozen
     error matrix at the start (the region's centre by default) and the certified radius of a
     nonlinear one."""
     if isinstance(obs, NonlinearObserver):
+        if x is None and CENTRE in obs.__dict__:  # the default's, computed once per observer
+            return np.array(obs.__dict__[CENTRE])
         ud = obs.region.centre if x is None else (u, obs.region.centre[1])
         xs = obs.column.steady_state(*obs.region.centre) if x is None else x
-        eigs = np.linalg.eigvals(obs.error_matrix(xs, ud[0], ud[1]))
-        return np.r_[eigs, -obs.guarantees.radius]
+        eigs = np.r_[np.linalg.eigvals(obs.error_matrix(xs, ud[0], ud[1])), -obs.guarantees.radius]
+        if x is None:
+            obs.__dict__[CENTRE] = eigs  # a frozen observer: its centre's eigenvalues do not change
+        return np.array(eigs)
     return np.concatenate([np.linalg.eigvals(a) for a in obs.error_matrices()])
 
 
