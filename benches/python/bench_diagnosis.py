@@ -361,7 +361,8 @@ def main() -> None:
                 what = "F" if j == 0 else "zF"
                 tgt = f"det <= {det:g}, " + ("isolated" if iso is None else f"iso <= {iso:g} min")
                 tgt += ", |F err| <= 0.005" if j == 0 and kind == "bias" else ""
-                ok = ok_det and ok_iso and (err <= 0.005 if j == 0 and kind == "bias" else True)
+                further = a is not None and a.further is not None  # a single fault must tell no further one
+                ok = ok_det and ok_iso and not further and (err <= 0.005 if j == 0 and kind == "bias" else True)
                 got = (
                     (f"det {a.detected - T_FAULT:+.1f}, " if a else "no alarm, ")
                     + (
@@ -370,6 +371,11 @@ def main() -> None:
                         else "not isolated, "
                     )
                     + f"|{what} err| {err:.4f}"
+                    + (
+                        f", a further fault told at {a.further - T_FAULT:+.1f} min"
+                        if a and a.further is not None
+                        else ""
+                    )
                 )
                 rows.append((case["name"], f"{kind} on sensor {i} (tray {tray})", tgt, got, ok))
         for name, what in (("L", "reflux"), ("V", "boilup")):

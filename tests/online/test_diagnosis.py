@@ -50,7 +50,7 @@ def test_a_sensor_fault_is_detected_and_isolated_to_its_sensor(bank, fault, dete
     a = dg.alarms[0]
     assert a.kind == "sensor" and a.sensor == fault.sensor, dg
     assert a.detected - fault.start <= detect and a.isolated - fault.start <= isolate, dg
-    assert a.mode == ("stuck" if fault.kind == "stuck" else "offset")
+    assert a.mode == ("stuck" if fault.kind == "stuck" else "offset") and a.further is None
     assert dg.isolated == fault.sensor
     if fault.kind == "bias":
         assert abs(a.size - fault.size) < 0.1
@@ -175,6 +175,22 @@ def test_online_diagnosis_raises_the_alarms_of_the_batch_and_reconfigures(bank):
     np.testing.assert_allclose(e.dhat, dg.dhat[-1], atol=1e-12)  # from the member without sensor 2
     with pytest.raises(ArgumentError, match="main observer"):
         puio.OnlineEstimator(bank.members[0], res.t[0], res.u[0], res.y[0, 1:], d0=res.d[0, [0]], diagnosis=bank)
+
+
+def test_a_further_fault_while_a_sensor_is_isolated_is_told_online_as_offline(bank):
+    """After sensor 1 is isolated the estimates come from the member without it; a second sensor's
+    bias then makes that member alarm, which the alarm tells as a further fault (the bank, with no
+    observer without two sensors, cannot isolate it), within the bias' detection time, online as
+    offline; a single fault tells none (the test above)."""
+    faults = [puio.SensorFault(1, "bias", 0.5, 60.0), puio.SensorFault(2, "bias", 0.5, 120.0)]
+    res, dg = run(bank, faults)
+    (a,) = dg.alarms
+    assert a.kind == "sensor" and a.sensor == 1 and a.isolated < 120.0 and a.cleared is None
+    assert a.further is not None and 120.0 < a.further <= 130.0, dg
+    assert "further fault at" in repr(a)
+    est = puio.OnlineEstimator(bank.main, res.t[0], res.u[0], res.y[0], d0=res.d[0, [0]], diagnosis=bank)
+    est.update(res.t[1:], res.u[1:], res.y[1:], d=res.d[1:, [0]])
+    assert [vars(x) for x in est.alarms] == [vars(x) for x in dg.alarms]
 
 
 def test_the_diagnosability_table_predicts_the_detection_rate_of_a_settled_bias(bank):

@@ -212,11 +212,11 @@ def test_an_update_that_fails_in_the_diagnosis_leaves_the_estimator_where_it_was
 
 
 def test_members_tested_only_where_the_decisions_read_them_give_the_same_alarms(plant_bank, faulty):
-    """``members="on alarm"`` (the default, and the online monitor's way) computes a member's test only
-    from the window a fault is raised until a sensor is isolated (then the main test and the sensor's
-    offset decide until it clears): here the alarms are those of testing every window, and the
-    members' statistics are there on those windows and NaN elsewhere (after the isolation and after
-    the fault clears too)."""
+    """``members="on alarm"`` (the default, and the online monitor's way) computes every member's test
+    from the window a fault is raised until a sensor is isolated, then only that of the member without
+    the sensor (a further fault) until the fault clears: here the alarms are those of testing every
+    window, and the members' statistics are there on those windows and NaN elsewhere (after the fault
+    clears too)."""
     t, u, f, y = faulty
     y = y.copy()
     y[t >= 75.0, 1] -= 0.5  # the offset gone again: the fault clears
@@ -226,10 +226,16 @@ def test_members_tested_only_where_the_decisions_read_them_give_the_same_alarms(
     np.testing.assert_array_equal(lazy.statistics[:, 0], full.statistics[:, 0])
     (a,) = lazy.alarms
     assert a.kind == "sensor" and a.cleared is not None
-    read = (lazy.windows[:, 1] >= a.detected) & (lazy.windows[:, 1] <= a.isolated)
-    assert a.isolated < lazy.windows[-1, 1] and (lazy.windows[:, 1] > a.isolated).sum() >= 3
-    assert np.isnan(lazy.statistics[~read, 1:]).all() and np.isfinite(lazy.statistics[read, 1:]).all()
+    t1 = lazy.windows[:, 1]
+    read = (t1 >= a.detected) & (t1 <= a.isolated)  # every member's
+    alone = (t1 > a.isolated) & (t1 <= a.cleared)  # the member without the isolated sensor's alone
+    assert alone.sum() >= 3 and (t1 > a.cleared).sum() >= 3
+    j = 1 + a.sensor
+    others = [c for c in range(1, lazy.statistics.shape[1]) if c != j]
+    assert np.isfinite(lazy.statistics[read, 1:]).all() and np.isfinite(lazy.statistics[alone, j]).all()
+    assert np.isnan(lazy.statistics[~read & ~alone, 1:]).all() and np.isnan(lazy.statistics[alone][:, others]).all()
     np.testing.assert_allclose(lazy.statistics[read, 1:], full.statistics[read, 1:], rtol=0.02)
+    np.testing.assert_allclose(lazy.statistics[alone, j], full.statistics[alone, j], rtol=0.02)
     assert np.isfinite(full.statistics).all()
     with pytest.raises(ArgumentError, match="`members` must be"):
         puio.diagnose(plant_bank, t, u, y, d=f, members="sometimes", **SETTINGS)
@@ -246,3 +252,27 @@ def test_a_bank_told_a_swing_keeps_its_rate_and_period(plant_bank, tmp_path):
     for bad, match in (((1e-4, -5.0), "periods must be > 0"), ((1e-4, 600.0, 1.0), "a pair"), ("fast", "a rate")):
         with pytest.raises(ArgumentError, match=match):
             dataclasses.replace(plant_bank, motion={"zF": bad})
+
+
+def test_a_further_fault_is_saved_checked_and_optional_in_older_files(plant_bank, faulty, tmp_path):
+    """An isolated sensor's alarm keeps its further fault through a save; a further fault before the
+    isolation or after the last sample is refused; a file saved before further faults were told (no
+    such field) loads with none."""
+    t, u, f, y = faulty
+    est = start(plant_bank, t, u, f, y)
+    est.update(t[1:], u[1:], y[1:], d=f[1:])
+    (a,) = est.alarms
+    assert a.kind == "sensor" and a.isolated is not None and a.further is None
+    src = tmp_path / "est.npz"
+    est.save(src)
+    data = np.load(src)
+    told = puio.load(_altered(src, tmp_path / "told.npz", **{"diag.decisions": _edit_alarm(data, further=a.isolated)}))
+    assert told.alarms[0].further == a.isolated and told.t == est.t
+    for further, match in ((a.isolated - 0.5, "while a sensor is isolated"), (t[-1] + 1.0, "after the estimator's")):
+        with pytest.raises(ArgumentError, match=match):
+            puio.load(_altered(src, tmp_path / "bad.npz", **{"diag.decisions": _edit_alarm(data, further=further)}))
+    dec = json.loads(str(data["diag.decisions"]))
+    for alarm in dec["alarms"]:
+        del alarm["further"]
+    old = puio.load(_altered(src, tmp_path / "old.npz", **{"diag.decisions": json.dumps(dec)}))
+    assert [vars(x) for x in old.alarms] == [vars(x) for x in est.alarms]

@@ -133,3 +133,24 @@ def test_puio_plant_writes_a_configuration_that_serves_the_diagnosis(tmp_path):
     finally:
         served.close()
     assert status == [0, 0, 0, 0] and used == 0b1111 and not engine.estimator.alarms
+
+
+def test_the_sensors_status_tells_a_further_fault(plant_bank):
+    """``status<tray>``: 2 for the isolated sensor, 0 for the others, and 1 for the others once the
+    member without the isolated sensor alarms in its turn (a further fault, not isolable)."""
+    from types import SimpleNamespace
+
+    from puio.online.diagnosis_logic import Alarm
+    from puio.online.serve_engine import diagnosis_value
+
+    obs = plant_bank.main
+    alarm = Alarm("sensor", start=50.0, detected=54.5, isolated=59.5, sensor=1, mode="offset", size=0.5)
+    est = SimpleNamespace(alarms=[alarm], used=(0, 2, 3))
+
+    def status():
+        return [diagnosis_value(f"status{k}", obs, est) for k in SPEC.sensors]  # type: ignore[arg-type]
+
+    assert status() == [0.0, 2.0, 0.0, 0.0]
+    alarm.further = 80.0
+    assert status() == [1.0, 2.0, 1.0, 1.0]
+    assert diagnosis_value("alarm_kind", obs, est) == ALARM_KINDS["sensor"]  # type: ignore[arg-type]

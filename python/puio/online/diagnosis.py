@@ -346,9 +346,9 @@ def diagnose(
         Minutes after the first sample in which no window is tested (the observers' start
         transient: they start at the steady state closest to the first readings).
     members : {"on alarm", "always"}
-        When the members' tests are computed: only on the windows the decisions read them (from the
-        window the main observer's test raises a fault until a sensor is isolated or it clears; the online
-        monitor's way), or
+        When the members' tests are computed: only on the windows the decisions read them (every
+        member's from the window the main observer's test raises a fault until a sensor is isolated,
+        then the member's without it until the fault clears; the online monitor's way), or
         on every window (``Diagnosis.statistics`` then has them all, at about twice the cost). With
         "on alarm" the members themselves run only once the decisions first read them (a record
         the main observer's test never raises a fault on costs the main observer and its test), over
@@ -451,14 +451,14 @@ def diagnose(
     for k in range(n_win):
         t0, t1 = float(tt[starts[k]]), float(tt[starts[k] + w - 1])
         main_alarm = bool(statistics[k, 0] > thresholds[0])
-        reads = dec.reads_members(main_alarm, flat[k])
-        if reads:
+        which = dec.members_read(main_alarm, flat[k])
+        if which:
             if not ran:
                 run_members()
-            fill_member_tests(later, statistics[k], k)
+            fill_member_tests(later, statistics[k], k, which)
         member = [None if bank.members[j] is None else bool(statistics[k, 1 + j] > thresholds[1 + j]) for j in range(p)]
         fit = None
-        if main_alarm and reads:
+        if dec.reads_fit(main_alarm, flat[k]):
             back = slice(since(tt[starts], k, None if dec.active is None else dec.active.start), k + 1)
             sig, S0 = fault_model(m0, main.weights[idx[k]], main.xhat[idx[k]])
             fit = explain(sig, ua[starts[k], :2], mean0[back], Vm[back], w, alpha, S0 @ Gu)

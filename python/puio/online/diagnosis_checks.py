@@ -33,6 +33,8 @@ Array = NDArray[np.float64]
 
 def stored_alarm(d: Any, p: int) -> Alarm:
     names = {f.name for f in fields(Alarm)}
+    if isinstance(d, dict) and "further" not in d:  # saved before further faults were told
+        d = {**d, "further": None}
     if not isinstance(d, dict) or set(d) != names:
         raise ArgumentError(f"a stored alarm must be an object with the fields {sorted(names)}")
     if d["kind"] not in ALARM_KINDS or d["mode"] not in ALARM_MODES or d["input"] not in ALARM_INPUTS:
@@ -51,13 +53,29 @@ def stored_alarm(d: Any, p: int) -> Alarm:
     if times["start"] is None or times["detected"] is None:
         raise ArgumentError("a stored alarm must have a start and a detection time")
     size = None if d["size"] is None else real("alarm size", d["size"])
-    return Alarm(d["kind"], sensor=sensor, input=d["input"], mode=d["mode"], size=size, **times)  # type: ignore[arg-type]
+    further = None if d["further"] is None else real("alarm further", d["further"])
+    if further is not None and (
+        sensor is None or times["isolated"] is None or further < times["isolated"]
+        or (times["cleared"] is not None and further > times["cleared"])
+    ):  # fmt: skip
+        raise ArgumentError(
+            "a stored further fault must come while a sensor is isolated (between isolated and cleared)"
+        )
+    return Alarm(
+        d["kind"],
+        sensor=sensor,
+        input=d["input"],
+        mode=d["mode"],
+        size=size,
+        further=further,
+        **times,  # type: ignore[arg-type]
+    )
 
 
 def run_key(k: Any, p: int) -> Any:
     if k == "every":
         return k
-    if isinstance(k, list) and len(k) == 2 and k[0] in ("stuck", "sensor"):
+    if isinstance(k, list) and len(k) == 2 and k[0] in ("stuck", "sensor", "further"):
         i = integer("run sensor", k[1], minimum=0)
         if i < p:
             return (k[0], i)
@@ -96,6 +114,10 @@ def check_alarms(d: Decider, members: list[bool], t: float) -> None:
             )
         if a.kind == "sensor" and (a.isolated is None or a.sensor is None or not members[a.sensor]):
             raise ArgumentError("a stored sensor alarm must be isolated, by a member the bank has")
+        if a.further is not None and a.further > t:
+            raise ArgumentError(
+                f"a stored further fault at {a.further!r} comes after the estimator's last sample {t!r}"
+            )
 
 
 def is_record_of(record: Array, state: Array, n: int) -> bool:

@@ -13,7 +13,9 @@ or process fault, named as an actuator's by the fit of the faults' responses
 (:mod:`.diagnosis_glr`). A sensor that reads
 exactly the same value over a whole window (with noise stated) is stuck. The fault clears after
 ``clear`` quiet windows of the main observer (of the isolating member's residual of the sensor,
-once a sensor is isolated: the main observer keeps reading the faulty sensor).
+once a sensor is isolated: the main observer keeps reading the faulty sensor). While a sensor is
+isolated, the member without it (whose estimates are then used) alarming for ``confirm`` windows in
+a row is a further fault (:attr:`Alarm.further`), which the bank cannot isolate.
 """
 
 from __future__ import annotations
@@ -64,6 +66,11 @@ class Alarm:
     size : float or None
         Estimated size: a sensor's offset (its unit) over the last window, from the member that does
         not read it; an actuator's relative error (the fit of its response).
+    further : float or None
+        For an isolated sensor: when the member without it (whose estimates are used) alarmed in its
+        turn for ``confirm`` windows in a row, the end of the last of them: a further fault (another
+        sensor, an actuator, the process) the bank cannot isolate, since it has no observer without
+        two sensors. The estimates are not to be trusted from then on.
     """
 
     kind: str
@@ -75,6 +82,7 @@ class Alarm:
     input: str | None = None
     mode: str | None = None
     size: float | None = None
+    further: float | None = None
 
     def __repr__(self) -> str:
         what = {"sensor": f"sensor {self.sensor}", "actuator": f"actuator {self.input}"}.get(self.kind, self.kind)
@@ -87,6 +95,8 @@ class Alarm:
             parts.append(f"mode={self.mode!r}")
         if self.size is not None:
             parts.append(f"size={self.size:.4g}")
+        if self.further is not None:
+            parts.append(f"further fault at {self.further:g}")
         if self.cleared is not None:
             parts.append(f"cleared={self.cleared:g}")
         return f"Alarm({', '.join(parts)})"
@@ -132,13 +142,22 @@ class Decider:
         and the ``stuck`` sensors: while a fault is raised, and in the window that raises one."""
         return self.active is not None or main or bool(stuck.any())
 
-    def reads_members(self, main: bool, stuck: NDArray[np.bool_]) -> bool:
-        """Whether :meth:`window` reads the members' alarms (and the actuators' fit) for such a window:
-        where it :meth:`steps`, until a sensor is isolated (then only the main test, the stuck sensors
-        and the isolated sensor's offset count, until the fault clears). Elsewhere the members' tests
-        and the fit need not be computed."""
+    def members_read(self, main: bool, stuck: NDArray[np.bool_]) -> list[int]:
+        """The members whose alarms :meth:`window` reads for such a window (their tests need not be
+        computed elsewhere): every member where it :meth:`steps`, until a sensor is isolated; then the
+        member without that sensor alone (a further fault), until the fault clears."""
+        if not self.steps(main, stuck):
+            return []
         a = self.active
-        return self.steps(main, stuck) and (a is None or a.kind != "sensor")
+        if a is not None and a.kind == "sensor" and a.sensor is not None:
+            return [a.sensor] if self.members[a.sensor] else []
+        return [j for j, has in enumerate(self.members) if has]
+
+    def reads_fit(self, main: bool, stuck: NDArray[np.bool_]) -> bool:
+        """Whether :meth:`window` reads the actuators' fit for such a window: where it :meth:`steps`
+        with the main test in alarm, until a sensor is isolated."""
+        a = self.active
+        return main and self.steps(main, stuck) and (a is None or a.kind != "sensor")
 
     def window(
         self,
@@ -153,7 +172,7 @@ class Decider:
         """One window ``[t0, t1]``: the main test's alarm, each member's (None: no member), the
         stuck sensors, the best actuator fit ``(input, size, consistent, better than any sensor's)``,
         and each sensor's offset over the window as its member (the observer without it) predicts it.
-        ``member`` and ``fit`` are read only where :meth:`reads_members` says so."""
+        ``member`` and ``fit`` are read only where :meth:`members_read` and :meth:`reads_fit` say so."""
         if not self.steps(main, stuck):
             return
         a = self.active
@@ -166,6 +185,9 @@ class Decider:
             assert a.sensor is not None
             if a.mode == "offset" and size[a.sensor] is not None:
                 a.size = size[a.sensor]
+            alone = member[a.sensor]  # the observer without the sensor, whose estimates are used
+            if alone is not None and a.further is None and self._count(("further", a.sensor), alone) >= self.confirm:
+                a.further = t1
             quiet = not main
             if a.mode == "stuck":
                 quiet = not stuck[a.sensor]

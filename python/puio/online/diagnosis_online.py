@@ -251,15 +251,14 @@ class Monitor:
         for q in range(k):
             s, e = int(starts[q]), int(starts[q] + w - 1)
             main_alarm = bool(stat[q, 0] > self._thresholds[0])
-            reads = self._decider.reads_members(main_alarm, flat[q])
-            if reads:
-                fill_member_tests(later, stat[q], q)
+            which = self._decider.members_read(main_alarm, flat[q])
+            fill_member_tests(later, stat[q], q, which)
             member = [
                 None if bank.members[j] is None else bool(stat[q, 1 + j] > self._thresholds[1 + j]) for j in range(p)
             ]
             self._history = [*self._history, np.r_[tt[s], means[0][q], Vm[q].ravel()]][-HISTORY:]
             fit = None
-            if main_alarm and reads:
+            if self._decider.reads_fit(main_alarm, flat[q]):
                 hist = np.array(self._history)
                 a = self._decider.active
                 back = since(hist[:, 0], hist.shape[0] - 1, None if a is None else a.start)

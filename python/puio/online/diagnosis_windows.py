@@ -98,10 +98,11 @@ class MemberTest:
         return float(tracked_statistics(track, model, t, x, u, d, weights, means[one], starts[one], w, present)[0][0])
 
 
-def fill_member_tests(later: list[MemberTest | None], row: Array, k: int) -> None:
+def fill_member_tests(later: list[MemberTest | None], row: Array, k: int, which: list[int]) -> None:
     """Fills one window's statistics ``row`` (``(1 + p,)``: the main observer's, then each member's)
-    with the members' tests ``later`` of window ``k``."""
-    for j, test in enumerate(later):
+    with the tests ``later`` of the members ``which`` (:meth:`.Decider.members_read`) of window ``k``."""
+    for j in which:
+        test = later[j]
         if test is not None:
             row[1 + j] = test.at(k)
 

@@ -43,9 +43,10 @@ ALARM_KINDS = {kind: i + 1 for i, kind in enumerate(diagnosis_logic.ALARM_KINDS)
 
 def diagnosis_names(observer: NonlinearObserver) -> list[str]:
     """The outputs of the diagnosis: ``status<tray>`` of each sensor (0 ok, 1 an alarm not yet
-    isolated, 2 isolated to this sensor), the active alarm's ``alarm_kind`` (:data:`ALARM_KINDS`),
-    ``alarm_start`` (minutes, the service's time axis) and ``alarm_size``, and ``used`` (the sensors
-    the estimate uses, bit ``i`` for the observer's sensor ``i``)."""
+    isolated, or a further fault while another sensor is isolated, 2 isolated to this sensor), the
+    active alarm's ``alarm_kind`` (:data:`ALARM_KINDS`), ``alarm_start`` (minutes, the service's time
+    axis) and ``alarm_size``, and ``used`` (the sensors the estimate uses, bit ``i`` for the
+    observer's sensor ``i``)."""
     return [*(f"status{k}" for k in observer.measured), "alarm_kind", "alarm_start", "alarm_size", "used"]
 
 
@@ -56,7 +57,9 @@ def diagnosis_value(name: str, observer: NonlinearObserver, est: Estimate) -> fl
         i = observer.measured.index(int(name[len("status") :]))
         if a is None or a.kind in ("actuator", "unexplained"):
             return 0.0
-        return 1.0 if a.kind == "detected" else 2.0 if a.sensor == i else 0.0
+        if a.kind == "detected":
+            return 1.0
+        return 2.0 if a.sensor == i else 1.0 if a.further is not None else 0.0
     if name == "used":
         used = range(observer.n_outputs) if est.used is None else est.used
         return float(sum(1 << i for i in used))
