@@ -19,6 +19,7 @@ Per setup: a fault-free run of ``--free`` min (2000) with F, zF (and L, V where 
 move) moving slowly inside the design region: the number of alarms. Then, per sensor, a +0.5 degC
 bias, a 0.02 degC/min drift and a stuck reading from ``T_FAULT`` (targets: a bias detected within 10 min
 and isolated within 30, a drift or a stuck reading detected within 30 min and isolated to its sensor);
+a second sensor's bias 40 min after the first's (told as a further fault: not a target);
 the reflux and the boilup 3 % below their setpoints (the targets ask the reflux): detection and
 isolation delays, what was isolated, and |F_hat - F| (A) or |zF_hat - zF| (B) over the last 10 min of
 the run (after isolation). Prints the tables. About five minutes.
@@ -378,6 +379,16 @@ def main() -> None:
                     )
                 )
                 rows.append((case["name"], f"{kind} on sensor {i} (tray {tray})", tgt, got, ok))
+        # a second sensor's bias 40 min after the first's (not a target): told as a further fault
+        second = T_FAULT + 40.0
+        pair = [puio.SensorFault(0, "bias", 0.5, T_FAULT), puio.SensorFault(1, "bias", 0.5, second)]
+        res, dg, _ = run(case, bank, T_END, pair, args.seed + 40)
+        a = dg.alarms[0] if dg.alarms else None
+        got = describe(dg)
+        if a is not None and a.kind == "sensor" and a.sensor == 0 and a.further is not None:
+            got += f" (+{a.further - second:.1f} min after the second)"
+        rows.append((case["name"], f"bias on sensor 0, then on sensor 1 from +{second - T_FAULT:g} min",
+                     "further fault told", got, None))  # fmt: skip
         for name, what in (("L", "reflux"), ("V", "boilup")):
             res, dg, _ = run(case, bank, T_END, [puio.ActuatorFault(name, -0.03, T_FAULT)], args.seed + 20)
             a = dg.alarms[0] if dg.alarms else None
