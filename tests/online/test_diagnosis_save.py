@@ -211,7 +211,7 @@ def test_an_update_that_fails_in_the_diagnosis_leaves_the_estimator_where_it_was
     assert all(np.allclose(a.P, b.P, rtol=1e-9, atol=0) and a.t == b.t for a, b in tracks)
 
 
-def test_members_tested_only_where_the_decisions_read_them_give_the_same_alarms(plant_bank, faulty):
+def test_members_tested_only_where_the_decisions_read_them_give_the_same_alarms(plant_bank, faulty, monkeypatch):
     """``members="on alarm"`` (the default, and the online monitor's way) computes every member's test
     from the window a fault is raised until a sensor is isolated, then only that of the member without
     the sensor (a further fault) until the fault clears: here the alarms are those of testing every
@@ -236,6 +236,13 @@ def test_members_tested_only_where_the_decisions_read_them_give_the_same_alarms(
     assert np.isnan(lazy.statistics[~read & ~alone, 1:]).all() and np.isnan(lazy.statistics[alone][:, others]).all()
     np.testing.assert_allclose(lazy.statistics[read, 1:], full.statistics[read, 1:], rtol=0.02)
     np.testing.assert_allclose(lazy.statistics[alone, j], full.statistics[alone, j], rtol=0.02)
+    # the isolated sensor's member's windows computed ahead in one pass give the numbers of one by one
+    import puio.online.diagnosis as D
+
+    monkeypatch.setattr(D, "CHUNK", 1)
+    one_by_one = puio.diagnose(plant_bank, t, u, y, d=f, **SETTINGS)
+    np.testing.assert_allclose(one_by_one.statistics, lazy.statistics, rtol=1e-12, atol=0)
+    assert [vars(x) for x in one_by_one.alarms] == [vars(x) for x in lazy.alarms]
     assert np.isfinite(full.statistics).all()
     with pytest.raises(ArgumentError, match="`members` must be"):
         puio.diagnose(plant_bank, t, u, y, d=f, members="sometimes", **SETTINGS)

@@ -28,7 +28,7 @@ from ..observers.design import design_observer
 from ..observers.formulation import DISTURBANCES
 from ..observers.nonlinear import NonlinearObserver
 from ..simulation.measured import input_noise_std
-from .diagnosis_covariance import CovarianceTrack
+from .diagnosis_covariance import CHUNK, CovarianceTrack
 from .diagnosis_glr import explain, since
 from .diagnosis_logic import Alarm, Decider
 from .diagnosis_members import default_workers, member_runs
@@ -455,7 +455,10 @@ def diagnose(
         if which:
             if not ran:
                 run_members()
-            fill_member_tests(later, statistics[k], k, which)
+            # an isolated sensor's member is read on every window until the fault clears: its windows
+            # ahead computed at once (the same numbers); every member's only for a few windows
+            isolated_now = dec.active is not None and dec.active.kind == "sensor"
+            fill_member_tests(later, statistics[k], k, which, CHUNK if isolated_now else 1)
         member = [None if bank.members[j] is None else bool(statistics[k, 1 + j] > thresholds[1 + j]) for j in range(p)]
         fit = None
         if dec.reads_fit(main_alarm, flat[k]):

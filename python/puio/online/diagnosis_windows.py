@@ -86,25 +86,34 @@ def tracked_statistics(
 
 class MemberTest:
     """A member's test whose windows are computed when asked (:func:`tracked_statistics`'s arguments):
-    its covariance track moves on from the last window asked over the periods since, as over a gap."""
+    its covariance track moves on from the last window computed over the periods since, as over a
+    gap. ``at(k, ahead)`` computes windows ``k`` to ``k + ahead - 1`` at once (in one tracked pass, the
+    numbers of asking them one by one) and keeps them for the asks that follow."""
 
     def __init__(self, *args: Any) -> None:
         self.args = args
+        self._kept: dict[int, float] = {}
 
-    def at(self, k: int) -> float:
-        """The statistic of window ``k``."""
+    def at(self, k: int, ahead: int = 1) -> float:
+        """The statistic of window ``k`` (with the next ``ahead - 1`` windows computed too)."""
+        if k in self._kept:
+            return self._kept.pop(k)
+        self._kept.clear()  # windows computed ahead and not asked: the track has moved past them
         track, model, t, x, u, d, weights, means, starts, w, present = self.args
-        one = slice(k, k + 1)
-        return float(tracked_statistics(track, model, t, x, u, d, weights, means[one], starts[one], w, present)[0][0])
+        span = slice(k, min(k + max(1, ahead), starts.size))
+        stat = tracked_statistics(track, model, t, x, u, d, weights, means[span], starts[span], w, present)[0]
+        self._kept = {k + i: float(v) for i, v in enumerate(stat[1:], start=1)}
+        return float(stat[0])
 
 
-def fill_member_tests(later: list[MemberTest | None], row: Array, k: int, which: list[int]) -> None:
+def fill_member_tests(later: list[MemberTest | None], row: Array, k: int, which: list[int], ahead: int = 1) -> None:
     """Fills one window's statistics ``row`` (``(1 + p,)``: the main observer's, then each member's)
-    with the tests ``later`` of the members ``which`` (:meth:`.Decider.members_read`) of window ``k``."""
+    with the tests ``later`` of the members ``which`` (:meth:`.Decider.members_read`) of window ``k``,
+    computing ``ahead`` windows at once (:meth:`MemberTest.at`)."""
     for j in which:
         test = later[j]
         if test is not None:
-            row[1 + j] = test.at(k)
+            row[1 + j] = test.at(k, ahead)
 
 
 def window_statistics(
