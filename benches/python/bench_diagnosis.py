@@ -327,13 +327,14 @@ def main() -> None:
         n_obs = sum(o is not None for o in bank.observers)
         given = res.dhat[:, [0]] if "F" not in case["unknown"] else None
         t_mid = float(res.t[res.t.size // 2])
-        biased, _, _ = run(case, bank, args.free, [puio.SensorFault(0, "bias", 0.5, t_mid)], args.seed + 30)
+        biased, bdg, _ = run(case, bank, args.free, [puio.SensorFault(0, "bias", 0.5, t_mid)], args.seed + 30)
         bias_given = biased.dhat[:, [0]] if given is not None else None
         quiet, loud = cost(case, bank, [(res, given), (biased, bias_given)])
         ran = "no fault raised: the members not run" if not dg.alarms else f"{len(dg.alarms)} alarm(s): the members run"
         rows.append(cost_row(case["name"], f"cost of diagnose / the bank's observers, that record ({ran})",
                              quiet, n_obs, res.t.size))  # fmt: skip
-        rows.append(cost_row(case["name"], f"cost, a +0.5 degC bias on sensor 0 from {t_mid:g} min (the members run)",
+        ran = "the members run" if bdg.alarms else "no fault raised: the members not run"
+        rows.append(cost_row(case["name"], f"cost, a +0.5 degC bias on sensor 0 from {t_mid:g} min ({ran})",
                              loud, n_obs, biased.t.size))  # fmt: skip
         if args.cost_only:
             continue

@@ -339,3 +339,24 @@ def test_the_windows_dynamics_as_stacks_are_each_windows_own(setup):
     jac = [track.jacobians(X[k], U[k], d) for k in (0, 3)]
     norms = [float(np.abs(A - track._gains[0] @ C).sum(axis=1).max()) * H for A, C, _, _ in jac]
     assert len({_doublings(n) for n in norms}) == 2
+
+
+def test_the_windows_in_chunks_of_any_size_give_the_same_covariances(setup, monkeypatch):
+    """The stacks' size (at most ``CHUNK`` windows, fewer where ``CHUNK_BYTES`` says so) does not move
+    the numbers: one window at a time and all at once give the same covariances and the same ``P``,
+    along a run whose estimate moves from window to window."""
+    import puio.online.diagnosis_covariance as C
+
+    obs, u, d, x = setup
+    x2 = np.asarray(obs.column.steady_state(u, [1.04, 0.46]))
+    T = 9 * W
+    xs = np.array([x + (x2 - x) * k / T for k in range(T)])  # the estimate moving along the run
+    args = (np.arange(T) * H, xs, np.tile(u, (T, 1)), np.tile(d, (T, 1)), np.ones((T, 1)), np.arange(9) * W)
+    out = []
+    for budget in (C.CHUNK_BYTES, 1):
+        monkeypatch.setattr(C, "CHUNK_BYTES", budget)
+        track = CovarianceTrack(obs, W, {"F": FLOW}, np.array([[2e-4, 300.0]]))
+        out.append((track.windows(*args, lambda idx: None), track.P))
+    np.testing.assert_allclose(out[0][0], out[1][0], rtol=1e-12, atol=0)
+    np.testing.assert_allclose(out[0][1], out[1][1], rtol=1e-12, atol=0)
+    assert not np.allclose(out[0][0][0], out[0][0][-1], rtol=1e-3)  # the windows differ

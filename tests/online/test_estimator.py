@@ -229,6 +229,18 @@ def test_a_time_axis_in_seconds_is_refused(temp_obs, temp_record):
     gap.update(t[1:5], U0, y[1:5])
     gap.update(t[5] + 30.0, U0, y[5])  # one long gap in minutes is a gap, not a unit error
     gap.update(t[6:9] + 30.0, U0, y[6:9])
+    # two long gaps among the first intervals, then samples in minutes one at a time: refused while
+    # the gaps are most of the intervals watched, then taken (the estimator is not locked out)
+    two = puio.OnlineEstimator(temp_obs, t[0], U0, y[0], xhat0=x0, dhat0=D0)
+    two.update(t[0] + 30.0, U0, y[1])
+    two.update(t[0] + 60.0, U0, y[2])
+    refused = 0
+    for k in range(3, 12):
+        try:
+            two.update(t[0] + 60.0 + (t[k] - t[2]), U0, y[k])
+        except puio.ArgumentError:
+            refused += 1
+    assert refused <= 2 and two.t == t[0] + 60.0 + (t[11] - t[2])
 
 
 def test_caller_flags_must_be_flag_bits(temp_obs, temp_record):

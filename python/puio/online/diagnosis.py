@@ -349,9 +349,10 @@ def diagnose(
         When the members' tests are computed: only on the windows the decisions read them (every
         member's from the window the main observer's test raises a fault until a sensor is isolated,
         then the member's without it until the fault clears; the online monitor's way), or
-        on every window (``Diagnosis.statistics`` then has them all, at about twice the cost). With
+        on every window (``Diagnosis.statistics`` then has them all; the members run first). With
         "on alarm" the members themselves run only once the decisions first read them (a record
-        the main observer's test never raises a fault on costs the main observer and its test), over
+        the main observer's test never raises a fault on costs the main observer and its test, and
+        the bank's innovation models on its first call), over
         the whole record: the same estimates as with "always", which runs them first. The members'
         statistics differ by their covariances' history (a member first tested at a fault starts
         from the stationary one), so the alarms are, as a rule, the same.

@@ -18,8 +18,9 @@ the formula of :mod:`.diagnosis_model`). ``P`` starts at the stationary covarian
 window's linearisation and is carried from each window to the next. With ``motion``, the mean
 ``mu mu^T`` of :func:`.diagnosis_model.motion_covariance` at the estimate joins ``V_W``.
 
-The windows' matrices are computed together, as stacks of :data:`CHUNK` windows (a few numpy calls
-for them all, each window's numbers as alone); only ``P`` goes from one window to the next.
+The windows' matrices are computed together, as stacks of up to :data:`CHUNK` windows (fewer for long
+windows: :data:`CHUNK_BYTES`; a few numpy calls for them all, each window's numbers as alone); only
+``P`` goes from one window to the next.
 
 ``P`` moves on by the window, and over the periods of a gap between two windows (with the
 later window's linearisation); a gap within a window, and a reading the observer skipped (its
@@ -52,8 +53,11 @@ __all__ = ["CovarianceTrack"]
 
 Array = NDArray[np.float64]
 
-#: Windows whose dynamics are computed together (stacks of this many matrices).
+#: Windows whose dynamics are computed together (stacks of this many matrices), at most.
 CHUNK = 64
+#: Bytes the stacks of one chunk may take (a window's: some ``4 (w + 1) p na`` numbers, and ``64 na^2``
+#: with the swings' complex solves): long windows and many sensors make the chunk smaller.
+CHUNK_BYTES = 64 * 2**20
 
 
 class _Linearisation(NamedTuple):
@@ -331,11 +335,13 @@ class CovarianceTrack:
         out = np.empty((starts.size, p, p))
         unstable: list[int] = []
         lins: list[_Linearisation | None] = []
+        na = self._gains.shape[1]
+        chunk = int(max(1, min(CHUNK, CHUNK_BYTES // (32 * (self.window + 1) * p * na + 512 * na * na))))
         for k, s in enumerate(starts):
-            if k % CHUNK == 0:  # the dynamics of the next windows (their middle samples'), as stacks
-                c = starts[k : k + CHUNK] + self.window // 2
+            if k % chunk == 0:  # the dynamics of the next windows (their middle samples'), as stacks
+                c = starts[k : k + chunk] + self.window // 2
                 lins = self._linearised_many(x[c], u[c, :2], d[c], weights[c])
-            lin = lins[k % CHUNK]
+            lin = lins[k % chunk]
             if lin is None:
                 unstable.append(k)  # P runs on over it as over a gap, at the next window
                 continue

@@ -12,8 +12,8 @@ every other member alarms (it is the only one that does not read the faulty sens
 or process fault, named as an actuator's by the fit of the faults' responses
 (:mod:`.diagnosis_glr`). A sensor that reads
 exactly the same value over a whole window (with noise stated) is stuck. The fault clears after
-``clear`` quiet windows of the main observer (of the isolating member's residual of the sensor,
-once a sensor is isolated: the main observer keeps reading the faulty sensor). While a sensor is
+``clear`` quiet windows of the main observer (for a stuck sensor: windows in which its readings
+move again). While a sensor is
 isolated, the member without it (whose estimates are then used) alarming for ``confirm`` windows in
 a row is a further fault (:attr:`Alarm.further`), which the bank cannot isolate.
 """

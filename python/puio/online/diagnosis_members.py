@@ -7,7 +7,8 @@ The compiled sampled-data core releases the GIL while it runs (``puio._core.Samp
 ``min(workers, members)``; the processor time is the same. The members' runs are the same whenever and
 however they are run (each starts from the main observer's start and sees the same readings), so a
 record the main observer's test never raises a fault on needs none of them, and one that does gets
-what running them from the start would have given.
+what running them from the start would have given (a member that cannot run on the record is
+then met only when needed). An interrupt waits for the members already running.
 """
 
 from __future__ import annotations
@@ -30,9 +31,10 @@ Array = NDArray[np.float64]
 
 
 def default_workers(workers: int | None) -> int:
-    """``workers`` checked (an integer >= 1), or the machine's processors (``os.cpu_count()``) for None."""
+    """``workers`` checked (an integer >= 1), or for None the processors this process may run on."""
     if workers is None:
-        return max(1, os.cpu_count() or 1)
+        affinity = getattr(os, "sched_getaffinity", None)
+        return max(1, len(affinity(0)) if affinity is not None else os.cpu_count() or 1)
     return integer("workers", workers, minimum=1)
 
 

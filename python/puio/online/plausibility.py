@@ -216,11 +216,11 @@ class StepWatch:
         self._recent = list(recent)
 
     def add(self, steps: Array) -> None:
-        """Takes the intervals of one update; refuses when their recent median is implausible (the
-        intervals seen are then kept as they were, so the next update is judged on the same ones)."""
-        recent = (self._recent + [float(s) for s in steps[-self.WINDOW :]])[-self.WINDOW :]
-        if np.isfinite(self._limit) and len(recent) >= 3:
-            median = float(np.median(recent))
+        """Takes the intervals of one update; refuses when their recent median is implausible. A
+        refused update's intervals are kept with the others: the next wrong-unit sample is judged
+        with them (and refused), while right ones after a few long gaps soon outnumber the gaps."""
+        self._recent = (self._recent + [float(s) for s in steps[-self.WINDOW :]])[-self.WINDOW :]
+        if np.isfinite(self._limit) and len(self._recent) >= 3:
+            median = float(np.median(self._recent))
             if median > self._limit:
                 check_time_unit(self._obs, median, "min", fix=MINUTES_ONLY)
-        self._recent = recent
