@@ -22,7 +22,7 @@ and isolated within 30, a drift or a stuck reading detected within 30 min and is
 a second sensor's bias 40 min after the first's (told as a further fault: not a target);
 the reflux and the boilup 3 % below their setpoints (the targets ask the reflux): detection and
 isolation delays, what was isolated, and |F_hat - F| (A) or |zF_hat - zF| (B) over the last 10 min of
-the run (after isolation). Prints the tables. About five minutes.
+the run (after isolation). Prints the tables. About eight minutes.
 
     python benches/python/bench_diagnosis.py [--free 2000] [--seed 1] [--separated-free] [--separated]
         [--separated-qx 1e-8] [--five] [--motion 8.24e-5] [--motion-period 610] [--schedule-points 0]
