@@ -49,6 +49,7 @@ LAZY_INTERNAL = {
     ("simulation.result", "studies.plots"),
     # diagnose runs estimate; recorded imports puio.online, whose estimator imports the diagnosis
     ("online.diagnosis", "simulation.recorded"),
+    ("online.diagnosis_members", "simulation.recorded"),  # the same cycle, for the members' runs
 }
 
 
