@@ -358,7 +358,7 @@ def diagnose(
         from the stationary one), so the alarms are, as a rule, the same.
     workers : int, optional
         Threads running the members side by side (the compiled runs release the GIL; default: the
-        machine's processors). The results do not depend on it.
+        processors this process may run on). The results do not depend on it.
 
     Returns
     -------
@@ -458,8 +458,7 @@ def diagnose(
                 run_members()
             # an isolated sensor's member is read on every window until the fault clears: its windows
             # ahead computed at once (the same numbers); every member's only for a few windows
-            isolated_now = dec.active is not None and dec.active.kind == "sensor"
-            fill_member_tests(later, statistics[k], k, which, CHUNK if isolated_now else 1)
+            fill_member_tests(later, statistics[k], k, which, CHUNK if dec.isolated is not None else 1)
         member = [None if bank.members[j] is None else bool(statistics[k, 1 + j] > thresholds[1 + j]) for j in range(p)]
         fit = None
         if dec.reads_fit(main_alarm, flat[k]):

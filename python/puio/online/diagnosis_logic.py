@@ -142,22 +142,29 @@ class Decider:
         and the ``stuck`` sensors: while a fault is raised, and in the window that raises one."""
         return self.active is not None or main or bool(stuck.any())
 
+    @property
+    def isolated(self) -> Alarm | None:
+        """The active alarm when it is a sensor's, isolated (its estimates come from the member
+        without that sensor); else None."""
+        a = self.active
+        return a if a is not None and a.kind == "sensor" and a.sensor is not None else None
+
     def members_read(self, main: bool, stuck: NDArray[np.bool_]) -> list[int]:
         """The members whose alarms :meth:`window` reads for such a window (their tests need not be
         computed elsewhere): every member where it :meth:`steps`, until a sensor is isolated; then the
         member without that sensor alone (a further fault), until the fault clears."""
         if not self.steps(main, stuck):
             return []
-        a = self.active
-        if a is not None and a.kind == "sensor" and a.sensor is not None:
+        a = self.isolated
+        if a is not None:
+            assert a.sensor is not None
             return [a.sensor] if self.members[a.sensor] else []
         return [j for j, has in enumerate(self.members) if has]
 
     def reads_fit(self, main: bool, stuck: NDArray[np.bool_]) -> bool:
         """Whether :meth:`window` reads the actuators' fit for such a window: where it :meth:`steps`
         with the main test in alarm, until a sensor is isolated."""
-        a = self.active
-        return main and self.steps(main, stuck) and (a is None or a.kind != "sensor")
+        return main and self.isolated is None
 
     def window(
         self,

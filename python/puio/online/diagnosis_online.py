@@ -271,8 +271,8 @@ class Monitor:
     def reconfigured(self, given: Array) -> tuple[Array, Array, Array | None, Array | None, int] | None:
         """``(xhat, dhat, xhat_std, dhat_std, sensor)`` of the member without the isolated sensor at
         the last sample (None when no sensor fault is isolated)."""
-        a = self._decider.active
-        if a is None or a.kind != "sensor" or a.sensor is None or self._member_last[a.sensor] is None:
+        a = self._decider.isolated
+        if a is None or a.sensor is None or self._member_last[a.sensor] is None:
             return None
         i = a.sensor
         obs = self.bank.members[i]
